@@ -1,0 +1,93 @@
+"""The `coiler` command line.
+
+Each sub-command lives in its own module under `coiler.commands` (top-level verbs) or `coiler.bench`
+(`coiler bench <name>`), exposing ``add_arguments(parser)`` and ``run(args) -> dict | None``. A returned
+dict is the command's figures: printed as text, and with ``--json`` as exactly one JSON object on the
+last stdout line. User mistakes (`CoilerError`) print one line on stderr and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+from types import ModuleType
+
+from coiler.errors import CoilerError
+from coiler.report import emit
+
+# (name, module, one-line help). A module that does not exist yet is simply not offered.
+COMMANDS: list[tuple[str, str, str]] = [
+    ("run", "coiler.commands.run", "run one headless coiling trial on a task"),
+    ("trials", "coiler.commands.trials", "run a batch of seeded trials: ours beside every baseline"),
+    ("validate", "coiler.commands.validate", "validate the rig's fiber physics against analytic references"),
+    ("demo", "coiler.commands.demo", "a short rig demo: the arm drags the fiber, frames and a plot are written"),
+    ("calibrate", "coiler.commands.calibrate", "estimate the camera pose from a calibration board image"),
+    ("collect", "coiler.commands.collect", "collect a training dataset from the rig"),
+    ("train", "coiler.commands.train", "train the PIGNN predictor"),
+    ("eval-model", "coiler.commands.eval_model", "evaluate predictors on a dataset's test split"),
+    ("export", "coiler.commands.export", "export a trained predictor to TorchScript and torch.export"),
+]
+BENCHES: list[tuple[str, str, str]] = [
+    ("rig", "coiler.bench.rig", "rig real-time factor and render time"),
+    ("perception", "coiler.bench.perception", "keypoint detection accuracy and speed against ground truth"),
+    ("predictor", "coiler.bench.predictor", "TorchScript predictor forward / Jacobian latency"),
+    ("mpc", "coiler.bench.mpc", "MPC solve time"),
+    ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
+]
+
+
+def _available(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
+def _add(sub: argparse._SubParsersAction, name: str, module: str, help_: str) -> None:
+    parser = sub.add_parser(name, help=help_, description=help_)
+    parser.set_defaults(_module=module)
+    mod: ModuleType = importlib.import_module(module)
+    mod.add_arguments(parser)
+    if not any(a.dest == "json" for a in parser._actions):
+        parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="coiler", description="Robotic fiber coiling: PIGNN + MPC on a UR5 (simulated or real).")
+    sub = parser.add_subparsers(dest="command", metavar="<command>")
+    sub.required = True
+    for name, module, help_ in COMMANDS:
+        if _available(module):
+            _add(sub, name, module, help_)
+    benches = [(n, m, h) for n, m, h in BENCHES if _available(m)]
+    if benches:
+        bench = sub.add_parser("bench", help="benchmarks that print figures", description="benchmarks that print figures")
+        bench_sub = bench.add_subparsers(dest="bench", metavar="<bench>")
+        bench_sub.required = True
+        for name, module, help_ in benches:
+            _add(bench_sub, name, module, help_)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = importlib.import_module(args._module).run(args)
+    except CoilerError as err:
+        print(f"coiler: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("coiler: interrupted", file=sys.stderr)
+        return 130
+    if isinstance(result, dict):
+        emit(result, as_json=getattr(args, "json", False))
+        if result.get("success") is False and getattr(args, "_fail_on_unsuccessful", False):
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

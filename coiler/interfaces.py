@@ -1,0 +1,65 @@
+"""The interfaces through which the loop's components meet (typing.Protocol, structural).
+
+`sim_rig`, `perception` and `controllers` know nothing of each other; each implements one of these.
+Hot-path methods return a status rather than raising; raising is for set-up (build / reset).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from coiler.types import Frame, JointCommand, JointState, Keypoints, Truth
+
+
+@runtime_checkable
+class Rig(Protocol):
+    """A UR5 holding the fiber's free end, a camera above the table; simulated or real.
+
+    `advance` moves time forward by dt_s (the simulator steps its physics at its own fixed rate,
+    keeping a remainder; a real driver sleeps/streams). Joint commands outside the joint limits are
+    refused with a `RigError`-status, never clipped silently.
+    """
+
+    def reset(self, seed: int) -> None: ...
+    def capture(self) -> Frame: ...
+    def joint_state(self) -> JointState: ...
+    def command(self, cmd: JointCommand) -> bool: ...
+    def advance(self, dt_s: float) -> None: ...
+    def time_s(self) -> float: ...
+
+
+@runtime_checkable
+class GroundTruth(Protocol):
+    """Evaluation-only accessor to the simulator's hidden state (never handed to a controller)."""
+
+    def truth(self) -> Truth: ...
+
+
+@runtime_checkable
+class KeypointSensor(Protocol):
+    """Turns camera frames into ordered, tracked keypoints; never raises inside the loop."""
+
+    def reset(self) -> None: ...
+    def step(self, frame: Frame) -> Keypoints: ...
+
+
+@runtime_checkable
+class Predictor(Protocol):
+    """Fiber dynamics model Ẋ = f(X(t-m:t), R(t)).
+
+    history: (m+1, N, d) metres, oldest first; control: (n_u,) (planar: vx, vy m/s, ωz rad/s).
+    `predict` returns velocities (N, d) m/s; `jacobian` returns (f0 (N, d), J (N*d, n_u)).
+    """
+
+    def predict(self, history: np.ndarray, control: np.ndarray) -> np.ndarray: ...
+    def jacobian(self, history: np.ndarray, control: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@runtime_checkable
+class MotionGenerator(Protocol):
+    """Twist → jerk-limited joint commands at servo rate, always within the limits."""
+
+    def reset(self, state: JointState) -> None: ...
+    def step(self, twist: np.ndarray) -> JointCommand: ...

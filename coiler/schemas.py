@@ -1,0 +1,103 @@
+"""Config models shared by several components: the fiber and the camera.
+
+Rig-only settings live in `sim_rig.config`; task settings in `coiler.tasks`. All SI units.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field, model_validator
+
+from coiler.config import StrictModel
+
+
+class Range(StrictModel):
+    """A closed interval [low, high] a randomised parameter is drawn from (uniformly)."""
+
+    low: float
+    high: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "Range":
+        if self.high < self.low:
+            raise ValueError(f"high ({self.high}) must be >= low ({self.low})")
+        return self
+
+
+class FiberRandomization(StrictModel):
+    """Ranges for per-seed randomisation (training data, 'untrained fiber' tests). Scales multiply the nominal value."""
+
+    friction: Range = Field(default=Range(low=0.2, high=0.5), description="table friction coefficient μ")
+    stiffness_scale: Range = Field(default=Range(low=0.8, high=1.25), description="multiplies E (bending & twist stiffness)")
+    damping_scale: Range = Field(default=Range(low=0.7, high=1.4), description="multiplies the joint damping ratio")
+    marker_jitter_m: float = Field(default=0.002, ge=0.0, description="max arc-length offset of each inner marker (m)")
+
+
+class FiberConfig(StrictModel):
+    """An optical fiber (paper §4.2): a 1 mm coated fiber, E = 2.5 GPa, ρ = 1.2 g/cm³, ν = 0.38."""
+
+    name: str = Field(description="short name, e.g. fiber_0p6")
+    length_m: float = Field(gt=0.0, le=5.0, description="fiber length between clip and gripper (m)")
+    diameter_m: float = Field(default=1.0e-3, gt=0.0, le=0.05, description="outer diameter (m)")
+    youngs_modulus_pa: float = Field(default=2.5e9, gt=0.0, description="Young's modulus E (Pa)")
+    density_kg_m3: float = Field(default=1200.0, gt=0.0, description="density ρ (kg/m³)")
+    poisson_ratio: float = Field(default=0.38, gt=-1.0, lt=0.5, description="Poisson's ratio ν (G = E / (2(1+ν)))")
+    friction: float = Field(default=0.3, ge=0.0, le=2.0, description="Coulomb friction coefficient fiber–table μ")
+    damping_ratio: float = Field(default=1.0, gt=0.0, le=10.0, description="damping ratio of the bending joints (1 = critical)")
+    n_markers: int = Field(default=13, ge=2, le=64, description="markers at equal arc length, first at the clip, last at the gripper")
+    marker_diameter_m: float = Field(default=0.008, gt=0.0, le=0.05, description="visual marker bead diameter (m)")
+    randomization: FiberRandomization = Field(default_factory=FiberRandomization)
+
+    @property
+    def area_m2(self) -> float:
+        """Cross-section area A = π d² / 4."""
+        return math.pi * self.diameter_m**2 / 4.0
+
+    @property
+    def second_moment_m4(self) -> float:
+        """Area moment of inertia I = π d⁴ / 64."""
+        return math.pi * self.diameter_m**4 / 64.0
+
+    @property
+    def bending_stiffness_nm2(self) -> float:
+        """EI (N·m²)."""
+        return self.youngs_modulus_pa * self.second_moment_m4
+
+    @property
+    def torsional_stiffness_nm2(self) -> float:
+        """GJ (N·m²), G = E / (2(1+ν)), J = 2I."""
+        return self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio)) * 2.0 * self.second_moment_m4
+
+    @property
+    def mass_per_length_kg_m(self) -> float:
+        """ρA (kg/m)."""
+        return self.density_kg_m3 * self.area_m2
+
+
+class CameraConfig(StrictModel):
+    """A fixed overhead pinhole camera (intrinsics like a Kinect v2 colour camera scaled to the render size).
+
+    The pose given here is what the simulator renders from; the loop does not read it — it uses the
+    pose estimated by `coiler calibrate`.
+    """
+
+    width_px: int = Field(default=640, ge=64, le=4096)
+    height_px: int = Field(default=480, ge=48, le=4096)
+    fx_px: float = Field(gt=0.0, description="focal length x (px)")
+    fy_px: float = Field(gt=0.0, description="focal length y (px)")
+    cx_px: float = Field(description="principal point x (px)")
+    cy_px: float = Field(description="principal point y (px)")
+    position_m: tuple[float, float, float] = Field(description="camera centre in the table frame (m)")
+    look_at_m: tuple[float, float, float] = Field(description="point the optical axis passes through (m)")
+    up: tuple[float, float, float] = Field(default=(1.0, 0.0, 0.0), description="image-up direction in the table frame")
+    near_m: float = Field(default=0.05, gt=0.0)
+    far_m: float = Field(default=3.0, gt=0.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> "CameraConfig":
+        if not (0.0 <= self.cx_px <= self.width_px and 0.0 <= self.cy_px <= self.height_px):
+            raise ValueError("principal point must lie inside the image")
+        if self.far_m <= self.near_m:
+            raise ValueError("far_m must be > near_m")
+        return self

@@ -1,0 +1,88 @@
+"""Plain data passed between components (rig, perception, predictor, controllers, loop).
+
+Shapes, units and frames are part of each type's contract. SI units everywhere; the table frame has
+its origin on the table surface, z up; the fiber lies in the z = 0 plane for the 2D tasks.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One camera frame.
+
+    rgb: (H, W, 3) uint8; depth_m: (H, W) float32 metric depth along the optical axis (metres), or None;
+    timestamp_s: capture time on the rig's clock (simulated or wall).
+    """
+
+    rgb: np.ndarray
+    depth_m: np.ndarray | None
+    timestamp_s: float
+
+
+class SensorStatus(str, enum.Enum):
+    """Health of a keypoint estimate; the loop reacts to it (degraded: hold on; lost: protective stop)."""
+
+    OK = "ok"
+    DEGRADED = "degraded"
+    LOST = "lost"
+
+
+@dataclass(frozen=True)
+class Keypoints:
+    """Fiber keypoints as perceived.
+
+    positions_m: (N, d) float64 metres, table frame, ordered from the clipped (fixed) end to the gripper;
+    confidence: (N,) in [0, 1], 0 for a marker not seen in this frame (its position is then an estimate);
+    status: overall health; timestamp_s: time of the frame they came from.
+    """
+
+    positions_m: np.ndarray
+    confidence: np.ndarray
+    status: SensorStatus
+    timestamp_s: float
+
+
+@dataclass(frozen=True)
+class JointState:
+    """UR5 joint state: positions_rad (6,), velocities_rad_s (6,), timestamp_s."""
+
+    positions_rad: np.ndarray
+    velocities_rad_s: np.ndarray
+    timestamp_s: float
+
+
+@dataclass(frozen=True)
+class JointCommand:
+    """A servo-rate joint command: target positions_rad (6,) and velocities_rad_s (6,)."""
+
+    positions_rad: np.ndarray
+    velocities_rad_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid pose in the table frame: position_m (3,), quaternion_xyzw (4,)."""
+
+    position_m: np.ndarray
+    quaternion_xyzw: np.ndarray
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Simulator ground truth, for evaluation and dataset labels only — never given to a controller.
+
+    keypoints_m: (13, 3) true marker centres; gripper: tool pose; fiber_nodes_m: (S+1, 3) segment joint
+    positions from the clip to the gripper; time_s: simulated time.
+    """
+
+    keypoints_m: np.ndarray
+    gripper: Pose
+    fiber_nodes_m: np.ndarray
+    time_s: float
+    extra: dict = field(default_factory=dict)

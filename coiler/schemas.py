@@ -101,3 +101,38 @@ class CameraConfig(StrictModel):
         if self.far_m <= self.near_m:
             raise ValueError("far_m must be > near_m")
         return self
+
+
+class JointLimits(StrictModel):
+    """Per-joint limits of the arm (6 values each, SI: rad, rad/s, rad/s², rad/s³)."""
+
+    position_min_rad: tuple[float, float, float, float, float, float]
+    position_max_rad: tuple[float, float, float, float, float, float]
+    velocity_max_rad_s: tuple[float, float, float, float, float, float]
+    acceleration_max_rad_s2: tuple[float, float, float, float, float, float]
+    jerk_max_rad_s3: tuple[float, float, float, float, float, float]
+
+    @model_validator(mode="after")
+    def _check(self) -> "JointLimits":
+        for i, (lo, hi) in enumerate(zip(self.position_min_rad, self.position_max_rad)):
+            if hi <= lo:
+                raise ValueError(f"joint {i}: position_max_rad must be > position_min_rad")
+        for name in ("velocity_max_rad_s", "acceleration_max_rad_s2", "jerk_max_rad_s3"):
+            for i, v in enumerate(getattr(self, name)):
+                if v <= 0:
+                    raise ValueError(f"{name} of joint {i} must be > 0")
+        return self
+
+
+class RobotConfig(StrictModel):
+    """The UR5 as mounted in the cell: shared by the rig (to build it) and the controllers (kinematics, limits).
+
+    The base pose in the table frame and the TCP offset are cell calibration, known to a real controller too.
+    """
+
+    base_position_m: tuple[float, float, float] = Field(description="UR5 base (DH frame 0 origin) in the table frame (m)")
+    base_yaw_rad: float = Field(default=0.0, description="rotation of the DH base frame about table z (rad)")
+    tcp_offset_m: tuple[float, float, float] = Field(description="TCP (fiber grip point) in the flange (DH frame 6) frame (m)")
+    home_rad: tuple[float, float, float, float, float, float] = Field(description="joint configuration at reset (rad)")
+    servo_hz: float = Field(default=500.0, gt=0.0, description="joint command rate (UR e-series 500 Hz, CB 125 Hz)")
+    limits: JointLimits

@@ -10,7 +10,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from coiler.types import Frame, JointCommand, JointState, Keypoints, Truth
+from coiler.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, Observation, Truth
 
 
 @runtime_checkable
@@ -63,3 +63,14 @@ class MotionGenerator(Protocol):
 
     def reset(self, state: JointState) -> None: ...
     def step(self, twist: np.ndarray) -> JointCommand: ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A shape controller: the PIGNN-MPC and every baseline implement this.
+
+    `reset` is set-up (may raise on bad input); `step` never raises: failures give a safe (decelerating) twist and a status.
+    """
+
+    def reset(self, target: ControlTarget) -> None: ...
+    def step(self, obs: Observation) -> ControlDecision: ...

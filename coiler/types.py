@@ -86,3 +86,46 @@ class Truth:
     fiber_nodes_m: np.ndarray
     time_s: float
     extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ControlTarget:
+    """What a shape controller is asked to achieve (from the task; no simulator state).
+
+    target_m: (N, d) target keypoints; weights: (N,) cost weights; clip_m: (d,) the fixed end; fiber_length_m: clip-to-gripper
+    arc length; workspace_min_m / workspace_max_m: (2,) box the gripper must stay in (table frame).
+    """
+
+    target_m: np.ndarray
+    weights: np.ndarray
+    clip_m: np.ndarray
+    fiber_length_m: float
+    workspace_min_m: np.ndarray
+    workspace_max_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a controller sees at a tick.
+
+    keypoints: this tick's perceived keypoints; history_m: (m+1, N, d) perceived positions, oldest first, last = now;
+    gripper_position_m: (3,) TCP position from joint state + arm kinematics; gripper_yaw_rad: TCP yaw about table z;
+    previous_twist: (n_u,) the twist commanded at the last tick; time_s: tick time.
+    """
+
+    keypoints: Keypoints
+    history_m: np.ndarray
+    gripper_position_m: np.ndarray
+    gripper_yaw_rad: float
+    previous_twist: np.ndarray
+    time_s: float
+
+
+@dataclass(frozen=True)
+class ControlDecision:
+    """A controller's output at a tick: twist (n_u,) (planar: vx, vy m/s, wz rad/s), a status string ('ok' or the reason
+    for a safe reaction), and per-stage timings / diagnostics in ``info`` (e.g. predict_ms, plan_ms, iterations, cost)."""
+
+    twist: np.ndarray
+    status: str
+    info: dict = field(default_factory=dict)

@@ -1,0 +1,59 @@
+"""Tick clocks for the fixed-rate loop, with drift-free deadlines (deadline k = start + k·period, never 'now + period').
+
+- `LockstepClock`: headless trials; the loop runs as fast as the machine allows and simulated time is the clock. A tick whose
+  compute exceeds the period is still counted as an overrun (it would have missed its deadline on a real cell).
+- `WallClock`: a real cell (`--realtime`); sleeps until each deadline. Overrun policy: a tick that ends after the next
+  deadline is counted, the missed deadlines are skipped (no burst of catch-up ticks) and the loop re-aligns to the grid.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Protocol
+
+
+class TickClock(Protocol):
+    def start(self) -> None: ...
+    def wait_next(self, compute_s: float) -> int:
+        """Block until the next tick's deadline; return how many deadlines were missed (0 = on time)."""
+        ...
+
+
+class LockstepClock:
+    """Simulated-time pacing: never waits; a tick is an overrun when its compute time exceeds the period."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+
+    def start(self) -> None:
+        pass
+
+    def wait_next(self, compute_s: float) -> int:
+        return int(compute_s // self.period_s)
+
+
+class WallClock:
+    """Wall-clock pacing on a fixed grid of deadlines (monotonic clock)."""
+
+    def __init__(self, period_s: float, now: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
+        self.period_s = period_s
+        self._now = now
+        self._sleep = sleep
+        self._t0 = 0.0
+        self._k = 0
+
+    def start(self) -> None:
+        self._t0 = self._now()
+        self._k = 0
+
+    def wait_next(self, compute_s: float) -> int:
+        self._k += 1
+        now = self._now()
+        deadline = self._t0 + self._k * self.period_s
+        missed = 0
+        if now > deadline:
+            missed = int((now - deadline) // self.period_s) + 1
+            self._k += missed
+            deadline = self._t0 + self._k * self.period_s
+        self._sleep(max(0.0, deadline - now))
+        return missed

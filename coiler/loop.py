@@ -1,0 +1,236 @@
+"""The fixed-rate coiling loop: sense → predict/plan → act, one tick every 1/tick_hz seconds.
+
+The loop sees only the interfaces of `coiler.interfaces`: a `Rig` (simulated or a real UR5 driver), a `KeypointSensor`, a
+`Controller` (which owns its predictor) and a `MotionGenerator`; the gripper pose comes from the joint state through the arm's
+own kinematics. Ground truth, when the rig offers it, is read *after* the tick's decision, for evaluation only.
+
+Safety policy (each logged in the tick's ``events``):
+- sensor ``lost``: zero twist (the motion generator decelerates within its jerk limits); ``lost_ticks_abort`` consecutive lost
+  ticks end the trial as a fault. ``degraded``: the controller runs on the sensor's filled-in estimates.
+- controller status other than ok: the controller has already returned a safe decelerating twist; the loop applies it.
+- gripper-to-clip distance above ``overstretch_stop_fraction`` of the fiber length (from kinematics): protective stop, fault.
+- a joint command refused by the rig (outside the limits): protective stop, fault.
+- overrun (tick compute above the period): counted; with the wall clock the missed deadlines are skipped (see `coiler.clock`).
+Latency model (lockstep): the command computed from the frame at t is applied from t on; real latency is one tick at most.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from pydantic import Field
+
+from coiler.clock import LockstepClock, TickClock
+from coiler.config import StrictModel
+from coiler.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
+from coiler.metrics import e_p_m2, shape_error_m
+from coiler.types import ControlTarget, Observation, SensorStatus
+
+
+class LoopConfig(StrictModel):
+    """Loop rates and safety thresholds."""
+
+    tick_hz: float = Field(default=10.0, gt=0.0, le=1000.0, description="control rate (Hz); the paper's 10 Hz")
+    lost_ticks_abort: int = Field(default=10, ge=1, description="consecutive 'lost' sensor ticks that end a trial as a fault")
+    overstretch_stop_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="gripper-clip distance / fiber length that triggers a protective stop")
+    settle_s: float = Field(default=0.5, ge=0.0, le=10.0, description="rig time after reset before the first tick (fiber comes to rest)")
+
+
+@dataclass
+class TickRecord:
+    """Everything logged for one tick (SI units; timings in ms)."""
+
+    k: int
+    time_s: float
+    keypoints_m: np.ndarray
+    confidence: np.ndarray
+    sensor_status: str
+    twist: np.ndarray
+    controller_status: str
+    joint_positions_rad: np.ndarray
+    joint_velocities_rad_s: np.ndarray
+    gripper_position_m: np.ndarray
+    timings_ms: dict
+    compute_ms: float
+    missed_deadlines: int
+    events: list = field(default_factory=list)
+    truth_keypoints_m: np.ndarray | None = None
+    shape_error_m: float | None = None
+    e_p_m2: float | None = None
+    controller_info: dict = field(default_factory=dict)
+    motion_status: str = "ok"
+
+
+@dataclass
+class LoopResult:
+    ticks: list[TickRecord]
+    faulted: bool
+    fault_reason: str
+    overruns: int
+    wall_time_s: float
+    sim_time_s: float
+
+
+GripperPose = Callable[[np.ndarray], tuple[np.ndarray, float]]
+
+
+class CoilingLoop:
+    """One trial's loop. Build with the components, then `run`."""
+
+    def __init__(
+        self,
+        rig: Rig,
+        sensor: KeypointSensor,
+        controller: Controller,
+        motion: MotionGenerator,
+        gripper_pose: GripperPose,
+        target: ControlTarget,
+        history_len: int,
+        servo_hz: float,
+        config: LoopConfig,
+        truth: GroundTruth | None = None,
+        clock: TickClock | None = None,
+    ) -> None:
+        self.rig, self.sensor, self.controller, self.motion = rig, sensor, controller, motion
+        self.gripper_pose = gripper_pose
+        self.target = target
+        self.history_len = history_len
+        self.config = config
+        self.truth = truth
+        self.period_s = 1.0 / config.tick_hz
+        self.servo_steps = int(round(servo_hz * self.period_s))
+        if abs(self.servo_steps - servo_hz * self.period_s) > 1e-6:
+            raise ValueError(f"servo rate {servo_hz} Hz is not a whole multiple of the tick rate {config.tick_hz} Hz")
+        self.servo_dt_s = 1.0 / servo_hz
+        self.clock = clock or LockstepClock(self.period_s)
+
+    def _act(self, twist: np.ndarray) -> tuple[str, bool, float, float, np.ndarray, np.ndarray]:
+        """Stream one tick of servo commands; returns (motion status, refused?, motion ms, rig ms, last q, last qd)."""
+        motion_s = rig_s = 0.0
+        status, refused = "ok", False
+        cmd = None
+        for _ in range(self.servo_steps):
+            t0 = time.perf_counter()
+            cmd = self.motion.step(twist)
+            step_status = getattr(self.motion, "status", "ok")
+            status = str(getattr(step_status, "value", step_status))
+            t1 = time.perf_counter()
+            if not self.rig.command(cmd):
+                refused = True
+            self.rig.advance(self.servo_dt_s)
+            t2 = time.perf_counter()
+            motion_s += t1 - t0
+            rig_s += t2 - t1
+        assert cmd is not None
+        return status, refused, motion_s * 1e3, rig_s * 1e3, cmd.positions_rad, cmd.velocities_rad_s
+
+    def run(self, duration_s: float, stop_when: Callable[[list[TickRecord]], bool] | None = None,
+            on_tick: Callable[[TickRecord], None] | None = None) -> LoopResult:
+        """Run ticks until ``duration_s`` of rig time, a fault, or ``stop_when(ticks)`` is true."""
+        n_u = None
+        if self.config.settle_s > 0:
+            self.rig.advance(self.config.settle_s)
+        self.sensor.reset()
+        self.controller.reset(self.target)
+        self.motion.reset(self.rig.joint_state())
+        history: deque[np.ndarray] = deque(maxlen=self.history_len)
+        ticks: list[TickRecord] = []
+        lost_run = 0
+        faulted, fault_reason = False, ""
+        overruns = 0
+        twist_prev: np.ndarray | None = None
+        protective_stop = False
+        n_ticks = int(round(duration_s * self.config.tick_hz))
+        wall0 = time.perf_counter()
+        t_start = self.rig.time_s()
+        self.clock.start()
+        for k in range(n_ticks):
+            events: list[str] = []
+            t = self.rig.time_s() - t_start
+            c0 = time.perf_counter()
+            frame = self.rig.capture()
+            c1 = time.perf_counter()
+            kp = self.sensor.step(frame)
+            c2 = time.perf_counter()
+            positions = kp.positions_m[:, : self.target.target_m.shape[1]]
+            if kp.status == SensorStatus.LOST or not np.all(np.isfinite(positions)):
+                lost_run += 1
+                events.append("sensor_lost")
+                if history:
+                    positions = history[-1]
+            else:
+                lost_run = 0
+            if not history:
+                if not np.all(np.isfinite(positions)):
+                    positions = np.zeros_like(self.target.target_m)
+                for _ in range(self.history_len):
+                    history.append(positions.copy())
+            else:
+                history.append(positions.copy())
+            js = self.rig.joint_state()
+            g_pos, g_yaw = self.gripper_pose(js.positions_rad)
+            if twist_prev is None:
+                n_u = 3 if self.target.target_m.shape[1] == 2 else 6
+                twist_prev = np.zeros(n_u)
+            obs = Observation(kp, np.stack(history), g_pos, g_yaw, twist_prev.copy(), t)
+            decision = self.controller.step(obs)
+            c3 = time.perf_counter()
+            twist = np.asarray(decision.twist, dtype=float)
+            if twist.shape != twist_prev.shape or not np.all(np.isfinite(twist)):
+                events.append("controller_bad_output")
+                twist = np.zeros_like(twist_prev)
+            reach = float(np.linalg.norm(g_pos[: self.target.clip_m.shape[0]] - self.target.clip_m))
+            if reach > self.config.overstretch_stop_fraction * self.target.fiber_length_m:
+                events.append("overstretch_stop")
+                faulted, fault_reason = True, f"overstretch: gripper {reach:.3f} m from the clip (limit {self.config.overstretch_stop_fraction:.2f} L)"
+                protective_stop = True
+            if lost_run > 0:
+                if lost_run >= self.config.lost_ticks_abort and not faulted:
+                    faulted, fault_reason = True, f"sensor lost for {lost_run} consecutive ticks"
+                    events.append("sensor_abort")
+                twist = np.zeros_like(twist)
+            if protective_stop:
+                twist = np.zeros_like(twist)
+            m_status, refused, motion_ms, rig_ms, q_cmd, qd_cmd = self._act(twist)
+            if refused:
+                events.append("command_refused")
+                if not faulted:
+                    faulted, fault_reason = True, "a joint command outside the limits was refused by the rig"
+                protective_stop = True
+            if m_status not in ("ok", "limited"):
+                events.append(f"motion_{m_status}")
+            compute_ms = ((c2 - c1) + (c3 - c2)) * 1e3 + motion_ms
+            rec = TickRecord(
+                k=k, time_s=t, keypoints_m=positions.copy(), confidence=np.asarray(kp.confidence, float).copy(),
+                sensor_status=kp.status.value, twist=twist.copy(), controller_status=decision.status,
+                joint_positions_rad=np.asarray(q_cmd, float).copy(), joint_velocities_rad_s=np.asarray(qd_cmd, float).copy(),
+                gripper_position_m=np.asarray(g_pos, float).copy(),
+                timings_ms={"render": (c1 - c0) * 1e3, "perceive": (c2 - c1) * 1e3, "control": (c3 - c2) * 1e3,
+                            "motion": motion_ms, "physics": rig_ms, **{f"ctrl_{k_}": v for k_, v in decision.info.items() if k_.endswith("_ms")}},
+                compute_ms=compute_ms, missed_deadlines=0, events=events,
+                controller_info={k_: v for k_, v in decision.info.items() if not k_.endswith("_ms")}, motion_status=m_status,
+            )
+            if self.truth is not None:
+                tr = self.truth.truth()
+                d = self.target.target_m.shape[1]
+                rec.truth_keypoints_m = tr.keypoints_m[:, :d].copy()
+                rec.shape_error_m = shape_error_m(rec.truth_keypoints_m, self.target.target_m)
+                rec.e_p_m2 = e_p_m2(rec.truth_keypoints_m, self.target.target_m)
+            missed = self.clock.wait_next(compute_ms / 1e3)
+            rec.missed_deadlines = missed
+            if missed:
+                overruns += 1
+                events.append("overrun")
+            ticks.append(rec)
+            twist_prev = twist
+            if on_tick is not None:
+                on_tick(rec)
+            if faulted and (lost_run >= self.config.lost_ticks_abort or protective_stop):
+                break
+            if stop_when is not None and stop_when(ticks):
+                break
+        return LoopResult(ticks, faulted, fault_reason, overruns, time.perf_counter() - wall0, self.rig.time_s() - t_start)

@@ -1,0 +1,100 @@
+"""Coiling tasks: a fiber, its initial layout on the table, a target shape of the keypoints, and success rules.
+
+A task file (``configs/tasks/<name>.yaml`` or any path) is validated strictly. Targets are *feasible*: each was made by
+driving the rig along the recorded gripper path stored in the file (``coiler make-task``), so a perfect controller can reach
+it. Coordinates are in the table frame (m): the clip at the origin, the fiber initially leaving it along +x.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from coiler.config import StrictModel, load_named, resolve_named
+from coiler.errors import ConfigError
+from coiler.schemas import FiberConfig
+
+
+class Waypoint(StrictModel):
+    """A gripper (TCP) waypoint on the table: position x, y (m) and yaw about z (rad) of the fiber's end tangent."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float = 0.0
+
+
+class InitialLayout(StrictModel):
+    """The fiber at the start of a trial: straight from the clip at ``angle_rad`` (the gripper at its end)."""
+
+    angle_rad: float = Field(default=0.0, description="direction of the straight fiber from the clip (rad, from +x)")
+    jitter_m: float = Field(default=0.0, ge=0.0, le=0.05, description="seeded random offset of the gripper start (m)")
+
+
+class TaskConfig(StrictModel):
+    """One coiling task."""
+
+    name: str
+    description: str = ""
+    fiber: str = Field(description="fiber config name (configs/fibers) or path")
+    dimension: int = Field(default=2, ge=2, le=3, description="2: planar task on the table")
+    initial: InitialLayout = Field(default_factory=InitialLayout)
+    target_m: list[list[float]] = Field(description="target keypoints (n_markers, dimension), clip first (m)")
+    keypoint_weights: list[float] | None = Field(default=None, description="per-keypoint cost weights (n_markers); default all 1")
+    tolerance_m: float = Field(default=0.01, gt=0.0, le=0.2, description="success: shape error <= tolerance ...")
+    hold_s: float = Field(default=1.0, ge=0.0, le=10.0, description="... held for this long")
+    time_limit_s: float = Field(default=30.0, gt=0.0, le=600.0, description="... before this time (s)")
+    randomize_fiber: bool = Field(default=True, description="draw friction/stiffness/damping from the fiber's ranges by seed")
+    recorded_path: list[Waypoint] = Field(default_factory=list, description="gripper path that produced the target")
+    made_by: str = Field(default="", description="command that produced the target")
+
+    @model_validator(mode="after")
+    def _shapes(self) -> "TaskConfig":
+        for i, row in enumerate(self.target_m):
+            if len(row) != self.dimension:
+                raise ValueError(f"row {i} has {len(row)} coordinates, expected {self.dimension}")
+            if not all(math.isfinite(v) for v in row):
+                raise ValueError(f"row {i} is not finite")
+        if self.keypoint_weights is not None:
+            if len(self.keypoint_weights) != len(self.target_m):
+                raise ValueError(f"keypoint_weights has {len(self.keypoint_weights)} entries, expected {len(self.target_m)}")
+            if any(w < 0 for w in self.keypoint_weights):
+                raise ValueError("keypoint_weights must be >= 0")
+        return self
+
+    @property
+    def target(self) -> np.ndarray:
+        """Target keypoints, (n_markers, dimension) float64, metres, table frame."""
+        return np.asarray(self.target_m, dtype=float)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Per-keypoint weights (n_markers,)."""
+        n = len(self.target_m)
+        return np.ones(n) if self.keypoint_weights is None else np.asarray(self.keypoint_weights, dtype=float)
+
+
+class Task:
+    """A loaded task: its config, its fiber config and where it came from."""
+
+    def __init__(self, config: TaskConfig, fiber: FiberConfig, source: str) -> None:
+        self.config = config
+        self.fiber = fiber
+        self.source = source
+        if len(config.target_m) != fiber.n_markers:
+            raise ConfigError(
+                f"{source}: field 'target_m': has {len(config.target_m)} keypoints, fiber '{fiber.name}' has {fiber.n_markers} markers"
+            )
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+
+def load_task(name_or_path: str) -> Task:
+    """Load a task by name (``configs/tasks/<name>.yaml``) or path, with its fiber; one-line errors on bad input."""
+    path = resolve_named("tasks", name_or_path)
+    config = load_named(TaskConfig, "tasks", str(path))
+    fiber = load_named(FiberConfig, "fibers", config.fiber)
+    return Task(config, fiber, str(path))

@@ -42,6 +42,8 @@ def _format_validation_error(path: Path | str, err: ValidationError) -> str:
         return f"{path}: unknown key '{loc}'"
     if kind == "missing":
         return f"{path}: field '{loc}': missing (required)"
+    if loc == "<root>":
+        return f"{path}: {first['msg']}"
     value = first.get("input")
     shown = repr(value)
     if len(shown) > 60:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator
 
 from coiler.config import StrictModel, load_named, resolve_named
 from coiler.errors import ConfigError
@@ -49,19 +49,27 @@ class TaskConfig(StrictModel):
     recorded_path: list[Waypoint] = Field(default_factory=list, description="gripper path that produced the target")
     made_by: str = Field(default="", description="command that produced the target")
 
-    @model_validator(mode="after")
-    def _shapes(self) -> "TaskConfig":
-        for i, row in enumerate(self.target_m):
-            if len(row) != self.dimension:
-                raise ValueError(f"row {i} has {len(row)} coordinates, expected {self.dimension}")
+    @field_validator("target_m")
+    @classmethod
+    def _target_shape(cls, rows: list[list[float]], info: ValidationInfo) -> list[list[float]]:
+        dim = info.data.get("dimension", 2)
+        for i, row in enumerate(rows):
+            if len(row) != dim:
+                raise ValueError(f"row {i} has {len(row)} coordinates, expected {dim}")
             if not all(math.isfinite(v) for v in row):
                 raise ValueError(f"row {i} is not finite")
-        if self.keypoint_weights is not None:
-            if len(self.keypoint_weights) != len(self.target_m):
-                raise ValueError(f"keypoint_weights has {len(self.keypoint_weights)} entries, expected {len(self.target_m)}")
-            if any(w < 0 for w in self.keypoint_weights):
-                raise ValueError("keypoint_weights must be >= 0")
-        return self
+        return rows
+
+    @field_validator("keypoint_weights")
+    @classmethod
+    def _weights(cls, w: list[float] | None, info: ValidationInfo) -> list[float] | None:
+        n = len(info.data.get("target_m") or [])
+        if w is not None:
+            if len(w) != n:
+                raise ValueError(f"has {len(w)} entries, expected one per target keypoint ({n})")
+            if any(v < 0 for v in w):
+                raise ValueError("weights must be >= 0")
+        return w
 
     @property
     def target(self) -> np.ndarray:

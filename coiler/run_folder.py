@@ -1,0 +1,152 @@
+"""A trial's run folder: summary.json, ticks.jsonl (one JSON object per tick), plots (PNG) and optionally video.mp4.
+
+Layout::
+
+    runs/<UTC time>_<task>_<controller>_s<seed>/
+        summary.json     result, metrics, timing percentiles, config provenance
+        ticks.jsonl      per tick: time, keypoints + confidence, truth, errors, twist, joint command, timings, statuses, events
+        shape.png        target vs achieved shape (truth) and the initial shape
+        error.png        shape error vs time with the tolerance
+        twist.png        commanded twist vs time
+        video.mp4        (--video) the camera with detected keypoints (green, confidence-shaded) and the target (red)
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+from pathlib import Path
+
+import numpy as np
+
+from coiler.loop import TickRecord
+from coiler.report import to_json
+
+
+def make_run_dir(root: Path, task: str, controller: str, seed: int) -> Path:
+    """Create a fresh, uniquely named run folder under ``root``."""
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
+    base = root / f"{stamp}_{task}_{controller}_s{seed}"
+    path, i = base, 1
+    while path.exists():
+        path = Path(f"{base}_{i}")
+        i += 1
+    path.mkdir(parents=True)
+    return path
+
+
+def tick_to_dict(rec: TickRecord) -> dict:
+    return {
+        "k": rec.k,
+        "time_s": rec.time_s,
+        "keypoints_m": rec.keypoints_m,
+        "confidence": rec.confidence,
+        "sensor_status": rec.sensor_status,
+        "truth_keypoints_m": rec.truth_keypoints_m,
+        "shape_error_m": rec.shape_error_m,
+        "e_p_m2": rec.e_p_m2,
+        "twist": rec.twist,
+        "controller_status": rec.controller_status,
+        "controller_info": rec.controller_info,
+        "motion_status": rec.motion_status,
+        "joint_command_positions_rad": rec.joint_positions_rad,
+        "joint_command_velocities_rad_s": rec.joint_velocities_rad_s,
+        "gripper_position_m": rec.gripper_position_m,
+        "timings_ms": rec.timings_ms,
+        "compute_ms": rec.compute_ms,
+        "missed_deadlines": rec.missed_deadlines,
+        "events": rec.events,
+    }
+
+
+def write_ticks(path: Path, ticks: list[TickRecord]) -> None:
+    with path.open("w", encoding="utf-8") as fh:
+        for rec in ticks:
+            fh.write(to_json(tick_to_dict(rec)) + "\n")
+
+
+def write_summary(path: Path, summary: dict) -> None:
+    path.write_text(json.dumps(json.loads(to_json(summary)), indent=2) + "\n", encoding="utf-8")
+
+
+def write_plots(run_dir: Path, ticks: list[TickRecord], target_m: np.ndarray, tolerance_m: float, clip_m: np.ndarray) -> None:
+    """shape.png, error.png and twist.png (matplotlib, headless Agg backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array([r.time_s for r in ticks])
+    fig, ax = plt.subplots(figsize=(6, 5))
+    ax.plot(target_m[:, 0] * 100, target_m[:, 1] * 100, "o-", color="tab:red", label="target")
+    first = ticks[0].truth_keypoints_m if ticks[0].truth_keypoints_m is not None else ticks[0].keypoints_m
+    last = ticks[-1].truth_keypoints_m if ticks[-1].truth_keypoints_m is not None else ticks[-1].keypoints_m
+    ax.plot(first[:, 0] * 100, first[:, 1] * 100, ".--", color="0.6", label="initial")
+    ax.plot(last[:, 0] * 100, last[:, 1] * 100, "s-", color="tab:green", ms=4, label="achieved (truth)")
+    ax.plot(ticks[-1].keypoints_m[:, 0] * 100, ticks[-1].keypoints_m[:, 1] * 100, "x", color="tab:blue", label="perceived")
+    ax.plot([clip_m[0] * 100], [clip_m[1] * 100], "k^", label="clip")
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("target vs achieved shape")
+    fig.tight_layout()
+    fig.savefig(run_dir / "shape.png", dpi=110)
+    plt.close(fig)
+
+    err = np.array([np.nan if r.shape_error_m is None else r.shape_error_m for r in ticks])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(t, err * 100, color="tab:blue", label="shape error (truth)")
+    ax.axhline(tolerance_m * 100, color="tab:red", ls="--", label="tolerance")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("mean keypoint error (cm)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(run_dir / "error.png", dpi=110)
+    plt.close(fig)
+
+    tw = np.stack([r.twist for r in ticks])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    labels = ["vx (m/s)", "vy (m/s)", "wz (rad/s)"] if tw.shape[1] == 3 else [f"u{i}" for i in range(tw.shape[1])]
+    for i in range(tw.shape[1]):
+        ax.step(t, tw[:, i], where="post", label=labels[i])
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("commanded twist")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(run_dir / "twist.png", dpi=110)
+    plt.close(fig)
+
+
+class VideoWriter:
+    """MP4 of annotated camera frames (imageio + ffmpeg); draws detected keypoints and the target projected into the image."""
+
+    def __init__(self, path: Path, fps: float, project) -> None:
+        import imageio.v2 as imageio
+
+        self._writer = imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=8)
+        self._project = project  # (N, 3) table-frame points -> (N, 2) pixels
+
+    def add(self, rgb: np.ndarray, keypoints_m: np.ndarray, confidence: np.ndarray, target_m: np.ndarray, text: str) -> None:
+        import cv2
+
+        img = np.ascontiguousarray(rgb[..., :3].copy())
+        d = target_m.shape[1]
+
+        def lift(p: np.ndarray) -> np.ndarray:
+            return p if d == 3 else np.hstack([p, np.zeros((len(p), 1))])
+
+        for (u, v) in self._project(lift(target_m)):
+            cv2.circle(img, (int(round(u)), int(round(v))), 5, (255, 0, 0), 1, cv2.LINE_AA)
+        for (u, v), c in zip(self._project(lift(keypoints_m[:, :d])), confidence):
+            colour = (0, 200, 0) if c > 0.5 else (255, 200, 0)
+            cv2.drawMarker(img, (int(round(u)), int(round(v))), colour, cv2.MARKER_CROSS, 8, 1, cv2.LINE_AA)
+        cv2.putText(img, text, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        self._writer.append_data(img)
+
+    def close(self) -> None:
+        self._writer.close()

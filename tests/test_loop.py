@@ -1,0 +1,154 @@
+"""The loop and its clocks against fakes: drift-free deadlines, overrun policy, safety reactions, ordering of stages."""
+
+import numpy as np
+import pytest
+
+from coiler.clock import LockstepClock, WallClock
+from coiler.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
+from coiler.loop import CoilingLoop, LoopConfig
+from coiler.types import (ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, Pose, SensorStatus,
+                          Truth)
+
+N = 13
+
+
+class FakeRig:
+    """A 'rig' whose joint 0/1 are the gripper's x/y (m) and whose keypoints lie on the clip-gripper segment."""
+
+    def __init__(self):
+        self.q = np.array([0.5, 0.0, 0, 0, 0, 0], float)
+        self.qd = np.zeros(6)
+        self.t = 0.0
+        self.refuse = False
+        self.commands = 0
+
+    def reset(self, seed): pass
+    def capture(self): return Frame(np.zeros((4, 4, 3), np.uint8), None, self.t)
+    def joint_state(self): return JointState(self.q.copy(), self.qd.copy(), self.t)
+
+    def command(self, cmd):
+        self.commands += 1
+        if self.refuse:
+            return False
+        self.q, self.qd = cmd.positions_rad.copy(), cmd.velocities_rad_s.copy()
+        return True
+
+    def advance(self, dt_s): self.t += dt_s
+    def time_s(self): return self.t
+
+    def keypoints(self):
+        s = np.linspace(0, 1, N)[:, None]
+        return s * self.q[None, :2]
+
+    def truth(self):
+        kp = np.hstack([self.keypoints(), np.zeros((N, 1))])
+        return Truth(kp, Pose(np.r_[self.q[:2], 0.0], np.array([0, 0, 0, 1.0])), kp, self.t)
+
+
+class FakeSensor:
+    def __init__(self, rig, lost_from=None):
+        self.rig, self.lost_from, self.calls = rig, lost_from, 0
+
+    def reset(self): self.calls = 0
+
+    def step(self, frame):
+        self.calls += 1
+        if self.lost_from is not None and self.calls >= self.lost_from:
+            return Keypoints(np.full((N, 2), np.nan), np.zeros(N), SensorStatus.LOST, frame.timestamp_s)
+        return Keypoints(self.rig.keypoints(), np.ones(N), SensorStatus.OK, frame.timestamp_s)
+
+
+class PController:
+    """Drives the gripper (last keypoint) toward the target's last keypoint."""
+
+    def reset(self, target): self.target = target
+
+    def step(self, obs):
+        err = self.target.target_m[-1] - obs.history_m[-1, -1]
+        return ControlDecision(np.r_[np.clip(2.0 * err, -0.1, 0.1), 0.0], "ok", {"plan_ms": 0.01})
+
+
+class IntegratingMotion:
+    def __init__(self, dt): self.dt, self.status = dt, "ok"
+    def reset(self, state): self.q = state.positions_rad.copy()
+
+    def step(self, twist):
+        self.q[:2] += np.asarray(twist[:2]) * self.dt
+        qd = np.zeros(6)
+        qd[:2] = twist[:2]
+        return JointCommand(self.q.copy(), qd)
+
+
+def make_loop(rig, sensor=None, clock=None, **cfg):
+    target = ControlTarget(target_m=np.linspace(0, 1, N)[:, None] * np.array([[0.4, 0.2]]), weights=np.ones(N),
+                           clip_m=np.zeros(2), fiber_length_m=0.6, workspace_min_m=np.array([-1, -1.0]),
+                           workspace_max_m=np.array([1, 1.0]))
+    return CoilingLoop(rig, sensor or FakeSensor(rig), PController(), IntegratingMotion(1 / 500), lambda q: (np.r_[q[:2], 0.0], 0.0),
+                       target, history_len=3, servo_hz=500, config=LoopConfig(settle_s=0.0, **cfg), truth=rig, clock=clock)
+
+
+def test_fakes_satisfy_the_protocols():
+    rig = FakeRig()
+    assert isinstance(rig, Rig) and isinstance(rig, GroundTruth)
+    assert isinstance(FakeSensor(rig), KeypointSensor)
+    assert isinstance(PController(), Controller)
+    assert isinstance(IntegratingMotion(0.002), MotionGenerator)
+
+
+def test_loop_converges_and_keeps_fixed_rate_on_sim_time():
+    rig = FakeRig()
+    result = make_loop(rig).run(duration_s=5.0)
+    assert len(result.ticks) == 50 and not result.faulted
+    times = np.array([r.time_s for r in result.ticks])
+    np.testing.assert_allclose(np.diff(times), 0.1, atol=1e-9)
+    assert rig.commands == 50 * 50  # 500 Hz servo, 10 Hz ticks
+    assert result.ticks[-1].shape_error_m < 1e-3 < result.ticks[0].shape_error_m
+
+
+def test_lost_sensor_stops_motion_then_aborts():
+    rig = FakeRig()
+    result = make_loop(rig, FakeSensor(rig, lost_from=5), lost_ticks_abort=3).run(duration_s=5.0)
+    assert result.faulted and "sensor lost" in result.fault_reason
+    lost = [r for r in result.ticks if "sensor_lost" in r.events]
+    assert len(lost) == 3 and all(np.all(r.twist == 0) for r in lost)
+
+
+def test_refused_command_is_a_protective_stop():
+    rig = FakeRig()
+    rig.refuse = True
+    result = make_loop(rig).run(duration_s=2.0)
+    assert result.faulted and "refused" in result.fault_reason and len(result.ticks) == 1
+
+
+def test_overstretch_triggers_stop():
+    rig = FakeRig()
+    rig.q[:2] = [0.59, 0.0]  # 0.59 m from the clip on a 0.6 m fiber > 0.97 L
+    result = make_loop(rig).run(duration_s=1.0)
+    assert result.faulted and "overstretch" in result.fault_reason
+    assert np.all(result.ticks[0].twist == 0)
+
+
+def test_wall_clock_deadlines_are_drift_free_and_skip_missed_ticks():
+    now = [0.0]
+    sleeps = []
+
+    def sleep(s):
+        sleeps.append(s)
+        now[0] += s
+
+    clock = WallClock(0.1, now=lambda: now[0], sleep=sleep)
+    clock.start()
+    now[0] += 0.03  # tick 0 computes 30 ms
+    assert clock.wait_next(0.03) == 0 and now[0] == pytest.approx(0.1)
+    now[0] += 0.25  # tick 1 overruns by 150 ms: deadlines 0.2 and 0.3 are missed
+    assert clock.wait_next(0.25) == 2
+    assert now[0] == pytest.approx(0.4)  # re-aligned to the grid, not 0.35 + 0.1
+    for _ in range(100):
+        now[0] += 0.0123
+        assert clock.wait_next(0.0123) == 0
+    assert now[0] == pytest.approx(0.4 + 100 * 0.1)
+
+
+def test_lockstep_clock_counts_overruns():
+    clock = LockstepClock(0.1)
+    assert clock.wait_next(0.02) == 0 and clock.wait_next(0.15) == 1

@@ -1,0 +1,711 @@
+"""The fiber as a PyBullet multibody: a chain of capsules joined by spherical joints with explicit elastic torques.
+
+Why this model (see /work/shared/FACTS.md): PyBullet's soft-body rope stretches, sinks and explodes; a Featherstone
+chain of rigid capsules is inextensible by construction (reduced coordinates: neighbouring segments cannot separate)
+and gets its elasticity from torques we apply ourselves before every physics step:
+
+    tau_j = -k_b * bend(rotvec_j) - k_t * twist(rotvec_j) - c_b * bend(w_rel_j) - c_t * twist(w_rel_j)
+
+rotvec_j is the rotation vector of segment j relative to its parent (child frame), split into the part about the
+child's axis (twist) and the rest (bending). This is the pseudo-rigid-body discretisation of a Kirchhoff rod with
+S equal segments of length l = L/S:
+
+- k_b = EI/l at every inner joint; at the clip the joint only represents the half segment [0, l/2] next to the clamp,
+  so k_clip = 2 EI/l. With that, a tip-loaded cantilever has the exact-to-O(1/S^2) linear deflection PL^3/3EI
+  (1 + 1/(2S^2)) instead of the O(1/S) error of a uniform k (derivation in the docstring of `_joint_stiffness`).
+- k_t = min(GJ/l, k_b): for this fiber GJ/EI = 1/(1+nu) = 0.72, so k_t = GJ/l.
+- The segments of a 1 mm fiber weigh milligrams; their rotational inertia (~1e-9 kg m^2) against k ~ 5e-3 N m/rad
+  gives joint frequencies of ~2000 rad/s, far beyond what explicit torques at a few hundred Hz can integrate. The
+  rotational inertia of every segment is therefore inflated until a single joint's sqrt(k/I) * dt equals
+  `FiberModelConfig.joint_omega_dt` (0.125, i.e. the measured-stable 16 k / (0.5/dt)^2 recipe of FACTS.md), and the
+  joints are damped with c = zeta * 2 sqrt(k I_eff) (zeta = the fiber's damping_ratio * damping_scale). Statics
+  (equilibria, sag, cantilever) are untouched by the inflation; the dynamics become slower and more damped
+  (rotary inertia dominates), which for a fiber dragged slowly over a table with friction is the regime that matters.
+- Translational mass is the real rho*A*l per segment, so gravity and Coulomb friction (mu*m*g) are exact.
+
+Friction: Bullet multiplies the two bodies' lateral friction coefficients. The fiber's links get
+mu / mu_surface, where mu_surface is the surface's coefficient (1.0 by default; `match_surface_friction` reads
+it from the surface body), so the effective fiber-table coefficient equals `FiberParams.friction`.
+
+Frames: every segment's link frame sits at its start node with +z along the segment; the link's centre of mass
+is at z = l/2. With a fixed start the multibody base is the clip itself (massless, fixed), whose +z is the clamp
+tangent; link j (0-based) is segment j and joint j joins it to its parent (joint 0 = clip joint).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+from pydantic import Field
+
+from coiler.config import StrictModel
+from coiler.errors import CoilerError
+from coiler.schemas import FiberConfig
+
+Rgba = tuple[float, float, float, float]
+
+
+class FiberModelConfig(StrictModel):
+    """How the fiber is discretised and integrated in PyBullet (numerics, not material: that is `FiberConfig`)."""
+
+    segments: int = Field(default=24, ge=2, le=60, description="number S of equal rigid segments (capsules)")
+    physics_hz: float = Field(
+        default=240.0, gt=0.0, description="physics rate the model was validated at (Hz); the rig should step at this rate"
+    )
+    joint_omega_dt: float = Field(
+        default=0.125,
+        gt=0.0,
+        le=0.5,
+        description="target sqrt(k/I_eff)*dt of one joint; segment rotational inertia is inflated up to this (stability)",
+    )
+    angular_damping: float = Field(
+        default=0.0, ge=0.0, description="Bullet's absolute angular damping of the multibody (1/s); 0 = only joint damping"
+    )
+    linear_damping: float = Field(default=0.0, ge=0.0, description="Bullet's absolute linear damping of the multibody (1/s)")
+    friction_anchor: bool = Field(
+        default=True, description="Bullet friction anchors: keep sticking contacts in place (cuts creep at rest)"
+    )
+    self_collision: bool = Field(
+        default=False, description="collide non-adjacent segments with each other (costly; off: the fiber may cross itself)"
+    )
+    clamp_max_force_n: float = Field(
+        default=0.1,
+        gt=0.0,
+        description="force/torque limit of the gripper clamp constraint (N, N m); large values make milligram links jump",
+    )
+    clamp_erp: float = Field(default=0.8, gt=0.0, le=1.0, description="error reduction parameter of the gripper clamp")
+    fiber_rgba: Rgba = Field(default=(0.92, 0.92, 0.85, 1.0), description="fiber colour (RGBA, 0..1)")
+    marker_rgba: Rgba = Field(
+        default=(1.0, 0.0, 0.0, 1.0), description="marker bead colour (RGBA, 0..1): saturated, for colour thresholding"
+    )
+    fiber_visual_radius_m: float = Field(
+        default=0.0, ge=0.0, description="visual radius of the fiber capsules (m); 0 = the true radius"
+    )
+
+
+@dataclass(frozen=True)
+class FiberParams:
+    """The physical parameters actually simulated (after randomisation). SI units.
+
+    marker_arclengths_m: (n_markers,) arc length from the clip of each marker, increasing; the first is 0 (clip),
+    the last is the fiber length (gripper end).
+    """
+
+    length_m: float
+    diameter_m: float
+    mass_per_length_kg_m: float
+    bending_stiffness_nm2: float  # EI, already multiplied by stiffness_scale
+    torsional_stiffness_nm2: float  # GJ, already multiplied by stiffness_scale
+    damping_ratio: float  # joint damping ratio, already multiplied by damping_scale
+    friction: float  # effective fiber-surface Coulomb coefficient
+    stiffness_scale: float
+    damping_scale: float
+    marker_arclengths_m: np.ndarray = field(repr=False)
+
+    @property
+    def n_markers(self) -> int:
+        return int(self.marker_arclengths_m.shape[0])
+
+
+def _params(fiber: FiberConfig, friction: float, stiffness_scale: float, damping_scale: float, arclengths: np.ndarray) -> FiberParams:
+    arclengths = np.asarray(arclengths, dtype=float).copy()
+    arclengths.setflags(write=False)
+    return FiberParams(
+        length_m=fiber.length_m,
+        diameter_m=fiber.diameter_m,
+        mass_per_length_kg_m=fiber.mass_per_length_kg_m,
+        bending_stiffness_nm2=fiber.bending_stiffness_nm2 * stiffness_scale,
+        torsional_stiffness_nm2=fiber.torsional_stiffness_nm2 * stiffness_scale,
+        damping_ratio=fiber.damping_ratio * damping_scale,
+        friction=friction,
+        stiffness_scale=stiffness_scale,
+        damping_scale=damping_scale,
+        marker_arclengths_m=arclengths,
+    )
+
+
+def nominal_params(fiber: FiberConfig) -> FiberParams:
+    """The configured fiber without randomisation: markers at exactly equal arc length."""
+    return _params(fiber, fiber.friction, 1.0, 1.0, np.linspace(0.0, fiber.length_m, fiber.n_markers))
+
+
+def sample_params(fiber: FiberConfig, rng: np.random.Generator) -> FiberParams:
+    """Draw friction, stiffness scale, damping scale and inner-marker jitter uniformly from ``fiber.randomization``.
+
+    The end markers stay at the clip and the gripper; inner markers move by at most ``marker_jitter_m`` (and never
+    closer than a quarter spacing to a neighbour's nominal place, so their order is kept).
+    """
+    rnd = fiber.randomization
+    friction = float(rng.uniform(rnd.friction.low, rnd.friction.high))
+    stiffness = float(rng.uniform(rnd.stiffness_scale.low, rnd.stiffness_scale.high))
+    damping = float(rng.uniform(rnd.damping_scale.low, rnd.damping_scale.high))
+    s = np.linspace(0.0, fiber.length_m, fiber.n_markers)
+    jitter = min(rnd.marker_jitter_m, 0.25 * fiber.length_m / (fiber.n_markers - 1))
+    if fiber.n_markers > 2:
+        s[1:-1] += rng.uniform(-jitter, jitter, size=fiber.n_markers - 2)
+    return _params(fiber, friction, stiffness, damping, s)
+
+
+# ---------------------------------------------------------------------------------------------------- quaternions
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) xyzw quaternions."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack(
+        (
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ),
+        axis=-1,
+    )
+
+
+def _quat_conj(q: np.ndarray) -> np.ndarray:
+    return q * np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+def _quat_rotvec(q: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) of unit quaternions (..., 4) xyzw, angle in [0, pi]."""
+    q = np.where(q[..., 3:4] < 0.0, -q, q)
+    v = q[..., :3]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, q[..., 3:4])
+    scale = np.where(s > 1e-12, angle / np.maximum(s, 1e-300), 2.0)
+    return v * scale
+
+
+def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices of (..., 4) xyzw quaternions."""
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack(
+        (
+            np.stack((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)), axis=-1),
+            np.stack((2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)), axis=-1),
+            np.stack((2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)), axis=-1),
+        ),
+        axis=-2,
+    )
+
+
+def _matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """xyzw quaternion of one rotation matrix (3, 3)."""
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
+    q = np.array(q)
+    return q / np.linalg.norm(q)
+
+
+def _frame_with_z(z: np.ndarray) -> np.ndarray:
+    """A rotation matrix whose third column is unit ``z``; x is horizontal when z is not vertical."""
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, np.array([0.0, 0.0, 1.0]))
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, np.array([0.0, 1.0, 0.0]))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.stack((x, y, z), axis=1)
+
+
+def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotation matrix taking unit vector a to unit vector b (parallel transport: no twist)."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1.0 + 1e-9:
+        raise CoilerError("initial fiber polyline folds back on itself (180 degree kink between two segments)")
+    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def resample_polyline(nodes_m: np.ndarray, length_m: float, segments: int) -> np.ndarray:
+    """Nodes (S+1, 3) of S equal chords of length L/S that follow the polyline ``nodes_m`` from its first point.
+
+    The polyline's arc length must be within 1 % of ``length_m``; the resampled directions are the polyline's at
+    equal arc length, the node positions are rebuilt with exact chord length so the chain starts unstretched (the
+    end point moves by the chord shortening of a curved polyline, < 0.1 mm for smooth inputs).
+    """
+    nodes = np.asarray(nodes_m, dtype=float)
+    if nodes.ndim != 2 or nodes.shape[1] != 3 or nodes.shape[0] < 2 or not np.all(np.isfinite(nodes)):
+        raise CoilerError(f"fiber initial polyline: expected a finite (K>=2, 3) array of points, got shape {nodes.shape}")
+    seg = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    keep = np.concatenate(([True], seg > 1e-12))
+    nodes = nodes[keep]
+    seg = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    total = float(seg.sum())
+    if not abs(total - length_m) <= 0.01 * length_m:
+        raise CoilerError(f"fiber initial polyline: arc length {total:.4f} m must be within 1 % of the fiber length {length_m:.4f} m")
+    cum = np.concatenate(([0.0], np.cumsum(seg)))
+    s = np.linspace(0.0, total, segments + 1)
+    pts = np.stack([np.interp(s, cum, nodes[:, k]) for k in range(3)], axis=1)
+    d = np.diff(pts, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    out = np.empty((segments + 1, 3))
+    out[0] = nodes[0]
+    out[1:] = nodes[0] + np.cumsum(d * (length_m / segments), axis=0)
+    return out
+
+
+@dataclass(frozen=True)
+class _Attachment:
+    constraint_id: int
+    body_id: int
+    link_index: int
+    local_position_m: np.ndarray  # in the body link's URDF frame (world frame if body_id == -1)
+
+
+class FiberChain:
+    """One fiber in a PyBullet world: build once, then call `apply_forces()` before every `p.stepSimulation`.
+
+    nodes_m: (S'+1, 3) initial polyline (world frame, m), clip end first; resampled to ``model.segments`` equal
+    segments. physics_dt_s: the world's fixed time step (sets the inertia inflation and damping). fixed_start: the
+    first node is the clip (position and tangent clamped, tangent = the first segment's initial direction, or
+    ``clip_tangent``); otherwise the clip end is free.
+    """
+
+    def __init__(
+        self,
+        client: int,
+        fiber: FiberConfig,
+        model: FiberModelConfig,
+        params: FiberParams,
+        nodes_m: np.ndarray,
+        physics_dt_s: float,
+        fixed_start: bool = True,
+        clip_tangent: np.ndarray | None = None,
+    ) -> None:
+        if not (physics_dt_s > 0.0 and math.isfinite(physics_dt_s)):
+            raise CoilerError(f"fiber: physics_dt_s must be > 0, got {physics_dt_s}")
+        self.client = client
+        self.fiber = fiber
+        self.model = model
+        self.params = params
+        self.segments = S = model.segments
+        self.fixed_start = fixed_start
+        self.dt_s = physics_dt_s
+        L = params.length_m
+        self.segment_length_m = l = L / S
+        r = 0.5 * params.diameter_m
+        self._radius_m = r
+        nodes = resample_polyline(nodes_m, L, S)
+
+        # --- segment frames (parallel transported, zero initial twist)
+        d = np.diff(nodes, axis=0) / l
+        if clip_tangent is not None:
+            t0 = np.asarray(clip_tangent, dtype=float)
+            base_R = _frame_with_z(t0)
+        else:
+            base_R = _frame_with_z(d[0])
+        seg_R = np.empty((S, 3, 3))
+        prev_R = base_R
+        for j in range(S):
+            seg_R[j] = _min_rotation(prev_R[:, 2], d[j]) @ prev_R
+            prev_R = seg_R[j]
+
+        # --- stiffness, inertia, damping
+        self.k_bend, self.k_twist = self._joint_stiffness(params, l, S, fixed_start)
+        mass = params.mass_per_length_kg_m * l
+        i_perp = mass * (l * l / 12.0 + r * r / 4.0)
+        i_axial = 0.5 * mass * r * r
+        w_target = model.joint_omega_dt / physics_dt_s  # rad/s
+        k_seg_b = float(np.max(self.k_bend)) * 1.5  # a segment feels ~ the two springs at its ends (x0.5 each) ... max over chain
+        k_seg_t = float(np.max(self.k_twist)) * 1.5
+        self.inertia_bend = max(i_perp, k_seg_b / w_target**2)
+        self.inertia_twist = max(i_axial, k_seg_t / w_target**2)
+        zeta = params.damping_ratio
+        self.c_bend = zeta * 2.0 * np.sqrt(self.k_bend * self.inertia_bend)
+        self.c_twist = zeta * 2.0 * np.sqrt(self.k_twist * self.inertia_twist)
+        self.segment_mass_kg = mass
+
+        # --- shapes
+        col = p.createCollisionShape(p.GEOM_CAPSULE, radius=r, height=l, collisionFramePosition=[0, 0, l / 2], physicsClientId=client)
+        vis_r = model.fiber_visual_radius_m or r
+        self._marker_seg, self._marker_off = self._marker_placement(params.marker_arclengths_m, l, S)
+        vis = [self._segment_visual(l, vis_r)] * S
+
+        base_q = _matrix_to_quat(base_R)
+        rel_q = []  # joint rest = identity (straight); initial joint rotations set below
+        if fixed_start:
+            link_idx = list(range(S))
+            body = p.createMultiBody(
+                baseMass=0.0,
+                baseCollisionShapeIndex=-1,
+                baseVisualShapeIndex=-1,
+                basePosition=nodes[0].tolist(),
+                baseOrientation=base_q.tolist(),
+                linkMasses=[mass] * S,
+                linkCollisionShapeIndices=[col] * S,
+                linkVisualShapeIndices=vis,
+                linkPositions=[[0.0, 0.0, 0.0]] + [[0.0, 0.0, l]] * (S - 1),
+                linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * S,
+                linkInertialFramePositions=[[0.0, 0.0, l / 2]] * S,
+                linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * S,
+                linkParentIndices=list(range(S)),
+                linkJointTypes=[p.JOINT_SPHERICAL] * S,
+                linkJointAxis=[[0.0, 0.0, 1.0]] * S,
+                flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS if model.self_collision else 0,
+                physicsClientId=client,
+            )
+            parents = [base_R] + [seg_R[j] for j in range(S - 1)]
+            for j in range(S):
+                rel_q.append(_matrix_to_quat(parents[j].T @ seg_R[j]))
+        else:
+            link_idx = [-1] + list(range(S - 1))
+            body = p.createMultiBody(
+                baseMass=mass,
+                baseCollisionShapeIndex=col,
+                baseVisualShapeIndex=vis[0],
+                basePosition=nodes[0].tolist(),
+                baseOrientation=_matrix_to_quat(seg_R[0]).tolist(),
+                baseInertialFramePosition=[0.0, 0.0, l / 2],
+                linkMasses=[mass] * (S - 1),
+                linkCollisionShapeIndices=[col] * (S - 1),
+                linkVisualShapeIndices=vis[1:],
+                linkPositions=[[0.0, 0.0, l]] * (S - 1),
+                linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * (S - 1),
+                linkInertialFramePositions=[[0.0, 0.0, l / 2]] * (S - 1),
+                linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * (S - 1),
+                linkParentIndices=list(range(S - 1)),
+                linkJointTypes=[p.JOINT_SPHERICAL] * (S - 1),
+                linkJointAxis=[[0.0, 0.0, 1.0]] * (S - 1),
+                flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS if model.self_collision else 0,
+                physicsClientId=client,
+            )
+            for j in range(1, S):
+                rel_q.append(_matrix_to_quat(seg_R[j - 1].T @ seg_R[j]))
+        self.body_id = body
+        self._links = link_idx  # bullet link index of segment j (-1 = base)
+        self._joints = list(range(len(rel_q)))
+        n_j = len(self._joints)
+        self._surface_friction = 1.0
+
+        # --- dynamics: inertia first, damping/friction in a separate call (Bullet ignores one if both are given)
+        for li in link_idx:
+            p.changeDynamics(body, li, mass=mass, localInertiaDiagonal=[self.inertia_bend, self.inertia_bend, self.inertia_twist], physicsClientId=client)
+        for li in link_idx:
+            p.changeDynamics(
+                body,
+                li,
+                lateralFriction=params.friction / self._surface_friction,
+                spinningFriction=0.0,
+                rollingFriction=0.0,
+                restitution=0.0,
+                linearDamping=model.linear_damping,
+                angularDamping=model.angular_damping,
+                frictionAnchor=1 if model.friction_anchor else 0,
+                physicsClientId=client,
+            )
+        # --- disable the default joint motors (targetPosition must be given, else the zero force is not applied)
+        if n_j:
+            p.setJointMotorControlMultiDofArray(
+                body, self._joints, p.POSITION_CONTROL, targetPositions=[[0.0, 0.0, 0.0, 1.0]] * n_j, forces=[[0.0, 0.0, 0.0]] * n_j, physicsClientId=client
+            )
+            for ji, q in zip(self._joints, rel_q):
+                p.resetJointStateMultiDof(body, ji, q.tolist(), [0.0, 0.0, 0.0], physicsClientId=client)
+        self._use_joint_states = n_j <= 31
+        self._k3 = np.stack((self.k_bend, self.k_bend, self.k_twist), axis=1) if n_j else np.zeros((0, 3))
+        self._c3 = np.stack((self.c_bend, self.c_bend, self.c_twist), axis=1) if n_j else np.zeros((0, 3))
+        self._beads = self._make_beads()
+        self._attachment: _Attachment | None = None
+        self._zero_torques = [[0.0, 0.0, 0.0]] * n_j
+        self._base_q = base_q
+
+    # ------------------------------------------------------------------------------------------------ construction
+    @staticmethod
+    def _joint_stiffness(params: FiberParams, l: float, S: int, fixed_start: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Per-joint bending and twist stiffness (N m / rad), joint 0 first.
+
+        Each inner joint lumps the bending of the length l around it: k = EI/l. The clip joint lumps only the half
+        segment [0, l/2] on the fiber side of the clamp, k = 2 EI / l. For a tip load P (small deflection, moment
+        M(s) = P (L - s)) the uniform choice gives a tip deflection P l^3/EI * sum_{j=1..S} j^2 = PL^3/3EI (1 + 3/(2S)
+        + ...), the half-segment clip joint P l^3/EI (sum j^2 - S^2/2) = PL^3/3EI (1 + 1/(2 S^2)).
+        """
+        ei, gj = params.bending_stiffness_nm2, params.torsional_stiffness_nm2
+        n = S if fixed_start else S - 1
+        kb = np.full(n, ei / l)
+        kt = np.full(n, min(gj, ei) / l)
+        if fixed_start:
+            kb[0] *= 2.0
+            kt[0] *= 2.0
+        return kb, kt
+
+    @staticmethod
+    def _marker_placement(s: np.ndarray, l: float, S: int) -> tuple[np.ndarray, np.ndarray]:
+        seg = np.clip(np.floor(s / l + 1e-9).astype(int), 0, S - 1)
+        return seg, s - seg * l
+
+    def _segment_visual(self, l: float, r: float) -> int:
+        """Visual shape of one segment: a capsule in the fiber colour (beads are separate bodies, see `sync_visuals`)."""
+        return p.createVisualShape(
+            p.GEOM_CAPSULE, radius=r, length=l, visualFramePosition=[0, 0, l / 2], rgbaColor=list(self.model.fiber_rgba), physicsClientId=self.client
+        )
+
+    def _make_beads(self) -> list[int]:
+        """One visual-only static body per marker (no collision, no mass).
+
+        PyBullet colours a link's visual shapes all alike (changeVisualShape ignores shapeIndex in 3.2.7, measured),
+        so beads cannot share a link with the fiber capsule; separate bodies moved by `sync_visuals` keep the
+        physics chain untouched and cost 13 pose resets per rendered frame.
+        """
+        vis = p.createVisualShape(p.GEOM_SPHERE, radius=0.5 * self.fiber.marker_diameter_m, rgbaColor=list(self.model.marker_rgba), physicsClientId=self.client)
+        beads = []
+        for pos in self.marker_positions_m():
+            beads.append(p.createMultiBody(0.0, -1, vis, basePosition=pos.tolist(), physicsClientId=self.client))
+        return beads
+
+    def sync_visuals(self) -> None:
+        """Move the marker beads onto the fiber. Call before rendering (not needed for physics)."""
+        for b, pos in zip(self._beads, self.marker_positions_m()):
+            p.resetBasePositionAndOrientation(b, pos.tolist(), [0.0, 0.0, 0.0, 1.0], physicsClientId=self.client)
+
+    def set_marker_rgba(self, rgba: Rgba) -> None:
+        """Recolour the marker beads (RGBA, 0..1)."""
+        for b in self._beads:
+            p.changeVisualShape(b, -1, rgbaColor=list(rgba), physicsClientId=self.client)
+
+    # ------------------------------------------------------------------------------------------------ state
+    def _states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per segment: frame origin (S, 3) world, orientation (S, 4) xyzw, angular velocity (S, 3) world."""
+        c = self.client
+        links = [li for li in self._links if li >= 0]
+        st = p.getLinkStates(self.body_id, links, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=c)
+        pos = [s[4] for s in st]
+        orn = [s[5] for s in st]
+        ang = [s[7] for s in st]
+        if not self.fixed_start:
+            bp, bq = p.getBasePositionAndOrientation(self.body_id, physicsClientId=c)
+            _, bw = p.getBaseVelocity(self.body_id, physicsClientId=c)
+            # base position is its centre of mass: move back to the segment start
+            R0 = _quat_to_matrix(np.asarray(bq))
+            pos.insert(0, tuple(np.asarray(bp) - R0[:, 2] * (self.segment_length_m / 2)))
+            orn.insert(0, bq)
+            ang.insert(0, bw)
+        return np.asarray(pos, dtype=float), np.asarray(orn, dtype=float), np.asarray(ang, dtype=float)
+
+    def joint_torques(self) -> np.ndarray:
+        """The elastic + damping torques (n_joints, 3) in each joint's child frame, from the current state.
+
+        Joint rotation and relative angular velocity come straight from `getJointStatesMultiDof` (the quaternion of
+        the child in the parent frame, the angular velocity in the child frame: checked equal to the link-state
+        computation); that call returns empty tuples from joint index 31 up (FACTS.md), so longer chains fall back
+        to link states.
+        """
+        if self._use_joint_states:
+            js = p.getJointStatesMultiDof(self.body_id, self._joints, physicsClientId=self.client)
+            a = np.array([j[0] + j[1] for j in js], dtype=float)
+            q, w_rel = a[:, :4], a[:, 4:7]
+        else:
+            _, qs, ws = self._states()
+            if self.fixed_start:
+                q_par = np.vstack((self._base_q[None, :], qs[:-1]))
+                w_par = np.vstack((np.zeros((1, 3)), ws[:-1]))
+                q_ch, w_ch = qs, ws
+            else:
+                q_par, w_par, q_ch, w_ch = qs[:-1], ws[:-1], qs[1:], ws[1:]
+            q = _quat_mul(_quat_conj(q_par), q_ch)
+            w_rel = np.einsum("nji,nj->ni", _quat_to_matrix(q_ch), w_ch - w_par)
+        # rotation vector (axis identical in parent and child coordinates), z = twist about the child's axis
+        qw = q[:, 3]
+        v = q[:, :3] * np.where(qw < 0.0, -1.0, 1.0)[:, None]
+        sn = np.sqrt(np.einsum("ij,ij->i", v, v))
+        scale = np.where(sn > 1e-12, 2.0 * np.arctan2(sn, np.abs(qw)) / np.maximum(sn, 1e-300), 2.0)
+        return -(self._k3 * (v * scale[:, None]) + self._c3 * w_rel)
+
+    def apply_forces(self) -> None:
+        """Compute and set the joint torques for the next `p.stepSimulation` (Bullet clears them after each step).
+
+        Never raises on a numerical fault: non-finite torques are replaced by zero (the fault shows in the state).
+        """
+        if not self._joints:
+            return
+        tau = self.joint_torques()
+        if not np.all(np.isfinite(tau)):
+            tau = np.where(np.isfinite(tau), tau, 0.0)
+        p.setJointMotorControlMultiDofArray(self.body_id, self._joints, p.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=self.client)
+
+    def node_positions_m(self) -> np.ndarray:
+        """(S+1, 3) world positions of the segment ends, clip end first."""
+        pos, q, _ = self._states()
+        R = _quat_to_matrix(q)
+        end = pos[-1] + R[-1][:, 2] * self.segment_length_m
+        return np.vstack((pos, end[None, :]))
+
+    def segment_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 3) segment start positions and (S, 3, 3) rotation matrices (columns = segment x, y, z=tangent), world."""
+        pos, q, _ = self._states()
+        return pos, _quat_to_matrix(q)
+
+    def marker_positions_m(self) -> np.ndarray:
+        """(n_markers, 3) world positions of the markers (centre line at ``params.marker_arclengths_m``)."""
+        pos, q, _ = self._states()
+        R = _quat_to_matrix(q)
+        seg = self._marker_seg
+        return pos[seg] + R[seg][:, :, 2] * self._marker_off[:, None]
+
+    def segment_velocities_m_s(self) -> np.ndarray:
+        """(S, 3) world linear velocities of the segments' centres of mass."""
+        links = [li for li in self._links if li >= 0]
+        st = p.getLinkStates(self.body_id, links, computeLinkVelocity=1, physicsClientId=self.client)
+        v = [s[6] for s in st]
+        if not self.fixed_start:
+            v.insert(0, p.getBaseVelocity(self.body_id, physicsClientId=self.client)[0])
+        return np.asarray(v, dtype=float)
+
+    def end_pose_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) and orientation (4,) xyzw of the free-end frame (+z = fiber tangent out of the fiber)."""
+        pos, q, _ = self._states()
+        R = _quat_to_matrix(q[-1])
+        return pos[-1] + R[:, 2] * self.segment_length_m, q[-1].copy()
+
+    def max_joint_gap_m(self) -> float:
+        """Largest separation between neighbouring segment ends, and between the fiber end and its clamp point (m).
+
+        Inside the chain the joints are exact (reduced coordinates); this mostly measures the gripper clamp's error
+        and catches numerical blow-up (returns inf on non-finite state).
+        """
+        pos, q, _ = self._states()
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q))):
+            return math.inf
+        R = _quat_to_matrix(q)
+        ends = pos + R[:, :, 2] * self.segment_length_m
+        gaps = np.linalg.norm(ends[:-1] - pos[1:], axis=1)
+        gap = float(gaps.max()) if gaps.size else 0.0
+        if self._attachment is not None:
+            gap = max(gap, self.attachment_error_m())
+        return gap
+
+    def attachment_error_m(self) -> float:
+        """Distance between the fiber's end and the point it is clamped to (m); 0 when not attached."""
+        a = self._attachment
+        if a is None:
+            return 0.0
+        end, _ = self.end_pose_world()
+        if a.body_id < 0:
+            target = a.local_position_m
+        else:
+            ls = p.getLinkState(a.body_id, a.link_index, computeForwardKinematics=1, physicsClientId=self.client) if a.link_index >= 0 else None
+            if ls is not None:
+                fp, fq = ls[4], ls[5]
+            else:
+                fp, fq = p.getBasePositionAndOrientation(a.body_id, physicsClientId=self.client)
+                # base pose is the inertial frame: convert to the URDF base frame
+                info = p.getDynamicsInfo(a.body_id, -1, physicsClientId=self.client)
+                fp, fq = p.multiplyTransforms(fp, fq, *p.invertTransform(info[3], info[4]))
+            target = np.asarray(fp) + _quat_to_matrix(np.asarray(fq)) @ a.local_position_m
+        return float(np.linalg.norm(end - target))
+
+    # ------------------------------------------------------------------------------------------------ clamps, contact
+    def attach_end(
+        self,
+        body_id: int,
+        link_index: int,
+        local_position_m=None,
+        local_orientation_xyzw=None,
+    ) -> None:
+        """Clamp the free end (position + orientation) to a link of another body (body_id=-1: the world).
+
+        local_position_m / local_orientation_xyzw: the fiber-end frame (+z = tangent out of the fiber) in the link's
+        URDF frame (as `getLinkState(...)[4:6]`; world frame for body_id=-1). None = where the end is now (the end
+        should already be there: a mismatch is pulled in by the constraint and jerks the fiber).
+        """
+        if self._attachment is not None:
+            raise CoilerError("fiber: the free end is already attached (call detach_end first)")
+        c = self.client
+        end_p, end_q = self.end_pose_world()
+        if body_id < 0:
+            link_p, link_q = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
+            com_p, com_q = link_p, link_q
+        else:
+            if link_index >= 0:
+                ls = p.getLinkState(body_id, link_index, computeForwardKinematics=1, physicsClientId=c)
+                link_p, link_q = np.asarray(ls[4]), np.asarray(ls[5])
+            else:
+                bp, bq = p.getBasePositionAndOrientation(body_id, physicsClientId=c)
+                info0 = p.getDynamicsInfo(body_id, -1, physicsClientId=c)
+                fp, fq = p.multiplyTransforms(bp, bq, *p.invertTransform(info0[3], info0[4]))
+                link_p, link_q = np.asarray(fp), np.asarray(fq)
+            info = p.getDynamicsInfo(body_id, link_index, physicsClientId=c)
+            com_p, com_q = np.asarray(info[3]), np.asarray(info[4])  # inertial frame in the link frame
+        if local_position_m is None or local_orientation_xyzw is None:
+            inv_p, inv_q = p.invertTransform(link_p.tolist(), link_q.tolist())
+            lp, lq = p.multiplyTransforms(inv_p, inv_q, end_p.tolist(), end_q.tolist())
+            local_position_m = lp if local_position_m is None else local_position_m
+            local_orientation_xyzw = lq if local_orientation_xyzw is None else local_orientation_xyzw
+        lp = np.asarray(local_position_m, dtype=float)
+        lq = np.asarray(local_orientation_xyzw, dtype=float)
+        if body_id >= 0:
+            # constraint frames are relative to the centre of mass (FACTS.md pitfall)
+            inv_p, inv_q = p.invertTransform(com_p.tolist(), com_q.tolist())
+            child_p, child_q = p.multiplyTransforms(inv_p, inv_q, lp.tolist(), lq.tolist())
+        else:
+            child_p, child_q = lp.tolist(), lq.tolist()
+        last = self._links[-1]
+        cid = p.createConstraint(
+            self.body_id,
+            last,
+            body_id,
+            link_index,
+            p.JOINT_FIXED,
+            [0.0, 0.0, 0.0],
+            parentFramePosition=[0.0, 0.0, self.segment_length_m / 2],
+            childFramePosition=list(child_p),
+            parentFrameOrientation=[0.0, 0.0, 0.0, 1.0],
+            childFrameOrientation=list(child_q),
+            physicsClientId=c,
+        )
+        p.changeConstraint(cid, maxForce=self.model.clamp_max_force_n, erp=self.model.clamp_erp, physicsClientId=c)
+        self._attachment = _Attachment(cid, body_id, link_index, lp)
+
+    def move_world_clamp(self, position_m, orientation_xyzw) -> None:
+        """Move the end clamp when attached to the world (body_id=-1): a kinematically driven gripper."""
+        a = self._attachment
+        if a is None or a.body_id >= 0:
+            raise CoilerError("fiber: move_world_clamp needs the end attached to the world (attach_end(-1, -1, ...))")
+        p.changeConstraint(
+            a.constraint_id,
+            jointChildPivot=list(map(float, position_m)),
+            jointChildFrameOrientation=list(map(float, orientation_xyzw)),
+            maxForce=self.model.clamp_max_force_n,
+            physicsClientId=self.client,
+        )
+        object.__setattr__(a, "local_position_m", np.asarray(position_m, dtype=float))
+
+    def detach_end(self) -> None:
+        """Release the end clamp (no-op when not attached)."""
+        if self._attachment is not None:
+            p.removeConstraint(self._attachment.constraint_id, physicsClientId=self.client)
+            self._attachment = None
+
+    def match_surface_friction(self, surface_body_id: int, surface_link_index: int = -1) -> None:
+        """Set the fiber's Bullet friction so that (fiber x surface) = params.friction for that surface.
+
+        Bullet multiplies the two coefficients; by default the fiber assumes a surface coefficient of 1.0.
+        """
+        mu_s = float(p.getDynamicsInfo(surface_body_id, surface_link_index, physicsClientId=self.client)[1])
+        if not mu_s > 0.0:
+            raise CoilerError(f"fiber: surface body {surface_body_id} has lateral friction {mu_s}; expected > 0")
+        self._surface_friction = mu_s
+        for li in self._links:
+            p.changeDynamics(self.body_id, li, lateralFriction=self.params.friction / mu_s, physicsClientId=self.client)
+
+    def remove(self) -> None:
+        """Remove the fiber (and its clamp) from the world."""
+        self.detach_end()
+        for b in self._beads:
+            p.removeBody(b, physicsClientId=self.client)
+        self._beads = []
+        p.removeBody(self.body_id, physicsClientId=self.client)

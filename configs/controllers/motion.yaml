@@ -1,0 +1,14 @@
+# Twist -> UR5 joint commands (controllers.config.MotionConfig). Limits themselves come from configs/robot.yaml.
+velocity_scale: 0.5          # use half the UR5 joint speed limit (3.14 rad/s): fiber work is slow, margins help
+acceleration_scale: 1.0
+jerk_scale: 1.0
+manipulability_threshold: 0.01   # m^3; the home pose has ~0.08
+damping_max: 0.05
+position_margin_rad: 0.05
+approach_scale: 0.5
+height_gain: 2.0             # 1/s
+tilt_gain: 2.0               # 1/s
+feedback_speed_max: 0.05     # m/s
+feedback_rate_max: 0.5       # rad/s
+ik_rate_hz: 100.0
+synchronization: time

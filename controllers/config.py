@@ -1,0 +1,80 @@
+"""Configs of the controllers: the linearised MPC and the twist → joint motion generator (SI units).
+
+Shipped values: configs/controllers/mpc.yaml and configs/controllers/motion.yaml.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from coiler.config import StrictModel
+
+
+class OSQPSettings(StrictModel):
+    """Settings handed to OSQP (see osqp.org/docs). Polishing stays off: it prints to stdout on every solve."""
+
+    eps_abs: float = Field(default=1e-5, gt=0.0, description="absolute primal/dual residual tolerance")
+    eps_rel: float = Field(default=1e-5, gt=0.0, description="relative residual tolerance")
+    max_iter: int = Field(default=2000, ge=10, description="ADMM iteration cap; hitting it is a 'failed' solve")
+    time_limit_s: float = Field(default=0.02, gt=0.0, description="wall-time cap of one solve (s); hitting it is a 'timeout'")
+    rho: float = Field(default=0.1, gt=0.0, description="initial ADMM step size")
+    adaptive_rho: bool = Field(default=True, description="let OSQP adapt rho")
+
+
+class MPCConfig(StrictModel):
+    """Linearised keypoint MPC (paper §4: predictor linearised each tick, quadratic cost, linear constraints).
+
+    Control u (n_u,): the gripper twist in the table frame; its first d entries are the gripper's linear velocity
+    (planar: vx, vy m/s, then ωz rad/s). Bounds below are given for the planar (n_u = 3) case and broadcast: a
+    list of length n_u, or one value for every input.
+    """
+
+    horizon: int = Field(default=10, ge=1, le=100, description="prediction horizon H (steps)")
+    dt_s: float = Field(default=0.1, gt=0.0, description="MPC step (s): the 10 Hz loop period")
+    keypoint_weight: float = Field(default=1.0, gt=0.0, description="default per-keypoint position-error weight (1/m² scale); tasks may override per keypoint")
+    terminal_weight: float = Field(default=5.0, ge=0.0, description="factor on the keypoint weights at the last step k = H")
+    effort_weight: list[float] = Field(default=[0.02, 0.02, 0.002], description="R: diagonal weight on u(k)² (per input)")
+    rate_weight: list[float] = Field(default=[0.2, 0.2, 0.02], description="S: diagonal weight on (u(k) − u(k−1))², incl. u(0) − u_prev")
+    twist_max: list[float] = Field(default=[0.08, 0.08, 0.6], description="|u_i| bound (m/s, rad/s)")
+    accel_max: list[float] = Field(default=[0.4, 0.4, 3.0], description="|u_i(k) − u_i(k−1)| / dt bound (m/s², rad/s²)")
+    workspace_min_m: list[float] = Field(default=[-0.45, -0.80], description="gripper position box, lower corner (d values, table frame, m)")
+    workspace_max_m: list[float] = Field(default=[0.45, 0.0], description="gripper position box, upper corner (d values, table frame, m)")
+    overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="|gripper − clip| ≤ fraction · fiber length")
+    min_height_m: float = Field(default=0.005, description="gripper height above the table (3D tasks only; inactive for d = 2)")
+    slack_weight_linear: float = Field(default=1.0e4, gt=0.0, description="L1 penalty on the soft state constraints' slack (exact penalty)")
+    slack_weight_quadratic: float = Field(default=1.0e4, ge=0.0, description="L2 penalty on the slack")
+    osqp: OSQPSettings = Field(default_factory=OSQPSettings)
+
+    @model_validator(mode="after")
+    def _check(self) -> "MPCConfig":
+        for name in ("twist_max", "accel_max"):
+            if any(v <= 0 for v in getattr(self, name)):
+                raise ValueError(f"{name}: every entry must be > 0")
+        for name in ("effort_weight", "rate_weight"):
+            if any(v < 0 for v in getattr(self, name)):
+                raise ValueError(f"{name}: every entry must be >= 0")
+        if len(self.workspace_min_m) != len(self.workspace_max_m):
+            raise ValueError("workspace_min_m and workspace_max_m must have the same length")
+        if any(hi <= lo for lo, hi in zip(self.workspace_min_m, self.workspace_max_m)):
+            raise ValueError("workspace_max_m must be > workspace_min_m in every axis")
+        return self
+
+
+class MotionConfig(StrictModel):
+    """Twist → joint velocities (damped least squares) → Ruckig jerk-limited joint commands."""
+
+    velocity_scale: float = Field(default=0.5, gt=0.0, le=1.0, description="fraction of the UR5 joint velocity limits the generator may use")
+    acceleration_scale: float = Field(default=1.0, gt=0.0, le=1.0, description="fraction of the joint acceleration limits")
+    jerk_scale: float = Field(default=1.0, gt=0.0, le=1.0, description="fraction of the joint jerk limits")
+    manipulability_threshold: float = Field(default=0.01, gt=0.0, description="below this √det(J Jᵀ) (m³) damping starts and the status is 'singular'")
+    damping_max: float = Field(default=0.05, gt=0.0, description="damping λ at zero manipulability (Nakamura–Hanafusa: λ² = λ_max²(1 − w/w₀)²)")
+    position_margin_rad: float = Field(default=0.05, ge=0.0, description="joints brake to stop this far inside their position limits (rad)")
+    approach_scale: float = Field(default=0.5, gt=0.0, le=1.0, description="near a joint limit the target speed is capped to what brakes with this fraction of the accel/jerk limits")
+    height_gain: float = Field(default=2.0, ge=0.0, description="planar twists: feedback gain on the TCP height error (1/s)")
+    tilt_gain: float = Field(default=2.0, ge=0.0, description="planar twists: feedback gain holding the tool axis pointing down (1/s)")
+    feedback_speed_max: float = Field(default=0.05, gt=0.0, description="cap on the height feedback velocity (m/s)")
+    feedback_rate_max: float = Field(default=0.5, gt=0.0, description="cap on the tilt feedback angular velocity (rad/s)")
+    ik_rate_hz: float = Field(default=100.0, gt=0.0, description="rate at which the joint-velocity target is recomputed for an unchanged twist (a new twist is taken at once); ≥ servo_hz means every cycle")
+    synchronization: Literal["phase", "time", "none"] = Field(default="time", description="Ruckig DoF synchronization (time keeps the joint motion coordinated)")

@@ -1,0 +1,289 @@
+"""Twist → jerk-limited UR5 joint commands at servo rate (implements `coiler.interfaces.MotionGenerator`).
+
+Per servo cycle (dt = 1 / RobotConfig.servo_hz):
+1. the TCP twist [v; ω] (table frame) becomes joint velocities by damped least squares, q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V, with
+   the manipulability-based damping of Nakamura & Hanafusa (λ² = λ_max²(1 − w/w₀)² below w₀, w = √det(JJᵀ));
+   a planar twist (vx, vy, ωz) is completed by feedback terms that hold the TCP height (at its value at `reset`)
+   and keep the tool axis pointing down (table −z);
+2. the joint-velocity vector is scaled uniformly (the Cartesian direction is kept) to the velocity limits and,
+   near a position limit, to the speed from which the joint can still brake before it (with `approach_scale` of
+   its acceleration/jerk limits, leaving slack for the jerk-limited lag);
+3. Ruckig (velocity interface) moves the commanded joint state towards that velocity within the velocity /
+   acceleration / jerk limits;
+4. a braking check guards the position limits exactly: if from the new state some joint could no longer stop
+   before `limit − position_margin_rad` with full acceleration/jerk, the cycle is recomputed as a per-joint
+   time-optimal stop from the current (safe) state instead. By induction every command stays inside the limits.
+
+The generator integrates its own commanded state (as a UR servo interface expects: the command stream must be
+continuous); the measured state is read only at `reset`. `step` never raises: a NaN or malformed twist yields a
+decelerating command and status ERROR; `stop()` latches a protective stop (velocity target zero) until
+`resume()` or `reset()`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
+
+from coiler.errors import CoilerError
+from coiler.schemas import RobotConfig
+from coiler.types import JointCommand, JointState
+from controllers.config import MotionConfig
+from controllers.kinematics import UR5Kinematics
+
+_SYNC = {"phase": Synchronization.Phase, "time": Synchronization.Time, "none": Synchronization.No}
+_DOWN = np.array([0.0, 0.0, -1.0])
+
+
+class MotionStatus(str, enum.Enum):
+    """Outcome of one servo cycle (the worst that applied)."""
+
+    OK = "ok"
+    SINGULAR = "singular"  # manipulability below threshold: damped, the twist is tracked only approximately
+    LIMITED = "limited"  # joint velocity or position limit scaled the motion down (or a limit brake)
+    STOPPED = "stopped"  # protective stop latched by stop()
+    ERROR = "error"  # bad twist (NaN, wrong shape) or a trajectory-generator error: decelerating
+
+
+def stopping_distance(v: float, a: float, a_max: float, j_max: float) -> float:
+    """Distance (≥ 0) a joint moving at speed v ≥ 0 with acceleration a needs to stop, time-optimal jerk-limited.
+
+    A deceleration already present (a < 0) is ignored (treated as a = 0), which only over-estimates.
+    Profile: jerk −J until the acceleration reaches −A (or a triangular peak), hold, jerk +J back to zero.
+    Scalar on purpose: six joints per servo cycle are faster in plain floats than in numpy.
+    """
+    a = a if a > 0.0 else 0.0
+    t0 = a / j_max
+    s0 = v * t0 + 0.5 * a * t0 * t0 - j_max * t0**3 / 6.0
+    v1 = v + a * a / (2.0 * j_max)
+    if v1 >= a_max * a_max / j_max:
+        return s0 + 0.5 * v1 * (v1 / a_max + a_max / j_max)
+    return s0 + v1 * math.sqrt(v1 / j_max)
+
+
+def braking_speed(s: float, a_max: float, j_max: float) -> float:
+    """Largest speed (at zero acceleration) from which a joint stops within distance s (inverse of `stopping_distance`)."""
+    if s <= 0.0:
+        return 0.0
+    if s < a_max**3 / j_max**2:  # the profile's peak deceleration stays below A
+        return (s * s * j_max) ** (1.0 / 3.0)
+    b = a_max * a_max / j_max
+    return 0.5 * (-b + math.sqrt(b * b + 8.0 * a_max * s))
+
+
+def _parse_twist(twist: object) -> np.ndarray | None:
+    """The twist as a finite float vector of length 3 or 6, else None."""
+    try:
+        tw = np.asarray(twist, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+    if tw.shape not in ((3,), (6,)) or not np.all(np.isfinite(tw)):
+        return None
+    return tw
+
+
+class TwistMotion:
+    """Turns TCP twists into jerk-limited joint commands for the UR5 at `robot.servo_hz`.
+
+    `step(twist)`: twist (3,) planar (vx, vy m/s, ωz rad/s) or (6,) full [vx, vy, vz, ωx, ωy, ωz], table frame.
+    Returns the next `JointCommand` (positions rad (6,), velocities rad/s (6,)); `status` tells how it went.
+    """
+
+    def __init__(self, robot: RobotConfig, config: MotionConfig | None = None) -> None:
+        self.robot = robot
+        self.config = config or MotionConfig()
+        self.dt_s = 1.0 / robot.servo_hz
+        self.kinematics = UR5Kinematics(robot)
+        lim = robot.limits
+        self.q_min = np.array(lim.position_min_rad)
+        self.q_max = np.array(lim.position_max_rad)
+        self.v_max = np.array(lim.velocity_max_rad_s) * self.config.velocity_scale
+        self.a_max = np.array(lim.acceleration_max_rad_s2) * self.config.acceleration_scale
+        self.j_max = np.array(lim.jerk_max_rad_s3) * self.config.jerk_scale
+        margin = self.config.position_margin_rad
+        self._lo = [float(x) for x in self.q_min + margin]  # plain floats: the per-joint loops run at servo rate
+        self._hi = [float(x) for x in self.q_max - margin]
+        self._a = [float(x) for x in self.a_max]
+        self._j = [float(x) for x in self.j_max]
+        self._otg = Ruckig(6, self.dt_s)
+        self._inp = InputParameter(6)
+        self._out = OutputParameter(6)
+        self._inp.control_interface = ControlInterface.Velocity
+        self._inp.max_velocity = list(np.array(lim.velocity_max_rad_s))  # unused by the velocity interface; kept valid
+        self._inp.max_acceleration = list(self.a_max)
+        self._inp.max_jerk = list(self.j_max)
+        self._sync = _SYNC[self.config.synchronization]
+        self._stopped = False
+        self._ready = False
+        # Joint-velocity target (FK, Jacobian, DLS, approach caps) is recomputed at ik_rate_hz while the twist is
+        # unchanged, at once when it changes; Ruckig and the braking check run every servo cycle.
+        self._ik_every = max(1, round(robot.servo_hz / self.config.ik_rate_hz))
+        self._cache: tuple[np.ndarray, np.ndarray, MotionStatus, int] | None = None
+        self._height_ref_m = 0.0
+        self.status = MotionStatus.ERROR
+        self.manipulability = float("nan")
+        self.acceleration = np.zeros(6)
+
+    # --- set-up ---------------------------------------------------------------------------------------------
+    def reset(self, state: JointState) -> None:
+        """Start from the measured joint state (rad, rad/s; acceleration taken as zero); clears a protective stop.
+
+        Raises `CoilerError` if the state is not finite or lies outside the joint position limits.
+        """
+        q = np.asarray(state.positions_rad, dtype=float)
+        qd = np.asarray(state.velocities_rad_s, dtype=float)
+        if q.shape != (6,) or qd.shape != (6,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            raise CoilerError("motion reset: joint state must be 6 finite positions and velocities")
+        bad = np.flatnonzero((q < self.q_min) | (q > self.q_max))
+        if bad.size:
+            i = int(bad[0])
+            raise CoilerError(f"motion reset: joint {i} at {q[i]:.4f} rad is outside its limits [{self.q_min[i]}, {self.q_max[i]}]")
+        self._inp.current_position = list(q)
+        self._inp.current_velocity = list(np.clip(qd, -self.v_max, self.v_max))
+        self._inp.current_acceleration = [0.0] * 6
+        self._inp.target_velocity = [0.0] * 6
+        self._inp.target_acceleration = [0.0] * 6
+        self._height_ref_m = float(self.kinematics.tcp_pose(q)[2, 3])
+        self._stopped = False
+        self._cache = None
+        self._ready = True
+        self.status = MotionStatus.OK
+        self.acceleration = np.zeros(6)
+
+    def stop(self) -> None:
+        """Protective stop: from now on the velocity target is zero (jerk-limited, on-path braking) until `resume()`."""
+        self._stopped = True
+
+    def resume(self) -> None:
+        """Release a protective stop; the next `step` follows twists again."""
+        self._stopped = False
+
+    @property
+    def stopped(self) -> bool:
+        """True while a protective stop is latched."""
+        return self._stopped
+
+    @property
+    def height_ref_m(self) -> float:
+        """TCP height (table frame z, m) that planar twists hold: the height at `reset`."""
+        return self._height_ref_m
+
+    def commanded_positions(self) -> np.ndarray:
+        """The current commanded joint positions (6,) rad."""
+        return np.array(self._inp.current_position)
+
+    def commanded_velocities(self) -> np.ndarray:
+        """The current commanded joint velocities (6,) rad/s."""
+        return np.array(self._inp.current_velocity)
+
+    # --- hot path -------------------------------------------------------------------------------------------
+    def step(self, twist: np.ndarray) -> JointCommand:
+        """One servo cycle: the next joint command towards the TCP twist. Never raises."""
+        if not self._ready:
+            self.status = MotionStatus.ERROR
+            return JointCommand(positions_rad=np.zeros(6), velocities_rad_s=np.zeros(6))
+        tw = _parse_twist(twist)
+        if tw is None:
+            self._cache = None
+            return self._advance(np.zeros(6), self._sync, MotionStatus.ERROR)
+        if self._stopped:
+            self._cache = None
+            return self._advance(np.zeros(6), self._sync, MotionStatus.STOPPED)
+        cache = self._cache
+        if cache is not None and cache[3] < self._ik_every and np.array_equal(cache[0], tw):
+            self._cache = (cache[0], cache[1], cache[2], cache[3] + 1)
+            return self._advance(cache[1], self._sync, cache[2])
+        q = np.array(self._inp.current_position)
+        T, J = self.kinematics.tcp_pose_and_jacobian(q)
+        target, status = self._joint_velocity_target(self._full_twist(tw, T), q, J)
+        self._cache = (tw, target, status, 1)
+        return self._advance(target, self._sync, status)
+
+    def _full_twist(self, tw: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """The 6D TCP twist at TCP pose T (4, 4); planar twists get the height / tilt feedback."""
+        if tw.shape == (6,):
+            return tw
+        cfg = self.config
+        vz = float(np.clip(cfg.height_gain * (self._height_ref_m - T[2, 3]), -cfg.feedback_speed_max, cfg.feedback_speed_max))
+        axis = T[:3, 2]
+        c = np.array([-axis[1], axis[0], 0.0])  # axis × (0, 0, −1)
+        sin_t = float(np.linalg.norm(c))
+        w_fb = np.zeros(3)
+        if sin_t > 1e-12:
+            angle = math.atan2(sin_t, float(axis @ _DOWN))
+            w_fb = cfg.tilt_gain * angle * c / sin_t
+            rate = float(np.linalg.norm(w_fb[:2]))
+            if rate > cfg.feedback_rate_max:
+                w_fb *= cfg.feedback_rate_max / rate
+        return np.array([tw[0], tw[1], vz, w_fb[0], w_fb[1], tw[2]])
+
+    def _joint_velocity_target(self, V: np.ndarray, q: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, MotionStatus]:
+        """Damped-least-squares joint velocities for V at q with TCP Jacobian J, scaled to the velocity and position-approach limits."""
+        cfg = self.config
+        status = MotionStatus.OK
+        JJt = J @ J.T
+        w = math.sqrt(max(float(np.linalg.det(JJt)), 0.0))
+        self.manipulability = w
+        lam2 = 0.0
+        if w < cfg.manipulability_threshold:
+            lam2 = cfg.damping_max**2 * (1.0 - w / cfg.manipulability_threshold) ** 2
+            status = MotionStatus.SINGULAR
+        try:
+            qd = J.T @ np.linalg.solve(JJt + lam2 * np.eye(6), V)
+        except np.linalg.LinAlgError:
+            return np.zeros(6), MotionStatus.ERROR
+        if not np.all(np.isfinite(qd)):
+            return np.zeros(6), MotionStatus.ERROR
+        scale = 1.0
+        ratio = np.max(np.abs(qd) / self.v_max)
+        if ratio > 1.0:
+            scale = 1.0 / ratio
+        # Approach caps: towards a limit no faster than what brakes with a fraction of the limits.
+        k = cfg.approach_scale
+        for i in range(6):
+            speed = abs(qd[i]) * scale
+            if speed == 0.0:
+                continue
+            room = self._hi[i] - q[i] if qd[i] > 0.0 else q[i] - self._lo[i]
+            cap = braking_speed(room, k * self._a[i], k * self._j[i])
+            if speed > cap:
+                scale *= cap / speed
+        if scale < 1.0 and status is MotionStatus.OK:
+            status = MotionStatus.LIMITED
+        return qd * scale, status
+
+    def _advance(self, target: np.ndarray, sync: Synchronization, status: MotionStatus) -> JointCommand:
+        """Ruckig cycle towards target, with the exact braking check on the position limits."""
+        inp, out = self._inp, self._out
+        inp.target_velocity = list(target)
+        inp.synchronization = sync
+        result = self._otg.update(inp, out)
+        if result not in (Result.Working, Result.Finished) or not self._can_stop(out):
+            # Per-joint time-optimal stop from the current state, which passed this check in the previous cycle.
+            if status is MotionStatus.OK or status is MotionStatus.SINGULAR:
+                status = MotionStatus.LIMITED
+            inp.target_velocity = [0.0] * 6
+            inp.synchronization = Synchronization.No
+            result = self._otg.update(inp, out)
+            if result not in (Result.Working, Result.Finished):
+                self.status = MotionStatus.ERROR
+                return JointCommand(positions_rad=np.array(inp.current_position), velocities_rad_s=np.array(inp.current_velocity))
+        out.pass_to_input(inp)
+        self.status = status
+        self.acceleration = np.array(out.new_acceleration)
+        return JointCommand(positions_rad=np.array(out.new_position), velocities_rad_s=np.array(out.new_velocity))
+
+    def _can_stop(self, out: OutputParameter) -> bool:
+        """True if every joint can still brake before its (margin-reduced) position limit from the new state."""
+        p, v, a = out.new_position, out.new_velocity, out.new_acceleration
+        for i in range(6):
+            if v[i] > 0.0 or a[i] > 0.0:
+                if p[i] + stopping_distance(max(v[i], 0.0), a[i], self._a[i], self._j[i]) > self._hi[i]:
+                    return False
+            if v[i] < 0.0 or a[i] < 0.0:
+                if p[i] - stopping_distance(max(-v[i], 0.0), -a[i], self._a[i], self._j[i]) < self._lo[i]:
+                    return False
+        return True

@@ -1,0 +1,199 @@
+"""TwistMotion: limits hold over thousands of seeded random twist sequences; planar twists are tracked on a line."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
+
+from coiler.config import config_root, load
+from coiler.errors import CoilerError
+from coiler.interfaces import MotionGenerator
+from coiler.schemas import RobotConfig
+from coiler.types import JointState
+from controllers.config import MotionConfig
+from controllers.motion import MotionStatus, TwistMotion, braking_speed, stopping_distance
+
+TOL = 1e-7
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotConfig:
+    return load(RobotConfig, config_root() / "robot.yaml")
+
+
+def _state(q) -> JointState:
+    return JointState(positions_rad=np.asarray(q, float), velocities_rad_s=np.zeros(6), timestamp_s=0.0)
+
+
+def _check_limits(motion: TwistMotion, commands: list, q0: np.ndarray, label: str, v0: np.ndarray | None = None) -> None:
+    """Velocity, acceleration (first difference) and jerk (second difference) of the command stream within limits."""
+    dt = motion.dt_s
+    lim = motion.robot.limits
+    v = np.array([np.zeros(6) if v0 is None else v0] + [c.velocities_rad_s for c in commands])
+    p = np.array([q0] + [c.positions_rad for c in commands])
+    acc = np.diff(v, axis=0) / dt
+    jerk = np.diff(v, n=2, axis=0) / dt**2
+    assert np.all(np.abs(v) <= motion.v_max * (1 + TOL) + TOL), f"{label}: velocity {np.abs(v).max(axis=0)} > {motion.v_max}"
+    assert np.all(np.abs(acc) <= motion.a_max * (1 + 1e-6) + 1e-6), f"{label}: acceleration {np.abs(acc).max(axis=0)} > {motion.a_max}"
+    assert np.all(np.abs(jerk) <= motion.j_max * (1 + 1e-5) + 1e-4), f"{label}: jerk {np.abs(jerk).max(axis=0)} > {motion.j_max}"
+    assert np.all(p >= np.array(lim.position_min_rad) - TOL) and np.all(p <= np.array(lim.position_max_rad) + TOL), f"{label}: position limit"
+    # Positions integrate the velocities (trapezoid rule is exact up to the jerk term, O(J dt^3)).
+    np.testing.assert_allclose(np.diff(p, axis=0), dt * (v[1:] + v[:-1]) / 2, atol=np.max(motion.j_max) * dt**3)
+
+
+def test_satisfies_the_protocol(robot):
+    assert isinstance(TwistMotion(robot), MotionGenerator)
+
+
+def _ruckig_stop_distance(v: float, a: float, A: float, J: float) -> float:
+    """Independent truth: the distance Ruckig's own time-optimal velocity-interface stop covers."""
+    otg, inp, out = Ruckig(1, 1e-4), InputParameter(1), OutputParameter(1)
+    inp.control_interface = ControlInterface.Velocity
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [v], [a]
+    inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [10.0], [A], [J]
+    inp.synchronization = Synchronization.No
+    while otg.update(inp, out) == Result.Working:
+        out.pass_to_input(inp)
+    return out.new_position[0]
+
+
+def test_braking_helpers_match_ruckig_and_invert():
+    A, J = 4.0, 40.0
+    for v in (0.01, 0.3, 1.0, 3.0):
+        s = stopping_distance(v, 0.0, A, J)
+        assert braking_speed(s, A, J) == pytest.approx(v, rel=1e-9)
+        assert _ruckig_stop_distance(v, 0.0, A, J) == pytest.approx(s, rel=1e-3)
+        # With an acceleration still pushing the joint on, the exact time-optimal stop is longer but still covered.
+        s_acc = stopping_distance(v, 2.0, A, J)
+        assert _ruckig_stop_distance(v, 2.0, A, J) == pytest.approx(s_acc, rel=1e-3)
+        # A deceleration already under way shortens the real stop; the estimate stays an upper bound.
+        assert _ruckig_stop_distance(v, -2.0, A, J) <= stopping_distance(v, -2.0, A, J) + 1e-9
+
+
+def test_random_twist_sequences_stay_within_all_limits(robot):
+    """2000 seeded sequences of piecewise-constant random twists (planar and 6D, some far beyond the limits, some NaN)."""
+    motion = TwistMotion(robot)
+    rng = np.random.default_rng(12345)
+    q_home = np.array(robot.home_rad)
+    statuses = set()
+    for seq in range(2000):
+        q0 = q_home + rng.uniform(-0.5, 0.5, 6)
+        motion.reset(_state(q0))
+        commands = []
+        while len(commands) < 25:
+            scale = rng.choice([0.05, 0.3, 3.0])  # gentle, brisk, far beyond the joint velocity limits
+            twist = rng.normal(0.0, scale, 6 if rng.random() < 0.3 else 3)
+            if rng.random() < 0.03:
+                twist[rng.integers(twist.size)] = np.nan
+            for _ in range(int(rng.integers(1, 15))):
+                commands.append(motion.step(twist))
+                statuses.add(motion.status)
+        _check_limits(motion, commands, q0, f"sequence {seq}")
+    assert {MotionStatus.OK, MotionStatus.LIMITED, MotionStatus.ERROR} <= statuses
+
+
+def test_position_limits_are_respected_while_pushing_into_them(robot):
+    """Tight joint ranges around home: twists that drive joints into them slow down and stop before the limits."""
+    home = np.array(robot.home_rad)
+    limits = robot.limits.model_copy(update={"position_min_rad": tuple(home - 0.15), "position_max_rad": tuple(home + 0.15)})
+    tight = robot.model_copy(update={"limits": limits})
+    motion = TwistMotion(tight, MotionConfig(velocity_scale=1.0))
+    rng = np.random.default_rng(7)
+    lo, hi = np.array(limits.position_min_rad), np.array(limits.position_max_rad)
+    hit_limit = 0
+    for seq in range(120):
+        motion.reset(_state(home + rng.uniform(-0.1, 0.1, 6)))
+        q0 = motion.commanded_positions()
+        twist = rng.normal(0.0, 0.5, 6)
+        commands = [motion.step(twist) for _ in range(250)]
+        _check_limits(motion, commands, q0, f"tight sequence {seq}")
+        p = np.array([c.positions_rad for c in commands])
+        assert np.all(p >= lo + motion.config.position_margin_rad - TOL) and np.all(p <= hi - motion.config.position_margin_rad + TOL)
+        hit_limit += motion.status is MotionStatus.LIMITED
+    assert hit_limit > 60  # the pushes did reach the limits
+
+
+def test_constant_planar_twist_moves_the_tcp_on_a_line_tool_down(robot):
+    motion = TwistMotion(robot)
+    q0 = np.array(robot.home_rad)
+    motion.reset(_state(q0))
+    kin = motion.kinematics
+    twist = np.array([0.06, -0.04, 0.4])
+    poses = [kin.tcp_pose(motion.step(twist).positions_rad) for _ in range(1000)]
+    ramp = int(0.5 / motion.dt_s)  # well past Ruckig's ramp-up
+    P = np.array([T[:3, 3] for T in poses])
+    t = np.arange(len(P)) * motion.dt_s
+    line = P[ramp, :2] + np.outer(t[ramp:] - t[ramp], twist[:2])
+    assert np.abs(P[ramp:, :2] - line).max() < 2e-4  # m
+    assert np.abs(P[:, 2] - kin.tcp_pose(q0)[2, 3]).max() < 1e-4  # height held
+    axes = np.array([T[:3, 2] for T in poses])
+    assert np.arccos(np.clip(-axes[:, 2], -1, 1)).max() < 1e-3  # tool pointing down (rad)
+    yaw = [math.atan2(T[1, 0], T[0, 0]) for T in poses]
+    rate = np.diff(np.unwrap(yaw))[ramp:] / motion.dt_s
+    np.testing.assert_allclose(rate, twist[2], atol=1e-3)
+    assert motion.status is MotionStatus.OK
+
+
+def test_six_vector_twist_is_tracked(robot):
+    motion = TwistMotion(robot)
+    motion.reset(_state(robot.home_rad))
+    twist = np.array([0.02, 0.03, -0.04, 0.1, -0.05, 0.2])
+    q = [motion.step(twist).positions_rad for _ in range(600)]
+    J = motion.kinematics.jacobian(q[-1])
+    qd = (q[-1] - q[-2]) / motion.dt_s
+    np.testing.assert_allclose(J @ qd, twist, atol=2e-3)
+
+
+def test_nan_twist_decelerates_with_error_status_then_recovers(robot):
+    motion = TwistMotion(robot)
+    motion.reset(_state(robot.home_rad))
+    for _ in range(300):
+        motion.step(np.array([0.05, 0.0, 0.0]))
+    speed = np.abs(motion.commanded_velocities()).max()
+    assert speed > 0.01
+    bad = [np.array([np.nan, 0.0, 0.0]), np.array([1.0, 2.0]), "fast", None]
+    for i in range(400):
+        cmd = motion.step(bad[i % len(bad)])
+        assert motion.status is MotionStatus.ERROR
+    assert np.abs(cmd.velocities_rad_s).max() < 1e-9
+    motion.step(np.array([0.05, 0.0, 0.0]))
+    assert motion.status is MotionStatus.OK
+
+
+def test_stop_latches_a_protective_stop_until_resume(robot):
+    motion = TwistMotion(robot)
+    motion.reset(_state(robot.home_rad))
+    for _ in range(300):
+        motion.step(np.array([0.0, 0.06, 0.0]))
+    motion.stop()
+    q_before, v_before = motion.commanded_positions(), motion.commanded_velocities()
+    commands = [motion.step(np.array([0.0, 0.06, 0.0])) for _ in range(400)]
+    assert motion.status is MotionStatus.STOPPED and motion.stopped
+    assert np.abs(commands[-1].velocities_rad_s).max() < 1e-9
+    _check_limits(motion, commands, q_before, "stop", v_before)
+    motion.resume()
+    for _ in range(300):
+        motion.step(np.array([0.0, 0.06, 0.0]))
+    assert np.abs(motion.commanded_velocities()).max() > 0.01
+
+
+def test_near_a_singularity_the_motion_is_damped_and_reported(robot):
+    motion = TwistMotion(robot)
+    q = np.array(robot.home_rad)
+    q[4] = 1e-3  # wrist singularity: joint 5 near zero aligns joints 4 and 6
+    motion.reset(_state(q))
+    commands = [motion.step(np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0])) for _ in range(200)]
+    assert motion.status is MotionStatus.SINGULAR or motion.manipulability < motion.config.manipulability_threshold
+    assert all(np.all(np.isfinite(c.velocities_rad_s)) for c in commands)
+    _check_limits(motion, commands, q, "singular")
+
+
+def test_reset_rejects_bad_states(robot):
+    motion = TwistMotion(robot)
+    with pytest.raises(CoilerError, match="joint 2"):
+        motion.reset(_state([0.0, -1.0, 4.0, 0.0, 0.0, 0.0]))
+    with pytest.raises(CoilerError, match="finite"):
+        motion.reset(_state([np.nan, 0, 0, 0, 0, 0]))

@@ -1,0 +1,38 @@
+# Perception (perception/config.py: PerceptionConfig). Lengths in metres, hues on OpenCV's 0-179 scale.
+detection:
+  # marker beads: saturated red (sim_rig/fiber.py marker_rgba = (1, 0, 0, 1)); red wraps around hue 0
+  colour_ranges:
+    - {hue_min: 0, hue_max: 10, sat_min: 120, val_min: 60}
+    - {hue_min: 170, hue_max: 179, sat_min: 120, val_min: 60}
+  min_area_px: 3
+  max_area_px: 600
+  partial_area_fraction: 0.5
+  merge_area_fraction: 1.6
+  pixel_offset_px: [0.0, 1.0]      # PyBullet TinyRenderer convention (measured); [0, 0] on a real camera
+  marker_centre_height_m: 0.004    # 8 mm beads resting on the table
+  marker_diameter_m: 0.008
+tracking:
+  n_markers: 13
+  gate_m: 0.010
+  gate_speed_gain: 0.5
+  gate_max_m: 0.03
+  gate_growth_m: 0.002
+  end_fill: rigid
+  spacing_slack: 0.15
+  velocity_gain: 0.8
+  hidden_velocity_decay: 0.7
+  clip_tolerance_m: 0.02
+  max_gap: 4
+  min_visible: 6
+  max_hidden_frames: 30
+calibration:
+  board: {squares_x: 7, squares_y: 5, square_length_m: 0.06, marker_length_m: 0.045, dictionary: DICT_4X4_50, texture_px_per_square: 96}
+  # four placements near the image corners (one image each), tilted against the pixel grid
+  placements:
+    - {origin_m: [0.00, 0.62, 0.0002], yaw_rad: 0.25}
+    - {origin_m: [0.52, 0.62, 0.0002], yaw_rad: -0.25}
+    - {origin_m: [0.00, -0.30, 0.0002], yaw_rad: -0.25}
+    - {origin_m: [0.52, -0.30, 0.0002], yaw_rad: 0.25}
+  min_corners: 12
+  max_reprojection_error_px: 0.5
+output_dims: 2

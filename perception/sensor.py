@@ -1,0 +1,130 @@
+"""`MarkerSensor`: camera frames → ordered, tracked fiber keypoints (implements `coiler.interfaces.KeypointSensor`).
+
+Per frame: check the image, segment the marker beads (`detection`), back-project their centroids through the
+calibrated camera onto the plane of the bead centres (z = `marker_centre_height_m`), and hand the table-frame
+points to the tracker (`tracking`), which orders them from the clip, keeps identities and fills in hidden
+markers. With `output_dims = 3` the height comes from the depth image (nearest depth in the blob plus the bead
+radius, along the pixel's ray); a marker without depth keeps the plane height. `step` never raises: any
+problem with a frame gives status `lost` with the reason in `last_reason`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from coiler.schemas import FiberConfig
+from coiler.types import Frame, Keypoints, SensorStatus
+from perception.calibration import CalibrationResult, load_calibration
+from perception.camera_model import PinholeCamera
+from perception.config import PerceptionConfig, load_perception_config
+from perception.detection import Detections, MarkerDetector
+from perception.tracking import MarkerTracker, TrackResult
+
+
+class MarkerSensor:
+    """Keypoint sensor for the 13 fiber markers.
+
+    cfg: perception settings; calibration: the camera (intrinsics + estimated pose); spacing_m: arc length between
+    neighbouring markers (fiber length / (n_markers − 1)); clip_xy_m: (2,) table-frame xy of the clip (marker 0).
+    """
+
+    def __init__(self, cfg: PerceptionConfig, calibration: CalibrationResult, spacing_m: float, clip_xy_m) -> None:
+        self.cfg = cfg
+        self.camera = PinholeCamera(calibration.intrinsics, calibration.pose)
+        self.n = cfg.tracking.n_markers
+        self.dims = cfg.output_dims
+        self._plane_z = cfg.detection.marker_centre_height_m
+        self._shape = (calibration.intrinsics.height_px, calibration.intrinsics.width_px, 3)
+        clip_xy = np.asarray(clip_xy_m, dtype=np.float64).reshape(2)
+        self.detector = MarkerDetector(cfg.detection, self._expected_area_px(clip_xy))
+        self.tracker = MarkerTracker(cfg.tracking, spacing_m, clip_xy)
+        self._z = np.full(self.n, self._plane_z)
+        self.last_reason = ""
+        self.last_track: TrackResult | None = None
+        self.last_detections: Detections = Detections.empty()
+
+    @classmethod
+    def from_files(
+        cls, calibration_path: Path | str, fiber: FiberConfig, clip_xy_m, config_path: Path | str | None = None
+    ) -> "MarkerSensor":
+        """Build from a calibration file, the fiber config (marker count and spacing) and configs/perception.yaml (or a path).
+
+        A missing / corrupt file raises a one-line `CoilerError` here, at start-up.
+        """
+        cfg = load_perception_config(config_path)
+        if cfg.tracking.n_markers != fiber.n_markers:
+            cfg = cfg.model_copy(update={"tracking": cfg.tracking.model_copy(update={"n_markers": fiber.n_markers})})
+        calib = load_calibration(calibration_path)
+        return cls(cfg, calib, fiber.length_m / (fiber.n_markers - 1), clip_xy_m)
+
+    def _expected_area_px(self, clip_xy: np.ndarray) -> float:
+        """Pixel area of one bead near the clip: π (f r / Z)², Z its camera depth."""
+        p = np.array([[clip_xy[0], clip_xy[1], self._plane_z]])
+        z_cam = float((p @ self.camera.pose.rotation_tc.T + self.camera.pose.translation_tc_m)[0, 2])
+        k = self.camera.intrinsics
+        r_px = 0.5 * self.cfg.detection.marker_diameter_m * math.sqrt(k.fx_px * k.fy_px) / max(z_cam, 1e-6)
+        return math.pi * r_px**2
+
+    def reset(self) -> None:
+        """Forget the track (a new trial)."""
+        self.tracker.reset()
+        self._z = np.full(self.n, self._plane_z)
+        self.last_reason = ""
+        self.last_track = None
+
+    def _check_frame(self, frame) -> str:
+        rgb = getattr(frame, "rgb", None)
+        if not isinstance(rgb, np.ndarray):
+            return "frame has no RGB image"
+        if rgb.shape != self._shape:
+            return f"frame shape {rgb.shape} != calibrated {self._shape}"
+        if rgb.dtype != np.uint8:
+            return f"frame dtype {rgb.dtype} != uint8"
+        return ""
+
+    def step(self, frame: Frame) -> Keypoints:
+        """Keypoints of one frame: positions_m (N, output_dims), confidence (N,), status, the frame's timestamp."""
+        try:
+            ts = float(getattr(frame, "timestamp_s", float("nan")))
+        except (TypeError, ValueError):
+            ts = float("nan")
+        try:
+            problem = self._check_frame(frame)
+            if problem:
+                return self._emit(self.tracker.miss(problem), ts)
+            depth = frame.depth_m if self.dims == 3 and isinstance(frame.depth_m, np.ndarray) else None
+            det = self.detector.detect(frame.rgb, depth)
+            self.last_detections = det
+            if len(det) == 0:
+                return self._emit(self.tracker.miss("no markers in the frame"), ts)
+            xyz = self._points(det)
+            track = self.tracker.update(xyz[:, :2], det.weight)
+            if self.dims == 3:
+                seen = track.detection_index >= 0
+                self._z[seen] = xyz[track.detection_index[seen], 2]
+            return self._emit(track, ts)
+        except Exception as err:  # noqa: BLE001 - the hot path reports, it never raises
+            return self._emit(self.tracker.miss(f"internal error: {type(err).__name__}: {err}"), ts)
+
+    def _points(self, det: Detections) -> np.ndarray:
+        """Table-frame bead centres (M, 3): on the bead-centre plane, or (3D, depth known) on the ray at depth + radius."""
+        xyz = self.camera.back_project(det.uv_px, self._plane_z)
+        if self.dims == 3:
+            good = np.isfinite(det.depth_m)
+            if np.any(good):
+                r = 0.5 * self.cfg.detection.marker_diameter_m
+                xyz[good] = self.camera.at_depth(det.uv_px[good], det.depth_m[good] + r)
+        return xyz
+
+    def _emit(self, track: TrackResult, ts: float) -> Keypoints:
+        self.last_track = track
+        self.last_reason = track.reason
+        if self.dims == 2:
+            pos = track.positions_m.copy()
+        else:
+            pos = np.column_stack([track.positions_m, self._z])
+        status = track.status if isinstance(track.status, SensorStatus) else SensorStatus.LOST
+        return Keypoints(positions_m=pos, confidence=track.confidence.copy(), status=status, timestamp_s=ts)

@@ -1,0 +1,363 @@
+"""Marker ordering, identity and fill-in across frames (2D, table plane).
+
+Identity: each frame the N tracked markers are matched to the M detections by one optimal assignment
+(`scipy.optimize.linear_sum_assignment`) on a cost that adds, to the squared distance from each marker's
+constant-velocity prediction, a penalty for breaking the fiber's inextensibility — a detection assigned to
+marker k must lie within the arc spacing s (plus slack) of the predictions of k−1 and k+1. Every marker
+may also stay unmatched at the cost of the gate, so a spurious blob or a bead of another fiber segment
+passing close by (a crossing) is left out rather than swapped in. After the assignment, matches that break
+the chord ≤ s(1+slack) rule with an already matched neighbour are dropped (the worse of the pair), so a
+swap cannot survive even when predictions were poor.
+
+Fill-in: a hidden marker between two seen ones gets the previous shape of that stretch, moved by the
+rigid motion (2D rotation + translation) that carries the previous end markers of the stretch onto their
+new positions; a hidden stretch at the gripper end is extrapolated with its decaying velocity. Both are then
+projected onto the chain constraints |p_k − p_{k±1}| ≤ s. Filled-in markers carry confidence 0.
+
+Initialisation (first frame, after `reset`, or after the track was lost for too long): the chain is grown from
+the clip — the clip position is an input, known from the cell — to the nearest unused detection at about the
+arc spacing, preferring the straightest continuation, skipping up to `max_gap` hidden markers.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from coiler.types import SensorStatus
+from perception.config import TrackingConfig
+
+_BIG = 1.0e6
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """One tracking step.
+
+    positions_m: (N, 2) table-frame xy, clip first; seen: (N,) bool; detection_index: (N,) int, index of the
+    matched detection or −1; confidence: (N,) in [0, 1]; status; reason: why degraded/lost ('' when ok).
+    """
+
+    positions_m: np.ndarray
+    seen: np.ndarray
+    detection_index: np.ndarray
+    confidence: np.ndarray
+    status: SensorStatus
+    reason: str
+
+
+def _rigid_2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation (2, 2) and translation (2,) best mapping src (K, 2) onto dst (K, 2) (Kabsch; K=1 → pure translation)."""
+    if len(src) == 1:
+        return np.eye(2), dst[0] - src[0]
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    h = (src - cs).T @ (dst - cd)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    rot = vt.T @ np.diag([1.0, d]) @ u.T
+    return rot, cd - rot @ cs
+
+
+class MarkerTracker:
+    """Keeps the identity of N fiber markers across frames.
+
+    spacing_m: arc length between neighbouring markers (fiber length / (N − 1)); clip_xy_m: (2,) table-frame
+    position of marker 0 (the clipped end), from the task / cell layout.
+    """
+
+    def __init__(self, cfg: TrackingConfig, spacing_m: float, clip_xy_m) -> None:
+        if spacing_m <= 0:
+            raise ValueError(f"spacing_m must be > 0, got {spacing_m}")
+        self.cfg = cfg
+        self.n = cfg.n_markers
+        self.spacing_m = float(spacing_m)
+        self.max_chord_m = self.spacing_m * (1.0 + cfg.spacing_slack)
+        self.clip_xy_m = np.asarray(clip_xy_m, dtype=np.float64).reshape(2)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track; the next frame initialises from the clip."""
+        self._pos: np.ndarray | None = None  # (N, 2) last estimate
+        self._vel = np.zeros((self.n, 2))  # per-frame displacement
+        self._hidden_for = np.zeros(self.n, dtype=int)
+        self._lost_frames = 0
+        # recent (positions (N, 2), seen (N,)) pairs, newest last: the shape memory for fill-in
+        self._history: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=self.cfg.max_hidden_frames + 2)
+
+    @property
+    def initialised(self) -> bool:
+        return self._pos is not None
+
+    # ------------------------------------------------------------------ public step
+    def update(self, points_m: np.ndarray, weights: np.ndarray) -> TrackResult:
+        """Advance one frame with the detections' table-frame xy (M, 2) and weights (M,) in (0, 1]. Never raises."""
+        points_m = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+        weights = np.asarray(weights, dtype=np.float64).reshape(-1)
+        finite = np.all(np.isfinite(points_m), axis=1)
+        points_m, weights = points_m[finite], weights[finite]
+        index_map = np.nonzero(finite)[0]
+        prev = self._pos
+        assign = None
+        if prev is not None:
+            assign = self._associate(points_m)
+            if int((assign >= 0).sum()) < self.cfg.min_visible:  # the track broke: start afresh from the clip
+                assign = None
+        if assign is None:
+            assign = self._initialise(points_m)
+            prev = None
+            if assign is None:
+                return self._lost(f"cannot order the markers from the clip ({len(points_m)} blobs)", self._pos)
+        seen = assign >= 0
+        n_seen = int(seen.sum())
+        if n_seen < self.cfg.min_visible:
+            return self._lost(f"only {n_seen} markers seen (< {self.cfg.min_visible})", prev)
+        pos = self._fill(points_m, assign, prev)
+        gap = self._longest_gap(seen)
+        det_index = np.where(seen, index_map[np.maximum(assign, 0)], -1)
+        conf = np.where(seen, weights[np.maximum(assign, 0)], 0.0)
+        # state update
+        if prev is not None:
+            new_vel = pos - prev
+            self._vel = np.where(seen[:, None], new_vel, self._vel * self.cfg.hidden_velocity_decay)
+        self._hidden_for = np.where(seen, 0, self._hidden_for + 1)
+        self._pos = pos
+        if prev is None:
+            self._history.clear()
+        self._history.append((pos.copy(), seen.copy()))
+        self._lost_frames = 0
+        if gap > self.cfg.max_gap:
+            return self._result(pos, seen, det_index, conf, SensorStatus.LOST, f"{gap} consecutive markers hidden (> {self.cfg.max_gap})")
+        if int(self._hidden_for.max()) > self.cfg.max_hidden_frames:
+            k = int(np.argmax(self._hidden_for))
+            return self._result(pos, seen, det_index, conf, SensorStatus.LOST, f"marker {k} hidden for {self._hidden_for[k]} frames")
+        if n_seen < self.n or np.any(conf[seen] < 1.0):
+            hidden = np.nonzero(~seen)[0].tolist()
+            return self._result(pos, seen, det_index, conf, SensorStatus.DEGRADED, f"hidden markers {hidden}" if hidden else "partly hidden markers")
+        return self._result(pos, seen, det_index, conf, SensorStatus.OK, "")
+
+    def miss(self, reason: str) -> TrackResult:
+        """A frame with nothing usable (bad image, no markers): lost status, the state is kept for a short while."""
+        return self._lost(reason, self._pos)
+
+    # ------------------------------------------------------------------ internals
+    def _result(self, pos, seen, det_index, conf, status, reason) -> TrackResult:
+        return TrackResult(pos.copy(), seen.copy(), det_index.astype(int), conf.astype(np.float64), status, reason)
+
+    def _lost(self, reason: str, prev: np.ndarray | None) -> TrackResult:
+        self._lost_frames += 1
+        if self._pos is not None and self._lost_frames > self.cfg.max_hidden_frames:
+            self.reset()
+            self._lost_frames = self.cfg.max_hidden_frames + 1
+        pos = prev.copy() if prev is not None else np.tile(self.clip_xy_m, (self.n, 1))
+        none = np.zeros(self.n, dtype=bool)
+        return TrackResult(pos, none, np.full(self.n, -1), np.zeros(self.n), SensorStatus.LOST, reason)
+
+    @staticmethod
+    def _longest_gap(seen: np.ndarray) -> int:
+        best = run = 0
+        for s in seen:
+            run = 0 if s else run + 1
+            best = max(best, run)
+        return best
+
+    def _initialise(self, pts: np.ndarray) -> np.ndarray | None:
+        """Grow the chain from the clip. Returns assign (N,) detection index or −1, or None if it cannot."""
+        assign = np.full(self.n, -1)
+        used = np.zeros(len(pts), dtype=bool)
+        if len(pts) == 0:
+            return None
+        d0 = np.linalg.norm(pts - self.clip_xy_m, axis=1)
+        j0 = int(np.argmin(d0))
+        if d0[j0] <= self.cfg.clip_tolerance_m:
+            assign[0], used[j0] = j0, True
+            last, last_k = pts[j0], 0
+        else:
+            last, last_k = self.clip_xy_m, 0
+        direction = None
+        k = 1
+        while k < self.n:
+            best, best_cost, best_step = -1, np.inf, 0
+            for step in range(1, self.cfg.max_gap + 2):
+                if k - 1 + step >= self.n:
+                    break
+                reach = self.max_chord_m * (k - 1 + step - last_k)
+                d = np.linalg.norm(pts - last, axis=1)
+                cand = np.nonzero((~used) & (d <= reach) & (d >= 0.3 * self.spacing_m))[0]
+                for j in cand:
+                    expected = self.spacing_m * (k - 1 + step - last_k)
+                    cost = abs(d[j] - expected) / self.spacing_m
+                    if direction is not None:
+                        cost += 0.5 * (1.0 - float(np.dot((pts[j] - last) / d[j], direction)))
+                    cost += 0.5 * (step - 1)
+                    if cost < best_cost:
+                        best, best_cost, best_step = int(j), cost, step
+                if best >= 0:
+                    break
+            if best < 0:
+                break
+            kk = k - 1 + best_step
+            assign[kk], used[best] = best, True
+            direction = (pts[best] - last) / max(np.linalg.norm(pts[best] - last), 1e-9)
+            last, last_k = pts[best], kk
+            k = kk + 1
+        if int((assign >= 0).sum()) < self.cfg.min_visible:
+            return None
+        return assign
+
+    def _match(self, pts: np.ndarray, pred: np.ndarray, gate: np.ndarray, rows: np.ndarray, free: np.ndarray) -> dict[int, int]:
+        """Optimal assignment of markers `rows` to detections `free` against predictions pred (N, 2) with per-marker gates."""
+        if len(rows) == 0 or len(free) == 0:
+            return {}
+        n = self.n
+        cand = pts[free]
+        diff = pred[rows][:, None, :] - cand[None, :, :]
+        cost = np.einsum("rmk,rmk->rm", diff, diff)
+        for nb in (-1, 1):  # inextensibility: the detection must be within reach of both neighbours' predictions
+            idx = rows + nb
+            valid = (idx >= 0) & (idx < n)
+            dn = np.linalg.norm(pred[np.clip(idx, 0, n - 1)][:, None, :] - cand[None, :, :], axis=2)
+            cost += np.where(valid[:, None], 4.0 * np.maximum(dn - self.max_chord_m, 0.0) ** 2, 0.0)
+        g2 = (gate[rows] ** 2)[:, None]
+        cost = np.where(cost > g2, _BIG, cost)
+        r = len(rows)
+        full = np.full((r, len(free) + r), _BIG)
+        full[:, : len(free)] = cost
+        full[np.arange(r), len(free) + np.arange(r)] = g2[:, 0]
+        ri, ci = linear_sum_assignment(full)
+        return {int(rows[a]): int(free[c]) for a, c in zip(ri, ci) if c < len(free) and full[a, c] < _BIG}
+
+    def _associate(self, pts: np.ndarray) -> np.ndarray:
+        """Detections → markers: assignment against the constant-velocity predictions, a second pass for the markers
+        left over against their fill-in from the matched ones, then the chord check."""
+        n, m = self.n, len(pts)
+        assign = np.full(n, -1)
+        if m == 0:
+            return assign
+        cfg = self.cfg
+        pred = self._pos + cfg.velocity_gain * self._vel
+        pred[0] = self._pos[0] if self._hidden_for[0] == 0 else self.clip_xy_m
+        speed = np.linalg.norm(self._vel, axis=1)
+        gate = np.minimum(cfg.gate_m + cfg.gate_speed_gain * speed, cfg.gate_max_m)
+        for k, j in self._match(pts, pred, gate, np.arange(n), np.arange(m)).items():
+            assign[k] = j
+        self._chord_check(pts, assign, pred)
+        missing = np.nonzero(assign < 0)[0]
+        if 0 < len(missing) < n - 1:
+            filled = self._fill(pts, assign, self._pos)
+            free = np.setdiff1d(np.arange(m), assign[assign >= 0])
+            seen_k = np.nonzero(assign >= 0)[0]
+            end = missing > (seen_k.max() if len(seen_k) else -1)  # hidden stretch at the gripper end: uncertain
+            gate2 = gate.copy()
+            gate2[missing[end]] = np.minimum(gate[missing[end]] + cfg.gate_growth_m * (self._hidden_for[missing[end]] + 1), cfg.gate_max_m)
+            for k, j in self._match(pts, filled, gate2, missing, free).items():
+                assign[k] = j
+            self._chord_check(pts, assign, filled)
+        return assign
+
+    def _chord_check(self, pts: np.ndarray, assign: np.ndarray, pred: np.ndarray) -> None:
+        """Unmatch, in place, the worse (farther from its prediction) of any matched neighbours farther apart than allowed."""
+        for _ in range(self.n):
+            bad = None
+            for k in range(self.n - 1):
+                a, b = assign[k], assign[k + 1]
+                if a >= 0 and b >= 0 and np.linalg.norm(pts[a] - pts[b]) > self.max_chord_m:
+                    bad = k if np.linalg.norm(pts[a] - pred[k]) >= np.linalg.norm(pts[b] - pred[k + 1]) else k + 1
+                    break
+            if bad is None:
+                return
+            assign[bad] = -1
+
+    def _fill(self, pts: np.ndarray, assign: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
+        """Positions (N, 2): measured where seen, filled in elsewhere, then chain-constrained."""
+        n = self.n
+        seen = assign >= 0
+        pos = np.zeros((n, 2))
+        pos[seen] = pts[assign[seen]]
+        if prev is None:  # initialisation: straight-line interpolation between the seen markers
+            ks = np.nonzero(seen)[0]
+            anchors_k = np.concatenate([[0], ks]) if not seen[0] else ks
+            anchors_p = np.vstack([self.clip_xy_m, pos[ks]]) if not seen[0] else pos[ks]
+            for d in range(2):
+                pos[:, d] = np.interp(np.arange(n), anchors_k, anchors_p[:, d])
+            if ks[-1] < n - 1 and len(anchors_k) >= 2:
+                step = (anchors_p[-1] - anchors_p[-2]) / max(anchors_k[-1] - anchors_k[-2], 1)
+                for k in range(ks[-1] + 1, n):
+                    pos[k] = pos[k - 1] + step
+            return self._constrain(pos, seen)
+        k = 0
+        while k < n:
+            if seen[k]:
+                k += 1
+                continue
+            a = k - 1
+            b = k
+            while b < n and not seen[b]:
+                b += 1
+            hidden = np.arange(k, b)
+            if a >= 0 and b < n:  # interior gap: remembered shape, rigid motion of the seen markers around it
+                anchors = [i for i in (a - 1, a, b, b + 1) if 0 <= i < n and seen[i]]
+                src = self._shape_memory(hidden, anchors, prev)
+                rot, tr = _rigid_2d(src[anchors], pos[anchors])
+                pos[hidden] = src[hidden] @ rot.T + tr
+            elif a < 0 and b < n:  # clip side hidden: marker 0 is at the clip
+                pos[0] = self.clip_xy_m
+                if b > 1:
+                    anchors = [i for i in (b, b + 1) if i < n and seen[i]]
+                    src = self._shape_memory(hidden[1:], anchors, prev)
+                    rot, tr = _rigid_2d(np.vstack([prev[0], src[anchors]]), np.vstack([pos[0], pos[anchors]]))
+                    pos[1:b] = src[1:b] @ rot.T + tr
+            elif a >= 1 and self.cfg.end_fill == "rigid":  # gripper side hidden: remembered shape moved with the last seen
+                anchors = [i for i in (a - 2, a - 1, a) if i >= 0 and seen[i]]
+                src = self._shape_memory(hidden, anchors, prev)
+                rot, tr = _rigid_2d(src[anchors], pos[anchors])
+                pos[hidden] = src[hidden] @ rot.T + tr
+            else:  # gripper side hidden: decaying constant-velocity extrapolation
+                pos[hidden] = prev[hidden] + self.cfg.velocity_gain * self._vel[hidden]
+                if a < 0:
+                    pos[0] = self.clip_xy_m
+            k = b
+        return self._constrain(pos, seen)
+
+    def _shape_memory(self, hidden: np.ndarray, anchors: list[int], prev: np.ndarray) -> np.ndarray:
+        """The newest remembered positions (N, 2) in which `hidden` and `anchors` were all seen (else `prev`).
+
+        Moving that measured shape, rather than last frame's filled-in one, keeps fill-in noise from accumulating.
+        """
+        need = np.concatenate([hidden, np.asarray(anchors, dtype=int)])
+        for pos, seen in reversed(self._history):
+            if seen[need].all():
+                return pos
+        return prev
+
+    def _constrain(self, pos: np.ndarray, seen: np.ndarray) -> np.ndarray:
+        """Project hidden markers so every chord to a neighbour is ≤ the arc spacing (a few Gauss–Seidel sweeps)."""
+        if seen.all():
+            return pos
+        fixed = seen.copy()
+        fixed[0] = True  # at the clip or seen
+        s = self.spacing_m
+        for _ in range(10):
+            moved = False
+            for k in list(range(self.n - 1)) + list(range(self.n - 2, -1, -1)):
+                i, j = k, k + 1
+                d = pos[j] - pos[i]
+                L = float(np.linalg.norm(d))
+                if L <= s or L < 1e-12:
+                    continue
+                moved = True
+                corr = (L - s) * d / L
+                if fixed[i] and fixed[j]:
+                    continue
+                if fixed[i]:
+                    pos[j] -= corr
+                elif fixed[j]:
+                    pos[i] += corr
+                else:
+                    pos[i] += 0.5 * corr
+                    pos[j] -= 0.5 * corr
+            if not moved:
+                break
+        return pos

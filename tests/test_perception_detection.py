@@ -1,0 +1,122 @@
+"""Detection + back-projection against truth on rendered frames; bad frames give 'lost', never an exception."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coiler.interfaces import KeypointSensor
+from coiler.types import Frame, SensorStatus
+from perception.camera_model import CameraPose, Intrinsics, PinholeCamera
+from perception.config import load_perception_config
+from perception.sensor import MarkerSensor
+from perception_scene import BEAD_RADIUS_M, TEST_CAMERA, Scene, true_calibration, wavy_fiber
+
+SPACING_M = 0.05  # 0.6 m fiber, 13 markers
+
+
+@pytest.fixture(scope="module")
+def scene():
+    sc = Scene()
+    truth = wavy_fiber(13, SPACING_M, 0.3, 0.0)
+    sc.add_beads(np.column_stack([truth, np.full(13, BEAD_RADIUS_M)]))
+    yield sc
+    sc.close()
+
+
+def _sensor(dims: int = 2) -> MarkerSensor:
+    cfg = load_perception_config()
+    if dims != 2:
+        cfg = cfg.model_copy(update={"output_dims": dims})
+    return MarkerSensor(cfg, true_calibration(), SPACING_M, (0.0, 0.0))
+
+
+def test_sensor_satisfies_protocol():
+    assert isinstance(_sensor(), KeypointSensor)
+
+
+def test_projection_and_back_projection_are_inverse():
+    cam = PinholeCamera(Intrinsics.from_camera_config(TEST_CAMERA, (0.0, 1.0)), CameraPose.from_look_at(TEST_CAMERA.position_m, TEST_CAMERA.look_at_m, TEST_CAMERA.up))
+    rng = np.random.default_rng(1)
+    pts = np.column_stack([rng.uniform(-0.1, 1.0, 50), rng.uniform(-0.5, 0.5, 50), np.full(50, 0.004)])
+    uv = cam.project(pts)
+    np.testing.assert_allclose(cam.back_project(uv, 0.004), pts, atol=1e-9)
+    # the optical axis passes through the look-at point at the principal point (measured coords = ideal − offset)
+    np.testing.assert_allclose(cam.project(np.array([TEST_CAMERA.look_at_m])), [[319.5, 238.5]], atol=1e-9)
+    depth = (pts @ cam.pose.rotation_tc.T + cam.pose.translation_tc_m)[:, 2]
+    np.testing.assert_allclose(cam.at_depth(uv, depth), pts, atol=1e-9)
+
+
+@pytest.mark.parametrize("phase", [0.0, 1.3, 2.6])
+def test_rendered_markers_back_project_within_a_millimetre(scene, phase):
+    truth = wavy_fiber(13, SPACING_M, 0.35, phase)
+    scene.move_beads(np.column_stack([truth, np.full(13, BEAD_RADIUS_M)]))
+    rgb, depth = scene.render()
+    sensor = _sensor()
+    kp = sensor.step(Frame(rgb, depth, 1.5))
+    assert kp.status == SensorStatus.OK, sensor.last_reason
+    assert kp.positions_m.shape == (13, 2) and kp.timestamp_s == 1.5
+    err_mm = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
+    assert np.median(err_mm) < 0.8 and err_mm.max() < 1.5, err_mm.round(2)
+    np.testing.assert_array_equal(kp.confidence, np.ones(13))
+    # order: each estimate is nearest to its own true marker
+    nearest = np.argmin(np.linalg.norm(kp.positions_m[:, None] - truth[None], axis=2), axis=1)
+    np.testing.assert_array_equal(nearest, np.arange(13))
+
+
+def test_three_d_output_uses_depth(scene):
+    truth = wavy_fiber(13, SPACING_M, 0.2, 0.5)
+    lifted = np.column_stack([truth, np.full(13, BEAD_RADIUS_M)])
+    lifted[6:9, 2] += 0.03  # three beads lifted 3 cm off the table
+    scene.move_beads(lifted)
+    rgb, depth = scene.render()
+    kp = _sensor(dims=3).step(Frame(rgb, depth, 0.0))
+    assert kp.status == SensorStatus.OK and kp.positions_m.shape == (13, 3)
+    err_mm = np.linalg.norm(kp.positions_m - lifted, axis=1) * 1e3
+    assert err_mm.max() < 3.0, err_mm.round(2)
+
+
+def test_a_box_hiding_three_markers_gives_degraded_with_zero_confidence(scene):
+    truth = wavy_fiber(13, SPACING_M, 0.3, 0.0)
+    scene.move_beads(np.column_stack([truth, np.full(13, BEAD_RADIUS_M)]))
+    sensor = _sensor()
+    rgb, depth = scene.render()
+    assert sensor.step(Frame(rgb, depth, 0.0)).status == SensorStatus.OK
+    centre = truth[6]
+    box = scene.add_box([centre[0], centre[1], 0.03], [0.07, 0.04, 0.01])  # an "arm" just above markers 5..7
+    try:
+        rgb, depth = scene.render()
+    finally:
+        scene.remove(box)
+    kp = sensor.step(Frame(rgb, depth, 0.1))
+    assert kp.status == SensorStatus.DEGRADED
+    hidden = np.nonzero(kp.confidence == 0)[0].tolist()
+    assert hidden == [5, 6, 7]
+    err_mm = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
+    assert err_mm.max() < 1.5, err_mm.round(2)  # filled in from the previous shape (static fiber: exact)
+
+
+@pytest.mark.parametrize(
+    "frame",
+    [
+        Frame(np.zeros((480, 640, 3), np.uint8), None, 0.0),  # black
+        Frame(np.zeros((0, 0, 3), np.uint8), None, 0.0),  # empty
+        Frame(np.zeros((240, 320, 3), np.uint8), None, 0.0),  # wrong size
+        Frame(np.zeros((480, 640), np.uint8), None, 0.0),  # no channels
+        Frame(np.full((480, 640, 3), 0.5, np.float32), None, 0.0),  # wrong dtype
+        Frame(None, None, 0.0),  # no image at all
+        "not a frame",
+    ],
+)
+def test_bad_frames_are_lost_not_exceptions(frame):
+    kp = _sensor().step(frame)
+    assert kp.status == SensorStatus.LOST
+    assert kp.positions_m.shape == (13, 2) and np.all(kp.confidence == 0)
+
+
+def test_red_table_full_of_blobs_is_lost_not_garbage():
+    rng = np.random.default_rng(3)
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    rgb[rng.random((480, 640)) < 0.02] = (255, 0, 0)  # salt noise in the marker colour
+    kp = _sensor().step(Frame(rgb, None, 0.0))
+    assert kp.status == SensorStatus.LOST

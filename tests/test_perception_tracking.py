@@ -1,0 +1,132 @@
+"""Ordering and identity through occlusion, spurious blobs and a self-crossing (synthetic detections, table frame)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coiler.types import SensorStatus
+from perception.config import TrackingConfig
+from perception.tracking import MarkerTracker
+from perception_scene import fiber_chain, wavy_fiber
+
+S = 0.05  # arc spacing (0.6 m fiber)
+N = 13
+
+
+def _tracker() -> MarkerTracker:
+    return MarkerTracker(TrackingConfig(), S, (0.0, 0.0))
+
+
+def _shuffled(points, rng, noise_m=0.0003):
+    """Detections as a camera gives them: unordered, with centroid noise."""
+    order = rng.permutation(len(points))
+    return points[order] + rng.normal(0.0, noise_m, (len(points), 2)), order
+
+
+def _moving_fiber(t: int) -> np.ndarray:
+    """A fiber whose gripper end is dragged sideways: link angles grow with t (≈ 3–6 mm per frame at the end)."""
+    k = np.arange(N - 1)
+    angles = 0.25 * np.sin(2 * np.pi * k / (N - 1) + 0.05 * t) + 0.006 * t * (k / (N - 1)) ** 2
+    return fiber_chain(N, S, angles)
+
+
+def test_initial_ordering_from_the_clip_on_unordered_detections():
+    rng = np.random.default_rng(0)
+    truth = wavy_fiber(N, S, 0.4, 0.7)
+    det, _ = _shuffled(truth, rng)
+    res = _tracker().update(det, np.ones(N))
+    assert res.status == SensorStatus.OK
+    np.testing.assert_allclose(res.positions_m, truth, atol=0.002)
+
+
+def test_identity_kept_through_occlusion_of_three_consecutive_markers():
+    rng = np.random.default_rng(1)
+    tr = _tracker()
+    hidden_windows = {range(10, 25): [5, 6, 7], range(35, 50): [10, 11, 12]}
+    for t in range(70):
+        truth = _moving_fiber(t)
+        hidden = next((h for w, h in hidden_windows.items() if t in w), [])
+        visible = np.setdiff1d(np.arange(N), hidden)
+        det, order = _shuffled(truth[visible], rng)
+        res = tr.update(det, np.ones(len(det)))
+        err = np.linalg.norm(res.positions_m - truth, axis=1)
+        seen = res.confidence > 0
+        np.testing.assert_array_equal(np.nonzero(~seen)[0], hidden)
+        # every seen marker carries its own detection (identity), within the centroid noise
+        assert np.all(err[seen] < 0.002), (t, err.round(4))
+        # filled-in markers stay near the truth (previous shape + arc length), no wild guesses
+        assert np.all(err[~seen] < 0.012), (t, err.round(4))
+        assert res.status == (SensorStatus.DEGRADED if hidden else SensorStatus.OK)
+
+
+def test_spurious_blobs_near_markers_do_not_steal_identities():
+    rng = np.random.default_rng(2)
+    tr = _tracker()
+    for t in range(40):
+        truth = _moving_fiber(t)
+        clutter = np.array([truth[4] + [0.0, 0.012], 0.5 * (truth[8] + truth[9]) + [0.004, 0.0], [0.3, 0.3]])
+        visible = np.setdiff1d(np.arange(N), [4] if 15 <= t < 25 else [])  # marker 4 hidden, a blob right beside it
+        det, _ = _shuffled(np.vstack([truth[visible], clutter]), rng)
+        res = tr.update(det, np.ones(len(det)))
+        err = np.linalg.norm(res.positions_m - truth, axis=1)
+        assert np.all(err[res.confidence > 0] < 0.002), (t, err.round(4))
+        if 15 <= t < 25:
+            assert res.confidence[4] == 0.0
+
+
+def _loop_fiber(t: int) -> np.ndarray:
+    """Markers 0–6 straight along +x; the rest turns back in a loop whose tail sweeps across the straight part."""
+    angles = np.zeros(N - 1)
+    turn = np.radians([90.0, 150.0, 200.0, 240.0, 260.0, 270.0])
+    angles[6:] = turn - np.radians(1.0) * t  # the loop swings (tail ≈ 3.5 mm/frame) across the straight part
+    return fiber_chain(N, S, angles)
+
+
+def test_self_crossing_does_not_swap_identities():
+    rng = np.random.default_rng(4)
+    tr = _tracker()
+    closest = np.inf
+    for t in range(60):
+        truth = _loop_fiber(t)
+        d = np.linalg.norm(truth[:8, None] - truth[None, 9:], axis=2)
+        closest = min(closest, d.min())
+        # beads closer than a bead diameter merge into one blob at their midpoint
+        pts = [truth[k] for k in range(N)]
+        keep = np.ones(N, bool)
+        for i in range(N):
+            for j in range(i + 2, N):
+                if keep[i] and keep[j] and np.linalg.norm(truth[i] - truth[j]) < 0.008:
+                    pts[i] = 0.5 * (truth[i] + truth[j])
+                    keep[j] = False
+        det, _ = _shuffled(np.array(pts)[keep], rng)
+        res = tr.update(det, np.ones(len(det)))
+        err = np.linalg.norm(res.positions_m - truth, axis=1)
+        assert np.all(err < 0.006), (t, err.round(4))
+    assert closest < 0.002  # the scenario really did bring two distant markers on top of each other
+
+
+def test_long_blackout_is_lost_then_reinitialises():
+    tr = _tracker()
+    truth = wavy_fiber(N, S, 0.3, 0.0)
+    assert tr.update(truth, np.ones(N)).status == SensorStatus.OK
+    for _ in range(TrackingConfig().max_hidden_frames + 2):
+        res = tr.miss("black frame")
+        assert res.status == SensorStatus.LOST and np.all(res.confidence == 0)
+    assert not tr.initialised
+    res = tr.update(truth[::-1].copy(), np.ones(N))
+    assert res.status == SensorStatus.OK
+    np.testing.assert_allclose(res.positions_m, truth, atol=1e-9)
+
+
+def test_too_few_markers_is_lost():
+    truth = wavy_fiber(N, S, 0.3, 0.0)
+    tr = _tracker()
+    tr.update(truth, np.ones(N))
+    res = tr.update(truth[:4], np.ones(4))
+    assert res.status == SensorStatus.LOST and "4 blobs" in res.reason
+
+
+def test_bad_spacing_is_rejected_at_setup():
+    with pytest.raises(ValueError, match="spacing_m"):
+        MarkerTracker(TrackingConfig(), 0.0, (0.0, 0.0))

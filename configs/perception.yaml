@@ -8,8 +8,8 @@ detection:
   max_area_px: 600
   partial_area_fraction: 0.5
   merge_area_fraction: 1.6
-  pixel_offset_px: [0.0, 1.0]      # PyBullet TinyRenderer convention (measured); [0, 0] on a real camera
-  marker_centre_height_m: 0.004    # 8 mm beads resting on the table
+  pixel_offset_px: [0.0, 0.0]      # sim_rig/camera.py already corrects TinyRenderer's (0, +1) px; [0, 0] on a real camera too
+  marker_centre_height_m: 0.0005   # beads are centred on the fiber axis, a fiber radius (0.5 mm) above the table
   marker_diameter_m: 0.008
 tracking:
   n_markers: 13

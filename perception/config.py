@@ -41,11 +41,12 @@ class DetectionConfig(StrictModel):
         default=1.6, gt=1.0, description="a blob larger than this multiple of the expected bead area holds two touching beads"
     )
     pixel_offset_px: tuple[float, float] = Field(
-        default=(0.0, 1.0),
-        description="added to measured pixel coordinates before the intrinsics; (0, 1) for PyBullet TinyRenderer, (0, 0) for a real camera",
+        default=(0.0, 0.0),
+        description="added to measured pixel coordinates before the intrinsics: (0, 0) for a real camera and for sim_rig's camera "
+        "(which corrects TinyRenderer in its projection matrix); (0, 1) for raw TinyRenderer with the textbook matrix",
     )
     marker_centre_height_m: float = Field(
-        default=0.004, ge=0.0, le=0.1, description="height of the bead centres above the table: the back-projection plane (m)"
+        default=0.0005, ge=0.0, le=0.1, description="height of the bead centres above the table: the back-projection plane (m)"
     )
     marker_diameter_m: float = Field(default=0.008, gt=0.0, le=0.05, description="bead diameter (m): expected blob area, depth offset")
 

@@ -1,7 +1,8 @@
 """A minimal PyBullet scene for the perception tests: table, red 8 mm beads, an occluding box, an overhead camera.
 
 The camera renders through TinyRenderer with the projection matrix built from (fx, fy, cx, cy) the usual
-OpenGL way, as a simulated rig does; the true pose for comparisons is `CameraPose.from_look_at`.
+OpenGL way with the principal point shifted by the renderer's measured sampling offset (0, +1) px, as
+sim_rig/camera.py does, so images obey the OpenCV convention; the true pose is `CameraPose.from_look_at`.
 """
 
 from __future__ import annotations
@@ -13,25 +14,31 @@ from coiler.schemas import CameraConfig
 from perception.calibration import CalibrationResult
 from perception.camera_model import CameraPose, Intrinsics
 
+#: TinyRenderer's sampling offset relative to OpenCV pixel centres (measured: spheres render 1 px high otherwise)
+RENDERER_OFFSET_PX = (0.0, 1.0)
+#: Kinect-v2-like intrinsics scaled to 640×480 (as the rig's camera), 1.2 m above the table
 TEST_CAMERA = CameraConfig(
-    width_px=640, height_px=480, fx_px=530.0, fy_px=530.0, cx_px=319.5, cy_px=239.5,
+    width_px=640, height_px=480, fx_px=480.61, fy_px=480.61, cx_px=319.5, cy_px=239.5,
     position_m=(0.47, 0.02, 1.20), look_at_m=(0.45, 0.0, 0.0), up=(1.0, 0.0, 0.0),
 )
 BEAD_RADIUS_M = 0.004
+#: bead centres sit on the fiber centre line, a fiber radius above the table (sim_rig/fiber.py)
+BEAD_Z_M = 0.0005
 
 
-def projection_matrix(cam: CameraConfig) -> list[float]:
+def projection_matrix(cam: CameraConfig, offset_px=RENDERER_OFFSET_PX) -> list[float]:
     w, h, n, f = cam.width_px, cam.height_px, cam.near_m, cam.far_m
+    cx, cy = cam.cx_px + offset_px[0], cam.cy_px + offset_px[1]
     m = np.array([
-        [2 * cam.fx_px / w, 0, 1 - 2 * cam.cx_px / w, 0],
-        [0, 2 * cam.fy_px / h, 2 * cam.cy_px / h - 1, 0],
+        [2 * cam.fx_px / w, 0, 1 - 2 * cx / w, 0],
+        [0, 2 * cam.fy_px / h, 2 * cy / h - 1, 0],
         [0, 0, -(f + n) / (f - n), -2 * f * n / (f - n)],
         [0, 0, -1, 0],
     ])
     return m.T.flatten().tolist()
 
 
-def true_calibration(cam: CameraConfig = TEST_CAMERA, pixel_offset=(0.0, 1.0)) -> CalibrationResult:
+def true_calibration(cam: CameraConfig = TEST_CAMERA, pixel_offset=(0.0, 0.0)) -> CalibrationResult:
     """The exact camera (what a perfect calibration would give)."""
     return CalibrationResult(CameraPose.from_look_at(cam.position_m, cam.look_at_m, cam.up), Intrinsics.from_camera_config(cam, pixel_offset), 0.0, 0)
 
@@ -39,7 +46,7 @@ def true_calibration(cam: CameraConfig = TEST_CAMERA, pixel_offset=(0.0, 1.0)) -
 class Scene:
     """A pybullet DIRECT client with an optional table; add beads / boxes, render RGB + metric depth."""
 
-    def __init__(self, cam: CameraConfig = TEST_CAMERA, table: bool = True) -> None:
+    def __init__(self, cam: CameraConfig = TEST_CAMERA, table: bool = True, offset_px=RENDERER_OFFSET_PX) -> None:
         self.cam = cam
         self.client = p.connect(p.DIRECT)
         self.beads: list[int] = []
@@ -47,7 +54,7 @@ class Scene:
             vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[1.2, 1.0, 0.01], rgbaColor=[0.55, 0.47, 0.38, 1], physicsClientId=self.client)
             p.createMultiBody(0, -1, vs, [0.45, 0.0, -0.01], physicsClientId=self.client)
         self._view = p.computeViewMatrix(cam.position_m, cam.look_at_m, cam.up, physicsClientId=self.client)
-        self._proj = projection_matrix(cam)
+        self._proj = projection_matrix(cam, offset_px)
 
     def close(self) -> None:
         p.disconnect(self.client)

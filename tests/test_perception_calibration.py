@@ -38,7 +38,7 @@ def shots():
 
 
 def _intrinsics():
-    return Intrinsics.from_camera_config(TEST_CAMERA, (0.0, 1.0))
+    return Intrinsics.from_camera_config(TEST_CAMERA, (0.0, 0.0))
 
 
 def test_recovers_known_camera_pose_within_1mm_and_0p1deg(shots):
@@ -52,9 +52,9 @@ def test_recovers_known_camera_pose_within_1mm_and_0p1deg(shots):
 
 
 def test_wrong_pixel_convention_is_visible_as_a_pose_error(shots):
-    """The +1 px row offset matters: without it the pose absorbs a 1 px image shift (≈ 1.2 m / f ≈ 2 mm of camera shift)."""
+    """A 1 px slip of the pixel convention is not harmless: the pose absorbs it as ≈ 1.2 m / f ≈ 2.5 mm of camera shift."""
     cfg, images, _ = shots
-    res = estimate_camera_pose(images, Intrinsics.from_camera_config(TEST_CAMERA, (0.0, 0.0)), cfg)
+    res = estimate_camera_pose(images, Intrinsics.from_camera_config(TEST_CAMERA, (0.0, 1.0)), cfg)
     truth = CameraPose.from_look_at(TEST_CAMERA.position_m, TEST_CAMERA.look_at_m, TEST_CAMERA.up)
     assert np.linalg.norm(res.pose.centre_m - truth.centre_m) > 1.5e-3
 

@@ -41,6 +41,9 @@ class MarkerSensor:
         clip_xy = np.asarray(clip_xy_m, dtype=np.float64).reshape(2)
         self.detector = MarkerDetector(cfg.detection, self._expected_area_px(clip_xy))
         self.tracker = MarkerTracker(cfg.tracking, spacing_m, clip_xy)
+        k = calibration.intrinsics
+        px_per_m = math.sqrt(k.fx_px * k.fy_px) / max(float(self.camera.centre_m[2] - self._plane_z), 1e-3)
+        self._roi_margin_px = (cfg.tracking.gate_max_m + cfg.detection.marker_diameter_m) * px_per_m * 1.5 + 3.0
         self._z = np.full(self.n, self._plane_z)
         self.last_reason = ""
         self.last_track: TrackResult | None = None
@@ -96,7 +99,7 @@ class MarkerSensor:
             if problem:
                 return self._emit(self.tracker.miss(problem), ts)
             depth = frame.depth_m if self.dims == 3 and isinstance(frame.depth_m, np.ndarray) else None
-            det = self.detector.detect(frame.rgb, depth)
+            det = self._detect(frame.rgb, depth)
             self.last_detections = det
             if len(det) == 0:
                 return self._emit(self.tracker.miss("no markers in the frame"), ts)
@@ -108,6 +111,35 @@ class MarkerSensor:
             return self._emit(track, ts)
         except Exception as err:  # noqa: BLE001 - the hot path reports, it never raises
             return self._emit(self.tracker.miss(f"internal error: {type(err).__name__}: {err}"), ts)
+
+    def _roi(self) -> tuple[int, int, int, int] | None:
+        """Pixel box (x0, y0, x1, y1) around the tracker's predictions, widened by the largest gate; None = whole image."""
+        pred = self.tracker.predicted_m()
+        if pred is None:
+            return None
+        pts = np.column_stack([pred, np.full(len(pred), self._plane_z)])
+        uv = self.camera.project(pts)
+        if not np.all(np.isfinite(uv)):
+            return None
+        h, w = self._shape[:2]
+        m = self._roi_margin_px
+        x0, y0 = np.floor(uv.min(axis=0) - m).astype(int)
+        x1, y1 = np.ceil(uv.max(axis=0) + m).astype(int) + 1
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            return None
+        return int(x0), int(y0), int(x1), int(y1)
+
+    def _detect(self, rgb: np.ndarray, depth: np.ndarray | None) -> Detections:
+        """Detect in the region of interest when tracking (the gate bounds where a marker can be), else everywhere."""
+        roi = self._roi()
+        if roi is None:
+            return self.detector.detect(rgb, depth)
+        x0, y0, x1, y1 = roi
+        det = self.detector.detect(rgb[y0:y1, x0:x1], None if depth is None else depth[y0:y1, x0:x1])
+        if len(det) == 0:
+            return det
+        return Detections(det.uv_px + (x0, y0), det.area_px, det.weight, det.depth_m)
 
     def _points(self, det: Detections) -> np.ndarray:
         """Table-frame bead centres (M, 3): on the bead-centre plane, or (3D, depth known) on the ray at depth + radius."""

@@ -91,6 +91,12 @@ class MarkerTracker:
     def initialised(self) -> bool:
         return self._pos is not None
 
+    def predicted_m(self) -> np.ndarray | None:
+        """(N, 2) where the markers are expected in the next frame (None before initialisation or after a lost frame)."""
+        if self._pos is None or self._lost_frames > 0:
+            return None
+        return self._pos + self.cfg.velocity_gain * self._vel
+
     # ------------------------------------------------------------------ public step
     def update(self, points_m: np.ndarray, weights: np.ndarray) -> TrackResult:
         """Advance one frame with the detections' table-frame xy (M, 2) and weights (M,) in (0, 1]. Never raises."""

@@ -21,6 +21,7 @@ class OSQPSettings(StrictModel):
     time_limit_s: float = Field(default=0.02, gt=0.0, description="wall-time cap of one solve (s); hitting it is a 'timeout'")
     rho: float = Field(default=0.1, gt=0.0, description="initial ADMM step size")
     adaptive_rho: bool = Field(default=True, description="let OSQP adapt rho")
+    check_termination: int = Field(default=5, ge=1, description="check the stopping criteria every this many iterations (OSQP default 25)")
 
 
 class MPCConfig(StrictModel):
@@ -43,8 +44,7 @@ class MPCConfig(StrictModel):
     workspace_max_m: list[float] = Field(default=[0.45, 0.0], description="gripper position box, upper corner (d values, table frame, m)")
     overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="|gripper − clip| ≤ fraction · fiber length")
     min_height_m: float = Field(default=0.005, description="gripper height above the table (3D tasks only; inactive for d = 2)")
-    slack_weight_linear: float = Field(default=1.0e4, gt=0.0, description="L1 penalty on the soft state constraints' slack (exact penalty)")
-    slack_weight_quadratic: float = Field(default=1.0e4, ge=0.0, description="L2 penalty on the slack")
+    cost_scale: float = Field(default=100.0, gt=0.0, description="the whole cost is multiplied by this inside the QP (numerical conditioning for OSQP's absolute tolerances; the reported cost is unscaled)")
     osqp: OSQPSettings = Field(default_factory=OSQPSettings)
 
     @model_validator(mode="after")

@@ -1,0 +1,122 @@
+"""`coiler bench mpc`: MPC solve time on seeded random problems of the real size, and the motion generator's step time.
+
+Problems: N = 13 keypoints in 2D, n_u = 3 (vx, vy, ωz), the shipped MPC config's horizon. Each problem is a fiber-like
+layout (clip → gripper along a random bend), a target displaced by a smooth random bending mode (≤ ~6 cm), and a
+Jacobian shaped like a dragged rod (keypoint i follows the gripper with weight s_i = arc fraction, the rotation moves
+it ∝ s_i² about the gripper) plus noise; f0 = J·u_ref plus creep noise. Each problem runs `--ticks` closed-loop
+ticks on that linear plant (with a 20 % Jacobian mismatch), so warm starts and matrix updates are exercised as in the
+loop. Timing: wall time of `LinearizedMPC.solve` (build numbers + OSQP update + solve). Motion: `TwistMotion.step` on
+the shipped robot/motion configs with a twist that changes every 10 ms (IK recomputed) — the loop's pattern.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import Counter
+
+import numpy as np
+
+from coiler.config import config_root, load, load_named
+from coiler.schemas import RobotConfig
+from coiler.types import JointState
+from controllers.config import MotionConfig, MPCConfig
+from controllers.motion import TwistMotion
+from controllers.mpc import LinearizedMPC
+
+N_KEYPOINTS, DIM, N_U = 13, 2, 3
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random problems (default 0)")
+    parser.add_argument("--problems", type=int, default=50, help="number of random problems (default 50)")
+    parser.add_argument("--ticks", type=int, default=20, help="closed-loop ticks per problem (default 20)")
+    parser.add_argument("--mpc-config", default="mpc", help="MPC config name in configs/controllers/ or a YAML path (default mpc)")
+    parser.add_argument("--motion-steps", type=int, default=5000, help="motion generator servo steps to time (default 5000)")
+
+
+def random_problem(rng: np.random.Generator, length_m: float = 0.6) -> dict:
+    """One fiber-like problem: keypoints (N, 2), target (N, 2), Jacobian (2N, 3), clip (2,)."""
+    s = np.linspace(0.0, 1.0, N_KEYPOINTS)
+    clip = np.array([-0.25, -0.45])
+    heading = rng.uniform(-0.4, 0.4)
+    curvature = rng.uniform(-2.0, 2.0)
+    ang = heading + curvature * s * length_m
+    seg = np.diff(s)[:, None] * length_m * 0.9 * np.column_stack([np.cos(ang[1:]), np.sin(ang[1:])])
+    X = clip + np.vstack([np.zeros(2), np.cumsum(seg, axis=0)])
+    modes = np.column_stack([np.sin(np.pi * s / 2), np.sin(np.pi * s), np.sin(1.5 * np.pi * s)])
+    disp = modes @ rng.normal(0.0, 0.02, (3, 2))
+    target = X + disp
+    return {"X": X, "target": target, "clip": clip, "J": rod_jacobian(X, s, rng)}
+
+
+def rod_jacobian(X: np.ndarray, s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A dragged-rod-like keypoint Jacobian (2N, 3) at layout X, with 5 % noise."""
+    p = X[-1]
+    J = np.zeros((2 * N_KEYPOINTS, N_U))
+    for i in range(N_KEYPOINTS):
+        r = X[i] - p
+        J[2 * i : 2 * i + 2, :2] = s[i] * np.eye(2)
+        J[2 * i : 2 * i + 2, 2] = s[i] ** 2 * np.array([-r[1], r[0]])
+    return J * (1.0 + rng.normal(0.0, 0.05, J.shape))
+
+
+def bench_mpc(config: MPCConfig, seed: int, problems: int, ticks: int) -> dict:
+    rng = np.random.default_rng(seed)
+    mpc = LinearizedMPC(config, N_KEYPOINTS, DIM, N_U, fiber_length_m=0.6)
+    times, iters, statuses, final_err = [], [], Counter(), []
+    s = np.linspace(0.0, 1.0, N_KEYPOINTS)
+    for _ in range(problems):
+        prob = random_problem(rng)
+        X, target, clip = prob["X"].copy(), prob["target"], prob["clip"]
+        mpc.reset()
+        u = np.zeros(N_U)
+        for _ in range(ticks):
+            J = rod_jacobian(X, s, rng)
+            f0 = J @ u + rng.normal(0.0, 0.001, 2 * N_KEYPOINTS)
+            sol = mpc.solve(X, target, f0, J, u, u, clip_m=clip)
+            times.append(sol.solve_time_s)
+            iters.append(sol.iterations)
+            statuses[sol.status.value] += 1
+            J_true = J * (1.0 + rng.normal(0.0, 0.2, J.shape))
+            X = X + config.dt_s * (J_true @ sol.twist).reshape(N_KEYPOINTS, DIM)
+            u = sol.twist
+        final_err.append(float(np.mean(np.linalg.norm(X - target, axis=1))))
+    ms = np.array(times) * 1e3
+    return {
+        "solve_ms_median": float(np.median(ms)),
+        "solve_ms_p99": float(np.percentile(ms, 99)),
+        "solve_ms_max": float(ms.max()),
+        "iterations_median": float(np.median(iters)),
+        "statuses": dict(statuses),
+        "solves": len(times),
+        "qp_variables": mpc.n_z,
+        "qp_constraints": mpc.n_con,
+        "horizon": config.horizon,
+        "toy_final_shape_error_cm_mean": float(np.mean(final_err) * 100),
+    }
+
+
+def bench_motion(steps: int, seed: int) -> dict:
+    robot = load(RobotConfig, config_root() / "robot.yaml")
+    motion = TwistMotion(robot, load_named(MotionConfig, "controllers", "motion"))
+    motion.reset(JointState(positions_rad=np.array(robot.home_rad), velocities_rad_s=np.zeros(6), timestamp_s=0.0))
+    rng = np.random.default_rng(seed)
+    per_twist = max(1, round(robot.servo_hz * 0.01))
+    twist = np.zeros(3)
+    times = np.empty(steps)
+    for k in range(steps):
+        if k % per_twist == 0:
+            twist = np.clip(twist + rng.normal(0.0, 0.005, 3), [-0.05, -0.05, -0.3], [0.05, 0.05, 0.3])
+        t0 = time.perf_counter()
+        motion.step(twist)
+        times[k] = time.perf_counter() - t0
+    us = times * 1e6
+    return {"step_us_median": float(np.median(us)), "step_us_p99": float(np.percentile(us, 99)), "servo_hz": robot.servo_hz}
+
+
+def run(args: argparse.Namespace) -> dict:
+    config = load_named(MPCConfig, "controllers", args.mpc_config)
+    result = bench_mpc(config, args.seed, args.problems, args.ticks)
+    result.update(bench_motion(args.motion_steps, args.seed))
+    return result

@@ -1,0 +1,22 @@
+# Linearised keypoint MPC (controllers.config.MPCConfig). Planar task: u = (vx, vy, wz); bounds per input.
+horizon: 10                  # steps of dt_s: 1 s look-ahead
+dt_s: 0.1                    # the 10 Hz loop period
+keypoint_weight: 1.0         # default per-keypoint weight (tasks may give their own)
+terminal_weight: 5.0         # factor on the keypoint weights at k = H
+effort_weight: [0.02, 0.02, 0.002]
+rate_weight: [0.2, 0.2, 0.02]
+twist_max: [0.08, 0.08, 0.6]     # m/s, m/s, rad/s
+accel_max: [0.4, 0.4, 3.0]       # m/s^2, m/s^2, rad/s^2
+workspace_min_m: [-0.45, -0.80]  # gripper box in the table frame (m)
+workspace_max_m: [0.45, 0.0]
+overstretch_fraction: 0.97   # |gripper - clip| <= 0.97 * fiber length
+min_height_m: 0.005          # 3D tasks only
+cost_scale: 100.0
+osqp:
+  check_termination: 5
+  eps_abs: 1.0e-5
+  eps_rel: 1.0e-5
+  max_iter: 2000
+  time_limit_s: 0.02
+  rho: 0.1
+  adaptive_rho: true

@@ -24,6 +24,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("validate", "coiler.commands.validate", "validate the rig's fiber physics against analytic references"),
     ("demo", "coiler.commands.demo", "a short rig demo: the arm drags the fiber, frames and a plot are written"),
     ("calibrate", "coiler.commands.calibrate", "estimate the camera pose from a calibration board image"),
+    ("make-task", "coiler.commands.make_task", "make a feasible task by driving the rig along a gripper path"),
     ("collect", "coiler.commands.collect", "collect a training dataset from the rig"),
     ("train", "coiler.commands.train", "train the PIGNN predictor"),
     ("eval-model", "coiler.commands.eval_model", "evaluate predictors on a dataset's test split"),

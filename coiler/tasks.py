@@ -26,10 +26,10 @@ class Waypoint(StrictModel):
 
 
 class InitialLayout(StrictModel):
-    """The fiber at the start of a trial: straight from the clip at ``angle_rad`` (the gripper at its end)."""
+    """The fiber at the start of a trial: an arc of constant curvature leaving the clip along +x (gripper at its end)."""
 
-    angle_rad: float = Field(default=0.0, description="direction of the straight fiber from the clip (rad, from +x)")
-    jitter_m: float = Field(default=0.0, ge=0.0, le=0.05, description="seeded random offset of the gripper start (m)")
+    curvature_1_m: float = Field(default=4.0, ge=-20.0, le=20.0, description="signed curvature of the initial arc (1/m; 0 = straight)")
+    curvature_jitter_1_m: float = Field(default=0.25, ge=0.0, le=5.0, description="seeded uniform perturbation of the curvature (1/m)")
 
 
 class TaskConfig(StrictModel):
@@ -45,6 +45,8 @@ class TaskConfig(StrictModel):
     tolerance_m: float = Field(default=0.01, gt=0.0, le=0.2, description="success: shape error <= tolerance ...")
     hold_s: float = Field(default=1.0, ge=0.0, le=10.0, description="... held for this long")
     time_limit_s: float = Field(default=30.0, gt=0.0, le=600.0, description="... before this time (s)")
+    workspace_min_m: tuple[float, float] = Field(default=(-0.60, -0.05), description="gripper box, lower corner (x, y m, table frame)")
+    workspace_max_m: tuple[float, float] = Field(default=(0.80, 0.80), description="gripper box, upper corner (x, y m)")
     randomize_fiber: bool = Field(default=True, description="draw friction/stiffness/damping from the fiber's ranges by seed")
     recorded_path: list[Waypoint] = Field(default_factory=list, description="gripper path that produced the target")
     made_by: str = Field(default="", description="command that produced the target")

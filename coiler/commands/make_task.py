@@ -1,0 +1,95 @@
+"""`coiler make-task`: make a feasible task by driving the rig along a gripper path and storing the resulting shape.
+
+The rig is reset with nominal fiber parameters and the task's initial layout; the gripper visits the waypoints (x, y, yaw
+in the table frame), holds still for ``--settle`` seconds, and the true keypoints become the target. The path, the
+command and the rig's seed are written into the task file, so the target can be remade.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from coiler.config import config_root, load
+from coiler.errors import ConfigError
+
+
+def _waypoints(text: str) -> list[tuple[float, float, float]]:
+    out = []
+    for chunk in text.split(";"):
+        parts = [p for p in chunk.replace(",", " ").split() if p]
+        if not parts:
+            continue
+        if len(parts) != 3:
+            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected 'x y yaw' (m, m, rad)")
+        try:
+            out.append(tuple(float(v) for v in parts))
+        except ValueError:
+            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected numbers") from None
+    if not out:
+        raise ConfigError("--path: expected at least one waypoint 'x y yaw; x y yaw; ...'")
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--name", required=True, help="task name")
+    parser.add_argument("--fiber", default="fiber_0p6", help="fiber name or YAML path")
+    parser.add_argument("--path", required=True, help="gripper waypoints 'x y yaw; ...' (m, m, rad, table frame)")
+    parser.add_argument("--curvature", type=float, default=4.0, help="initial arc curvature (1/m)")
+    parser.add_argument("--settle", type=float, default=2.0, help="hold time after the last waypoint (s)")
+    parser.add_argument("--description", default="")
+    parser.add_argument("--tolerance", type=float, default=0.01, help="success tolerance (m)")
+    parser.add_argument("--time-limit", type=float, default=30.0, help="time limit (s)")
+    parser.add_argument("--out", type=Path, default=None, help="output file (default configs/tasks/<name>.yaml)")
+
+
+def run(args: argparse.Namespace) -> dict:
+    from controllers.config import MotionConfig
+    from controllers.kinematics import UR5Kinematics
+    from controllers.motion import TwistMotion
+    from coiler.path_driver import PathDriver
+    from sim_rig.rig import SimRig, load_rig_config
+
+    path = _waypoints(args.path)
+    base = load_rig_config(None)
+    rig_cfg = base.model_copy(update={"randomize": False,
+                                      "initial_layout": base.initial_layout.model_copy(update={"curvature_1_m": args.curvature})})
+    rig = SimRig.from_names(fiber=args.fiber, rig_config=rig_cfg)
+    try:
+        rig.reset(0)
+        motion = TwistMotion(rig.robot_config, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
+        motion.reset(rig.joint_state())
+        driver = PathDriver(rig, motion, UR5Kinematics(rig.robot_config).tcp_pose, rig.robot_config.servo_hz)
+        for i, (x, y, yaw) in enumerate(path):
+            print(f"make-task: waypoint {i + 1}/{len(path)} ({x:.3f}, {y:.3f}, {yaw:.2f})", file=sys.stderr)
+            if not driver.go_to(x, y, yaw):
+                raise ConfigError(f"--path: waypoint {i + 1} ({x}, {y}, {yaw}) not reached within 60 s")
+        driver.hold(args.settle)
+        truth = rig.truth()
+        gap = rig.fiber.max_joint_gap_m()
+    finally:
+        rig.close()
+    target = np.round(truth.keypoints_m[:, :2], 5)
+    body = {
+        "name": args.name,
+        "description": args.description,
+        "fiber": args.fiber,
+        "dimension": 2,
+        "initial": {"curvature_1_m": args.curvature, "curvature_jitter_1_m": 0.25},
+        "target_m": target.tolist(),
+        "tolerance_m": args.tolerance,
+        "hold_s": 1.0,
+        "time_limit_s": args.time_limit,
+        "randomize_fiber": True,
+        "recorded_path": [{"x_m": x, "y_m": y, "yaw_rad": yaw} for x, y, yaw in path],
+        "made_by": "coiler make-task " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
+    }
+    out = args.out or (config_root() / "tasks" / f"{args.name}.yaml")
+    header = f"# {args.name}: {args.description}\n# Target made by driving the rig along recorded_path (see made_by); do not edit target_m by hand.\n"
+    out.write_text(header + yaml.safe_dump(body, sort_keys=False, default_flow_style=None))
+    return {"task_file": str(out), "target_span_m": float(np.ptp(target, axis=0).max()), "max_joint_gap_mm": gap * 1e3}

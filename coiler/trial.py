@@ -1,0 +1,202 @@
+"""One headless coiling trial: build rig, sensor, controller and motion for a task; run the loop; write the run folder.
+
+Everything here is wiring; behaviour lives in the components. The controller is chosen by name (`CONTROLLERS`): the
+PIGNN-MPC ("pignn") and the paper's baselines, all the same MPC with a different model source. The trial's seed fixes
+the rig (fiber parameters drawn from the fiber's ranges when the task randomises them; initial curvature jitter).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from coiler.clock import LockstepClock, WallClock
+from coiler.config import config_root, load
+from coiler.errors import UnknownNameError
+from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
+from coiler.metrics import judge
+from coiler.run_folder import VideoWriter, make_run_dir, write_plots, write_summary, write_ticks
+from coiler.tasks import Task
+from coiler.types import ControlTarget
+
+CONTROLLERS: dict[str, str] = {
+    "pignn": "Ours: PIGNN predictor + MPC",
+    "no_physics": "Ours (w/o physical): the same network trained without the physics loss + MPC",
+    "gnn_online_residual": "GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
+    "online_learning": "Online learning: probed + Broyden-updated quasi-static Jacobian + MPC",
+}
+
+
+@dataclass
+class TrialOptions:
+    controller: str = "pignn"
+    seed: int = 0
+    realtime: bool = False
+    video: bool = False
+    runs_root: Path = Path("runs")
+    duration_s: float | None = None
+    model_path: Path | None = None
+    calibration_path: Path | None = None
+    command: str = ""
+    progress: Callable[[TickRecord], None] | None = None
+
+
+def build_controller(name: str, task: Task, model_path: Path | None, n_u: int):
+    """The named controller for the task's fiber (models: the shipped ones unless ``model_path`` is given)."""
+    from controllers.config import MPCConfig
+    from controllers.jacobian_sources import OnlineJacobianSource, PredictorSource, ResidualSource
+    from controllers.shape_controller import MpcShapeController
+
+    if name not in CONTROLLERS:
+        raise UnknownNameError(f"unknown controller '{name}': expected one of {', '.join(CONTROLLERS)}")
+    mpc_cfg = load(MPCConfig, config_root() / "controllers" / "mpc.yaml")
+    n, d = task.fiber.n_markers, task.config.dimension
+    scale = np.array([0.02, 0.02, 0.2])
+    info: dict = {}
+    if name == "online_learning":
+        source = OnlineJacobianSource(n * d, n_u, mpc_cfg.dt_s, probe_twist=scale, probe_ticks=2)
+    else:
+        from coiler.predictor import default_model_path, load_predictor
+
+        path = model_path or default_model_path(task.fiber.name, physics=(name == "pignn"))
+        predictor = load_predictor(path, n_keypoints=n, dim=d, dt_s=mpc_cfg.dt_s)
+        info = {"model": str(path)}
+        source = PredictorSource(predictor) if name in ("pignn", "no_physics") else ResidualSource(predictor, n * d, n_u, mpc_cfg.dt_s, scale)
+    return MpcShapeController(source, mpc_cfg, n, d, n_u), info
+
+
+def _percentiles(values: list[float]) -> dict:
+    a = np.asarray(values, float)
+    if a.size == 0:
+        return {"p50": None, "p99": None, "max": None}
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+def run_trial(task: Task, opts: TrialOptions) -> dict:
+    """Run one trial and write its run folder; returns the summary (also in summary.json)."""
+    from controllers.kinematics import UR5Kinematics
+    from controllers.motion import TwistMotion
+    from controllers.config import MotionConfig
+    from perception.sensor import MarkerSensor
+    from sim_rig.rig import SimRig, load_rig_config
+
+    cfg = task.config
+    n_u = 3 if cfg.dimension == 2 else 6
+    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_u)
+    loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
+    rng = np.random.default_rng(opts.seed)
+    curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m
+    base_rig = load_rig_config(None)
+    rig_cfg = base_rig.model_copy(update={
+        "randomize": cfg.randomize_fiber,
+        "initial_layout": base_rig.initial_layout.model_copy(update={"curvature_1_m": float(curvature)}),
+    })
+    rig = SimRig.from_names(fiber=task.fiber, rig_config=rig_cfg)
+    try:
+        from coiler.calibration_cache import ensure_calibration
+
+        calib_path = opts.calibration_path or ensure_calibration(rig, opts.runs_root)
+        rig.reset(opts.seed)
+        clip = np.asarray(rig_cfg.clip_position_m, float)
+        sensor = MarkerSensor.from_files(calib_path, task.fiber, clip)
+        motion_cfg = load(MotionConfig, config_root() / "controllers" / "motion.yaml")
+        motion = TwistMotion(rig.robot_config, motion_cfg)
+        kin = UR5Kinematics(rig.robot_config)
+
+        def gripper_pose(q: np.ndarray) -> tuple[np.ndarray, float]:
+            T = kin.tcp_pose(q)
+            return T[:3, 3].copy(), math.atan2(T[1, 0], T[0, 0])
+
+        target = ControlTarget(cfg.target, cfg.weights, clip, task.fiber.length_m,
+                               np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float))
+        clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
+        loop = CoilingLoop(rig, sensor, controller, motion, gripper_pose, target, history_len=_history_len(controller),
+                           servo_hz=rig.robot_config.servo_hz, config=loop_cfg, truth=rig, clock=clock)
+        run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
+        video = None
+        if opts.video:
+            video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, sensor.camera.project)
+        hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
+        tol = cfg.tolerance_m
+
+        def stop_when(ticks: list[TickRecord]) -> bool:
+            tail = ticks[-hold_ticks - 1:]
+            return len(tail) > hold_ticks and all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail)
+
+        last_frame: list = []
+
+        def on_tick(rec: TickRecord) -> None:
+            if video is not None:
+                frame = rig.capture()
+                video.add(frame.rgb, rec.keypoints_m, rec.confidence, cfg.target,
+                          f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
+            if opts.progress is not None:
+                opts.progress(rec)
+
+        duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
+        result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
+        if video is not None:
+            video.close()
+        summary = _summarise(task, opts, result, run_dir, ctrl_info, rig, curvature)
+        write_ticks(run_dir / "ticks.jsonl", result.ticks)
+        write_summary(run_dir / "summary.json", summary)
+        if result.ticks:
+            write_plots(run_dir, result.ticks, cfg.target, tol, clip)
+        return summary
+    finally:
+        rig.close()
+
+
+def _history_len(controller) -> int:
+    predictor = getattr(getattr(controller.source, "predictor", None) or getattr(getattr(controller.source, "base", None), "predictor", None), "history_len", None)
+    return int(predictor) if predictor else 2
+
+
+def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float) -> dict:
+    ticks = result.ticks
+    cfg = task.config
+    times = np.array([r.time_s for r in ticks])
+    errors = np.array([np.nan if r.shape_error_m is None else r.shape_error_m for r in ticks])
+    outcome = judge(times, errors, cfg.tolerance_m, cfg.hold_s, cfg.time_limit_s, result.faulted, result.fault_reason)
+    stage = {}
+    for key in ("render", "perceive", "control", "motion", "physics", "ctrl_predict_ms", "ctrl_plan_ms"):
+        vals = [r.timings_ms[key] for r in ticks if key in r.timings_ms]
+        stage[key.replace("ctrl_", "").replace("_ms", "")] = _percentiles(vals)
+    compute = _percentiles([r.compute_ms for r in ticks])
+    statuses: dict[str, int] = {}
+    for r in ticks:
+        for s in [f"sensor:{r.sensor_status}", f"controller:{r.controller_status}", f"motion:{r.motion_status}", *r.events]:
+            statuses[s] = statuses.get(s, 0) + 1
+    last = ticks[-1] if ticks else None
+    return {
+        "task": task.name,
+        "controller": opts.controller,
+        "seed": opts.seed,
+        "success": outcome.success,
+        "reason": outcome.reason,
+        "task_error_cm": outcome.task_error_m * 100.0,
+        "task_time_s": outcome.task_time_s,
+        "final_shape_error_cm": None if last is None or last.shape_error_m is None else last.shape_error_m * 100.0,
+        "final_e_p_cm2": None if last is None or last.e_p_m2 is None else last.e_p_m2 * 1e4,
+        "sim_time_s": result.sim_time_s,
+        "wall_time_s": result.wall_time_s,
+        "ticks": len(ticks),
+        "tick_compute_ms_p50": compute["p50"],
+        "tick_compute_ms_p99": compute["p99"],
+        "overruns": result.overruns,
+        "stage_ms": stage,
+        "status_counts": statuses,
+        "fiber": task.fiber.name,
+        "fiber_params": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in vars(rig.params).items()} if rig.params is not None else None,
+        "initial_curvature_1_m": curvature,
+        "realtime": opts.realtime,
+        "run_dir": str(run_dir),
+        "command": opts.command,
+        **ctrl_info,
+    }

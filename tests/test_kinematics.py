@@ -18,6 +18,7 @@ def robot() -> RobotConfig:
 def test_zero_configuration_matches_the_dh_table(robot):
     # At q = 0 the UR5 arm is stretched along the DH base -x axis: flange at (a2 + a3, -(d4 + d6), d1 - d5), its
     # z axis along base -y, so the TCP offset (along flange z) moves the TCP further along -y.
+    robot = robot.model_copy(update={"base_yaw_rad": 0.0})
     kin = UR5Kinematics(robot)
     T = kin.tcp_pose(np.zeros(6))
     bx, by, bz = robot.base_position_m
@@ -35,6 +36,7 @@ def test_home_points_the_tool_down(robot):
 def test_base_yaw_rotates_the_whole_arm_about_the_base(robot):
     q = np.array([0.3, -1.2, 1.4, -1.7, -1.5, 0.2])
     yaw = 0.7
+    robot = robot.model_copy(update={"base_yaw_rad": 0.0})
     turned = robot.model_copy(update={"base_yaw_rad": yaw})
     T0 = UR5Kinematics(robot).tcp_pose(q)
     T1 = UR5Kinematics(turned).tcp_pose(q)

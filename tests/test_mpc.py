@@ -47,7 +47,7 @@ def batch_least_squares(cfg: MPCConfig, X0, Xs, f0, J, u_ref, u_prev, w):
 
 def fiber_problem(rng, spread=0.03):
     s = np.linspace(0, 1, N)
-    X0 = np.column_stack([-0.25 + 0.5 * s, -0.4 + 0.05 * np.sin(3 * s)])
+    X0 = np.column_stack([0.5 * s, 0.1 + 0.05 * np.sin(3 * s)])  # clip at the origin, fiber in y >= 0
     Xs = X0 + rng.normal(0, spread, (N, D)) * s[:, None]
     J = np.zeros((N * D, NU))
     for i in range(N):

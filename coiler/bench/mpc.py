@@ -38,8 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def random_problem(rng: np.random.Generator, length_m: float = 0.6) -> dict:
     """One fiber-like problem: keypoints (N, 2), target (N, 2), Jacobian (2N, 3), clip (2,)."""
     s = np.linspace(0.0, 1.0, N_KEYPOINTS)
-    clip = np.array([-0.25, -0.45])
-    heading = rng.uniform(-0.4, 0.4)
+    clip = np.zeros(2)
+    heading = np.pi / 2 + rng.uniform(-0.6, 0.6)
     curvature = rng.uniform(-2.0, 2.0)
     ang = heading + curvature * s * length_m
     seg = np.diff(s)[:, None] * length_m * 0.9 * np.column_stack([np.cos(ang[1:]), np.sin(ang[1:])])

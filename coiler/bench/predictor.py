@@ -1,0 +1,70 @@
+"""`coiler bench predictor`: latency of the TorchScript predictor, batch 1, one intra-op thread.
+
+Times the scripted module's ``forward`` and ``predict_with_jacobian`` (the MPC's linearisation) through
+the numpy `Predictor` wrapper the loop uses (``--raw`` times the bare module calls on ready tensors).
+Targets (issue 4): forward ≤ 1 ms, forward + Jacobian ≤ 3 ms (medians). ``torch.set_num_threads(1)``:
+a second intra-op thread gave 30–300 ms spikes on this machine class.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--model", type=Path, default=None, help="TorchScript model (default: the shipped pignn for --fiber)")
+    parser.add_argument("--fiber", default="fiber_0p6", help="fiber name for the default model")
+    parser.add_argument("--iterations", type=int, default=2000)
+    parser.add_argument("--warmup", type=int, default=200)
+    parser.add_argument("--raw", action="store_true", help="time the bare module on tensors instead of the numpy wrapper")
+
+
+def _stats(ts: list[float]) -> tuple[float, float, float]:
+    ts = sorted(ts)
+    n = len(ts)
+    return ts[n // 2] * 1e3, ts[int(0.95 * (n - 1))] * 1e3, ts[-1] * 1e3
+
+
+def run(args: argparse.Namespace) -> dict:
+    import numpy as np
+    import torch
+
+    from coiler.predictor.export import default_model_path, load_predictor
+
+    torch.set_num_threads(1)
+    path = args.model or default_model_path(args.fiber, "pignn")
+    p = load_predictor(path)
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, 1.0, p.N)
+    base = np.zeros((p.N, p.d))
+    base[:, 0] = 0.5 * s
+    base[:, 1] = 0.1 * np.sin(np.pi * s)
+    history = np.stack([base + 1e-3 * k * rng.normal(size=base.shape) for k in range(p.m + 1)])
+    control = np.array([0.03, -0.02, 0.1][: p.n_u] + [0.0] * max(0, p.n_u - 3))
+    if args.raw:
+        h, u = torch.tensor(history, dtype=torch.float32), torch.tensor(control, dtype=torch.float32)
+        fwd = lambda: p.module(h, u)  # noqa: E731
+        jac = lambda: p.module.predict_with_jacobian(h, u)  # noqa: E731
+    else:
+        fwd = lambda: p.predict(history, control)  # noqa: E731
+        jac = lambda: p.jacobian(history, control)  # noqa: E731
+    out = {}
+    with torch.no_grad():
+        for name, fn in (("forward", fwd), ("jacobian", jac)):
+            for _ in range(args.warmup):
+                fn()
+            ts = []
+            for _ in range(args.iterations):
+                t = time.perf_counter()
+                fn()
+                ts.append(time.perf_counter() - t)
+            med, p95, mx = _stats(ts)
+            out[f"{name}_ms_median"] = round(med, 4)
+            out[f"{name}_ms_p95"] = round(p95, 4)
+            out[f"{name}_ms_max"] = round(mx, 4)
+    out.update(model=str(path), threads=torch.get_num_threads(), iterations=args.iterations, raw=bool(args.raw),
+               n_parameters=p.metadata.get("n_parameters"), forward_target_ms=1.0, jacobian_target_ms=3.0,
+               forward_ok=out["forward_ms_median"] <= 1.0, jacobian_ok=out["jacobian_ms_median"] <= 3.0)
+    return out

@@ -1,0 +1,93 @@
+"""`coiler collect`: record a training dataset (HDF5, see `coiler.predictor.dataset`).
+
+Sources:
+- ``synthetic`` — the self-contained planar rod simulator (`coiler.predictor.synthetic`); fast, no rig.
+- ``rig`` — the PyBullet rig (`sim_rig`) driven by random gripper twists through the motion generator
+  (`coiler.predictor.rig_collect`), keypoints from the rig's truth + realistic noise.
+- ``--from-npz FILE`` — convert your own recordings (see `coiler.predictor.dataset.from_arrays` for the keys).
+
+The paper's 10 000 samples per fiber is the default size (``--samples``), split 70/15/15 by trajectory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from coiler.errors import DataError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--source", choices=["synthetic", "rig"], default="synthetic", help="where the data comes from")
+    parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or path (configs/fibers)")
+    parser.add_argument("--samples", type=int, default=10000, help="total transitions (paper: 10 000)")
+    parser.add_argument("--traj-len", type=int, default=100, help="transitions per trajectory (10 Hz)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noise-m", type=float, default=5e-4, help="std of the keypoint noise added to the truth (m)")
+    parser.add_argument("--no-randomize", action="store_true", help="do not randomise friction/stiffness/damping per trajectory")
+    parser.add_argument("--stiffness-scale", type=float, default=1.0, help="multiply the fiber's E (for an 'untrained fiber')")
+    parser.add_argument("--friction", type=float, default=None, help="override the nominal friction coefficient")
+    parser.add_argument("--length-m", type=float, default=None, help="override the fiber length (m)")
+    parser.add_argument("--from-npz", type=Path, default=None, help="convert an .npz of your own recordings instead")
+    parser.add_argument("--out", type=Path, required=True, help="output .h5 file")
+
+
+def _npz(args) -> tuple:
+    import json
+
+    import numpy as np
+
+    from coiler.predictor.dataset import from_arrays
+
+    if not args.from_npz.is_file():
+        raise DataError(f"{args.from_npz}: file not found")
+    z = np.load(args.from_npz, allow_pickle=False)
+    for key in ("keypoints_m", "controls", "dt_s", "fixed_nodes", "control_layout"):
+        if key not in z:
+            raise DataError(f"{args.from_npz}: missing array '{key}' (need keypoints_m, controls, dt_s, fixed_nodes, control_layout)")
+    layout = json.loads(str(z["control_layout"]))
+    return from_arrays(z["keypoints_m"], z["controls"], float(z["dt_s"]), z["fixed_nodes"].tolist(), layout,
+                       control_names=json.loads(str(z["control_names"])) if "control_names" in z else None,
+                       keypoints_true_m=z["keypoints_true_m"] if "keypoints_true_m" in z else None,
+                       gripper_pose=z["gripper_pose"] if "gripper_pose" in z else None,
+                       seed=args.seed, command=_command(), source="numpy")
+
+
+def _command() -> str:
+    return "coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def run(args: argparse.Namespace) -> dict:
+    from coiler.config import load_named
+    from coiler.predictor.dataset import read_dataset, write_dataset
+    from coiler.schemas import FiberConfig
+
+    t0 = time.perf_counter()
+    if args.from_npz is not None:
+        meta, trajs = _npz(args)
+    else:
+        fiber = load_named(FiberConfig, "fibers", args.fiber)
+        if args.samples < 1 or args.traj_len < 3:
+            raise DataError(f"--samples must be >= 1 and --traj-len >= 3, got {args.samples}, {args.traj_len}")
+        n_traj = max(3, math.ceil(args.samples / args.traj_len))
+        if args.source == "synthetic":
+            from coiler.predictor.synthetic import make_dataset
+
+            meta, trajs = make_dataset(fiber, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
+                                       randomize=not args.no_randomize, stiffness_scale=args.stiffness_scale,
+                                       friction=args.friction, length_m=args.length_m, command=_command())
+        else:
+            from coiler.predictor.rig_collect import collect_rig
+
+            meta, trajs = collect_rig(fiber, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
+                                      randomize=not args.no_randomize, command=_command())
+    path = write_dataset(args.out, meta, trajs)
+    ds = read_dataset(path)
+    return {"path": str(path), "source": meta.source, "trajectories": len(ds.trajectories),
+            "samples": ds.n_samples(), "train_samples": ds.n_samples("train"), "val_samples": ds.n_samples("val"),
+            "test_samples": ds.n_samples("test"), "N": meta.N, "d": meta.d, "n_u": meta.n_u, "dt_s": meta.dt_s,
+            "seconds": round(time.perf_counter() - t0, 2), "sha256": ds.sha256}

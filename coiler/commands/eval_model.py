@@ -1,0 +1,126 @@
+"""`coiler eval-model`: 1-step and H-step rollout errors on a dataset's test split (paper §5.1, eq 17).
+
+Predictors: ``pignn`` and ``no_physics`` (model files or checkpoints; by default the shipped models of the
+dataset's fiber), and the trivial ``stay`` and ``constant_velocity``. Optional: ``--fractions-dir`` (models
+``pignn_f<frac>`` / ``no_physics_f<frac>`` from ``coiler train --fractions``) and ``--untrained-data`` (a
+dataset of another fiber: other stiffness, friction, length). Errors in cm (mean keypoint distance) and
+E_p in cm² (sum of squared keypoint distances, eq 17), against the ground-truth keypoints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+from coiler.errors import DataError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, required=True, help="dataset .h5; its test split is used")
+    parser.add_argument("--pignn", type=Path, default=None, help="PIGNN model (.pt or .ckpt); default: the shipped one")
+    parser.add_argument("--no-physics", type=Path, default=None, help="'w/o physical' model; default: the shipped one")
+    parser.add_argument("--fractions-dir", type=Path, default=None, help="folder with <variant>_f<fraction>.pt/.ckpt")
+    parser.add_argument("--untrained-data", type=Path, default=None, help="dataset of an untrained fiber (test split used)")
+    parser.add_argument("--horizon", type=int, default=10, help="rollout steps (paper: 10)")
+
+
+def load_any(path: Path):
+    """A batched predictor from a TorchScript .pt or a training .ckpt."""
+    if path.suffix == ".ckpt":
+        from coiler.predictor.train import load_checkpoint
+
+        model, meta, _, _ = load_checkpoint(path)
+        return model, {"N": meta.N, "d": meta.d, "dt_s": meta.dt_s, "m": model.m}
+    from coiler.predictor.export import load_predictor
+
+    p = load_predictor(path)
+    return p, {"N": p.N, "d": p.d, "dt_s": p.dt_s, "m": p.m}
+
+
+def _check_fits(path: Path, md: dict, ds) -> None:
+    for key in ("N", "d"):
+        if md[key] != getattr(ds.meta, key):
+            raise DataError(f"{path}: model has {key} = {md[key]} but dataset {ds.path} has {key} = {getattr(ds.meta, key)}")
+    if abs(md["dt_s"] - ds.meta.dt_s) > 1e-9:
+        raise DataError(f"{path}: model has dt_s = {md['dt_s']} but dataset {ds.path} has dt_s = {ds.meta.dt_s}")
+
+
+def _figures(fig: dict, H: int) -> dict:
+    return {"err1_cm": round(fig["err1_cm"], 4), f"err{H}_cm": round(fig[f"err{H}_cm"], 4), "Ep1_cm2": round(fig["Ep1_cm2"], 4),
+            f"Ep{H}_cm2": round(fig[f"Ep{H}_cm2"], 4)}
+
+
+def evaluate_all(ds, models: dict, H: int, baselines: bool = True) -> dict:
+    from coiler.predictor.baselines import ConstantVelocity, Stay
+    from coiler.predictor.dataset import windows
+    from coiler.predictor.evaluate import rollout_errors
+
+    m_max = max([md["m"] for _, md in models.values()] + [1])
+    win = windows(ds, ds.names("test"), m_max, horizon=H)
+    if len(win) == 0:
+        raise DataError(f"{ds.path}: test split has no windows of {m_max + 1 + H} samples")
+    out = {}
+    for name, (model, md) in models.items():
+        out[name] = _figures(rollout_errors(model, win, ds.meta.dt_s, m=md["m"]), H)
+    if baselines:
+        meta = ds.meta
+        out["stay"] = _figures(rollout_errors(Stay(meta.N, meta.d, meta.n_u), win, meta.dt_s), H)
+        out["constant_velocity"] = _figures(rollout_errors(ConstantVelocity(meta.N, meta.d, meta.n_u, meta.dt_s), win, meta.dt_s), H)
+    return out
+
+
+def run(args: argparse.Namespace) -> dict:
+    from coiler.predictor.dataset import read_dataset
+    from coiler.predictor.export import default_model_path
+
+    H = args.horizon
+    if H < 1:
+        raise DataError(f"--horizon must be >= 1, got {H}")
+    ds = read_dataset(args.data)
+    fiber_name = str(ds.meta.fiber.get("name", "fiber_0p6"))
+    paths = {"pignn": args.pignn or default_model_path(fiber_name, "pignn"),
+             "no_physics": args.no_physics or default_model_path(fiber_name, "no_physics")}
+    models = {}
+    for name, path in paths.items():
+        model, md = load_any(Path(path))
+        _check_fits(Path(path), md, ds)
+        models[name] = (model, md)
+    result: dict = {"data": str(ds.path), "dataset_sha256": ds.sha256, "source": ds.meta.source, "horizon": H,
+                    "models": {k: str(v) for k, v in paths.items()}}
+    result["predictors"] = evaluate_all(ds, models, H)
+    if args.fractions_dir is not None:
+        found: dict = {}
+        for p in sorted(args.fractions_dir.glob("*_f*.*")):
+            mt = re.fullmatch(r"(pignn|no_physics)_f([0-9.]+)\.(pt|ckpt)", p.name)
+            if mt and not (p.suffix == ".ckpt" and p.with_suffix(".pt").exists()):
+                found.setdefault(mt.group(2), {})[mt.group(1)] = p
+        if not found:
+            raise DataError(f"{args.fractions_dir}: no <variant>_f<fraction>.pt/.ckpt models found")
+        result["data_fraction"] = {}
+        for frac, variants in sorted(found.items(), key=lambda kv: float(kv[0])):
+            fm = {}
+            for name, p in variants.items():
+                model, md = load_any(p)
+                _check_fits(p, md, ds)
+                fm[name] = (model, md)
+            result["data_fraction"][frac] = evaluate_all(ds, fm, H, baselines=False)
+    if args.untrained_data is not None:
+        uds = read_dataset(args.untrained_data)
+        for name, (model, md) in models.items():
+            _check_fits(Path(paths[name]), md, uds)
+        unt = evaluate_all(uds, models, H)
+        unt["fiber"] = uds.meta.fiber
+        unt["ratio_err10_pignn"] = round(unt["pignn"][f"err{H}_cm"] / max(result["predictors"]["pignn"][f"err{H}_cm"], 1e-12), 3)
+        result["untrained_fiber"] = unt
+    pr = result["predictors"]
+    aims = {"pignn_errH_le_half_constant_velocity": pr["pignn"][f"err{H}_cm"] <= 0.5 * pr["constant_velocity"][f"err{H}_cm"]}
+    if "data_fraction" in result:
+        low = min(result["data_fraction"], key=float)
+        dfl = result["data_fraction"][low]
+        if "pignn" in dfl and "no_physics" in dfl:
+            aims[f"pignn_beats_no_physics_at_{low}"] = dfl["pignn"][f"err{H}_cm"] < dfl["no_physics"][f"err{H}_cm"]
+    if "untrained_fiber" in result:
+        aims["untrained_le_1p5x_trained"] = result["untrained_fiber"]["ratio_err10_pignn"] <= 1.5
+    result["aims"] = aims
+    return result

@@ -1,0 +1,52 @@
+"""Predictor configs (YAML in configs/predictor/): the network's shape and how it is trained."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from coiler.config import StrictModel
+
+
+class ModelConfig(StrictModel):
+    """Shape of the PIGNN (see `coiler.predictor.model`). N, d, n_u and the node layout come from the data."""
+
+    history: int = Field(default=2, ge=1, le=10, description="m: the model sees the last m+1 keypoint states (m velocities)")
+    hidden: int = Field(default=32, ge=8, le=256, description="latent width H of nodes and edges")
+    message_steps: int = Field(default=3, ge=1, le=10, description="K message-passing steps (residual, eq 4)")
+    attention: bool = Field(default=True, description="one self-attention step over the node latents after message passing")
+    radius_spacings: float = Field(default=2.5, gt=0.0, le=50.0, description="connection radius in units of the current mean keypoint spacing")
+
+
+class PhysicsConfig(StrictModel):
+    """The physics-informed term (see `coiler.predictor.physics_loss`)."""
+
+    enabled: bool = Field(default=True, description="add Loss_p with gradient-norm balancing (eqs 13-15); false = 'w/o physical'")
+    warmup_epochs: int = Field(default=3, ge=0, description="data-only epochs first (the paper trains the GNN, then adds physics)")
+    damping_n_s_m2: float = Field(default=0.0, ge=0.0, description="viscous damping per length c in the residual (N·s/m²)")
+    v_eps_m_s: float = Field(default=2e-3, gt=0.0, description="Coulomb regularisation / stick threshold (m/s)")
+    strain_ref: float = Field(default=0.01, gt=0.0, description="strain change counted as one unit of axial residual")
+    axial_weight: float = Field(default=1.0, ge=0.0, description="weight of the inextensibility residual inside Loss_p")
+    eps: float = Field(default=1e-8, gt=0.0, description="ε of eq 14")
+
+
+class TrainConfig(StrictModel):
+    """Training schedule. Defaults train a model on CPU in minutes on 10 000 samples."""
+
+    seed: int = Field(default=0, description="fixes initial weights, batch order and training noise")
+    epochs: int = Field(default=30, ge=1, le=10000, description="maximum epochs")
+    batch_size: int = Field(default=64, ge=1, le=4096)
+    lr: float = Field(default=1e-3, gt=0.0, description="Adam learning rate at the start")
+    lr_final: float = Field(default=1e-4, gt=0.0, description="learning rate at the last epoch (exponential decay)")
+    patience: int = Field(default=6, ge=1, description="early stopping: epochs without validation improvement")
+    noise_std_m: float = Field(default=3e-4, ge=0.0, description="random-walk input noise on the history (last state's std, m)")
+    val_horizon: int = Field(default=10, ge=1, description="validation metric: mean keypoint error over this many rollout steps")
+    data_fraction: float = Field(default=1.0, gt=0.0, le=1.0, description="use this fraction of the training trajectories")
+    threads: int = Field(default=1, ge=1, le=8, description="torch intra-op threads while training")
+    physics: PhysicsConfig = Field(default_factory=PhysicsConfig)
+
+
+class PredictorConfig(StrictModel):
+    """A configs/predictor/<name>.yaml file."""
+
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    training: TrainConfig = Field(default_factory=TrainConfig)

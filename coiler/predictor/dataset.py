@@ -1,0 +1,358 @@
+"""The fiber-dynamics dataset: a documented, versioned HDF5 format, its validation, and a numpy converter.
+
+Format ``coiler-fiber-dataset``, ``format_version`` 1 (HDF5 via h5py; SI units, table frame):
+
+Root attributes
+    format = "coiler-fiber-dataset", format_version = 1
+    N (keypoints), d (2 or 3), n_u (control inputs), dt_s (sample period)
+    fixed_nodes: int array — keypoints that never move (e.g. [0], the clip)
+    control_layout: JSON list of {"node": int, "inputs": [int, ...], "kind": str} — which keypoint each group
+        of control inputs drives (planar gripper: [{"node": 12, "inputs": [0, 1, 2], "kind": "planar_twist"}])
+    control_names: JSON list of n_u names (e.g. ["vx_m_s", "vy_m_s", "wz_rad_s"]); control_frame: str
+    fiber: JSON of the nominal fiber (FiberConfig fields or a free dict); seed: int; command: str (what made it)
+    source: "synthetic" | "sim_rig" | "numpy" | ...; perception: how keypoints_m were obtained
+Group ``trajectories/<name>`` (one per trajectory, T_i samples each, T_i >= 2)
+    keypoints_m       (T, N, d) float — keypoints as perceived (the model's input)
+    keypoints_true_m  (T, N, d) float — ground-truth keypoints (equal to keypoints_m for real recordings)
+    controls          (T, n_u) float  — control applied from sample t to t+1 (the last row is unused)
+    gripper_pose      (T, G, 7) float — pose of each driven node's tool: position (3) + quaternion xyzw (4)
+    attrs: fiber (JSON of this trajectory's actual fiber parameters, may differ from the nominal one)
+Group ``split`` — datasets ``train``, ``val``, ``test``: trajectory names (70/15/15 by trajectory).
+
+Every violation is raised as a one-line `DataError` naming the file, the element and the rule.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from coiler.errors import DataError
+
+FORMAT = "coiler-fiber-dataset"
+FORMAT_VERSION = 1
+PLANAR_TWIST = [{"node": 12, "inputs": [0, 1, 2], "kind": "planar_twist"}]
+PLANAR_CONTROL_NAMES = ["vx_m_s", "vy_m_s", "wz_rad_s"]
+
+
+@dataclass(frozen=True)
+class DatasetMeta:
+    """What a dataset (and a model trained on it) is about: layout, sampling, provenance."""
+
+    N: int
+    d: int
+    n_u: int
+    dt_s: float
+    fixed_nodes: tuple[int, ...]
+    control_layout: tuple[dict, ...]
+    control_names: tuple[str, ...]
+    control_frame: str = "table"
+    fiber: dict = field(default_factory=dict)
+    seed: int = 0
+    command: str = ""
+    source: str = "numpy"
+    perception: str = "unknown"
+
+    @property
+    def driven_nodes(self) -> tuple[int, ...]:
+        return tuple(int(g["node"]) for g in self.control_layout)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One recorded trajectory (see the module docstring for shapes)."""
+
+    keypoints_m: np.ndarray
+    keypoints_true_m: np.ndarray
+    controls: np.ndarray
+    gripper_pose: np.ndarray
+    fiber: dict = field(default_factory=dict)
+
+
+@dataclass
+class FiberDataset:
+    """A loaded, validated dataset (everything in memory: 10 000 samples of 13×2 keypoints are ~2 MB)."""
+
+    meta: DatasetMeta
+    trajectories: dict[str, Trajectory]
+    split: dict[str, list[str]]
+    path: Path | None = None
+    sha256: str = ""
+
+    def names(self, part: str) -> list[str]:
+        """Trajectory names of split ``part`` ('train', 'val', 'test' or 'all')."""
+        if part == "all":
+            return list(self.trajectories)
+        if part not in self.split:
+            raise DataError(f"{self.path}: no split '{part}' (have {', '.join(self.split)})")
+        return list(self.split[part])
+
+    def n_samples(self, part: str = "all") -> int:
+        return sum(len(self.trajectories[n].controls) - 1 for n in self.names(part))
+
+
+# --------------------------------------------------------------------------------------------- checks
+def _check_meta(meta: DatasetMeta, where: str) -> None:
+    if meta.d not in (2, 3):
+        raise DataError(f"{where}: d must be 2 or 3, got {meta.d}")
+    if meta.N < 2:
+        raise DataError(f"{where}: N must be >= 2, got {meta.N}")
+    if not (meta.dt_s > 0 and math.isfinite(meta.dt_s)):
+        raise DataError(f"{where}: dt_s must be a positive number, got {meta.dt_s}")
+    for i in meta.fixed_nodes:
+        if not 0 <= i < meta.N:
+            raise DataError(f"{where}: fixed node {i} outside 0..{meta.N - 1}")
+    used: list[int] = []
+    for g in meta.control_layout:
+        if "node" not in g or "inputs" not in g:
+            raise DataError(f"{where}: control_layout entry {g} needs 'node' and 'inputs'")
+        if not 0 <= int(g["node"]) < meta.N:
+            raise DataError(f"{where}: driven node {g['node']} outside 0..{meta.N - 1}")
+        used += [int(k) for k in g["inputs"]]
+    if sorted(used) != list(range(meta.n_u)):
+        raise DataError(f"{where}: control_layout inputs {sorted(used)} must cover 0..{meta.n_u - 1} exactly once")
+    if len(meta.control_names) != meta.n_u:
+        raise DataError(f"{where}: control_names has {len(meta.control_names)} names, expected n_u = {meta.n_u}")
+
+
+def _check_traj(meta: DatasetMeta, name: str, tr: Trajectory, where: str) -> None:
+    N, d, n_u = meta.N, meta.d, meta.n_u
+    G = len(meta.control_layout)
+    T = tr.keypoints_m.shape[0] if tr.keypoints_m.ndim >= 1 else 0
+    expect = {
+        "keypoints_m": (tr.keypoints_m, (T, N, d)),
+        "keypoints_true_m": (tr.keypoints_true_m, (T, N, d)),
+        "controls": (tr.controls, (T, n_u)),
+        "gripper_pose": (tr.gripper_pose, (T, G, 7)),
+    }
+    for key, (arr, shape) in expect.items():
+        if arr.shape != shape:
+            raise DataError(f"{where}: trajectory '{name}': '{key}' has shape {arr.shape}, expected {shape} (T, N={N}, d={d}, n_u={n_u})")
+        if not np.all(np.isfinite(arr)):
+            bad = int(np.argwhere(~np.isfinite(arr))[0][0])
+            raise DataError(f"{where}: trajectory '{name}': '{key}' has NaN/inf (first at sample {bad})")
+    if T < 2:
+        raise DataError(f"{where}: trajectory '{name}' has {T} samples, need >= 2")
+
+
+def split_names(names: list[str], seed: int, fractions: tuple[float, float, float] = (0.70, 0.15, 0.15)) -> dict[str, list[str]]:
+    """Seeded 70/15/15 split BY TRAJECTORY (a trajectory never straddles two parts); >= 1 each if >= 3 trajectories."""
+    rng = np.random.default_rng(seed)
+    order = [names[i] for i in rng.permutation(len(names))]
+    n = len(order)
+    n_val = max(1, round(fractions[1] * n)) if n >= 3 else 0
+    n_test = max(1, round(fractions[2] * n)) if n >= 3 else 0
+    n_train = n - n_val - n_test
+    return {"train": sorted(order[:n_train]), "val": sorted(order[n_train:n_train + n_val]), "test": sorted(order[n_train + n_val:])}
+
+
+# --------------------------------------------------------------------------------------------- io
+def write_dataset(path: Path | str, meta: DatasetMeta, trajectories: dict[str, Trajectory], split: dict[str, list[str]] | None = None) -> Path:
+    """Validate and write a dataset; returns the path. ``split`` defaults to `split_names` with the meta's seed."""
+    import h5py
+
+    path = Path(path)
+    where = str(path)
+    _check_meta(meta, where)
+    if not trajectories:
+        raise DataError(f"{where}: no trajectories to write")
+    for name, tr in trajectories.items():
+        _check_traj(meta, name, tr, where)
+    split = split or split_names(list(trajectories), meta.seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with h5py.File(path, "w") as h5:
+        a = h5.attrs
+        a["format"] = FORMAT
+        a["format_version"] = FORMAT_VERSION
+        a["N"], a["d"], a["n_u"], a["dt_s"] = meta.N, meta.d, meta.n_u, float(meta.dt_s)
+        a["fixed_nodes"] = np.asarray(meta.fixed_nodes, dtype=np.int64)
+        a["control_layout"] = json.dumps(list(meta.control_layout))
+        a["control_names"] = json.dumps(list(meta.control_names))
+        a["control_frame"] = meta.control_frame
+        a["fiber"] = json.dumps(meta.fiber)
+        a["seed"] = int(meta.seed)
+        a["command"] = meta.command
+        a["source"] = meta.source
+        a["perception"] = meta.perception
+        grp = h5.create_group("trajectories")
+        for name, tr in trajectories.items():
+            g = grp.create_group(name)
+            for key in ("keypoints_m", "keypoints_true_m", "controls", "gripper_pose"):
+                g.create_dataset(key, data=np.asarray(getattr(tr, key), dtype=np.float64), compression="gzip", compression_opts=4)
+            g.attrs["fiber"] = json.dumps(tr.fiber)
+        sp = h5.create_group("split")
+        for part in ("train", "val", "test"):
+            sp.create_dataset(part, data=np.array(split.get(part, []), dtype=h5py.string_dtype()))
+    return path
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _attr(attrs, key: str, where: str):
+    if key not in attrs:
+        raise DataError(f"{where}: missing root attribute '{key}'")
+    value = attrs[key]
+    return value.decode() if isinstance(value, bytes) else value
+
+
+def read_dataset(path: Path | str) -> FiberDataset:
+    """Load and validate a dataset file; any defect is a one-line `DataError`."""
+    import h5py
+
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise DataError(f"{where}: dataset file not found")
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError:
+        raise DataError(f"{where}: not an HDF5 file (corrupt or another format)") from None
+    with h5:
+        a = h5.attrs
+        if a.get("format") != FORMAT:
+            raise DataError(f"{where}: not a {FORMAT} file (attribute 'format' = {a.get('format')!r})")
+        version = int(_attr(a, "format_version", where))
+        if version != FORMAT_VERSION:
+            raise DataError(f"{where}: format_version {version} not supported (this coiler reads {FORMAT_VERSION})")
+        try:
+            meta = DatasetMeta(
+                N=int(_attr(a, "N", where)), d=int(_attr(a, "d", where)), n_u=int(_attr(a, "n_u", where)),
+                dt_s=float(_attr(a, "dt_s", where)),
+                fixed_nodes=tuple(int(i) for i in np.atleast_1d(_attr(a, "fixed_nodes", where))),
+                control_layout=tuple(json.loads(_attr(a, "control_layout", where))),
+                control_names=tuple(json.loads(_attr(a, "control_names", where))),
+                control_frame=str(a.get("control_frame", "table")),
+                fiber=json.loads(a.get("fiber", "{}")), seed=int(a.get("seed", 0)), command=str(a.get("command", "")),
+                source=str(a.get("source", "")), perception=str(a.get("perception", "")),
+            )
+        except (ValueError, TypeError) as err:
+            raise DataError(f"{where}: malformed root attribute ({err})") from None
+        _check_meta(meta, where)
+        if "trajectories" not in h5 or len(h5["trajectories"]) == 0:
+            raise DataError(f"{where}: missing group 'trajectories' (or it is empty)")
+        trajs: dict[str, Trajectory] = {}
+        for name, g in h5["trajectories"].items():
+            arrays = {}
+            for key in ("keypoints_m", "keypoints_true_m", "controls", "gripper_pose"):
+                if key not in g:
+                    raise DataError(f"{where}: trajectory '{name}': missing dataset '{key}'")
+                arrays[key] = np.asarray(g[key][()], dtype=np.float64)
+            tr = Trajectory(**arrays, fiber=json.loads(g.attrs.get("fiber", "{}")))
+            _check_traj(meta, name, tr, where)
+            trajs[name] = tr
+        split: dict[str, list[str]] = {}
+        if "split" in h5:
+            for part in ("train", "val", "test"):
+                if part in h5["split"]:
+                    split[part] = [s.decode() if isinstance(s, bytes) else str(s) for s in h5["split"][part][()]]
+                    unknown = [s for s in split[part] if s not in trajs]
+                    if unknown:
+                        raise DataError(f"{where}: split '{part}' names unknown trajectory '{unknown[0]}'")
+        if not split:
+            split = split_names(list(trajs), meta.seed)
+    return FiberDataset(meta=meta, trajectories=trajs, split=split, path=path, sha256=_file_sha256(path))
+
+
+# --------------------------------------------------------------------------------------------- converter
+def yaw_to_quat(yaw: np.ndarray) -> np.ndarray:
+    """Quaternions xyzw (…, 4) of rotations by ``yaw`` (rad) about table z."""
+    yaw = np.asarray(yaw, dtype=np.float64)
+    q = np.zeros(yaw.shape + (4,))
+    q[..., 2] = np.sin(yaw / 2)
+    q[..., 3] = np.cos(yaw / 2)
+    return q
+
+
+def from_arrays(keypoints_m, controls, dt_s: float, fixed_nodes, control_layout, control_names=None,
+                keypoints_true_m=None, gripper_pose=None, fiber: dict | None = None, seed: int = 0,
+                command: str = "", source: str = "numpy", perception: str = "unknown") -> tuple[DatasetMeta, dict[str, Trajectory]]:
+    """Convert plain numpy arrays of your own recordings into a dataset (write it with `write_dataset`).
+
+    keypoints_m: a list of (T_i, N, d) arrays or one (B, T, N, d) array, metres, ordered along the cable;
+    controls: matching (T_i, n_u) arrays (the input applied from sample t to t+1); dt_s: sample period;
+    fixed_nodes: keypoints that never move; control_layout: [{"node": k, "inputs": [..], "kind": ".."}] per
+    driven keypoint (e.g. two arms: two entries); keypoints_true_m: ground truth if known (else the
+    perceived keypoints are used); gripper_pose: (T_i, G, 7) if known (else the driven keypoints' positions
+    with an identity orientation). Example (3D, both ends held by two arms with 6-D twists each)::
+
+        meta, trajs = from_arrays(kp, u, 0.1, fixed_nodes=[],
+            control_layout=[{"node": 0, "inputs": list(range(6)), "kind": "twist"},
+                            {"node": 19, "inputs": list(range(6, 12)), "kind": "twist"}])
+        write_dataset("mycable.h5", meta, trajs)
+    """
+    kp_list = [np.asarray(k, dtype=np.float64) for k in (keypoints_m if isinstance(keypoints_m, (list, tuple)) else list(np.asarray(keypoints_m)))]
+    u_list = [np.asarray(u, dtype=np.float64) for u in (controls if isinstance(controls, (list, tuple)) else list(np.asarray(controls)))]
+    if len(kp_list) != len(u_list):
+        raise DataError(f"from_arrays: {len(kp_list)} keypoint trajectories but {len(u_list)} control trajectories")
+    if not kp_list or kp_list[0].ndim != 3:
+        raise DataError("from_arrays: keypoints_m must be (T, N, d) per trajectory")
+    _, N, d = kp_list[0].shape
+    n_u = u_list[0].shape[-1] if u_list[0].ndim == 2 else -1
+    layout = tuple(dict(g) for g in control_layout)
+    names = tuple(control_names) if control_names is not None else tuple(f"u{i}" for i in range(max(n_u, 0)))
+    meta = DatasetMeta(N=N, d=d, n_u=n_u, dt_s=float(dt_s), fixed_nodes=tuple(int(i) for i in fixed_nodes), control_layout=layout,
+                       control_names=names, fiber=dict(fiber or {}), seed=int(seed), command=command, source=source, perception=perception)
+    _check_meta(meta, "from_arrays")
+    true_list = keypoints_true_m if keypoints_true_m is not None else [None] * len(kp_list)
+    pose_list = gripper_pose if gripper_pose is not None else [None] * len(kp_list)
+    trajs: dict[str, Trajectory] = {}
+    for i, (kp, u) in enumerate(zip(kp_list, u_list)):
+        truth = kp.copy() if true_list[i] is None else np.asarray(true_list[i], dtype=np.float64)
+        if pose_list[i] is None:
+            pose = np.zeros((kp.shape[0], len(layout), 7))
+            for gi, g in enumerate(layout):
+                pose[:, gi, :d] = kp[:, int(g["node"])]
+                pose[:, gi, 6] = 1.0
+        else:
+            pose = np.asarray(pose_list[i], dtype=np.float64)
+        tr = Trajectory(keypoints_m=kp, keypoints_true_m=truth, controls=u, gripper_pose=pose, fiber=dict(fiber or {}))
+        name = f"traj_{i:05d}"
+        _check_traj(meta, name, tr, "from_arrays")
+        trajs[name] = tr
+    return meta, trajs
+
+
+# --------------------------------------------------------------------------------------------- samples
+@dataclass
+class Windows:
+    """Training/evaluation windows cut from trajectories.
+
+    history: (S, m+1, N, d) perceived keypoints X(t-m..t); controls: (S, H, n_u) u(t..t+H-1);
+    future: (S, H, N, d) perceived X(t+1..t+H); future_true: the same from ground truth.
+    """
+
+    history: np.ndarray
+    controls: np.ndarray
+    future: np.ndarray
+    future_true: np.ndarray
+
+    def __len__(self) -> int:
+        return self.history.shape[0]
+
+
+def windows(ds: FiberDataset, names: list[str], m: int, horizon: int = 1, stride: int = 1) -> Windows:
+    """All windows with m+1 history states and ``horizon`` future states from the named trajectories."""
+    hs, us, fs, ts = [], [], [], []
+    for name in names:
+        tr = ds.trajectories[name]
+        T = tr.keypoints_m.shape[0]
+        for t in range(m, T - horizon, stride):
+            hs.append(tr.keypoints_m[t - m:t + 1])
+            us.append(tr.controls[t:t + horizon])
+            fs.append(tr.keypoints_m[t + 1:t + 1 + horizon])
+            ts.append(tr.keypoints_true_m[t + 1:t + 1 + horizon])
+    N, d, n_u = ds.meta.N, ds.meta.d, ds.meta.n_u
+    if not hs:
+        return Windows(np.zeros((0, m + 1, N, d)), np.zeros((0, horizon, n_u)), np.zeros((0, horizon, N, d)), np.zeros((0, horizon, N, d)))
+    return Windows(np.stack(hs), np.stack(us), np.stack(fs), np.stack(ts))

@@ -1,0 +1,233 @@
+"""Training the PIGNN: data loss (eq 11) + physics loss (eq 12) balanced by gradient norms (eqs 13–15).
+
+Per step: Loss_d = mean over free keypoints of ‖X̂(t+1) − X(t+1)‖² / (Δt·σ_v)² (dimensionless),
+Loss_p from `physics_loss`; their gradients g_d, g_p w.r.t. all parameters are computed separately,
+α = ‖g_p‖/(‖g_d‖+‖g_p‖+ε), β = ‖g_d‖/(…) (eq 14), and the parameters take the step of the combined
+gradient α·g_d + β·g_p (eq 15, with Adam as the optimiser). After ``warmup_epochs`` data-only epochs
+(the paper first trains the GNN, then adds the physics). The no-physics variant ("w/o physical") is the
+same network, data, seed and schedule with the physics term off.
+
+Input noise (Learning to Simulate): a random walk over the history with std ``noise_std_m`` at the last
+state; the target is the observed X(t+1), so the network learns to correct its own drift.
+Early stopping on the validation split's mean 1..H-step rollout error; the best weights are kept.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from coiler.errors import DataError
+from coiler.predictor.config import PredictorConfig
+from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
+from coiler.predictor.evaluate import rollout_errors
+from coiler.predictor.model import PIGNN, count_parameters
+from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss
+
+CHECKPOINT_FORMAT = "coiler-pignn-checkpoint"
+
+
+@dataclass
+class TrainResult:
+    """What a training run produced."""
+
+    checkpoint: Path
+    best_val_cm: float
+    best_epoch: int
+    epochs_run: int
+    seconds: float
+    n_parameters: int
+    n_train_samples: int
+    alpha_last: float | None
+    beta_last: float | None
+    log: list[dict] = field(default_factory=list)
+
+
+def build_model(meta: DatasetMeta, cfg: PredictorConfig) -> PIGNN:
+    """A fresh PIGNN for the dataset's layout."""
+    mc = cfg.model
+    return PIGNN(N=meta.N, d=meta.d, n_u=meta.n_u, m=mc.history, dt_s=meta.dt_s, fixed_nodes=list(meta.fixed_nodes),
+                 driven_nodes=list(meta.driven_nodes), hidden=mc.hidden, message_steps=mc.message_steps,
+                 attention=mc.attention, radius_spacings=mc.radius_spacings)
+
+
+def rod_params(meta: DatasetMeta, cfg: PredictorConfig) -> RodParams:
+    """Residual parameters from the dataset's nominal fiber and the physics config."""
+    pc = cfg.training.physics
+    return RodParams.from_fiber(meta.fiber, damping_n_s_m2=pc.damping_n_s_m2, v_eps_m_s=pc.v_eps_m_s,
+                                strain_ref=pc.strain_ref, axial_weight=pc.axial_weight)
+
+
+def select_train_names(ds: FiberDataset, fraction: float, seed: int) -> list[str]:
+    """A seeded subset (by trajectory) of the training split; at least one trajectory."""
+    names = ds.names("train")
+    if not names:
+        raise DataError(f"{ds.path}: the training split is empty")
+    k = max(1, int(math.ceil(fraction * len(names) - 1e-9)))
+    order = np.random.default_rng(seed + 7919).permutation(len(names))
+    return sorted(names[i] for i in order[:k])
+
+
+def set_normalisation(model: PIGNN, win: Windows, meta: DatasetMeta) -> None:
+    """σ_v, mean spacing, σ_u, σ_out from training windows (free keypoints only)."""
+    free = [i for i in range(meta.N) if i not in meta.fixed_nodes]
+    h = win.history
+    vel = np.diff(h, axis=1)[:, :, free] / meta.dt_s
+    target = (win.future[:, 0] - h[:, -1])[:, free] / meta.dt_s
+    spacing = np.linalg.norm(np.diff(h[:, -1], axis=1), axis=-1).mean()
+    u_std = win.controls[:, 0].std(axis=0)
+    model.set_normalisation(float(vel.std()), float(spacing), torch.as_tensor(u_std, dtype=torch.float32), float(target.std()))
+
+
+def _noisy(hist: torch.Tensor, std: float, gen: torch.Generator) -> torch.Tensor:
+    if std <= 0:
+        return hist
+    steps = hist.shape[1]
+    inc = torch.randn(hist.shape, generator=gen) * (std / math.sqrt(steps))
+    return hist + torch.cumsum(inc, dim=1)
+
+
+def save_checkpoint(path: Path, model: PIGNN, meta: DatasetMeta, cfg: PredictorConfig, info: dict) -> None:
+    torch.save({"format": CHECKPOINT_FORMAT, "state_dict": model.state_dict(), "meta": asdict(meta),
+                "config": cfg.model_dump(), "info": info}, path)
+
+
+def load_checkpoint(path: Path | str) -> tuple[PIGNN, DatasetMeta, PredictorConfig, dict]:
+    """Rebuild the model of a training checkpoint; a foreign or corrupt file is a one-line `DataError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: checkpoint not found")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # noqa: BLE001 — any unpickling failure means "not a checkpoint"
+        raise DataError(f"{path}: not a readable checkpoint ({type(err).__name__})") from None
+    if not isinstance(blob, dict) or blob.get("format") != CHECKPOINT_FORMAT:
+        raise DataError(f"{path}: not a {CHECKPOINT_FORMAT} file")
+    m = dict(blob["meta"])
+    m["fixed_nodes"] = tuple(m["fixed_nodes"])
+    m["control_layout"] = tuple(m["control_layout"])
+    m["control_names"] = tuple(m["control_names"])
+    meta = DatasetMeta(**m)
+    cfg = PredictorConfig.model_validate(blob["config"])
+    model = build_model(meta, cfg)
+    model.load_state_dict(blob["state_dict"])
+    model.eval()
+    return model, meta, cfg, dict(blob["info"])
+
+
+def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: str = "", progress: bool = True,
+          name: str = "model") -> TrainResult:
+    """Train on ``ds`` (train split, ``data_fraction`` of it), validate on its val split, save ``<out_dir>/<name>.ckpt``."""
+    from tqdm import tqdm
+
+    tc = cfg.training
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    meta = ds.meta
+    m = cfg.model.history
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(tc.threads)
+    try:
+        torch.manual_seed(tc.seed)
+        gen = torch.Generator().manual_seed(tc.seed)
+        rng = np.random.default_rng(tc.seed)
+        names = select_train_names(ds, tc.data_fraction, tc.seed)
+        win = windows(ds, names, m, horizon=1)
+        val_names = ds.names("val") or names
+        val = windows(ds, val_names, m, horizon=tc.val_horizon, stride=2)
+        if len(win) == 0:
+            raise DataError(f"{ds.path}: no training windows (trajectories shorter than m+2 = {m + 2} samples)")
+        model = build_model(meta, cfg)
+        set_normalisation(model, win, meta)
+        rod = rod_params(meta, cfg)
+        hist_all = torch.as_tensor(win.history, dtype=torch.float32)
+        ctrl_all = torch.as_tensor(win.controls[:, 0], dtype=torch.float32)
+        target_all = torch.as_tensor(win.future[:, 0], dtype=torch.float32)
+        free = model.free_mask.view(1, meta.N, 1)
+        n_free = float(free.sum())
+        scale = meta.dt_s * float(model.out_std)
+        params = [p for p in model.parameters() if p.requires_grad]
+        opt = torch.optim.Adam(params, lr=tc.lr)
+        gamma = (tc.lr_final / tc.lr) ** (1.0 / max(tc.epochs - 1, 1))
+        sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
+        best = (float("inf"), -1, None)
+        log: list[dict] = []
+        alpha = beta = None
+        t0 = time.perf_counter()
+        S = len(win)
+        epochs_run = 0
+        for epoch in range(tc.epochs):
+            epochs_run = epoch + 1
+            model.train()
+            use_phys = tc.physics.enabled and epoch >= tc.physics.warmup_epochs
+            order = torch.as_tensor(rng.permutation(S))
+            sums = {"loss_d": 0.0, "loss_p": 0.0, "alpha": 0.0, "beta": 0.0}
+            n_batches = 0
+            bar = tqdm(range(0, S, tc.batch_size), desc=f"{name} epoch {epoch + 1}/{tc.epochs}", file=sys.stderr,
+                       disable=not progress, leave=False)
+            for a in bar:
+                idx = order[a:a + tc.batch_size]
+                hist = _noisy(hist_all[idx], tc.noise_std_m, gen)
+                vel, _ = model.batched(hist, ctrl_all[idx])
+                pred = hist[:, -1] + meta.dt_s * vel
+                err = (pred - target_all[idx]) / scale
+                loss_d = ((err * err).sum(-1, keepdim=True) * free).sum() / (n_free * len(idx))
+                if use_phys:
+                    loss_p = physics_loss(hist[:, -2].double(), hist[:, -1].double(), pred.double(), meta.dt_s, rod).float()
+                    g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
+                    g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
+                    g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]
+                    g_p = [torch.zeros_like(p) if g is None else g for g, p in zip(g_p, params)]
+                    nd = float(torch.sqrt(sum((g * g).sum() for g in g_d)))
+                    npn = float(torch.sqrt(sum((g * g).sum() for g in g_p)))
+                    alpha, beta = balance_weights(nd, npn, tc.physics.eps)
+                    for p, gd, gp in zip(params, g_d, g_p):
+                        p.grad = alpha * gd + beta * gp
+                    sums["loss_p"] += float(loss_p.detach())
+                    sums["alpha"] += alpha
+                    sums["beta"] += beta
+                else:
+                    opt.zero_grad(set_to_none=True)
+                    loss_d.backward()
+                torch.nn.utils.clip_grad_norm_(params, 10.0)
+                opt.step()
+                opt.zero_grad(set_to_none=True)
+                sums["loss_d"] += float(loss_d.detach())
+                n_batches += 1
+            sched.step()
+            model.eval()
+            figures = rollout_errors(model, val, meta.dt_s)
+            val_cm = float(np.mean(figures["per_step_cm"]))
+            entry = {"epoch": epoch + 1, "val_mean_cm": round(val_cm, 4), "val_err1_cm": round(figures["err1_cm"], 4),
+                     "loss_d": sums["loss_d"] / n_batches, "physics": use_phys}
+            if use_phys:
+                entry.update(loss_p=sums["loss_p"] / n_batches, alpha=sums["alpha"] / n_batches, beta=sums["beta"] / n_batches)
+            log.append(entry)
+            if progress:
+                extra = f" α {entry['alpha']:.3f} β {entry['beta']:.3f} Lp {entry['loss_p']:.3g}" if use_phys else ""
+                print(f"{name} epoch {epoch + 1}: Ld {entry['loss_d']:.4g}{extra} val {val_cm:.3f} cm", file=sys.stderr)
+            if val_cm < best[0] - 1e-6:
+                best = (val_cm, epoch + 1, copy.deepcopy(model.state_dict()))
+            elif epoch + 1 - best[1] >= tc.patience:
+                break
+        model.load_state_dict(best[2])
+        model.eval()
+        seconds = time.perf_counter() - t0
+        info = {"command": command, "dataset_sha256": ds.sha256, "dataset_path": str(ds.path), "train_trajectories": names,
+                "n_train_samples": S, "best_epoch": best[1], "best_val_cm": best[0], "epochs_run": epochs_run,
+                "seconds": seconds, "log": log, "rod": asdict(rod), "n_parameters": count_parameters(model)}
+        ckpt = out_dir / f"{name}.ckpt"
+        save_checkpoint(ckpt, model, meta, cfg, info)
+        (out_dir / f"{name}.log.json").write_text(json.dumps(info, indent=1))
+        return TrainResult(checkpoint=ckpt, best_val_cm=best[0], best_epoch=best[1], epochs_run=epochs_run, seconds=seconds,
+                           n_parameters=count_parameters(model), n_train_samples=S, alpha_last=alpha, beta_last=beta, log=log)
+    finally:
+        torch.set_num_threads(old_threads)

@@ -1,0 +1,26 @@
+# Default PIGNN: ~30k parameters, trains on CPU in minutes on 10 000 samples (see coiler/models/MODELS.md).
+model:
+  history: 2
+  hidden: 32
+  message_steps: 3
+  attention: true
+  radius_spacings: 2.5
+training:
+  seed: 0
+  epochs: 30
+  batch_size: 64
+  lr: 1.0e-3
+  lr_final: 1.0e-4
+  patience: 6
+  noise_std_m: 3.0e-4
+  val_horizon: 10
+  data_fraction: 1.0
+  threads: 1
+  physics:
+    enabled: true
+    warmup_epochs: 3
+    damping_n_s_m2: 0.0
+    v_eps_m_s: 2.0e-3
+    strain_ref: 0.01
+    axial_weight: 1.0
+    eps: 1.0e-8

@@ -1,0 +1,99 @@
+"""The rod residual against exact solutions: ≈ 0 on Euler–Bernoulli standing waves (ω² = EI k⁴/ρA), large
+when perturbed; the tension multiplier recovers a known tension; friction's dead zone; eq 14 weights."""
+
+import math
+
+import pytest
+import torch
+
+from coiler.predictor.physics_loss import G_M_S2, RodParams, balance_weights, physics_loss, rod_residual
+
+EI, RHO_A, L = 1.227e-4, 9.42e-4, 0.6  # the 1 mm, 2.5 GPa, 1.2 g/cm³ fiber
+P = RodParams(bending_stiffness_nm2=EI, mass_per_length_kg_m=RHO_A)
+N, DT, T0_S = 61, 1e-5, 0.3
+
+
+def omega(k, tension=0.0):
+    return math.sqrt((EI * k**4 + tension * k**2) / RHO_A)
+
+
+def states(modes, dt=DT, t=T0_S, n=N):
+    """x(t−dt), x(t), x(t+dt) for r(s, t) = (s, Σ A sin(k s) cos(ω t)), as (1, n, 2) float64."""
+    s = torch.linspace(0.0, L, n, dtype=torch.float64)
+    out = []
+    for tt in (t - dt, t, t + dt):
+        y = sum(a * torch.sin(k * s) * math.cos(w * tt) for a, k, w in modes)
+        out.append(torch.stack([s, y], -1).unsqueeze(0))
+    return out
+
+
+def rel(res, xs):
+    inertia = RHO_A * (xs[2] - 2 * xs[1] + xs[0]) / DT**2
+    return float(res.transverse.norm() / inertia[:, 2:-2].norm())
+
+
+K1, K2 = 2 * math.pi / L, 3 * math.pi / L
+EXACT = [(0.01, K1, omega(K1)), (0.004, K2, omega(K2))]
+
+
+@pytest.mark.parametrize("solve_tension", [False, True])
+def test_residual_vanishes_on_exact_standing_waves(solve_tension):
+    xs = states(EXACT)
+    assert rel(rod_residual(*xs, DT, P, solve_tension=solve_tension), xs) < 0.01
+
+
+def test_beam_residual_is_large_for_wrong_frequency():
+    xs = states([(0.01, K1, 1.3 * omega(K1)), (0.004, K2, omega(K2))])
+    assert rel(rod_residual(*xs, DT, P, solve_tension=False), xs) > 0.3
+
+
+def test_tension_multiplier_recovers_a_known_tension():
+    # a tensioned beam: ρA w_tt = T0 w_ss − EI w_ssss, ω² = (EI k⁴ + T0 k²)/ρA. With T ≡ 0 the residual is
+    # large; the least-squares tension makes it vanish and equals T0 (the inextensibility reaction).
+    t0 = 0.02
+    xs = states([(0.01, K1, omega(K1, t0)), (0.004, K2, omega(K2, t0))])
+    assert rel(rod_residual(*xs, DT, P, solve_tension=False), xs) > 0.3
+    res = rod_residual(*xs, DT, P, solve_tension=True)
+    assert rel(res, xs) < 0.01
+    assert float(res.tension.median()) == pytest.approx(t0, rel=0.02)
+
+
+def test_residual_is_large_on_a_perturbed_prediction():
+    xs = states(EXACT)
+    bumped = xs[2].clone()
+    bumped[0, N // 2, 1] += 1e-4  # a 0.1 mm kink in the predicted shape
+    assert rel(rod_residual(xs[0], xs[1], bumped, DT, P), xs) > 1.0
+    exact = physics_loss(*xs, DT, P)
+    assert float(physics_loss(xs[0], xs[1], bumped, DT, P)) > 100 * float(exact)
+
+
+def test_friction_dead_zone_and_sliding():
+    mu = 0.3
+    p = RodParams(bending_stiffness_nm2=EI, mass_per_length_kg_m=RHO_A, friction=mu)
+    weight = RHO_A * G_M_S2 * mu
+    s = torch.linspace(0.0, L, N, dtype=torch.float64)
+    bent = torch.stack([s, 1e-3 * torch.sin(K1 * s)], -1).unsqueeze(0)  # EI w_ssss ≈ 1.9e-4 N/m < μρAg ≈ 2.8e-3
+    res = rod_residual(bent, bent, bent, 0.1, p, solve_tension=False)
+    assert float(res.transverse.abs().max()) == 0.0  # static friction holds it
+    # a straight rod sliding sideways at 5 cm/s with no force: the residual is the kinetic friction, μρAg
+    straight = torch.stack([s, torch.zeros_like(s)], -1).unsqueeze(0)
+    v = torch.tensor([0.0, 0.05], dtype=torch.float64)
+    res = rod_residual(straight - 0.1 * v, straight, straight + 0.1 * v, 0.1, p, solve_tension=False)
+    assert torch.allclose(res.transverse[..., 1], torch.full_like(res.transverse[..., 1], weight), rtol=0.01)
+
+
+def test_axial_residual_counts_stretch():
+    xs = states(EXACT)
+    stretched = xs[2] * torch.tensor([1.01, 1.0], dtype=torch.float64)
+    res = rod_residual(xs[0], xs[1], stretched, DT, P)
+    assert float(res.strain_change.mean()) == pytest.approx(0.01, rel=0.05)
+
+
+def test_balance_weights_eq14():
+    a, b = balance_weights(3.0, 1.0)
+    assert a == pytest.approx(0.25) and b == pytest.approx(0.75)
+    a, b = balance_weights(0.0, 0.0)
+    assert a == 0.0 and b == 0.0
+    # the weighted gradients have equal norms: α‖g_d‖ = β‖g_p‖
+    a, b = balance_weights(5.0, 0.2)
+    assert a * 5.0 == pytest.approx(b * 0.2)

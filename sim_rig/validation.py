@@ -500,3 +500,69 @@ def slide(fiber: FiberConfig, model: FiberModelConfig, force_ratio: float, push_
         )
     finally:
         p.disconnect(client)
+
+
+@dataclass(frozen=True)
+class CostResult:
+    """Wall time of the fiber physics alone (apply_forces + stepSimulation), fiber on a table being dragged."""
+
+    segments: int
+    physics_hz: float
+    steps: int
+    ms_per_step: float  # median over blocks of 48 steps
+    ms_per_simulated_s: float  # ms_per_step * physics_hz
+    real_time_factor: float  # simulated time / wall time (fiber only)
+    apply_forces_ms: float  # median share of apply_forces per step
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def step_cost(fiber: FiberConfig, model: FiberModelConfig, seconds: float = 4.0, solver_iterations: int = 10) -> CostResult:
+    """Time the fiber's physics while its held end moves over the table in a slow circle (contacts, friction, clamp)."""
+    _check_length(fiber)
+    params = nominal_params(fiber)
+    dt = 1.0 / model.physics_hz
+    client = _world(dt, gravity=True)
+    try:
+        p.setPhysicsEngineParameter(numSolverIterations=solver_iterations, physicsClientId=client)
+        _table(client)
+        L = params.length_m
+        chain = FiberChain(client, fiber, model, params, arc_nodes(L, 0.75 * L, 8 * model.segments, 0.5 * params.diameter_m), dt)
+        end0, q0 = chain.end_pose_world()
+        handle = KinematicHandle(client, end0, q0)
+        chain.attach_end(handle.body_id, -1)
+        n = int(round(seconds / dt))
+        block = 48
+        radius, w = 0.05, 2.0  # m, rad/s: 0.1 m/s along a circle
+        per_block, per_apply = [], []
+        t_block = t_apply = 0.0
+        for k in range(1, n + 1):
+            t = k * dt
+            s = min(1.0, t)  # ease in over the first second
+            pos = end0 + s * radius * np.array([math.cos(w * t) - 1.0, math.sin(w * t), 0.0])
+            vel = s * radius * w * np.array([-math.sin(w * t), math.cos(w * t), 0.0])
+            handle.drive(pos, vel)
+            t0 = time.perf_counter()
+            chain.apply_forces()
+            t1 = time.perf_counter()
+            p.stepSimulation(physicsClientId=client)
+            t2 = time.perf_counter()
+            t_block += t2 - t0
+            t_apply += t1 - t0
+            if k % block == 0:
+                per_block.append(t_block / block)
+                per_apply.append(t_apply / block)
+                t_block = t_apply = 0.0
+        ms = 1e3 * float(np.median(per_block))
+        return CostResult(
+            segments=model.segments,
+            physics_hz=model.physics_hz,
+            steps=n,
+            ms_per_step=ms,
+            ms_per_simulated_s=ms * model.physics_hz,
+            real_time_factor=1e3 / (ms * model.physics_hz),
+            apply_forces_ms=1e3 * float(np.median(per_apply)),
+        )
+    finally:
+        p.disconnect(client)

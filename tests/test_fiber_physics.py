@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import json
+
+import elastica
 import numpy as np
 import pybullet as p
 import pytest
 
+from coiler import cli
 from coiler.config import load_named
 from coiler.errors import CoilerError
 from coiler.schemas import FiberConfig
+from sim_rig import validation
 from sim_rig.fiber import FiberChain, FiberModelConfig, nominal_params, sample_params
 
 
@@ -67,3 +72,129 @@ def test_bad_polyline_is_one_line_error(client):
         FiberChain(client, fiber, FiberModelConfig(), nominal_params(fiber), _straight(0.3), 1 / 240)
     with pytest.raises(CoilerError, match="physics_dt_s"):
         FiberChain(client, fiber, FiberModelConfig(), nominal_params(fiber), _straight(0.6), 0.0)
+
+
+# ---------------------------------------------------------------------------------------------- reference solutions
+def test_elastica_references_match_bisshopp_drucker_and_each_other():
+    # Bisshopp & Drucker (1945), tip-loaded cantilever: alpha -> (horizontal displacement, vertical deflection) / L
+    table = {1.0: (0.05643, 0.30172), 2.0: (0.16064, 0.49346), 10.0: (0.55500, 0.81061)}
+    for alpha, (dh, dv) in table.items():
+        xs, ys = elastica.tip_load_shooting(alpha)
+        xe, ye, _ = elastica.tip_load_elliptic(alpha)
+        assert 1.0 - xs == pytest.approx(dh, abs=2e-5) and -ys == pytest.approx(dv, abs=2e-5)
+        assert xs == pytest.approx(xe, abs=1e-9) and ys == pytest.approx(ye, abs=1e-9)
+    # small loads: the linear beam (PL^3/3EI and wL^4/8EI)
+    assert elastica.tip_load_shooting(1e-3)[1] == pytest.approx(-1e-3 / 3, rel=1e-4)
+    assert elastica.self_weight_shooting(1e-3)[1] == pytest.approx(-1e-3 / 8, rel=1e-4)
+    # self-weight, large sag (the two fibers' beta = 16.3 and 75.3): shooting and collocation agree
+    for beta in (16.3, 75.3):
+        xs, ys = elastica.self_weight_shooting(beta)
+        xb, yb = elastica.self_weight_bvp(beta)
+        assert xs == pytest.approx(xb, abs=1e-7) and ys == pytest.approx(yb, abs=1e-7)
+        assert np.hypot(xs, ys) < 1.0  # inextensible: tip within reach
+    assert validation.elastica_tip_load(10.0) == pytest.approx(elastica.tip_load_elliptic(10.0)[:2], abs=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------- statics
+@pytest.mark.parametrize("name", ["fiber_0p6", "fiber_1p0"])
+@pytest.mark.parametrize("alpha", [0.1, 1.0, 10.0])
+def test_cantilever_matches_large_deflection_elastica(name, alpha):
+    fiber = _fiber(name)
+    res = validation.cantilever(fiber, FiberModelConfig(), alpha)
+    x, y = elastica.tip_load_shooting(alpha)
+    L = fiber.length_m
+    err = np.hypot(res.tip_x_m - x * L, res.tip_y_m - y * L)
+    assert res.settled
+    assert abs(res.tip_z_m) < 1e-6  # stays in its plane
+    assert err < 0.02 * L, f"tip error {100 * err / L:.3f} % of L"
+    if alpha >= 1.0:  # and it is not the linear beam
+        assert abs(res.tip_y_m - (-alpha * L / 3.0)) > 0.025 * L
+
+
+def test_cantilever_uses_randomised_stiffness():
+    fiber = _fiber()
+    params = sample_params(fiber, np.random.default_rng(3))
+    assert abs(params.stiffness_scale - 1.0) > 0.05
+    res = validation.cantilever(fiber, FiberModelConfig(), 2.0, params=params)  # P from the sampled EI
+    x, y = elastica.tip_load_shooting(2.0)
+    assert np.hypot(res.tip_x_m - 0.6 * x, res.tip_y_m - 0.6 * y) < 0.02 * 0.6
+
+
+@pytest.mark.parametrize("name", ["fiber_0p6", "fiber_1p0"])
+def test_sag_under_self_weight_matches_elastica(name):
+    fiber = _fiber(name)
+    beta = fiber.mass_per_length_kg_m * validation.G_M_S2 * fiber.length_m**3 / fiber.bending_stiffness_nm2
+    res = validation.sag(fiber, FiberModelConfig())
+    x, y = elastica.self_weight_shooting(beta)
+    L = fiber.length_m
+    assert res.settled
+    assert np.hypot(res.tip_x_m - x * L, res.tip_y_m - y * L) < 0.02 * L
+    assert abs(res.tip_y_m - (-beta * L / 8.0)) > 0.5 * L  # far outside the linear theory
+
+
+# ---------------------------------------------------------------------------------------------- on the table
+@pytest.mark.parametrize("name", ["fiber_0p6", "fiber_1p0"])
+def test_drag_then_compress_on_table(name):
+    res = validation.drag(_fiber(name), FiberModelConfig())
+    assert res.finite
+    assert res.max_joint_gap_m < 1e-4, f"joint gap {res.max_joint_gap_m * 1e3:.3f} mm"
+    assert res.max_lift_m < 1e-3, f"lift-off {res.max_lift_m * 1e3:.3f} mm"
+    assert res.min_height_m > 0.0  # never sinks its centre line into the table
+    assert res.creep_m_s < 5e-4 and res.creep_final_m_s < 5e-4, f"creep {res.creep_m_s * 1e3:.3f} mm/s"
+
+
+def test_segment_sticks_below_mu_m_g():
+    res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=0.9)
+    assert abs(res.push_displacement_m) < 1e-5
+    assert res.release_speed_m_s < 1e-4
+
+
+def test_segment_slides_above_mu_m_g_with_coulomb_deceleration():
+    res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=2.0)
+    mu_g = 0.3 * validation.G_M_S2
+    assert res.accel_m_s2 == pytest.approx(mu_g, rel=0.03)  # (2 - 1) mu g
+    assert res.decel_m_s2 == pytest.approx(mu_g, rel=0.03)
+    assert res.stop_distance_m == pytest.approx(res.release_speed_m_s**2 / (2 * mu_g), rel=0.03)
+
+
+def test_effective_friction_with_a_non_unit_surface(client):
+    """Bullet multiplies coefficients: on a surface with mu_s = 0.5 the fiber must still stick/slide at its own mu."""
+    p.setGravity(0, 0, -validation.G_M_S2, physicsClientId=client)
+    dt = 1 / 240
+    p.setTimeStep(dt, physicsClientId=client)
+    plane = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client), physicsClientId=client)
+    p.changeDynamics(plane, -1, lateralFriction=0.5, physicsClientId=client)
+    fiber = _fiber().model_copy(update={"length_m": 0.05, "n_markers": 2})
+    chain = FiberChain(client, fiber, FiberModelConfig(segments=2), nominal_params(fiber), _straight(0.05, 3, 5e-4), dt, fixed_start=False)
+    chain.match_surface_friction(plane)
+    f_seg = [r * 0.3 * chain.segment_mass_kg * validation.G_M_S2 for r in (0.9, 1.5)]
+    moved = []
+    for f in f_seg:
+        x0 = chain.node_positions_m()[:, 0].mean()
+        for _ in range(120):
+            chain.apply_forces()
+            starts, rots = chain.segment_frames()
+            for li, com in zip(chain._links, starts + rots[:, :, 2] * chain.segment_length_m / 2):
+                p.applyExternalForce(chain.body_id, li, [f, 0, 0], com.tolist(), p.WORLD_FRAME, physicsClientId=client)
+            p.stepSimulation(physicsClientId=client)
+        moved.append(chain.node_positions_m()[:, 0].mean() - x0)
+    assert abs(moved[0]) < 1e-5
+    assert moved[1] == pytest.approx(0.5 * 0.5 * 0.3 * validation.G_M_S2 * 0.5**2, rel=0.05)  # (1.5-1) mu g t^2/2
+
+
+# ---------------------------------------------------------------------------------------------- the command
+def test_validate_command_prints_json_and_rejects_bad_input(capsys):
+    assert cli.main(["validate", "cantilever", "--length", "0.6", "--alpha", "1", "--segments", "12", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    x, y = elastica.tip_load_shooting(1.0)
+    assert out["tip_x_m"] == pytest.approx(0.6 * x, abs=0.012) and out["tip_y_m"] == pytest.approx(0.6 * y, abs=0.012)
+    assert out["segments"] == 12 and out["error_pct_of_length"] < 2.0
+    for argv, fragment in (
+        (["validate", "cantilever", "--length", "-1"], "length_m"),
+        (["validate", "cantilever", "--fiber", "fiber_9"], "unknown fiber 'fiber_9'"),
+        (["validate", "cantilever", "--alpha", "nan"], "--alpha"),
+        (["validate", "cantilever", "--segments", "1"], "segments"),
+    ):
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert fragment in err and len(err.splitlines()) == 1

@@ -1,0 +1,50 @@
+"""`coiler run --task case1`: one headless coiling trial; prints progress and the result, writes a run folder."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from coiler.tasks import load_task
+from coiler.trial import CONTROLLERS, TrialOptions, run_trial
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", required=True, help="task name (configs/tasks) or path to a task YAML")
+    parser.add_argument("--controller", default="pignn", help=f"one of: {', '.join(CONTROLLERS)}")
+    parser.add_argument("--seed", type=int, default=0, help="trial seed (fiber parameters, initial layout jitter)")
+    parser.add_argument("--realtime", action="store_true", help="pace ticks by the wall clock (as on a real cell)")
+    parser.add_argument("--video", action="store_true", help="write video.mp4 of the annotated camera")
+    parser.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: the task's time limit)")
+    parser.add_argument("--model", type=Path, default=None, help="TorchScript predictor (default: the shipped model for the fiber)")
+    parser.add_argument("--calibration", type=Path, default=None, help="camera calibration file (default: calibrate and cache)")
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder for run folders")
+    parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
+
+
+def _progress(rec) -> None:
+    if rec.k % 10 == 0 or rec.events:
+        err = "   n/a" if rec.shape_error_m is None else f"{rec.shape_error_m * 100:6.2f}"
+        ev = f" [{', '.join(rec.events)}]" if rec.events else ""
+        print(f"t={rec.time_s:5.1f}s  error={err} cm  sensor={rec.sensor_status:8s} controller={rec.controller_status}{ev}",
+              file=sys.stderr, flush=True)
+
+
+def run(args: argparse.Namespace) -> dict:
+    task = load_task(args.task)
+    opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
+                        runs_root=args.runs, duration_s=args.duration, model_path=args.model,
+                        calibration_path=args.calibration, command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+                        progress=_progress)
+    print(f"task {task.name} ({task.fiber.name}), controller {args.controller}, seed {args.seed}", file=sys.stderr)
+    s = run_trial(task, opts)
+    t = "never" if s["task_time_s"] is None else f"{s['task_time_s']:.1f} s"
+    print(f"result: {'SUCCESS' if s['success'] else 'FAILURE'} ({s['reason']}); task error {s['task_error_cm']:.2f} cm; "
+          f"task time {t}; run folder {s['run_dir']}", file=sys.stderr)
+    keys = ("success", "task_error_cm", "task_time_s", "tick_compute_ms_p50", "tick_compute_ms_p99", "overruns", "run_dir")
+    out = {k: s[k] for k in keys}
+    out.update({"reason": s["reason"], "final_shape_error_cm": s["final_shape_error_cm"], "wall_time_s": s["wall_time_s"],
+                "sim_time_s": s["sim_time_s"]})
+    return out

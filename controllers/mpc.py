@@ -212,6 +212,13 @@ class LinearizedMPC:
         pvec = ca.vertcat(*[ca.vec(s) for s in params])
         self._qp_numbers = ca.Function("mpc_qp", [pvec], [out], ["params"], ["numbers"])
         self._slices = np.cumsum([0, self._nnz_P, self.n_z, self._nnz_A, self.n_con, self.n_con, 2])
+        # Zero-copy evaluation into fixed numpy buffers (a plain Function call costs ~8x more in conversions).
+        self._params = np.zeros(pvec.size1())
+        self._offsets = np.cumsum([0, *self._param_sizes])
+        self._numbers = np.zeros(out.size1())
+        self._buffer, self._evaluate = self._qp_numbers.buffer()
+        self._buffer.set_arg(0, memoryview(self._params))
+        self._buffer.set_res(0, memoryview(self._numbers))
 
     def _csc(self, sparsity: ca.Sparsity, data: np.ndarray) -> sp.csc_matrix:
         """A scipy CSC matrix with CasADi's (structural) pattern: explicit zeros are kept, so updates keep their order."""
@@ -221,7 +228,9 @@ class LinearizedMPC:
         # Set up with a random, fully populated instance so no structural nonzero is numerically zero at setup.
         rng = np.random.default_rng(0)
         x = np.concatenate([rng.uniform(0.1, 1.0, n) for n in self._param_sizes])
-        P, q, A, l, u, _ = self._unpack(np.asarray(self._qp_numbers(x)).ravel())
+        self._params[:] = x
+        self._evaluate()
+        P, q, A, l, u, _ = (v.copy() for v in self._unpack(self._numbers))
         o = self.config.osqp
         self._solver = osqp.OSQP()
         self._solver.setup(
@@ -292,17 +301,21 @@ class LinearizedMPC:
             c = X0.reshape(N, d)[0] if clip_m is None else np.asarray(clip_m, dtype=float).reshape(d)
         except (TypeError, ValueError) as err:
             return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, f"bad input shape: {err}")
-        arrays = (X0, Xs, f, Jm, ur, up, w, p0, c)
-        if not all(np.all(np.isfinite(a)) for a in arrays):
+        if not (np.isfinite(X0).all() and np.isfinite(Xs).all() and np.isfinite(f).all() and np.isfinite(Jm).all()
+                and np.isfinite(ur).all() and np.isfinite(up).all() and np.isfinite(w).all() and np.isfinite(p0).all()
+                and np.isfinite(c).all()):  # fmt: skip
             return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "non-finite input")
-        if np.any(w < 0):
+        if (w < 0).any():
             return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "negative keypoint weight")
-        up = np.clip(up, -self.u_max, self.u_max)  # keeps the rate constraint of u(0) feasible
+        up = np.minimum(np.maximum(up, -self.u_max), self.u_max)  # keeps the rate constraint of u(0) feasible
         radial = p0 - c
-        dist = float(np.linalg.norm(radial))
+        dist = math.sqrt(float(radial @ radial))
         n = radial / dist if dist > 1e-9 else np.eye(d)[0]
-        params = np.concatenate([X0, Xs, f, Jm.ravel(order="F"), ur, up, w, p0, c, n])
-        P, q, A, l, u, c0 = self._unpack(np.asarray(self._qp_numbers(params)).ravel())
+        buf, o = self._params, self._offsets
+        for i, v in enumerate((X0, Xs, f, Jm.T.ravel(), ur, up, w, p0, c, n)):
+            buf[o[i] : o[i + 1]] = v
+        self._evaluate()
+        P, q, A, l, u, c0 = self._unpack(self._numbers)
         try:
             self._solver.update(Px=P, Ax=A, q=q, l=l, u=u)
             res = self._solver.solve(raise_error=False)

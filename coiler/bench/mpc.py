@@ -5,7 +5,8 @@ layout (clip → gripper along a random bend), a target displaced by a smooth ra
 Jacobian shaped like a dragged rod (keypoint i follows the gripper with weight s_i = arc fraction, the rotation moves
 it ∝ s_i² about the gripper) plus noise; f0 = J·u_ref plus creep noise. Each problem runs `--ticks` closed-loop
 ticks on that linear plant (with a 20 % Jacobian mismatch), so warm starts and matrix updates are exercised as in the
-loop. Timing: wall time of `LinearizedMPC.solve` (build numbers + OSQP update + solve). Motion: `TwistMotion.step` on
+loop. Timing: wall time of `LinearizedMPC.solve` (build numbers + OSQP update + solve), and the thread's CPU time beside
+it (on a shared 2-core machine the wall-time tail is mostly preemption). Motion: `TwistMotion.step` on
 the shipped robot/motion configs with a twist that changes every 10 ms (IK recomputed) — the loop's pattern.
 """
 
@@ -64,7 +65,7 @@ def rod_jacobian(X: np.ndarray, s: np.ndarray, rng: np.random.Generator) -> np.n
 def bench_mpc(config: MPCConfig, seed: int, problems: int, ticks: int) -> dict:
     rng = np.random.default_rng(seed)
     mpc = LinearizedMPC(config, N_KEYPOINTS, DIM, N_U, fiber_length_m=0.6)
-    times, iters, statuses, final_err = [], [], Counter(), []
+    times, cpu, iters, statuses, final_err = [], [], [], Counter(), []
     s = np.linspace(0.0, 1.0, N_KEYPOINTS)
     for _ in range(problems):
         prob = random_problem(rng)
@@ -74,7 +75,9 @@ def bench_mpc(config: MPCConfig, seed: int, problems: int, ticks: int) -> dict:
         for _ in range(ticks):
             J = rod_jacobian(X, s, rng)
             f0 = J @ u + rng.normal(0.0, 0.001, 2 * N_KEYPOINTS)
+            c0 = time.thread_time()
             sol = mpc.solve(X, target, f0, J, u, u, clip_m=clip)
+            cpu.append(time.thread_time() - c0)
             times.append(sol.solve_time_s)
             iters.append(sol.iterations)
             statuses[sol.status.value] += 1
@@ -87,6 +90,9 @@ def bench_mpc(config: MPCConfig, seed: int, problems: int, ticks: int) -> dict:
         "solve_ms_median": float(np.median(ms)),
         "solve_ms_p99": float(np.percentile(ms, 99)),
         "solve_ms_max": float(ms.max()),
+        # CPU time of this thread: separates the solver's own cost from preemption on a shared machine.
+        "solve_cpu_ms_median": float(np.median(cpu) * 1e3),
+        "solve_cpu_ms_p99": float(np.percentile(cpu, 99) * 1e3),
         "iterations_median": float(np.median(iters)),
         "statuses": dict(statuses),
         "solves": len(times),

@@ -27,12 +27,15 @@ tracking:
   max_hidden_frames: 30
 calibration:
   board: {squares_x: 7, squares_y: 5, square_length_m: 0.06, marker_length_m: 0.045, dictionary: DICT_4X4_50, texture_px_per_square: 96}
-  # four placements near the image corners (one image each), tilted against the pixel grid
+  # five placements (one image each) spread over the view of configs/camera.yaml (x -0.70..0.72, y -0.24..0.81 m):
+  # near the four image corners, tilted against the pixel grid, and one in the middle (the arm hides part of it).
+  # Measured on the rig: 113 corners, 0.37 px RMS, 0.12 mm / 0.016 deg from the rendered pose (see the report).
   placements:
-    - {origin_m: [0.00, 0.62, 0.0002], yaw_rad: 0.25}
-    - {origin_m: [0.52, 0.62, 0.0002], yaw_rad: -0.25}
-    - {origin_m: [0.00, -0.30, 0.0002], yaw_rad: -0.25}
-    - {origin_m: [0.52, -0.30, 0.0002], yaw_rad: 0.25}
+    - {origin_m: [-0.691, 0.683, 0.0002], yaw_rad: 0.25}
+    - {origin_m: [0.304, 0.787, 0.0002], yaw_rad: -0.25}
+    - {origin_m: [-0.616, 0.177, 0.0002], yaw_rad: -0.25}
+    - {origin_m: [0.229, 0.073, 0.0002], yaw_rad: 0.25}
+    - {origin_m: [-0.245, 0.366, 0.0002], yaw_rad: 0.3}
   min_corners: 12
   max_reprojection_error_px: 0.5
 output_dims: 2

@@ -88,8 +88,12 @@ class MarkerSensor:
             return f"frame dtype {rgb.dtype} != uint8"
         return ""
 
-    def step(self, frame: Frame) -> Keypoints:
-        """Keypoints of one frame: positions_m (N, output_dims), confidence (N,), status, the frame's timestamp."""
+    def step(self, frame: Frame, gripper_xy_m: np.ndarray | None = None) -> Keypoints:
+        """Keypoints of one frame: positions_m (N, output_dims), confidence (N,), status, the frame's timestamp.
+
+        gripper_xy_m: optional (2,) table-frame xy of the gripper (TCP from joint state + forward kinematics), where the
+        last marker is held; it anchors the fill-in while the arm hides the fiber's end. Not needed otherwise.
+        """
         try:
             ts = float(getattr(frame, "timestamp_s", float("nan")))
         except (TypeError, ValueError):
@@ -104,7 +108,7 @@ class MarkerSensor:
             if len(det) == 0:
                 return self._emit(self.tracker.miss("no markers in the frame"), ts)
             xyz = self._points(det)
-            track = self.tracker.update(xyz[:, :2], det.weight)
+            track = self.tracker.update(xyz[:, :2], det.weight, gripper_xy_m)
             if self.dims == 3:
                 seen = track.detection_index >= 0
                 self._z[seen] = xyz[track.detection_index[seen], 2]

@@ -9,10 +9,15 @@ passing close by (a crossing) is left out rather than swapped in. After the assi
 the chord ≤ s(1+slack) rule with an already matched neighbour are dropped (the worse of the pair), so a
 swap cannot survive even when predictions were poor.
 
-Fill-in: a hidden marker between two seen ones gets the previous shape of that stretch, moved by the
-rigid motion (2D rotation + translation) that carries the previous end markers of the stretch onto their
-new positions; a hidden stretch at the gripper end is extrapolated with its decaying velocity. Both are then
-projected onto the chain constraints |p_k − p_{k±1}| ≤ s. Filled-in markers carry confidence 0.
+Fill-in: a hidden stretch between two known markers (seen, or the clip for marker 0, or the gripper for the
+last marker when its position is given from the arm's kinematics) gets its most recently *measured* shape,
+moved by a blend of two rigid motions (2D rotation + translation, Kabsch): the one that carries the known
+markers before the gap from then to now, and the one for the markers after it, weighted by the position in
+the gap — so a stretch that bends while hidden stays attached at both ends. Moving a measured shape rather
+than last frame's estimate keeps the noise from accumulating.
+A hidden stretch at the gripper end without a gripper anchor is moved with the last seen markers
+(`end_fill: rigid`) or extrapolated with its decaying velocity (`velocity`). All are then projected onto the
+chain constraints |p_k − p_{k±1}| ≤ s. Filled-in markers carry confidence 0.
 
 Initialisation (first frame, after `reset`, or after the track was lost for too long): the chain is grown from
 the clip — the clip position is an input, known from the cell — to the nearest unused detection at about the
@@ -84,6 +89,7 @@ class MarkerTracker:
         self._vel = np.zeros((self.n, 2))  # per-frame displacement
         self._hidden_for = np.zeros(self.n, dtype=int)
         self._lost_frames = 0
+        self._end_anchor: np.ndarray | None = None
         # recent (positions (N, 2), seen (N,)) pairs, newest last: the shape memory for fill-in
         self._history: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=self.cfg.max_hidden_frames + 2)
 
@@ -98,8 +104,18 @@ class MarkerTracker:
         return self._pos + self.cfg.velocity_gain * self._vel
 
     # ------------------------------------------------------------------ public step
-    def update(self, points_m: np.ndarray, weights: np.ndarray) -> TrackResult:
-        """Advance one frame with the detections' table-frame xy (M, 2) and weights (M,) in (0, 1]. Never raises."""
+    def update(self, points_m: np.ndarray, weights: np.ndarray, end_xy_m: np.ndarray | None = None) -> TrackResult:
+        """Advance one frame with the detections' table-frame xy (M, 2) and weights (M,) in (0, 1]. Never raises.
+
+        end_xy_m: optional (2,) position of the last marker known from outside the image — the gripper holds the
+        fiber's end, so the arm's forward kinematics give it. Used only while that marker is hidden (as an anchor
+        of the fill-in, confidence still 0); a non-finite value is ignored.
+        """
+        self._end_anchor = None
+        if end_xy_m is not None:
+            e = np.asarray(end_xy_m, dtype=np.float64).reshape(-1)
+            if e.shape == (2,) and np.all(np.isfinite(e)):
+                self._end_anchor = e
         points_m = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
         weights = np.asarray(weights, dtype=np.float64).reshape(-1)
         finite = np.all(np.isfinite(points_m), axis=1)
@@ -132,7 +148,7 @@ class MarkerTracker:
         self._pos = pos
         if prev is None:
             self._history.clear()
-        self._history.append((pos.copy(), seen.copy()))
+        self._history.append((pos.copy(), self._known(assign, points_m)[1]))
         self._lost_frames = 0
         if gap > self.cfg.max_gap:
             return self._result(pos, seen, det_index, conf, SensorStatus.LOST, f"{gap} consecutive markers hidden (> {self.cfg.max_gap})")
@@ -256,6 +272,8 @@ class MarkerTracker:
             free = np.setdiff1d(np.arange(m), assign[assign >= 0])
             seen_k = np.nonzero(assign >= 0)[0]
             end = missing > (seen_k.max() if len(seen_k) else -1)  # hidden stretch at the gripper end: uncertain
+            if self._end_anchor is not None:
+                end[:] = False  # the gripper anchors it: its fill-in is an interpolation
             gate2 = gate.copy()
             gate2[missing[end]] = np.minimum(gate[missing[end]] + cfg.gate_growth_m * (self._hidden_for[missing[end]] + 1), cfg.gate_max_m)
             for k, j in self._match(pts, filled, gate2, missing, free).items():
@@ -276,56 +294,65 @@ class MarkerTracker:
                 return
             assign[bad] = -1
 
-    def _fill(self, pts: np.ndarray, assign: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
-        """Positions (N, 2): measured where seen, filled in elsewhere, then chain-constrained."""
+    def _known(self, assign: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (N, 2) and mask (N,) of the markers known this frame: seen, the clip (marker 0), the gripper anchor."""
         n = self.n
-        seen = assign >= 0
+        known = assign >= 0
         pos = np.zeros((n, 2))
-        pos[seen] = pts[assign[seen]]
-        if prev is None:  # initialisation: straight-line interpolation between the seen markers
-            ks = np.nonzero(seen)[0]
-            anchors_k = np.concatenate([[0], ks]) if not seen[0] else ks
-            anchors_p = np.vstack([self.clip_xy_m, pos[ks]]) if not seen[0] else pos[ks]
+        pos[known] = pts[assign[known]]
+        if not known[0]:
+            pos[0], known[0] = self.clip_xy_m, True
+        if self._end_anchor is not None and not known[n - 1]:
+            pos[n - 1], known[n - 1] = self._end_anchor, True
+        return pos, known
+
+    def _fill(self, pts: np.ndarray, assign: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
+        """Positions (N, 2): measured where seen, the clip / gripper anchors, filled in elsewhere, chain-constrained."""
+        n = self.n
+        pos, known = self._known(assign, pts)
+        ks = np.nonzero(known)[0]
+        if prev is None:  # initialisation: straight-line interpolation between the known markers, extrapolated beyond
             for d in range(2):
-                pos[:, d] = np.interp(np.arange(n), anchors_k, anchors_p[:, d])
-            if ks[-1] < n - 1 and len(anchors_k) >= 2:
-                step = (anchors_p[-1] - anchors_p[-2]) / max(anchors_k[-1] - anchors_k[-2], 1)
+                pos[:, d] = np.interp(np.arange(n), ks, pos[ks, d])
+            if ks[-1] < n - 1 and len(ks) >= 2:
+                step = (pos[ks[-1]] - pos[ks[-2]]) / max(ks[-1] - ks[-2], 1)
                 for k in range(ks[-1] + 1, n):
                     pos[k] = pos[k - 1] + step
-            return self._constrain(pos, seen)
-        k = 0
+            return self._constrain(pos, known)
+        k = 1
         while k < n:
-            if seen[k]:
+            if known[k]:
                 k += 1
                 continue
-            a = k - 1
+            a = k - 1  # known (marker 0 always is)
             b = k
-            while b < n and not seen[b]:
+            while b < n and not known[b]:
                 b += 1
             hidden = np.arange(k, b)
-            if a >= 0 and b < n:  # interior gap: remembered shape, rigid motion of the seen markers around it
-                anchors = [i for i in (a - 1, a, b, b + 1) if 0 <= i < n and seen[i]]
-                src = self._shape_memory(hidden, anchors, prev)
-                rot, tr = _rigid_2d(src[anchors], pos[anchors])
-                pos[hidden] = src[hidden] @ rot.T + tr
-            elif a < 0 and b < n:  # clip side hidden: marker 0 is at the clip
-                pos[0] = self.clip_xy_m
-                if b > 1:
-                    anchors = [i for i in (b, b + 1) if i < n and seen[i]]
-                    src = self._shape_memory(hidden[1:], anchors, prev)
-                    rot, tr = _rigid_2d(np.vstack([prev[0], src[anchors]]), np.vstack([pos[0], pos[anchors]]))
-                    pos[1:b] = src[1:b] @ rot.T + tr
-            elif a >= 1 and self.cfg.end_fill == "rigid":  # gripper side hidden: remembered shape moved with the last seen
-                anchors = [i for i in (a - 2, a - 1, a) if i >= 0 and seen[i]]
-                src = self._shape_memory(hidden, anchors, prev)
-                rot, tr = _rigid_2d(src[anchors], pos[anchors])
-                pos[hidden] = src[hidden] @ rot.T + tr
-            else:  # gripper side hidden: decaying constant-velocity extrapolation
+            if b < n:  # interior gap: remembered shape, blended rigid motions of the known markers on either side
+                side_a = [i for i in (a - 1, a) if i >= 0 and known[i]]
+                side_b = [i for i in (b, b + 1) if i < n and known[i]]
+                src = self._shape_memory(hidden, side_a + side_b, prev)
+                rot_a, tr_a = _rigid_2d(src[side_a], pos[side_a])
+                if len(side_b) == 2:
+                    rot_b, tr_b = _rigid_2d(src[side_b], pos[side_b])
+                else:  # one known marker beyond the gap (e.g. the gripper): side a's rotation, translated onto it
+                    rot_b, tr_b = rot_a, pos[b] - rot_a @ src[b]
+                w = ((hidden - a) / (b - a))[:, None]
+                pos[hidden] = (1.0 - w) * (src[hidden] @ rot_a.T + tr_a) + w * (src[hidden] @ rot_b.T + tr_b)
+                k = b
+                continue
+            if self.cfg.end_fill == "rigid" and a >= 1:  # gripper end hidden: shape moved with the last known
+                anchors = [i for i in (a - 2, a - 1, a) if i >= 0 and known[i]]
+            else:  # gripper end hidden: decaying constant-velocity extrapolation
                 pos[hidden] = prev[hidden] + self.cfg.velocity_gain * self._vel[hidden]
-                if a < 0:
-                    pos[0] = self.clip_xy_m
+                k = b
+                continue
+            src = self._shape_memory(hidden, anchors, prev)
+            rot, tr = _rigid_2d(src[anchors], pos[anchors])
+            pos[hidden] = src[hidden] @ rot.T + tr
             k = b
-        return self._constrain(pos, seen)
+        return self._constrain(pos, known)
 
     def _shape_memory(self, hidden: np.ndarray, anchors: list[int], prev: np.ndarray) -> np.ndarray:
         """The newest remembered positions (N, 2) in which `hidden` and `anchors` were all seen (else `prev`).
@@ -333,8 +360,8 @@ class MarkerTracker:
         Moving that measured shape, rather than last frame's filled-in one, keeps fill-in noise from accumulating.
         """
         need = np.concatenate([hidden, np.asarray(anchors, dtype=int)])
-        for pos, seen in reversed(self._history):
-            if seen[need].all():
+        for pos, known in reversed(self._history):
+            if known[need].all():
                 return pos
         return prev
 
@@ -342,8 +369,7 @@ class MarkerTracker:
         """Project hidden markers so every chord to a neighbour is ≤ the arc spacing (a few Gauss–Seidel sweeps)."""
         if seen.all():
             return pos
-        fixed = seen.copy()
-        fixed[0] = True  # at the clip or seen
+        fixed = seen.copy()  # seen or anchored
         s = self.spacing_m
         for _ in range(10):
             moved = False

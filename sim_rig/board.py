@@ -63,3 +63,19 @@ def place_board(client: int, cfg: BoardConfig, placement: BoardPlacement) -> Pla
     tex = p.loadTexture(str(png), physicsClientId=client)
     p.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=[1, 1, 1, 1], physicsClientId=client)
     return PlacedBoard(client, body, tex, tmp)
+
+
+def capture_board_images(rig, calibration) -> list[np.ndarray]:
+    """One RGB image (H, W, 3) uint8 per board placement of `calibration` (a `CalibrationConfig`), from a reset `SimRig`.
+
+    The board is put into the rig's pybullet client (``rig.client``), the rig's camera renders (``rig.capture()``),
+    and the board is taken out again, so the rig is left as it was (the board is visual only: no physics changes).
+    """
+    images = []
+    for placement in calibration.placements:
+        board = place_board(rig.client, calibration.board, placement)
+        try:
+            images.append(rig.capture().rgb.copy())
+        finally:
+            board.remove()
+    return images

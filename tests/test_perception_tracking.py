@@ -60,6 +60,33 @@ def test_identity_kept_through_occlusion_of_three_consecutive_markers():
         assert res.status == (SensorStatus.DEGRADED if hidden else SensorStatus.OK)
 
 
+def _dragged_end(t: int) -> np.ndarray:
+    """The gripper end swept sideways fast: the last links turn by up to 0.9 rad over 30 frames (≈ 6 mm/frame at the end)."""
+    k = np.arange(N - 1)
+    angles = 0.15 * np.sin(2 * np.pi * k / (N - 1)) + 0.03 * t * np.clip(k - 6, 0, None) / 5
+    return fiber_chain(N, S, angles)
+
+
+def test_gripper_anchor_carries_a_hidden_fiber_end():
+    """The arm hides markers 10–12 while dragging the end; the gripper position from kinematics anchors the fill-in."""
+    rng = np.random.default_rng(5)
+    with_anchor, without = _tracker(), _tracker()
+    worst = {"anchor": 0.0, "none": 0.0}
+    for t in range(30):
+        truth = _dragged_end(t)
+        hidden = [10, 11, 12] if t >= 5 else []
+        visible = np.setdiff1d(np.arange(N), hidden)
+        det, _ = _shuffled(truth[visible], rng)
+        a = with_anchor.update(det, np.ones(len(det)), end_xy_m=truth[12])
+        b = without.update(det, np.ones(len(det)))
+        worst["anchor"] = max(worst["anchor"], np.linalg.norm(a.positions_m - truth, axis=1).max())
+        worst["none"] = max(worst["none"], np.linalg.norm(b.positions_m - truth, axis=1).max())
+        if hidden:
+            assert np.all(a.confidence[hidden] == 0.0) and a.status == SensorStatus.DEGRADED
+    assert worst["anchor"] < 0.010, worst  # a 15 cm stretch bending by ~0.75 rad while hidden
+    assert worst["none"] > 2 * worst["anchor"], worst  # the anchor is what makes the difference
+
+
 def test_spurious_blobs_near_markers_do_not_steal_identities():
     rng = np.random.default_rng(2)
     tr = _tracker()

@@ -1,0 +1,80 @@
+"""`coiler calibrate`: estimate the overhead camera's pose from ChArUco board images and write the calibration file.
+
+On the simulated cell the board is laid on the table at each of the configured placements
+(configs/perception.yaml `calibration.placements`) in the rig's PyBullet world, the rig's camera takes one image
+per placement, and `perception.calibration.estimate_camera_pose` solves the pose (intrinsics from the camera
+config). The result goes to ``--out`` (JSON, default runs/calibration.json), which the loop loads. A board that
+is not found or a reprojection error above the limit is a one-line error (exit 2). Because this is a
+simulation, the figures also compare the estimate with the pose the rig renders from (`sim_*` keys) — the loop
+itself never reads that pose.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from perception.calibration import CalibrationResult, estimate_camera_pose, save_calibration
+from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
+from perception.config import PerceptionConfig, load_perception_config
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="runs/calibration.json", help="calibration file to write (default runs/calibration.json)")
+    parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or YAML path of the rig (default fiber_0p6)")
+    parser.add_argument("--camera", default=None, help="camera config YAML (default configs/camera.yaml)")
+    parser.add_argument("--perception", default=None, help="perception config YAML (default configs/perception.yaml)")
+    parser.add_argument("--seed", type=int, default=0, help="rig reset seed (default 0)")
+    parser.add_argument("--save-images", default=None, metavar="DIR", help="also write the board images as PNG to DIR")
+
+
+def calibrate_rig(rig, cfg: PerceptionConfig) -> tuple[CalibrationResult, list[np.ndarray]]:
+    """Board images from a reset `SimRig` and the estimated camera pose (raises `CalibrationError` on failure)."""
+    from sim_rig.board import capture_board_images
+
+    images = capture_board_images(rig, cfg.calibration)
+    intrinsics = Intrinsics.from_camera_config(rig.camera_config, cfg.detection.pixel_offset_px)
+    return estimate_camera_pose(images, intrinsics, cfg.calibration), images
+
+
+def pose_error(result: CalibrationResult, camera_config) -> tuple[float, float]:
+    """(camera centre error mm, rotation error deg) of an estimate against a `CameraConfig`'s pose (simulation check)."""
+    truth = CameraPose.from_look_at(camera_config.position_m, camera_config.look_at_m, camera_config.up)
+    return (float(np.linalg.norm(result.pose.centre_m - truth.centre_m) * 1e3), rotation_angle_deg(result.pose.rotation_tc, truth.rotation_tc))
+
+
+def run(args: argparse.Namespace) -> dict:
+    from sim_rig.rig import SimRig
+
+    cfg = load_perception_config(args.perception)
+    rig = SimRig.from_names(args.fiber, camera_config=args.camera)
+    try:
+        rig.reset(args.seed)
+        result, images = calibrate_rig(rig, cfg)
+        camera_config = rig.camera_config
+    finally:
+        rig.close()
+    if args.save_images:
+        import cv2
+
+        folder = Path(args.save_images)
+        folder.mkdir(parents=True, exist_ok=True)
+        for i, rgb in enumerate(images):
+            cv2.imwrite(str(folder / f"board_{i}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    command = "coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv and sys.argv[0].endswith("coiler") else "coiler calibrate"
+    path = save_calibration(args.out, result, command=command)
+    centre_mm, angle_deg = pose_error(result, camera_config)
+    print(f"calibration written to {path}", file=sys.stderr)
+    return {
+        "calibration_file": str(path),
+        "n_images": len(images),
+        "n_corners": result.n_corners,
+        "reprojection_rms_px": round(result.reprojection_rms_px, 4),
+        "camera_centre_m": [round(v, 5) for v in result.pose.centre_m.tolist()],
+        "sim_centre_error_mm": round(centre_mm, 3),
+        "sim_rotation_error_deg": round(angle_deg, 4),
+    }

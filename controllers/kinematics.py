@@ -98,40 +98,44 @@ class UR5Kinematics:
 
         Hot path (servo rate): the chain is multiplied column-wise in plain floats, using the DH link's structure
         (new x = cθ·x + sθ·y; new y = cα(−sθ·x + cθ·y) + sα·z; new z = sα(sθ·x − cθ·y) + cα·z; new o = a·(new x) +
-        d·z + o), which is several times faster than numpy on 4×4 matrices. `frames` is the plain reference.
+        d·z + o), unrolled over the three coordinates: several times faster than numpy on 4×4 matrices. `frames` is
+        the plain reference (the tests check the two agree).
         """
         B = self._table_T_base
-        x = [B[0, 0], B[1, 0], B[2, 0]]
-        y = [B[0, 1], B[1, 1], B[2, 1]]
-        z = [B[0, 2], B[1, 2], B[2, 2]]
-        o = [B[0, 3], B[1, 3], B[2, 3]]
-        zs = [z]
-        os_ = [o]
-        for i in range(6):
-            th = float(q[i])
+        x0, x1, x2 = float(B[0, 0]), float(B[1, 0]), float(B[2, 0])
+        y0, y1, y2 = float(B[0, 1]), float(B[1, 1]), float(B[2, 1])
+        z0, z1, z2 = float(B[0, 2]), float(B[1, 2]), float(B[2, 2])
+        o0, o1, o2 = float(B[0, 3]), float(B[1, 3]), float(B[2, 3])
+        axes = [(z0, z1, z2)]
+        origins = [(o0, o1, o2)]
+        for i, th in enumerate(q.tolist() if isinstance(q, np.ndarray) else q):
             ct, st = math.cos(th), math.sin(th)
             ca_, sa_, a, d = _CA_F[i], _SA_F[i], _A_F[i], _D_F[i]
-            nx = [ct * x[k] + st * y[k] for k in range(3)]
-            py = [-st * x[k] + ct * y[k] for k in range(3)]
-            ny = [ca_ * py[k] + sa_ * z[k] for k in range(3)]
-            nz = [-sa_ * py[k] + ca_ * z[k] for k in range(3)]
-            o = [a * nx[k] + d * z[k] + o[k] for k in range(3)]
-            x, y, z = nx, ny, nz
-            zs.append(z)
-            os_.append(o)
+            nx0, nx1, nx2 = ct * x0 + st * y0, ct * x1 + st * y1, ct * x2 + st * y2
+            py0, py1, py2 = ct * y0 - st * x0, ct * y1 - st * x1, ct * y2 - st * x2
+            o0, o1, o2 = a * nx0 + d * z0 + o0, a * nx1 + d * z1 + o1, a * nx2 + d * z2 + o2
+            y0, y1, y2, z0, z1, z2 = (ca_ * py0 + sa_ * z0, ca_ * py1 + sa_ * z1, ca_ * py2 + sa_ * z2,
+                                      ca_ * z0 - sa_ * py0, ca_ * z1 - sa_ * py1, ca_ * z2 - sa_ * py2)  # fmt: skip
+            x0, x1, x2 = nx0, nx1, nx2
+            axes.append((z0, z1, z2))
+            origins.append((o0, o1, o2))
         tx, ty, tz = self._tcp
-        p = [o[k] + tx * x[k] + ty * y[k] + tz * z[k] for k in range(3)]
-        T = np.array([[x[0], y[0], z[0], p[0]], [x[1], y[1], z[1], p[1]], [x[2], y[2], z[2], p[2]], [0.0, 0.0, 0.0, 1.0]])
-        J = np.empty((6, 6))
+        p0 = o0 + tx * x0 + ty * y0 + tz * z0
+        p1 = o1 + tx * x1 + ty * y1 + tz * z1
+        p2 = o2 + tx * x2 + ty * y2 + tz * z2
+        T = np.array([[x0, y0, z0, p0], [x1, y1, z1, p1], [x2, y2, z2, p2], [0.0, 0.0, 0.0, 1.0]])
+        rows = ([], [], [], [], [], [])
         for i in range(6):
-            zi, oi = zs[i], os_[i]
-            r0, r1, r2 = p[0] - oi[0], p[1] - oi[1], p[2] - oi[2]
-            J[0, i] = zi[1] * r2 - zi[2] * r1
-            J[1, i] = zi[2] * r0 - zi[0] * r2
-            J[2, i] = zi[0] * r1 - zi[1] * r0
-            J[3, i] = zi[0]
-            J[4, i] = zi[1]
-            J[5, i] = zi[2]
+            a0, a1, a2 = axes[i]
+            oi = origins[i]
+            r0, r1, r2 = p0 - oi[0], p1 - oi[1], p2 - oi[2]
+            rows[0].append(a1 * r2 - a2 * r1)
+            rows[1].append(a2 * r0 - a0 * r2)
+            rows[2].append(a0 * r1 - a1 * r0)
+            rows[3].append(a0)
+            rows[4].append(a1)
+            rows[5].append(a2)
+        J = np.array(rows)
         return T, J
 
 

@@ -35,7 +35,6 @@ from controllers.config import MotionConfig
 from controllers.kinematics import UR5Kinematics
 
 _SYNC = {"phase": Synchronization.Phase, "time": Synchronization.Time, "none": Synchronization.No}
-_DOWN = np.array([0.0, 0.0, -1.0])
 
 
 class MotionStatus(str, enum.Enum):
@@ -107,6 +106,7 @@ class TwistMotion:
         self._lo = [float(x) for x in self.q_min + margin]  # plain floats: the per-joint loops run at servo rate
         self._hi = [float(x) for x in self.q_max - margin]
         self._a = [float(x) for x in self.a_max]
+        self._v = [float(x) for x in self.v_max]
         self._j = [float(x) for x in self.j_max]
         self._otg = Ruckig(6, self.dt_s)
         self._inp = InputParameter(6)
@@ -207,47 +207,49 @@ class TwistMotion:
         if tw.shape == (6,):
             return tw
         cfg = self.config
-        vz = float(np.clip(cfg.height_gain * (self._height_ref_m - T[2, 3]), -cfg.feedback_speed_max, cfg.feedback_speed_max))
-        axis = T[:3, 2]
-        c = np.array([-axis[1], axis[0], 0.0])  # axis × (0, 0, −1)
-        sin_t = float(np.linalg.norm(c))
-        w_fb = np.zeros(3)
+        vz = min(max(cfg.height_gain * (self._height_ref_m - float(T[2, 3])), -cfg.feedback_speed_max), cfg.feedback_speed_max)
+        ax, ay, az = float(T[0, 2]), float(T[1, 2]), float(T[2, 2])
+        cx, cy = -ay, ax  # tool axis × (0, 0, −1): the rotation axis that turns the tool down
+        sin_t = math.hypot(cx, cy)
+        wx = wy = 0.0
         if sin_t > 1e-12:
-            angle = math.atan2(sin_t, float(axis @ _DOWN))
-            w_fb = cfg.tilt_gain * angle * c / sin_t
-            rate = float(np.linalg.norm(w_fb[:2]))
+            gain = cfg.tilt_gain * math.atan2(sin_t, -az) / sin_t
+            wx, wy = gain * cx, gain * cy
+            rate = math.hypot(wx, wy)
             if rate > cfg.feedback_rate_max:
-                w_fb *= cfg.feedback_rate_max / rate
-        return np.array([tw[0], tw[1], vz, w_fb[0], w_fb[1], tw[2]])
+                wx, wy = wx * cfg.feedback_rate_max / rate, wy * cfg.feedback_rate_max / rate
+        return np.array([tw[0], tw[1], vz, wx, wy, tw[2]])
 
     def _joint_velocity_target(self, V: np.ndarray, q: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, MotionStatus]:
         """Damped-least-squares joint velocities for V at q with TCP Jacobian J, scaled to the velocity and position-approach limits."""
         cfg = self.config
         status = MotionStatus.OK
-        JJt = J @ J.T
-        w = math.sqrt(max(float(np.linalg.det(JJt)), 0.0))
+        # J is square: √det(JJᵀ) = |det J|, and away from singularities DLS is the plain inverse.
+        w = abs(float(np.linalg.det(J)))
         self.manipulability = w
-        lam2 = 0.0
-        if w < cfg.manipulability_threshold:
-            lam2 = cfg.damping_max**2 * (1.0 - w / cfg.manipulability_threshold) ** 2
-            status = MotionStatus.SINGULAR
         try:
-            qd = J.T @ np.linalg.solve(JJt + lam2 * np.eye(6), V)
+            if w < cfg.manipulability_threshold:
+                lam2 = cfg.damping_max**2 * (1.0 - w / cfg.manipulability_threshold) ** 2
+                status = MotionStatus.SINGULAR
+                qd = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), V)
+            else:
+                qd = np.linalg.solve(J, V)
         except np.linalg.LinAlgError:
             return np.zeros(6), MotionStatus.ERROR
-        if not np.all(np.isfinite(qd)):
+        qd_l = qd.tolist()
+        if not all(math.isfinite(v) for v in qd_l):
             return np.zeros(6), MotionStatus.ERROR
-        scale = 1.0
-        ratio = np.max(np.abs(qd) / self.v_max)
-        if ratio > 1.0:
-            scale = 1.0 / ratio
+        vmax = self._v
+        ratio = max(abs(qd_l[i]) / vmax[i] for i in range(6))
+        scale = 1.0 / ratio if ratio > 1.0 else 1.0
+        q = q.tolist()
         # Approach caps: towards a limit no faster than what brakes with a fraction of the limits.
         k = cfg.approach_scale
         for i in range(6):
-            speed = abs(qd[i]) * scale
+            speed = abs(qd_l[i]) * scale
             if speed == 0.0:
                 continue
-            room = self._hi[i] - q[i] if qd[i] > 0.0 else q[i] - self._lo[i]
+            room = self._hi[i] - q[i] if qd_l[i] > 0.0 else q[i] - self._lo[i]
             cap = braking_speed(room, k * self._a[i], k * self._j[i])
             if speed > cap:
                 scale *= cap / speed

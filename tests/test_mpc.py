@@ -1,7 +1,9 @@
-"""LinearizedMPC against independent truth: the closed-form batch least-squares optimum, and its constraints.
+"""LinearizedMPC against independent truth: the closed-form batch least-squares optimum, the finite-horizon LQR
+(Riccati recursion) optimum, and its constraints.
 
-The reference solution below is written from the problem statement (dynamics rolled out into a dense prediction
-matrix, normal equations solved by numpy), sharing no code with the CasADi/OSQP construction.
+The two reference solutions below are written from the problem statement (dynamics rolled out into a dense prediction
+matrix and solved by normal equations; or dynamic programming on the augmented state), sharing no code with the
+CasADi/OSQP construction — and with each other.
 """
 
 import numpy as np
@@ -45,6 +47,47 @@ def batch_least_squares(cfg: MPCConfig, X0, Xs, f0, J, u_ref, u_prev, w):
     return U.reshape(H, nu), cost
 
 
+def lqr_first_controls(cfg: MPCConfig, X0, Xs, f0, J, u_ref, u_prev, w):
+    """The same problem by dynamic programming: a finite-horizon LQR (backward Riccati recursion) on the augmented state
+    z = [X − X*; u(k−1); 1] with input u(k); returns the optimal control sequence rolled forward from z(0)."""
+    H, dt = cfg.horizon, cfg.dt_s
+    nx, nu = J.shape
+    nz = nx + nu + 1
+    c = dt * (f0 - J @ u_ref)
+    A = np.zeros((nz, nz))
+    A[:nx, :nx] = np.eye(nx)
+    A[:nx, -1] = c
+    A[-1, -1] = 1.0
+    B = np.zeros((nz, nu))
+    B[:nx] = dt * J
+    B[nx : nx + nu] = np.eye(nu)
+    Wrow = np.repeat(w, nx // len(w))
+    R = np.diag(np.broadcast_to(cfg.effort_weight, nu))
+    S = np.diag(np.broadcast_to(cfg.rate_weight, nu))
+    E = np.zeros((nu, nz))
+    E[:, nx : nx + nu] = -np.eye(nu)  # u − u_last = u + E z
+    P = np.zeros((nz, nz))
+    gains = []
+    for k in reversed(range(H)):
+        Wk = np.diag(Wrow * (cfg.terminal_weight if k == H - 1 else 1.0))
+        # Stage cost: e(k+1)ᵀ W e(k+1) + uᵀRu + (u − u_last)ᵀS(u − u_last), e(k+1) = Ae z + Be u; plus V_{k+1}(Az + Bu).
+        Ae, Be = A[:nx], B[:nx]
+        Qzz = Ae.T @ Wk @ Ae + E.T @ S @ E + A.T @ P @ A
+        Quu = Be.T @ Wk @ Be + R + S + B.T @ P @ B
+        Quz = Be.T @ Wk @ Ae + S @ E + B.T @ P @ A
+        K = -np.linalg.solve(Quu, Quz)
+        P = Qzz + Quz.T @ K
+        gains.append(K)
+    gains.reverse()
+    z = np.concatenate([X0 - Xs, u_prev, [1.0]])
+    U = []
+    for K in gains:
+        u = K @ z
+        U.append(u)
+        z = A @ z + B @ u
+    return np.array(U)
+
+
 def fiber_problem(rng, spread=0.03):
     s = np.linspace(0, 1, N)
     X0 = np.column_stack([0.5 * s, 0.1 + 0.05 * np.sin(3 * s)])  # clip at the origin, fiber in y >= 0
@@ -80,6 +123,8 @@ def test_unconstrained_equals_batch_least_squares(seed):
         X = X + cfg.dt_s * (f0 + J @ (U[k] - u_ref))
     np.testing.assert_allclose(sol.predicted_states[-1].ravel(), X, atol=1e-7)
     np.testing.assert_allclose(sol.predicted_states[0], X0)
+    # And by dynamic programming (finite-horizon LQR): the same optimum.
+    np.testing.assert_allclose(lqr_first_controls(cfg, X0.ravel(), Xs.ravel(), f0, J, u_ref, u_prev, w), U, atol=1e-9 * max(1.0, np.abs(U).max()))
 
 
 def test_shipped_config_solves_the_real_size():

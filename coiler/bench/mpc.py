@@ -7,7 +7,8 @@ it ∝ s_i² about the gripper) plus noise; f0 = J·u_ref plus creep noise. Each
 ticks on that linear plant (with a 20 % Jacobian mismatch), so warm starts and matrix updates are exercised as in the
 loop. Timing: wall time of `LinearizedMPC.solve` (build numbers + OSQP update + solve), and the thread's CPU time beside
 it (on a shared 2-core machine the wall-time tail is mostly preemption). Motion: `TwistMotion.step` on
-the shipped robot/motion configs with a twist that changes every 10 ms (IK recomputed) — the loop's pattern.
+the shipped robot/motion configs with a twist that changes every 10 ms (IK recomputed) — the loop's pattern; and the
+effective delay of a 0.04 m/s twist step (what the MPC's model, which applies u(k) at once, does not see).
 """
 
 from __future__ import annotations
@@ -111,14 +112,30 @@ def bench_motion(steps: int, seed: int) -> dict:
     per_twist = max(1, round(robot.servo_hz * 0.01))
     twist = np.zeros(3)
     times = np.empty(steps)
+    cpu = np.empty(steps)
     for k in range(steps):
         if k % per_twist == 0:
             twist = np.clip(twist + rng.normal(0.0, 0.005, 3), [-0.05, -0.05, -0.3], [0.05, 0.05, 0.3])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         motion.step(twist)
-        times[k] = time.perf_counter() - t0
+        times[k], cpu[k] = time.perf_counter() - t0, time.thread_time() - c0
     us = times * 1e6
-    return {"step_us_median": float(np.median(us)), "step_us_p99": float(np.percentile(us, 99)), "servo_hz": robot.servo_hz}
+    return {"step_us_median": float(np.median(us)), "step_us_p99": float(np.percentile(us, 99)),
+            "step_cpu_us_median": float(np.median(cpu) * 1e6), "step_cpu_us_p99": float(np.percentile(cpu, 99) * 1e6), "servo_hz": robot.servo_hz,
+            "twist_step_lag_ms": twist_step_lag_s(robot, motion, 0.04) * 1e3}
+
+
+def twist_step_lag_s(robot: RobotConfig, motion: TwistMotion, step_m_s: float) -> float:
+    """Effective delay of the jerk-limited motion for a planar twist step from rest (the MPC's per-tick change at its
+    acceleration bound): the TCP's position deficit after the ramp divided by the step speed."""
+    q0 = np.array(robot.home_rad)
+    motion.reset(JointState(positions_rad=q0, velocities_rad_s=np.zeros(6), timestamp_s=0.0))
+    steps = int(robot.servo_hz * 0.6)
+    for _ in range(steps):
+        cmd = motion.step(np.array([step_m_s, 0.0, 0.0]))
+    x0 = motion.kinematics.tcp_pose(q0)[0, 3]
+    x1 = motion.kinematics.tcp_pose(cmd.positions_rad)[0, 3]
+    return (step_m_s * steps / robot.servo_hz - (x1 - x0)) / step_m_s
 
 
 def run(args: argparse.Namespace) -> dict:

@@ -73,15 +73,18 @@ def braking_speed(s: float, a_max: float, j_max: float) -> float:
     return 0.5 * (-b + math.sqrt(b * b + 8.0 * a_max * s))
 
 
-def _parse_twist(twist: object) -> np.ndarray | None:
-    """The twist as a finite float vector of length 3 or 6, else None."""
+def _parse_twist(twist: object) -> tuple[float, ...] | None:
+    """The twist as a tuple of 3 or 6 finite floats, else None."""
     try:
-        tw = np.asarray(twist, dtype=float).reshape(-1)
+        tw = tuple(np.asarray(twist, dtype=float).reshape(-1).tolist())
     except (TypeError, ValueError):
         return None
-    if tw.shape not in ((3,), (6,)) or not np.all(np.isfinite(tw)):
+    if len(tw) not in (3, 6) or not all(math.isfinite(v) for v in tw):
         return None
     return tw
+
+
+_ZERO6 = [0.0] * 6
 
 
 class TwistMotion:
@@ -121,7 +124,7 @@ class TwistMotion:
         # Joint-velocity target (FK, Jacobian, DLS, approach caps) is recomputed at ik_rate_hz while the twist is
         # unchanged, at once when it changes; Ruckig and the braking check run every servo cycle.
         self._ik_every = max(1, round(robot.servo_hz / self.config.ik_rate_hz))
-        self._cache: tuple[np.ndarray, np.ndarray, MotionStatus, int] | None = None
+        self._cache: tuple[tuple[float, ...], list[float], MotionStatus, int] | None = None  # twist, target, status, age
         self._height_ref_m = 0.0
         self.status = MotionStatus.ERROR
         self.manipulability = float("nan")
@@ -188,12 +191,12 @@ class TwistMotion:
         tw = _parse_twist(twist)
         if tw is None:
             self._cache = None
-            return self._advance(np.zeros(6), self._sync, MotionStatus.ERROR)
+            return self._advance(_ZERO6, self._sync, MotionStatus.ERROR)
         if self._stopped:
             self._cache = None
-            return self._advance(np.zeros(6), self._sync, MotionStatus.STOPPED)
+            return self._advance(_ZERO6, self._sync, MotionStatus.STOPPED)
         cache = self._cache
-        if cache is not None and cache[3] < self._ik_every and np.array_equal(cache[0], tw):
+        if cache is not None and cache[3] < self._ik_every and cache[0] == tw:
             self._cache = (cache[0], cache[1], cache[2], cache[3] + 1)
             return self._advance(cache[1], self._sync, cache[2])
         q = np.array(self._inp.current_position)
@@ -202,10 +205,10 @@ class TwistMotion:
         self._cache = (tw, target, status, 1)
         return self._advance(target, self._sync, status)
 
-    def _full_twist(self, tw: np.ndarray, T: np.ndarray) -> np.ndarray:
+    def _full_twist(self, tw: tuple[float, ...], T: np.ndarray) -> np.ndarray:
         """The 6D TCP twist at TCP pose T (4, 4); planar twists get the height / tilt feedback."""
-        if tw.shape == (6,):
-            return tw
+        if len(tw) == 6:
+            return np.array(tw)
         cfg = self.config
         vz = min(max(cfg.height_gain * (self._height_ref_m - float(T[2, 3])), -cfg.feedback_speed_max), cfg.feedback_speed_max)
         ax, ay, az = float(T[0, 2]), float(T[1, 2]), float(T[2, 2])
@@ -220,7 +223,7 @@ class TwistMotion:
                 wx, wy = wx * cfg.feedback_rate_max / rate, wy * cfg.feedback_rate_max / rate
         return np.array([tw[0], tw[1], vz, wx, wy, tw[2]])
 
-    def _joint_velocity_target(self, V: np.ndarray, q: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, MotionStatus]:
+    def _joint_velocity_target(self, V: np.ndarray, q: np.ndarray, J: np.ndarray) -> tuple[list[float], MotionStatus]:
         """Damped-least-squares joint velocities for V at q with TCP Jacobian J, scaled to the velocity and position-approach limits."""
         cfg = self.config
         status = MotionStatus.OK
@@ -235,10 +238,10 @@ class TwistMotion:
             else:
                 qd = np.linalg.solve(J, V)
         except np.linalg.LinAlgError:
-            return np.zeros(6), MotionStatus.ERROR
+            return _ZERO6, MotionStatus.ERROR
         qd_l = qd.tolist()
         if not all(math.isfinite(v) for v in qd_l):
-            return np.zeros(6), MotionStatus.ERROR
+            return _ZERO6, MotionStatus.ERROR
         vmax = self._v
         ratio = max(abs(qd_l[i]) / vmax[i] for i in range(6))
         scale = 1.0 / ratio if ratio > 1.0 else 1.0
@@ -255,12 +258,12 @@ class TwistMotion:
                 scale *= cap / speed
         if scale < 1.0 and status is MotionStatus.OK:
             status = MotionStatus.LIMITED
-        return qd * scale, status
+        return [v * scale for v in qd_l], status
 
-    def _advance(self, target: np.ndarray, sync: Synchronization, status: MotionStatus) -> JointCommand:
-        """Ruckig cycle towards target, with the exact braking check on the position limits."""
+    def _advance(self, target: list[float], sync: Synchronization, status: MotionStatus) -> JointCommand:
+        """Ruckig cycle towards the joint-velocity target (6 floats), with the exact braking check on the position limits."""
         inp, out = self._inp, self._out
-        inp.target_velocity = list(target)
+        inp.target_velocity = target
         inp.synchronization = sync
         result = self._otg.update(inp, out)
         if result not in (Result.Working, Result.Finished) or not self._can_stop(out):

@@ -2,9 +2,11 @@
 
 Per servo cycle (dt = 1 / RobotConfig.servo_hz):
 1. the TCP twist [v; ω] (table frame) becomes joint velocities by damped least squares, q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V, with
-   the manipulability-based damping of Nakamura & Hanafusa (λ² = λ_max²(1 − w/w₀)² below w₀, w = √det(JJᵀ));
-   a planar twist (vx, vy, ωz) is completed by feedback terms that hold the TCP height (at its value at `reset`)
-   and keep the tool axis pointing down (table −z);
+   the manipulability-based damping of Nakamura & Hanafusa (λ² = λ_max²(1 − w/w₀)² below w₀, w = √det(JJᵀ) = |det J|
+   for the square UR5 Jacobian; above w₀, λ = 0 and this is the plain inverse); a planar twist (vx, vy, ωz) is
+   completed by feedback terms that hold the TCP height (at its value at `reset`) and keep the tool axis pointing down
+   (table −z). This target is recomputed when the twist changes and otherwise at `ik_rate_hz` (100 Hz): the Jacobian
+   changes little in 10 ms, and it is the costly part of a cycle in Python;
 2. the joint-velocity vector is scaled uniformly (the Cartesian direction is kept) to the velocity limits and,
    near a position limit, to the speed from which the joint can still brake before it (with `approach_scale` of
    its acceleration/jerk limits, leaving slack for the jerk-limited lag);
@@ -15,7 +17,9 @@ Per servo cycle (dt = 1 / RobotConfig.servo_hz):
    time-optimal stop from the current (safe) state instead. By induction every command stays inside the limits.
 
 The generator integrates its own commanded state (as a UR servo interface expects: the command stream must be
-continuous); the measured state is read only at `reset`. `step` never raises: a NaN or malformed twist yields a
+continuous); the measured state is read only at `reset`. The jerk limits make a twist change take effect with a lag
+(~45 ms for a 0.04 m/s step with the shipped limits, `coiler bench mpc`); the MPC does not model it, the learned
+predictor sees it in its training data (collected through this generator). `step` never raises: a NaN or malformed twist yields a
 decelerating command and status ERROR; `stop()` latches a protective stop (velocity target zero) until
 `resume()` or `reset()`.
 """

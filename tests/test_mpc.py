@@ -292,3 +292,47 @@ def test_inconsistent_sizes_are_config_errors():
         LinearizedMPC(MPCConfig(), N, 3, 6, 0.6)
     with pytest.raises(ConfigError, match="fiber_length_m"):
         LinearizedMPC(MPCConfig(), N, D, NU, 0.0)
+
+
+def test_closed_loop_with_motion_and_kinematics_reaches_a_reachable_target():
+    """MPC → TwistMotion (500 Hz) → UR5 forward kinematics → a string-like fiber (keypoints on the clip–gripper segment).
+
+    Checks the whole control chain and its frames without the simulator: the planar twist the MPC plans in the table
+    frame moves the real TCP so that the keypoints reach a target made by the same plant.
+    """
+    from coiler.config import config_root, load
+    from coiler.schemas import RobotConfig
+    from coiler.types import JointState
+    from controllers.motion import TwistMotion
+
+    robot = load(RobotConfig, config_root() / "robot.yaml")
+    motion = TwistMotion(robot)
+    motion.reset(JointState(np.array(robot.home_rad), np.zeros(6), 0.0))
+    kin = motion.kinematics
+    s = np.linspace(0, 1, N)
+    clip = np.array([0.0, 0.0])
+
+    def layout(p):
+        return clip + s[:, None] * (p - clip)
+
+    p0 = kin.tcp_pose(np.array(robot.home_rad))[:2, 3]
+    goal = p0 + np.array([0.06, 0.04])
+    L = float(np.linalg.norm(goal - clip)) / 0.9
+    cfg = load_named(MPCConfig, "controllers", "mpc").model_copy(update={"workspace_min_m": [-0.6, -0.1], "workspace_max_m": [0.6, 0.7]})
+    mpc = LinearizedMPC(cfg, N, D, NU, fiber_length_m=L)
+    J = np.kron(s[:, None], np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+    u = np.zeros(NU)
+    steps = round(robot.servo_hz * cfg.dt_s)
+    errors = []
+    for _ in range(40):
+        p = kin.tcp_pose(motion.commanded_positions())[:2, 3]
+        X = layout(p)
+        errors.append(np.linalg.norm(X - layout(goal), axis=1).mean())
+        sol = mpc.solve(X, layout(goal), J @ u, J, u, u, gripper_m=p, clip_m=clip)
+        assert sol.ok
+        u = sol.twist
+        for _ in range(steps):
+            motion.step(u)
+    assert errors[0] > 0.03 and errors[-1] < 1e-3
+    T = kin.tcp_pose(motion.commanded_positions())
+    assert T[2, 2] < -0.999 and abs(T[2, 3] - motion.height_ref_m) < 1e-4  # tool still down, height held

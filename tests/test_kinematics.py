@@ -16,16 +16,15 @@ def robot() -> RobotConfig:
 
 
 def test_zero_configuration_matches_the_dh_table(robot):
-    # At q = 0 the UR5 arm is stretched along the DH base -x axis: flange at (a2 + a3, -(d4 + d6), d1 - d5), its
-    # z axis along base -y, so the TCP offset (along flange z) moves the TCP further along -y.
-    robot = robot.model_copy(update={"base_yaw_rad": 0.0})
-    kin = UR5Kinematics(robot)
-    T = kin.tcp_pose(np.zeros(6))
-    bx, by, bz = robot.base_position_m
-    tcp = robot.tcp_offset_m[2]
-    expected = np.array([bx + (-0.425 - 0.39225), by - (0.10915 + 0.0823) - tcp, bz + 0.089159 - 0.09465])
-    np.testing.assert_allclose(T[:3, 3], expected, atol=1e-12)
-    np.testing.assert_allclose(T[:3, 2], [0.0, -1.0, 0.0], atol=1e-12)
+    # At q = 0 the UR5 arm is stretched along the DH base -x axis: flange at (a2 + a3, -(d4 + d6), d1 - d5), with its
+    # axes x = base x, y = base z, z = base -y; the TCP offset is taken along those axes, then the base is moved.
+    for base, tcp in (((0.45, -0.40, 0.0), (0.0, 0.0, 0.10)), ((0.1, 0.85, 0.02), (-0.06, 0.01, 0.10))):
+        mounted = robot.model_copy(update={"base_position_m": base, "base_yaw_rad": 0.0, "tcp_offset_m": tcp})
+        T = UR5Kinematics(mounted).tcp_pose(np.zeros(6))
+        flange = np.array([-0.425 - 0.39225, -(0.10915 + 0.0823), 0.089159 - 0.09465])
+        expected = np.array(base) + flange + tcp[0] * np.array([1, 0, 0]) + tcp[1] * np.array([0, 0, 1]) + tcp[2] * np.array([0, -1, 0])
+        np.testing.assert_allclose(T[:3, 3], expected, atol=1e-12)
+        np.testing.assert_allclose(T[:3, :3], [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=1e-12)
 
 
 def test_home_points_the_tool_down(robot):

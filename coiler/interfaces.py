@@ -39,10 +39,14 @@ class GroundTruth(Protocol):
 
 @runtime_checkable
 class KeypointSensor(Protocol):
-    """Turns camera frames into ordered, tracked keypoints; never raises inside the loop."""
+    """Turns camera frames into ordered, tracked keypoints; never raises inside the loop.
+
+    gripper_xy_m: optional (2,) table-frame gripper position from the arm's kinematics, where the last marker is held
+    (the gripper hides it); it anchors the sensor's fill-in of hidden markers.
+    """
 
     def reset(self) -> None: ...
-    def step(self, frame: Frame) -> Keypoints: ...
+    def step(self, frame: Frame, gripper_xy_m: np.ndarray | None = None) -> Keypoints: ...
 
 
 @runtime_checkable

@@ -151,10 +151,12 @@ class CoilingLoop:
         for k in range(n_ticks):
             events: list[str] = []
             t = self.rig.time_s() - t_start
+            js = self.rig.joint_state()
+            g_pos, g_yaw = self.gripper_pose(js.positions_rad)
             c0 = time.perf_counter()
             frame = self.rig.capture()
             c1 = time.perf_counter()
-            kp = self.sensor.step(frame)
+            kp = self.sensor.step(frame, g_pos[:2])
             c2 = time.perf_counter()
             positions = kp.positions_m[:, : self.target.target_m.shape[1]]
             if kp.status == SensorStatus.LOST or not np.all(np.isfinite(positions)):
@@ -171,8 +173,6 @@ class CoilingLoop:
                     history.append(positions.copy())
             else:
                 history.append(positions.copy())
-            js = self.rig.joint_state()
-            g_pos, g_yaw = self.gripper_pose(js.positions_rad)
             if twist_prev is None:
                 n_u = 3 if self.target.target_m.shape[1] == 2 else 6
                 twist_prev = np.zeros(n_u)

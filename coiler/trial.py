@@ -64,8 +64,8 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int):
     else:
         from coiler.predictor import default_model_path, load_predictor
 
-        path = model_path or default_model_path(task.fiber.name, physics=(name == "pignn"))
-        predictor = load_predictor(path, n_keypoints=n, dim=d, dt_s=mpc_cfg.dt_s)
+        path = model_path or default_model_path(task.fiber.name, "pignn" if name == "pignn" else "no_physics")
+        predictor = load_predictor(path, expect_N=n, expect_d=d, expect_dt_s=mpc_cfg.dt_s, expect_n_u=n_u)
         info = {"model": str(path)}
         source = PredictorSource(predictor) if name in ("pignn", "no_physics") else ResidualSource(predictor, n * d, n_u, mpc_cfg.dt_s, scale)
     return MpcShapeController(source, mpc_cfg, n, d, n_u), info
@@ -154,8 +154,10 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
 
 
 def _history_len(controller) -> int:
-    predictor = getattr(getattr(controller.source, "predictor", None) or getattr(getattr(controller.source, "base", None), "predictor", None), "history_len", None)
-    return int(predictor) if predictor else 2
+    """States the loop keeps: the predictor's m + 1, or 2 (for observed velocities) without one."""
+    source = getattr(controller.source, "base", controller.source)
+    predictor = getattr(source, "predictor", None)
+    return int(predictor.m) + 1 if predictor is not None else 2
 
 
 def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float) -> dict:

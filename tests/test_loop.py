@@ -51,7 +51,7 @@ class FakeSensor:
 
     def reset(self): self.calls = 0
 
-    def step(self, frame):
+    def step(self, frame, gripper_xy_m=None):
         self.calls += 1
         if self.lost_from is not None and self.calls >= self.lost_from:
             return Keypoints(np.full((N, 2), np.nan), np.zeros(N), SensorStatus.LOST, frame.timestamp_s)

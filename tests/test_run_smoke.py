@@ -1,0 +1,60 @@
+"""`coiler run` end to end for a few simulated seconds: the JSON contract, the run folder, and bad-input exit codes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from coiler.cli import main
+
+RUN_KEYS = {"success", "task_error_cm", "task_time_s", "tick_compute_ms_p50", "tick_compute_ms_p99", "overruns", "run_dir"}
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    runs = tmp_path_factory.mktemp("runs")
+    proc = subprocess.run(
+        [sys.executable, "-m", "coiler.cli", "run", "--task", "case1", "--duration", "1.5", "--video", "--runs", str(runs), "--json"],
+        capture_output=True, text=True, timeout=600,
+    )
+    return proc, runs
+
+
+def test_run_prints_one_json_object_last_and_writes_the_folder(smoke_run):
+    proc, runs = smoke_run
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert RUN_KEYS <= set(out)
+    run_dir = out["run_dir"]
+    import pathlib
+
+    folder = pathlib.Path(run_dir)
+    for name in ("summary.json", "ticks.jsonl", "shape.png", "error.png", "twist.png", "video.mp4"):
+        assert (folder / name).is_file() and (folder / name).stat().st_size > 0, name
+    ticks = [json.loads(line) for line in (folder / "ticks.jsonl").read_text().splitlines()]
+    assert len(ticks) == 15
+    assert {"time_s", "keypoints_m", "confidence", "twist", "joint_command_positions_rad", "timings_ms", "sensor_status",
+            "controller_status", "shape_error_m"} <= set(ticks[0])
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["controller"] == "pignn" and summary["ticks"] == 15
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["run", "--task", "no_such_task"], "unknown task 'no_such_task'"),
+        (["run", "--task", "case1", "--controller", "magic"], "unknown controller 'magic'"),
+    ],
+)
+def test_bad_names_exit_2_with_one_line(capsys, argv, fragment):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert fragment in err and len(err.splitlines()) == 1
+
+
+def test_task_with_wrong_target_shape_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nfiber: fiber_0p6\ntarget_m: [[0.0, 0.0]]\n")
+    assert main(["run", "--task", str(bad)]) == 2
+    assert "has 1 keypoints" in capsys.readouterr().err

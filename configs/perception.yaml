@@ -21,6 +21,7 @@ tracking:
   spacing_slack: 0.15
   velocity_gain: 0.8
   hidden_velocity_decay: 0.7
+  trust_clip: true                 # marker 0 is clamped at the clip: report the clip position
   clip_tolerance_m: 0.02
   max_gap: 4
   min_visible: 6

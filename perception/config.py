@@ -74,10 +74,13 @@ class TrackingConfig(StrictModel):
     hidden_velocity_decay: float = Field(
         default=0.7, ge=0.0, le=1.0, description="per-frame decay of a hidden marker's extrapolated velocity"
     )
+    trust_clip: bool = Field(
+        default=True, description="report marker 0 at the clip position (it is clamped there); its detection only confirms it"
+    )
     clip_tolerance_m: float = Field(default=0.02, gt=0.0, description="marker 0 must be seen within this distance of the clip (m)")
     max_gap: int = Field(default=4, ge=1, description="more consecutive hidden markers than this → lost")
     min_visible: int = Field(default=6, ge=2, description="fewer markers seen than this → lost")
-    max_hidden_frames: int = Field(default=30, ge=1, description="a marker hidden for more frames than this → lost")
+    max_hidden_frames: int = Field(default=30, ge=1, description="a marker of an unanchored end stretch extrapolated for more frames than this → lost")
 
 
 class BoardConfig(StrictModel):

@@ -19,6 +19,12 @@ A hidden stretch at the gripper end without a gripper anchor is moved with the l
 (`end_fill: rigid`) or extrapolated with its decaying velocity (`velocity`). All are then projected onto the
 chain constraints |p_k − p_{k±1}| ≤ s. Filled-in markers carry confidence 0.
 
+Status: ``ok`` — every marker is seen or anchored (marker 0 at the clip; the last one at the gripper when its
+position is given); ``degraded`` — some are filled in or only partly visible; ``lost`` — too few seen, a gap longer
+than ``max_gap``, a marker of an unanchored end stretch extrapolated for more than ``max_hidden_frames``, or no
+ordering possible. A hidden stretch between known markers stays ``degraded`` however long it lasts: its fill-in is
+bounded by the known markers on both sides and the arc length.
+
 Initialisation (first frame, after `reset`, or after the track was lost for too long): the chain is grown from
 the clip — the clip position is an input, known from the cell — to the nearest unused detection at about the
 arc spacing, preferring the straightest continuation, skipping up to `max_gap` hidden markers.
@@ -137,26 +143,30 @@ class MarkerTracker:
         if n_seen < self.cfg.min_visible:
             return self._lost(f"only {n_seen} markers seen (< {self.cfg.min_visible})", prev)
         pos = self._fill(points_m, assign, prev)
-        gap = self._longest_gap(seen)
+        known = self._known(assign, points_m)[1]  # seen, or the clip / gripper anchor
+        gap = self._longest_gap(known)
         det_index = np.where(seen, index_map[np.maximum(assign, 0)], -1)
         conf = np.where(seen, weights[np.maximum(assign, 0)], 0.0)
+        if self.cfg.trust_clip and seen[0]:  # clamped: the bead is where the clip is (the clip block may hide part of it)
+            pos[0], conf[0] = self.clip_xy_m, 1.0
         # state update
         if prev is not None:
             new_vel = pos - prev
             self._vel = np.where(seen[:, None], new_vel, self._vel * self.cfg.hidden_velocity_decay)
-        self._hidden_for = np.where(seen, 0, self._hidden_for + 1)
+        self._hidden_for = np.where(known, 0, self._hidden_for + 1)
         self._pos = pos
         if prev is None:
             self._history.clear()
-        self._history.append((pos.copy(), self._known(assign, points_m)[1]))
+        self._history.append((pos.copy(), known))
         self._lost_frames = 0
         if gap > self.cfg.max_gap:
             return self._result(pos, seen, det_index, conf, SensorStatus.LOST, f"{gap} consecutive markers hidden (> {self.cfg.max_gap})")
-        if int(self._hidden_for.max()) > self.cfg.max_hidden_frames:
-            k = int(np.argmax(self._hidden_for))
-            return self._result(pos, seen, det_index, conf, SensorStatus.LOST, f"marker {k} hidden for {self._hidden_for[k]} frames")
-        if n_seen < self.n or np.any(conf[seen] < 1.0):
-            hidden = np.nonzero(~seen)[0].tolist()
+        tail = np.arange(self.n) > np.nonzero(known)[0].max()  # an unanchored end stretch: extrapolated, not interpolated
+        if np.any(tail) and int(self._hidden_for[tail].max()) > self.cfg.max_hidden_frames:
+            k = int(np.nonzero(tail)[0][np.argmax(self._hidden_for[tail])])
+            return self._result(pos, seen, det_index, conf, SensorStatus.LOST, f"marker {k} extrapolated for {self._hidden_for[k]} frames")
+        if not known.all() or np.any(conf[seen] < 1.0):
+            hidden = np.nonzero(~known)[0].tolist()
             return self._result(pos, seen, det_index, conf, SensorStatus.DEGRADED, f"hidden markers {hidden}" if hidden else "partly hidden markers")
         return self._result(pos, seen, det_index, conf, SensorStatus.OK, "")
 

@@ -157,3 +157,26 @@ def test_too_few_markers_is_lost():
 def test_bad_spacing_is_rejected_at_setup():
     with pytest.raises(ValueError, match="spacing_m"):
         MarkerTracker(TrackingConfig(), 0.0, (0.0, 0.0))
+
+
+def test_long_hidden_stretch_between_known_markers_stays_degraded_but_an_extrapolated_end_is_lost():
+    truth = wavy_fiber(N, S, 0.3, 0.0)
+    limit = TrackingConfig().max_hidden_frames
+    inner, tail = _tracker(), _tracker()
+    inner.update(truth, np.ones(N))
+    tail.update(truth, np.ones(N))
+    keep_inner = np.setdiff1d(np.arange(N), [6, 7])
+    keep_tail = np.arange(N - 2)
+    for _ in range(limit + 5):
+        a = inner.update(truth[keep_inner], np.ones(len(keep_inner)))
+        b = tail.update(truth[keep_tail], np.ones(len(keep_tail)))
+    assert a.status == SensorStatus.DEGRADED
+    np.testing.assert_allclose(a.positions_m, truth, atol=1e-6)  # static fiber: the remembered shape is exact
+    assert b.status == SensorStatus.LOST and "extrapolated" in b.reason
+    # with the gripper position given, the same tail is anchored and not lost
+    anchored = _tracker()
+    anchored.update(truth, np.ones(N))
+    for _ in range(limit + 5):
+        c = anchored.update(truth[keep_tail], np.ones(len(keep_tail)), end_xy_m=truth[-1])
+    assert c.status == SensorStatus.DEGRADED and c.confidence[-1] == 0.0
+    np.testing.assert_allclose(c.positions_m, truth, atol=1e-6)

@@ -1,0 +1,166 @@
+"""`coiler bench perception`: keypoint accuracy, identity and speed of `MarkerSensor` on the simulated rig.
+
+Procedure (seeded, deterministic apart from the timings): reset the rig, calibrate the camera from the board
+images as `coiler calibrate` does (or load ``--calibration``), then for ``--frames`` 10 Hz ticks: capture a frame,
+time `MarkerSensor.step`, compare with the rig's ground truth, and drive the arm with a seeded random planar
+twist (new target every ``--segment-s``, bounded speed, pulled back toward the start so the gripper stays in
+its workspace) through `controllers.motion.TwistMotion` at servo rate — the arm stays in view and hides markers.
+
+Figures (errors in the table plane, xy, mm):
+- ``median_error_mm`` / ``p95_error_mm``: over every marker of every frame that is not ``lost`` (seen and filled in);
+  ``seen_*`` and ``filled_*`` split them.
+- ``ordering_errors``: (frame, marker) pairs, marker seen, whose estimate is nearer another marker's truth than its own
+  (an identity swap or a spurious blob taken as a marker).
+- ``occluded_frames``: frames with at least one hidden marker (status degraded), ``lost_frames``: status lost.
+- ``ms_per_frame_median`` / ``ms_per_frame_p95``: wall time of `step` (detection + tracking) per frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+import numpy as np
+
+from coiler.types import SensorStatus
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or YAML path (default fiber_0p6)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the rig reset and the arm motion (default 0)")
+    parser.add_argument("--frames", type=int, default=300, help="number of 10 Hz frames (default 300, at least 1)")
+    parser.add_argument("--speed", type=float, default=0.06, help="max gripper speed of the random motion (m/s, default 0.06)")
+    parser.add_argument("--segment-s", type=float, default=2.0, help="seconds between new random twist targets (default 2)")
+    parser.add_argument("--calibration", default=None, help="calibration file to use (default: calibrate from board images first)")
+    parser.add_argument("--perception", default=None, help="perception config YAML (default configs/perception.yaml)")
+    parser.add_argument(
+        "--layout", choices=("straight", "arc"), default="straight",
+        help="initial fiber layout: straight along +x from the clip (default), or the rig's default arc",
+    )
+    parser.add_argument("--no-gripper-hint", action="store_true", help="do not give the sensor the gripper position from kinematics")
+
+
+class _RandomTwist:
+    """Seeded planar twist (vx, vy, ωz): piecewise random targets, smoothed, pulled toward the start position."""
+
+    def __init__(self, rng: np.random.Generator, speed_m_s: float, segment_s: float, home_xy_m: np.ndarray) -> None:
+        self.rng, self.speed, self.segment_s, self.home = rng, speed_m_s, segment_s, home_xy_m
+        self.target = np.zeros(3)
+        self.current = np.zeros(3)
+        self.next_change_s = 0.0
+
+    def __call__(self, t_s: float, tcp_xy_m: np.ndarray) -> np.ndarray:
+        if t_s >= self.next_change_s:
+            ang = self.rng.uniform(-math.pi, math.pi)
+            v = self.speed * self.rng.uniform(0.3, 1.0)
+            self.target = np.array([v * math.cos(ang), v * math.sin(ang), self.rng.uniform(-0.3, 0.3)])
+            self.next_change_s = t_s + self.segment_s
+        pull = 0.5 * (self.home - tcp_xy_m)  # keeps the gripper within ~0.1 m of where it started
+        goal = self.target + np.array([pull[0], pull[1], 0.0])
+        n = np.linalg.norm(goal[:2])
+        if n > self.speed:
+            goal[:2] *= self.speed / n
+        self.current += 0.3 * (goal - self.current)  # first-order smoothing per tick
+        return self.current.copy()
+
+
+def _percentile(values: list[float] | np.ndarray, q: float) -> float:
+    a = np.asarray(values, dtype=float)
+    return float(np.percentile(a, q)) if a.size else float("nan")
+
+
+def run(args: argparse.Namespace) -> dict:
+    from coiler.errors import ConfigError
+    from coiler.commands.calibrate import calibrate_rig, pose_error
+    from controllers.kinematics import UR5Kinematics
+    from controllers.motion import TwistMotion
+    from perception.calibration import load_calibration
+    from perception.config import load_perception_config
+    from perception.sensor import MarkerSensor
+    from sim_rig.rig import SimRig
+
+    if args.frames < 1:
+        raise ConfigError(f"--frames: expected an integer >= 1, got {args.frames}")
+    if not (0.0 < args.speed <= 0.25):
+        raise ConfigError(f"--speed: expected a gripper speed in (0, 0.25] m/s, got {args.speed}")
+    cfg = load_perception_config(args.perception)
+    rig = SimRig.from_names(args.fiber)
+    try:
+        layout = np.array([[0.0, 0.0], [rig.fiber_config.length_m, 0.0]]) if args.layout == "straight" else None
+        rig.reset(args.seed, layout_m=layout)
+        calib_figures = {}
+        if args.calibration:
+            calib = load_calibration(args.calibration)
+        else:
+            calib, _ = calibrate_rig(rig, cfg)
+            centre_mm, angle_deg = pose_error(calib, rig.camera_config)
+            calib_figures = {"calibration_centre_error_mm": round(centre_mm, 3), "calibration_rotation_error_deg": round(angle_deg, 4)}
+        fiber = rig.fiber_config
+        clip_xy = np.asarray(rig.config.clip_position_m, dtype=float)
+        tracking = cfg.tracking.model_copy(update={"n_markers": fiber.n_markers})
+        sensor = MarkerSensor(cfg.model_copy(update={"tracking": tracking}), calib, fiber.length_m / (fiber.n_markers - 1), clip_xy)
+        kinematics = UR5Kinematics(rig.robot_config)
+        motion = TwistMotion(rig.robot_config)
+        motion.reset(rig.joint_state())
+        servo_dt = 1.0 / rig.robot_config.servo_hz
+        servo_per_tick = int(round(0.1 / servo_dt))
+        twist_of = _RandomTwist(np.random.default_rng(args.seed), args.speed, args.segment_s, rig.tcp_pose().position_m[:2].copy())
+
+        all_err, seen_err, filled_err, step_ms = [], [], [], []
+        ordering_errors = occluded = lost = refused = 0
+        hidden_counts = np.zeros(fiber.n_markers, dtype=int)
+        for k in range(args.frames):
+            frame = rig.capture()
+            # the gripper holds the fiber's end: its xy from joint state + forward kinematics, as the loop has it
+            hint = None if args.no_gripper_hint else kinematics.tcp_pose(rig.joint_state().positions_rad)[:2, 3]
+            t0 = time.perf_counter()
+            kp = sensor.step(frame, hint)
+            step_ms.append((time.perf_counter() - t0) * 1e3)
+            truth = rig.truth().keypoints_m[:, :2]
+            if kp.status == SensorStatus.LOST:
+                lost += 1
+            else:
+                err = np.linalg.norm(kp.positions_m[:, :2] - truth, axis=1) * 1e3
+                seen = kp.confidence > 0
+                all_err.extend(err.tolist())
+                seen_err.extend(err[seen].tolist())
+                filled_err.extend(err[~seen].tolist())
+                hidden_counts += ~seen
+                if not seen.all():
+                    occluded += 1
+                dist = np.linalg.norm(kp.positions_m[seen, None, :2] - truth[None, :, :], axis=2)
+                ordering_errors += int(np.sum(np.argmin(dist, axis=1) != np.nonzero(seen)[0]))
+            twist = twist_of(rig.time_s(), rig.tcp_pose().position_m[:2])
+            for _ in range(servo_per_tick):
+                if not rig.command(motion.step(twist)):
+                    refused += 1
+                rig.advance(servo_dt)
+            if (k + 1) % 50 == 0:
+                print(f"bench perception: {k + 1}/{args.frames} frames", file=sys.stderr)
+        gripper_travel_m = float(np.linalg.norm(rig.tcp_pose().position_m[:2] - twist_of.home))
+    finally:
+        rig.close()
+    return {
+        "fiber": fiber.name,
+        "seed": args.seed,
+        "layout": args.layout,
+        "gripper_hint": not args.no_gripper_hint,
+        "frames": args.frames,
+        "median_error_mm": round(_percentile(all_err, 50), 3),
+        "p95_error_mm": round(_percentile(all_err, 95), 3),
+        "seen_median_error_mm": round(_percentile(seen_err, 50), 3),
+        "seen_p95_error_mm": round(_percentile(seen_err, 95), 3),
+        "filled_median_error_mm": round(_percentile(filled_err, 50), 3),
+        "filled_p95_error_mm": round(_percentile(filled_err, 95), 3),
+        "ordering_errors": ordering_errors,
+        "occluded_frames": occluded,
+        "lost_frames": lost,
+        "hidden_marker_frames": hidden_counts.tolist(),
+        "ms_per_frame_median": round(_percentile(step_ms, 50), 3),
+        "ms_per_frame_p95": round(_percentile(step_ms, 95), 3),
+        "refused_commands": refused,
+        "final_gripper_offset_m": round(gripper_travel_m, 4),
+        **calib_figures,
+    }

@@ -22,8 +22,8 @@ Model (a discrete elastic rod on a table, all SI):
 - Inertia is kept (ρA·h masses) though it is tiny: at 10 Hz a 1 mm fiber on a table is quasi-static,
   its shape set by bending against friction.
 
-Gripper motion: per trajectory a smooth random twist (first-order autoregressive, 10 Hz), with random
-holds, limited speed, and a workspace guard that keeps the gripper-to-clip distance within
+Gripper motion: `TwistProcess` — per trajectory a smooth random twist (first-order autoregressive, 10 Hz)
+plus a pull toward random goal poses, with random holds, limited speed, and a workspace guard that keeps the gripper-to-clip distance within
 [0.35, 0.88]·L and the gripper yaw within ±1.2 rad of the clip→gripper direction — the fiber is never
 overstretched. Perceived keypoints = truth + N(0, noise_m²) i.i.d. per marker and tick.
 """
@@ -88,6 +88,9 @@ class MotionLimits:
     dist_min_frac: float = 0.35
     dist_max_frac: float = 0.88
     yaw_dev_max_rad: float = 1.2
+    y_min_m: float | None = None  # keep the gripper at y >= y_min (the rig's working half-plane), None = free
+    goal_gain_1_s: float = 0.6  # pull toward a random goal pose, re-drawn every goal_ticks
+    goal_ticks: tuple[int, int] = (15, 40)
 
 
 @dataclass
@@ -266,8 +269,12 @@ def _guard_twist(u: np.ndarray, pose: np.ndarray, L: float, lim: MotionLimits, d
     # remove the offending radial component and add a small restoring one
     u[too_far, :2] -= (np.maximum(vr[too_far], 0.0) + 0.02)[:, None] * radial[too_far]
     u[too_near, :2] -= (np.minimum(vr[too_near], 0.0) - 0.02)[:, None] * radial[too_near]
-    behind = p_next[:, 0] < 0.05 * L  # stay on the +x side of the clip
-    u[behind, 0] = np.maximum(u[behind, 0], 0.02)
+    if lim.y_min_m is not None:  # the working half-plane
+        below = p_next[:, 1] < lim.y_min_m
+        u[below, 1] = np.maximum(u[below, 1], 0.02)
+    else:  # stay on the +x side of the clip
+        behind = p_next[:, 0] < 0.05 * L
+        u[behind, 0] = np.maximum(u[behind, 0], 0.02)
     chord = np.arctan2(p[:, 1], p[:, 0])
     dev = (pose[:, 2] - chord + math.pi) % (2 * math.pi) - math.pi
     over = np.abs(dev + dt * u[:, 2]) > lim.yaw_dev_max_rad
@@ -277,6 +284,53 @@ def _guard_twist(u: np.ndarray, pose: np.ndarray, L: float, lim: MotionLimits, d
     u[:, :2] *= scale[:, None]
     u[:, 2] = np.clip(u[:, 2], -lim.yaw_rate_max_rad_s, lim.yaw_rate_max_rad_s)
     return u
+
+
+class TwistProcess:
+    """The random gripper-twist process (batched over B grippers), shared by the synthetic and the rig collectors.
+
+    u(t) = clip(goal pull + AR(1) noise) with holds: the AR(1) part u ← a·u + √(1−a²)·σ·ξ makes it smooth;
+    a proportional pull toward a goal pose drawn uniformly in the safe annulus (distance [0.4, 0.85]·L, polar
+    angle in the allowed half-plane, yaw = chord direction ± 0.8 rad), re-drawn every 15–40 ticks, spreads
+    the samples over the workspace (curled and stretched shapes) instead of piling up at the guard; random
+    holds (zero twist, 3–10 ticks) give rest samples; `_guard_twist` enforces the limits last.
+    """
+
+    def __init__(self, B: int, L: float, lim: MotionLimits, rng: np.random.Generator, dt_s: float = 0.1):
+        self.B, self.L, self.lim, self.rng, self.dt = B, L, lim, rng, dt_s
+        self.scale = np.array([lim.sigma_v_m_s, lim.sigma_v_m_s, lim.sigma_w_rad_s])
+        self.u = rng.normal(0.0, 1.0, (B, 3)) * self.scale
+        self.hold = np.zeros(B, dtype=int)
+        self.goal = np.zeros((B, 3))
+        self.goal_left = np.zeros(B, dtype=int)
+
+    def _draw_goals(self, idx: np.ndarray) -> None:
+        n = len(idx)
+        r = self.rng.uniform(0.4, 0.85, n) * self.L
+        lo = 0.15 if self.lim.y_min_m is not None else -1.2
+        ang = self.rng.uniform(lo, 2.2, n)
+        self.goal[idx, 0] = r * np.cos(ang)
+        self.goal[idx, 1] = r * np.sin(ang)
+        self.goal[idx, 2] = ang + self.rng.uniform(-0.8, 0.8, n)
+        self.goal_left[idx] = self.rng.integers(self.lim.goal_ticks[0], self.lim.goal_ticks[1] + 1, n)
+
+    def step(self, pose: np.ndarray) -> np.ndarray:
+        """Next twist (B, 3) for gripper poses (B, 3) = (x, y m, yaw rad)."""
+        lim, a = self.lim, self.lim.correlation
+        due = np.flatnonzero(self.goal_left <= 0)
+        if len(due):
+            self._draw_goals(due)
+        self.goal_left -= 1
+        self.u = a * self.u + math.sqrt(1 - a * a) * self.rng.normal(0.0, 1.0, (self.B, 3)) * self.scale
+        pull = np.zeros((self.B, 3))
+        pull[:, :2] = lim.goal_gain_1_s * (self.goal[:, :2] - pose[:, :2])
+        pull[:, 2] = lim.goal_gain_1_s * ((self.goal[:, 2] - pose[:, 2] + math.pi) % (2 * math.pi) - math.pi)
+        start = (self.hold == 0) & (self.rng.random(self.B) < lim.hold_probability)
+        self.hold[start] = self.rng.integers(3, 11, start.sum())
+        cmd = np.where((self.hold > 0)[:, None], 0.0, pull + self.u)
+        self.hold = np.maximum(self.hold - 1, 0)
+        return _guard_twist(cmd, pose, self.L, lim, self.dt)
+
 
 
 def simulate(fibers: list[SyntheticFiber], n_ticks: int, seed: int, dt_s: float = 0.1, noise_m: float = 5e-4,
@@ -298,21 +352,13 @@ def simulate(fibers: list[SyntheticFiber], n_ticks: int, seed: int, dt_s: float 
     kp = np.zeros((B, n_ticks + 1, N, 2))
     ctrl = np.zeros((B, n_ticks + 1, 3))
     poses = np.zeros((B, n_ticks + 1, 3))
-    scale = np.array([lim.sigma_v_m_s, lim.sigma_v_m_s, lim.sigma_w_rad_s])
-    u = rng.normal(0.0, 1.0, (B, 3)) * scale
-    hold = np.zeros(B, dtype=int)
-    a = lim.correlation
+    process = TwistProcess(B, sim.L, lim, rng, dt_s)
     for t in range(n_ticks + 1):
         kp[:, t] = x[:, sim.marker_index]
         poses[:, t] = pose
         if t == n_ticks:
             break
-        u = a * u + math.sqrt(1 - a * a) * rng.normal(0.0, 1.0, (B, 3)) * scale
-        start = (hold == 0) & (rng.random(B) < lim.hold_probability)
-        hold[start] = rng.integers(3, 11, start.sum())
-        cmd = np.where((hold > 0)[:, None], 0.0, u)
-        hold = np.maximum(hold - 1, 0)
-        cmd = _guard_twist(cmd, pose, sim.L, lim, dt_s)
+        cmd = process.step(pose)
         ctrl[:, t] = cmd
         x, v, pose = sim.step(x, v, pose, cmd, dt_s)
     noisy = kp + rng.normal(0.0, noise_m, kp.shape)

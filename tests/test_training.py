@@ -1,0 +1,95 @@
+"""Training and the CLI chain on tiny data: α, β follow eq 14 and are logged, same seed → same model, the
+network learns (beats 'stay' on 1 step), and collect → train → export → eval-model → bench predictor run end to end."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from coiler.cli import main
+from coiler.config import load, load_named
+from coiler.predictor import synthetic
+from coiler.predictor.config import PredictorConfig
+from coiler.predictor.dataset import read_dataset, write_dataset
+from coiler.predictor.train import load_checkpoint, train
+from coiler.schemas import FiberConfig
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    cfg = load_named(FiberConfig, "fibers", "fiber_0p6")
+    meta, trajs = synthetic.make_dataset(cfg, 7, 25, seed=2)
+    return write_dataset(tmp_path_factory.mktemp("train") / "tiny.h5", meta, trajs)
+
+
+def _tiny(epochs=2, physics=True):
+    pc = load_named(PredictorConfig, "predictor", "tiny")
+    tc = pc.training.model_copy(update={"epochs": epochs, "physics": pc.training.physics.model_copy(update={"enabled": physics})})
+    return pc.model_copy(update={"training": tc})
+
+
+def test_alpha_beta_logged_and_deterministic(data, tmp_path):
+    ds = read_dataset(data)
+    a = train(ds, _tiny(), tmp_path / "a", progress=False)
+    b = train(ds, _tiny(), tmp_path / "b", progress=False)
+    assert a.best_val_cm == b.best_val_cm
+    phys = [e for e in a.log if e["physics"]]
+    assert phys and all(0.0 <= e["alpha"] <= 1.0 and abs(e["alpha"] + e["beta"] - 1.0) < 1e-6 for e in phys)
+    ma, *_ = load_checkpoint(a.checkpoint)
+    mb, *_ = load_checkpoint(b.checkpoint)
+    for pa, pb in zip(ma.state_dict().values(), mb.state_dict().values()):
+        assert torch.equal(pa, pb)
+
+
+def test_network_learns(data, tmp_path):
+    from coiler.predictor.baselines import Stay
+    from coiler.predictor.dataset import windows
+    from coiler.predictor.evaluate import rollout_errors
+
+    ds = read_dataset(data)
+    res = train(ds, _tiny(epochs=6, physics=False), tmp_path, progress=False)
+    model, *_ = load_checkpoint(res.checkpoint)
+    win = windows(ds, ds.names("test"), 2, horizon=1)
+    ours = rollout_errors(model, win, 0.1)["err1_cm"]
+    stay = rollout_errors(Stay(13, 2, 3), win, 0.1)["err1_cm"]
+    assert ours < 0.8 * stay
+
+
+def _cli(capsys, *argv):
+    code = main(list(argv))
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    return json.loads(out.out.strip().splitlines()[-1])
+
+
+def test_cli_chain(tmp_path, capsys):
+    ds = tmp_path / "d.h5"
+    got = _cli(capsys, "collect", "--samples", "90", "--traj-len", "15", "--seed", "1", "--out", str(ds), "--json")
+    assert got["samples"] == 90 and got["N"] == 13
+    unt = tmp_path / "u.h5"
+    _cli(capsys, "collect", "--samples", "45", "--traj-len", "15", "--seed", "2", "--length-m", "0.8", "--stiffness-scale", "2",
+         "--friction", "0.6", "--no-randomize", "--out", str(unt), "--json")
+    runs = tmp_path / "runs"
+    got = _cli(capsys, "train", "--data", str(ds), "--config", "tiny", "--epochs", "1", "--variants", "pignn,no_physics",
+               "--fractions", "0.5", "--out", str(runs), "--export", "--quiet", "--json")
+    assert set(got["runs"]) == {"pignn_f0.5", "no_physics_f0.5"}
+    model = tmp_path / "pignn.pt"
+    got = _cli(capsys, "export", "--checkpoint", str(runs / "pignn_f0.5.ckpt"), "--out", str(model), "--no-pt2", "--json")
+    assert got["N"] == 13 and got["physics_loss"] is True
+    got = _cli(capsys, "eval-model", "--data", str(ds), "--pignn", str(model), "--no-physics", str(runs / "no_physics_f0.5.pt"),
+               "--fractions-dir", str(runs), "--untrained-data", str(unt), "--json")
+    for name in ("pignn", "no_physics", "stay", "constant_velocity"):
+        assert {"err1_cm", "err10_cm"} <= set(got["predictors"][name]) and got["predictors"][name]["err1_cm"] >= 0
+        assert {"err1_cm", "err10_cm"} <= set(got["untrained_fiber"][name])
+    assert set(got["data_fraction"]) == {"0.5"} and "no_physics" in got["data_fraction"]["0.5"]
+    got = _cli(capsys, "bench", "predictor", "--model", str(model), "--iterations", "20", "--warmup", "5", "--json")
+    assert got["forward_ms_median"] > 0 and got["jacobian_ms_median"] > 0 and got["threads"] == 1
+
+
+def test_cli_bad_dataset_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(b"nope")
+    assert main(["train", "--data", str(bad), "--config", "tiny"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("coiler: error:") and "not an HDF5 file" in err and "\n" not in err

@@ -30,6 +30,7 @@ CONTROLLERS: dict[str, str] = {
     "no_physics": "Ours (w/o physical): the same network trained without the physics loss + MPC",
     "gnn_online_residual": "GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
     "online_learning": "Online learning: probed + Broyden-updated quasi-static Jacobian + MPC",
+    "pure_physical": "Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
 }
 
 
@@ -61,6 +62,10 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int):
     info: dict = {}
     if name == "online_learning":
         source = OnlineJacobianSource(n * d, n_u, mpc_cfg.dt_s, probe_twist=scale, probe_ticks=2)
+    elif name == "pure_physical":
+        from coiler.physical_predictor import PhysicalRodPredictor
+
+        source = PredictorSource(PhysicalRodPredictor(task.fiber, mpc_cfg.dt_s))
     else:
         from coiler.predictor import default_model_path, load_predictor
 

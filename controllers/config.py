@@ -76,5 +76,5 @@ class MotionConfig(StrictModel):
     tilt_gain: float = Field(default=2.0, ge=0.0, description="planar twists: feedback gain holding the tool axis pointing down (1/s)")
     feedback_speed_max: float = Field(default=0.05, gt=0.0, description="cap on the height feedback velocity (m/s)")
     feedback_rate_max: float = Field(default=0.5, gt=0.0, description="cap on the tilt feedback angular velocity (rad/s)")
-    ik_rate_hz: float = Field(default=100.0, gt=0.0, description="rate at which the joint-velocity target is recomputed for an unchanged twist (a new twist is taken at once); ≥ servo_hz means every cycle")
+    ik_rate_hz: float = Field(default=50.0, gt=0.0, description="rate at which the joint-velocity target is recomputed for an unchanged twist (a new twist is taken at once); ≥ servo_hz means every cycle")
     synchronization: Literal["phase", "time", "none"] = Field(default="time", description="Ruckig DoF synchronization (time keeps the joint motion coordinated)")

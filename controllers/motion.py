@@ -5,14 +5,17 @@ Per servo cycle (dt = 1 / RobotConfig.servo_hz):
    the manipulability-based damping of Nakamura & Hanafusa (λ² = λ_max²(1 − w/w₀)² below w₀, w = √det(JJᵀ) = |det J|
    for the square UR5 Jacobian; above w₀, λ = 0 and this is the plain inverse); a planar twist (vx, vy, ωz) is
    completed by feedback terms that hold the TCP height (at its value at `reset`) and keep the tool axis pointing down
-   (table −z). This target is recomputed when the twist changes and otherwise at `ik_rate_hz` (100 Hz): the Jacobian
-   changes little in 10 ms, and it is the costly part of a cycle in Python;
+   (table −z). This target is recomputed when the twist changes and otherwise at `ik_rate_hz` (50 Hz), with the
+   Jacobian taken at the hold interval's midpoint: it is the costly part of a cycle in Python (~100 µs against ~15 µs
+   for the rest), and held this way it tracks a 0.07 m/s line within 0.13 mm over 1.5 s (0.03 mm when recomputed
+   every cycle);
 2. the joint-velocity vector is scaled uniformly (the Cartesian direction is kept) to the velocity limits and,
    near a position limit, to the speed from which the joint can still brake before it (with `approach_scale` of
    its acceleration/jerk limits, leaving slack for the jerk-limited lag);
 3. Ruckig (velocity interface) moves the commanded joint state towards that velocity within the velocity /
    acceleration / jerk limits;
-4. a braking check guards the position limits exactly: if from the new state some joint could no longer stop
+4. a braking check guards the position limits exactly (skipped for joints farther from both limits than any stop
+   from within the velocity limit needs): if from the new state some joint could no longer stop
    before `limit − position_margin_rad` with full acceleration/jerk, the cycle is recomputed as a per-joint
    time-optimal stop from the current (safe) state instead. By induction every command stays inside the limits.
 
@@ -115,6 +118,10 @@ class TwistMotion:
         self._a = [float(x) for x in self.a_max]
         self._v = [float(x) for x in self.v_max]
         self._j = [float(x) for x in self.j_max]
+        # Longest stop possible from within the robot's velocity limit at full acceleration: a joint farther than this
+        # from both limits needs no braking check this cycle.
+        self._v_lim = [float(x) for x in lim.velocity_max_rad_s]
+        self._far = [stopping_distance(self._v_lim[i], self._a[i], self._a[i], self._j[i]) for i in range(6)]
         self._otg = Ruckig(6, self.dt_s)
         self._inp = InputParameter(6)
         self._out = OutputParameter(6)
@@ -204,7 +211,10 @@ class TwistMotion:
             self._cache = (cache[0], cache[1], cache[2], cache[3] + 1)
             return self._advance(cache[1], self._sync, cache[2])
         q = np.array(self._inp.current_position)
-        T, J = self.kinematics.tcp_pose_and_jacobian(q)
+        # The target is held for up to _ik_every cycles: evaluate the Jacobian at the hold interval's midpoint
+        # (q advanced by the current velocity), which makes the hold error second order in the interval.
+        q_mid = q + np.array(self._inp.current_velocity) * (0.5 * self._ik_every * self.dt_s)
+        T, J = self.kinematics.tcp_pose_and_jacobian(q_mid)
         target, status = self._joint_velocity_target(self._full_twist(tw, T), q, J)
         self._cache = (tw, target, status, 1)
         return self._advance(target, self._sync, status)
@@ -288,11 +298,15 @@ class TwistMotion:
     def _can_stop(self, out: OutputParameter) -> bool:
         """True if every joint can still brake before its (margin-reduced) position limit from the new state."""
         p, v, a = out.new_position, out.new_velocity, out.new_acceleration
+        lo, hi, far = self._lo, self._hi, self._far
         for i in range(6):
+            pi = p[i]
+            if lo[i] + far[i] < pi < hi[i] - far[i] and -self._v_lim[i] <= v[i] <= self._v_lim[i]:
+                continue  # farther from both limits than any stop from within the velocity limit needs
             if v[i] > 0.0 or a[i] > 0.0:
-                if p[i] + stopping_distance(max(v[i], 0.0), a[i], self._a[i], self._j[i]) > self._hi[i]:
+                if pi + stopping_distance(max(v[i], 0.0), a[i], self._a[i], self._j[i]) > hi[i]:
                     return False
             if v[i] < 0.0 or a[i] < 0.0:
-                if p[i] - stopping_distance(max(-v[i], 0.0), -a[i], self._a[i], self._j[i]) < self._lo[i]:
+                if pi - stopping_distance(max(-v[i], 0.0), -a[i], self._a[i], self._j[i]) < lo[i]:
                     return False
         return True

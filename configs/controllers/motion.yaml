@@ -10,5 +10,5 @@ height_gain: 2.0             # 1/s
 tilt_gain: 2.0               # 1/s
 feedback_speed_max: 0.05     # m/s
 feedback_rate_max: 0.5       # rad/s
-ik_rate_hz: 100.0
+ik_rate_hz: 50.0
 synchronization: time

@@ -197,3 +197,17 @@ def test_reset_rejects_bad_states(robot):
         motion.reset(_state([0.0, -1.0, 4.0, 0.0, 0.0, 0.0]))
     with pytest.raises(CoilerError, match="finite"):
         motion.reset(_state([np.nan, 0, 0, 0, 0, 0]))
+
+
+def test_shipped_motion_config_loads_and_bad_files_are_one_line_errors(tmp_path):
+    from coiler.config import load_named
+    from coiler.errors import ConfigError
+
+    assert load_named(MotionConfig, "controllers", "motion").velocity_scale <= 1.0
+    for body, fragment in (("velocity_scale: 1.5\n", "field 'velocity_scale'"), ("synchronization: fast\n", "field 'synchronization'"),
+                           ("servo_hz: 500\n", "unknown key 'servo_hz'")):  # fmt: skip
+        path = tmp_path / "motion.yaml"
+        path.write_text(body)
+        with pytest.raises(ConfigError) as info:
+            load(MotionConfig, path)
+        assert str(path) in str(info.value) and fragment in str(info.value)

@@ -336,3 +336,23 @@ def test_closed_loop_with_motion_and_kinematics_reaches_a_reachable_target():
     assert errors[0] > 0.03 and errors[-1] < 1e-3
     T = kin.tcp_pose(motion.commanded_positions())
     assert T[2, 2] < -0.999 and abs(T[2, 3] - motion.height_ref_m) < 1e-4  # tool still down, height held
+
+
+@pytest.mark.parametrize(
+    "body, fragment",
+    [
+        ("twist_max: [0.1, -0.1, 0.5]\n", "twist_max: every entry must be > 0"),
+        ("horizon: 0\n", "field 'horizon'"),
+        ("workspace_min_m: [0, 0]\nworkspace_max_m: [1, -1]\n", "workspace_max_m must be > workspace_min_m"),
+        ("osqp:\n  polish: true\n", "unknown key 'osqp.polish'"),
+        ("dt: 0.1\n", "unknown key 'dt'"),
+    ],
+)
+def test_bad_mpc_config_files_are_one_line_errors(tmp_path, body, fragment):
+    from coiler.config import load
+
+    path = tmp_path / "mpc.yaml"
+    path.write_text(body)
+    with pytest.raises(ConfigError) as info:
+        load(MPCConfig, path)
+    assert str(path) in str(info.value) and fragment in str(info.value) and "\n" not in str(info.value)

@@ -301,19 +301,17 @@ class LinearizedMPC:
             c = X0.reshape(N, d)[0] if clip_m is None else np.asarray(clip_m, dtype=float).reshape(d)
         except (TypeError, ValueError) as err:
             return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, f"bad input shape: {err}")
-        if not (np.isfinite(X0).all() and np.isfinite(Xs).all() and np.isfinite(f).all() and np.isfinite(Jm).all()
-                and np.isfinite(ur).all() and np.isfinite(up).all() and np.isfinite(w).all() and np.isfinite(p0).all()
-                and np.isfinite(c).all()):  # fmt: skip
-            return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "non-finite input")
         if (w < 0).any():
             return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "negative keypoint weight")
-        up = np.minimum(np.maximum(up, -self.u_max), self.u_max)  # keeps the rate constraint of u(0) feasible
+        up = np.minimum(np.maximum(up, -self.u_max), self.u_max)  # keeps the rate constraint of u(0) feasible (NaN stays NaN)
         radial = p0 - c
-        dist = math.sqrt(float(radial @ radial))
+        dist = math.sqrt(float(radial @ radial)) if np.isfinite(radial).all() else float("nan")
         n = radial / dist if dist > 1e-9 else np.eye(d)[0]
         buf, o = self._params, self._offsets
         for i, v in enumerate((X0, Xs, f, Jm.T.ravel(), ur, up, w, p0, c, n)):
             buf[o[i] : o[i + 1]] = v
+        if not np.isfinite(buf).all():  # every input is in the parameter vector: one check covers them all
+            return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "non-finite input")
         self._evaluate()
         P, q, A, l, u, c0 = self._unpack(self._numbers)
         try:

@@ -195,10 +195,10 @@ class TwistMotion:
 
     # --- hot path -------------------------------------------------------------------------------------------
     def step(self, twist: np.ndarray) -> JointCommand:
-        """One servo cycle: the next joint command towards the TCP twist. Never raises."""
+        """One servo cycle: the next joint command towards the TCP twist. Never raises once `reset` has been called."""
         if not self._ready:
-            self.status = MotionStatus.ERROR
-            return JointCommand(positions_rad=np.zeros(6), velocities_rad_s=np.zeros(6))
+            # A set-up mistake, not a runtime fault: without a start state no command is safe (any would be a jump).
+            raise CoilerError("motion: step() called before reset(joint_state)")
         tw = _parse_twist(twist)
         if tw is None:
             self._cache = None

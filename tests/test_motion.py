@@ -211,3 +211,8 @@ def test_shipped_motion_config_loads_and_bad_files_are_one_line_errors(tmp_path)
         with pytest.raises(ConfigError) as info:
             load(MotionConfig, path)
         assert str(path) in str(info.value) and fragment in str(info.value)
+
+
+def test_step_before_reset_is_a_setup_error(robot):
+    with pytest.raises(CoilerError, match="before reset"):
+        TwistMotion(robot).step(np.zeros(3))

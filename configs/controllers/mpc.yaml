@@ -1,4 +1,9 @@
 # Linearised keypoint MPC (controllers.config.MPCConfig). Planar task: u = (vx, vy, wz); bounds per input.
+# Weights, relative to keypoint errors in m^2 (weight 1 per keypoint): an effort of 0.02 at 0.08 m/s costs as much as a
+# 3 mm error on all 13 keypoints, so effort only shapes the final approach; the rate weight 0.2 at the per-tick
+# acceleration bound (0.04 m/s) is worth a ~5 mm error: smooth but never dominant. wz weights are 10x smaller because
+# its magnitudes are ~7x larger (0.6 rad/s vs 0.08 m/s). Horizon 1 s: the gripper crosses ~8 cm at the speed bound,
+# about the corrections a task needs near the end, and the far keypoints respond within it.
 horizon: 10                  # steps of dt_s: 1 s look-ahead
 dt_s: 0.1                    # the 10 Hz loop period
 keypoint_weight: 1.0         # default per-keypoint weight (tasks may give their own)

@@ -2,7 +2,8 @@
 
 The loop sees only the interfaces of `coiler.interfaces`: a `Rig` (simulated or a real UR5 driver), a `KeypointSensor`, a
 `Controller` (which owns its predictor) and a `MotionGenerator`; the gripper pose comes from the joint state through the arm's
-own kinematics. Ground truth, when the rig offers it, is read *after* the tick's decision, for evaluation only.
+own kinematics. Ground truth, when the rig offers it, is read at the frame's instant and only logged (evaluation); nothing
+in the tick's decision depends on it.
 
 Safety policy (each logged in the tick's ``events``):
 - sensor ``lost``: zero twist (the motion generator decelerates within its jerk limits); ``lost_ticks_abort`` consecutive lost
@@ -156,6 +157,7 @@ class CoilingLoop:
             c0 = time.perf_counter()
             frame = self.rig.capture()
             c1 = time.perf_counter()
+            truth = self.truth.truth() if self.truth is not None else None  # same instant as the frame; evaluation only
             kp = self.sensor.step(frame, g_pos[:2])
             c2 = time.perf_counter()
             positions = kp.positions_m[:, : self.target.target_m.shape[1]]
@@ -214,10 +216,9 @@ class CoilingLoop:
                 compute_ms=compute_ms, missed_deadlines=0, events=events,
                 controller_info={k_: v for k_, v in decision.info.items() if not k_.endswith("_ms")}, motion_status=m_status,
             )
-            if self.truth is not None:
-                tr = self.truth.truth()
+            if truth is not None:
                 d = self.target.target_m.shape[1]
-                rec.truth_keypoints_m = tr.keypoints_m[:, :d].copy()
+                rec.truth_keypoints_m = truth.keypoints_m[:, :d].copy()
                 rec.shape_error_m = shape_error_m(rec.truth_keypoints_m, self.target.target_m)
                 rec.e_p_m2 = e_p_m2(rec.truth_keypoints_m, self.target.target_m)
             missed = self.clock.wait_next(compute_ms / 1e3)

@@ -10,7 +10,9 @@ W = diag(per-keypoint weights ⊗ 1_d), W_H = terminal_weight · W, Δu(0) = u(0
     (for d = 3 the z lower bound is also the gripper height above the table);
     overstretch: |p(k) − clip| ≤ fraction·L, linearised about the current direction n = (p0 − clip)/|p0 − clip|
     as the half-plane nᵀ(p(k) − clip) ≤ fraction·L (re-linearised every tick; a tangent plane of the ball, so it is
-    exact along n and first-order accurate sideways over one horizon).
+    exact along n and first-order accurate sideways over one horizon);
+    yaw deviation (when the gripper yaw is given): |yaw(k) − chord(p(k))| ≤ yaw_deviation_max_rad, chord = direction
+    clip → gripper, yaw(k) = yaw0 + dt Σ_{j<k} ω_z(j) (ω_z = the last entry of u), the chord linearised about p0.
 
 Choices (written down because the paper gives no MPC detail):
 - **Condensed** formulation: the decision vector is the control sequence U (H·n_u); the keypoint states are eliminated
@@ -47,6 +49,8 @@ from controllers.config import MPCConfig
 
 
 _RELAX_MARGIN_M = 1e-4  # a relaxed bound sits this far beyond the reachable extreme, so the feasible set keeps an interior
+_RELAX_MARGIN_RAD = 1e-3
+_YAW_INACTIVE = 1e6  # yaw-deviation bound used when the caller gives no gripper yaw
 
 
 class MPCStatus(str, enum.Enum):
@@ -131,8 +135,11 @@ class LinearizedMPC:
         J = ca.SX.sym("J", n_x, n_u)
         u_ref, u_prev = ca.SX.sym("u_ref", n_u), ca.SX.sym("u_prev", n_u)
         w, p0, clip, nvec = ca.SX.sym("w", N), ca.SX.sym("p0", d), ca.SX.sym("clip", d), ca.SX.sym("n", d)
-        params = [X0, Xs, f0, J, u_ref, u_prev, w, p0, clip, nvec]
-        self._param_sizes = [n_x, n_x, n_x, n_x * n_u, n_u, n_u, N, d, d, d]
+        # Yaw deviation: the gripper yaw minus the clip→gripper chord direction (now), the chord's gradient w.r.t. the
+        # gripper's (x, y), and the bound (a huge number when the caller gives no yaw: the rows are then inactive).
+        dev0, gchord, yaw_lim = ca.SX.sym("yaw_dev0"), ca.SX.sym("gchord", 2), ca.SX.sym("yaw_lim")
+        params = [X0, Xs, f0, J, u_ref, u_prev, w, p0, clip, nvec, dev0, gchord, yaw_lim]
+        self._param_sizes = [n_x, n_x, n_x, n_x * n_u, n_u, n_u, N, d, d, d, 1, 2, 1]
 
         U = ca.SX.sym("U", n_u, H)
         z = ca.vec(U)
@@ -154,7 +161,7 @@ class LinearizedMPC:
         s = ca.SX.zeros(n_u)
         p = p0
         u_last = u_prev
-        ws_rows, os_rows = [], []
+        ws_rows, os_rows, yaw_rows = [], [], []
         for k in range(H):
             uk = U[:, k]
             s = s + uk
@@ -168,6 +175,7 @@ class LinearizedMPC:
             u_last = uk
             ws_rows.append(p)
             os_rows.append(ca.dot(nvec, p - clip))
+            yaw_rows.append(dev0 + dt * ca.sum1(U[n_u - 1, : k + 1].T) - ca.dot(gchord, p[:2] - p0[:2]))
         cost = cfg.cost_scale * cost  # conditioning only: OSQP's absolute tolerances then match the cost's scale
 
         # Constraint rows g(z) with bounds; all affine in z.
@@ -175,7 +183,7 @@ class LinearizedMPC:
         D_rows = ca.vec(ca.horzcat(U[:, 0] - u_prev, U[:, 1:] - U[:, :-1]))  # rate bounds
         ws = ca.vertcat(*ws_rows)  # (H*d,) gripper positions
         os_ = ca.vertcat(*os_rows)  # (H,) gripper distance from the clip along n
-        g = ca.vertcat(P_rows, D_rows, ws, os_)
+        g = ca.vertcat(P_rows, D_rows, ws, os_, *yaw_rows)
         # Reachable extremes of the gripper position per axis (accelerating at the bound from u_prev, clipped to the twist
         # bound): the state bounds are relaxed to these when the configured ones are out of reach.
         r = cfg.overstretch_fraction * self.fiber_length_m
@@ -185,7 +193,18 @@ class LinearizedMPC:
         v_hi, v_lo = u_prev[:d], u_prev[:d]
         lo_rows, hi_rows, os_hi = [], [], []
         os_best = ca.dot(nvec, p0 - clip)
+        w_hi = w_lo = u_prev[n_u - 1]
+        dev_lo = dev_hi = dev0
+        yaw_lo, yaw_hi = [], []
         for k in range(H):
+            # Reachable yaw-deviation extremes: yaw rate at its bound, the gripper moving to change the chord most.
+            w_hi = ca.fmin(w_hi + self.du_max[n_u - 1], self.u_max[n_u - 1])
+            w_lo = ca.fmax(w_lo - self.du_max[n_u - 1], -self.u_max[n_u - 1])
+            v_hi2, v_lo2 = ca.fmin(v_hi + du_lin, u_lin)[:2], ca.fmax(v_lo - du_lin, -u_lin)[:2]
+            dev_hi = dev_hi + dt * (w_hi - ca.sum1(ca.fmin(gchord * v_hi2, gchord * v_lo2)))
+            dev_lo = dev_lo + dt * (w_lo - ca.sum1(ca.fmax(gchord * v_hi2, gchord * v_lo2)))
+            yaw_lo.append(ca.fmin(-yaw_lim, dev_hi - _RELAX_MARGIN_RAD))
+            yaw_hi.append(ca.fmax(yaw_lim, dev_lo + _RELAX_MARGIN_RAD))
             v_hi = ca.fmin(v_hi + du_lin, u_lin)
             v_lo = ca.fmax(v_lo - du_lin, -u_lin)
             p_hi, p_lo = p_hi + dt * v_hi, p_lo + dt * v_lo
@@ -196,9 +215,12 @@ class LinearizedMPC:
             os_hi.append(ca.fmax(r, os_best + _RELAX_MARGIN_M))
         u_max = ca.DM(np.tile(self.u_max, H))
         du_max = ca.DM(np.tile(self.du_max, H))
-        lbg = ca.vertcat(-u_max, -du_max, *lo_rows, -ca.inf * ca.DM.ones(H))
-        ubg = ca.vertcat(u_max, du_max, *hi_rows, *os_hi)
-        n_relaxed = ca.sum1(ca.vertcat(*[ca.sum1(lo_rows[k] < ca.DM(self.ws_lo)) + ca.sum1(hi_rows[k] > ca.DM(self.ws_hi)) + (os_hi[k] > r) for k in range(H)]))
+        lbg = ca.vertcat(-u_max, -du_max, *lo_rows, -ca.inf * ca.DM.ones(H), *yaw_lo)
+        ubg = ca.vertcat(u_max, du_max, *hi_rows, *os_hi, *yaw_hi)
+        n_relaxed = ca.sum1(ca.vertcat(*[
+            ca.sum1(lo_rows[k] < ca.DM(self.ws_lo)) + ca.sum1(hi_rows[k] > ca.DM(self.ws_hi)) + (os_hi[k] > r)
+            + (yaw_lo[k] < -yaw_lim) + (yaw_hi[k] > yaw_lim) for k in range(H)
+        ]))  # fmt: skip
         # Move the constant parts of g to the bounds: l ≤ A z + g(0) ≤ u  ⇔  l − g(0) ≤ A z ≤ u − g(0).
         A = ca.jacobian(g, z)
         g0 = ca.substitute(g, z, ca.DM.zeros(self.n_z))
@@ -277,13 +299,15 @@ class LinearizedMPC:
         keypoint_weights: np.ndarray | None = None,
         gripper_m: np.ndarray | None = None,
         clip_m: np.ndarray | None = None,
+        gripper_yaw_rad: float | None = None,
     ) -> MPCSolution:
         """Plan from the current keypoints; never raises.
 
         keypoints, target: (N, d) m (or (N·d,)), table frame, clip end first, gripper last; f0: (N, d) or (N·d,) m/s;
         J: (N·d, n_u); u_ref: (n_u,) the control the model was linearised at; u_prev: (n_u,) the twist applied last tick;
         keypoint_weights: (N,) ≥ 0 (default: config.keypoint_weight each); gripper_m: (d,) gripper position (default:
-        the last keypoint); clip_m: (d,) clip position (default: the first keypoint).
+        the last keypoint); clip_m: (d,) clip position (default: the first keypoint); gripper_yaw_rad: the gripper's yaw
+        about table z (rad) — given, the yaw-deviation bound is enforced, else it is inactive.
         """
         t0 = time.perf_counter()
         N, d, n_u, n_x = self.N, self.d, self.n_u, self.n_x
@@ -307,8 +331,16 @@ class LinearizedMPC:
         radial = p0 - c
         dist = math.sqrt(float(radial @ radial)) if np.isfinite(radial).all() else float("nan")
         n = radial / dist if dist > 1e-9 else np.eye(d)[0]
+        r_xy = radial[:2]
+        r2 = float(r_xy @ r_xy)
+        if gripper_yaw_rad is None or not r2 > 1e-12 or n_u == d:  # (n_u == d: no rotation input to bound)
+            dev0, gchord, yaw_lim = 0.0, (0.0, 0.0), _YAW_INACTIVE
+        else:
+            chord = math.atan2(float(r_xy[1]), float(r_xy[0]))
+            dev0 = (float(gripper_yaw_rad) - chord + math.pi) % (2.0 * math.pi) - math.pi
+            gchord, yaw_lim = (-float(r_xy[1]) / r2, float(r_xy[0]) / r2), self.config.yaw_deviation_max_rad
         buf, o = self._params, self._offsets
-        for i, v in enumerate((X0, Xs, f, Jm.T.ravel(), ur, up, w, p0, c, n)):
+        for i, v in enumerate((X0, Xs, f, Jm.T.ravel(), ur, up, w, p0, c, n, dev0, gchord, yaw_lim)):
             buf[o[i] : o[i + 1]] = v
         if not np.isfinite(buf).all():  # every input is in the parameter vector: one check covers them all
             return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "non-finite input")

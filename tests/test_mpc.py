@@ -356,3 +356,35 @@ def test_bad_mpc_config_files_are_one_line_errors(tmp_path, body, fragment):
     with pytest.raises(ConfigError) as info:
         load(MPCConfig, path)
     assert str(path) in str(info.value) and fragment in str(info.value) and "\n" not in str(info.value)
+
+
+def _yaw_plan(sol, cfg, p0, yaw0):
+    p = _gripper_path(sol, cfg, p0)
+    yaw = yaw0 + cfg.dt_s * np.cumsum(sol.controls[:, 2])
+    return p, yaw - np.arctan2(p[:, 1], p[:, 0])  # clip at the origin
+
+
+def test_yaw_deviation_bound_holds_and_is_inactive_without_a_yaw():
+    cfg = MPCConfig(yaw_deviation_max_rad=2.0, workspace_min_m=[-5, -5], workspace_max_m=[5, 5], osqp=TIGHT)
+    mpc = LinearizedMPC(cfg, N, D, NU, fiber_length_m=10.0)
+    s = np.linspace(0, 1, N)
+    X0 = np.column_stack([0.4 * s, np.zeros(N)])  # chord along +x
+    J = np.zeros((N * D, NU))
+    J[1::2, 2] = 0.05 * s  # rotating the gripper swings the keypoints in y
+    Xs = X0.copy()
+    Xs[:, 1] += 0.05 * s  # ... and the target wants ~1 rad more rotation
+    args = (X0, Xs, np.zeros(N * D), J, np.zeros(NU), np.zeros(NU))
+    free = mpc.solve(*args)
+    assert cfg.dt_s * free.controls[:, 2].sum() > 0.5  # unbounded, it would turn ~1 rad
+    sol = mpc.solve(*args, gripper_yaw_rad=1.9)
+    assert sol.status is MPCStatus.SOLVED and not sol.constraints_relaxed
+    p, dev = _yaw_plan(sol, cfg, X0[-1], 1.9)
+    r0 = X0[-1]
+    dev_lin = 1.9 + cfg.dt_s * np.cumsum(sol.controls[:, 2]) - (p - r0) @ (np.array([-r0[1], r0[0]]) / (r0 @ r0))
+    assert dev_lin.max() <= 2.0 + 1e-6 and dev_lin.max() == pytest.approx(2.0, abs=1e-5)  # the QP's rows: held, active
+    assert dev.max() <= 2.0 + 5e-3  # the true chord: the linearisation is second order in the gripper motion
+    # Already beyond the bound and turning further: still solved, the yaw rate brakes at its rate bound.
+    w0 = 0.3
+    past = mpc.solve(X0, Xs, J[:, 2] * w0, J, np.array([0, 0, w0]), np.array([0, 0, w0]), gripper_yaw_rad=2.3)
+    assert past.status is MPCStatus.SOLVED and past.constraints_relaxed
+    np.testing.assert_allclose(past.controls[:3, 2], w0 - np.array(cfg.accel_max[2]) * cfg.dt_s * np.arange(1, 4), atol=2e-2)

@@ -73,11 +73,12 @@ def bench_mpc(config: MPCConfig, seed: int, problems: int, ticks: int) -> dict:
         X, target, clip = prob["X"].copy(), prob["target"], prob["clip"]
         mpc.reset()
         u = np.zeros(N_U)
+        yaw = float(np.arctan2(X[-1, 1] - clip[1], X[-1, 0] - clip[0]) + rng.uniform(-1.0, 1.0))
         for _ in range(ticks):
             J = rod_jacobian(X, s, rng)
             f0 = J @ u + rng.normal(0.0, 0.001, 2 * N_KEYPOINTS)
             c0 = time.thread_time()
-            sol = mpc.solve(X, target, f0, J, u, u, clip_m=clip)
+            sol = mpc.solve(X, target, f0, J, u, u, clip_m=clip, gripper_yaw_rad=yaw)
             cpu.append(time.thread_time() - c0)
             times.append(sol.solve_time_s)
             iters.append(sol.iterations)
@@ -85,6 +86,7 @@ def bench_mpc(config: MPCConfig, seed: int, problems: int, ticks: int) -> dict:
             J_true = J * (1.0 + rng.normal(0.0, 0.2, J.shape))
             X = X + config.dt_s * (J_true @ sol.twist).reshape(N_KEYPOINTS, DIM)
             u = sol.twist
+            yaw += config.dt_s * u[2]
         final_err.append(float(np.mean(np.linalg.norm(X - target, axis=1))))
     ms = np.array(times) * 1e3
     return {

@@ -9,10 +9,10 @@
 # height) for the initial layouts and all task paths (coiler make-task for case1-5).
 base_position_m: [0.10, 0.85, 0.0]
 base_yaw_rad: 1.5707963
-# TCP: the fiber grip point, 0.10 m out of the flange (below it, tool down) and 0.06 m back along flange -x: at reset
+# TCP: the fiber grip point, 0.10 m out of the flange (below it, tool down) and 0.10 m back along flange -x: at reset
 # flange x points along the fiber tangent out of the fiber, so the wrist stands beyond the fiber end and the end
 # marker stays visible from above (sim_rig/make_urdf.py draws the gripper around this point).
-tcp_offset_m: [-0.06, 0.0, 0.10]
+tcp_offset_m: [-0.10, 0.0, 0.10]
 home_rad: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
 servo_hz: 500.0
 limits:

@@ -1,0 +1,336 @@
+"""`SimRig`: the PyBullet cell — UR5 holding the fiber's free end, fiber clipped on the table, overhead camera.
+
+Implements `coiler.interfaces.Rig` (what a controller may use) and `coiler.interfaces.GroundTruth` (evaluation
+only). One PyBullet DIRECT client per rig; `reset(seed)` rebuilds the world from scratch, so a seed fixes
+everything (fiber parameters when randomised, the initial state, and thereby every later state for the same
+command sequence).
+
+Time. Physics runs at the fixed rate ``RigConfig.physics_hz`` (the fiber model's validated rate). `advance(dt)`
+adds dt to the rig clock and runs every physics step whose end lies within it; the remainder carries to the next
+call, so 10 Hz ticks, 500 Hz servo calls or odd dt all give the same trajectory as one long call (up to which
+command was current at each step). `time_s()` is the rig clock (the sum of the advances); `joint_state()` is the
+arm's exact kinematic state at that time; the fiber state (frames, `truth()`) is that of the last physics step,
+at most one step earlier, and carries that step's time stamp.
+
+Arm. Kinematic tracking of the latest accepted `JointCommand` (see `sim_rig.ur5`), modelled on UR's ``servoj``
+(target reached one servo period T = 1/servo_hz after it was sent): a command received at (requested) time t_r
+with the arm at q_r moves the joints linearly to q_cmd at t_r + T, then on with q̇_cmd (the next command normally
+arrives first). A stream of servo-rate setpoints is thereby followed exactly, one period behind. After
+``command_timeout_s`` without a new command the arm holds (a UR servo stream that stops makes the controller stop
+the arm too); those steps are counted in ``stats['held_steps']``.
+
+Refused commands (`command` returns False, nothing moves, counted in ``stats['refused_commands']`` and logged
+once per kind): wrong shape, non-finite values, a position outside the joint limits, a velocity above the
+joint speed limit, or a position further from the arm's current (extrapolated) position than the joint speed
+limit allows within ``command_timeout_s`` — a jump the real arm could not make. Nothing is clipped silently.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+from coiler.config import load, load_named
+from coiler.errors import CoilerError
+from coiler.schemas import CameraConfig, FiberConfig, RobotConfig
+from coiler.types import Frame, JointCommand, JointState, Pose, Truth
+from sim_rig.camera import SimCamera
+from sim_rig.config import RigConfig, load_rig_config
+from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
+from sim_rig.scene import add_clip, add_table, arc_layout, polyline_layout, table_extent_m
+from sim_rig.ur5 import UR5, ArmVisual, _matrix_to_quat, tool_down_quaternion
+
+log = logging.getLogger(__name__)
+
+
+def _config_file(name: str) -> Path:
+    from coiler.config import config_root
+
+    return config_root() / name
+
+
+def load_camera_config(path: Path | str | None = None) -> CameraConfig:
+    """configs/camera.yaml (or ``path``) as a `CameraConfig`."""
+    return load(CameraConfig, _config_file("camera.yaml") if path is None else path)
+
+
+def load_robot_config(path: Path | str | None = None) -> RobotConfig:
+    """configs/robot.yaml (or ``path``) as a `RobotConfig`."""
+    return load(RobotConfig, _config_file("robot.yaml") if path is None else path)
+
+
+def _rgb255(rgba) -> tuple[int, int, int]:
+    return tuple(int(round(255 * c)) for c in rgba[:3])
+
+
+class SimRig:
+    """The simulated rig. Build once (``SimRig(...)`` or `from_names`), then `reset(seed)` before each trial."""
+
+    def __init__(self, fiber: FiberConfig, rig_config: RigConfig, camera_config: CameraConfig, robot_config: RobotConfig) -> None:
+        self.fiber_config = fiber
+        self.config = rig_config
+        self.camera_config = camera_config
+        self.robot_config = robot_config
+        self.dt_s = 1.0 / rig_config.physics_hz
+        self.client = p.connect(p.DIRECT)
+        self.arm: UR5 | None = None
+        self.arm_visual: ArmVisual | None = None
+        self.fiber: FiberChain | None = None
+        self.camera: SimCamera | None = None
+        self.params: FiberParams | None = None
+        self.table_id = -1
+        self.clip_id = -1
+        self.seed: int | None = None
+        self.stats: dict[str, int] = {}
+        self._warned: set[str] = set()
+
+    @classmethod
+    def from_names(cls, fiber: str | FiberConfig = "fiber_0p6", rig_config: str | Path | RigConfig | None = None,
+                   camera_config: str | Path | CameraConfig | None = None,
+                   robot_config: str | Path | RobotConfig | None = None) -> "SimRig":
+        """A rig from config names/paths (None = the shipped configs/rig.yaml, camera.yaml, robot.yaml).
+
+        ``fiber``: a name under configs/fibers/ or a YAML path, or a `FiberConfig`. Unknown names and bad files
+        raise a one-line `CoilerError`.
+        """
+        fib = fiber if isinstance(fiber, FiberConfig) else load_named(FiberConfig, "fibers", fiber)
+        rig = rig_config if isinstance(rig_config, RigConfig) else load_rig_config(rig_config)
+        cam = camera_config if isinstance(camera_config, CameraConfig) else load_camera_config(camera_config)
+        rob = robot_config if isinstance(robot_config, RobotConfig) else load_robot_config(robot_config)
+        return cls(fib, rig, cam, rob)
+
+    # ------------------------------------------------------------------------------------------- lifecycle
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self.client = None
+        if self.arm is not None:
+            self.arm.close()
+            self.arm = None
+
+    def __enter__(self) -> "SimRig":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def reset(self, seed: int, layout_m: np.ndarray | None = None) -> None:
+        """A fresh world: table, clip, fiber laid out on the table, the UR5 holding the fiber's free end.
+
+        seed: fixes the fiber parameters (drawn from the fiber's ranges when ``RigConfig.randomize``, else
+        nominal). layout_m: optional initial fiber polyline (K, 2|3), table frame, clip end first (default: the
+        configured arc). The arm is put at the fiber's end by IK (tool down, tool x along the end tangent); an
+        unreachable end is a `CoilerError`. The fiber then settles for ``settle_s`` with the arm still, and the
+        clock restarts at 0.
+        """
+        c = self.client
+        cfg = self.config
+        p.resetSimulation(physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt_s, numSolverIterations=cfg.solver_iterations, deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        p.setGravity(0.0, 0.0, -cfg.gravity_m_s2, physicsClientId=c)
+        self.seed = int(seed)
+        rng = np.random.default_rng(self.seed)
+        fib = self.fiber_config
+        self.params = sample_params(fib, rng) if cfg.randomize else nominal_params(fib)
+        r = 0.5 * fib.diameter_m
+        if layout_m is None:
+            nodes = arc_layout(cfg, fib.length_m, r)
+        else:
+            nodes = polyline_layout(layout_m, fib.length_m, r)
+
+        self.table_id = add_table(c, cfg)
+        self.clip_id = add_clip(c, cfg)
+        if self.arm is None:
+            self.arm = UR5(self.robot_config)
+        yaw = cfg.clip_yaw_rad
+        self.fiber = FiberChain(
+            c, fib, cfg.fiber_model, self.params, nodes, self.dt_s, fixed_start=True,
+            clip_tangent=np.array([math.cos(yaw), math.sin(yaw), 0.0]),
+        )
+        self.fiber.match_surface_friction(self.table_id)
+
+        end_p, end_q = self.fiber.end_pose_world()
+        tangent = np.array(p.getMatrixFromQuaternion(end_q.tolist())).reshape(3, 3)[:, 2]
+        tool_yaw = math.atan2(tangent[1], tangent[0]) + cfg.gripper_yaw_offset_rad
+        q, pos_err, rot_err = self.arm.solve_ik(end_p, tool_down_quaternion(tool_yaw), iterations=cfg.ik_iterations,
+                                                tolerance_m=0.1 * cfg.ik_tolerance_m)
+        if not (pos_err <= cfg.ik_tolerance_m and rot_err <= 1e-3 and self.arm.within_limits(q)):
+            raise CoilerError(
+                f"reset: the fiber end at ({end_p[0]:.3f}, {end_p[1]:.3f}) m is not reachable tool-down by the UR5 at "
+                f"{tuple(self.robot_config.base_position_m)} (IK error {pos_err * 1e3:.2f} mm, {math.degrees(rot_err):.2f} deg)"
+            )
+        self.arm.set_joint_state(q)
+        # the gripper holds the end where it lies now; the clamp then follows the TCP rigidly (kinematic arm)
+        t_tcp = self.arm.tcp_transform()
+        t_end = np.eye(4)
+        t_end[:3, :3] = np.array(p.getMatrixFromQuaternion(end_q.tolist())).reshape(3, 3)
+        t_end[:3, 3] = end_p
+        self._tcp_to_end = np.linalg.inv(t_tcp) @ t_end
+        self.fiber.attach_end(-1, -1)
+        self.arm_visual = ArmVisual(c, self.arm)
+
+        self.camera = SimCamera(
+            c, self.camera_config, background_rgb=_rgb255(cfg.table_rgba), table_extent_m=table_extent_m(cfg),
+        )
+        self._cmd_q = q.copy()
+        self._cmd_from_q = q.copy()
+        self._cmd_qd = np.zeros(6)
+        self._servo_period_s = 1.0 / self.robot_config.servo_hz
+        self._cmd_t = 0.0
+        self._requested_s = 0.0
+        self._steps = 0
+        self.stats = {"refused_commands": 0, "held_steps": 0, "accepted_commands": 0, "physics_steps": 0}
+        self._warned = set()
+        # settle the freshly laid fiber with the arm still, then restart the clock
+        for _ in range(int(round(cfg.settle_s / self.dt_s))):
+            self._physics_step(hold=True)
+        self._steps = 0
+        self._requested_s = 0.0
+        self._cmd_t = 0.0
+        self.stats["physics_steps"] = 0
+
+    # ------------------------------------------------------------------------------------------- Rig
+    def capture(self) -> Frame:
+        """Render the overhead camera (RGB + metric depth) of the last physics step's state, stamped with its time."""
+        self._require_reset()
+        self.fiber.sync_visuals()
+        self.arm_visual.sync()
+        return self.camera.render(self.physics_time_s())
+
+    def joint_state(self) -> JointState:
+        """The arm's joint positions (rad) and velocities (rad/s) at the rig clock `time_s()`."""
+        self._require_reset()
+        q, qd = self._arm_target(self._requested_s)
+        return JointState(q, qd, self.time_s())
+
+    def command(self, cmd: JointCommand) -> bool:
+        """Accept ``cmd`` as the arm's setpoint from the current requested time, or refuse it (False)."""
+        self._require_reset()
+        q = np.asarray(cmd.positions_rad, dtype=float)
+        qd = np.asarray(cmd.velocities_rad_s, dtype=float)
+        reason, kind = None, ""
+        if q.shape != (6,) or qd.shape != (6,):
+            reason, kind = f"shape {q.shape}/{qd.shape}, expected (6,)/(6,)", "shape"
+        elif not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            reason, kind = "non-finite value", "nan"
+        elif not self.arm.within_limits(q):
+            j = int(np.argmax((q < self.arm.lower_rad) | (q > self.arm.upper_rad)))
+            kind = "position"
+            reason = f"joint {j} position {q[j]:.4f} rad outside [{self.arm.lower_rad[j]:.4f}, {self.arm.upper_rad[j]:.4f}]"
+        elif np.any(np.abs(qd) > self.arm.velocity_max_rad_s * (1.0 + 1e-9)):
+            j = int(np.argmax(np.abs(qd) / self.arm.velocity_max_rad_s))
+            kind = "velocity"
+            reason = f"joint {j} velocity {qd[j]:.4f} rad/s above the limit {self.arm.velocity_max_rad_s[j]:.4f}"
+        else:
+            now_q, _ = self._arm_target(self._requested_s)
+            jump = np.abs(q - now_q)
+            allowed = self.arm.velocity_max_rad_s * self.config.command_timeout_s
+            if np.any(jump > allowed):
+                j = int(np.argmax(jump / allowed))
+                kind = "jump"
+                reason = f"joint {j} jumps {jump[j]:.4f} rad from the current position (max {allowed[j]:.4f} rad)"
+        if reason is not None:
+            self.stats["refused_commands"] += 1
+            if kind not in self._warned:
+                self._warned.add(kind)
+                log.warning("rig: joint command refused: %s", reason)
+            return False
+        self._cmd_from_q = now_q
+        self._cmd_q, self._cmd_qd, self._cmd_t = q.copy(), qd.copy(), self._requested_s
+        self.stats["accepted_commands"] += 1
+        return True
+
+    def advance(self, dt_s: float) -> None:
+        """Move simulated time forward by ``dt_s`` (s): run the physics steps that fit, keep the remainder."""
+        self._require_reset()
+        if not (math.isfinite(dt_s) and dt_s >= 0.0):
+            self.stats["bad_advance"] = self.stats.get("bad_advance", 0) + 1
+            log.warning("rig: advance(%r) ignored: dt must be finite and >= 0", dt_s)
+            return
+        self._requested_s += dt_s
+        target_steps = int(math.floor(self._requested_s / self.dt_s + 1e-9))
+        while self._steps < target_steps:
+            self._physics_step()
+
+    def time_s(self) -> float:
+        """The rig clock (s): the sum of the `advance` calls since reset."""
+        return self._requested_s
+
+    def physics_time_s(self) -> float:
+        """Time of the physics state (s): physics steps since reset × dt (≤ `time_s()`, by less than one step)."""
+        return self._steps * self.dt_s
+
+    # ------------------------------------------------------------------------------------------- GroundTruth
+    def truth(self) -> Truth:
+        """Ground truth for evaluation: true markers (13, 3), TCP pose, fiber nodes (S+1, 3), at the last physics step."""
+        self._require_reset()
+        params = self.params
+        return Truth(
+            keypoints_m=self.fiber.marker_positions_m(),
+            gripper=self.arm.tcp_pose(),
+            fiber_nodes_m=self.fiber.node_positions_m(),
+            time_s=self.physics_time_s(),
+            extra={
+                "max_joint_gap_m": self.fiber.max_joint_gap_m(),
+                "seed": self.seed,
+                "friction": params.friction,
+                "stiffness_scale": params.stiffness_scale,
+                "damping_scale": params.damping_scale,
+                "marker_arclengths_m": np.asarray(params.marker_arclengths_m).copy(),
+                **{k: v for k, v in self.stats.items()},
+            },
+        )
+
+    def tcp_pose(self) -> Pose:
+        """TCP pose in the table frame (evaluation/helpers; a controller computes it from joint state)."""
+        self._require_reset()
+        return self.arm.tcp_pose()
+
+    # ------------------------------------------------------------------------------------------- internals
+    def _require_reset(self) -> None:
+        if self.fiber is None:
+            raise CoilerError("SimRig: call reset(seed) first")
+
+    def _arm_target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Joint position/velocity the arm tracks at time ``t_s`` (extrapolated command, hold after the timeout)."""
+        age = t_s - self._cmd_t
+        period = self._servo_period_s
+        timeout = self.config.command_timeout_s
+        if age < period:  # servoj: reach the target one servo period after it was sent
+            qd = (self._cmd_q - self._cmd_from_q) / period
+            q = self._cmd_from_q + qd * max(age, 0.0)
+        elif age <= timeout:
+            q, qd = self._cmd_q + self._cmd_qd * (age - period), self._cmd_qd
+        else:
+            q, qd = self._cmd_q + self._cmd_qd * max(timeout - period, 0.0), np.zeros(6)
+        low, high = self.arm.lower_rad, self.arm.upper_rad
+        if np.any(q < low) or np.any(q > high):  # the extrapolation ran into a limit: stop there
+            stop = (q < low) | (q > high)
+            q = np.clip(q, low, high)
+            qd = np.where(stop, 0.0, qd)
+        return q, qd
+
+    def _physics_step(self, hold: bool = False) -> None:
+        """One fixed physics step from t to t + dt: arm to its setpoint at t + dt, clamp to the TCP, fiber torques."""
+        t_end = (self._steps + 1) * self.dt_s
+        if hold:
+            q, qd = self._cmd_q, np.zeros(6)
+        else:
+            q, qd = self._arm_target(t_end)
+            if t_end - self._cmd_t > self.config.command_timeout_s and np.any(self._cmd_qd != 0.0):
+                self.stats["held_steps"] += 1
+        self.arm.set_joint_state(q, qd)
+        clamp = self.arm.tcp_transform(q) @ self._tcp_to_end
+        self.fiber.move_world_clamp(clamp[:3, 3], _matrix_to_quat(clamp[:3, :3]))
+        self.fiber.apply_forces()
+        p.stepSimulation(physicsClientId=self.client)
+        self._steps += 1
+        self.stats["physics_steps"] += 1

@@ -1,0 +1,91 @@
+"""Static parts of the simulated cell: the table and the clip, and the initial fiber layout on the table.
+
+The table is a collision box whose top face is the table plane z = 0; it has no visual shape (the camera draws
+it as background, see `sim_rig.camera`). The clip is a small dark block just *behind* the fiber's fixed end
+(opposite the fiber's leaving direction), so it holds the end visually without hiding the first marker, which
+sits exactly at the clamp point (arc length 0). Physically the clamp is the fiber's fixed multibody base
+(`FiberChain(..., fixed_start=True)`): position and tangent held.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+
+from sim_rig.config import RigConfig
+
+CLIP_SIZE_M = (0.02, 0.016, 0.008)  # along the fiber, across, height
+CLIP_RGBA = (0.08, 0.08, 0.08, 1.0)
+
+
+def add_table(client: int, cfg: RigConfig) -> int:
+    """A static box, top face at z = 0, no visual; returns its body id."""
+    hx, hy = 0.5 * cfg.table_size_m[0], 0.5 * cfg.table_size_m[1]
+    hz = 0.5 * cfg.table_thickness_m
+    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[hx, hy, hz], physicsClientId=client)
+    body = p.createMultiBody(
+        baseMass=0.0, baseCollisionShapeIndex=col, baseVisualShapeIndex=-1,
+        basePosition=[cfg.table_center_m[0], cfg.table_center_m[1], -hz], physicsClientId=client,
+    )
+    p.changeDynamics(body, -1, lateralFriction=cfg.table_friction, restitution=0.0, physicsClientId=client)
+    # a body without a visual shape is drawn with its collision shape: make it invisible (TinyRenderer skips alpha 0)
+    p.changeVisualShape(body, -1, rgbaColor=[0.0, 0.0, 0.0, 0.0], physicsClientId=client)
+    return body
+
+
+def table_extent_m(cfg: RigConfig) -> tuple[float, float, float, float]:
+    """(xmin, xmax, ymin, ymax) of the table top in the table frame."""
+    cx, cy = cfg.table_center_m
+    hx, hy = 0.5 * cfg.table_size_m[0], 0.5 * cfg.table_size_m[1]
+    return (cx - hx, cx + hx, cy - hy, cy + hy)
+
+
+def add_clip(client: int, cfg: RigConfig) -> int:
+    """The clip's visual block (no collision) behind the fixed end; returns its body id."""
+    lx, ly, lz = CLIP_SIZE_M
+    yaw = cfg.clip_yaw_rad
+    back = np.array([math.cos(yaw), math.sin(yaw)]) * (-0.5 * lx - 0.001)
+    centre = [cfg.clip_position_m[0] + back[0], cfg.clip_position_m[1] + back[1], 0.5 * lz]
+    vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.5 * lx, 0.5 * ly, 0.5 * lz], rgbaColor=list(CLIP_RGBA), physicsClientId=client)
+    return p.createMultiBody(0.0, -1, vis, basePosition=centre, baseOrientation=p.getQuaternionFromEuler((0, 0, yaw)), physicsClientId=client)
+
+
+def arc_layout(cfg: RigConfig, length_m: float, fiber_radius_m: float, n_points: int = 400) -> np.ndarray:
+    """(n_points, 3) polyline of the fiber resting on the table (z = fiber radius), leaving the clip along its heading.
+
+    The curve has the constant signed curvature ``cfg.initial_layout.curvature_1_m`` (0: straight).
+    """
+    s = np.linspace(0.0, length_m, n_points)
+    h0 = cfg.clip_yaw_rad
+    k = cfg.initial_layout.curvature_1_m
+    if abs(k) < 1e-9:
+        x, y = s * math.cos(h0), s * math.sin(h0)
+    else:
+        x = (np.sin(h0 + k * s) - math.sin(h0)) / k
+        y = -(np.cos(h0 + k * s) - math.cos(h0)) / k
+    return np.column_stack([x + cfg.clip_position_m[0], y + cfg.clip_position_m[1], np.full_like(s, fiber_radius_m)])
+
+
+def polyline_layout(points_m: np.ndarray, length_m: float, fiber_radius_m: float) -> np.ndarray:
+    """A user polyline (K, 2) or (K, 3), table frame, clip end first, as (K', 3) resting on the table.
+
+    2D points get z = fiber radius. A polyline longer than the fiber is cut at the fiber length; a shorter one is
+    returned as is (the fiber rejects it with a one-line error).
+    """
+    pts = np.asarray(points_m, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.shape[0] < 2:
+        from coiler.errors import CoilerError
+
+        raise CoilerError(f"initial fiber layout: expected a (K>=2, 2 or 3) array of points, got shape {pts.shape}")
+    if pts.shape[1] == 2:
+        pts = np.column_stack([pts, np.full(len(pts), fiber_radius_m)])
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    cum = np.concatenate(([0.0], np.cumsum(seg)))
+    if cum[-1] <= length_m:
+        return pts
+    k = int(np.searchsorted(cum, length_m))  # first index with cum >= length
+    frac = (length_m - cum[k - 1]) / max(seg[k - 1], 1e-12)
+    end = pts[k - 1] + frac * (pts[k] - pts[k - 1])
+    return np.vstack([pts[:k], end[None, :]])

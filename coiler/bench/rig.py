@@ -1,0 +1,96 @@
+"""`coiler bench rig`: real-time factor of the simulated rig and its camera's render time, per fiber.
+
+For each fiber the rig is reset (seed 0, default layout) and the gripper is driven around a 5 cm circle at
+``--speed`` (ramped up over 0.1 s) by 500 Hz servo setpoints (resolved rate on the TCP Jacobian, tool held
+down), for ``--seconds`` of simulated time:
+
+- ``real_time_factor``: simulated seconds per wall second of `command` + `advance` (physics only, no
+  rendering); ``real_time_factor_cpu`` the same on this process's CPU time (less sensitive to other jobs on a
+  shared machine); ``physics_step_ms`` wall time per physics step.
+- ``render_ms_median`` / ``render_ms_p95``: wall time of `capture()` (640×480 RGB + metric depth, arm in view)
+  over ``--frames`` frames taken along the same motion.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fibers", nargs="+", default=["fiber_0p6", "fiber_1p0"], help="fiber config names")
+    parser.add_argument("--seconds", type=float, default=5.0, help="simulated seconds of motion per fiber")
+    parser.add_argument("--frames", type=int, default=40, help="frames rendered per fiber for the render timing")
+    parser.add_argument("--speed", type=float, default=0.05, help="gripper speed along the circle (m/s)")
+
+
+def _servo_command(rig, centre: np.ndarray, radius: float, speed: float, t: float, z0: float, rot0: np.ndarray):
+    from coiler.types import JointCommand
+
+    dt = 1.0 / rig.robot_config.servo_hz
+    t_acc = 0.1  # ramp up to speed in 0.1 s (0.5 m/s² at 0.05 m/s)
+    arc = 0.5 * speed / t_acc * t * t if t < t_acc else speed * (t - 0.5 * t_acc)
+    phase = arc / radius
+    target = centre + radius * np.array([np.cos(phase + np.pi), np.sin(phase + np.pi)])
+    q = rig.joint_state().positions_rad
+    now = rig.arm.tcp_transform(q)
+    err_p = np.array([target[0] - now[0, 3], target[1] - now[1, 3], z0 - now[2, 3]])
+    r_err = rot0 @ now[:3, :3].T
+    err_w = 0.5 * np.array([r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]])
+    qd = np.linalg.solve(rig.arm.jacobian(q), np.concatenate([err_p, err_w]) / dt)
+    return JointCommand(q + qd * dt, qd)
+
+
+def _bench_one(fiber: str, seconds: float, frames: int, speed: float) -> dict:
+    from sim_rig.rig import SimRig
+
+    with SimRig.from_names(fiber) as rig:
+        rig.reset(0)
+        dt = 1.0 / rig.robot_config.servo_hz
+        t_tool = rig.arm.tcp_transform()
+        z0, rot0 = t_tool[2, 3], t_tool[:3, :3].copy()
+        radius = 0.05
+        start = t_tool[:2, 3].copy()
+        centre = start + np.array([radius, 0.0])  # the circle starts at the gripper
+        n = int(round(seconds / dt))
+        steps0 = rig.stats["physics_steps"]
+        wall = cpu = 0.0
+        for k in range(n):
+            cmd = _servo_command(rig, centre, radius, speed, k * dt, z0, rot0)
+            w0, c0 = time.perf_counter(), time.process_time()
+            rig.command(cmd)
+            rig.advance(dt)
+            wall += time.perf_counter() - w0
+            cpu += time.process_time() - c0
+        steps = rig.stats["physics_steps"] - steps0
+        gap = rig.truth().extra["max_joint_gap_m"]
+        render = []
+        for k in range(frames):
+            for _ in range(int(round(0.1 / dt))):  # 10 Hz frames along the motion
+                rig.command(_servo_command(rig, centre, radius, speed, seconds + k * 0.1, z0, rot0))
+                rig.advance(dt)
+            w0 = time.perf_counter()
+            rig.capture()
+            render.append(time.perf_counter() - w0)
+        render_ms = 1e3 * np.array(render) if render else np.array([np.nan])
+        return {
+            "real_time_factor": round(seconds / wall, 2),
+            "real_time_factor_cpu": round(seconds / cpu, 2),
+            "physics_step_ms": round(1e3 * wall / max(steps, 1), 4),
+            "physics_hz": rig.config.physics_hz,
+            "segments": rig.config.fiber_model.segments,
+            "render_ms_median": round(float(np.median(render_ms)), 2),
+            "render_ms_p95": round(float(np.percentile(render_ms, 95)), 2),
+            "resolution_px": [rig.camera_config.width_px, rig.camera_config.height_px],
+            "max_joint_gap_mm": round(1e3 * gap, 4),
+        }
+
+
+def run(args: argparse.Namespace) -> dict:
+    from coiler.errors import ConfigError
+
+    if not (args.seconds > 0 and args.frames >= 1 and args.speed > 0):
+        raise ConfigError("bench rig: --seconds and --speed must be > 0, --frames >= 1")
+    return {fiber: _bench_one(fiber, args.seconds, args.frames, args.speed) for fiber in args.fibers}

@@ -41,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber name or YAML path")
     parser.add_argument("--path", required=True, help="gripper waypoints 'x y yaw; ...' (m, m, rad, table frame)")
     parser.add_argument("--curvature", type=float, default=4.0, help="initial arc curvature (1/m)")
+    parser.add_argument("--jitter", type=float, default=0.25, help="seeded initial curvature perturbation of trials (1/m)")
     parser.add_argument("--settle", type=float, default=2.0, help="hold time after the last waypoint (s)")
     parser.add_argument("--description", default="")
     parser.add_argument("--tolerance", type=float, default=0.01, help="success tolerance (m)")
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> dict:
         "description": args.description,
         "fiber": args.fiber,
         "dimension": 2,
-        "initial": {"curvature_1_m": args.curvature, "curvature_jitter_1_m": 0.25},
+        "initial": {"curvature_1_m": args.curvature, "curvature_jitter_1_m": args.jitter},
         "target_m": target.tolist(),
         "tolerance_m": args.tolerance,
         "hold_s": 1.0,

@@ -4,26 +4,26 @@ name: case5
 description: '1.0 m fiber: J bend'
 fiber: fiber_1p0
 dimension: 2
-initial: {curvature_1_m: 1.5, curvature_jitter_1_m: 0.25}
+initial: {curvature_1_m: 2.0, curvature_jitter_1_m: 0.15}
 target_m:
 - [-0.0, 0.0]
-- [0.08163, -0.01528]
-- [0.15742, -0.04979]
-- [0.23134, -0.08825]
-- [0.30998, -0.11533]
-- [0.39281, -0.1142]
-- [0.46457, -0.07344]
-- [0.50344, -0.00063]
-- [0.50314, 0.08225]
-- [0.47752, 0.16144]
-- [0.44663, 0.23883]
-- [0.43107, 0.32042]
-- [0.45067, 0.40068]
+- [0.08155, -0.01563]
+- [0.15697, -0.05092]
+- [0.23044, -0.09023]
+- [0.30891, -0.11778]
+- [0.39171, -0.11631]
+- [0.46289, -0.07459]
+- [0.50065, -0.00119]
+- [0.49984, 0.08171]
+- [0.47458, 0.16103]
+- [0.4447, 0.23881]
+- [0.4304, 0.32064]
+- [0.45001, 0.40097]
 tolerance_m: 0.01
 hold_s: 1.0
 time_limit_s: 30.0
 randomize_fiber: true
 recorded_path:
 - {x_m: 0.45, y_m: 0.4, yaw_rad: 1.2}
-made_by: 'coiler make-task --name case5 --fiber fiber_1p0 --curvature 1.5 --path ''0.45
-  0.40 1.2'' --description ''1.0 m fiber: J bend'' --json'
+made_by: 'coiler make-task --name case5 --fiber fiber_1p0 --curvature 2.0 --jitter
+  0.15 --path ''0.45 0.40 1.2'' --description ''1.0 m fiber: J bend'' --json'

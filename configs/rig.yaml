@@ -4,7 +4,6 @@ solver_iterations: 10
 gravity_m_s2: 9.81
 table_size_m: [2.4, 1.6]
 table_center_m: [0.0, 0.3]
-table_thickness_m: 0.05
 table_friction: 1.0          # Bullet multiplies coefficients; the fiber's is set so that the product is the fiber's mu
 table_rgba: [0.30, 0.32, 0.36, 1.0]
 clip_position_m: [0.0, 0.0]

@@ -40,9 +40,8 @@ class RigConfig(StrictModel):
     fiber_model: FiberModelConfig = Field(default_factory=FiberModelConfig, description="fiber discretisation and physics rate")
     solver_iterations: int = Field(default=10, ge=1, le=500, description="Bullet constraint-solver iterations per step")
     gravity_m_s2: float = Field(default=9.81, ge=0.0, le=20.0, description="gravitational acceleration (m/s², along −z)")
-    table_size_m: tuple[float, float] = Field(default=(2.4, 1.6), description="table top extent in x and y (m)")
-    table_center_m: tuple[float, float] = Field(default=(0.1, 0.3), description="table top centre in the table frame (m)")
-    table_thickness_m: float = Field(default=0.05, gt=0.0, le=0.5, description="table slab thickness (m)")
+    table_size_m: tuple[float, float] = Field(default=(2.4, 1.6), description="table top extent in x and y (m); camera background only")
+    table_center_m: tuple[float, float] = Field(default=(0.0, 0.3), description="table top centre in the table frame (m)")
     table_friction: float = Field(
         default=1.0, gt=0.0, le=2.0,
         description="Bullet friction of the table; the fiber's is set so the product equals the fiber's μ",

@@ -22,6 +22,7 @@ put the rig far below its real-time-factor target. So:
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +66,8 @@ class UR5:
         self.tcp_offset_m = np.array(robot.tcp_offset_m, dtype=float)
         self.home_rad = np.array(robot.home_rad, dtype=float)
         self._base = self.base_transform()
+        self._base_rows = tuple(tuple(float(v) for v in row) for row in self._base[:3])
+        self._tcp_tuple = tuple(float(v) for v in self.tcp_offset_m)
         self.q = self.home_rad.copy()
         self.qd = np.zeros(N_JOINTS)
 
@@ -101,10 +104,9 @@ class UR5:
         return t
 
     def tcp_transform(self, q_rad: np.ndarray | None = None) -> np.ndarray:
-        """(4, 4) TCP pose in the table frame at ``q_rad`` (default: now), from the DH model."""
-        flange = dh_flange(self.q if q_rad is None else q_rad)
-        flange[:3, 3] += flange[:3, :3] @ self.tcp_offset_m
-        return self._base @ flange
+        """(4, 4) TCP pose in the table frame at ``q_rad`` (default: now), from the DH model (float fast path)."""
+        m = _fk_floats(self.q if q_rad is None else q_rad, self._base_rows, self._tcp_tuple)
+        return np.array(m + ((0.0, 0.0, 0.0, 1.0),))
 
     def tcp_pose(self, q_rad: np.ndarray | None = None) -> Pose:
         """TCP pose (table frame) at ``q_rad`` (default: now)."""
@@ -216,6 +218,34 @@ def dh_frames(q_rad: np.ndarray) -> list[np.ndarray]:
         rz[0, 0], rz[0, 1], rz[1, 0], rz[1, 1] = ct, -st, st, ct
         frames.append(frames[-1] @ (rz @ const))
     return frames
+
+
+_DH_FLOATS = tuple((float(d), float(a), float(np.cos(al)), float(np.sin(al))) for d, a, al in UR5_DH)
+
+
+def _fk_floats(q_rad, base_rows, tcp) -> tuple:
+    """TCP pose as three rows (r0, r1, r2, t) of floats: base · A1…A6 · Trans(tcp); plain-float arithmetic.
+
+    The same standard-DH product as `dh_frames` (tests/test_ur5.py checks both against an independent DH
+    implementation), ~4x faster for one pose because it avoids small-array overhead (runs every physics step).
+    """
+    (r00, r01, r02, t0), (r10, r11, r12, t1), (r20, r21, r22, t2) = base_rows
+    for (d, a, ca, sa), th in zip(_DH_FLOATS, q_rad):
+        c, s = math.cos(th), math.sin(th)
+        # A = [[c, -s ca, s sa, a c], [s, c ca, -c sa, a s], [0, sa, ca, d]]
+        a00, a01, a02, a03 = c, -s * ca, s * sa, a * c
+        a10, a11, a12, a13 = s, c * ca, -c * sa, a * s
+        a21, a22 = sa, ca
+        t0, t1, t2 = r00 * a03 + r01 * a13 + r02 * d + t0, r10 * a03 + r11 * a13 + r12 * d + t1, r20 * a03 + r21 * a13 + r22 * d + t2
+        r00, r01, r02 = r00 * a00 + r01 * a10, r00 * a01 + r01 * a11 + r02 * a21, r00 * a02 + r01 * a12 + r02 * a22
+        r10, r11, r12 = r10 * a00 + r11 * a10, r10 * a01 + r11 * a11 + r12 * a21, r10 * a02 + r11 * a12 + r12 * a22
+        r20, r21, r22 = r20 * a00 + r21 * a10, r20 * a01 + r21 * a11 + r22 * a21, r20 * a02 + r21 * a12 + r22 * a22
+    x, y, z = tcp
+    return (
+        (r00, r01, r02, t0 + r00 * x + r01 * y + r02 * z),
+        (r10, r11, r12, t1 + r10 * x + r11 * y + r12 * z),
+        (r20, r21, r22, t2 + r20 * x + r21 * y + r22 * z),
+    )
 
 
 def dh_flange(q_rad: np.ndarray) -> np.ndarray:

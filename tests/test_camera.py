@@ -93,3 +93,29 @@ def test_background_is_the_table_colour(client):
     frame = SimCamera(client, CAM, background_rgb=(10, 20, 30)).render(1.5)
     assert frame.timestamp_s == 1.5
     assert np.all(frame.rgb[240, 320] == (10, 20, 30))
+
+
+def test_camera_sees_the_0p6_fiber_workspace():
+    """Every point of the half-disk y >= 0 within 0.6 m of the clip (table origin) projects into the image."""
+    from sim_rig.camera import look_at_rotation
+
+    rot = look_at_rotation(CAM.position_m, CAM.look_at_m, CAM.up)
+    ang = np.linspace(0.0, np.pi, 37)
+    rim = np.column_stack([0.6 * np.cos(ang), 0.6 * np.sin(ang), np.zeros_like(ang)])
+    pts = np.vstack([rim, [[0.0, 0.0, 0.0]]])
+    pc = (pts - np.asarray(CAM.position_m)) @ rot.T
+    u = CAM.fx_px * pc[:, 0] / pc[:, 2] + CAM.cx_px
+    v = CAM.fy_px * pc[:, 1] / pc[:, 2] + CAM.cy_px
+    assert np.all((u >= 0) & (u <= CAM.width_px - 1) & (v >= 0) & (v <= CAM.height_px - 1))
+
+
+def test_bad_camera_config_is_one_line_error(tmp_path):
+    from coiler.errors import ConfigError
+    from sim_rig.rig import load_camera_config
+
+    path = tmp_path / "camera.yaml"
+    body = (config_root() / "camera.yaml").read_text().replace("cx_px: 319.5", "cx_px: 900.0")
+    path.write_text(body)
+    with pytest.raises(ConfigError) as info:
+        load_camera_config(path)
+    assert str(path) in str(info.value) and "principal point" in str(info.value) and "\n" not in str(info.value)

@@ -26,6 +26,7 @@ tracking:
   max_gap: 4
   min_visible: 6
   max_hidden_frames: 30
+  max_unanchored_tail: 1
 calibration:
   board: {squares_x: 7, squares_y: 5, square_length_m: 0.06, marker_length_m: 0.045, dictionary: DICT_4X4_50, texture_px_per_square: 96}
   # five placements (one image each) spread over the view of configs/camera.yaml (x -0.70..0.72, y -0.24..0.81 m):

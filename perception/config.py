@@ -80,7 +80,10 @@ class TrackingConfig(StrictModel):
     clip_tolerance_m: float = Field(default=0.02, gt=0.0, description="marker 0 must be seen within this distance of the clip (m)")
     max_gap: int = Field(default=4, ge=1, description="more consecutive hidden markers than this → lost")
     min_visible: int = Field(default=6, ge=2, description="fewer markers seen than this → lost")
-    max_hidden_frames: int = Field(default=30, ge=1, description="a marker of an unanchored end stretch extrapolated for more frames than this → lost")
+    max_hidden_frames: int = Field(default=30, ge=1, description="an unanchored end stretch extrapolated for more frames than this → lost ...")
+    max_unanchored_tail: int = Field(
+        default=1, ge=0, description="... if it holds more markers than this (the last marker alone under the gripper is only degraded)"
+    )
 
 
 class BoardConfig(StrictModel):

@@ -16,13 +16,15 @@ markers before the gap from then to now, and the one for the markers after it, w
 the gap — so a stretch that bends while hidden stays attached at both ends. Moving a measured shape rather
 than last frame's estimate keeps the noise from accumulating.
 A hidden stretch at the gripper end without a gripper anchor is moved with the last seen markers
-(`end_fill: rigid`) or extrapolated with its decaying velocity (`velocity`). All are then projected onto the
+(`end_fill: rigid`; continued straight along the last seen tangent if it was never measured) or extrapolated
+with its decaying velocity (`velocity`). All are then projected onto the
 chain constraints |p_k − p_{k±1}| ≤ s. Filled-in markers carry confidence 0.
 
 Status: ``ok`` — every marker is seen or anchored (marker 0 at the clip; the last one at the gripper when its
 position is given); ``degraded`` — some are filled in or only partly visible; ``lost`` — too few seen, a gap longer
-than ``max_gap``, a marker of an unanchored end stretch extrapolated for more than ``max_hidden_frames``, or no
-ordering possible. A hidden stretch between known markers stays ``degraded`` however long it lasts: its fill-in is
+than ``max_gap``, an unanchored end stretch of more than ``max_unanchored_tail`` markers extrapolated for more than
+``max_hidden_frames``, or no ordering possible. (A single last marker hidden under the gripper without a gripper
+anchor stays ``degraded``: it is within one arc spacing of a seen marker, moved rigidly with its neighbours.) A hidden stretch between known markers stays ``degraded`` however long it lasts: its fill-in is
 bounded by the known markers on both sides and the arc length.
 
 Initialisation (first frame, after `reset`, or after the track was lost for too long): the chain is grown from
@@ -32,6 +34,7 @@ arc spacing, preferring the straightest continuation, skipping up to `max_gap` h
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -162,7 +165,7 @@ class MarkerTracker:
         if gap > self.cfg.max_gap:
             return self._result(pos, seen, det_index, conf, SensorStatus.LOST, f"{gap} consecutive markers hidden (> {self.cfg.max_gap})")
         tail = np.arange(self.n) > np.nonzero(known)[0].max()  # an unanchored end stretch: extrapolated, not interpolated
-        if np.any(tail) and int(self._hidden_for[tail].max()) > self.cfg.max_hidden_frames:
+        if int(tail.sum()) > self.cfg.max_unanchored_tail and int(self._hidden_for[tail].max()) > self.cfg.max_hidden_frames:
             k = int(np.nonzero(tail)[0][np.argmax(self._hidden_for[tail])])
             return self._result(pos, seen, det_index, conf, SensorStatus.LOST, f"marker {k} extrapolated for {self._hidden_for[k]} frames")
         if not known.all() or np.any(conf[seen] < 1.0):
@@ -352,20 +355,24 @@ class MarkerTracker:
                 pos[hidden] = (1.0 - w) * (src[hidden] @ rot_a.T + tr_a) + w * (src[hidden] @ rot_b.T + tr_b)
                 k = b
                 continue
-            if self.cfg.end_fill == "rigid" and a >= 1:  # gripper end hidden: shape moved with the last known
-                anchors = [i for i in (a - 2, a - 1, a) if i >= 0 and known[i]]
-            else:  # gripper end hidden: decaying constant-velocity extrapolation
+            anchors = [i for i in (a - 2, a - 1, a) if i >= 0 and known[i]]
+            src = self._shape_memory(hidden, anchors, None)
+            if self.cfg.end_fill == "rigid" and src is not None and len(anchors) >= 2:
+                # gripper end hidden, its shape measured recently: moved with the last known markers
+                rot, tr = _rigid_2d(src[anchors], pos[anchors])
+                pos[hidden] = src[hidden] @ rot.T + tr
+            elif self.cfg.end_fill == "rigid" and a >= 1:
+                # never measured (e.g. always under the gripper): straight on along the last known tangent
+                t = pos[a] - pos[a - 1]
+                t /= max(float(np.linalg.norm(t)), 1e-9)
+                pos[hidden] = pos[a] + self.spacing_m * (hidden - a)[:, None] * t
+            else:  # decaying constant-velocity extrapolation
                 pos[hidden] = prev[hidden] + self.cfg.velocity_gain * self._vel[hidden]
-                k = b
-                continue
-            src = self._shape_memory(hidden, anchors, prev)
-            rot, tr = _rigid_2d(src[anchors], pos[anchors])
-            pos[hidden] = src[hidden] @ rot.T + tr
             k = b
         return self._constrain(pos, known)
 
-    def _shape_memory(self, hidden: np.ndarray, anchors: list[int], prev: np.ndarray) -> np.ndarray:
-        """The newest remembered positions (N, 2) in which `hidden` and `anchors` were all seen (else `prev`).
+    def _shape_memory(self, hidden: np.ndarray, anchors: list[int], prev: np.ndarray | None) -> np.ndarray | None:
+        """The newest remembered positions (N, 2) in which `hidden` and `anchors` were all known (else `prev`).
 
         Moving that measured shape, rather than last frame's filled-in one, keeps fill-in noise from accumulating.
         """
@@ -375,31 +382,39 @@ class MarkerTracker:
                 return pos
         return prev
 
-    def _constrain(self, pos: np.ndarray, seen: np.ndarray) -> np.ndarray:
-        """Project hidden markers so every chord to a neighbour is ≤ the arc spacing (a few Gauss–Seidel sweeps)."""
-        if seen.all():
+    def _constrain(self, pos: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+        """Project the free (hidden) markers so every chord to a neighbour is ≤ the arc spacing (Gauss–Seidel sweeps).
+
+        fixed: (N,) seen or anchored markers, which do not move. Plain floats: ≤ 24 pairs, called every frame.
+        """
+        if fixed.all():
             return pos
-        fixed = seen.copy()  # seen or anchored
         s = self.spacing_m
+        pairs = [k for k in range(self.n - 1) if not (fixed[k] and fixed[k + 1])]
+        order = pairs + pairs[::-1]
+        xs, ys = pos[:, 0].tolist(), pos[:, 1].tolist()
+        fx = fixed.tolist()
         for _ in range(10):
             moved = False
-            for k in list(range(self.n - 1)) + list(range(self.n - 2, -1, -1)):
-                i, j = k, k + 1
-                d = pos[j] - pos[i]
-                L = float(np.linalg.norm(d))
-                if L <= s or L < 1e-12:
+            for i in order:
+                j = i + 1
+                dx, dy = xs[j] - xs[i], ys[j] - ys[i]
+                L = math.hypot(dx, dy)
+                if L <= s * (1.0 + 1e-9) or L < 1e-12:
                     continue
                 moved = True
-                corr = (L - s) * d / L
-                if fixed[i] and fixed[j]:
-                    continue
-                if fixed[i]:
-                    pos[j] -= corr
-                elif fixed[j]:
-                    pos[i] += corr
+                cx, cy = (L - s) * dx / L, (L - s) * dy / L
+                if fx[i]:
+                    xs[j] -= cx
+                    ys[j] -= cy
+                elif fx[j]:
+                    xs[i] += cx
+                    ys[i] += cy
                 else:
-                    pos[i] += 0.5 * corr
-                    pos[j] -= 0.5 * corr
+                    xs[i] += 0.5 * cx
+                    ys[i] += 0.5 * cy
+                    xs[j] -= 0.5 * cx
+                    ys[j] -= 0.5 * cy
             if not moved:
                 break
-        return pos
+        return np.column_stack([xs, ys])

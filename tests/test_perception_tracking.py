@@ -166,7 +166,7 @@ def test_long_hidden_stretch_between_known_markers_stays_degraded_but_an_extrapo
     inner.update(truth, np.ones(N))
     tail.update(truth, np.ones(N))
     keep_inner = np.setdiff1d(np.arange(N), [6, 7])
-    keep_tail = np.arange(N - 2)
+    keep_tail = np.arange(N - 2)  # the last two hidden: more than max_unanchored_tail = 1
     for _ in range(limit + 5):
         a = inner.update(truth[keep_inner], np.ones(len(keep_inner)))
         b = tail.update(truth[keep_tail], np.ones(len(keep_tail)))

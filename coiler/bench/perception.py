@@ -2,9 +2,9 @@
 
 Procedure (seeded, deterministic apart from the timings): reset the rig, calibrate the camera from the board
 images as `coiler calibrate` does (or load ``--calibration``), then for ``--frames`` 10 Hz ticks: capture a frame,
-time `MarkerSensor.step`, compare with the rig's ground truth, and drive the arm with a seeded random planar
-twist (new target every ``--segment-s``, bounded speed, pulled back toward the start so the gripper stays in
-its workspace) through `controllers.motion.TwistMotion` at servo rate — the arm stays in view and hides markers.
+time `MarkerSensor.step`, compare with the rig's ground truth, and drive the gripper through seeded random
+waypoints over the fiber's half-plane (`_WaypointTwist`) with `controllers.motion.TwistMotion` at servo rate —
+the arm sweeps over the fiber, hides markers and drags the fiber's end across its own body.
 
 Figures (errors in the table plane, xy, mm):
 - ``median_error_mm`` / ``p95_error_mm``: over every marker of every frame that is not ``lost`` (seen and filled in);
@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the rig reset and the arm motion (default 0)")
     parser.add_argument("--frames", type=int, default=300, help="number of 10 Hz frames (default 300, at least 1)")
     parser.add_argument("--speed", type=float, default=0.06, help="max gripper speed of the random motion (m/s, default 0.06)")
-    parser.add_argument("--segment-s", type=float, default=2.0, help="seconds between new random twist targets (default 2)")
+    parser.add_argument("--segment-s", type=float, default=4.0, help="at most this long toward each random waypoint (s, default 4)")
     parser.add_argument("--calibration", default=None, help="calibration file to use (default: calibrate from board images first)")
     parser.add_argument("--perception", default=None, help="perception config YAML (default configs/perception.yaml)")
     parser.add_argument(
@@ -42,27 +42,52 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-gripper-hint", action="store_true", help="do not give the sensor the gripper position from kinematics")
 
 
-class _RandomTwist:
-    """Seeded planar twist (vx, vy, ωz): piecewise random targets, smoothed, pulled toward the start position."""
+class _WaypointTwist:
+    """Seeded planar twist (vx, vy, ωz) that drives the gripper through random waypoints over the fiber's half-plane.
 
-    def __init__(self, rng: np.random.Generator, speed_m_s: float, segment_s: float, home_xy_m: np.ndarray) -> None:
-        self.rng, self.speed, self.segment_s, self.home = rng, speed_m_s, segment_s, home_xy_m
-        self.target = np.zeros(3)
+    Waypoints alternate between a random point of the half-plane y ≥ 0 (bearing 0–150° from the clip) and a point
+    beyond the fiber's middle marker as seen from the gripper, all kept at 35–85 % of the fiber length from the
+    clip (the fiber is never pulled taut): the gripper and wrist pass over the fiber's body, hiding markers, and the
+    fiber's end is dragged across its own body (swap-provoking). Speed ≤ speed_m_s, first-order smoothing per tick.
+    """
+
+    def __init__(self, rng: np.random.Generator, speed_m_s: float, segment_s: float, clip_xy_m: np.ndarray, length_m: float) -> None:
+        self.rng, self.speed, self.segment_s = rng, speed_m_s, segment_s
+        self.clip, self.length = clip_xy_m, length_m
+        self.waypoint = None
+        self.count = 0
+        self.wz = 0.0
         self.current = np.zeros(3)
         self.next_change_s = 0.0
 
-    def __call__(self, t_s: float, tcp_xy_m: np.ndarray) -> np.ndarray:
-        if t_s >= self.next_change_s:
-            ang = self.rng.uniform(-math.pi, math.pi)
-            v = self.speed * self.rng.uniform(0.3, 1.0)
-            self.target = np.array([v * math.cos(ang), v * math.sin(ang), self.rng.uniform(-0.3, 0.3)])
+    def _new_waypoint(self, tcp_xy_m: np.ndarray, truth_xy_m: np.ndarray) -> None:
+        self.count += 1
+        if self.count % 2 == 0:
+            # cross the fiber: to the far side of its middle marker as seen from the gripper (the bench may read the
+            # truth to script the motion; the sensor never sees it) — the gripper passes over the fiber's body
+            mid = truth_xy_m[len(truth_xy_m) // 2]
+            wp = mid + 0.6 * (mid - tcp_xy_m)
+        else:
+            r = self.length * self.rng.uniform(0.35, 0.85)
+            b = math.radians(self.rng.uniform(0.0, 150.0))
+            wp = self.clip + r * np.array([math.cos(b), math.sin(b)])
+        d = wp - self.clip  # keep it 35–85 % of the length from the clip and on the table half-plane y ≥ 0.02 m
+        r = float(np.clip(np.linalg.norm(d), 0.35 * self.length, 0.85 * self.length))
+        wp = self.clip + r * d / max(np.linalg.norm(d), 1e-9)
+        wp[1] = max(wp[1], self.clip[1] + 0.02)
+        self.waypoint = wp
+        self.wz = self.rng.uniform(-0.3, 0.3)
+
+    def __call__(self, t_s: float, tcp_xy_m: np.ndarray, truth_xy_m: np.ndarray) -> np.ndarray:
+        if self.waypoint is None or t_s >= self.next_change_s or np.linalg.norm(self.waypoint - tcp_xy_m) < 0.01:
+            self._new_waypoint(tcp_xy_m, truth_xy_m)
             self.next_change_s = t_s + self.segment_s
-        pull = 0.5 * (self.home - tcp_xy_m)  # keeps the gripper within ~0.1 m of where it started
-        goal = self.target + np.array([pull[0], pull[1], 0.0])
-        n = np.linalg.norm(goal[:2])
+        v = 1.0 * (self.waypoint - tcp_xy_m)
+        n = np.linalg.norm(v)
         if n > self.speed:
-            goal[:2] *= self.speed / n
-        self.current += 0.3 * (goal - self.current)  # first-order smoothing per tick
+            v *= self.speed / n
+        goal = np.array([v[0], v[1], self.wz])
+        self.current += 0.3 * (goal - self.current)
         return self.current.copy()
 
 
@@ -106,7 +131,8 @@ def run(args: argparse.Namespace) -> dict:
         motion.reset(rig.joint_state())
         servo_dt = 1.0 / rig.robot_config.servo_hz
         servo_per_tick = int(round(0.1 / servo_dt))
-        twist_of = _RandomTwist(np.random.default_rng(args.seed), args.speed, args.segment_s, rig.tcp_pose().position_m[:2].copy())
+        home = rig.tcp_pose().position_m[:2].copy()
+        twist_of = _WaypointTwist(np.random.default_rng(args.seed), args.speed, args.segment_s, clip_xy, fiber.length_m)
 
         all_err, seen_err, filled_err, step_ms = [], [], [], []
         ordering_errors = occluded = lost = refused = 0
@@ -132,14 +158,14 @@ def run(args: argparse.Namespace) -> dict:
                     occluded += 1
                 dist = np.linalg.norm(kp.positions_m[seen, None, :2] - truth[None, :, :], axis=2)
                 ordering_errors += int(np.sum(np.argmin(dist, axis=1) != np.nonzero(seen)[0]))
-            twist = twist_of(rig.time_s(), rig.tcp_pose().position_m[:2])
+            twist = twist_of(rig.time_s(), rig.tcp_pose().position_m[:2], truth)
             for _ in range(servo_per_tick):
                 if not rig.command(motion.step(twist)):
                     refused += 1
                 rig.advance(servo_dt)
             if (k + 1) % 50 == 0:
                 print(f"bench perception: {k + 1}/{args.frames} frames", file=sys.stderr)
-        gripper_travel_m = float(np.linalg.norm(rig.tcp_pose().position_m[:2] - twist_of.home))
+        gripper_travel_m = float(np.linalg.norm(rig.tcp_pose().position_m[:2] - home))
     finally:
         rig.close()
     return {

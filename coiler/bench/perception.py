@@ -71,10 +71,10 @@ class _WaypointTwist:
             r = self.length * self.rng.uniform(0.35, 0.85)
             b = math.radians(self.rng.uniform(0.0, 150.0))
             wp = self.clip + r * np.array([math.cos(b), math.sin(b)])
-        d = wp - self.clip  # keep it 35–85 % of the length from the clip and on the table half-plane y ≥ 0.02 m
+        d = wp - self.clip  # keep it 35–85 % of the length from the clip, y ≥ −0.04 m (the tasks' gripper box)
         r = float(np.clip(np.linalg.norm(d), 0.35 * self.length, 0.85 * self.length))
         wp = self.clip + r * d / max(np.linalg.norm(d), 1e-9)
-        wp[1] = max(wp[1], self.clip[1] + 0.02)
+        wp[1] = max(wp[1], self.clip[1] - 0.04)
         self.waypoint = wp
         self.wz = self.rng.uniform(-0.3, 0.3)
 

@@ -181,16 +181,18 @@ def _parts() -> dict[str, list]:
         "link_4": [((0, 0, 0.5 * d4), z_up, ("cyl", 0.04, d4 + 0.02), CAP_RGBA)],
         "link_5": [((0, 0, 0.5 * d5), z_up, ("cyl", 0.04, d5 + 0.02), CAP_RGBA)],
         "link_6": [((0, 0, 0.5 * d6), z_up, ("cyl", 0.04, d6), ARM_RGBA)],
-        # gripper on the flange (DH frame 6, z out of the flange = down when the tool points down): a short body
-        # and two L-shaped finger plates reaching to the TCP at (-GRIPPER_REACH_M, 0, GRIPPER_TCP_DEPTH_M). The
-        # plates straddle the fiber at |y| >= 4.5 mm, so the end marker (4 mm radius) at the TCP stays visible from
-        # above, and the wrist sits beyond the fiber's end instead of over it.
+        # gripper on the flange (DH frame 6, z out of the flange = down when the tool points down): a short body,
+        # a post at 3 cm, and two thin bars at 8-12 mm above the TCP carrying 8 mm jaws that straddle the fiber at
+        # |y| >= 4.5 mm around the TCP at (-GRIPPER_REACH_M, 0, GRIPPER_TCP_DEPTH_M). Nothing of the gripper is
+        # above the TCP higher than 12 mm, so the end marker (4 mm radius) at the TCP stays visible to an oblique
+        # overhead camera, and the wrist stands GRIPPER_REACH_M beyond the fiber's end instead of over it.
         "flange": [
             ((0, 0, 0.02), z_up, ("cyl", 0.032, 0.04), GRIPPER_RGBA),
-            ((-0.5 * (GRIPPER_REACH_M + 0.006) + 0.01, 0.006, 0.05), z_up, ("box", GRIPPER_REACH_M + 0.026, 0.003, 0.02), GRIPPER_RGBA),
-            ((-0.5 * (GRIPPER_REACH_M + 0.006) + 0.01, -0.006, 0.05), z_up, ("box", GRIPPER_REACH_M + 0.026, 0.003, 0.02), GRIPPER_RGBA),
-            ((-GRIPPER_REACH_M, 0.006, 0.5 * (0.06 + GRIPPER_TCP_DEPTH_M - 0.004)), z_up, ("box", 0.012, 0.003, GRIPPER_TCP_DEPTH_M - 0.004 - 0.06), GRIPPER_RGBA),
-            ((-GRIPPER_REACH_M, -0.006, 0.5 * (0.06 + GRIPPER_TCP_DEPTH_M - 0.004)), z_up, ("box", 0.012, 0.003, GRIPPER_TCP_DEPTH_M - 0.004 - 0.06), GRIPPER_RGBA),
+            ((-0.03, 0, 0.5 * (0.04 + GRIPPER_TCP_DEPTH_M - 0.008)), z_up, ("box", 0.02, 0.015, GRIPPER_TCP_DEPTH_M - 0.008 - 0.04), GRIPPER_RGBA),
+            ((-0.5 * (0.04 + GRIPPER_REACH_M + 0.006), 0.006, GRIPPER_TCP_DEPTH_M - 0.01), z_up, ("box", GRIPPER_REACH_M + 0.006 - 0.04, 0.003, 0.004), GRIPPER_RGBA),
+            ((-0.5 * (0.04 + GRIPPER_REACH_M + 0.006), -0.006, GRIPPER_TCP_DEPTH_M - 0.01), z_up, ("box", GRIPPER_REACH_M + 0.006 - 0.04, 0.003, 0.004), GRIPPER_RGBA),
+            ((-GRIPPER_REACH_M, 0.006, GRIPPER_TCP_DEPTH_M - 0.008), z_up, ("box", 0.012, 0.003, 0.008), GRIPPER_RGBA),
+            ((-GRIPPER_REACH_M, -0.006, GRIPPER_TCP_DEPTH_M - 0.008), z_up, ("box", 0.012, 0.003, 0.008), GRIPPER_RGBA),
         ],
     }
 

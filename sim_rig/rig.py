@@ -175,6 +175,11 @@ class SimRig:
         t_end[:3, 3] = end_p
         self._tcp_to_end = np.linalg.inv(t_tcp) @ t_end
         self.fiber.attach_end(-1, -1)
+        # the fiber's driven clamp body has a collision shape but no visual, so TinyRenderer would draw it as a
+        # white 1 cm sphere over the end marker: make it invisible (belongs in sim_rig.fiber._WorldClamp)
+        clamp = getattr(self.fiber, "_clamp", None)
+        if clamp is not None:
+            p.changeVisualShape(clamp.body_id, -1, rgbaColor=[0.0, 0.0, 0.0, 0.0], physicsClientId=c)
         self.arm_visual = ArmVisual(c, self.arm)
 
         self.camera = SimCamera(

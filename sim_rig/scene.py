@@ -2,8 +2,8 @@
 
 The table is a collision plane z = 0 with no visual shape (the camera draws it as background, see
 `sim_rig.camera`). The clip is a small dark block just *behind* the fiber's fixed end
-(opposite the fiber's leaving direction), so it holds the end visually without hiding the first marker, which
-sits exactly at the clamp point (arc length 0). Physically the clamp is the fiber's fixed multibody base
+(opposite the fiber's leaving direction, ending 6 mm behind the clamp point), so it holds the end visually
+without hiding the first marker bead, which is centred exactly on the clamp point (arc length 0). Physically the clamp is the fiber's fixed multibody base
 (`FiberChain(..., fixed_start=True)`): position and tangent held.
 """
 
@@ -18,6 +18,8 @@ from sim_rig.config import RigConfig
 
 CLIP_SIZE_M = (0.02, 0.016, 0.008)  # along the fiber, across, height
 CLIP_RGBA = (0.08, 0.08, 0.08, 1.0)
+#: The block ends this far behind the clamp point, clear of the first marker bead (8 mm) centred on it.
+CLIP_GAP_M = 0.006
 
 
 def add_table(client: int, cfg: RigConfig) -> int:
@@ -47,7 +49,7 @@ def add_clip(client: int, cfg: RigConfig) -> int:
     """The clip's visual block (no collision) behind the fixed end; returns its body id."""
     lx, ly, lz = CLIP_SIZE_M
     yaw = cfg.clip_yaw_rad
-    back = np.array([math.cos(yaw), math.sin(yaw)]) * (-0.5 * lx - 0.001)
+    back = np.array([math.cos(yaw), math.sin(yaw)]) * (-0.5 * lx - CLIP_GAP_M)
     centre = [cfg.clip_position_m[0] + back[0], cfg.clip_position_m[1] + back[1], 0.5 * lz]
     vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.5 * lx, 0.5 * ly, 0.5 * lz], rgbaColor=list(CLIP_RGBA), physicsClientId=client)
     return p.createMultiBody(0.0, -1, vis, basePosition=centre, baseOrientation=p.getQuaternionFromEuler((0, 0, yaw)), physicsClientId=client)

@@ -193,44 +193,53 @@
       <material name="flange_v0_mat"><color rgba="0.15 0.15 0.15 1"/></material>
     </visual>
     <visual name="flange_v1">
-      <origin xyz="-0.043 0.006 0.05" rpy="0 0 0"/>
-      <geometry><box size="0.126 0.003 0.02"/></geometry>
+      <origin xyz="-0.03 0 0.066" rpy="0 0 0"/>
+      <geometry><box size="0.02 0.015 0.052"/></geometry>
       <material name="flange_v1_mat"><color rgba="0.15 0.15 0.15 1"/></material>
     </visual>
     <visual name="flange_v2">
-      <origin xyz="-0.043 -0.006 0.05" rpy="0 0 0"/>
-      <geometry><box size="0.126 0.003 0.02"/></geometry>
+      <origin xyz="-0.073 0.006 0.09" rpy="0 0 0"/>
+      <geometry><box size="0.066 0.003 0.004"/></geometry>
       <material name="flange_v2_mat"><color rgba="0.15 0.15 0.15 1"/></material>
     </visual>
     <visual name="flange_v3">
-      <origin xyz="-0.1 0.006 0.078" rpy="0 0 0"/>
-      <geometry><box size="0.012 0.003 0.036"/></geometry>
+      <origin xyz="-0.073 -0.006 0.09" rpy="0 0 0"/>
+      <geometry><box size="0.066 0.003 0.004"/></geometry>
       <material name="flange_v3_mat"><color rgba="0.15 0.15 0.15 1"/></material>
     </visual>
     <visual name="flange_v4">
-      <origin xyz="-0.1 -0.006 0.078" rpy="0 0 0"/>
-      <geometry><box size="0.012 0.003 0.036"/></geometry>
+      <origin xyz="-0.1 0.006 0.092" rpy="0 0 0"/>
+      <geometry><box size="0.012 0.003 0.008"/></geometry>
       <material name="flange_v4_mat"><color rgba="0.15 0.15 0.15 1"/></material>
+    </visual>
+    <visual name="flange_v5">
+      <origin xyz="-0.1 -0.006 0.092" rpy="0 0 0"/>
+      <geometry><box size="0.012 0.003 0.008"/></geometry>
+      <material name="flange_v5_mat"><color rgba="0.15 0.15 0.15 1"/></material>
     </visual>
     <collision name="flange_c0">
       <origin xyz="0 0 0.02" rpy="0 0 0"/>
       <geometry><cylinder radius="0.032" length="0.04"/></geometry>
     </collision>
     <collision name="flange_c1">
-      <origin xyz="-0.043 0.006 0.05" rpy="0 0 0"/>
-      <geometry><box size="0.126 0.003 0.02"/></geometry>
+      <origin xyz="-0.03 0 0.066" rpy="0 0 0"/>
+      <geometry><box size="0.02 0.015 0.052"/></geometry>
     </collision>
     <collision name="flange_c2">
-      <origin xyz="-0.043 -0.006 0.05" rpy="0 0 0"/>
-      <geometry><box size="0.126 0.003 0.02"/></geometry>
+      <origin xyz="-0.073 0.006 0.09" rpy="0 0 0"/>
+      <geometry><box size="0.066 0.003 0.004"/></geometry>
     </collision>
     <collision name="flange_c3">
-      <origin xyz="-0.1 0.006 0.078" rpy="0 0 0"/>
-      <geometry><box size="0.012 0.003 0.036"/></geometry>
+      <origin xyz="-0.073 -0.006 0.09" rpy="0 0 0"/>
+      <geometry><box size="0.066 0.003 0.004"/></geometry>
     </collision>
     <collision name="flange_c4">
-      <origin xyz="-0.1 -0.006 0.078" rpy="0 0 0"/>
-      <geometry><box size="0.012 0.003 0.036"/></geometry>
+      <origin xyz="-0.1 0.006 0.092" rpy="0 0 0"/>
+      <geometry><box size="0.012 0.003 0.008"/></geometry>
+    </collision>
+    <collision name="flange_c5">
+      <origin xyz="-0.1 -0.006 0.092" rpy="0 0 0"/>
+      <geometry><box size="0.012 0.003 0.008"/></geometry>
     </collision>
   </link>
   <joint name="shoulder_pan_joint" type="revolute">

@@ -182,9 +182,10 @@ class SimRig:
             p.changeVisualShape(clamp.body_id, -1, rgbaColor=[0.0, 0.0, 0.0, 0.0], physicsClientId=c)
         self.arm_visual = ArmVisual(c, self.arm)
 
-        self.camera = SimCamera(
-            c, self.camera_config, background_rgb=_rgb255(cfg.table_rgba), table_extent_m=table_extent_m(cfg),
-        )
+        if self.camera is None:  # fixed camera: its matrices and background are computed once per rig
+            self.camera = SimCamera(
+                c, self.camera_config, background_rgb=_rgb255(cfg.table_rgba), table_extent_m=table_extent_m(cfg),
+            )
         self._cmd_q = q.copy()
         self._cmd_from_q = q.copy()
         self._cmd_qd = np.zeros(6)

@@ -107,6 +107,17 @@ def test_same_seed_same_world_after_motion():
     assert np.all(np.isfinite(traces[0][0]))
 
 
+def test_reset_of_the_same_rig_repeats_exactly(rig):
+    runs = []
+    for _ in range(2):
+        rig.reset(11)
+        for k in range(100):
+            rig.command(_tcp_velocity_command(rig, (0.05 * min(1.0, k / 50), 0.0)))
+            rig.advance(0.002)
+        runs.append(rig.truth().fiber_nodes_m.copy())
+    assert np.array_equal(runs[0], runs[1])
+
+
 def test_dragged_end_follows_the_tcp(rig):
     rig.reset(0)
     start = rig.truth().keypoints_m[-1].copy()

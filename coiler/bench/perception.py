@@ -36,8 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", default=None, help="calibration file to use (default: calibrate from board images first)")
     parser.add_argument("--perception", default=None, help="perception config YAML (default configs/perception.yaml)")
     parser.add_argument(
-        "--layout", choices=("straight", "arc"), default="straight",
-        help="initial fiber layout: straight along +x from the clip (default), or the rig's default arc",
+        "--layout", choices=("arc", "straight"), default="arc",
+        help="initial fiber layout: the rig's arc (configs/rig.yaml, as the tasks start; default) or straight along +x",
     )
     parser.add_argument("--no-gripper-hint", action="store_true", help="do not give the sensor the gripper position from kinematics")
 
@@ -111,13 +111,14 @@ def run(args: argparse.Namespace) -> dict:
     if not (0.0 < args.speed <= 0.25):
         raise ConfigError(f"--speed: expected a gripper speed in (0, 0.25] m/s, got {args.speed}")
     cfg = load_perception_config(args.perception)
+    given = load_calibration(args.calibration) if args.calibration else None  # a bad file fails before any work
     rig = SimRig.from_names(args.fiber)
     try:
         layout = np.array([[0.0, 0.0], [rig.fiber_config.length_m, 0.0]]) if args.layout == "straight" else None
         rig.reset(args.seed, layout_m=layout)
         calib_figures = {}
-        if args.calibration:
-            calib = load_calibration(args.calibration)
+        if given is not None:
+            calib = given
         else:
             calib, _ = calibrate_rig(rig, cfg)
             centre_mm, angle_deg = pose_error(calib, rig.camera_config)

@@ -8,7 +8,8 @@ down), for ``--seconds`` of simulated time:
   rendering); ``real_time_factor_cpu`` the same on this process's CPU time (less sensitive to other jobs on a
   shared machine); ``physics_step_ms`` wall time per physics step.
 - ``render_ms_median`` / ``render_ms_p95``: wall time of `capture()` (640×480 RGB + metric depth, arm in view)
-  over ``--frames`` frames taken along the same motion.
+  over ``--frames`` frames taken along the same motion; ``render_ms_cpu_median`` its CPU time. For scale: an
+  empty 640×480 TinyRenderer frame costs ~10 ms CPU on this machine (measured), which bounds what can be saved.
 """
 
 from __future__ import annotations
@@ -66,15 +67,16 @@ def _bench_one(fiber: str, seconds: float, frames: int, speed: float) -> dict:
             cpu += time.process_time() - c0
         steps = rig.stats["physics_steps"] - steps0
         gap = rig.truth().extra["max_joint_gap_m"]
-        render = []
+        render, render_cpu = [], []
         for k in range(frames):
             for _ in range(int(round(0.1 / dt))):  # 10 Hz frames along the motion
                 rig.command(_servo_command(rig, centre, radius, speed, seconds + k * 0.1, z0, rot0))
                 rig.advance(dt)
-            w0 = time.perf_counter()
+            w0, c0 = time.perf_counter(), time.process_time()
             rig.capture()
             render.append(time.perf_counter() - w0)
-        render_ms = 1e3 * np.array(render) if render else np.array([np.nan])
+            render_cpu.append(time.process_time() - c0)
+        render_ms = 1e3 * np.array(render)
         return {
             "real_time_factor": round(seconds / wall, 2),
             "real_time_factor_cpu": round(seconds / cpu, 2),
@@ -83,6 +85,7 @@ def _bench_one(fiber: str, seconds: float, frames: int, speed: float) -> dict:
             "segments": rig.config.fiber_model.segments,
             "render_ms_median": round(float(np.median(render_ms)), 2),
             "render_ms_p95": round(float(np.percentile(render_ms, 95)), 2),
+            "render_ms_cpu_median": round(float(np.median(1e3 * np.array(render_cpu))), 2),
             "resolution_px": [rig.camera_config.width_px, rig.camera_config.height_px],
             "max_joint_gap_mm": round(1e3 * gap, 4),
         }

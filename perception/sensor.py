@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from coiler.schemas import FiberConfig
+from coiler.schemas import CameraConfig, FiberConfig
 from coiler.types import Frame, Keypoints, SensorStatus
-from perception.calibration import CalibrationResult, load_calibration
+from perception.calibration import CalibrationError, CalibrationResult, load_calibration
 from perception.camera_model import PinholeCamera
 from perception.config import PerceptionConfig, load_perception_config
 from perception.detection import Detections, MarkerDetector
@@ -51,16 +51,30 @@ class MarkerSensor:
 
     @classmethod
     def from_files(
-        cls, calibration_path: Path | str, fiber: FiberConfig, clip_xy_m, config_path: Path | str | None = None
+        cls,
+        calibration_path: Path | str,
+        fiber: FiberConfig,
+        clip_xy_m,
+        config_path: Path | str | None = None,
+        camera: CameraConfig | None = None,
     ) -> "MarkerSensor":
         """Build from a calibration file, the fiber config (marker count and spacing) and configs/perception.yaml (or a path).
 
-        A missing / corrupt file raises a one-line `CoilerError` here, at start-up.
+        camera: if given, its intrinsics must be the ones the calibration was made with (else a `CalibrationError`:
+        the pose would not fit). A missing / corrupt file raises a one-line `CoilerError` here, at start-up.
         """
         cfg = load_perception_config(config_path)
         if cfg.tracking.n_markers != fiber.n_markers:
             cfg = cfg.model_copy(update={"tracking": cfg.tracking.model_copy(update={"n_markers": fiber.n_markers})})
         calib = load_calibration(calibration_path)
+        if camera is not None:
+            k = calib.intrinsics
+            mine = (k.fx_px, k.fy_px, k.cx_px, k.cy_px, k.width_px, k.height_px)
+            theirs = (camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, camera.width_px, camera.height_px)
+            if not np.allclose(mine, theirs, rtol=0.0, atol=1e-6):
+                raise CalibrationError(
+                    f"{calibration_path}: made for intrinsics (fx, fy, cx, cy, w, h) = {mine}, the camera config has {theirs}: recalibrate"
+                )
         return cls(cfg, calib, fiber.length_m / (fiber.n_markers - 1), clip_xy_m)
 
     def _expected_area_px(self, clip_xy: np.ndarray) -> float:

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from coiler.errors import ConfigError
 from coiler.types import SensorStatus
 from perception.config import TrackingConfig
 
@@ -83,13 +84,16 @@ class MarkerTracker:
     """
 
     def __init__(self, cfg: TrackingConfig, spacing_m: float, clip_xy_m) -> None:
-        if spacing_m <= 0:
-            raise ValueError(f"spacing_m must be > 0, got {spacing_m}")
+        if not spacing_m > 0:
+            raise ConfigError(f"marker tracker: spacing_m must be > 0 (fiber length / (n_markers - 1)), got {spacing_m}")
+        clip = np.asarray(clip_xy_m, dtype=np.float64).reshape(-1)
+        if clip.shape != (2,) or not np.all(np.isfinite(clip)):
+            raise ConfigError(f"marker tracker: clip_xy_m must be 2 finite numbers (table frame, m), got {clip_xy_m!r}")
         self.cfg = cfg
         self.n = cfg.n_markers
         self.spacing_m = float(spacing_m)
         self.max_chord_m = self.spacing_m * (1.0 + cfg.spacing_slack)
-        self.clip_xy_m = np.asarray(clip_xy_m, dtype=np.float64).reshape(2)
+        self.clip_xy_m = clip
         self.reset()
 
     def reset(self) -> None:

@@ -66,6 +66,17 @@ def test_sensor_start_up_with_a_missing_calibration_is_one_line(tmp_path):
     assert "calibration file not found" in str(info.value) and "\n" not in str(info.value)
 
 
+def test_sensor_refuses_a_calibration_made_for_other_intrinsics(calibration_file):
+    from sim_rig.rig import load_camera_config
+
+    fiber = load_named(FiberConfig, "fibers", "fiber_0p6")
+    camera = load_camera_config()
+    assert MarkerSensor.from_files(calibration_file, fiber, (0.0, 0.0), camera=camera).n == 13
+    other = camera.model_copy(update={"fx_px": camera.fx_px * 1.1})
+    with pytest.raises(CoilerError, match="recalibrate"):
+        MarkerSensor.from_files(calibration_file, fiber, (0.0, 0.0), camera=other)
+
+
 def test_bench_with_a_corrupt_calibration_file_exits_2(tmp_path, capsys):
     bad = tmp_path / "calibration.json"
     bad.write_text("{ this is not json")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -120,3 +121,30 @@ def test_red_table_full_of_blobs_is_lost_not_garbage():
     rgb[rng.random((480, 640)) < 0.02] = (255, 0, 0)  # salt noise in the marker colour
     kp = _sensor().step(Frame(rgb, None, 0.0))
     assert kp.status == SensorStatus.LOST
+
+
+def test_touching_beads_are_split_into_two_detections():
+    """Where the fiber crosses itself two beads can touch: one blob of twice the area is split in two."""
+    sc = Scene()
+    try:
+        rng = np.random.default_rng(7)
+        for trial in range(4):
+            c = np.array([rng.uniform(0.1, 0.6), rng.uniform(-0.3, 0.3)])
+            ang = rng.uniform(0, np.pi)
+            half = 0.0036 * np.array([np.cos(ang), np.sin(ang)])  # centres 7.2 mm apart: the 8 mm beads overlap
+            pair = np.array([c - half, c + half])
+            if trial == 0:
+                sc.add_beads(np.column_stack([pair, np.full(2, BEAD_Z_M)]))
+            else:
+                sc.move_beads(np.column_stack([pair, np.full(2, BEAD_Z_M)]))
+            rgb, _ = sc.render()
+            sensor = _sensor()
+            n_blobs = cv2.connectedComponents(sensor.detector.mask(rgb), connectivity=8)[0] - 1
+            assert n_blobs == 1  # one merged blob in the image ...
+            det = sensor.detector.detect(rgb)
+            assert len(det) == 2, (trial, det.area_px)  # ... split into the two beads
+            xy = sensor.camera.back_project(det.uv_px, BEAD_Z_M)[:, :2]
+            d = np.linalg.norm(xy[:, None] - pair[None], axis=2)
+            assert d.min(axis=0).max() < 0.0025, (trial, d.round(4))
+    finally:
+        sc.close()

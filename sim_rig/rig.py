@@ -190,6 +190,9 @@ class SimRig:
         self._cmd_from_q = q.copy()
         self._cmd_qd = np.zeros(6)
         self._servo_period_s = 1.0 / self.robot_config.servo_hz
+        self._qd_limit = self.arm.velocity_max_rad_s * (1.0 + 1e-9)
+        self._jump_limit = self.arm.velocity_max_rad_s * cfg.command_timeout_s
+        self._limit_lists = (self.arm.lower_rad.tolist(), self.arm.upper_rad.tolist(), self._qd_limit.tolist(), self._jump_limit.tolist())
         self._cmd_t = 0.0
         self._requested_s = 0.0
         self._steps = 0
@@ -225,24 +228,15 @@ class SimRig:
         reason, kind = None, ""
         if q.shape != (6,) or qd.shape != (6,):
             reason, kind = f"shape {q.shape}/{qd.shape}, expected (6,)/(6,)", "shape"
-        elif not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            reason, kind = "non-finite value", "nan"
-        elif not self.arm.within_limits(q):
-            j = int(np.argmax((q < self.arm.lower_rad) | (q > self.arm.upper_rad)))
-            kind = "position"
-            reason = f"joint {j} position {q[j]:.4f} rad outside [{self.arm.lower_rad[j]:.4f}, {self.arm.upper_rad[j]:.4f}]"
-        elif np.any(np.abs(qd) > self.arm.velocity_max_rad_s * (1.0 + 1e-9)):
-            j = int(np.argmax(np.abs(qd) / self.arm.velocity_max_rad_s))
-            kind = "velocity"
-            reason = f"joint {j} velocity {qd[j]:.4f} rad/s above the limit {self.arm.velocity_max_rad_s[j]:.4f}"
         else:
             now_q, _ = self._arm_target(self._requested_s)
-            jump = np.abs(q - now_q)
-            allowed = self.arm.velocity_max_rad_s * self.config.command_timeout_s
-            if np.any(jump > allowed):
-                j = int(np.argmax(jump / allowed))
-                kind = "jump"
-                reason = f"joint {j} jumps {jump[j]:.4f} rad from the current position (max {allowed[j]:.4f} rad)"
+            # fast path (runs at servo rate): every check in plain floats; NaN fails every comparison
+            ok = all(
+                lo <= x <= hi and -v <= y <= v and -jl <= x - n <= jl
+                for x, y, n, lo, hi, v, jl in zip(q.tolist(), qd.tolist(), now_q.tolist(), *self._limit_lists)
+            )
+            if not ok:
+                reason, kind = self._refusal(q, qd, now_q)
         if reason is not None:
             self.stats["refused_commands"] += 1
             if kind not in self._warned:
@@ -253,6 +247,21 @@ class SimRig:
         self._cmd_q, self._cmd_qd, self._cmd_t = q.copy(), qd.copy(), self._requested_s
         self.stats["accepted_commands"] += 1
         return True
+
+    def _refusal(self, q: np.ndarray, qd: np.ndarray, now_q: np.ndarray) -> tuple[str, str]:
+        """Why a (6,)/(6,) command fails the limits: (message, kind)."""
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            return "non-finite value", "nan"
+        bad = (q < self.arm.lower_rad) | (q > self.arm.upper_rad)
+        if bad.any():
+            j = int(np.argmax(bad))
+            return f"joint {j} position {q[j]:.4f} rad outside [{self.arm.lower_rad[j]:.4f}, {self.arm.upper_rad[j]:.4f}]", "position"
+        if (np.abs(qd) > self._qd_limit).any():
+            j = int(np.argmax(np.abs(qd) / self.arm.velocity_max_rad_s))
+            return f"joint {j} velocity {qd[j]:.4f} rad/s above the limit {self.arm.velocity_max_rad_s[j]:.4f}", "velocity"
+        jump = np.abs(q - now_q)
+        j = int(np.argmax(jump / self._jump_limit))
+        return f"joint {j} jumps {jump[j]:.4f} rad from the current position (max {self._jump_limit[j]:.4f} rad)", "jump"
 
     def advance(self, dt_s: float) -> None:
         """Move simulated time forward by ``dt_s`` (s): run the physics steps that fit, keep the remainder."""
@@ -318,7 +327,7 @@ class SimRig:
         else:
             q, qd = self._cmd_q + self._cmd_qd * max(timeout - period, 0.0), np.zeros(6)
         low, high = self.arm.lower_rad, self.arm.upper_rad
-        if np.any(q < low) or np.any(q > high):  # the extrapolation ran into a limit: stop there
+        if (q < low).any() or (q > high).any():  # the extrapolation ran into a limit: stop there
             stop = (q < low) | (q > high)
             q = np.clip(q, low, high)
             qd = np.where(stop, 0.0, qd)
@@ -331,7 +340,7 @@ class SimRig:
             q, qd = self._cmd_q, np.zeros(6)
         else:
             q, qd = self._arm_target(t_end)
-            if t_end - self._cmd_t > self.config.command_timeout_s and np.any(self._cmd_qd != 0.0):
+            if t_end - self._cmd_t > self.config.command_timeout_s and self._cmd_qd.any():
                 self.stats["held_steps"] += 1
         self.arm.set_joint_state(q, qd)
         clamp = self.arm.tcp_transform(q) @ self._tcp_to_end

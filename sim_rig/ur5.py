@@ -156,11 +156,21 @@ class UR5:
         p_b = t_base[:3, :3] @ target + t_base[:3, 3]
         r_b = t_base[:3, :3] @ np.array(p.getMatrixFromQuaternion(list(quaternion_xyzw))).reshape(3, 3)
         if seed_rad is None:
-            q = self.home_rad.copy()
-            q[0] = _wrap(np.arctan2(p_b[1], p_b[0]) - np.pi)  # at home the arm reaches along base -x
+            # home with the pan turned towards the target (at home the arm reaches along base -x); then home itself
+            seeds = [self.home_rad.copy(), self.home_rad.copy()]
+            seeds[0][0] = _wrap(np.arctan2(p_b[1], p_b[0]) - np.pi)
         else:
-            q = np.asarray(seed_rad, dtype=float).copy()
-        q = dls_ik(q, p_b, r_b, self.tcp_offset_m, self.lower_rad, self.upper_rad, iterations, tolerance_m)
+            seeds = [np.asarray(seed_rad, dtype=float).copy()]
+        best, best_err = None, np.inf
+        for seed in seeds:
+            q = dls_ik(seed, p_b, r_b, self.tcp_offset_m, self.lower_rad, self.upper_rad, iterations, tolerance_m)
+            t = self.tcp_transform(q)
+            err = float(np.linalg.norm(t[:3, 3] - target)) + 0.1 * float(np.linalg.norm(_rotvec(t[:3, :3] @ (self._base[:3, :3] @ r_b).T)))
+            if err < best_err:
+                best, best_err = q, err
+            if err < tolerance_m:
+                break
+        q = best
         fl = self.flange_pose_urdf(q)
         rot = np.array(p.getMatrixFromQuaternion(fl.quaternion_xyzw.tolist())).reshape(3, 3)
         got = fl.position_m + rot @ self.tcp_offset_m

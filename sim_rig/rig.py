@@ -210,7 +210,8 @@ class SimRig:
     def capture(self) -> Frame:
         """Render the overhead camera (RGB + metric depth) of the last physics step's state, stamped with its time."""
         self._require_reset()
-        self.fiber.sync_visuals()
+        if np.isfinite(self.fiber.marker_positions_m()).all():  # a blown-up fiber keeps its last drawing
+            self.fiber.sync_visuals()
         self.arm_visual.sync()
         return self.camera.render(self.physics_time_s())
 
@@ -223,8 +224,11 @@ class SimRig:
     def command(self, cmd: JointCommand) -> bool:
         """Accept ``cmd`` as the arm's setpoint from the current requested time, or refuse it (False)."""
         self._require_reset()
-        q = np.asarray(cmd.positions_rad, dtype=float)
-        qd = np.asarray(cmd.velocities_rad_s, dtype=float)
+        try:
+            q = np.asarray(cmd.positions_rad, dtype=float)
+            qd = np.asarray(cmd.velocities_rad_s, dtype=float)
+        except (TypeError, ValueError, AttributeError):
+            q = qd = np.zeros(0)
         reason, kind = None, ""
         if q.shape != (6,) or qd.shape != (6,):
             reason, kind = f"shape {q.shape}/{qd.shape}, expected (6,)/(6,)", "shape"

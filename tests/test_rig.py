@@ -58,6 +58,7 @@ def test_refuses_commands_outside_limits_and_never_clips(rig):
         JointCommand(q0 + np.array([0.5, 0, 0, 0, 0, 0]), np.zeros(6)),  # a jump the arm cannot make
         JointCommand(np.full(6, np.nan), np.zeros(6)),
         JointCommand(q0[:5], np.zeros(5)),
+        JointCommand(None, "fast"),
     ]
     for cmd in bad:
         assert rig.command(cmd) is False

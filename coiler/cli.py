@@ -28,6 +28,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("collect", "coiler.commands.collect", "collect a training dataset from the rig"),
     ("train", "coiler.commands.train", "train the PIGNN predictor"),
     ("eval-model", "coiler.commands.eval_model", "evaluate predictors on a dataset's test split"),
+    ("fit-fkm", "coiler.commands.fit_fkm", "fit the FKM + MPC baseline's constant Jacobian to a dataset"),
     ("export", "coiler.commands.export", "export a trained predictor to TorchScript and torch.export"),
 ]
 BENCHES: list[tuple[str, str, str]] = [

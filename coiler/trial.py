@@ -30,6 +30,7 @@ CONTROLLERS: dict[str, str] = {
     "no_physics": "Ours (w/o physical): the same network trained without the physics loss + MPC",
     "gnn_online_residual": "GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
     "online_learning": "Online learning: probed + Broyden-updated quasi-static Jacobian + MPC",
+    "fkm": "FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online",
     "pure_physical": "Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
 }
 
@@ -62,6 +63,15 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int):
     info: dict = {}
     if name == "online_learning":
         source = OnlineJacobianSource(n * d, n_u, mpc_cfg.dt_s, probe_twist=scale, probe_ticks=2)
+    elif name == "fkm":
+        from coiler.commands.fit_fkm import load_fkm
+        from coiler.predictor.export import MODELS_DIR
+        from controllers.jacobian_sources import ConstantJacobianSource
+
+        path = model_path or MODELS_DIR / f"fkm_{task.fiber.name}.npz"
+        J, _ = load_fkm(path, n * d, n_u)
+        source = ConstantJacobianSource(J)
+        info = {"model": str(path)}
     elif name == "pure_physical":
         from coiler.physical_predictor import PhysicalRodPredictor
 
@@ -191,7 +201,7 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "task_time_s": outcome.task_time_s,
         "final_shape_error_cm": None if last is None or last.shape_error_m is None else last.shape_error_m * 100.0,
         "final_e_p_cm2": None if last is None or last.e_p_m2 is None else last.e_p_m2 * 1e4,
-        "sim_time_s": result.sim_time_s,
+        "sim_time_s": round(result.sim_time_s, 6),
         "wall_time_s": result.wall_time_s,
         "ticks": len(ticks),
         "tick_compute_ms_p50": compute["p50"],

@@ -4,8 +4,9 @@
 # convention (pixel centres at integer coordinates); the rig's renderer is corrected to obey it exactly.
 # Pose: 1.05 m above the table, slightly off-nadir, image-up = table +y; sees x in [-0.70, 0.72], y in [-0.24, 0.81] m
 # on the table (2.2 mm/px): the 0.6 m fiber's whole half-disk workspace and most of the 1.0 m fiber's reachable one.
-# With the UR5 on the far side (configs/robot.yaml) the arm leans out of the image: over 27 gripper poses with a
-# straight fiber from the clip, 8 of 286 markers were hidden by the arm (measured at the time of writing).
+# With the UR5 on the far side (configs/robot.yaml) the arm leans out of the image: over the 21 reachable of 27
+# gripper poses (0.3/0.45/0.6 m from the clip, 9 headings) with a straight fiber from the clip, 0 of 273 markers were
+# hidden by the arm (measured); it hides markers when the gripper works beyond the fiber (tests/test_rig.py).
 width_px: 640
 height_px: 480
 fx_px: 480.608889

@@ -42,7 +42,7 @@ from sim_rig.camera import SimCamera
 from sim_rig.config import RigConfig, load_rig_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
 from sim_rig.scene import add_clip, add_table, arc_layout, polyline_layout, table_extent_m
-from sim_rig.ur5 import UR5, ArmVisual, _matrix_to_quat, tool_down_quaternion
+from sim_rig.ur5 import UR5, ArmVisual, _fk_floats, tool_down_quaternion
 
 log = logging.getLogger(__name__)
 
@@ -174,6 +174,7 @@ class SimRig:
         t_end[:3, :3] = np.array(p.getMatrixFromQuaternion(end_q.tolist())).reshape(3, 3)
         t_end[:3, 3] = end_p
         self._tcp_to_end = np.linalg.inv(t_tcp) @ t_end
+        self._grasp_rows = tuple(tuple(float(v) for v in row) for row in self._tcp_to_end[:3])
         self.fiber.attach_end(-1, -1)
         # the fiber's driven clamp body has a collision shape but no visual, so TinyRenderer would draw it as a
         # white 1 cm sphere over the end marker: make it invisible (belongs in sim_rig.fiber._WorldClamp)
@@ -337,6 +338,16 @@ class SimRig:
             qd = np.where(stop, 0.0, qd)
         return q, qd
 
+    def _clamp_pose(self, q: np.ndarray) -> tuple[tuple, tuple]:
+        """Where the gripper holds the fiber end at joint positions ``q``: TCP pose ∘ the grasp offset (floats)."""
+        t = _fk_floats(q, self.arm._base_rows, self.arm._tcp_tuple)
+        (g00, g01, g02, g03), (g10, g11, g12, g13), (g20, g21, g22, g23) = self._grasp_rows
+        m = []
+        for a0, a1, a2, a3 in t:
+            m.append((a0 * g00 + a1 * g10 + a2 * g20, a0 * g01 + a1 * g11 + a2 * g21, a0 * g02 + a1 * g12 + a2 * g22,
+                      a0 * g03 + a1 * g13 + a2 * g23 + a3))
+        return (m[0][3], m[1][3], m[2][3]), _quat_floats(m)
+
     def _physics_step(self, hold: bool = False) -> None:
         """One fixed physics step from t to t + dt: arm to its setpoint at t + dt, clamp to the TCP, fiber torques."""
         t_end = (self._steps + 1) * self.dt_s
@@ -347,9 +358,28 @@ class SimRig:
             if t_end - self._cmd_t > self.config.command_timeout_s and self._cmd_qd.any():
                 self.stats["held_steps"] += 1
         self.arm.set_joint_state(q, qd)
-        clamp = self.arm.tcp_transform(q) @ self._tcp_to_end
-        self.fiber.move_world_clamp(clamp[:3, 3], _matrix_to_quat(clamp[:3, :3]))
+        position, quaternion = self._clamp_pose(q)
+        self.fiber.move_world_clamp(position, quaternion)
         self.fiber.apply_forces()
         p.stepSimulation(physicsClientId=self.client)
         self._steps += 1
         self.stats["physics_steps"] += 1
+
+
+def _quat_floats(m) -> tuple[float, float, float, float]:
+    """xyzw quaternion of the rotation part of a 3×4 row-list transform (Shepperd's method, floats)."""
+    tr = m[0][0] + m[1][1] + m[2][2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = ((m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s, 0.25 * s)
+    elif m[0][0] > m[1][1] and m[0][0] > m[2][2]:
+        s = 2.0 * math.sqrt(1.0 + m[0][0] - m[1][1] - m[2][2])
+        q = (0.25 * s, (m[0][1] + m[1][0]) / s, (m[0][2] + m[2][0]) / s, (m[2][1] - m[1][2]) / s)
+    elif m[1][1] > m[2][2]:
+        s = 2.0 * math.sqrt(1.0 + m[1][1] - m[0][0] - m[2][2])
+        q = ((m[0][1] + m[1][0]) / s, 0.25 * s, (m[1][2] + m[2][1]) / s, (m[0][2] - m[2][0]) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2][2] - m[0][0] - m[1][1])
+        q = ((m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, 0.25 * s, (m[1][0] - m[0][1]) / s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)

@@ -240,6 +240,8 @@ def _fk_floats(q_rad, base_rows, tcp) -> tuple:
     implementation), ~4x faster for one pose because it avoids small-array overhead (runs every physics step).
     """
     (r00, r01, r02, t0), (r10, r11, r12, t1), (r20, r21, r22, t2) = base_rows
+    if isinstance(q_rad, np.ndarray):
+        q_rad = q_rad.tolist()  # plain floats: numpy scalars make the arithmetic below ~2x slower
     for (d, a, ca, sa), th in zip(_DH_FLOATS, q_rad):
         c, s = math.cos(th), math.sin(th)
         # A = [[c, -s ca, s sa, a c], [s, c ca, -c sa, a s], [0, sa, ca, d]]

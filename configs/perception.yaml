@@ -8,6 +8,8 @@ detection:
   max_area_px: 600
   partial_area_fraction: 0.5
   merge_area_fraction: 1.6
+  occluder_margin_m: 0.01         # depth: something >= 1 cm nearer the camera right next to a bead hides part of it
+  occluded_weight: 0.5
   pixel_offset_px: [0.0, 0.0]      # sim_rig/camera.py already corrects TinyRenderer's (0, +1) px; [0, 0] on a real camera too
   marker_centre_height_m: 0.0005   # beads are centred on the fiber axis, a fiber radius (0.5 mm) above the table
   marker_diameter_m: 0.008
@@ -17,6 +19,9 @@ tracking:
   gate_speed_gain: 0.5
   gate_max_m: 0.03
   gate_growth_m: 0.002
+  interior_fill: auto             # memory while the gap's sides move rigidly, else the Hermite curve (perception/tracking.py)
+  fill_bend_scale_rad: 0.05
+  fill_chord_scale: 0.02
   end_fill: rigid
   spacing_slack: 0.15
   velocity_gain: 0.8

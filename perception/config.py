@@ -37,6 +37,10 @@ class DetectionConfig(StrictModel):
         default=0.5, gt=0.0, le=1.0,
         description="a blob smaller than this fraction of the expected bead area is a partly hidden bead: kept, low confidence",
     )
+    occluder_margin_m: float = Field(
+        default=0.01, gt=0.0, description="depth image: a pixel next to a bead this much nearer the camera is an occluder (m)"
+    )
+    occluded_weight: float = Field(default=0.5, gt=0.0, le=1.0, description="weight (confidence) of a bead with an occluder next to it")
     merge_area_fraction: float = Field(
         default=1.6, gt=1.0, description="a blob larger than this multiple of the expected bead area holds two touching beads"
     )
@@ -62,6 +66,13 @@ class TrackingConfig(StrictModel):
         default=0.002, ge=0.0,
         description="per hidden frame, the gate of a marker in a hidden end stretch (no seen neighbour beyond it) widens by this (m)",
     )
+    interior_fill: str = Field(
+        default="auto", pattern="^(memory|hermite|auto)$",
+        description="fill-in of a hidden stretch between known markers: its remembered shape moved rigidly ('memory'), the "
+        "cubic Hermite curve through the known neighbours ('hermite'), or memory weighted by how rigidly the sides moved ('auto')",
+    )
+    fill_bend_scale_rad: float = Field(default=0.05, gt=0.0, description="auto fill: scale θ₀ of the relative turn of the gap's two sides (rad)")
+    fill_chord_scale: float = Field(default=0.02, gt=0.0, description="auto fill: change of the gap's chord, in arc spacings (c₀)")
     end_fill: str = Field(
         default="rigid", pattern="^(rigid|velocity)$",
         description="fill-in of a hidden end stretch: 'rigid' (previous shape moved with the last two seen markers) or 'velocity'",

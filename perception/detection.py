@@ -3,8 +3,9 @@
 The beads are small (a few pixels across at ~2 mm/px), so a binary-mask centroid (the first image moments of
 the component) is the estimator: its quantisation error is ~0.1–0.2 px for a 3–4 px disc. A blob much
 larger than one bead (two beads touching where the fiber crosses itself) is split by a deterministic
-2-means along its principal axis; a much smaller one (a bead partly hidden by the arm) is kept with a
-reduced weight, since its centroid is biased toward the visible part.
+2-means along its principal axis. A bead partly hidden by the arm is kept with a reduced weight, since its
+centroid is biased toward the visible part (up to 4r/3π ≈ 1.7 mm for half a bead): it is recognised by a
+small area or, with a depth image, by something markedly nearer the camera right next to it.
 """
 
 from __future__ import annotations
@@ -112,13 +113,21 @@ class MarkerDetector:
                 sel = lab == i
                 parts = [(px.mean(), py.mean(), float(len(px))) for px, py in _split_blob(ys[sel], xs[sel], k)]
             d_min = np.nan
+            occluded = False
             if has_depth:
                 sel = lab == i if sel is None else sel
-                d_min = float(np.min(depth_m[ys[sel], xs[sel]]))
+                bx, by = xs[sel], ys[sel]
+                d_min = float(np.min(depth_m[by, bx]))
+                # something nearer the camera right next to the bead (the arm) hides part of it: centroid biased
+                r = 2
+                x0, x1 = max(int(bx.min()) - r, 0), min(int(bx.max()) + r + 1, mask.shape[1])
+                y0, y1 = max(int(by.min()) - r, 0), min(int(by.max()) + r + 1, mask.shape[0])
+                occluded = bool(np.any(depth_m[y0:y1, x0:x1] < d_min - cfg.occluder_margin_m))
             for u, v, pa in parts:
                 uv.append((u, v))
                 areas.append(pa)
-                weight.append(min(1.0, pa / exp) if pa < cfg.partial_area_fraction * exp else 1.0)
+                w = min(1.0, pa / exp) if pa < cfg.partial_area_fraction * exp else 1.0
+                weight.append(min(w, cfg.occluded_weight) if occluded else w)
                 depth.append(d_min)
         if not uv:
             return Detections.empty()

@@ -116,7 +116,7 @@ class MarkerSensor:
             problem = self._check_frame(frame)
             if problem:
                 return self._emit(self.tracker.miss(problem), ts)
-            depth = frame.depth_m if self.dims == 3 and isinstance(frame.depth_m, np.ndarray) else None
+            depth = frame.depth_m if isinstance(frame.depth_m, np.ndarray) and frame.depth_m.shape == self._shape[:2] else None
             det = self._detect(frame.rgb, depth)
             self.last_detections = det
             if len(det) == 0:

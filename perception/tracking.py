@@ -14,7 +14,13 @@ last marker when its position is given from the arm's kinematics) gets its most 
 moved by a blend of two rigid motions (2D rotation + translation, Kabsch): the one that carries the known
 markers before the gap from then to now, and the one for the markers after it, weighted by the position in
 the gap — so a stretch that bends while hidden stays attached at both ends. Moving a measured shape rather
-than last frame's estimate keeps the noise from accumulating.
+than last frame's estimate keeps the noise from accumulating. That memory is exact while the two sides move
+as one rigid body; when they have turned or closed up relative to each other since (the arm passing over a
+fiber it is dragging), the hidden part has bent, and the cubic Hermite curve through the known neighbours
+is the better guess. `interior_fill: auto` weighs the two by
+exp(−(Δθ/θ₀ + Δc/c₀)²), Δθ the relative turn of the two sides and Δc the change of the gap's chord (in
+spacings); measured on the rig bench (seed 0, arm over markers 6–7 for 66 frames) the fill-in median error
+was memory 5.3 mm, Hermite 2.2 mm.
 A hidden stretch at the gripper end without a gripper anchor is moved with the last seen markers
 (`end_fill: rigid`; continued straight along the last seen tangent if it was never measured) or extrapolated
 with its decaying velocity (`velocity`). All are then projected onto the
@@ -356,7 +362,21 @@ class MarkerTracker:
                 else:  # one known marker beyond the gap (e.g. the gripper): side a's rotation, translated onto it
                     rot_b, tr_b = rot_a, pos[b] - rot_a @ src[b]
                 w = ((hidden - a) / (b - a))[:, None]
-                pos[hidden] = (1.0 - w) * (src[hidden] @ rot_a.T + tr_a) + w * (src[hidden] @ rot_b.T + tr_b)
+                memory = (1.0 - w) * (src[hidden] @ rot_a.T + tr_a) + w * (src[hidden] @ rot_b.T + tr_b)
+                mode = self.cfg.interior_fill
+                if mode == "memory":
+                    pos[hidden] = memory
+                else:
+                    curve = self._hermite(pos, known, a, b, w[:, 0])
+                    if mode == "hermite":
+                        pos[hidden] = curve
+                    else:  # auto: trust the memory as far as the two sides moved as one rigid body since then
+                        bend = abs(math.atan2(rot_a[1, 0], rot_a[0, 0]) - math.atan2(rot_b[1, 0], rot_b[0, 0]))
+                        bend = min(bend, 2 * math.pi - bend)
+                        stretch = abs(np.linalg.norm(pos[b] - pos[a]) - np.linalg.norm(src[b] - src[a])) / self.spacing_m
+                        change = bend / self.cfg.fill_bend_scale_rad + stretch / self.cfg.fill_chord_scale
+                        trust = math.exp(-change * change)
+                        pos[hidden] = trust * memory + (1.0 - trust) * curve
                 k = b
                 continue
             anchors = [i for i in (a - 2, a - 1, a) if i >= 0 and known[i]]
@@ -374,6 +394,26 @@ class MarkerTracker:
                 pos[hidden] = prev[hidden] + self.cfg.velocity_gain * self._vel[hidden]
             k = b
         return self._constrain(pos, known)
+
+    def _hermite(self, pos: np.ndarray, known: np.ndarray, a: int, b: int, w: np.ndarray) -> np.ndarray:
+        """Points (len(w), 2) at parameters w ∈ (0, 1) of the cubic Hermite curve from marker a to b.
+
+        End tangents: the chords to the known neighbours outside the gap (the gap's chord where there is none),
+        scaled to the stretch's arc length (b − a)·s. (Tangents of the circles through three markers are exact on a
+        circular arc, but amplified the centroid noise of partly hidden neighbours on the rig: fill-in median 3.6 mm
+        against 2.2 mm with chords.)
+        """
+        pa, pb = pos[a], pos[b]
+        chord = pb - pa
+        ta = pa - pos[a - 1] if a >= 1 and known[a - 1] else chord
+        tb = pos[b + 1] - pb if b + 1 < self.n and known[b + 1] else chord
+        arc = (b - a) * self.spacing_m
+        ta = ta / max(float(np.linalg.norm(ta)), 1e-12) * arc
+        tb = tb / max(float(np.linalg.norm(tb)), 1e-12) * arc
+        w = w[:, None]
+        h00, h10 = 2 * w**3 - 3 * w**2 + 1, w**3 - 2 * w**2 + w
+        h01, h11 = -2 * w**3 + 3 * w**2, w**3 - w**2
+        return h00 * pa + h10 * ta + h01 * pb + h11 * tb
 
     def _shape_memory(self, hidden: np.ndarray, anchors: list[int], prev: np.ndarray | None) -> np.ndarray | None:
         """The newest remembered positions (N, 2) in which `hidden` and `anchors` were all known (else `prev`).

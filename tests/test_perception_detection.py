@@ -148,3 +148,35 @@ def test_touching_beads_are_split_into_two_detections():
             assert d.min(axis=0).max() < 0.0025, (trial, d.round(4))
     finally:
         sc.close()
+
+
+def test_rendered_sequence_keeps_identities_while_a_box_sweeps_over_three_markers():
+    """A moving fiber rendered frame by frame; an 'arm' box slides along it hiding up to 3 consecutive markers."""
+    sc = Scene(table=False)
+    try:
+        sensor = _sensor()
+        truth = wavy_fiber(13, SPACING_M, 0.3, 0.0)
+        sc.add_beads(np.column_stack([truth, np.full(13, BEAD_Z_M)]))
+        box = None
+        for t in range(24):
+            truth = wavy_fiber(13, SPACING_M, 0.3, 0.04 * t)
+            sc.move_beads(np.column_stack([truth, np.full(13, BEAD_Z_M)]))
+            if box is not None:
+                sc.remove(box)
+                box = None
+            if 6 <= t < 18:  # 12 cm long box (hides 2–3 markers) moving along the fiber by 1 cm per frame
+                c = truth[3] + (truth[9] - truth[3]) * (t - 6) / 12
+                box = sc.add_box([c[0], c[1], 0.03], [0.06, 0.03, 0.01])
+            rgb, depth = sc.render()
+            kp = sensor.step(Frame(rgb, depth, 0.1 * t))
+            err = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
+            seen = kp.confidence > 0
+            assert kp.status != SensorStatus.LOST, (t, sensor.last_reason)
+            full = kp.confidence == 1.0
+            assert np.all(err[full] < 2.0), (t, err.round(2))
+            assert np.all(err[seen] < 3.0), (t, err.round(2))  # partly hidden beads: biased centroid, confidence < 1
+            assert np.all(err[~seen] < 6.0), (t, err.round(2))
+            if 8 <= t < 18:
+                assert 2 <= int((~seen).sum()) <= 3 and kp.status == SensorStatus.DEGRADED, (t, np.nonzero(~seen)[0])
+    finally:
+        sc.close()

@@ -67,6 +67,20 @@ def _dragged_end(t: int) -> np.ndarray:
     return fiber_chain(N, S, angles)
 
 
+def test_hermite_fill_of_a_circular_arc_is_close():
+    """Independent truth: markers on a circle of radius 0.25 m (the rig's initial arc); 1–3 hidden inner markers."""
+    radius = 0.25
+    theta = np.arange(N) * S / radius
+    truth = np.column_stack([radius * np.sin(theta), radius * (1 - np.cos(theta))])
+    for hidden in ([6], [5, 6], [4, 5, 6]):
+        tr = _tracker()
+        tr.update(truth, np.ones(N))
+        keep = np.setdiff1d(np.arange(N), hidden)
+        res = tr.update(truth[keep], np.ones(len(keep)))
+        err = np.linalg.norm(res.positions_m - truth, axis=1)
+        assert err[hidden].max() < 0.001, (hidden, err.round(5))
+
+
 def test_gripper_anchor_carries_a_hidden_fiber_end():
     """The arm hides markers 10–12 while dragging the end; the gripper position from kinematics anchors the fill-in."""
     rng = np.random.default_rng(5)
@@ -162,16 +176,19 @@ def test_bad_spacing_is_rejected_at_setup():
 def test_long_hidden_stretch_between_known_markers_stays_degraded_but_an_extrapolated_end_is_lost():
     truth = wavy_fiber(N, S, 0.3, 0.0)
     limit = TrackingConfig().max_hidden_frames
-    inner, tail = _tracker(), _tracker()
-    inner.update(truth, np.ones(N))
-    tail.update(truth, np.ones(N))
+    inner = MarkerTracker(TrackingConfig(interior_fill="memory"), S, (0.0, 0.0))
+    curve, tail = _tracker(), _tracker()  # default interior fill: Hermite curve through the known neighbours
+    for tr in (inner, curve, tail):
+        tr.update(truth, np.ones(N))
     keep_inner = np.setdiff1d(np.arange(N), [6, 7])
     keep_tail = np.arange(N - 2)  # the last two hidden: more than max_unanchored_tail = 1
     for _ in range(limit + 5):
         a = inner.update(truth[keep_inner], np.ones(len(keep_inner)))
+        h = curve.update(truth[keep_inner], np.ones(len(keep_inner)))
         b = tail.update(truth[keep_tail], np.ones(len(keep_tail)))
-    assert a.status == SensorStatus.DEGRADED
+    assert a.status == SensorStatus.DEGRADED and h.status == SensorStatus.DEGRADED
     np.testing.assert_allclose(a.positions_m, truth, atol=1e-6)  # static fiber: the remembered shape is exact
+    assert np.linalg.norm(h.positions_m - truth, axis=1).max() < 0.0015  # the smooth curve: close
     assert b.status == SensorStatus.LOST and "extrapolated" in b.reason
     # with the gripper position given, the same tail is anchored and not lost
     anchored = _tracker()

@@ -10,7 +10,8 @@ Figures (errors in the table plane, xy, mm):
 - ``median_error_mm`` / ``p95_error_mm``: over every marker of every frame that is not ``lost`` (seen and filled in);
   ``seen_*`` and ``filled_*`` split them.
 - ``ordering_errors``: (frame, marker) pairs, marker seen, whose estimate is nearer another marker's truth than its own
-  (an identity swap or a spurious blob taken as a marker).
+  and more than a bead radius from its own (an identity swap or a spurious blob taken as a marker; two beads lying on
+  top of each other at a crossing are not told apart by nearness and are not counted).
 - ``occluded_frames``: frames with at least one hidden marker (status degraded), ``lost_frames``: status lost.
 - ``ms_per_frame_median`` / ``ms_per_frame_p95``: wall time of `step` (detection + tracking) per frame.
 """
@@ -158,7 +159,9 @@ def run(args: argparse.Namespace) -> dict:
                 if not seen.all():
                     occluded += 1
                 dist = np.linalg.norm(kp.positions_m[seen, None, :2] - truth[None, :, :], axis=2)
-                ordering_errors += int(np.sum(np.argmin(dist, axis=1) != np.nonzero(seen)[0]))
+                wrong = np.argmin(dist, axis=1) != np.nonzero(seen)[0]
+                # beads closer than a bead radius (a crossing) are not told apart by nearness: not an error
+                ordering_errors += int(np.sum(wrong & (err[seen] > 0.5e3 * fiber.marker_diameter_m)))
             twist = twist_of(rig.time_s(), rig.tcp_pose().position_m[:2], truth)
             for _ in range(servo_per_tick):
                 if not rig.command(motion.step(twist)):

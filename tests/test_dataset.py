@@ -113,3 +113,20 @@ def test_synthetic_is_deterministic_inextensible_and_safe():
     assert np.linalg.norm(kp[:, :, -1], axis=-1).max() <= 0.9 * cfg.length_m
     np.testing.assert_allclose(np.diff(kp[:, :, -1], axis=1) / 0.1, a.controls[:, :-1, :2], atol=1e-9)
     assert np.all(kp[:, :, 0] == 0.0)  # the clip marker never moves
+
+
+def test_collect_from_npz_cli(tmp_path, capsys):
+    from coiler.cli import main
+
+    rng = np.random.default_rng(1)
+    npz = tmp_path / "mine.npz"
+    layout = json.dumps([{"node": 4, "inputs": [0, 1, 2], "kind": "planar_twist"}])
+    np.savez(npz, keypoints_m=rng.normal(size=(3, 10, 5, 2)), controls=rng.normal(size=(3, 10, 3)), dt_s=0.1,
+             fixed_nodes=np.array([0]), control_layout=layout)
+    out = tmp_path / "mine.h5"
+    assert main(["collect", "--from-npz", str(npz), "--out", str(out), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (got["N"], got["d"], got["samples"], got["source"]) == (5, 2, 27, "numpy")
+    np.savez(npz, keypoints_m=rng.normal(size=(3, 10, 5, 2)), dt_s=0.1)
+    assert main(["collect", "--from-npz", str(npz), "--out", str(out)]) == 2
+    assert "missing array 'controls'" in capsys.readouterr().err

@@ -33,11 +33,11 @@ class TrainConfig(StrictModel):
     """Training schedule. Defaults train a model on CPU in minutes on 10 000 samples."""
 
     seed: int = Field(default=0, description="fixes initial weights, batch order and training noise")
-    epochs: int = Field(default=30, ge=1, le=10000, description="maximum epochs")
+    epochs: int = Field(default=14, ge=1, le=10000, description="maximum epochs")
     batch_size: int = Field(default=64, ge=1, le=4096)
     lr: float = Field(default=1e-3, gt=0.0, description="Adam learning rate at the start")
     lr_final: float = Field(default=1e-4, gt=0.0, description="learning rate at the last epoch (exponential decay)")
-    patience: int = Field(default=6, ge=1, description="early stopping: epochs without validation improvement")
+    patience: int = Field(default=4, ge=1, description="early stopping: epochs without validation improvement")
     noise_std_m: float = Field(default=3e-4, ge=0.0, description="random-walk input noise on the history (last state's std, m)")
     val_horizon: int = Field(default=10, ge=1, description="validation metric: mean keypoint error over this many rollout steps")
     data_fraction: float = Field(default=1.0, gt=0.0, le=1.0, description="use this fraction of the training trajectories")

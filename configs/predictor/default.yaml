@@ -7,11 +7,11 @@ model:
   radius_spacings: 2.5
 training:
   seed: 0
-  epochs: 30
+  epochs: 14
   batch_size: 64
   lr: 1.0e-3
   lr_final: 1.0e-4
-  patience: 6
+  patience: 4
   noise_std_m: 3.0e-4
   val_horizon: 10
   data_fraction: 1.0

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import pybullet as p
@@ -51,7 +52,13 @@ Rgba = tuple[float, float, float, float]
 class FiberModelConfig(StrictModel):
     """How the fiber is discretised and integrated in PyBullet (numerics, not material: that is `FiberConfig`)."""
 
-    segments: int = Field(default=24, ge=2, le=60, description="number S of equal rigid segments (capsules)")
+    segments: int = Field(
+        default=24,
+        ge=2,
+        le=31,
+        description="number S of equal rigid segments (capsules); <= 31: PyBullet's multi-DOF joint API overflows beyond "
+        "31 spherical joints (128 position coordinates: joint states come back empty, resets write NaN; measured)",
+    )
     physics_hz: float = Field(
         default=240.0, gt=0.0, description="physics rate the model was validated at (Hz); the rig should step at this rate"
     )
@@ -61,12 +68,25 @@ class FiberModelConfig(StrictModel):
         le=0.5,
         description="target sqrt(k/I_eff)*dt of one joint; segment rotational inertia is inflated up to this (stability)",
     )
+    joint_damping_gain: float = Field(
+        default=0.3,
+        gt=0.0,
+        le=2.0,
+        description="multiplies the fiber's damping ratio for the joints (relative to the inflated inertia); 0.3: with "
+        "the full ratio (1) a fiber left at rest on the table after a drag kept sliding at up to 0.45 mm/s in 1 of 4 "
+        "seeded cases, with 0.3 at <= 0.13 mm/s over 14 cases (1.0 m fiber, measured)",
+    )
     angular_damping: float = Field(
         default=0.0, ge=0.0, description="Bullet's absolute angular damping of the multibody (1/s); 0 = only joint damping"
     )
     linear_damping: float = Field(default=0.0, ge=0.0, description="Bullet's absolute linear damping of the multibody (1/s)")
     friction_anchor: bool = Field(
         default=True, description="Bullet friction anchors: keep sticking contacts in place (cuts creep at rest)"
+    )
+    collision: Literal["capsule", "sphere"] = Field(
+        default="capsule",
+        description="segment collision shape: 'capsule' (exact fiber surface, ~2 contacts per segment on a table) or "
+        "'sphere' (one ball of the fiber radius at each segment centre: ~half the contact cost, friction lumped per segment)",
     )
     self_collision: bool = Field(
         default=False, description="collide non-adjacent segments with each other (costly; off: the fiber may cross itself)"
@@ -150,35 +170,6 @@ def sample_params(fiber: FiberConfig, rng: np.random.Generator) -> FiberParams:
 
 
 # ---------------------------------------------------------------------------------------------------- quaternions
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (..., 4) xyzw quaternions."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack(
-        (
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ),
-        axis=-1,
-    )
-
-
-def _quat_conj(q: np.ndarray) -> np.ndarray:
-    return q * np.array([-1.0, -1.0, -1.0, 1.0])
-
-
-def _quat_rotvec(q: np.ndarray) -> np.ndarray:
-    """Rotation vectors (..., 3) of unit quaternions (..., 4) xyzw, angle in [0, pi]."""
-    q = np.where(q[..., 3:4] < 0.0, -q, q)
-    v = q[..., :3]
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    angle = 2.0 * np.arctan2(s, q[..., 3:4])
-    scale = np.where(s > 1e-12, angle / np.maximum(s, 1e-300), 2.0)
-    return v * scale
-
-
 def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotation matrices of (..., 4) xyzw quaternions."""
     x, y, z, w = np.moveaxis(q, -1, 0)
@@ -260,12 +251,72 @@ def resample_polyline(nodes_m: np.ndarray, length_m: float, segments: int) -> np
     return out
 
 
+def _rotvec_of_matrix(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) of a rotation matrix (angle < pi)."""
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = float(np.linalg.norm(w))
+    c = 0.5 * (float(np.trace(R)) - 1.0)
+    if s < 1e-12:
+        return w
+    return w * (math.atan2(s, c) / s)
+
+
 @dataclass(frozen=True)
 class _Attachment:
     constraint_id: int
     body_id: int
     link_index: int
-    local_position_m: np.ndarray  # in the body link's URDF frame (world frame if body_id == -1)
+    local_position_m: np.ndarray  # in the body link's URDF frame (unused for the world clamp)
+
+
+class _WorldClamp:
+    """A driven 'gripper' body holding the fiber end for ``attach_end(-1, -1)`` (the world / a kinematic arm).
+
+    A constraint to a world point that is merely moved (`changeConstraint(jointChildPivot=...)`) lags the path: the
+    solver sees no velocity, and at 0.1 m/s the end trails ~1.7 mm (4 steps, measured). Instead the clamp is a 1 kg
+    body without collision, reset every step to where it should be now and given the velocity that brings it to the
+    next target at the end of the step, so the constraint solves against the real motion (0.04 mm during a drag).
+    Gravity on it is cancelled with an external force each step.
+    """
+
+    def __init__(self, client: int, position_m: np.ndarray, orientation_xyzw: np.ndarray, dt_s: float) -> None:
+        self.client = client
+        self.dt_s = dt_s
+        col = p.createCollisionShape(p.GEOM_SPHERE, radius=0.005, physicsClientId=client)  # inertia (no NaN), no contact
+        self.body_id = p.createMultiBody(
+            1.0, col, -1, basePosition=list(map(float, position_m)), baseOrientation=list(map(float, orientation_xyzw)), physicsClientId=client
+        )
+        p.setCollisionFilterGroupMask(self.body_id, -1, 0, 0, physicsClientId=client)
+        p.changeDynamics(self.body_id, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=client)
+        g = p.getPhysicsEngineParameters(physicsClientId=client)
+        self.anti_gravity_n = [-g["gravityAccelerationX"], -g["gravityAccelerationY"], -g["gravityAccelerationZ"]]
+        self.pose_p = np.asarray(position_m, dtype=float).copy()
+        self.pose_R = _quat_to_matrix(np.asarray(orientation_xyzw, dtype=float))
+        self.pose_q = list(map(float, orientation_xyzw))
+        self.target_p = self.pose_p.copy()
+        self.target_R = self.pose_R.copy()
+        self.target_q = self.pose_q
+
+    def move(self, position_m, orientation_xyzw) -> None:
+        self.target_p = np.asarray(position_m, dtype=float)
+        self.target_q = list(map(float, orientation_xyzw))
+        self.target_R = _quat_to_matrix(np.asarray(self.target_q))
+
+    def drive(self) -> None:
+        """Before a step: put the body at its pose with the velocity that reaches the target in one step."""
+        c = self.client
+        v = (self.target_p - self.pose_p) / self.dt_s
+        w = _rotvec_of_matrix(self.target_R @ self.pose_R.T) / self.dt_s
+        p.resetBasePositionAndOrientation(self.body_id, self.pose_p.tolist(), self.pose_q, physicsClientId=c)
+        p.resetBaseVelocity(self.body_id, v.tolist(), w.tolist(), physicsClientId=c)
+        p.applyExternalForce(self.body_id, -1, self.anti_gravity_n, self.pose_p.tolist(), p.WORLD_FRAME, physicsClientId=c)
+        self.pose_p, self.pose_R, self.pose_q = self.target_p, self.target_R, self.target_q
+
+    def position_m(self) -> np.ndarray:
+        return np.asarray(p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[0])
+
+    def remove(self) -> None:
+        p.removeBody(self.body_id, physicsClientId=self.client)
 
 
 class FiberChain:
@@ -321,18 +372,25 @@ class FiberChain:
         mass = params.mass_per_length_kg_m * l
         i_perp = mass * (l * l / 12.0 + r * r / 4.0)
         i_axial = 0.5 * mass * r * r
-        w_target = model.joint_omega_dt / physics_dt_s  # rad/s
-        k_seg_b = float(np.max(self.k_bend)) * 1.5  # a segment feels ~ the two springs at its ends (x0.5 each) ... max over chain
-        k_seg_t = float(np.max(self.k_twist)) * 1.5
-        self.inertia_bend = max(i_perp, k_seg_b / w_target**2)
-        self.inertia_twist = max(i_axial, k_seg_t / w_target**2)
-        zeta = params.damping_ratio
+        # inflate to sqrt(k/I) * dt = joint_omega_dt with k the inner-joint stiffness (the clip joint's 2k gives the
+        # first segment a sqrt(1.5) higher local frequency: inside the margin of explicit integration). Explicit
+        # damping is stable only while c dt / I = 2 zeta sqrt(k/I) dt stays small (zeta = 3 blew up at 0.125,
+        # measured), so for zeta > 1 the inertia is inflated further, keeping c dt / I <= 2 joint_omega_dt.
+        zeta = params.damping_ratio * model.joint_damping_gain
+        w_target = model.joint_omega_dt / max(1.0, zeta) / physics_dt_s  # rad/s
+        k_ref_b = params.bending_stiffness_nm2 / l
+        k_ref_t = min(params.torsional_stiffness_nm2, params.bending_stiffness_nm2) / l
+        self.inertia_bend = max(i_perp, k_ref_b / w_target**2)
+        self.inertia_twist = max(i_axial, k_ref_t / w_target**2)
         self.c_bend = zeta * 2.0 * np.sqrt(self.k_bend * self.inertia_bend)
         self.c_twist = zeta * 2.0 * np.sqrt(self.k_twist * self.inertia_twist)
         self.segment_mass_kg = mass
 
         # --- shapes
-        col = p.createCollisionShape(p.GEOM_CAPSULE, radius=r, height=l, collisionFramePosition=[0, 0, l / 2], physicsClientId=client)
+        if model.collision == "sphere":
+            col = p.createCollisionShape(p.GEOM_SPHERE, radius=r, collisionFramePosition=[0, 0, l / 2], physicsClientId=client)
+        else:
+            col = p.createCollisionShape(p.GEOM_CAPSULE, radius=r, height=l, collisionFramePosition=[0, 0, l / 2], physicsClientId=client)
         vis_r = model.fiber_visual_radius_m or r
         self._marker_seg, self._marker_off = self._marker_placement(params.marker_arclengths_m, l, S)
         vis = [self._segment_visual(l, vis_r)] * S
@@ -416,11 +474,11 @@ class FiberChain:
             )
             for ji, q in zip(self._joints, rel_q):
                 p.resetJointStateMultiDof(body, ji, q.tolist(), [0.0, 0.0, 0.0], physicsClientId=client)
-        self._use_joint_states = n_j <= 31
         self._k3 = np.stack((self.k_bend, self.k_bend, self.k_twist), axis=1) if n_j else np.zeros((0, 3))
         self._c3 = np.stack((self.c_bend, self.c_bend, self.c_twist), axis=1) if n_j else np.zeros((0, 3))
         self._beads = self._make_beads()
         self._attachment: _Attachment | None = None
+        self._clamp: _WorldClamp | None = None
         self._zero_torques = [[0.0, 0.0, 0.0]] * n_j
         self._base_q = base_q
 
@@ -500,24 +558,12 @@ class FiberChain:
         """The elastic + damping torques (n_joints, 3) in each joint's child frame, from the current state.
 
         Joint rotation and relative angular velocity come straight from `getJointStatesMultiDof` (the quaternion of
-        the child in the parent frame, the angular velocity in the child frame: checked equal to the link-state
-        computation); that call returns empty tuples from joint index 31 up (FACTS.md), so longer chains fall back
-        to link states.
+        the child in the parent frame, the angular velocity in the child frame: checked equal to the computation from
+        link states); that call returns empty tuples from joint index 31 up (FACTS.md), hence segments <= 31.
         """
-        if self._use_joint_states:
-            js = p.getJointStatesMultiDof(self.body_id, self._joints, physicsClientId=self.client)
-            a = np.array([j[0] + j[1] for j in js], dtype=float)
-            q, w_rel = a[:, :4], a[:, 4:7]
-        else:
-            _, qs, ws = self._states()
-            if self.fixed_start:
-                q_par = np.vstack((self._base_q[None, :], qs[:-1]))
-                w_par = np.vstack((np.zeros((1, 3)), ws[:-1]))
-                q_ch, w_ch = qs, ws
-            else:
-                q_par, w_par, q_ch, w_ch = qs[:-1], ws[:-1], qs[1:], ws[1:]
-            q = _quat_mul(_quat_conj(q_par), q_ch)
-            w_rel = np.einsum("nji,nj->ni", _quat_to_matrix(q_ch), w_ch - w_par)
+        js = p.getJointStatesMultiDof(self.body_id, self._joints, physicsClientId=self.client)
+        a = np.array([j[0] + j[1] for j in js], dtype=float)
+        q, w_rel = a[:, :4], a[:, 4:7]
         # rotation vector (axis identical in parent and child coordinates), z = twist about the child's axis
         qw = q[:, 3]
         v = q[:, :3] * np.where(qw < 0.0, -1.0, 1.0)[:, None]
@@ -530,6 +576,8 @@ class FiberChain:
 
         Never raises on a numerical fault: non-finite torques are replaced by zero (the fault shows in the state).
         """
+        if self._clamp is not None:
+            self._clamp.drive()
         if not self._joints:
             return
         tau = self.joint_torques()
@@ -594,8 +642,8 @@ class FiberChain:
         if a is None:
             return 0.0
         end, _ = self.end_pose_world()
-        if a.body_id < 0:
-            target = a.local_position_m
+        if self._clamp is not None:
+            target = self._clamp.position_m()
         else:
             ls = p.getLinkState(a.body_id, a.link_index, computeForwardKinematics=1, physicsClientId=self.client) if a.link_index >= 0 else None
             if ls is not None:
@@ -621,6 +669,11 @@ class FiberChain:
         local_position_m / local_orientation_xyzw: the fiber-end frame (+z = tangent out of the fiber) in the link's
         URDF frame (as `getLinkState(...)[4:6]`; world frame for body_id=-1). None = where the end is now (the end
         should already be there: a mismatch is pulled in by the constraint and jerks the fiber).
+
+        body_id=-1 creates a driven clamp body (see `_WorldClamp`) that `move_world_clamp` steers: use it for an arm
+        that is moved kinematically (joint states reset every step). A constraint to a link of a dynamic arm needs
+        nothing more. The clamp force is limited to ``clamp_max_force_n``: pulling the fiber taut cannot stretch it,
+        the end then trails the clamp instead (see `attachment_error_m`: a taut-fiber indicator).
         """
         if self._attachment is not None:
             raise CoilerError("fiber: the free end is already attached (call detach_end first)")
@@ -647,12 +700,14 @@ class FiberChain:
             local_orientation_xyzw = lq if local_orientation_xyzw is None else local_orientation_xyzw
         lp = np.asarray(local_position_m, dtype=float)
         lq = np.asarray(local_orientation_xyzw, dtype=float)
-        if body_id >= 0:
+        if body_id < 0:
+            self._clamp = _WorldClamp(c, lp, lq, self.dt_s)
+            body_id, link_index = self._clamp.body_id, -1
+            child_p, child_q = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
+        elif body_id >= 0:
             # constraint frames are relative to the centre of mass (FACTS.md pitfall)
             inv_p, inv_q = p.invertTransform(com_p.tolist(), com_q.tolist())
             child_p, child_q = p.multiplyTransforms(inv_p, inv_q, lp.tolist(), lq.tolist())
-        else:
-            child_p, child_q = lp.tolist(), lq.tolist()
         last = self._links[-1]
         cid = p.createConstraint(
             self.body_id,
@@ -671,24 +726,23 @@ class FiberChain:
         self._attachment = _Attachment(cid, body_id, link_index, lp)
 
     def move_world_clamp(self, position_m, orientation_xyzw) -> None:
-        """Move the end clamp when attached to the world (body_id=-1): a kinematically driven gripper."""
-        a = self._attachment
-        if a is None or a.body_id >= 0:
+        """Set where the world clamp (``attach_end(-1, -1)``) is at the END of the next physics step (world frame).
+
+        Call before `apply_forces` (which drives the clamp body); the clamp's velocity over the step is the
+        difference to the previous target over dt. Without a call the clamp stays where it is.
+        """
+        if self._clamp is None:
             raise CoilerError("fiber: move_world_clamp needs the end attached to the world (attach_end(-1, -1, ...))")
-        p.changeConstraint(
-            a.constraint_id,
-            jointChildPivot=list(map(float, position_m)),
-            jointChildFrameOrientation=list(map(float, orientation_xyzw)),
-            maxForce=self.model.clamp_max_force_n,
-            physicsClientId=self.client,
-        )
-        object.__setattr__(a, "local_position_m", np.asarray(position_m, dtype=float))
+        self._clamp.move(position_m, orientation_xyzw)
 
     def detach_end(self) -> None:
         """Release the end clamp (no-op when not attached)."""
         if self._attachment is not None:
             p.removeConstraint(self._attachment.constraint_id, physicsClientId=self.client)
             self._attachment = None
+        if self._clamp is not None:
+            self._clamp.remove()
+            self._clamp = None
 
     def match_surface_friction(self, surface_body_id: int, surface_link_index: int = -1) -> None:
         """Set the fiber's Bullet friction so that (fiber x surface) = params.friction for that surface.

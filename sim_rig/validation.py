@@ -217,33 +217,6 @@ def _table(client: int) -> int:
     return body
 
 
-class KinematicHandle:
-    """A driven 'gripper' body that follows a prescribed path exactly (position and velocity reset every step).
-
-    It has a real mass (1 kg, no collision) so the fiber's clamp constraint sees its velocity (a world-pivot
-    constraint that is merely moved lags the path by a few steps) and cannot push it off the path.
-    """
-
-    def __init__(self, client: int, position_m, orientation_xyzw) -> None:
-        self.client = client
-        col = p.createCollisionShape(p.GEOM_SPHERE, radius=0.005, physicsClientId=client)
-        self.body_id = p.createMultiBody(1.0, col, -1, basePosition=list(position_m), baseOrientation=list(orientation_xyzw), physicsClientId=client)
-        p.setCollisionFilterGroupMask(self.body_id, -1, 0, 0, physicsClientId=client)
-        p.changeDynamics(self.body_id, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=client)
-        self.orientation = list(orientation_xyzw)
-        self.mass_kg = 1.0
-
-    def drive(self, position_m, velocity_m_s) -> None:
-        """Put the handle at ``position_m`` moving with ``velocity_m_s`` (world frame); call before every step."""
-        p.resetBasePositionAndOrientation(self.body_id, list(map(float, position_m)), self.orientation, physicsClientId=self.client)
-        p.resetBaseVelocity(self.body_id, list(map(float, velocity_m_s)), [0.0, 0.0, 0.0], physicsClientId=self.client)
-        # cancel gravity for this step (else it falls g dt^2 = 0.17 mm per 240 Hz step and drags the fiber end down)
-        gravity = p.getPhysicsEngineParameters(physicsClientId=self.client)
-        g = (gravity["gravityAccelerationX"], gravity["gravityAccelerationY"], gravity["gravityAccelerationZ"])
-        pos = list(map(float, position_m))
-        p.applyExternalForce(self.body_id, -1, [-self.mass_kg * gi for gi in g], pos, p.WORLD_FRAME, physicsClientId=self.client)
-
-
 def arc_nodes(length_m: float, chord_m: float, n: int, z_m: float) -> np.ndarray:
     """(n, 3) points of a circular arc of arc length ``length_m`` from the origin to (chord_m, 0, z), bulging to -y."""
     from scipy.optimize import brentq
@@ -297,8 +270,8 @@ def drag(
     """Drag the held end ``drag_m`` along +y, then ``compress_m`` along -x (towards the clip), then hold still.
 
     The fiber starts at rest as a flat circular arc (chord 0.75 L along +x, clip at the origin) on a table with
-    gravity, the clip holding position and tangent, the free end clamped (position + orientation) to a
-    `KinematicHandle`. Each leg is a trapezoidal velocity profile (``accel_m_s2``, cruise at ``speed_m_s``) that
+    gravity, the clip holding position and tangent, the free end clamped (position + orientation) to the chain's
+    driven world clamp (``attach_end(-1, -1)`` + ``move_world_clamp``, as the rig drives it). Each leg is a trapezoidal velocity profile (``accel_m_s2``, cruise at ``speed_m_s``) that
     starts and ends at rest, like an arm; an instantaneous velocity jump (infinite acceleration) would make the
     clamp lag by ~0.5 mm for a few steps, since the inflated rotational inertia of the end segment resists it.
     """
@@ -312,11 +285,9 @@ def drag(
         L = params.length_m
         chain = FiberChain(client, fiber, model, params, arc_nodes(L, 0.75 * L, 8 * model.segments, r), dt)
         end0, q0 = chain.end_pose_world()
-        handle = KinematicHandle(client, end0, q0)
-        chain.attach_end(handle.body_id, -1)
+        chain.attach_end(-1, -1)  # the driven world clamp, as the rig uses it
         # settle on the table before the motion starts
         for _ in range(int(0.5 / dt)):
-            handle.drive(end0, (0, 0, 0))
             chain.apply_forces()
             p.stepSimulation(physicsClientId=client)
         t_acc = speed_m_s / accel_m_s2
@@ -352,14 +323,12 @@ def drag(
         for k in range(1, n_steps + 1):
             t = k * dt
             if t <= t1:
-                d, v = leg(t, drag_m)
-                pos, vel = end0 + np.array([0.0, d, 0.0]), (0.0, v, 0.0)
+                pos = end0 + np.array([0.0, leg(t, drag_m)[0], 0.0])
             elif t <= t2:
-                d, v = leg(t - t1, compress_m)
-                pos, vel = end0 + np.array([-d, drag_m, 0.0]), (-v, 0.0, 0.0)
+                pos = end0 + np.array([-leg(t - t1, compress_m)[0], drag_m, 0.0])
             else:
-                pos, vel = end0 + np.array([-compress_m, drag_m, 0.0]), (0.0, 0.0, 0.0)
-            handle.drive(pos, vel)
+                pos = end0 + np.array([-compress_m, drag_m, 0.0])
+            chain.move_world_clamp(pos, q0)  # where the gripper is at the end of this step
             chain.apply_forces()
             p.stepSimulation(physicsClientId=client)
             nodes = chain.node_positions_m()
@@ -407,6 +376,7 @@ class SlideResult:
 
     friction: float
     force_ratio: float
+    direction_deg: float
     push_s: float
     push_displacement_m: float
     accel_m_s2: float  # fitted acceleration while pushed (0 when sticking)
@@ -421,11 +391,21 @@ class SlideResult:
         return asdict(self)
 
 
-def slide(fiber: FiberConfig, model: FiberModelConfig, force_ratio: float, push_s: float = 0.5, piece_segments: int = 2) -> SlideResult:
+def slide(
+    fiber: FiberConfig,
+    model: FiberModelConfig,
+    force_ratio: float,
+    push_s: float = 0.5,
+    piece_segments: int = 2,
+    direction_deg: float = 0.0,
+) -> SlideResult:
     """Coulomb friction of a short free fiber piece (one segment length of ``model``, split in ``piece_segments``).
 
     The piece is a `FiberChain` without a clip (same friction set-up as the rig's fiber) lying along +x on a table
-    of friction 1; a horizontal force proportional to each segment's weight pushes it along +x for ``push_s``.
+    of friction 1; a horizontal force proportional to each segment's weight pushes it for ``push_s`` in the table
+    direction ``direction_deg`` from +x (45 deg checks that friction is isotropic: Bullet's cone friction, the
+    default; with ``enableConeFriction=0`` the pyramid lets a diagonal push of up to sqrt(2) mu m g stick, measured).
+    Displacements, speeds and accelerations are measured along the push direction.
     """
     if not (math.isfinite(force_ratio) and force_ratio >= 0.0):
         raise CoilerError(f"slide: force ratio must be a finite number >= 0, got {force_ratio}")
@@ -447,8 +427,10 @@ def slide(fiber: FiberConfig, model: FiberModelConfig, force_ratio: float, push_
             chain.apply_forces()
             p.stepSimulation(physicsClientId=client)
 
-        def centre() -> np.ndarray:
-            return chain.node_positions_m().mean(axis=0)
+        u = np.array([math.cos(math.radians(direction_deg)), math.sin(math.radians(direction_deg)), 0.0])
+
+        def centre() -> float:
+            return float(chain.node_positions_m().mean(axis=0) @ u)
 
         x0 = centre()
         n_push = int(round(push_s / dt))
@@ -458,23 +440,23 @@ def slide(fiber: FiberConfig, model: FiberModelConfig, force_ratio: float, push_
             starts, rots = chain.segment_frames()
             coms = starts + rots[:, :, 2] * (0.5 * chain.segment_length_m)
             for li, com in zip(links, coms):
-                p.applyExternalForce(chain.body_id, li, [f_seg, 0.0, 0.0], com.tolist(), p.WORLD_FRAME, physicsClientId=client)
+                p.applyExternalForce(chain.body_id, li, (f_seg * u).tolist(), com.tolist(), p.WORLD_FRAME, physicsClientId=client)
             p.stepSimulation(physicsClientId=client)
             ts.append(k * dt)
-            xs.append(centre()[0] - x0[0])
+            xs.append(centre() - x0)
         ts_a, xs_a = np.asarray(ts), np.asarray(xs)
         disp = float(xs_a[-1])
         # x = x0' + v0' t + a t^2 / 2 fitted over the second half of the push (after contact transients)
         half = ts_a > 0.5 * push_s
         accel = 2.0 * float(np.polyfit(ts_a[half], xs_a[half], 2)[0]) if disp > 1e-6 else 0.0
-        v_rel = float(chain.segment_velocities_m_s()[:, 0].mean())
+        v_rel = float((chain.segment_velocities_m_s() @ u).mean())
         # release: coast to rest
-        x_rel = centre()[0]
+        x_rel = centre()
         vs = []
         for k in range(int(round(max(1.0, 3.0 * v_rel / (mu * G_M_S2 + 1e-12)) / dt)) if v_rel > 1e-4 else 0):
             chain.apply_forces()
             p.stepSimulation(physicsClientId=client)
-            vs.append(float(chain.segment_velocities_m_s()[:, 0].mean()))
+            vs.append(float((chain.segment_velocities_m_s() @ u).mean()))
             if vs[-1] < 1e-5:
                 break
         if len(vs) > 4:
@@ -484,10 +466,11 @@ def slide(fiber: FiberConfig, model: FiberModelConfig, force_ratio: float, push_
             decel = -float(np.polyfit(tt[moving], v_a[moving], 1)[0]) if moving.sum() > 3 else math.nan
         else:
             decel = math.nan
-        stop = float(centre()[0] - x_rel)
+        stop = centre() - x_rel
         return SlideResult(
             friction=mu,
             force_ratio=force_ratio,
+            direction_deg=direction_deg,
             push_s=push_s,
             push_displacement_m=disp,
             accel_m_s2=accel,
@@ -509,16 +492,17 @@ class CostResult:
     segments: int
     physics_hz: float
     steps: int
-    ms_per_step: float  # median over blocks of 48 steps
-    ms_per_simulated_s: float  # ms_per_step * physics_hz
-    real_time_factor: float  # simulated time / wall time (fiber only)
-    apply_forces_ms: float  # median share of apply_forces per step
+    ms_per_step: float  # wall time, median over blocks of 48 steps
+    cpu_ms_per_step: float  # process CPU time, median over blocks (robust to other jobs on a shared machine)
+    ms_per_simulated_s: float  # cpu_ms_per_step * physics_hz
+    real_time_factor: float  # simulated time / CPU time (fiber only)
+    apply_forces_ms: float  # median wall time share of apply_forces per step
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
-def step_cost(fiber: FiberConfig, model: FiberModelConfig, seconds: float = 4.0, solver_iterations: int = 10) -> CostResult:
+def step_cost(fiber: FiberConfig, model: FiberModelConfig, seconds: float = 3.0, solver_iterations: int = 10) -> CostResult:
     """Time the fiber's physics while its held end moves over the table in a slow circle (contacts, friction, clamp)."""
     _check_length(fiber)
     params = nominal_params(fiber)
@@ -530,19 +514,18 @@ def step_cost(fiber: FiberConfig, model: FiberModelConfig, seconds: float = 4.0,
         L = params.length_m
         chain = FiberChain(client, fiber, model, params, arc_nodes(L, 0.75 * L, 8 * model.segments, 0.5 * params.diameter_m), dt)
         end0, q0 = chain.end_pose_world()
-        handle = KinematicHandle(client, end0, q0)
-        chain.attach_end(handle.body_id, -1)
+        chain.attach_end(-1, -1)
         n = int(round(seconds / dt))
         block = 48
         radius, w = 0.05, 2.0  # m, rad/s: 0.1 m/s along a circle
-        per_block, per_apply = [], []
+        per_block, per_apply, per_cpu = [], [], []
         t_block = t_apply = 0.0
+        c_block = time.process_time()
         for k in range(1, n + 1):
             t = k * dt
             s = min(1.0, t)  # ease in over the first second
             pos = end0 + s * radius * np.array([math.cos(w * t) - 1.0, math.sin(w * t), 0.0])
-            vel = s * radius * w * np.array([-math.sin(w * t), math.cos(w * t), 0.0])
-            handle.drive(pos, vel)
+            chain.move_world_clamp(pos, q0)
             t0 = time.perf_counter()
             chain.apply_forces()
             t1 = time.perf_counter()
@@ -551,17 +534,22 @@ def step_cost(fiber: FiberConfig, model: FiberModelConfig, seconds: float = 4.0,
             t_block += t2 - t0
             t_apply += t1 - t0
             if k % block == 0:
+                c_now = time.process_time()
+                per_cpu.append((c_now - c_block) / block)  # includes the clamp target's small numpy work per step
                 per_block.append(t_block / block)
                 per_apply.append(t_apply / block)
                 t_block = t_apply = 0.0
+                c_block = time.process_time()
         ms = 1e3 * float(np.median(per_block))
+        cpu = 1e3 * float(np.median(per_cpu))
         return CostResult(
             segments=model.segments,
             physics_hz=model.physics_hz,
             steps=n,
             ms_per_step=ms,
-            ms_per_simulated_s=ms * model.physics_hz,
-            real_time_factor=1e3 / (ms * model.physics_hz),
+            cpu_ms_per_step=cpu,
+            ms_per_simulated_s=cpu * model.physics_hz,
+            real_time_factor=1e3 / (cpu * model.physics_hz),
             apply_forces_ms=1e3 * float(np.median(per_apply)),
         )
     finally:

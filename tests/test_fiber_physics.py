@@ -143,18 +143,27 @@ def test_drag_then_compress_on_table(name):
     assert res.creep_m_s < 5e-4 and res.creep_final_m_s < 5e-4, f"creep {res.creep_m_s * 1e3:.3f} mm/s"
 
 
-def test_segment_sticks_below_mu_m_g():
-    res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=0.9)
+@pytest.mark.parametrize("direction_deg", [0.0, 45.0])
+def test_segment_sticks_below_mu_m_g(direction_deg):
+    res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=0.9, direction_deg=direction_deg)
     assert abs(res.push_displacement_m) < 1e-5
     assert res.release_speed_m_s < 1e-4
 
 
-def test_segment_slides_above_mu_m_g_with_coulomb_deceleration():
-    res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=2.0)
+@pytest.mark.parametrize("direction_deg", [0.0, 45.0])
+def test_segment_slides_above_mu_m_g_with_coulomb_deceleration(direction_deg):
+    res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=2.0, direction_deg=direction_deg)
     mu_g = 0.3 * validation.G_M_S2
     assert res.accel_m_s2 == pytest.approx(mu_g, rel=0.03)  # (2 - 1) mu g
+    assert res.push_displacement_m == pytest.approx(0.5 * mu_g * 0.5**2, rel=0.03)
     assert res.decel_m_s2 == pytest.approx(mu_g, rel=0.03)
     assert res.stop_distance_m == pytest.approx(res.release_speed_m_s**2 / (2 * mu_g), rel=0.03)
+
+
+def test_segment_just_above_mu_m_g_slides_diagonally():
+    """Isotropic (cone) friction: a push of 1.2 mu m g at 45 deg slides (a friction pyramid would hold it)."""
+    res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=1.2, direction_deg=45.0)
+    assert res.push_displacement_m == pytest.approx(0.5 * 0.2 * 0.3 * validation.G_M_S2 * 0.5**2, rel=0.05)
 
 
 def test_effective_friction_with_a_non_unit_surface(client):

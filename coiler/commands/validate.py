@@ -27,6 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hz", type=float, default=None, help="physics rate (Hz) (default: model default)")
     parser.add_argument("--friction", type=float, default=None, help="slide: fiber-table friction coefficient")
     parser.add_argument("--force-ratio", type=float, default=1.5, help="slide: pushing force / (mu m g) (default 1.5)")
+    parser.add_argument("--direction", type=float, default=0.0, help="slide: push direction in the table plane (deg from the piece axis)")
 
 
 def _fiber(args: argparse.Namespace) -> FiberConfig:
@@ -92,4 +93,4 @@ def run(args: argparse.Namespace) -> dict:
         }
     if args.scene == "drag":
         return {"scene": "drag", "fiber": fiber.name, "segments": model.segments, "physics_hz": model.physics_hz, **V.drag(fiber, model).as_dict()}
-    return {"scene": "slide", "fiber": fiber.name, "physics_hz": model.physics_hz, **V.slide(fiber, model, args.force_ratio).as_dict()}
+    return {"scene": "slide", "fiber": fiber.name, "physics_hz": model.physics_hz, **V.slide(fiber, model, args.force_ratio, direction_deg=args.direction).as_dict()}

@@ -1,0 +1,12 @@
+"""Perception: camera frames → the fiber's 13 ordered, tracked keypoints in the table frame.
+
+Modules, each with one job:
+- `camera_model`: pinhole intrinsics/extrinsics, projection, back-projection onto a plane z = const;
+- `calibration`: ChArUco board detection, camera pose by solvePnP, the calibration file (read/write);
+- `detection`: HSV segmentation of the marker beads, sub-pixel centroids, touching-bead split, partial-occlusion flag;
+- `tracking`: ordering from the clip, identity by assignment + arc-length checks, fill-in of hidden markers, status;
+- `sensor`: `MarkerSensor`, the `coiler.interfaces.KeypointSensor` the loop steps;
+- `config`: `PerceptionConfig` (configs/perception.yaml).
+
+Nothing here imports pybullet or sim_rig: the simulated board lives in `sim_rig.board`.
+"""

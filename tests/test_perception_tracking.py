@@ -197,3 +197,14 @@ def test_long_hidden_stretch_between_known_markers_stays_degraded_but_an_extrapo
         c = anchored.update(truth[keep_tail], np.ones(len(keep_tail)), end_xy_m=truth[-1])
     assert c.status == SensorStatus.DEGRADED and c.confidence[-1] == 0.0
     np.testing.assert_allclose(c.positions_m, truth, atol=1e-6)
+
+
+@pytest.mark.parametrize("radius_m", [0.09, 0.07])
+def test_initial_ordering_of_a_coil_that_overlaps_itself(radius_m):
+    """A coil of 350–450° (the later markers lie beside the first ones) is ordered from the clip on the first frame."""
+    rng = np.random.default_rng(8)
+    truth = fiber_chain(N, S, np.arange(N - 1) * S / radius_m)
+    det, _ = _shuffled(truth, rng)
+    res = _tracker().update(det, np.ones(N))
+    assert res.status == SensorStatus.OK
+    np.testing.assert_allclose(res.positions_m, truth, atol=0.002)

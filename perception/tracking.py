@@ -17,21 +17,20 @@ the gap — so a stretch that bends while hidden stays attached at both ends. Mo
 than last frame's estimate keeps the noise from accumulating. That memory is exact while the two sides move
 as one rigid body; when they have turned or closed up relative to each other since (the arm passing over a
 fiber it is dragging), the hidden part has bent, and the cubic Hermite curve through the known neighbours
-is the better guess. `interior_fill: auto` weighs the two by
-exp(−(Δθ/θ₀ + Δc/c₀)²), Δθ the relative turn of the two sides and Δc the change of the gap's chord (in
-spacings); measured on the rig bench (seed 0, arm over markers 6–7 for 66 frames) the fill-in median error
-was memory 5.3 mm, Hermite 2.2 mm.
+is the better guess. `interior_fill: auto` weighs the two by exp(−(Δθ/θ₀ + Δc/c₀)²), Δθ the relative turn of
+the two sides and Δc the change of the gap's chord (in spacings); measured on the rig bench (seed 0, arm over
+markers 6–7 for 66 frames) the fill-in median error was memory 5.3 mm, Hermite 2.2 mm, auto 2.2 mm.
 A hidden stretch at the gripper end without a gripper anchor is moved with the last seen markers
 (`end_fill: rigid`; continued straight along the last seen tangent if it was never measured) or extrapolated
-with its decaying velocity (`velocity`). All are then projected onto the
-chain constraints |p_k − p_{k±1}| ≤ s. Filled-in markers carry confidence 0.
+with its decaying velocity (`velocity`). All are then projected onto the chain constraints |p_k − p_{k±1}| ≤ s.
+Filled-in markers carry confidence 0.
 
 Status: ``ok`` — every marker is seen or anchored (marker 0 at the clip; the last one at the gripper when its
 position is given); ``degraded`` — some are filled in or only partly visible; ``lost`` — too few seen, a gap longer
 than ``max_gap``, an unanchored end stretch of more than ``max_unanchored_tail`` markers extrapolated for more than
-``max_hidden_frames``, or no ordering possible. (A single last marker hidden under the gripper without a gripper
-anchor stays ``degraded``: it is within one arc spacing of a seen marker, moved rigidly with its neighbours.) A hidden stretch between known markers stays ``degraded`` however long it lasts: its fill-in is
-bounded by the known markers on both sides and the arc length.
+``max_hidden_frames``, or no ordering possible. A single last marker hidden under the gripper without a gripper
+anchor stays ``degraded`` (it is within one arc spacing of a seen marker), and so does a hidden stretch between
+known markers however long it lasts: its fill-in is bounded by the known markers on both sides and the arc length.
 
 Initialisation (first frame, after `reset`, or after the track was lost for too long): the chain is grown from
 the clip — the clip position is an input, known from the cell — to the nearest unused detection at about the
@@ -284,6 +283,8 @@ class MarkerTracker:
         cfg = self.cfg
         pred = self._pos + cfg.velocity_gain * self._vel
         pred[0] = self._pos[0] if self._hidden_for[0] == 0 else self.clip_xy_m
+        if self._end_anchor is not None:
+            pred[n - 1] = self._end_anchor  # the gripper holds it: better than extrapolating
         speed = np.linalg.norm(self._vel, axis=1)
         gate = np.minimum(cfg.gate_m + cfg.gate_speed_gain * speed, cfg.gate_max_m)
         for k, j in self._match(pts, pred, gate, np.arange(n), np.arange(m)).items():

@@ -251,16 +251,6 @@ def resample_polyline(nodes_m: np.ndarray, length_m: float, segments: int) -> np
     return out
 
 
-def _rotvec_of_matrix(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) of a rotation matrix (angle < pi)."""
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = float(np.linalg.norm(w))
-    c = 0.5 * (float(np.trace(R)) - 1.0)
-    if s < 1e-12:
-        return w
-    return w * (math.atan2(s, c) / s)
-
-
 @dataclass(frozen=True)
 class _Attachment:
     constraint_id: int
@@ -273,44 +263,62 @@ class _WorldClamp:
     """A driven 'gripper' body holding the fiber end for ``attach_end(-1, -1)`` (the world / a kinematic arm).
 
     A constraint to a world point that is merely moved (`changeConstraint(jointChildPivot=...)`) lags the path: the
-    solver sees no velocity, and at 0.1 m/s the end trails ~1.7 mm (4 steps, measured). Instead the clamp is a 1 kg
-    body without collision, reset every step to where it should be now and given the velocity that brings it to the
-    next target at the end of the step, so the constraint solves against the real motion (0.04 mm during a drag).
-    Gravity on it is cancelled with an external force each step.
+    solver sees no velocity, and at 0.1 m/s the end trails ~1.7 mm (4 steps, measured). Instead the clamp is a
+    10 kg body (10 kg m^2) without collision, reset every step to where it should be now and given the velocity
+    that brings it to the next target at the end of the step, so the constraint solves against the real motion
+    (0.03 mm during a drag, 0.06 deg while yawing at 0.5 rad/s). Gravity on it is cancelled each step.
     """
+
+    MASS_KG = 10.0
+    INERTIA_KG_M2 = 10.0
 
     def __init__(self, client: int, position_m: np.ndarray, orientation_xyzw: np.ndarray, dt_s: float) -> None:
         self.client = client
         self.dt_s = dt_s
         col = p.createCollisionShape(p.GEOM_SPHERE, radius=0.005, physicsClientId=client)  # inertia (no NaN), no contact
         self.body_id = p.createMultiBody(
-            1.0, col, -1, basePosition=list(map(float, position_m)), baseOrientation=list(map(float, orientation_xyzw)), physicsClientId=client
+            self.MASS_KG, col, -1, basePosition=list(map(float, position_m)), baseOrientation=list(map(float, orientation_xyzw)), physicsClientId=client
         )
         p.setCollisionFilterGroupMask(self.body_id, -1, 0, 0, physicsClientId=client)
+        # heavy and with a large rotational inertia: the fiber's reaction must not turn it within a step (with the
+        # sphere's own 1e-5 kg m^2 the end lagged a yawing clamp by 0.7 deg, measured)
+        p.changeDynamics(self.body_id, -1, mass=self.MASS_KG, localInertiaDiagonal=[self.INERTIA_KG_M2] * 3, physicsClientId=client)
         p.changeDynamics(self.body_id, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=client)
         g = p.getPhysicsEngineParameters(physicsClientId=client)
-        self.anti_gravity_n = [-g["gravityAccelerationX"], -g["gravityAccelerationY"], -g["gravityAccelerationZ"]]
-        self.pose_p = np.asarray(position_m, dtype=float).copy()
-        self.pose_R = _quat_to_matrix(np.asarray(orientation_xyzw, dtype=float))
-        self.pose_q = list(map(float, orientation_xyzw))
-        self.target_p = self.pose_p.copy()
-        self.target_R = self.pose_R.copy()
+        self.anti_gravity_n = [-self.MASS_KG * g["gravityAccelerationX"], -self.MASS_KG * g["gravityAccelerationY"], -self.MASS_KG * g["gravityAccelerationZ"]]
+        self.pose_p = [float(x) for x in position_m]
+        self.pose_q = [float(x) for x in orientation_xyzw]
+        self.target_p = self.pose_p
         self.target_q = self.pose_q
 
     def move(self, position_m, orientation_xyzw) -> None:
-        self.target_p = np.asarray(position_m, dtype=float)
-        self.target_q = list(map(float, orientation_xyzw))
-        self.target_R = _quat_to_matrix(np.asarray(self.target_q))
+        self.target_p = [float(x) for x in position_m]
+        self.target_q = [float(x) for x in orientation_xyzw]
 
     def drive(self) -> None:
-        """Before a step: put the body at its pose with the velocity that reaches the target in one step."""
+        """Before a step: put the body at its pose with the velocity that reaches the target in one step.
+
+        Plain floats (called every physics step): v = (target - pose) / dt; w = rotation vector of
+        q_target * conj(q_pose) (world frame) / dt.
+        """
         c = self.client
-        v = (self.target_p - self.pose_p) / self.dt_s
-        w = _rotvec_of_matrix(self.target_R @ self.pose_R.T) / self.dt_s
-        p.resetBasePositionAndOrientation(self.body_id, self.pose_p.tolist(), self.pose_q, physicsClientId=c)
-        p.resetBaseVelocity(self.body_id, v.tolist(), w.tolist(), physicsClientId=c)
-        p.applyExternalForce(self.body_id, -1, self.anti_gravity_n, self.pose_p.tolist(), p.WORLD_FRAME, physicsClientId=c)
-        self.pose_p, self.pose_R, self.pose_q = self.target_p, self.target_R, self.target_q
+        inv_dt = 1.0 / self.dt_s
+        pp, tp = self.pose_p, self.target_p
+        v = [(tp[0] - pp[0]) * inv_dt, (tp[1] - pp[1]) * inv_dt, (tp[2] - pp[2]) * inv_dt]
+        bx, by, bz, bw = -self.pose_q[0], -self.pose_q[1], -self.pose_q[2], self.pose_q[3]
+        ax, ay, az, aw = self.target_q
+        rx = aw * bx + ax * bw + ay * bz - az * by
+        ry = aw * by - ax * bz + ay * bw + az * bx
+        rz = aw * bz + ax * by - ay * bx + az * bw
+        rw = aw * bw - ax * bx - ay * by - az * bz
+        if rw < 0.0:
+            rx, ry, rz, rw = -rx, -ry, -rz, -rw
+        sn = math.sqrt(rx * rx + ry * ry + rz * rz)
+        k = (2.0 * math.atan2(sn, rw) / sn if sn > 1e-12 else 2.0) * inv_dt
+        p.resetBasePositionAndOrientation(self.body_id, pp, self.pose_q, physicsClientId=c)
+        p.resetBaseVelocity(self.body_id, v, [rx * k, ry * k, rz * k], physicsClientId=c)
+        p.applyExternalForce(self.body_id, -1, self.anti_gravity_n, pp, p.WORLD_FRAME, physicsClientId=c)
+        self.pose_p, self.pose_q = tp, self.target_q
 
     def position_m(self) -> np.ndarray:
         return np.asarray(p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[0])
@@ -562,14 +570,14 @@ class FiberChain:
         link states); that call returns empty tuples from joint index 31 up (FACTS.md), hence segments <= 31.
         """
         js = p.getJointStatesMultiDof(self.body_id, self._joints, physicsClientId=self.client)
-        a = np.array([j[0] + j[1] for j in js], dtype=float)
-        q, w_rel = a[:, :4], a[:, 4:7]
-        # rotation vector (axis identical in parent and child coordinates), z = twist about the child's axis
-        qw = q[:, 3]
-        v = q[:, :3] * np.where(qw < 0.0, -1.0, 1.0)[:, None]
+        a = np.array([j[0] + j[1] for j in js], dtype=float)  # (n, 7): quaternion xyzw, relative angular velocity
+        v = a[:, :3]
+        qw = a[:, 3]
+        # rotation vector = v * 2 atan2(|v|, |w|) / |v| * sign(w) (the shorter rotation); axis z = twist (child axis)
         sn = np.sqrt(np.einsum("ij,ij->i", v, v))
-        scale = np.where(sn > 1e-12, 2.0 * np.arctan2(sn, np.abs(qw)) / np.maximum(sn, 1e-300), 2.0)
-        return -(self._k3 * (v * scale[:, None]) + self._c3 * w_rel)
+        scale = np.arctan2(sn, np.abs(qw))
+        scale *= np.copysign(2.0, qw) / (sn + 1e-300)
+        return -(self._k3 * v * scale[:, None] + self._c3 * a[:, 4:7])
 
     def apply_forces(self) -> None:
         """Compute and set the joint torques for the next `p.stepSimulation` (Bullet clears them after each step).
@@ -581,7 +589,7 @@ class FiberChain:
         if not self._joints:
             return
         tau = self.joint_torques()
-        if not np.all(np.isfinite(tau)):
+        if not math.isfinite(float(tau.sum())):
             tau = np.where(np.isfinite(tau), tau, 0.0)
         p.setJointMotorControlMultiDofArray(self.body_id, self._joints, p.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=self.client)
 

@@ -207,3 +207,33 @@ def test_validate_command_prints_json_and_rejects_bad_input(capsys):
         assert cli.main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert fragment in err and len(err.splitlines()) == 1
+
+
+def test_world_clamp_follows_a_yawing_gripper(client):
+    """The driven clamp (attach_end(-1, -1) + move_world_clamp) carries the end's position and orientation."""
+    dt = 1 / 240
+    p.setTimeStep(dt, physicsClientId=client)
+    p.setGravity(0, 0, -validation.G_M_S2, physicsClientId=client)
+    plane = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client), physicsClientId=client)
+    fiber = _fiber()
+    nodes = validation.arc_nodes(0.6, 0.45, 200, 5e-4)
+    chain = FiberChain(client, fiber, FiberModelConfig(), nominal_params(fiber), nodes, dt)
+    chain.match_surface_friction(plane)
+    end0, q0 = chain.end_pose_world()
+    chain.attach_end(-1, -1)
+    rate = 0.5  # rad/s about the vertical through the end, for 1 s, while moving 5 cm along +y
+    worst_gap, worst_angle = 0.0, 0.0
+    for k in range(1, 241):
+        t = k * dt
+        yaw = p.getQuaternionFromEuler([0, 0, rate * t], physicsClientId=client)
+        q = p.multiplyTransforms([0, 0, 0], yaw, [0, 0, 0], q0.tolist(), physicsClientId=client)[1]
+        chain.move_world_clamp(end0 + [0, 0.05 * t, 0], q)
+        chain.apply_forces()
+        p.stepSimulation(physicsClientId=client)
+        end, qe = chain.end_pose_world()
+        worst_gap = max(worst_gap, float(np.linalg.norm(end - (end0 + [0, 0.05 * t, 0]))))
+        dq = p.getDifferenceQuaternion(qe.tolist(), q, physicsClientId=client)
+        worst_angle = max(worst_angle, 2 * np.arccos(min(1.0, abs(dq[3]))))
+    assert worst_gap < 1e-4
+    assert worst_angle < np.radians(0.5)
+    assert chain.attachment_error_m() < 1e-4

@@ -161,6 +161,10 @@ class MarkerTracker:
         conf = np.where(seen, weights[np.maximum(assign, 0)], 0.0)
         if self.cfg.trust_clip and seen[0]:  # clamped: the bead is where the clip is (the clip block may hide part of it)
             pos[0], conf[0] = self.clip_xy_m, 1.0
+        last = self.n - 1
+        if self._end_anchor is not None and seen[last] and conf[last] < 1.0:
+            # the last bead partly under the gripper: its centroid is biased; lean on the kinematics by the hidden share
+            pos[last] = conf[last] * pos[last] + (1.0 - conf[last]) * self._end_anchor
         # state update
         if prev is not None:
             new_vel = pos - prev

@@ -208,3 +208,17 @@ def test_initial_ordering_of_a_coil_that_overlaps_itself(radius_m):
     res = _tracker().update(det, np.ones(N))
     assert res.status == SensorStatus.OK
     np.testing.assert_allclose(res.positions_m, truth, atol=0.002)
+
+
+def test_partly_hidden_last_bead_leans_on_the_gripper_position():
+    """A half-visible last bead (weight 0.5) whose centroid is biased by 2 mm: halfway to the gripper's position."""
+    truth = wavy_fiber(N, S, 0.3, 0.0)
+    tr = _tracker()
+    tr.update(truth, np.ones(N), end_xy_m=truth[-1])
+    det = truth.copy()
+    det[-1] += [0.002, 0.0]
+    w = np.ones(N)
+    w[-1] = 0.5
+    res = tr.update(det, w, end_xy_m=truth[-1])
+    np.testing.assert_allclose(res.positions_m[-1], truth[-1] + [0.001, 0.0], atol=1e-9)
+    assert res.confidence[-1] == 0.5 and res.status == SensorStatus.DEGRADED

@@ -151,7 +151,7 @@ class CoilingLoop:
         self.clock.start()
         for k in range(n_ticks):
             events: list[str] = []
-            t = k * self.period_s  # the fixed tick grid (drift-free; the rig clock agrees to float round-off)
+            t = round(k * self.period_s, 9)  # the fixed tick grid (drift-free; the rig clock agrees to float round-off)
             js = self.rig.joint_state()
             g_pos, g_yaw = self.gripper_pose(js.positions_rad)
             c0 = time.perf_counter()

@@ -25,6 +25,8 @@ from coiler.run_folder import VideoWriter, make_run_dir, write_plots, write_summ
 from coiler.tasks import Task
 from coiler.types import ControlTarget
 
+SETTLED_M = 1e-3  # a trial ends early when the error, within tolerance, changed less than this over the hold time
+
 CONTROLLERS: dict[str, str] = {
     "pignn": "Ours: PIGNN predictor + MPC",
     "no_physics": "Ours (w/o physical): the same network trained without the physics loss + MPC",
@@ -101,6 +103,11 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     from perception.sensor import MarkerSensor
     from sim_rig.rig import SimRig, load_rig_config
 
+    import torch
+
+    # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (FACTS.md; measured
+    # here: 670 ms median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
+    torch.set_num_threads(1)
     cfg = task.config
     n_u = 3 if cfg.dimension == 2 else 6
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_u)
@@ -141,8 +148,11 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         tol = cfg.tolerance_m
 
         def stop_when(ticks: list[TickRecord]) -> bool:
+            """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
             tail = ticks[-hold_ticks - 1:]
-            return len(tail) > hold_ticks and all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail)
+            if len(tail) <= hold_ticks or not all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail):
+                return False
+            return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
 
         last_frame: list = []
 

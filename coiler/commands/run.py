@@ -7,6 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from coiler.errors import UnknownNameError
 from coiler.tasks import load_task
 from coiler.trial import CONTROLLERS, TrialOptions, run_trial
 
@@ -33,6 +34,8 @@ def _progress(rec) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
+    if args.controller not in CONTROLLERS:
+        raise UnknownNameError(f"unknown controller '{args.controller}': expected one of {', '.join(CONTROLLERS)}")
     task = load_task(args.task)
     opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
                         runs_root=args.runs, duration_s=args.duration, model_path=args.model,

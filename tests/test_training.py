@@ -42,6 +42,13 @@ def test_alpha_beta_logged_and_deterministic(data, tmp_path):
         assert torch.equal(pa, pb)
 
 
+def test_pignn_is_selected_among_physics_epochs(data, tmp_path):
+    cfg = _tiny(epochs=3)
+    tc = cfg.training.model_copy(update={"physics": cfg.training.physics.model_copy(update={"warmup_epochs": 2})})
+    res = train(read_dataset(data), cfg.model_copy(update={"training": tc}), tmp_path, progress=False)
+    assert res.best_epoch == 3 and [e["physics"] for e in res.log] == [False, False, True]
+
+
 def test_network_learns(data, tmp_path):
     from coiler.predictor.baselines import Stay
     from coiler.predictor.dataset import windows

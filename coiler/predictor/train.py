@@ -9,7 +9,9 @@ same network, data, seed and schedule with the physics term off.
 
 Input noise (Learning to Simulate): a random walk over the history with std ``noise_std_m`` at the last
 state; the target is the observed X(t+1), so the network learns to correct its own drift.
-Early stopping on the validation split's mean 1..H-step rollout error; the best weights are kept.
+Early stopping on the validation split's mean 1..H-step rollout error; the best weights are kept — for the
+physics-informed variant only among epochs trained with the physics term (else the warm-up weights, i.e. a
+network that never saw Loss_p, could be shipped as the PIGNN).
 """
 
 from __future__ import annotations
@@ -214,10 +216,16 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
             if progress:
                 extra = f" α {entry['alpha']:.3f} β {entry['beta']:.3f} Lp {entry['loss_p']:.3g}" if use_phys else ""
                 print(f"{name} epoch {epoch + 1}: Ld {entry['loss_d']:.4g}{extra} val {val_cm:.3f} cm", file=sys.stderr)
+            # With physics on, only physics-trained epochs compete (the warm-up is pre-training, not a candidate),
+            # and patience counts from the first of them.
+            if tc.physics.enabled and not use_phys:
+                continue
             if val_cm < best[0] - 1e-6:
                 best = (val_cm, epoch + 1, copy.deepcopy(model.state_dict()))
-            elif epoch + 1 - best[1] >= tc.patience:
+            elif epoch + 1 - max(best[1], tc.physics.warmup_epochs if tc.physics.enabled else 0) >= tc.patience:
                 break
+        if best[2] is None:  # every epoch was warm-up: keep the last weights
+            best = (val_cm, epochs_run, copy.deepcopy(model.state_dict()))
         model.load_state_dict(best[2])
         model.eval()
         seconds = time.perf_counter() - t0

@@ -180,3 +180,15 @@ def test_rendered_sequence_keeps_identities_while_a_box_sweeps_over_three_marker
                 assert 2 <= int((~seen).sum()) <= 3 and kp.status == SensorStatus.DEGRADED, (t, np.nonzero(~seen)[0])
     finally:
         sc.close()
+
+
+def test_camera_noise_does_not_break_detection(scene):
+    """Pixel noise (σ = 12 grey levels, a poor camera) leaves the detections and their accuracy as they were."""
+    truth = wavy_fiber(13, SPACING_M, 0.35, 1.3)
+    scene.move_beads(np.column_stack([truth, np.full(13, BEAD_Z_M)]))
+    rgb, depth = scene.render()
+    noisy = np.clip(rgb + np.random.default_rng(0).normal(0.0, 12.0, rgb.shape), 0, 255).astype(np.uint8)
+    kp = _sensor().step(Frame(noisy, depth, 0.0))
+    assert kp.status == SensorStatus.OK
+    err_mm = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
+    assert np.median(err_mm) < 0.8 and err_mm.max() < 2.0, err_mm.round(2)

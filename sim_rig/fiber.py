@@ -17,11 +17,24 @@ S equal segments of length l = L/S:
 - The segments of a 1 mm fiber weigh milligrams; their rotational inertia (~1e-9 kg m^2) against k ~ 5e-3 N m/rad
   gives joint frequencies of ~2000 rad/s, far beyond what explicit torques at a few hundred Hz can integrate. The
   rotational inertia of every segment is therefore inflated until a single joint's sqrt(k/I) * dt equals
-  `FiberModelConfig.joint_omega_dt` (0.125, i.e. the measured-stable 16 k / (0.5/dt)^2 recipe of FACTS.md), and the
-  joints are damped with c = zeta * 2 sqrt(k I_eff) (zeta = the fiber's damping_ratio * damping_scale). Statics
-  (equilibria, sag, cantilever) are untouched by the inflation; the dynamics become slower and more damped
-  (rotary inertia dominates), which for a fiber dragged slowly over a table with friction is the regime that matters.
+  `FiberModelConfig.joint_omega_dt` (0.125, i.e. the measured-stable 16 k / (0.5/dt)^2 recipe of FACTS.md; 0.25
+  blew up in the drag test), and the joints are damped with c = zeta * 2 sqrt(k I_eff), zeta = the fiber's
+  damping_ratio (x damping_scale) x `joint_damping_gain` (0.3: less creep at rest, see the field). Statics
+  (equilibria, sag, cantilever) are untouched by the inflation; the dynamics become slower (rotary inertia
+  dominates), which for a fiber dragged slowly over a table with friction is the regime that matters.
 - Translational mass is the real rho*A*l per segment, so gravity and Coulomb friction (mu*m*g) are exact.
+
+Segments and rate (defaults S = 24, 240 Hz), chosen by `sim_rig.validation` (measured, see the README notes):
+statics are converged at any S >= 12 (cantilever within 0.1 % of L, sag within 0.25 % of L, vs the elastica); the
+dynamics are not: against a fine chain (S = 30 at 960 Hz) in the 30 cm drag + 20 cm compression, the largest marker
+error is 9-13 mm at S = 12, 4.6-6.4 mm at S = 16, 2.3-3.2 mm at S = 20, 1.0-1.7 mm at S = 24 (240 Hz) and
+1.8-2.6 mm at S = 24 and 120 Hz; the rate matters less than S, but at 120 Hz (4x more inflation) the 1.0 m fiber
+crept after stopping at up to 0.45 mm/s. S is capped at 31 by PyBullet's multi-DOF joint API. The cost is
+dominated by Bullet's contacts (~2 per capsule, Jacobians through the chain: ~S^2), not by the torques here.
+
+World settings the fiber relies on (the rig owns the world): Bullet's default cone friction (with
+``enableConeFriction=0`` a diagonal push of 1.2 mu m g sticks, measured), ~10 solver iterations, a fixed time step
+equal to ``physics_dt_s``. Marker beads are separate visual bodies: call `sync_visuals()` before rendering.
 
 Friction: Bullet multiplies the two bodies' lateral friction coefficients. The fiber's links get
 mu / mu_surface, where mu_surface is the surface's coefficient (1.0 by default; `match_surface_friction` reads

@@ -1,7 +1,8 @@
 """`coiler validate <scene>`: run a fiber physics validation scene of the rig and print what it measured.
 
 Scenes (sim_rig.validation): ``cantilever`` (tip-loaded clamped rod vs the large-deflection elastica), ``sag``
-(self-weight), ``drag`` (held end dragged and pushed over the table), ``slide`` (Coulomb stick/slip of one segment).
+(self-weight), ``drag`` (held end dragged and pushed over the table), ``slide`` (Coulomb stick/slip of one segment),
+``cost`` (CPU time of the fiber physics per step while its end circles over the table).
 The fiber material comes from ``--fiber`` (a name under configs/fibers or a YAML path); ``--length`` overrides its
 length. Figures in SI units; with --json one JSON object is the last stdout line.
 """
@@ -15,7 +16,7 @@ from coiler.config import load_named, validate
 from coiler.errors import ConfigError
 from coiler.schemas import FiberConfig
 
-SCENES = ("cantilever", "sag", "drag", "slide")
+SCENES = ("cantilever", "sag", "drag", "slide", "cost")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -93,4 +94,6 @@ def run(args: argparse.Namespace) -> dict:
         }
     if args.scene == "drag":
         return {"scene": "drag", "fiber": fiber.name, "segments": model.segments, "physics_hz": model.physics_hz, **V.drag(fiber, model).as_dict()}
+    if args.scene == "cost":
+        return {"scene": "cost", "fiber": fiber.name, "collision": model.collision, **V.step_cost(fiber, model).as_dict()}
     return {"scene": "slide", "fiber": fiber.name, "physics_hz": model.physics_hz, **V.slide(fiber, model, args.force_ratio, direction_deg=args.direction).as_dict()}

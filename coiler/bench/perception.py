@@ -12,7 +12,8 @@ Figures (errors in the table plane, xy, mm):
 - ``ordering_errors``: (frame, marker) pairs, marker seen, whose estimate is nearer another marker's truth than its own
   and more than a bead radius from its own (an identity swap or a spurious blob taken as a marker; two beads lying on
   top of each other at a crossing are not told apart by nearness and are not counted).
-- ``occluded_frames``: frames with at least one hidden marker (status degraded), ``lost_frames``: status lost.
+- ``occluded_frames``: frames with at least one hidden marker (confidence 0); ``degraded_frames`` / ``lost_frames``:
+  frames with that status (degraded also counts partly hidden beads).
 - ``ms_per_frame_median`` / ``ms_per_frame_p95``: wall time of `step` (detection + tracking) per frame.
 """
 
@@ -137,7 +138,7 @@ def run(args: argparse.Namespace) -> dict:
         twist_of = _WaypointTwist(np.random.default_rng(args.seed), args.speed, args.segment_s, clip_xy, fiber.length_m)
 
         all_err, seen_err, filled_err, step_ms = [], [], [], []
-        ordering_errors = occluded = lost = refused = 0
+        ordering_errors = occluded = lost = degraded = refused = 0
         hidden_counts = np.zeros(fiber.n_markers, dtype=int)
         for k in range(args.frames):
             frame = rig.capture()
@@ -150,6 +151,7 @@ def run(args: argparse.Namespace) -> dict:
             if kp.status == SensorStatus.LOST:
                 lost += 1
             else:
+                degraded += int(kp.status == SensorStatus.DEGRADED)
                 err = np.linalg.norm(kp.positions_m[:, :2] - truth, axis=1) * 1e3
                 seen = kp.confidence > 0
                 all_err.extend(err.tolist())
@@ -186,6 +188,7 @@ def run(args: argparse.Namespace) -> dict:
         "filled_p95_error_mm": round(_percentile(filled_err, 95), 3),
         "ordering_errors": ordering_errors,
         "occluded_frames": occluded,
+        "degraded_frames": degraded,
         "lost_frames": lost,
         "hidden_marker_frames": hidden_counts.tolist(),
         "ms_per_frame_median": round(_percentile(step_ms, 50), 3),

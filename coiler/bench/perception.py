@@ -14,7 +14,8 @@ Figures (errors in the table plane, xy, mm):
   top of each other at a crossing are not told apart by nearness and are not counted).
 - ``occluded_frames``: frames with at least one hidden marker (confidence 0); ``degraded_frames`` / ``lost_frames``:
   frames with that status (degraded also counts partly hidden beads).
-- ``ms_per_frame_median`` / ``ms_per_frame_p95``: wall time of `step` (detection + tracking) per frame.
+- ``ms_per_frame_median`` / ``ms_per_frame_p95``: wall time of `step` (detection + tracking) per frame; the
+  ``cpu_ms_*`` twins are the thread's CPU time, which other load on the machine does not inflate.
 """
 
 from __future__ import annotations
@@ -137,16 +138,17 @@ def run(args: argparse.Namespace) -> dict:
         home = rig.tcp_pose().position_m[:2].copy()
         twist_of = _WaypointTwist(np.random.default_rng(args.seed), args.speed, args.segment_s, clip_xy, fiber.length_m)
 
-        all_err, seen_err, filled_err, step_ms = [], [], [], []
+        all_err, seen_err, filled_err, step_ms, cpu_ms = [], [], [], [], []
         ordering_errors = occluded = lost = degraded = refused = 0
         hidden_counts = np.zeros(fiber.n_markers, dtype=int)
         for k in range(args.frames):
             frame = rig.capture()
             # the gripper holds the fiber's end: its xy from joint state + forward kinematics, as the loop has it
             hint = None if args.no_gripper_hint else kinematics.tcp_pose(rig.joint_state().positions_rad)[:2, 3]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             kp = sensor.step(frame, hint)
             step_ms.append((time.perf_counter() - t0) * 1e3)
+            cpu_ms.append((time.thread_time() - c0) * 1e3)
             truth = rig.truth().keypoints_m[:, :2]
             if kp.status == SensorStatus.LOST:
                 lost += 1
@@ -193,6 +195,8 @@ def run(args: argparse.Namespace) -> dict:
         "hidden_marker_frames": hidden_counts.tolist(),
         "ms_per_frame_median": round(_percentile(step_ms, 50), 3),
         "ms_per_frame_p95": round(_percentile(step_ms, 95), 3),
+        "cpu_ms_per_frame_median": round(_percentile(cpu_ms, 50), 3),
+        "cpu_ms_per_frame_p95": round(_percentile(cpu_ms, 95), 3),
         "refused_commands": refused,
         "final_gripper_offset_m": round(gripper_travel_m, 4),
         **calib_figures,

@@ -30,6 +30,14 @@ Discretisation (keypoints at equal arc length; h = mean keypoint spacing observe
 - units: every term is a force per length (N/m); the residual is normalised by the weight per length
   ρA·g, the axial residual is the strain change divided by ``strain_ref`` (1 %, the keypoint-noise level).
 Loss_p = mean(‖R/(ρAg)‖²) + w_axial·mean((Δε/ε_ref)²)  (eq 12 with the above residual).
+
+Measured consistency of this prior (mean ‖R/(ρAg)‖² on consecutive *true* keypoints, nominal EI and μ,
+`coiler.predictor.physics_loss.rod_residual`): the synthetic rod 0.02; the PyBullet rig 13–17 (0.04 only
+if EI is scaled by 0.03, i.e. at marker resolution the rig's shapes are not friction-balanced nominal
+elastica: its capsule chain, inflated inertia and creep differ). On perceived keypoints (0.5 mm noise)
+the residual is ~70–85, dominated by the noise amplified by the 4th difference (≈ 8.4·σ/h⁴·EI ≈ 9 ρAg
+per node at h = 5 cm): the physics term therefore mainly asks the network for a denoised, physically
+consistent predicted shape. See coiler/models/MODELS.md for what it did to the errors.
 """
 
 from __future__ import annotations

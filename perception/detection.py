@@ -100,34 +100,42 @@ class MarkerDetector:
         has_depth = depth_m is not None and depth_m.shape == mask.shape
         cfg = self.cfg
         exp = self.expected_area_px
+        # per-blob pixel groups: sort the mask pixels by label once; reduceat gives per-blob extrema
+        order = np.argsort(lab, kind="stable")
+        xs_s, ys_s, lab_s = xs[order], ys[order], lab[order]
+        starts = np.searchsorted(lab_s, np.arange(n))
+        if has_depth:
+            d_s = depth_m[ys_s, xs_s]
+            d_min_all = np.minimum.reduceat(d_s, starts[1:]) if n > 1 else np.zeros(0)
+            x_lo, x_hi = np.minimum.reduceat(xs_s, starts[1:]), np.maximum.reduceat(xs_s, starts[1:])
+            y_lo, y_hi = np.minimum.reduceat(ys_s, starts[1:]), np.maximum.reduceat(ys_s, starts[1:])
+        h, w = mask.shape
         uv, areas, weight, depth = [], [], [], []
         for i in range(1, n):
             a = area[i]
             if a < cfg.min_area_px or a > cfg.max_area_px:
                 continue
             k = int(round(a / exp)) if a > cfg.merge_area_fraction * exp else 1
-            sel = None
             if k <= 1:
                 parts = [(cu[i], cv[i], a)]
             else:
-                sel = lab == i
-                parts = [(px.mean(), py.mean(), float(len(px))) for px, py in _split_blob(ys[sel], xs[sel], k)]
+                sl = slice(starts[i], starts[i] + int(a))
+                parts = [(px.mean(), py.mean(), float(len(px))) for px, py in _split_blob(ys_s[sl], xs_s[sl], k)]
             d_min = np.nan
             occluded = False
             if has_depth:
-                sel = lab == i if sel is None else sel
-                bx, by = xs[sel], ys[sel]
-                d_min = float(np.min(depth_m[by, bx]))
+                j = i - 1
+                d_min = float(d_min_all[j])
                 # something nearer the camera right next to the bead (the arm) hides part of it: centroid biased
                 r = 2
-                x0, x1 = max(int(bx.min()) - r, 0), min(int(bx.max()) + r + 1, mask.shape[1])
-                y0, y1 = max(int(by.min()) - r, 0), min(int(by.max()) + r + 1, mask.shape[0])
-                occluded = bool(np.any(depth_m[y0:y1, x0:x1] < d_min - cfg.occluder_margin_m))
+                x0, x1 = max(int(x_lo[j]) - r, 0), min(int(x_hi[j]) + r + 1, w)
+                y0, y1 = max(int(y_lo[j]) - r, 0), min(int(y_hi[j]) + r + 1, h)
+                occluded = bool(depth_m[y0:y1, x0:x1].min() < d_min - cfg.occluder_margin_m)
             for u, v, pa in parts:
                 uv.append((u, v))
                 areas.append(pa)
-                w = min(1.0, pa / exp) if pa < cfg.partial_area_fraction * exp else 1.0
-                weight.append(min(w, cfg.occluded_weight) if occluded else w)
+                wgt = min(1.0, pa / exp) if pa < cfg.partial_area_fraction * exp else 1.0
+                weight.append(min(wgt, cfg.occluded_weight) if occluded else wgt)
                 depth.append(d_min)
         if not uv:
             return Detections.empty()

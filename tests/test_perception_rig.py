@@ -83,3 +83,15 @@ def test_bench_with_a_corrupt_calibration_file_exits_2(tmp_path, capsys):
     assert main(["bench", "perception", "--frames", "2", "--calibration", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) >= 1 and "not a readable JSON calibration file" in err[-1]
+
+
+def test_truth_pose_convention_matches_the_rig_camera():
+    """The pose `coiler calibrate` compares against is the one the rig renders with (same look-at convention)."""
+    from perception.camera_model import CameraPose
+    from sim_rig.camera import look_at_rotation
+    from sim_rig.rig import load_camera_config
+
+    cam = load_camera_config()
+    pose = CameraPose.from_look_at(cam.position_m, cam.look_at_m, cam.up)
+    np.testing.assert_allclose(pose.rotation_tc, look_at_rotation(cam.position_m, cam.look_at_m, cam.up), atol=1e-12)
+    np.testing.assert_allclose(pose.centre_m, cam.position_m, atol=1e-12)

@@ -192,3 +192,16 @@ def test_camera_noise_does_not_break_detection(scene):
     assert kp.status == SensorStatus.OK
     err_mm = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
     assert np.median(err_mm) < 0.8 and err_mm.max() < 2.0, err_mm.round(2)
+
+
+def test_one_black_frame_is_lost_and_tracking_resumes(scene):
+    truth = wavy_fiber(13, SPACING_M, 0.3, 0.2)
+    scene.move_beads(np.column_stack([truth, np.full(13, BEAD_Z_M)]))
+    rgb, depth = scene.render()
+    sensor = _sensor()
+    assert sensor.step(Frame(rgb, depth, 0.0)).status == SensorStatus.OK
+    lost = sensor.step(Frame(np.zeros_like(rgb), depth, 0.1))
+    assert lost.status == SensorStatus.LOST and lost.timestamp_s == 0.1 and "no markers" in sensor.last_reason
+    again = sensor.step(Frame(rgb, depth, 0.2))
+    assert again.status == SensorStatus.OK
+    assert np.linalg.norm(again.positions_m - truth, axis=1).max() < 2e-3

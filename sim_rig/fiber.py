@@ -86,8 +86,8 @@ class FiberModelConfig(StrictModel):
         gt=0.0,
         le=2.0,
         description="multiplies the fiber's damping ratio for the joints (relative to the inflated inertia); 0.3: with "
-        "the full ratio (1) a fiber left at rest on the table after a drag kept sliding at up to 0.45 mm/s in 1 of 4 "
-        "seeded cases, with 0.3 at <= 0.13 mm/s over 14 cases (1.0 m fiber, measured)",
+        "the full ratio (1) a fiber left at rest on the table after the drag test kept sliding at up to 0.45 mm/s (1.0 m, "
+        "4 seeds); with 0.3 the worst of 20 seeded runs (both fibers) was 0.16 mm/s (measured)",
     )
     angular_damping: float = Field(
         default=0.0, ge=0.0, description="Bullet's absolute angular damping of the multibody (1/s); 0 = only joint damping"
@@ -99,7 +99,8 @@ class FiberModelConfig(StrictModel):
     collision: Literal["capsule", "sphere"] = Field(
         default="capsule",
         description="segment collision shape: 'capsule' (exact fiber surface, ~2 contacts per segment on a table) or "
-        "'sphere' (one ball of the fiber radius at each segment centre: ~half the contact cost, friction lumped per segment)",
+        "'sphere' (one ball of the fiber radius at each segment centre: ~15-30 % cheaper steps, same drag accuracy, but "
+        "a fiber at rest crept at up to 0.49 mm/s vs 0.16 for capsules, measured)",
     )
     self_collision: bool = Field(
         default=False, description="collide non-adjacent segments with each other (costly; off: the fiber may cross itself)"

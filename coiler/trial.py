@@ -83,9 +83,25 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int):
 
         path = model_path or default_model_path(task.fiber.name, "pignn" if name == "pignn" else "no_physics")
         predictor = load_predictor(path, expect_N=n, expect_d=d, expect_dt_s=mpc_cfg.dt_s, expect_n_u=n_u)
+        check_model_fiber(path, predictor.metadata.get("fiber", {}), task)
         info = {"model": str(path)}
         source = PredictorSource(predictor) if name in ("pignn", "no_physics") else ResidualSource(predictor, n * d, n_u, mpc_cfg.dt_s, scale)
     return MpcShapeController(source, mpc_cfg, n, d, n_u), info
+
+
+def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float = 0.05) -> None:
+    """A model trained on a fiber of another length than the task's is a one-line `DataError`.
+
+    Length is what the model's keypoint spacing depends on; stiffness and friction may differ (the 'untrained fiber').
+    """
+    from coiler.errors import DataError
+
+    length = model_fiber.get("length_m")
+    if length is None:
+        raise DataError(f"{path}: model metadata has no fiber length; cannot check it fits fiber '{task.fiber.name}'")
+    if abs(float(length) - task.fiber.length_m) > rel_tol * task.fiber.length_m:
+        raise DataError(f"{path}: model was trained on a {float(length):.2f} m fiber ('{model_fiber.get('name', '?')}'), "
+                        f"task '{task.name}' uses '{task.fiber.name}' ({task.fiber.length_m:.2f} m)")
 
 
 def _percentiles(values: list[float]) -> dict:

@@ -58,3 +58,11 @@ def test_task_with_wrong_target_shape_exits_2(tmp_path, capsys):
     bad.write_text("name: bad\nfiber: fiber_0p6\ntarget_m: [[0.0, 0.0]]\n")
     assert main(["run", "--task", str(bad)]) == 2
     assert "has 1 keypoints" in capsys.readouterr().err
+
+
+def test_model_for_another_fiber_exits_2(capsys):
+    from coiler.predictor import default_model_path
+
+    assert main(["run", "--task", "case4", "--model", str(default_model_path("fiber_0p6"))]) == 2
+    err = capsys.readouterr().err
+    assert "trained on a 0.60 m fiber" in err and "fiber_1p0" in err

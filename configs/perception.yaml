@@ -19,6 +19,8 @@ tracking:
   gate_speed_gain: 0.5
   gate_max_m: 0.03
   gate_growth_m: 0.002
+  inner_gate_growth_m: 0.001
+  inner_gate_delay_frames: 5
   interior_fill: auto             # memory while the gap's sides move rigidly, else the Hermite curve (perception/tracking.py)
   fill_bend_scale_rad: 0.05
   fill_chord_scale: 0.02

@@ -66,6 +66,14 @@ class TrackingConfig(StrictModel):
         default=0.002, ge=0.0,
         description="per hidden frame, the gate of a marker in a hidden end stretch (no seen neighbour beyond it) widens by this (m)",
     )
+    inner_gate_growth_m: float = Field(
+        default=0.001, ge=0.0,
+        description="per hidden frame, the gate of a hidden marker between known ones widens by this (m): its fill-in ages, "
+        "and a marker that reappears away from it must still be taken back",
+    )
+    inner_gate_delay_frames: int = Field(
+        default=5, ge=0, description="... starting this many frames after it was hidden (a fresh fill-in is good: no widening)"
+    )
     interior_fill: str = Field(
         default="auto", pattern="^(memory|hermite|auto)$",
         description="fill-in of a hidden stretch between known markers: its remembered shape moved rigidly ('memory'), the "

@@ -28,10 +28,13 @@ class MarkerSensor:
     """Keypoint sensor for the 13 fiber markers.
 
     cfg: perception settings; calibration: the camera (intrinsics + estimated pose); spacing_m: arc length between
-    neighbouring markers (fiber length / (n_markers − 1)); clip_xy_m: (2,) table-frame xy of the clip (marker 0).
+    neighbouring markers (fiber length / (n_markers − 1)); clip_xy_m: (2,) table-frame xy of the clip (marker 0);
+    clip_heading_rad: optional direction the clamp holds the fiber in (rad from table +x), known from the cell.
     """
 
-    def __init__(self, cfg: PerceptionConfig, calibration: CalibrationResult, spacing_m: float, clip_xy_m) -> None:
+    def __init__(
+        self, cfg: PerceptionConfig, calibration: CalibrationResult, spacing_m: float, clip_xy_m, clip_heading_rad: float | None = None
+    ) -> None:
         self.cfg = cfg
         self.camera = PinholeCamera(calibration.intrinsics, calibration.pose)
         self.n = cfg.tracking.n_markers
@@ -40,7 +43,7 @@ class MarkerSensor:
         self._shape = (calibration.intrinsics.height_px, calibration.intrinsics.width_px, 3)
         clip_xy = np.asarray(clip_xy_m, dtype=np.float64).reshape(2)
         self.detector = MarkerDetector(cfg.detection, self._expected_area_px(clip_xy))
-        self.tracker = MarkerTracker(cfg.tracking, spacing_m, clip_xy)
+        self.tracker = MarkerTracker(cfg.tracking, spacing_m, clip_xy, clip_heading_rad)
         k = calibration.intrinsics
         px_per_m = math.sqrt(k.fx_px * k.fy_px) / max(float(self.camera.centre_m[2] - self._plane_z), 1e-3)
         self._roi_margin_px = (cfg.tracking.gate_max_m + cfg.detection.marker_diameter_m) * px_per_m * 1.5 + 3.0
@@ -57,6 +60,7 @@ class MarkerSensor:
         clip_xy_m,
         config_path: Path | str | None = None,
         camera: CameraConfig | None = None,
+        clip_heading_rad: float | None = None,
     ) -> "MarkerSensor":
         """Build from a calibration file, the fiber config (marker count and spacing) and configs/perception.yaml (or a path).
 
@@ -75,7 +79,7 @@ class MarkerSensor:
                 raise CalibrationError(
                     f"{calibration_path}: made for intrinsics (fx, fy, cx, cy, w, h) = {mine}, the camera config has {theirs}: recalibrate"
                 )
-        return cls(cfg, calib, fiber.length_m / (fiber.n_markers - 1), clip_xy_m)
+        return cls(cfg, calib, fiber.length_m / (fiber.n_markers - 1), clip_xy_m, clip_heading_rad)
 
     def _expected_area_px(self, clip_xy: np.ndarray) -> float:
         """Pixel area of one bead near the clip: π (f r / Z)², Z its camera depth."""

@@ -5,7 +5,10 @@ Identity: each frame the N tracked markers are matched to the M detections by on
 constant-velocity prediction, a penalty for breaking the fiber's inextensibility — a detection assigned to
 marker k must lie within the arc spacing s (plus slack) of the predictions of k−1 and k+1. Every marker
 may also stay unmatched at the cost of the gate, so a spurious blob or a bead of another fiber segment
-passing close by (a crossing) is left out rather than swapped in. After the assignment, matches that break
+passing close by (a crossing) is left out rather than swapped in. (A hidden marker's gate widens once its
+fill-in has aged — `inner_gate_delay_frames` — so that a marker reappearing away from its estimate is taken
+back; a spurious blob near a marker hidden that long can then be taken for it: the price of re-acquisition,
+bounded by the chord rules.) After the assignment, matches that break
 the chord ≤ s(1+slack) rule with an already matched neighbour are dropped (the worse of the pair), so a
 swap cannot survive even when predictions were poor.
 
@@ -85,10 +88,11 @@ class MarkerTracker:
     """Keeps the identity of N fiber markers across frames.
 
     spacing_m: arc length between neighbouring markers (fiber length / (N − 1)); clip_xy_m: (2,) table-frame
-    position of marker 0 (the clipped end), from the task / cell layout.
+    position of marker 0 (the clipped end), from the task / cell layout; clip_heading_rad: optional direction in
+    which the clamp holds the fiber leaving the clip (rad from table +x): the tangent of fill-ins next to the clip.
     """
 
-    def __init__(self, cfg: TrackingConfig, spacing_m: float, clip_xy_m) -> None:
+    def __init__(self, cfg: TrackingConfig, spacing_m: float, clip_xy_m, clip_heading_rad: float | None = None) -> None:
         if not spacing_m > 0:
             raise ConfigError(f"marker tracker: spacing_m must be > 0 (fiber length / (n_markers - 1)), got {spacing_m}")
         clip = np.asarray(clip_xy_m, dtype=np.float64).reshape(-1)
@@ -99,6 +103,11 @@ class MarkerTracker:
         self.spacing_m = float(spacing_m)
         self.max_chord_m = self.spacing_m * (1.0 + cfg.spacing_slack)
         self.clip_xy_m = clip
+        self._clip_dir = None
+        if clip_heading_rad is not None:
+            if not math.isfinite(clip_heading_rad):
+                raise ConfigError(f"marker tracker: clip_heading_rad must be finite, got {clip_heading_rad}")
+            self._clip_dir = np.array([math.cos(clip_heading_rad), math.sin(clip_heading_rad)])
         self.reset()
 
     def reset(self) -> None:
@@ -302,8 +311,11 @@ class MarkerTracker:
             end = missing > (seen_k.max() if len(seen_k) else -1)  # hidden stretch at the gripper end: uncertain
             if self._end_anchor is not None:
                 end[:] = False  # the gripper anchors it: its fill-in is an interpolation
+            # the fill-in ages: its gate widens with the time hidden (faster for an extrapolated end stretch)
+            age = self._hidden_for[missing] + 1
+            widen = np.where(end, cfg.gate_growth_m * age, cfg.inner_gate_growth_m * np.maximum(age - cfg.inner_gate_delay_frames, 0))
             gate2 = gate.copy()
-            gate2[missing[end]] = np.minimum(gate[missing[end]] + cfg.gate_growth_m * (self._hidden_for[missing[end]] + 1), cfg.gate_max_m)
+            gate2[missing] = np.minimum(gate[missing] + widen, cfg.gate_max_m)
             for k, j in self._match(pts, filled, gate2, missing, free).items():
                 assign[k] = j
             self._chord_check(pts, assign, filled)
@@ -361,7 +373,11 @@ class MarkerTracker:
                 side_a = [i for i in (a - 1, a) if i >= 0 and known[i]]
                 side_b = [i for i in (b, b + 1) if i < n and known[i]]
                 src = self._shape_memory(hidden, side_a + side_b, prev)
-                rot_a, tr_a = _rigid_2d(src[side_a], pos[side_a])
+                if a == 0 and self._clip_dir is not None:  # the clamp also fixes the fiber's direction at the clip
+                    behind = self.clip_xy_m - self.spacing_m * self._clip_dir
+                    rot_a, tr_a = _rigid_2d(np.vstack([behind, src[0]]), np.vstack([behind, pos[0]]))
+                else:
+                    rot_a, tr_a = _rigid_2d(src[side_a], pos[side_a])
                 if len(side_b) == 2:
                     rot_b, tr_b = _rigid_2d(src[side_b], pos[side_b])
                 else:  # one known marker beyond the gap (e.g. the gripper): side a's rotation, translated onto it
@@ -410,7 +426,12 @@ class MarkerTracker:
         """
         pa, pb = pos[a], pos[b]
         chord = pb - pa
-        ta = pa - pos[a - 1] if a >= 1 and known[a - 1] else chord
+        if a >= 1 and known[a - 1]:
+            ta = pa - pos[a - 1]
+        elif a == 0 and self._clip_dir is not None:
+            ta = self._clip_dir
+        else:
+            ta = chord
         tb = pos[b + 1] - pb if b + 1 < self.n and known[b + 1] else chord
         arc = (b - a) * self.spacing_m
         ta = ta / max(float(np.linalg.norm(ta)), 1e-12) * arc

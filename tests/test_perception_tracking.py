@@ -102,18 +102,35 @@ def test_gripper_anchor_carries_a_hidden_fiber_end():
 
 
 def test_spurious_blobs_near_markers_do_not_steal_identities():
+    """Blobs beside seen markers never replace them; one beside a briefly hidden marker is not taken for it."""
     rng = np.random.default_rng(2)
     tr = _tracker()
     for t in range(40):
         truth = _moving_fiber(t)
         clutter = np.array([truth[4] + [0.0, 0.012], 0.5 * (truth[8] + truth[9]) + [0.004, 0.0], [0.3, 0.3]])
-        visible = np.setdiff1d(np.arange(N), [4] if 15 <= t < 25 else [])  # marker 4 hidden, a blob right beside it
+        hidden = [4] if 15 <= t < 21 else []  # marker 4 hidden for 6 frames, a blob 12 mm beside it
+        visible = np.setdiff1d(np.arange(N), hidden)
         det, _ = _shuffled(np.vstack([truth[visible], clutter]), rng)
         res = tr.update(det, np.ones(len(det)))
         err = np.linalg.norm(res.positions_m - truth, axis=1)
         assert np.all(err[res.confidence > 0] < 0.002), (t, err.round(4))
-        if 15 <= t < 25:
+        if hidden:
             assert res.confidence[4] == 0.0
+
+
+def test_a_marker_that_reappears_away_from_its_fill_in_is_taken_back():
+    """Hidden for long while its stretch bends, a marker reappears 2 cm from its estimate: re-acquired, not lost."""
+    tr = _tracker()
+    straight = fiber_chain(N, S, np.zeros(N - 1))
+    tr.update(straight, np.ones(N))
+    keep = np.setdiff1d(np.arange(N), [2])
+    for _ in range(30):
+        tr.update(straight[keep], np.ones(len(keep)))
+    moved = straight.copy()
+    moved[2] += [0.0, 0.02]  # reappears 2 cm aside (the neighbours still allow it: chord 53.9 mm < 57.5 mm)
+    res = tr.update(moved, np.ones(N))
+    assert res.status == SensorStatus.OK and res.confidence[2] == 1.0
+    np.testing.assert_allclose(res.positions_m, moved, atol=1e-9)
 
 
 def _loop_fiber(t: int) -> np.ndarray:
@@ -222,3 +239,20 @@ def test_partly_hidden_last_bead_leans_on_the_gripper_position():
     res = tr.update(det, w, end_xy_m=truth[-1])
     np.testing.assert_allclose(res.positions_m[-1], truth[-1] + [0.001, 0.0], atol=1e-9)
     assert res.confidence[-1] == 0.5 and res.status == SensorStatus.DEGRADED
+
+
+def test_clip_heading_shapes_the_fill_in_next_to_the_clip():
+    """Markers 1–3 hidden while the fiber bends at the clip: the clamp's known heading (+x) gives the curve's start."""
+    def bent(t):  # an arc leaving the clip along +x whose curvature grows with t
+        return fiber_chain(N, S, (np.arange(N - 1) + 0.5) * S * (1.0 + 0.1 * t))
+
+    errs = {}
+    for heading in (None, 0.0):
+        tr = MarkerTracker(TrackingConfig(), S, (0.0, 0.0), clip_heading_rad=heading)
+        tr.update(bent(0), np.ones(N))
+        keep = np.setdiff1d(np.arange(N), [1, 2, 3])
+        for t in range(1, 15):
+            truth = bent(t)
+            res = tr.update(truth[keep], np.ones(len(keep)))
+        errs[heading] = np.linalg.norm(res.positions_m - truth, axis=1)[1:4].max()
+    assert errs[0.0] < 0.003 and errs[0.0] < 0.5 * errs[None], errs

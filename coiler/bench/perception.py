@@ -129,7 +129,10 @@ def run(args: argparse.Namespace) -> dict:
         fiber = rig.fiber_config
         clip_xy = np.asarray(rig.config.clip_position_m, dtype=float)
         tracking = cfg.tracking.model_copy(update={"n_markers": fiber.n_markers})
-        sensor = MarkerSensor(cfg.model_copy(update={"tracking": tracking}), calib, fiber.length_m / (fiber.n_markers - 1), clip_xy)
+        sensor = MarkerSensor(
+            cfg.model_copy(update={"tracking": tracking}), calib, fiber.length_m / (fiber.n_markers - 1), clip_xy,
+            clip_heading_rad=rig.config.clip_yaw_rad,
+        )
         kinematics = UR5Kinematics(rig.robot_config)
         motion = TwistMotion(rig.robot_config)
         motion.reset(rig.joint_state())

@@ -6,7 +6,7 @@ import math
 import pytest
 import torch
 
-from coiler.predictor.physics_loss import G_M_S2, RodParams, balance_weights, physics_loss, rod_residual
+from coiler.predictor.physics_loss import G_M_S2, RodParams, balance_weights, physics_loss, rod_residual, rod_residual_incremental
 
 EI, RHO_A, L = 1.227e-4, 9.42e-4, 0.6  # the 1 mm, 2.5 GPa, 1.2 g/cm³ fiber
 P = RodParams(bending_stiffness_nm2=EI, mass_per_length_kg_m=RHO_A)
@@ -17,11 +17,11 @@ def omega(k, tension=0.0):
     return math.sqrt((EI * k**4 + tension * k**2) / RHO_A)
 
 
-def states(modes, dt=DT, t=T0_S, n=N):
-    """x(t−dt), x(t), x(t+dt) for r(s, t) = (s, Σ A sin(k s) cos(ω t)), as (1, n, 2) float64."""
+def states(modes, dt=DT, t=T0_S, n=N, steps=(-1, 0, 1)):
+    """x(t+k·dt) for k in steps for r(s, t) = (s, Σ A sin(k s) cos(ω t)), as (1, n, 2) float64."""
     s = torch.linspace(0.0, L, n, dtype=torch.float64)
     out = []
-    for tt in (t - dt, t, t + dt):
+    for tt in (t + k * dt for k in steps):
         y = sum(a * torch.sin(k * s) * math.cos(w * tt) for a, k, w in modes)
         out.append(torch.stack([s, y], -1).unsqueeze(0))
     return out
@@ -63,8 +63,9 @@ def test_residual_is_large_on_a_perturbed_prediction():
     bumped = xs[2].clone()
     bumped[0, N // 2, 1] += 1e-4  # a 0.1 mm kink in the predicted shape
     assert rel(rod_residual(xs[0], xs[1], bumped, DT, P), xs) > 1.0
-    exact = physics_loss(*xs, DT, P)
-    assert float(physics_loss(xs[0], xs[1], bumped, DT, P)) > 100 * float(exact)
+    hist = torch.stack(xs[:2], dim=1)
+    exact = physics_loss(hist, xs[2], DT, P)
+    assert float(physics_loss(hist, bumped, DT, P)) > 100 * float(exact)
 
 
 def test_friction_dead_zone_and_sliding():
@@ -97,3 +98,25 @@ def test_balance_weights_eq14():
     # the weighted gradients have equal norms: α‖g_d‖ = β‖g_p‖
     a, b = balance_weights(5.0, 0.2)
     assert a * 5.0 == pytest.approx(b * 0.2)
+
+
+def test_incremental_residual_vanishes_on_exact_solutions_and_cancels_static_noise():
+    xs = states(EXACT, steps=(-2, -1, 0, 1))
+    inertia = RHO_A * (xs[3] - 2 * xs[2] + xs[1]) / DT**2
+    res = rod_residual_incremental(*xs, DT, P)
+    assert float(res.transverse.norm() / inertia[:, 2:-2].norm()) < 0.01
+    # a fiber at rest with a static 0.5 mm measurement error, predicted to stay: the absolute residual charges the
+    # noise (far beyond the friction budget), the incremental one sees no change of the force balance
+    p = RodParams(bending_stiffness_nm2=EI, mass_per_length_kg_m=RHO_A, friction=0.3)
+    s = torch.linspace(0.0, L, 13, dtype=torch.float64)
+    shape = torch.stack([s, 0.05 * torch.sin(2 * s)], -1).unsqueeze(0)
+    noisy = shape + 5e-4 * torch.randn(shape.shape, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    weight = RHO_A * G_M_S2
+    assert float(rod_residual(noisy, noisy, noisy, 0.1, p).transverse.norm(dim=-1).max()) > 3 * weight
+    assert float(rod_residual_incremental(noisy, noisy, noisy, noisy, 0.1, p).transverse.abs().max()) == 0.0
+    # ... while a predicted kink (a change the rod cannot make) is charged
+    kinked = noisy.clone()
+    kinked[0, 6, 1] += 2e-3
+    assert float(rod_residual_incremental(noisy, noisy, noisy, kinked, 0.1, p).transverse.norm(dim=-1).max()) > 3 * weight
+    hist = torch.cat([noisy] * 3).unsqueeze(0)
+    assert float(physics_loss(hist, kinked, 0.1, p, form="incremental")) > 10 * float(physics_loss(hist, noisy, 0.1, p, form="incremental")) + 1.0

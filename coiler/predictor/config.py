@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from coiler.config import StrictModel
@@ -22,6 +24,7 @@ class PhysicsConfig(StrictModel):
 
     enabled: bool = Field(default=True, description="add Loss_p with gradient-norm balancing (eqs 13-15); false = 'w/o physical'")
     warmup_epochs: int = Field(default=3, ge=0, description="data-only epochs first (the paper trains the GNN, then adds physics)")
+    residual: Literal["absolute", "incremental"] = Field(default="absolute", description="rod residual form (coiler.predictor.physics_loss): the force balance at t+1, or its change from t to t+1 (noise-robust, needs history >= 2)")
     damping_n_s_m2: float = Field(default=0.0, ge=0.0, description="viscous damping per length c in the residual (N·s/m²)")
     v_eps_m_s: float = Field(default=2e-3, gt=0.0, description="Coulomb regularisation / stick threshold (m/s)")
     strain_ref: float = Field(default=0.01, gt=0.0, description="strain change counted as one unit of axial residual")

@@ -92,6 +92,52 @@ def _seg_len(x: Tensor) -> Tensor:
     return torch.sqrt((d * d).sum(-1) + 1e-18)
 
 
+def _tension_matrix(xs: Tensor, h: Tensor) -> Tensor:
+    """A with (A T)_node = (T r_s)_s at nodes 2..N−3, T on segments 1..N−3: (B, (N−4)·d, N−3)."""
+    B, N, d = xs.shape
+    seg = (xs[:, 1:] - xs[:, :-1]) / (h * h)  # Δx / h², (B, N-1, d)
+    n_nodes, n_t = N - 4, N - 3
+    A = torch.zeros(B, n_nodes, n_t, d, dtype=xs.dtype, device=xs.device)
+    rows = torch.arange(n_nodes, device=xs.device)
+    # node i = 2 + r: (T r_s)_s = T_i·seg_i − T_{i−1}·seg_{i−1}; unknown index k = segment − 1
+    A[:, rows, rows + 1] = seg[:, 2:N - 2]  # segment i   -> k = i-1 = r+1
+    A[:, rows, rows] = -seg[:, 1:N - 3]  # segment i-1 -> k = i-2 = r
+    return A.permute(0, 1, 3, 2).reshape(B, n_nodes * d, n_t)
+
+
+def _eliminate_tension(b: Tensor, A: Tensor, reg_rel: float, solve: bool) -> tuple[Tensor, Tensor]:
+    """z = b − A·T with T = argmin ‖b − A T‖² + reg·‖T‖² (or T = 0); b (B, n, d) → (z (B, n, d), T (B, N−3))."""
+    B, n, d = b.shape
+    n_t = A.shape[2]
+    bb = b.reshape(B, n * d, 1)
+    if solve:
+        AtA = A.transpose(1, 2) @ A
+        reg = reg_rel * (AtA.diagonal(dim1=1, dim2=2).mean(dim=1).view(B, 1, 1) + 1e-30)
+        eye = torch.eye(n_t, dtype=b.dtype, device=b.device).unsqueeze(0)
+        T = torch.linalg.solve(AtA + reg * eye, A.transpose(1, 2) @ bb)
+    else:
+        T = torch.zeros(B, n_t, 1, dtype=b.dtype, device=b.device)
+    return (bb - A @ T).reshape(B, n, d), T[..., 0]
+
+
+def _dead_zone(z: Tensor, radius: Tensor) -> Tensor:
+    zn = torch.sqrt((z * z).sum(-1, keepdim=True) + 1e-30)
+    return z * torch.clamp(1.0 - radius / zn, min=0.0)
+
+
+def _d4(x: Tensor, h: Tensor) -> Tensor:
+    return (x[:, :-4] - 4 * x[:, 1:-3] + 6 * x[:, 2:-2] - 4 * x[:, 3:-1] + x[:, 4:]) / h**4
+
+
+def _friction(v: Tensor, p: RodParams) -> tuple[Tensor, Tensor]:
+    """Kinetic friction force per length f_kin (B, n, d) and the stick radius (B, n, 1) at velocities v."""
+    speed2 = (v * v).sum(-1, keepdim=True)
+    w = p.mass_per_length_kg_m * G_M_S2 * p.friction
+    f_kin = -w * v / torch.sqrt(speed2 + p.v_eps_m_s**2)
+    stick = w * p.v_eps_m_s**2 / (speed2 + p.v_eps_m_s**2)
+    return f_kin, stick
+
+
 def rod_residual(x_prev: Tensor, x_now: Tensor, x_next: Tensor, dt_s: float, p: RodParams, solve_tension: bool = True) -> Residual:
     """Residual of the inextensible rod at t+1 from x(t−1), x(t), x̂(t+1), each (B, N, d) metres (N ≥ 5).
 
@@ -103,46 +149,62 @@ def rod_residual(x_prev: Tensor, x_now: Tensor, x_next: Tensor, dt_s: float, p: 
     h = _seg_len(x_now).mean(dim=1).view(B, 1, 1)  # arc-length step from the observed keypoints
     r_t = (x_next - x_now) / dt_s
     r_tt = (x_next - 2.0 * x_now + x_prev) / (dt_s * dt_s)
-    xs = x_next
-    d4 = (xs[:, :-4] - 4 * xs[:, 1:-3] + 6 * xs[:, 2:-2] - 4 * xs[:, 3:-1] + xs[:, 4:]) / h**4
     core = slice(2, N - 2)
-    F = p.mass_per_length_kg_m * r_tt[:, core] + p.bending_stiffness_nm2 * d4 + p.damping_n_s_m2 * r_t[:, core]
-    v = r_t[:, core]
-    speed2 = (v * v).sum(-1, keepdim=True)
-    w = p.mass_per_length_kg_m * G_M_S2 * p.friction
-    root = torch.sqrt(speed2 + p.v_eps_m_s**2)
-    f_kin = -w * v / root
-    stick = w * p.v_eps_m_s**2 / (speed2 + p.v_eps_m_s**2)  # (B, N-4, 1)
-    b = F - f_kin  # residual before tension, (B, N-4, d)
-    # tension on segments 1..N-3 (segment j joins nodes j, j+1); node i uses segments i-1 (−) and i (+)
-    seg = (xs[:, 1:] - xs[:, :-1]) / (h * h)  # Δx / h², (B, N-1, d)
-    n_nodes, n_t = N - 4, N - 3
-    A = torch.zeros(B, n_nodes, n_t, d, dtype=xs.dtype, device=xs.device)
-    rows = torch.arange(n_nodes, device=xs.device)
-    # node i = 2 + r: (T r_s)_s = T_i·seg_i − T_{i−1}·seg_{i−1}; unknown index k = segment − 1
-    A[:, rows, rows + 1] = seg[:, 2:N - 2]  # segment i   -> k = i-1 = r+1
-    A[:, rows, rows] = -seg[:, 1:N - 3]  # segment i-1 -> k = i-2 = r
-    A = A.permute(0, 1, 3, 2).reshape(B, n_nodes * d, n_t)
-    bb = b.reshape(B, n_nodes * d, 1)
-    # R = b − A T (the term −(T r_s)_s moves the tension part to the left): minimise ‖b − A T‖²
-    AtA = A.transpose(1, 2) @ A
-    reg = p.tension_reg * (AtA.diagonal(dim1=1, dim2=2).mean(dim=1).view(B, 1, 1) + 1e-30)
-    eye = torch.eye(n_t, dtype=xs.dtype, device=xs.device).unsqueeze(0)
-    if solve_tension:
-        T = torch.linalg.solve(AtA + reg * eye, A.transpose(1, 2) @ bb)  # (B, n_t, 1)
-    else:
-        T = torch.zeros(B, n_t, 1, dtype=xs.dtype, device=xs.device)
-    z = (bb - A @ T).reshape(B, n_nodes, d)
-    zn = torch.sqrt((z * z).sum(-1, keepdim=True) + 1e-30)
-    R = z * torch.clamp(1.0 - stick / zn, min=0.0)
+    F = p.mass_per_length_kg_m * r_tt[:, core] + p.bending_stiffness_nm2 * _d4(x_next, h) + p.damping_n_s_m2 * r_t[:, core]
+    f_kin, stick = _friction(r_t[:, core], p)
+    z, T = _eliminate_tension(F - f_kin, _tension_matrix(x_next, h), p.tension_reg, solve_tension)
     l_now = _seg_len(x_now)
     strain = (_seg_len(x_next) - l_now) / l_now
-    return Residual(transverse=R, strain_change=strain, tension=T[..., 0])
+    return Residual(transverse=_dead_zone(z, stick), strain_change=strain, tension=T)
 
 
-def physics_loss(x_prev: Tensor, x_now: Tensor, x_next: Tensor, dt_s: float, p: RodParams) -> Tensor:
-    """Loss_p (eq 12, dimensionless): mean ‖R/(ρA g)‖² + w_axial · mean((Δε/ε_ref)²)."""
-    res = rod_residual(x_prev, x_now, x_next, dt_s, p)
+def rod_residual_incremental(x_tm2: Tensor, x_tm1: Tensor, x_now: Tensor, x_next: Tensor, dt_s: float, p: RodParams,
+                             solve_tension: bool = True) -> Residual:
+    """The change of the rod's force balance from t to t+1 (needs history m >= 2): noise-robust form.
+
+    With F(τ) = ρA r_tt + EI r_ssss + c r_t evaluated at τ = t (observed x(t−2..t)) and τ = t+1 (x(t−1), x(t),
+    x̂(t+1)), the balance F(τ) = (T r_s)_s + f(τ) at both times gives
+        F(t+1) − F(t) − (ΔT r_s)_s − f_kin(t+1) = −f(t)  with |f(t)| ≤ μρAg (Coulomb, direction unknown),
+    so the residual is z = F(t+1) − F(t) − f_kin(t+1) − (ΔT r_s)_s in a dead zone of radius μρAg + the stick
+    radius at t+1; ΔT is eliminated by least squares on the t+1 tangents. Why: EI r_ssss is linear in x, so
+    the perception noise of x(t) cancels exactly in EI·Δr_ssss = EI·D4(x̂(t+1) − x(t)) — the absolute form
+    instead charges the network for the noise it cannot remove (~9 ρAg per node, see the module docstring).
+    Exact solutions of the PDE give zero in both forms; the incremental one constrains only changes.
+    """
+    B, N, d = x_next.shape
+    if N < 5:
+        raise ValueError("the rod residual needs N >= 5 keypoints")
+    h = _seg_len(x_now).mean(dim=1).view(B, 1, 1)
+    core = slice(2, N - 2)
+    rho_a, ei, c = p.mass_per_length_kg_m, p.bending_stiffness_nm2, p.damping_n_s_m2
+    v1 = (x_next - x_now) / dt_s
+    v0 = (x_now - x_tm1) / dt_s
+    a1 = (x_next - 2.0 * x_now + x_tm1) / (dt_s * dt_s)
+    a0 = (x_now - 2.0 * x_tm1 + x_tm2) / (dt_s * dt_s)
+    dF = rho_a * (a1 - a0)[:, core] + ei * _d4(x_next - x_now, h) + c * (v1 - v0)[:, core]
+    f_kin, stick = _friction(v1[:, core], p)
+    z, T = _eliminate_tension(dF - f_kin, _tension_matrix(x_next, h), p.tension_reg, solve_tension)
+    radius = stick + rho_a * G_M_S2 * p.friction
+    l_now = _seg_len(x_now)
+    strain = (_seg_len(x_next) - l_now) / l_now
+    return Residual(transverse=_dead_zone(z, radius), strain_change=strain, tension=T)
+
+
+def physics_loss(history: Tensor, x_next: Tensor, dt_s: float, p: RodParams, form: str = "absolute") -> Tensor:
+    """Loss_p (eq 12, dimensionless): mean ‖R/(ρA g)‖² + w_axial · mean((Δε/ε_ref)²).
+
+    history: (B, k, N, d) observed states ending at x(t) (k >= 2; >= 3 for ``form='incremental'``);
+    x_next: (B, N, d) the prediction x̂(t+1); form: 'absolute' (`rod_residual`) or 'incremental'
+    (`rod_residual_incremental`).
+    """
+    if form == "incremental":
+        if history.shape[1] < 3:
+            raise ValueError("the incremental residual needs a history of >= 3 states (m >= 2)")
+        res = rod_residual_incremental(history[:, -3], history[:, -2], history[:, -1], x_next, dt_s, p)
+    elif form == "absolute":
+        res = rod_residual(history[:, -2], history[:, -1], x_next, dt_s, p)
+    else:
+        raise ValueError(f"unknown residual form '{form}' (absolute or incremental)")
     scale = p.mass_per_length_kg_m * G_M_S2
     transverse = ((res.transverse / scale) ** 2).sum(-1).mean()
     axial = ((res.strain_change / p.strain_ref) ** 2).mean()

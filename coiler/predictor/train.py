@@ -183,7 +183,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                 err = (pred - target_all[idx]) / scale
                 loss_d = ((err * err).sum(-1, keepdim=True) * free).sum() / (n_free * len(idx))
                 if use_phys:
-                    loss_p = physics_loss(hist[:, -2].double(), hist[:, -1].double(), pred.double(), meta.dt_s, rod).float()
+                    loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=tc.physics.residual).float()
                     g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
                     g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
                     g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]

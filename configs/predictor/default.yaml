@@ -18,6 +18,7 @@ training:
   threads: 1
   physics:
     enabled: true
+    residual: absolute
     warmup_epochs: 3
     damping_n_s_m2: 0.0
     v_eps_m_s: 2.0e-3

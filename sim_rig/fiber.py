@@ -294,6 +294,8 @@ class _WorldClamp:
             self.MASS_KG, col, -1, basePosition=list(map(float, position_m)), baseOrientation=list(map(float, orientation_xyzw)), physicsClientId=client
         )
         p.setCollisionFilterGroupMask(self.body_id, -1, 0, 0, physicsClientId=client)
+        # without a visual shape TinyRenderer draws the collision sphere (over the end marker): make it transparent
+        p.changeVisualShape(self.body_id, -1, rgbaColor=[0.0, 0.0, 0.0, 0.0], physicsClientId=client)
         # heavy and with a large rotational inertia: the fiber's reaction must not turn it within a step (with the
         # sphere's own 1e-5 kg m^2 the end lagged a yawing clamp by 0.7 deg, measured)
         p.changeDynamics(self.body_id, -1, mass=self.MASS_KG, localInertiaDiagonal=[self.INERTIA_KG_M2] * 3, physicsClientId=client)

@@ -30,7 +30,9 @@ dynamics are not: against a fine chain (S = 30 at 960 Hz) in the 30 cm drag + 20
 error is 9-13 mm at S = 12, 4.6-6.4 mm at S = 16, 2.3-3.2 mm at S = 20, 1.0-1.7 mm at S = 24 (240 Hz) and
 1.8-2.6 mm at S = 24 and 120 Hz; the rate matters less than S, but at 120 Hz (4x more inflation) the 1.0 m fiber
 crept after stopping at up to 0.45 mm/s. S is capped at 31 by PyBullet's multi-DOF joint API. The cost is
-dominated by Bullet's contacts (~2 per capsule, Jacobians through the chain: ~S^2), not by the torques here.
+dominated by Bullet's contact rows (~2 contacts per capsule, 3 rows each, each row's Jacobian through the chain),
+not by the torques here; so only every `contact_every`-th segment (3) carries a collision capsule: friction is lumped
+on a third of the segments (each carries its neighbours' weight), which changed the drag result by < 0.1 mm.
 
 World settings the fiber relies on (the rig owns the world): Bullet's default cone friction (with
 ``enableConeFriction=0`` a diagonal push of 1.2 mu m g sticks, measured), ~10 solver iterations, a fixed time step
@@ -101,6 +103,15 @@ class FiberModelConfig(StrictModel):
         description="segment collision shape: 'capsule' (exact fiber surface, ~2 contacts per segment on a table) or "
         "'sphere' (one ball of the fiber radius at each segment centre: ~15-30 % cheaper steps, same drag accuracy, but "
         "a fiber at rest crept at up to 0.49 mm/s vs 0.16 for capsules, measured)",
+    )
+    contact_every: int = Field(
+        default=3,
+        ge=1,
+        le=4,
+        description="give every n-th segment (and the last) a collision shape; the others are carried by their "
+        "neighbours through the stiff joints (their centre line dips 0.05 mm (0.6 m) to 0.14 mm (1.0 m) between contacts at 3). Contacts dominate the step cost: "
+        "3 cut it by ~35 % with the same drag accuracy (marker error vs a fine chain 1.46 vs 1.51 mm at 0.6 m, 1.64 vs "
+        "1.63 mm at 1.0 m) and less creep at rest (worst 0.09 mm/s over 12 seeded runs, measured)",
     )
     self_collision: bool = Field(
         default=False, description="collide non-adjacent segments with each other (costly; off: the fiber may cross itself)"
@@ -415,6 +426,8 @@ class FiberChain:
             col = p.createCollisionShape(p.GEOM_SPHERE, radius=r, collisionFramePosition=[0, 0, l / 2], physicsClientId=client)
         else:
             col = p.createCollisionShape(p.GEOM_CAPSULE, radius=r, height=l, collisionFramePosition=[0, 0, l / 2], physicsClientId=client)
+        n_c = model.contact_every
+        cols = [col if (j % n_c == 0 or j == S - 1) else -1 for j in range(S)]
         vis_r = model.fiber_visual_radius_m or r
         self._marker_seg, self._marker_off = self._marker_placement(params.marker_arclengths_m, l, S)
         vis = [self._segment_visual(l, vis_r)] * S
@@ -430,7 +443,7 @@ class FiberChain:
                 basePosition=nodes[0].tolist(),
                 baseOrientation=base_q.tolist(),
                 linkMasses=[mass] * S,
-                linkCollisionShapeIndices=[col] * S,
+                linkCollisionShapeIndices=cols,
                 linkVisualShapeIndices=vis,
                 linkPositions=[[0.0, 0.0, 0.0]] + [[0.0, 0.0, l]] * (S - 1),
                 linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * S,
@@ -449,13 +462,13 @@ class FiberChain:
             link_idx = [-1] + list(range(S - 1))
             body = p.createMultiBody(
                 baseMass=mass,
-                baseCollisionShapeIndex=col,
+                baseCollisionShapeIndex=cols[0],
                 baseVisualShapeIndex=vis[0],
                 basePosition=nodes[0].tolist(),
                 baseOrientation=_matrix_to_quat(seg_R[0]).tolist(),
                 baseInertialFramePosition=[0.0, 0.0, l / 2],
                 linkMasses=[mass] * (S - 1),
-                linkCollisionShapeIndices=[col] * (S - 1),
+                linkCollisionShapeIndices=cols[1:],
                 linkVisualShapeIndices=vis[1:],
                 linkPositions=[[0.0, 0.0, l]] * (S - 1),
                 linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * (S - 1),

@@ -109,9 +109,10 @@ class FiberModelConfig(StrictModel):
         ge=1,
         le=4,
         description="give every n-th segment (and the last) a collision shape; the others are carried by their "
-        "neighbours through the stiff joints (their centre line dips 0.05 mm (0.6 m) to 0.14 mm (1.0 m) between contacts at 3). Contacts dominate the step cost: "
-        "3 cut it by ~35 % with the same drag accuracy (marker error vs a fine chain 1.46 vs 1.51 mm at 0.6 m, 1.64 vs "
-        "1.63 mm at 1.0 m) and less creep at rest (worst 0.09 mm/s over 12 seeded runs, measured)",
+        "neighbours through the stiff joints (at 3 their centre line dips 0.05 mm (0.6 m) to 0.14 mm (1.0 m) between "
+        "contacts). Contacts dominate the step cost: 3 cut it by ~35 % with the same drag accuracy (marker error vs a "
+        "fine chain 1.46 vs 1.51 mm at 0.6 m, 1.64 vs 1.63 mm at 1.0 m) and less creep at rest (worst 0.09 mm/s over "
+        "12 seeded runs, measured)",
     )
     self_collision: bool = Field(
         default=False, description="collide non-adjacent segments with each other (costly; off: the fiber may cross itself)"

@@ -512,8 +512,7 @@ class FiberChain:
             )
             for ji, q in zip(self._joints, rel_q):
                 p.resetJointStateMultiDof(body, ji, q.tolist(), [0.0, 0.0, 0.0], physicsClientId=client)
-        self._k3 = np.stack((self.k_bend, self.k_bend, self.k_twist), axis=1) if n_j else np.zeros((0, 3))
-        self._c3 = np.stack((self.c_bend, self.c_bend, self.c_twist), axis=1) if n_j else np.zeros((0, 3))
+        self._gains = list(zip(self.k_bend.tolist(), self.k_twist.tolist(), self.c_bend.tolist(), self.c_twist.tolist()))
         self._beads = self._make_beads()
         self._attachment: _Attachment | None = None
         self._clamp: _WorldClamp | None = None
@@ -599,15 +598,28 @@ class FiberChain:
         the child in the parent frame, the angular velocity in the child frame: checked equal to the computation from
         link states); that call returns empty tuples from joint index 31 up (FACTS.md), hence segments <= 31.
         """
+        return np.asarray(self._torque_list(), dtype=float).reshape(-1, 3)
+
+    def _torque_list(self) -> list[list[float]]:
+        """`joint_torques` in plain floats (measured 54 us vs 93 us with numpy for 24 joints: numpy's per-call
+        overhead dominates on such small arrays). Rotation vector = v * 2 atan2(|v|, |w|) / |v| * sign(w) of the
+        joint quaternion (v, w), i.e. the shorter rotation; its z part is the twist about the child's axis."""
         js = p.getJointStatesMultiDof(self.body_id, self._joints, physicsClientId=self.client)
-        a = np.array([j[0] + j[1] for j in js], dtype=float)  # (n, 7): quaternion xyzw, relative angular velocity
-        v = a[:, :3]
-        qw = a[:, 3]
-        # rotation vector = v * 2 atan2(|v|, |w|) / |v| * sign(w) (the shorter rotation); axis z = twist (child axis)
-        sn = np.sqrt(np.einsum("ij,ij->i", v, v))
-        scale = np.arctan2(sn, np.abs(qw))
-        scale *= np.copysign(2.0, qw) / (sn + 1e-300)
-        return -(self._k3 * v * scale[:, None] + self._c3 * a[:, 4:7])
+        out = []
+        acc = 0.0
+        for (q, w, _, _), (kb, kt, cb, ct) in zip(js, self._gains):
+            x, y, z, qw = q
+            sn = math.sqrt(x * x + y * y + z * z)
+            if sn > 1e-12:
+                sc = math.atan2(sn, abs(qw)) * (2.0 if qw >= 0.0 else -2.0) / sn
+            else:
+                sc = 2.0 if qw >= 0.0 else -2.0
+            t = [-(kb * x * sc + cb * w[0]), -(kb * y * sc + cb * w[1]), -(kt * z * sc + ct * w[2])]
+            acc += t[0] + t[1] + t[2]
+            out.append(t)
+        if not math.isfinite(acc):  # a numerical fault: never raise in the hot path, the state shows it
+            out = [[v if math.isfinite(v) else 0.0 for v in t] for t in out]
+        return out
 
     def apply_forces(self) -> None:
         """Compute and set the joint torques for the next `p.stepSimulation` (Bullet clears them after each step).
@@ -618,10 +630,9 @@ class FiberChain:
             self._clamp.drive()
         if not self._joints:
             return
-        tau = self.joint_torques()
-        if not math.isfinite(float(tau.sum())):
-            tau = np.where(np.isfinite(tau), tau, 0.0)
-        p.setJointMotorControlMultiDofArray(self.body_id, self._joints, p.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=self.client)
+        p.setJointMotorControlMultiDofArray(
+            self.body_id, self._joints, p.TORQUE_CONTROL, forces=self._torque_list(), physicsClientId=self.client
+        )
 
     def node_positions_m(self) -> np.ndarray:
         """(S+1, 3) world positions of the segment ends, clip end first."""

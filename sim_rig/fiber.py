@@ -26,10 +26,12 @@ S equal segments of length l = L/S:
 
 Segments and rate (defaults S = 24, 240 Hz), chosen by `sim_rig.validation` (measured, see the README notes):
 statics are converged at any S >= 12 (cantilever within 0.1 % of L, sag within 0.25 % of L, vs the elastica); the
-dynamics are not: against a fine chain (S = 30 at 960 Hz) in the 30 cm drag + 20 cm compression, the largest marker
-error is 9-13 mm at S = 12, 4.6-6.4 mm at S = 16, 2.3-3.2 mm at S = 20, 1.0-1.7 mm at S = 24 (240 Hz) and
-1.8-2.6 mm at S = 24 and 120 Hz; the rate matters less than S, but at 120 Hz (4x more inflation) the 1.0 m fiber
-crept after stopping at up to 0.45 mm/s. S is capped at 31 by PyBullet's multi-DOF joint API. The cost is
+dynamics are not: against a fine chain (S = 30 at 960 Hz, all segments in contact) in the 30 cm drag + 20 cm
+compression (`sim_rig.validation.drag` path), the largest marker error over five instants is 9.5 / 13.5 mm
+(0.6 / 1.0 m) at S = 12, 5.2 / 6.9 mm at S = 16, 2.8 / 3.7 mm at S = 20, 1.5 / 1.6 mm at S = 24 (240 Hz), and
+2.0 / 2.2 mm at S = 24 and 120 Hz: the rate matters less than S. 240 Hz is the default (best accuracy); 120 Hz halves
+the cost per simulated second (rig bench CPU real-time factor 7.6 -> 14.3 for the 0.6 m fiber) and passes the same
+drag test (tests/test_fiber_physics.py runs both). S is capped at 31 by PyBullet's multi-DOF joint API. The cost is
 dominated by Bullet's contact rows (~2 contacts per capsule, 3 rows each, each row's Jacobian through the chain),
 not by the torques here; so only every `contact_every`-th segment (3) carries a collision capsule: friction is lumped
 on a third of the segments (each carries its neighbours' weight), which changed the drag result by < 0.1 mm.
@@ -89,7 +91,7 @@ class FiberModelConfig(StrictModel):
         le=2.0,
         description="multiplies the fiber's damping ratio for the joints (relative to the inflated inertia); 0.3: with "
         "the full ratio (1) a fiber left at rest on the table after the drag test kept sliding at up to 0.45 mm/s (1.0 m, "
-        "4 seeds); with 0.3 the worst of 20 seeded runs (both fibers) was 0.16 mm/s (measured)",
+        "4 seeds); with 0.3 the worst of 20 seeded runs (both fibers, all segments in contact) was 0.16 mm/s (measured)",
     )
     angular_damping: float = Field(
         default=0.0, ge=0.0, description="Bullet's absolute angular damping of the multibody (1/s); 0 = only joint damping"

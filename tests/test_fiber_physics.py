@@ -133,9 +133,10 @@ def test_sag_under_self_weight_matches_elastica(name):
 
 
 # ---------------------------------------------------------------------------------------------- on the table
-@pytest.mark.parametrize("name", ["fiber_0p6", "fiber_1p0"])
-def test_drag_then_compress_on_table(name):
-    res = validation.drag(_fiber(name), FiberModelConfig())
+@pytest.mark.parametrize("name, hz", [("fiber_0p6", 240.0), ("fiber_1p0", 240.0), ("fiber_0p6", 120.0), ("fiber_1p0", 120.0)])
+def test_drag_then_compress_on_table(name, hz):
+    """At the default 240 Hz and at 120 Hz (the cheaper rate the rig may choose: half the cost per simulated second)."""
+    res = validation.drag(_fiber(name), FiberModelConfig(physics_hz=hz))
     assert res.finite
     assert res.max_joint_gap_m < 1e-4, f"joint gap {res.max_joint_gap_m * 1e3:.3f} mm"
     assert res.max_lift_m < 1e-3, f"lift-off {res.max_lift_m * 1e3:.3f} mm"
@@ -157,7 +158,9 @@ def test_segment_slides_above_mu_m_g_with_coulomb_deceleration(direction_deg):
     assert res.accel_m_s2 == pytest.approx(mu_g, rel=0.03)  # (2 - 1) mu g
     assert res.push_displacement_m == pytest.approx(0.5 * mu_g * 0.5**2, rel=0.03)
     assert res.decel_m_s2 == pytest.approx(mu_g, rel=0.03)
-    assert res.stop_distance_m == pytest.approx(res.release_speed_m_s**2 / (2 * mu_g), rel=0.03)
+    # explicit time stepping stops v dt / 2 short of the continuous v^2 / (2 mu g)
+    v, dt = res.release_speed_m_s, 1.0 / FiberModelConfig().physics_hz
+    assert res.stop_distance_m == pytest.approx(v**2 / (2 * mu_g) - 0.5 * v * dt, rel=0.02)
 
 
 def test_segment_just_above_mu_m_g_slides_diagonally():

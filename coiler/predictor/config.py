@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from coiler.config import StrictModel
 
@@ -24,7 +24,7 @@ class PhysicsConfig(StrictModel):
 
     enabled: bool = Field(default=True, description="add Loss_p with gradient-norm balancing (eqs 13-15); false = 'w/o physical'")
     warmup_epochs: int = Field(default=3, ge=0, description="data-only epochs first (the paper trains the GNN, then adds physics)")
-    residual: Literal["absolute", "incremental"] = Field(default="absolute", description="rod residual form (coiler.predictor.physics_loss): the force balance at t+1, or its change from t to t+1 (noise-robust, needs history >= 2)")
+    residual: Literal["absolute", "incremental"] = Field(default="incremental", description="rod residual form (coiler.predictor.physics_loss): the force balance at t+1, or its change from t to t+1 (noise-robust, needs history >= 2)")
     damping_n_s_m2: float = Field(default=0.0, ge=0.0, description="viscous damping per length c in the residual (N·s/m²)")
     v_eps_m_s: float = Field(default=2e-3, gt=0.0, description="Coulomb regularisation / stick threshold (m/s)")
     strain_ref: float = Field(default=0.01, gt=0.0, description="strain change counted as one unit of axial residual")
@@ -53,3 +53,10 @@ class PredictorConfig(StrictModel):
 
     model: ModelConfig = Field(default_factory=ModelConfig)
     training: TrainConfig = Field(default_factory=TrainConfig)
+
+    @model_validator(mode="after")
+    def _history_fits_residual(self) -> "PredictorConfig":
+        ph = self.training.physics
+        if ph.enabled and ph.residual == "incremental" and self.model.history < 2:
+            raise ValueError("training.physics.residual 'incremental' needs model.history >= 2 (three states)")
+        return self

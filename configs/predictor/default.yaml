@@ -1,4 +1,4 @@
-# Default PIGNN: ~30k parameters, trains on CPU in minutes on 10 000 samples (see coiler/models/MODELS.md).
+# Default PIGNN (= incremental.yaml, the config of the shipped models): ~30k parameters, trains on CPU in minutes on 10 000 samples (coiler/models/MODELS.md).
 model:
   history: 2
   hidden: 32
@@ -18,7 +18,7 @@ training:
   threads: 1
   physics:
     enabled: true
-    residual: absolute
+    residual: incremental
     warmup_epochs: 3
     damping_n_s_m2: 0.0
     v_eps_m_s: 2.0e-3

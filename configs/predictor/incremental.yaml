@@ -1,4 +1,4 @@
-# PIGNN with the incremental (noise-robust) rod residual; otherwise identical to default.yaml.
+# PIGNN with the incremental (noise-robust) rod residual: the recorded config of the shipped models (same as default.yaml).
 model:
   history: 2
   hidden: 32

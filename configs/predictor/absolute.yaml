@@ -1,0 +1,27 @@
+# PIGNN with the paper-literal absolute form of the rod residual (force balance at t+1); compare with default.yaml.
+model:
+  history: 2
+  hidden: 32
+  message_steps: 3
+  attention: true
+  radius_spacings: 2.5
+training:
+  seed: 0
+  epochs: 14
+  batch_size: 64
+  lr: 1.0e-3
+  lr_final: 1.0e-4
+  patience: 4
+  noise_std_m: 3.0e-4
+  val_horizon: 10
+  data_fraction: 1.0
+  threads: 1
+  physics:
+    enabled: true
+    residual: absolute
+    warmup_epochs: 3
+    damping_n_s_m2: 0.0
+    v_eps_m_s: 2.0e-3
+    strain_ref: 0.01
+    axial_weight: 1.0
+    eps: 1.0e-8

@@ -240,3 +240,29 @@ def test_world_clamp_follows_a_yawing_gripper(client):
     assert worst_gap < 1e-4
     assert worst_angle < np.radians(0.5)
     assert chain.attachment_error_m() < 1e-4
+
+
+def test_twisting_the_held_end_spreads_twist_by_joint_compliance(client):
+    """End turned 0.5 rad about the fiber axis (no gravity): every inner joint takes the same twist, the clip joint
+    (stiffness 2 GJ/l) half of it, they add up to the imposed turn, and nothing bends."""
+    dt = 1 / 240
+    p.setTimeStep(dt, physicsClientId=client)
+    fiber = _fiber()
+    chain = FiberChain(client, fiber, FiberModelConfig(segments=12), nominal_params(fiber), _straight(0.6, 13, 0.1), dt)
+    end0, q0 = chain.end_pose_world()
+    chain.attach_end(-1, -1)
+    turn = 0.5
+    for k in range(1, 1201):
+        angle = turn * min(1.0, k / 240)
+        q = p.multiplyTransforms([0, 0, 0], q0.tolist(), [0, 0, 0], p.getQuaternionFromAxisAngle([0, 0, 1], angle))[1]
+        chain.move_world_clamp(end0, q)
+        chain.apply_forces()
+        p.stepSimulation(physicsClientId=client)
+    states = p.getJointStatesMultiDof(chain.body_id, list(range(12)), physicsClientId=client)
+    twist = np.array([2 * np.arctan2(s[0][2], s[0][3]) for s in states])
+    bend = np.array([2 * np.arcsin(min(1.0, np.hypot(s[0][0], s[0][1]))) for s in states])
+    assert twist.sum() == pytest.approx(turn, abs=2e-3)
+    np.testing.assert_allclose(twist[1:], twist[1:].mean(), rtol=0.02)
+    assert twist[0] == pytest.approx(0.5 * twist[1:].mean(), rel=0.03)
+    assert bend.max() < 1e-3
+    np.testing.assert_allclose(chain.node_positions_m()[:, :2], _straight(0.6, 13, 0.1)[:, :2], atol=1e-4)

@@ -1,0 +1,49 @@
+"""Each implementation satisfies the interface the loop sees it through (coiler/interfaces.py)."""
+
+import numpy as np
+
+from coiler.config import config_root, load, load_named
+from coiler.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Predictor, Rig
+from coiler.schemas import FiberConfig
+
+
+def test_sim_rig_is_a_rig_with_ground_truth():
+    from sim_rig.rig import SimRig
+
+    rig = SimRig.from_names("fiber_0p6")
+    try:
+        assert isinstance(rig, Rig) and isinstance(rig, GroundTruth)
+    finally:
+        rig.close()
+
+
+def test_marker_sensor_is_a_keypoint_sensor():
+    from perception.sensor import MarkerSensor
+
+    assert issubclass(MarkerSensor, KeypointSensor)
+
+
+def test_twist_motion_is_a_motion_generator():
+    from controllers.motion import TwistMotion
+    from sim_rig.rig import load_robot_config
+
+    assert isinstance(TwistMotion(load_robot_config(None)), MotionGenerator)
+
+
+def test_shape_controller_and_predictors():
+    from coiler.physical_predictor import PhysicalRodPredictor
+    from coiler.predictor import default_model_path, load_predictor
+    from controllers.config import MPCConfig
+    from controllers.jacobian_sources import PredictorSource
+    from controllers.shape_controller import MpcShapeController
+
+    fiber = load_named(FiberConfig, "fibers", "fiber_0p6")
+    for pred in (load_predictor(default_model_path("fiber_0p6")), PhysicalRodPredictor(fiber)):
+        assert isinstance(pred, Predictor)
+        s = np.linspace(0, 0.6, 13)
+        arc = np.c_[np.sin(2.5 * s) / 2.5, (1 - np.cos(2.5 * s)) / 2.5]
+        f0, J = pred.jacobian(np.repeat(arc[None], pred.m + 1, axis=0), np.zeros(3))
+        assert np.shape(f0) == (13, 2) and np.shape(J) == (26, 3) and np.all(np.isfinite(J))
+    ctrl = MpcShapeController(PredictorSource(PhysicalRodPredictor(fiber)),
+                              load(MPCConfig, config_root() / "controllers" / "mpc.yaml"), 13, 2, 3)
+    assert isinstance(ctrl, Controller)

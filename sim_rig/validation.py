@@ -5,7 +5,7 @@ Used by `coiler validate ...` (for people) and by tests/test_fiber_physics.py (a
 - `cantilever`: clamp at the origin, rod along +x, no gravity, no table; a tip force of constant direction -y,
   P = alpha EI / L^2, ramped in and held until the rod is at rest (large-deflection elastica regime).
 - `sag`: the same clamp with gravity and no table: the rod sags under its own weight.
-- `drag`: the fiber on a table, the clip at the origin, the free end held by a kinematically driven handle that
+- `drag`: the fiber on a table, the clip at the origin, the free end held by the chain's driven world clamp that
   drags it, then pushes it back (compression), then stops; reports joint gaps, lift-off and creep after stopping.
 - `slide`: one fiber segment on the table pushed by a horizontal force: sticks below mu m g, slides above with the
   Coulomb deceleration.
@@ -241,8 +241,8 @@ class DragResult:
     speed_m_s: float
     accel_m_s2: float
     finite: bool
-    max_joint_gap_m: float  # between neighbouring segments and between the fiber end and the handle
-    max_clamp_error_m: float  # between the fiber end and the handle only
+    max_joint_gap_m: float  # between neighbouring segments and between the fiber end and the clamp
+    max_clamp_error_m: float  # between the fiber end and the clamp only
     max_lift_m: float  # highest centre line above its resting height (radius) on the table
     min_height_m: float  # lowest centre line height (penetration shows as < radius)
     creep_m_s: float  # fastest node speed averaged over [rest_delay_s, rest_delay_s + rest_window_s] after stopping

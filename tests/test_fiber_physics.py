@@ -266,3 +266,32 @@ def test_twisting_the_held_end_spreads_twist_by_joint_compliance(client):
     assert twist[0] == pytest.approx(0.5 * twist[1:].mean(), rel=0.03)
     assert bend.max() < 1e-3
     np.testing.assert_allclose(chain.node_positions_m()[:, :2], _straight(0.6, 13, 0.1)[:, :2], atol=1e-4)
+
+
+def test_same_inputs_same_motion():
+    """Determinism: two fresh worlds, same seeded parameters and clamp path, identical nodes bit for bit."""
+
+    def run() -> np.ndarray:
+        cid = p.connect(p.DIRECT)
+        try:
+            dt = 1 / 240
+            p.setTimeStep(dt, physicsClientId=cid)
+            p.setGravity(0, 0, -validation.G_M_S2, physicsClientId=cid)
+            plane = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid), physicsClientId=cid)
+            fiber = _fiber()
+            params = sample_params(fiber, np.random.default_rng(11))
+            chain = FiberChain(cid, fiber, FiberModelConfig(), params, validation.arc_nodes(0.6, 0.45, 200, 5e-4), dt)
+            chain.match_surface_friction(plane)
+            end0, q0 = chain.end_pose_world()
+            chain.attach_end(-1, -1)
+            for k in range(1, 121):
+                chain.move_world_clamp(end0 + [0.0, 0.1 * k * dt, 0.0], q0)
+                chain.apply_forces()
+                p.stepSimulation(physicsClientId=cid)
+            return chain.node_positions_m(), end0
+        finally:
+            p.disconnect(cid)
+
+    (a, end0), (b, _) = run(), run()
+    assert np.array_equal(a, b)
+    assert np.linalg.norm(a[-1] - end0) == pytest.approx(0.05, abs=1e-3)  # the held end did move 5 cm

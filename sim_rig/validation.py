@@ -250,9 +250,13 @@ class DragResult:
     rest_s: float
     steps: int
     ms_per_step: float  # wall time per physics step including the measurements of this scene
+    snapshot_times_s: tuple = ()  # times (s from the start of the motion) of marker_snapshots_m
+    marker_snapshots_m: tuple = ()  # (n_markers, 3) marker positions at those times (world, m)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        d.pop("marker_snapshots_m")
+        return d
 
 
 def drag(
@@ -266,6 +270,7 @@ def drag(
     rest_delay_s: float = 1.0,
     rest_window_s: float = 1.0,
     accel_m_s2: float = 1.0,
+    snapshot_times_s: tuple[float, ...] = (),
 ) -> DragResult:
     """Drag the held end ``drag_m`` along +y, then ``compress_m`` along -x (towards the clip), then hold still.
 
@@ -318,10 +323,14 @@ def drag(
             "a1": t2 + rest_delay_s + rest_window_s,
             "b0": t_end - rest_window_s,
         }
+        shots: dict[float, np.ndarray] = {}
         t_wall = time.perf_counter()
         k = 0
         for k in range(1, n_steps + 1):
             t = k * dt
+            for ts in snapshot_times_s:
+                if ts not in shots and t >= ts - 0.5 * dt:
+                    shots[ts] = chain.marker_positions_m()
             if t <= t1:
                 pos = end0 + np.array([0.0, leg(t, drag_m)[0], 0.0])
             elif t <= t2:
@@ -365,9 +374,61 @@ def drag(
             rest_s=rest_s,
             steps=k,
             ms_per_step=1e3 * wall / max(k, 1),
+            snapshot_times_s=tuple(ts for ts in snapshot_times_s if ts in shots),
+            marker_snapshots_m=tuple(shots[ts] for ts in snapshot_times_s if ts in shots),
         )
     finally:
         p.disconnect(client)
+
+
+def drag_phase_times(drag_m: float = 0.30, compress_m: float = 0.20, speed_m_s: float = 0.10, accel_m_s2: float = 1.0) -> tuple:
+    """Instants of the drag scene worth comparing: 1 s in, end of the drag, 1 s later, end of the push (s)."""
+    t_acc = speed_m_s / accel_m_s2
+    t1 = drag_m / speed_m_s + t_acc
+    t2 = t1 + compress_m / speed_m_s + t_acc
+    return (1.0, t1, t1 + 1.0, t2)
+
+
+@dataclass(frozen=True)
+class ConvergenceResult:
+    """Marker positions of the drag scene for ``model`` against a fine reference chain. SI units."""
+
+    segments: int
+    physics_hz: float
+    contact_every: int
+    reference_segments: int
+    reference_physics_hz: float
+    times_s: tuple
+    max_marker_error_m: tuple  # per instant: largest marker distance to the reference
+    worst_marker_error_m: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def convergence(
+    fiber: FiberConfig, model: FiberModelConfig, reference_segments: int = 30, reference_physics_hz: float = 960.0
+) -> ConvergenceResult:
+    """How far the drag scene's markers are from a finer chain (more segments, higher rate, every segment in contact).
+
+    The reference shares the modelling (inflated inertia at its own rate, same damping), so this measures
+    discretisation error, not the gap to a real fiber. Nominal fiber parameters, same clamp path.
+    """
+    times = drag_phase_times() + (drag_phase_times()[-1] + 2.0,)
+    ref_model = model.model_copy(update={"segments": reference_segments, "physics_hz": reference_physics_hz, "contact_every": 1})
+    ref = drag(fiber, ref_model, rest_s=2.5, snapshot_times_s=times)
+    res = drag(fiber, model, rest_s=2.5, snapshot_times_s=times)
+    errs = tuple(float(np.max(np.linalg.norm(a - b, axis=1))) for a, b in zip(res.marker_snapshots_m, ref.marker_snapshots_m))
+    return ConvergenceResult(
+        segments=model.segments,
+        physics_hz=model.physics_hz,
+        contact_every=model.contact_every,
+        reference_segments=reference_segments,
+        reference_physics_hz=reference_physics_hz,
+        times_s=res.snapshot_times_s,
+        max_marker_error_m=errs,
+        worst_marker_error_m=max(errs) if errs else math.inf,
+    )
 
 
 @dataclass(frozen=True)

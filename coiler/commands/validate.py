@@ -2,7 +2,8 @@
 
 Scenes (sim_rig.validation): ``cantilever`` (tip-loaded clamped rod vs the large-deflection elastica), ``sag``
 (self-weight), ``drag`` (held end dragged and pushed over the table), ``slide`` (Coulomb stick/slip of one segment),
-``cost`` (CPU time of the fiber physics per step while its end circles over the table).
+``cost`` (CPU time of the fiber physics per step while its end circles over the table), ``convergence`` (drag-scene
+markers against a finer chain: S = 30 at 960 Hz).
 The fiber material comes from ``--fiber`` (a name under configs/fibers or a YAML path); ``--length`` overrides its
 length. Figures in SI units; with --json one JSON object is the last stdout line.
 """
@@ -16,7 +17,7 @@ from coiler.config import load_named, validate
 from coiler.errors import ConfigError
 from coiler.schemas import FiberConfig
 
-SCENES = ("cantilever", "sag", "drag", "slide", "cost")
+SCENES = ("cantilever", "sag", "drag", "slide", "cost", "convergence")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -94,6 +95,8 @@ def run(args: argparse.Namespace) -> dict:
         }
     if args.scene == "drag":
         return {"scene": "drag", "fiber": fiber.name, "segments": model.segments, "physics_hz": model.physics_hz, **V.drag(fiber, model).as_dict()}
+    if args.scene == "convergence":
+        return {"scene": "convergence", "fiber": fiber.name, **V.convergence(fiber, model).as_dict()}
     if args.scene == "cost":
         return {"scene": "cost", "fiber": fiber.name, "collision": model.collision, **V.step_cost(fiber, model).as_dict()}
     return {"scene": "slide", "fiber": fiber.name, "physics_hz": model.physics_hz, **V.slide(fiber, model, args.force_ratio, direction_deg=args.direction).as_dict()}

@@ -12,6 +12,8 @@ detection:
   occluded_weight: 0.5
   pixel_offset_px: [0.0, 0.0]      # sim_rig/camera.py already corrects TinyRenderer's (0, +1) px; [0, 0] on a real camera too
   marker_centre_height_m: 0.0005   # beads are centred on the fiber axis, a fiber radius (0.5 mm) above the table
+  lift_threshold_m: 0.005         # a bead the depth image shows > 5 mm above the plane is placed by its depth
+  lost_above_m: 0.05              # 2D output: a marker 5 cm above the table -> lost (the fiber left the plane)
   marker_diameter_m: 0.008
 tracking:
   n_markers: 13
@@ -22,12 +24,13 @@ tracking:
   inner_gate_growth_m: 0.001
   inner_gate_delay_frames: 5
   interior_fill: auto             # memory while the gap's sides move rigidly, else the Hermite curve (perception/tracking.py)
-  fill_bend_scale_rad: 0.05
-  fill_chord_scale: 0.02
+  fill_bend_scale_rad: 0.1        # rig bench, fill-in p95 mm over seeds 0/1/2: (0.05, 0.02) 3.5/6.3/18.3,
+  fill_chord_scale: 0.05           # (0.1, 0.05) 3.6/5.0/16.8, (0.2, 0.1) 3.4/3.5/59.7
   end_fill: rigid
   spacing_slack: 0.15
   velocity_gain: 0.8
   hidden_velocity_decay: 0.7
+  reorder_margin: 2
   trust_clip: true                 # marker 0 is clamped at the clip: report the clip position
   clip_tolerance_m: 0.02
   max_gap: 4

@@ -52,6 +52,13 @@ class DetectionConfig(StrictModel):
     marker_centre_height_m: float = Field(
         default=0.0005, ge=0.0, le=0.1, description="height of the bead centres above the table: the back-projection plane (m)"
     )
+    lift_threshold_m: float = Field(
+        default=0.005, gt=0.0,
+        description="2D output: a bead whose depth puts it more than this above the plane is placed by its depth, not the plane (m)",
+    )
+    lost_above_m: float = Field(
+        default=0.05, gt=0.0, description="2D output: a marker this far above the table (by depth) makes the frame 'lost' (m)"
+    )
     marker_diameter_m: float = Field(default=0.008, gt=0.0, le=0.05, description="bead diameter (m): expected blob area, depth offset")
 
 
@@ -79,8 +86,8 @@ class TrackingConfig(StrictModel):
         description="fill-in of a hidden stretch between known markers: its remembered shape moved rigidly ('memory'), the "
         "cubic Hermite curve through the known neighbours ('hermite'), or memory weighted by how rigidly the sides moved ('auto')",
     )
-    fill_bend_scale_rad: float = Field(default=0.05, gt=0.0, description="auto fill: scale θ₀ of the relative turn of the gap's two sides (rad)")
-    fill_chord_scale: float = Field(default=0.02, gt=0.0, description="auto fill: change of the gap's chord, in arc spacings (c₀)")
+    fill_bend_scale_rad: float = Field(default=0.1, gt=0.0, description="auto fill: scale θ₀ of the relative turn of the gap's two sides (rad)")
+    fill_chord_scale: float = Field(default=0.05, gt=0.0, description="auto fill: change of the gap's chord, in arc spacings (c₀)")
     end_fill: str = Field(
         default="rigid", pattern="^(rigid|velocity)$",
         description="fill-in of a hidden end stretch: 'rigid' (previous shape moved with the last two seen markers) or 'velocity'",
@@ -92,6 +99,11 @@ class TrackingConfig(StrictModel):
     velocity_gain: float = Field(default=0.8, ge=0.0, le=1.0, description="constant-velocity prediction weight (0 = previous position)")
     hidden_velocity_decay: float = Field(
         default=0.7, ge=0.0, le=1.0, description="per-frame decay of a hidden marker's extrapolated velocity"
+    )
+    reorder_margin: int = Field(
+        default=2, ge=1,
+        description="if ordering afresh from the clip sees this many more markers than the track (with as many full beads "
+        "unexplained), the track is replaced: recovery from a shifted identity",
     )
     trust_clip: bool = Field(
         default=True, description="report marker 0 at the clip position (it is clamped there); its detection only confirms it"

@@ -1,16 +1,19 @@
 """`MarkerSensor`: camera frames → ordered, tracked fiber keypoints (implements `coiler.interfaces.KeypointSensor`).
 
 Per frame: check the image, segment the marker beads (`detection`), back-project their centroids through the
-calibrated camera onto the plane of the bead centres (z = `marker_centre_height_m`), and hand the table-frame
-points to the tracker (`tracking`), which orders them from the clip, keeps identities and fills in hidden
-markers. With `output_dims = 3` the height comes from the depth image (nearest depth in the blob plus the bead
-radius, along the pixel's ray); a marker without depth keeps the plane height. `step` never raises: any
+calibrated camera onto the plane of the bead centres (z = `marker_centre_height_m`) — or, for a bead the depth
+image shows lifted off the table, to its depth — and hand the table-frame points to the tracker (`tracking`),
+which orders them from the clip, keeps identities and fills in hidden markers. With `output_dims = 3` the
+height comes from the depth image (nearest depth in the blob plus the bead radius, along the pixel's ray); a
+marker without depth keeps the plane height. With 2D output a marker that the depth image shows more than
+`lost_above_m` above the table makes the frame ``lost``: the fiber has left the plane the 2D keypoints live in. `step` never raises: any
 problem with a frame gives status `lost` with the reason in `last_reason`.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -127,6 +130,10 @@ class MarkerSensor:
                 return self._emit(self.tracker.miss("no markers in the frame"), ts)
             xyz = self._points(det)
             track = self.tracker.update(xyz[:, :2], det.weight, gripper_xy_m)
+            top = float(np.max(xyz[:, 2])) - self._plane_z
+            if self.dims == 2 and top > self.cfg.detection.lost_above_m and track.status != SensorStatus.LOST:
+                # the fiber is off the table: planar keypoints (and their identities) are not to be trusted
+                track = replace(track, status=SensorStatus.LOST, reason=f"a marker is {top * 1e3:.0f} mm above the table (2D output)")
             if self.dims == 3:
                 seen = track.detection_index >= 0
                 self._z[seen] = xyz[track.detection_index[seen], 2]
@@ -164,13 +171,23 @@ class MarkerSensor:
         return Detections(det.uv_px + (x0, y0), det.area_px, det.weight, det.depth_m)
 
     def _points(self, det: Detections) -> np.ndarray:
-        """Table-frame bead centres (M, 3): on the bead-centre plane, or (3D, depth known) on the ray at depth + radius."""
+        """Table-frame bead centres (M, 3).
+
+        On the bead-centre plane z = marker_centre_height_m (sub-millimetre on the table), except where the depth image
+        puts the bead centre (nearest depth in the blob + radius, along the pixel's ray) more than
+        `lift_threshold_m` above that plane — a lifted bead back-projected onto the table plane would be off by
+        height × (distance from the optical axis) / camera height — and everywhere in 3D output.
+        """
         xyz = self.camera.back_project(det.uv_px, self._plane_z)
-        if self.dims == 3:
-            good = np.isfinite(det.depth_m)
-            if np.any(good):
-                r = 0.5 * self.cfg.detection.marker_diameter_m
-                xyz[good] = self.camera.at_depth(det.uv_px[good], det.depth_m[good] + r)
+        good = np.isfinite(det.depth_m)
+        if np.any(good):
+            r = 0.5 * self.cfg.detection.marker_diameter_m
+            from_depth = self.camera.at_depth(det.uv_px[good], det.depth_m[good] + r)
+            use = np.ones(len(from_depth), dtype=bool) if self.dims == 3 else (
+                from_depth[:, 2] > self._plane_z + self.cfg.detection.lift_threshold_m
+            )
+            idx = np.nonzero(good)[0][use]
+            xyz[idx] = from_depth[use]
         return xyz
 
     def _emit(self, track: TrackResult, ts: float) -> Keypoints:

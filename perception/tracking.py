@@ -117,6 +117,7 @@ class MarkerTracker:
         self._hidden_for = np.zeros(self.n, dtype=int)
         self._lost_frames = 0
         self._end_anchor: np.ndarray | None = None
+        self._pending: np.ndarray | None = None
         # recent (positions (N, 2), seen (N,)) pairs, newest last: the shape memory for fill-in
         self._history: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=self.cfg.max_hidden_frames + 2)
 
@@ -154,7 +155,13 @@ class MarkerTracker:
             assign = self._associate(points_m)
             if int((assign >= 0).sum()) < self.cfg.min_visible:  # the track broke: start afresh from the clip
                 assign = None
-        if assign is None:
+            else:
+                assign = self._maybe_reorder(points_m, weights, assign)
+                if assign is None:
+                    prev = None  # re-ordered from the clip: a fresh start
+        if assign is None and self._pending is not None:
+            assign, self._pending = self._pending, None
+        elif assign is None:
             assign = self._initialise(points_m)
             prev = None
             if assign is None:
@@ -263,6 +270,26 @@ class MarkerTracker:
         if int((assign >= 0).sum()) < self.cfg.min_visible:
             return None
         return assign
+
+    def _maybe_reorder(self, pts: np.ndarray, weights: np.ndarray, assign: np.ndarray) -> np.ndarray | None:
+        """Full beads left unexplained while markers are hidden: does ordering afresh from the clip explain the image better?
+
+        After a violent motion the track can settle into a consistent but shifted identity (markers k.. taken by the
+        beads of k−2..; the hidden ones squeezed in between), which no local check rejects. A fresh chain from the
+        clip that sees at least `reorder_margin` more markers replaces it (returns None, with the new assignment
+        kept in `_pending`); a single spurious blob can add only one, so it never triggers this.
+        """
+        hidden = int((assign < 0).sum())
+        used = np.zeros(len(pts), dtype=bool)
+        used[assign[assign >= 0]] = True
+        free_full = int(np.sum(~used & (weights >= 1.0)))
+        if hidden < self.cfg.reorder_margin or free_full < self.cfg.reorder_margin:
+            return assign
+        fresh = self._initialise(pts)
+        if fresh is None or int((fresh >= 0).sum()) < int((assign >= 0).sum()) + self.cfg.reorder_margin:
+            return assign
+        self._pending = fresh
+        return None
 
     def _match(self, pts: np.ndarray, pred: np.ndarray, gate: np.ndarray, rows: np.ndarray, free: np.ndarray) -> dict[int, int]:
         """Optimal assignment of markers `rows` to detections `free` against predictions pred (N, 2) with per-marker gates."""

@@ -205,3 +205,23 @@ def test_one_black_frame_is_lost_and_tracking_resumes(scene):
     again = sensor.step(Frame(rgb, depth, 0.2))
     assert again.status == SensorStatus.OK
     assert np.linalg.norm(again.positions_m - truth, axis=1).max() < 2e-3
+
+
+def test_lifted_beads_are_placed_by_depth_and_a_fiber_off_the_table_is_lost(scene):
+    """2D output: beads 3 cm up are placed by their depth (the table plane would be off by ~1 cm); 8 cm up → lost."""
+    truth = wavy_fiber(13, SPACING_M, 0.2, 0.5)
+    sensor = _sensor()
+    for lift_m, expect in ((0.03, SensorStatus.OK), (0.08, SensorStatus.LOST)):
+        lifted = np.column_stack([truth, np.full(13, BEAD_Z_M)])
+        lifted[1:4, 2] += lift_m  # far from the optical axis: the plane would be off by ~1 cm
+        scene.move_beads(lifted)
+        rgb, depth = scene.render()
+        kp = sensor.step(Frame(rgb, depth, 0.0))
+        assert kp.status == expect, sensor.last_reason
+        if expect == SensorStatus.OK:
+            err_mm = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
+            assert err_mm.max() < 3.0, err_mm.round(2)
+            plane_only = sensor.camera.back_project(sensor.camera.project(lifted[1:4]), BEAD_Z_M)[:, :2]
+            assert np.linalg.norm(plane_only - truth[1:4], axis=1).min() > 0.005  # what ignoring depth would cost
+        else:
+            assert "above the table" in sensor.last_reason

@@ -256,3 +256,18 @@ def test_clip_heading_shapes_the_fill_in_next_to_the_clip():
             res = tr.update(truth[keep], np.ones(len(keep)))
         errs[heading] = np.linalg.norm(res.positions_m - truth, axis=1)[1:4].max()
     assert errs[0.0] < 0.003 and errs[0.0] < 0.5 * errs[None], errs
+
+
+def test_a_shifted_identity_is_recovered_by_ordering_afresh_from_the_clip():
+    """After a violent event the track holds markers 3.. on the beads of 1..: the unexplained beads trigger a re-order."""
+    truth = wavy_fiber(N, S, 0.3, 0.0)
+    tr = _tracker()
+    tr.update(truth, np.ones(N))
+    shifted = truth.copy()
+    shifted[3:] = truth[1:-2]  # the state such an event leaves (markers 1, 2 squeezed in by the fill-in)
+    shifted[1:3] = truth[0] + (truth[1] - truth[0]) * np.array([[1 / 3], [2 / 3]])
+    tr._pos, tr._vel = shifted, np.zeros((N, 2))  # noqa: SLF001 - put the tracker into the failure state
+    tr._history.clear()
+    res = tr.update(truth, np.ones(N))
+    np.testing.assert_allclose(res.positions_m, truth, atol=1e-9)
+    assert res.status == SensorStatus.OK

@@ -14,6 +14,7 @@ Figures (errors in the table plane, xy, mm):
   top of each other at a crossing are not told apart by nearness and are not counted).
 - ``occluded_frames``: frames with at least one hidden marker (confidence 0); ``degraded_frames`` / ``lost_frames``:
   frames with that status (degraded also counts partly hidden beads).
+- ``max_marker_height_mm``: the highest true marker above the table (a 2D task assumes the fiber stays on it).
 - ``ms_per_frame_median`` / ``ms_per_frame_p95``: wall time of `step` (detection + tracking) per frame; the
   ``cpu_ms_*`` twins are the thread's CPU time, which other load on the machine does not inflate.
 """
@@ -143,6 +144,7 @@ def run(args: argparse.Namespace) -> dict:
 
         all_err, seen_err, filled_err, step_ms, cpu_ms = [], [], [], [], []
         ordering_errors = occluded = lost = degraded = refused = 0
+        max_height_m = 0.0
         hidden_counts = np.zeros(fiber.n_markers, dtype=int)
         for k in range(args.frames):
             frame = rig.capture()
@@ -152,7 +154,9 @@ def run(args: argparse.Namespace) -> dict:
             kp = sensor.step(frame, hint)
             step_ms.append((time.perf_counter() - t0) * 1e3)
             cpu_ms.append((time.thread_time() - c0) * 1e3)
-            truth = rig.truth().keypoints_m[:, :2]
+            truth3 = rig.truth().keypoints_m
+            truth = truth3[:, :2]
+            max_height_m = max(max_height_m, float(truth3[:, 2].max()))
             if kp.status == SensorStatus.LOST:
                 lost += 1
             else:
@@ -201,6 +205,7 @@ def run(args: argparse.Namespace) -> dict:
         "cpu_ms_per_frame_median": round(_percentile(cpu_ms, 50), 3),
         "cpu_ms_per_frame_p95": round(_percentile(cpu_ms, 95), 3),
         "refused_commands": refused,
+        "max_marker_height_mm": round(max_height_m * 1e3, 1),
         "final_gripper_offset_m": round(gripper_travel_m, 4),
         **calib_figures,
     }

@@ -27,9 +27,9 @@ S equal segments of length l = L/S:
 Segments and rate (defaults S = 24, 240 Hz), chosen by `sim_rig.validation` (measured, see the README notes):
 statics are converged at any S >= 12 (cantilever within 0.1 % of L, sag within 0.25 % of L, vs the elastica); the
 dynamics are not: against a fine chain (S = 30 at 960 Hz, all segments in contact) in the 30 cm drag + 20 cm
-compression (`sim_rig.validation.drag` path), the largest marker error over five instants is 9.5 / 13.5 mm
-(0.6 / 1.0 m) at S = 12, 5.2 / 6.9 mm at S = 16, 2.8 / 3.7 mm at S = 20, 1.5 / 1.6 mm at S = 24 (240 Hz), and
-2.0 / 2.2 mm at S = 24 and 120 Hz: the rate matters less than S. 240 Hz is the default (best accuracy); 120 Hz halves
+compression (`coiler validate convergence`), the largest marker error over five instants is 9.5 / 13.5 mm
+(0.6 / 1.0 m) at S = 12, 5.1 / 6.9 mm at S = 16, 2.8 / 3.7 mm at S = 20, 1.4 / 1.7 mm at S = 24 (240 Hz), and
+1.9 / 2.3 mm at S = 24 and 120 Hz: the rate matters less than S. 240 Hz is the default (best accuracy); 120 Hz halves
 the cost per simulated second (rig bench CPU real-time factor 7.6 -> 14.3 for the 0.6 m fiber) and passes the same
 drag test (tests/test_fiber_physics.py runs both). S is capped at 31 by PyBullet's multi-DOF joint API. The cost is
 dominated by Bullet's contact rows (~2 contacts per capsule, 3 rows each, each row's Jacobian through the chain),

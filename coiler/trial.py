@@ -142,7 +142,8 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         calib_path = opts.calibration_path or ensure_calibration(rig, opts.runs_root)
         rig.reset(opts.seed)
         clip = np.asarray(rig_cfg.clip_position_m, float)
-        sensor = MarkerSensor.from_files(calib_path, task.fiber, clip)
+        sensor = MarkerSensor.from_files(calib_path, task.fiber, clip, camera=rig.camera_config,
+                                         clip_heading_rad=rig_cfg.clip_yaw_rad)
         motion_cfg = load(MotionConfig, config_root() / "controllers" / "motion.yaml")
         motion = TwistMotion(rig.robot_config, motion_cfg)
         kin = UR5Kinematics(rig.robot_config)

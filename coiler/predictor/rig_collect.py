@@ -11,7 +11,9 @@ goal poses + holds, speed limits) passes its workspace guard — gripper-to-clip
 Recorded per tick t (before applying u(t)): the true marker positions (x, y) from `Truth`, the perceived
 ones = truth + N(0, noise_m²) (the perception stack's ~0.3–0.5 mm error, see FACTS; the camera is not
 rendered so collection stays fast), the commanded twist u(t), and the TCP pose. A trajectory is cut short
-(kept if >= 10 ticks) when the rig refuses a command or the motion generator reports a fault.
+(kept if >= 10 ticks) when the rig refuses a command or the motion generator reports a fault; a draw whose
+initial fiber end the UR5 cannot reach is skipped (so fewer samples than asked can result, e.g. 5 200 of
+6 000 for the 1.0 m fiber). Measured cost: 60–160 ms per sample on the shared 2-core machine.
 """
 
 from __future__ import annotations

@@ -13,9 +13,11 @@ Model (a discrete elastic rod on a table, all SI):
   *linear* in the positions, so an implicit-Euler step is one linear solve. A ghost node before the
   clip (along +x) clamps the clip tangent; a ghost node beyond the gripper, along the gripper's yaw,
   makes the gripper hold the end tangent (so wz bends the fiber).
-- Inextensibility: after each implicit step the segment lengths are projected back to h (position-based
+- Inextensibility: stiff axial springs (k_a = 1e4·EI/h³), linearised about the current segment directions,
+  inside the implicit solve (without them the bending-only solve shortens curved parts and the projection
+  then buckles the chain into zigzags), then the segment lengths are projected back to h (position-based
   red–black Gauss–Seidel, mass weighted, boundary nodes immovable); velocities are re-derived from the
-  projected positions.
+  projected positions. 10 substeps per 0.1 s tick; measured strain < 2e-4.
 - Table friction: regularised Coulomb, lagged-implicit: a per-node viscous coefficient
   μ·g·m_i / max(|v_i|, v_eps), so a node below v_eps practically sticks and a moving node feels μ·m·g.
 - Material damping: stiffness-proportional (Rayleigh) damping c_K·K with c_K = damping_ratio·2e-3 s.

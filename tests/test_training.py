@@ -100,3 +100,17 @@ def test_cli_bad_dataset_is_one_line(tmp_path, capsys):
     assert main(["train", "--data", str(bad), "--config", "tiny"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("coiler: error:") and "not an HDF5 file" in err and "\n" not in err
+
+
+def test_eval_model_refuses_dataset_with_other_n(tmp_path, capsys):
+    from coiler.predictor.dataset import from_arrays
+    from coiler.predictor.export import default_model_path
+
+    rng = np.random.default_rng(0)
+    meta, trajs = from_arrays(rng.normal(size=(3, 30, 5, 2)), rng.normal(size=(3, 30, 3)), 0.1, [0],
+                              [{"node": 4, "inputs": [0, 1, 2], "kind": "planar_twist"}])
+    path = write_dataset(tmp_path / "n5.h5", meta, trajs)
+    model = default_model_path("fiber_0p6")
+    assert main(["eval-model", "--data", str(path), "--pignn", str(model), "--no-physics", str(model)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "model has N = 13 but dataset" in err and "has N = 5" in err and "\n" not in err

@@ -11,6 +11,8 @@ Safety policy (each logged in the tick's ``events``):
 - controller status other than ok: the controller has already returned a safe decelerating twist; the loop applies it.
 - gripper-to-clip distance above ``overstretch_stop_fraction`` of the fiber length (from kinematics): protective stop, fault.
 - a joint command refused by the rig (outside the limits): protective stop, fault.
+- planar tasks: the TCP height (kinematics) leaving its start value by more than ``height_stop_m`` (the gripper would push
+  the fiber into the table or lift it): protective stop, fault.
 - overrun (tick compute above the period): counted; with the wall clock the missed deadlines are skipped (see `coiler.clock`).
 Latency model (lockstep): the command computed from the frame at t is applied from t on; real latency is one tick at most.
 """
@@ -38,6 +40,7 @@ class LoopConfig(StrictModel):
     tick_hz: float = Field(default=10.0, gt=0.0, le=1000.0, description="control rate (Hz); the paper's 10 Hz")
     lost_ticks_abort: int = Field(default=10, ge=1, description="consecutive 'lost' sensor ticks that end a trial as a fault")
     overstretch_stop_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="gripper-clip distance / fiber length that triggers a protective stop")
+    height_stop_m: float = Field(default=0.005, gt=0.0, le=0.1, description="planar tasks: TCP height deviation from its start (kinematics) that triggers a protective stop")
     settle_s: float = Field(default=0.5, ge=0.0, le=10.0, description="rig time after reset before the first tick (fiber comes to rest)")
 
 
@@ -145,6 +148,7 @@ class CoilingLoop:
         overruns = 0
         twist_prev: np.ndarray | None = None
         protective_stop = False
+        z_ref: float | None = None
         n_ticks = int(round(duration_s * self.config.tick_hz))
         wall0 = time.perf_counter()
         t_start = self.rig.time_s()
@@ -185,6 +189,12 @@ class CoilingLoop:
             if twist.shape != twist_prev.shape or not np.all(np.isfinite(twist)):
                 events.append("controller_bad_output")
                 twist = np.zeros_like(twist_prev)
+            if z_ref is None:
+                z_ref = float(g_pos[2])
+            if self.target.target_m.shape[1] == 2 and abs(float(g_pos[2]) - z_ref) > self.config.height_stop_m and not faulted:
+                events.append("height_stop")
+                faulted, fault_reason = True, f"TCP height left its start by {abs(float(g_pos[2]) - z_ref) * 1e3:.1f} mm"
+                protective_stop = True
             reach = float(np.linalg.norm(g_pos[: self.target.clip_m.shape[0]] - self.target.clip_m))
             if reach > self.config.overstretch_stop_fraction * self.target.fiber_length_m:
                 events.append("overstretch_stop")

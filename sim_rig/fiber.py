@@ -24,14 +24,15 @@ S equal segments of length l = L/S:
   dominates), which for a fiber dragged slowly over a table with friction is the regime that matters.
 - Translational mass is the real rho*A*l per segment, so gravity and Coulomb friction (mu*m*g) are exact.
 
-Segments and rate (defaults S = 24, 240 Hz), chosen by `sim_rig.validation` (measured, see the README notes):
+Segments and rate (defaults S = 24, 120 Hz), chosen by `sim_rig.validation` (measured, see the README notes):
 statics are converged at any S >= 12 (cantilever within 0.1 % of L, sag within 0.25 % of L, vs the elastica); the
 dynamics are not: against a fine chain (S = 30 at 960 Hz, all segments in contact) in the 30 cm drag + 20 cm
 compression (`coiler validate convergence`), the largest marker error over five instants is 9.5 / 13.5 mm
 (0.6 / 1.0 m) at S = 12, 5.1 / 6.9 mm at S = 16, 2.8 / 3.7 mm at S = 20, 1.4 / 1.7 mm at S = 24 (240 Hz), and
-1.9 / 2.3 mm at S = 24 and 120 Hz: the rate matters less than S. 240 Hz is the default (best accuracy); 120 Hz halves
-the cost per simulated second (rig bench CPU real-time factor 7.6 -> 14.3 for the 0.6 m fiber) and passes the same
-drag test (tests/test_fiber_physics.py runs both). S is capped at 31 by PyBullet's multi-DOF joint API. The cost is
+1.9 / 2.3 mm at S = 24 and 120 Hz: the rate matters less than S. 120 Hz is the default: it halves the cost per simulated second (rig bench
+real-time factor 7.6 -> 14.8 for the 0.6 m fiber with the UR5, meeting the rig's >= 10 aim) for 0.5 mm more marker
+error in the dynamic drag, and every test of tests/test_fiber_physics.py (cantilever, sag, drag, creep, Coulomb slide)
+passes at it; 240 Hz remains available (``fiber_model.physics_hz`` in configs/rig.yaml) for the best accuracy. S is capped at 31 by PyBullet's multi-DOF joint API. The cost is
 dominated by Bullet's contact rows (~2 contacts per capsule, 3 rows each, each row's Jacobian through the chain),
 not by the torques here; so only every `contact_every`-th segment (3) carries a collision capsule: friction is lumped
 on a third of the segments (each carries its neighbours' weight), which changed the drag result by < 0.1 mm.
@@ -56,6 +57,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 import pybullet as p
 from pydantic import Field
 
@@ -77,7 +79,7 @@ class FiberModelConfig(StrictModel):
         "31 spherical joints (128 position coordinates: joint states come back empty, resets write NaN; measured)",
     )
     physics_hz: float = Field(
-        default=240.0, gt=0.0, description="physics rate the model was validated at (Hz); the rig should step at this rate"
+        default=120.0, gt=0.0, description="physics rate the model was validated at (Hz); the rig should step at this rate"
     )
     joint_omega_dt: float = Field(
         default=0.125,
@@ -209,25 +211,6 @@ def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
         ),
         axis=-2,
     )
-
-
-def _matrix_to_quat(m: np.ndarray) -> np.ndarray:
-    """xyzw quaternion of one rotation matrix (3, 3)."""
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q = np.array(q)
-    return q / np.linalg.norm(q)
 
 
 def _frame_with_z(z: np.ndarray) -> np.ndarray:
@@ -435,7 +418,7 @@ class FiberChain:
         self._marker_seg, self._marker_off = self._marker_placement(params.marker_arclengths_m, l, S)
         vis = [self._segment_visual(l, vis_r)] * S
 
-        base_q = _matrix_to_quat(base_R)
+        base_q = Rotation.from_matrix(base_R).as_quat()
         rel_q = []  # joint rest = identity (straight); initial joint rotations set below
         if fixed_start:
             link_idx = list(range(S))
@@ -460,7 +443,7 @@ class FiberChain:
             )
             parents = [base_R] + [seg_R[j] for j in range(S - 1)]
             for j in range(S):
-                rel_q.append(_matrix_to_quat(parents[j].T @ seg_R[j]))
+                rel_q.append(Rotation.from_matrix(parents[j].T @ seg_R[j]).as_quat())
         else:
             link_idx = [-1] + list(range(S - 1))
             body = p.createMultiBody(
@@ -468,7 +451,7 @@ class FiberChain:
                 baseCollisionShapeIndex=cols[0],
                 baseVisualShapeIndex=vis[0],
                 basePosition=nodes[0].tolist(),
-                baseOrientation=_matrix_to_quat(seg_R[0]).tolist(),
+                baseOrientation=Rotation.from_matrix(seg_R[0]).as_quat().tolist(),
                 baseInertialFramePosition=[0.0, 0.0, l / 2],
                 linkMasses=[mass] * (S - 1),
                 linkCollisionShapeIndices=cols[1:],
@@ -484,7 +467,7 @@ class FiberChain:
                 physicsClientId=client,
             )
             for j in range(1, S):
-                rel_q.append(_matrix_to_quat(seg_R[j - 1].T @ seg_R[j]))
+                rel_q.append(Rotation.from_matrix(seg_R[j - 1].T @ seg_R[j]).as_quat())
         self.body_id = body
         self._links = link_idx  # bullet link index of segment j (-1 = base)
         self._joints = list(range(len(rel_q)))

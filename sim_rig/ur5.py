@@ -26,6 +26,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 import pybullet as p
 
 from coiler.schemas import RobotConfig
@@ -111,7 +112,7 @@ class UR5:
     def tcp_pose(self, q_rad: np.ndarray | None = None) -> Pose:
         """TCP pose (table frame) at ``q_rad`` (default: now)."""
         t = self.tcp_transform(q_rad)
-        return Pose(position_m=t[:3, 3].copy(), quaternion_xyzw=_matrix_to_quat(t[:3, :3]))
+        return Pose(position_m=t[:3, 3].copy(), quaternion_xyzw=Rotation.from_matrix(t[:3, :3]).as_quat())
 
     def link_frames(self, q_rad: np.ndarray | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
         """URDF link frames (position (3,), quaternion xyzw (4,)) in the table frame: base_link, link_1..6, flange.
@@ -329,20 +330,3 @@ def _angle_between(q1: np.ndarray, q2: np.ndarray) -> float:
     return float(2.0 * np.arctan2(np.linalg.norm(v), abs(w)))
 
 
-def _matrix_to_quat(m: np.ndarray) -> np.ndarray:
-    """xyzw quaternion of a rotation matrix (3, 3)."""
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q = np.array(q)
-    return q / np.linalg.norm(q)

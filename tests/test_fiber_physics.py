@@ -135,7 +135,7 @@ def test_sag_under_self_weight_matches_elastica(name):
 # ---------------------------------------------------------------------------------------------- on the table
 @pytest.mark.parametrize("name, hz", [("fiber_0p6", 240.0), ("fiber_1p0", 240.0), ("fiber_0p6", 120.0), ("fiber_1p0", 120.0)])
 def test_drag_then_compress_on_table(name, hz):
-    """At the default 240 Hz and at 120 Hz (the cheaper rate the rig may choose: half the cost per simulated second)."""
+    """At the default 120 Hz (what the rig steps at) and at 240 Hz (the more accurate option)."""
     res = validation.drag(_fiber(name), FiberModelConfig(physics_hz=hz))
     assert res.finite
     assert res.max_joint_gap_m < 1e-4, f"joint gap {res.max_joint_gap_m * 1e3:.3f} mm"
@@ -172,7 +172,7 @@ def test_segment_just_above_mu_m_g_slides_diagonally():
 def test_effective_friction_with_a_non_unit_surface(client):
     """Bullet multiplies coefficients: on a surface with mu_s = 0.5 the fiber must still stick/slide at its own mu."""
     p.setGravity(0, 0, -validation.G_M_S2, physicsClientId=client)
-    dt = 1 / 240
+    dt = 1 / 240  # the step counts below assume 240 Hz; the mechanism does not depend on the rate
     p.setTimeStep(dt, physicsClientId=client)
     plane = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client), physicsClientId=client)
     p.changeDynamics(plane, -1, lateralFriction=0.5, physicsClientId=client)
@@ -214,7 +214,7 @@ def test_validate_command_prints_json_and_rejects_bad_input(capsys):
 
 def test_world_clamp_follows_a_yawing_gripper(client):
     """The driven clamp (attach_end(-1, -1) + move_world_clamp) carries the end's position and orientation."""
-    dt = 1 / 240
+    dt = 1 / FiberModelConfig().physics_hz  # the validated default rate the rig steps at
     p.setTimeStep(dt, physicsClientId=client)
     p.setGravity(0, 0, -validation.G_M_S2, physicsClientId=client)
     plane = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client), physicsClientId=client)
@@ -245,7 +245,7 @@ def test_world_clamp_follows_a_yawing_gripper(client):
 def test_twisting_the_held_end_spreads_twist_by_joint_compliance(client):
     """End turned 0.5 rad about the fiber axis (no gravity): every inner joint takes the same twist, the clip joint
     (stiffness 2 GJ/l) half of it, they add up to the imposed turn, and nothing bends."""
-    dt = 1 / 240
+    dt = 1 / FiberModelConfig().physics_hz  # the validated default rate the rig steps at
     p.setTimeStep(dt, physicsClientId=client)
     fiber = _fiber()
     chain = FiberChain(client, fiber, FiberModelConfig(segments=12), nominal_params(fiber), _straight(0.6, 13, 0.1), dt)
@@ -274,7 +274,7 @@ def test_same_inputs_same_motion():
     def run() -> np.ndarray:
         cid = p.connect(p.DIRECT)
         try:
-            dt = 1 / 240
+            dt = 1 / 240  # step counts below assume 240 Hz
             p.setTimeStep(dt, physicsClientId=cid)
             p.setGravity(0, 0, -validation.G_M_S2, physicsClientId=cid)
             plane = p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid), physicsClientId=cid)

@@ -79,11 +79,12 @@ class IntegratingMotion:
         return JointCommand(self.q.copy(), qd)
 
 
-def make_loop(rig, sensor=None, clock=None, **cfg):
+def make_loop(rig, sensor=None, clock=None, gripper_pose=None, **cfg):
     target = ControlTarget(target_m=np.linspace(0, 1, N)[:, None] * np.array([[0.4, 0.2]]), weights=np.ones(N),
                            clip_m=np.zeros(2), fiber_length_m=0.6, workspace_min_m=np.array([-1, -1.0]),
                            workspace_max_m=np.array([1, 1.0]))
-    return CoilingLoop(rig, sensor or FakeSensor(rig), PController(), IntegratingMotion(1 / 500), lambda q: (np.r_[q[:2], 0.0], 0.0),
+    pose = gripper_pose or (lambda q: (np.r_[q[:2], 0.0], 0.0))
+    return CoilingLoop(rig, sensor or FakeSensor(rig), PController(), IntegratingMotion(1 / 500), pose,
                        target, history_len=3, servo_hz=500, config=LoopConfig(settle_s=0.0, **cfg), truth=rig, clock=clock)
 
 
@@ -152,3 +153,10 @@ def test_wall_clock_deadlines_are_drift_free_and_skip_missed_ticks():
 def test_lockstep_clock_counts_overruns():
     clock = LockstepClock(0.1)
     assert clock.wait_next(0.02) == 0 and clock.wait_next(0.15) == 1
+
+
+def test_tcp_height_drift_is_a_protective_stop():
+    rig = FakeRig()
+    result = make_loop(rig, gripper_pose=lambda q: (np.r_[q[:2], 0.01 * (rig.t > 0.45)], 0.0)).run(duration_s=2.0)
+    assert result.faulted and "height" in result.fault_reason
+    assert "height_stop" in result.ticks[-1].events and np.all(result.ticks[-1].twist == 0)

@@ -78,7 +78,7 @@ def test_advance_keeps_the_remainder_and_holds_after_timeout(rig):
     rig.reset(0)
     for _ in range(10):
         rig.advance(0.01)
-    assert rig.stats["physics_steps"] == 24 and rig.time_s() == pytest.approx(0.1)
+    assert rig.stats["physics_steps"] == round(0.1 * rig.config.physics_hz) and rig.time_s() == pytest.approx(0.1)
     for _ in range(100):
         rig.advance(0.003)
     assert rig.stats["physics_steps"] == int(math.floor(0.4 * rig.config.physics_hz + 1e-6))

@@ -153,7 +153,8 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
             return T[:3, 3].copy(), math.atan2(T[1, 0], T[0, 0])
 
         target = ControlTarget(cfg.target, cfg.weights, clip, task.fiber.length_m,
-                               np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float))
+                               np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
+                               keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
         clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
         loop = CoilingLoop(rig, sensor, controller, motion, gripper_pose, target, history_len=_history_len(controller),
                            servo_hz=rig.robot_config.servo_hz, config=loop_cfg, truth=rig, clock=clock)

@@ -93,7 +93,8 @@ class ControlTarget:
     """What a shape controller is asked to achieve (from the task; no simulator state).
 
     target_m: (N, d) target keypoints; weights: (N,) cost weights; clip_m: (d,) the fixed end; fiber_length_m: clip-to-gripper
-    arc length; workspace_min_m / workspace_max_m: (2,) box the gripper must stay in (table frame).
+    arc length; workspace_min_m / workspace_max_m: (2,) box the gripper must stay in (table frame); keepout_center_m:
+    (2,) the robot base axis, around which the gripper keeps out (its singular region), or None.
     """
 
     target_m: np.ndarray
@@ -102,6 +103,7 @@ class ControlTarget:
     fiber_length_m: float
     workspace_min_m: np.ndarray
     workspace_max_m: np.ndarray
+    keepout_center_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

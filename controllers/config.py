@@ -46,6 +46,7 @@ class MPCConfig(StrictModel):
     yaw_deviation_max_rad: float = Field(default=2.0, gt=0.0, le=3.1, description="|gripper yaw − clip→gripper chord direction| bound (rad), linearised; active when the caller passes the gripper yaw. Keeps the plan where the predictors were trained (their data: within ±1.2 rad synthetic, ±1.8 rad rig) and the wrist from winding up")
     min_height_m: float = Field(default=0.005, description="gripper height above the table (3D tasks only; inactive for d = 2)")
     cost_scale: float = Field(default=100.0, gt=0.0, description="the whole cost is multiplied by this inside the QP (numerical conditioning for OSQP's absolute tolerances; the reported cost is unscaled)")
+    base_keepout_radius_m: float = Field(default=0.30, ge=0.0, le=2.0, description="the gripper keeps this far from the robot base axis (its singular region; inactive when the target gives no centre)")
     osqp: OSQPSettings = Field(default_factory=OSQPSettings)
 
     @model_validator(mode="after")

@@ -13,6 +13,10 @@ W = diag(per-keypoint weights ⊗ 1_d), W_H = terminal_weight · W, Δu(0) = u(0
     exact along n and first-order accurate sideways over one horizon);
     yaw deviation (when the gripper yaw is given): |yaw(k) − chord(p(k))| ≤ yaw_deviation_max_rad, chord = direction
     clip → gripper, yaw(k) = yaw0 + dt Σ_{j<k} ω_z(j) (ω_z = the last entry of u), the chord linearised about p0.
+    keep-out (when given): mᵀ(p(k) − centre) ≥ radius, m = (p0 − centre)/|p0 − centre| — the gripper stays outside a
+    disk around the robot base, whose centre is a shoulder/wrist singularity where damped least squares lets the TCP
+    height drift (measured: the TCP 6.5 mm into the table at 0.2 m from the base axis); a half-plane re-linearised
+    every tick like the overstretch bound, and relaxed like it when the current state cannot satisfy it.
 
 Choices (written down because the paper gives no MPC detail):
 - **Condensed** formulation: the decision vector is the control sequence U (H·n_u); the keypoint states are eliminated
@@ -51,6 +55,7 @@ from controllers.config import MPCConfig
 _RELAX_MARGIN_M = 1e-4  # a relaxed bound sits this far beyond the reachable extreme, so the feasible set keeps an interior
 _RELAX_MARGIN_RAD = 1e-3
 _YAW_INACTIVE = 1e6  # yaw-deviation bound used when the caller gives no gripper yaw
+_KEEPOUT_INACTIVE = -1e6  # keep-out radius used when the caller gives no keep-out disk
 
 
 class MPCStatus(str, enum.Enum):
@@ -138,8 +143,11 @@ class LinearizedMPC:
         # Yaw deviation: the gripper yaw minus the clip→gripper chord direction (now), the chord's gradient w.r.t. the
         # gripper's (x, y), and the bound (a huge number when the caller gives no yaw: the rows are then inactive).
         dev0, gchord, yaw_lim = ca.SX.sym("yaw_dev0"), ca.SX.sym("gchord", 2), ca.SX.sym("yaw_lim")
-        params = [X0, Xs, f0, J, u_ref, u_prev, w, p0, clip, nvec, dev0, gchord, yaw_lim]
-        self._param_sizes = [n_x, n_x, n_x, n_x * n_u, n_u, n_u, N, d, d, d, 1, 2, 1]
+        # Keep-out disk around the robot base (its singular region): mᵀ(p(k) − centre) ≥ radius, m = the current
+        # direction from the centre to the gripper (a half-plane re-linearised every tick, like the overstretch one).
+        kcen, mvec, r_keep = ca.SX.sym("keep_centre", d), ca.SX.sym("keep_m", d), ca.SX.sym("keep_r")
+        params = [X0, Xs, f0, J, u_ref, u_prev, w, p0, clip, nvec, dev0, gchord, yaw_lim, kcen, mvec, r_keep]
+        self._param_sizes = [n_x, n_x, n_x, n_x * n_u, n_u, n_u, N, d, d, d, 1, 2, 1, d, d, 1]
 
         U = ca.SX.sym("U", n_u, H)
         z = ca.vec(U)
@@ -161,7 +169,7 @@ class LinearizedMPC:
         s = ca.SX.zeros(n_u)
         p = p0
         u_last = u_prev
-        ws_rows, os_rows, yaw_rows = [], [], []
+        ws_rows, os_rows, yaw_rows, ko_rows = [], [], [], []
         for k in range(H):
             uk = U[:, k]
             s = s + uk
@@ -175,6 +183,7 @@ class LinearizedMPC:
             u_last = uk
             ws_rows.append(p)
             os_rows.append(ca.dot(nvec, p - clip))
+            ko_rows.append(ca.dot(mvec, p - kcen))
             yaw_rows.append(dev0 + dt * ca.sum1(U[n_u - 1, : k + 1].T) - ca.dot(gchord, p[:2] - p0[:2]))
         cost = cfg.cost_scale * cost  # conditioning only: OSQP's absolute tolerances then match the cost's scale
 
@@ -183,7 +192,7 @@ class LinearizedMPC:
         D_rows = ca.vec(ca.horzcat(U[:, 0] - u_prev, U[:, 1:] - U[:, :-1]))  # rate bounds
         ws = ca.vertcat(*ws_rows)  # (H*d,) gripper positions
         os_ = ca.vertcat(*os_rows)  # (H,) gripper distance from the clip along n
-        g = ca.vertcat(P_rows, D_rows, ws, os_, *yaw_rows)
+        g = ca.vertcat(P_rows, D_rows, ws, os_, *yaw_rows, *ko_rows)
         # Reachable extremes of the gripper position per axis (accelerating at the bound from u_prev, clipped to the twist
         # bound): the state bounds are relaxed to these when the configured ones are out of reach.
         r = cfg.overstretch_fraction * self.fiber_length_m
@@ -193,6 +202,8 @@ class LinearizedMPC:
         v_hi, v_lo = u_prev[:d], u_prev[:d]
         lo_rows, hi_rows, os_hi = [], [], []
         os_best = ca.dot(nvec, p0 - clip)
+        ko_best = ca.dot(mvec, p0 - kcen)
+        ko_lo = []
         w_hi = w_lo = u_prev[n_u - 1]
         dev_lo = dev_hi = dev0
         yaw_lo, yaw_hi = [], []
@@ -213,13 +224,16 @@ class LinearizedMPC:
             # Smallest reachable nᵀ(p − clip): each axis moving against n as fast as allowed.
             os_best = os_best + dt * ca.dot(nvec, ca.if_else(nvec > 0, v_lo, v_hi))
             os_hi.append(ca.fmax(r, os_best + _RELAX_MARGIN_M))
+            # Largest reachable mᵀ(p − centre): each axis moving along m as fast as allowed.
+            ko_best = ko_best + dt * ca.dot(mvec, ca.if_else(mvec > 0, v_hi, v_lo))
+            ko_lo.append(ca.fmin(r_keep, ko_best - _RELAX_MARGIN_M))
         u_max = ca.DM(np.tile(self.u_max, H))
         du_max = ca.DM(np.tile(self.du_max, H))
-        lbg = ca.vertcat(-u_max, -du_max, *lo_rows, -ca.inf * ca.DM.ones(H), *yaw_lo)
-        ubg = ca.vertcat(u_max, du_max, *hi_rows, *os_hi, *yaw_hi)
+        lbg = ca.vertcat(-u_max, -du_max, *lo_rows, -ca.inf * ca.DM.ones(H), *yaw_lo, *ko_lo)
+        ubg = ca.vertcat(u_max, du_max, *hi_rows, *os_hi, *yaw_hi, ca.inf * ca.DM.ones(H))
         n_relaxed = ca.sum1(ca.vertcat(*[
             ca.sum1(lo_rows[k] < ca.DM(self.ws_lo)) + ca.sum1(hi_rows[k] > ca.DM(self.ws_hi)) + (os_hi[k] > r)
-            + (yaw_lo[k] < -yaw_lim) + (yaw_hi[k] > yaw_lim) for k in range(H)
+            + (yaw_lo[k] < -yaw_lim) + (yaw_hi[k] > yaw_lim) + (ko_lo[k] < r_keep) for k in range(H)
         ]))  # fmt: skip
         # Move the constant parts of g to the bounds: l ≤ A z + g(0) ≤ u  ⇔  l − g(0) ≤ A z ≤ u − g(0).
         A = ca.jacobian(g, z)
@@ -300,6 +314,8 @@ class LinearizedMPC:
         gripper_m: np.ndarray | None = None,
         clip_m: np.ndarray | None = None,
         gripper_yaw_rad: float | None = None,
+        keepout_center_m: np.ndarray | None = None,
+        keepout_radius_m: float | None = None,
     ) -> MPCSolution:
         """Plan from the current keypoints; never raises.
 
@@ -307,7 +323,8 @@ class LinearizedMPC:
         J: (N·d, n_u); u_ref: (n_u,) the control the model was linearised at; u_prev: (n_u,) the twist applied last tick;
         keypoint_weights: (N,) ≥ 0 (default: config.keypoint_weight each); gripper_m: (d,) gripper position (default:
         the last keypoint); clip_m: (d,) clip position (default: the first keypoint); gripper_yaw_rad: the gripper's yaw
-        about table z (rad) — given, the yaw-deviation bound is enforced, else it is inactive.
+        about table z (rad) — given, the yaw-deviation bound is enforced, else it is inactive; keepout_center_m (d,) and
+        keepout_radius_m: a disk the gripper must stay out of (the robot base's singular region), else inactive.
         """
         t0 = time.perf_counter()
         N, d, n_u, n_x = self.N, self.d, self.n_u, self.n_x
@@ -340,7 +357,15 @@ class LinearizedMPC:
             dev0 = (float(gripper_yaw_rad) - chord + math.pi) % (2.0 * math.pi) - math.pi
             gchord, yaw_lim = (-float(r_xy[1]) / r2, float(r_xy[0]) / r2), self.config.yaw_deviation_max_rad
         buf, o = self._params, self._offsets
-        for i, v in enumerate((X0, Xs, f, Jm.T.ravel(), ur, up, w, p0, c, n, dev0, gchord, yaw_lim)):
+        if keepout_center_m is None or keepout_radius_m is None:
+            kc, km, kr = np.zeros(d), np.eye(d)[0], _KEEPOUT_INACTIVE
+        else:
+            kc = np.asarray(keepout_center_m, dtype=float).reshape(-1)[:d]
+            off = p0 - kc
+            dk = math.sqrt(float(off @ off)) if np.isfinite(off).all() else float("nan")
+            km = off / dk if dk > 1e-9 else np.eye(d)[0]
+            kr = float(keepout_radius_m)
+        for i, v in enumerate((X0, Xs, f, Jm.T.ravel(), ur, up, w, p0, c, n, dev0, gchord, yaw_lim, kc, km, kr)):
             buf[o[i] : o[i + 1]] = v
         if not np.isfinite(buf).all():  # every input is in the parameter vector: one check covers them all
             return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "non-finite input")

@@ -67,7 +67,8 @@ class MpcShapeController:
             return ControlDecision(mpc.safe_twist(u_prev), "model_nan", {"predict_ms": (t1 - t0) * 1e3})
         sol = mpc.solve(keypoints, tgt.target_m, f0, J, u_prev, u_prev, tgt.weights,
                         gripper_m=obs.gripper_position_m[: self.d], clip_m=tgt.clip_m,
-                        gripper_yaw_rad=obs.gripper_yaw_rad)
+                        gripper_yaw_rad=obs.gripper_yaw_rad, keepout_center_m=tgt.keepout_center_m,
+                        keepout_radius_m=self.mpc_config.base_keepout_radius_m)
         out = {"predict_ms": info.get("predict_ms", (t1 - t0) * 1e3), "plan_ms": sol.solve_time_s * 1e3,
                "mpc_status": sol.status.value, "iterations": sol.iterations, "cost": sol.cost}
         return ControlDecision(sol.twist, "ok" if sol.ok else f"mpc_{sol.status.value}", out)

@@ -388,3 +388,21 @@ def test_yaw_deviation_bound_holds_and_is_inactive_without_a_yaw():
     past = mpc.solve(X0, Xs, J[:, 2] * w0, J, np.array([0, 0, w0]), np.array([0, 0, w0]), gripper_yaw_rad=2.3)
     assert past.status is MPCStatus.SOLVED and past.constraints_relaxed
     np.testing.assert_allclose(past.controls[:3, 2], w0 - np.array(cfg.accel_max[2]) * cfg.dt_s * np.arange(1, 4), atol=2e-2)
+
+
+def test_keepout_disk_around_the_robot_base_holds_and_is_inactive_when_not_given():
+    cfg = MPCConfig(workspace_min_m=[-5, -5], workspace_max_m=[5, 5], overstretch_fraction=1.0, osqp=TIGHT)
+    mpc = LinearizedMPC(cfg, N, D, NU, fiber_length_m=2.0)
+    s = np.linspace(0, 1, N)
+    base = np.array([0.1, 0.85])
+    X0 = np.column_stack([0.2 * s, 0.5 * s])  # gripper at (0.2, 0.5): 0.364 m from the base
+    Xs = np.column_stack([0.15 * s, 0.75 * s])  # the target would put it 0.112 m from the base
+    J = np.kron(s[:, None], np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+    args = (X0, Xs, np.zeros(N * D), J, np.zeros(NU), np.zeros(NU))
+    sol = mpc.solve(*args, clip_m=np.zeros(2), keepout_center_m=base, keepout_radius_m=0.30)
+    assert sol.status is MPCStatus.SOLVED and not sol.constraints_relaxed
+    m = (X0[-1] - base) / np.linalg.norm(X0[-1] - base)
+    proj = (_gripper_path(sol, cfg, X0[-1]) - base) @ m
+    assert np.all(proj >= 0.30 - 1e-6) and proj.min() == pytest.approx(0.30, abs=1e-4)  # active, and it holds
+    free = mpc.solve(*args, clip_m=np.zeros(2))
+    assert ((_gripper_path(free, cfg, X0[-1]) - base) @ m).min() < 0.29  # without the disk the plan goes inside

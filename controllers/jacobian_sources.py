@@ -132,17 +132,29 @@ class ResidualSource:
     """A learned predictor plus a residual ΔJ·u learned online: Ẋ ≈ f(history, u) + ΔJ·u.
 
     ΔJ is Broyden-updated from the difference between the observed keypoint velocity and the base model's prediction at
-    the applied control; the linearisation at u_ref is then f0 + ΔJ·u_ref and J + ΔJ.
+    the applied control, only from informative ticks (scaled twist ≥ ``min_scaled_twist``) and bounded in norm relative
+    to the base Jacobian; the linearisation at u_ref is then f0 + ΔJ·u_ref and J + ΔJ.
     """
 
-    def __init__(self, predictor: Predictor, n_out: int, n_u: int, dt_s: float, scale: np.ndarray, gain: float = 0.2) -> None:
+    def __init__(self, predictor: Predictor, n_out: int, n_u: int, dt_s: float, scale: np.ndarray, gain: float = 0.1,
+                 min_scaled_twist: float = 0.5, max_ratio: float = 0.3) -> None:
         self.base = PredictorSource(predictor)
         self.n_out, self.n_u, self.dt_s, self.scale, self.gain = n_out, n_u, dt_s, np.asarray(scale, float), gain
+        self.min_scaled_twist = min_scaled_twist
+        self.max_ratio = max_ratio
         self.reset()
 
     def reset(self) -> None:
-        self.corr = BroydenJacobian(self.n_out, self.n_u, self.gain, scale=self.scale)
+        self.corr = BroydenJacobian(self.n_out, self.n_u, self.gain, scale=self.scale, min_norm=self.min_scaled_twist)
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _bound(self, J_base: np.ndarray) -> None:
+        """Keep ‖ΔJ‖_F ≤ max_ratio·‖J_base‖_F: with unmodelled lag and perception fill-ins in the observed velocities an
+        unbounded correction drifted (case4 seed 0: the error grew back from 8.7 to 20 cm; bounded at 0.3: success)."""
+        limit = self.max_ratio * float(np.linalg.norm(J_base))
+        norm = float(np.linalg.norm(self.corr.J))
+        if norm > limit:
+            self.corr.J *= limit / norm if norm > 0 else 0.0
 
     def probe(self, obs: Observation) -> np.ndarray | None:
         return None
@@ -153,6 +165,7 @@ class ResidualSource:
             f0_prev, J_prev, u_prev = self._last
             self.corr.update(obs.previous_twist, xdot, residual_of=f0_prev + J_prev @ (obs.previous_twist - u_prev))
         f0, J, info = self.base.linearize(obs, u_ref)
+        self._bound(J)
         self._last = (f0, J, u_ref.copy())
         return f0 + self.corr.J @ u_ref, J + self.corr.J, info
 

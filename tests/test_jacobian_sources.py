@@ -46,12 +46,22 @@ def test_broyden_converges_from_zero():
 
 
 class _WrongPredictor:
+    def __init__(self, factor):
+        self.factor = factor
+
     def jacobian(self, history, control):
-        return 0.5 * J_TRUE @ control, 0.5 * J_TRUE
+        return self.factor * J_TRUE @ control, self.factor * J_TRUE
 
 
-def test_residual_source_learns_the_missing_half():
-    src = ResidualSource(_WrongPredictor(), N * D, NU, DT, scale=np.ones(NU), gain=0.5)
+def test_residual_source_bounds_its_correction():
+    src = ResidualSource(_WrongPredictor(-1.0), N * D, NU, DT, scale=np.ones(NU), gain=0.5, max_ratio=0.3)
+    _simulate(src, 200, lambda: RNG.normal(size=NU))
+    _, J, _ = src.linearize(_obs(np.zeros((2, N, D)), np.zeros(NU)), np.zeros(NU))
+    assert np.linalg.norm(J - (-J_TRUE)) <= 0.3 * np.linalg.norm(J_TRUE) + 1e-9
+
+
+def test_residual_source_learns_the_missing_fifth():
+    src = ResidualSource(_WrongPredictor(0.8), N * D, NU, DT, scale=np.ones(NU), gain=0.5)
     _simulate(src, 400, lambda: RNG.normal(size=NU))
     u_ref = RNG.normal(size=NU)
     f0, J, _ = src.linearize(_obs(np.zeros((2, N, D)), np.zeros(NU)), u_ref)

@@ -54,8 +54,11 @@ class Predictor(Protocol):
     """Fiber dynamics model Ẋ = f(X(t-m:t), R(t)).
 
     history: (m+1, N, d) metres, oldest first; control: (n_u,) (planar: vx, vy m/s, ωz rad/s).
-    `predict` returns velocities (N, d) m/s; `jacobian` returns (f0 (N, d), J (N*d, n_u)).
+    `predict` returns velocities (N, d) m/s; `jacobian` returns (f0 (N, d), J (N*d, n_u)); m: states of history used
+    besides the current one.
     """
+
+    m: int
 
     def predict(self, history: np.ndarray, control: np.ndarray) -> np.ndarray: ...
     def jacobian(self, history: np.ndarray, control: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...

@@ -135,7 +135,6 @@ class CoilingLoop:
     def run(self, duration_s: float, stop_when: Callable[[list[TickRecord]], bool] | None = None,
             on_tick: Callable[[TickRecord], None] | None = None) -> LoopResult:
         """Run ticks until ``duration_s`` of rig time, a fault, or ``stop_when(ticks)`` is true."""
-        n_u = None
         if self.config.settle_s > 0:
             self.rig.advance(self.config.settle_s)
         self.sensor.reset()
@@ -180,8 +179,7 @@ class CoilingLoop:
             else:
                 history.append(positions.copy())
             if twist_prev is None:
-                n_u = 3 if self.target.target_m.shape[1] == 2 else 6
-                twist_prev = np.zeros(n_u)
+                twist_prev = np.zeros(3 if self.target.target_m.shape[1] == 2 else 6)  # planar: vx, vy, wz
             obs = Observation(kp, np.stack(history), g_pos, g_yaw, twist_prev.copy(), t)
             decision = self.controller.step(obs)
             c3 = time.perf_counter()

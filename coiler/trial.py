@@ -156,7 +156,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
                                keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
         clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
-        loop = CoilingLoop(rig, sensor, controller, motion, gripper_pose, target, history_len=_history_len(controller),
+        loop = CoilingLoop(rig, sensor, controller, motion, gripper_pose, target, history_len=controller.source.history_len,
                            servo_hz=rig.robot_config.servo_hz, config=loop_cfg, truth=rig, clock=clock)
         run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
         video = None
@@ -194,13 +194,6 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         return summary
     finally:
         rig.close()
-
-
-def _history_len(controller) -> int:
-    """States the loop keeps: the predictor's m + 1, or 2 (for observed velocities) without one."""
-    source = getattr(controller.source, "base", controller.source)
-    predictor = getattr(source, "predictor", None)
-    return int(predictor.m) + 1 if predictor is not None else 2
 
 
 def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float) -> dict:

@@ -26,6 +26,8 @@ from coiler.types import Observation
 
 
 class JacobianSource(Protocol):
+    history_len: int  # perceived states the source needs in Observation.history_m (>= 2: observed velocities)
+
     def reset(self) -> None: ...
 
     def linearize(self, obs: Observation, u_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -48,6 +50,7 @@ class PredictorSource:
 
     def __init__(self, predictor: Predictor) -> None:
         self.predictor = predictor
+        self.history_len = max(2, int(predictor.m) + 1)
 
     def reset(self) -> None:
         pass
@@ -85,6 +88,8 @@ class BroydenJacobian:
 
 class OnlineJacobianSource:
     """Probe-then-Broyden quasi-static Jacobian; f0 = 0. Probing costs ``2·n_u·probe_ticks`` ticks at the start."""
+
+    history_len = 2
 
     def __init__(self, n_out: int, n_u: int, dt_s: float, probe_twist: np.ndarray, probe_ticks: int = 2, gain: float = 0.3) -> None:
         self.n_out, self.n_u, self.dt_s = n_out, n_u, dt_s
@@ -139,6 +144,7 @@ class ResidualSource:
     def __init__(self, predictor: Predictor, n_out: int, n_u: int, dt_s: float, scale: np.ndarray, gain: float = 0.1,
                  min_scaled_twist: float = 0.5, max_ratio: float = 0.3) -> None:
         self.base = PredictorSource(predictor)
+        self.history_len = self.base.history_len
         self.n_out, self.n_u, self.dt_s, self.scale, self.gain = n_out, n_u, dt_s, np.asarray(scale, float), gain
         self.min_scaled_twist = min_scaled_twist
         self.max_ratio = max_ratio
@@ -172,6 +178,8 @@ class ResidualSource:
 
 class ConstantJacobianSource:
     """A fixed Jacobian J (N*d, n_u) fitted offline; f0 = 0 (quasi-static)."""
+
+    history_len = 2
 
     def __init__(self, J: np.ndarray) -> None:
         self.J = np.asarray(J, float)

@@ -46,6 +46,8 @@ def test_broyden_converges_from_zero():
 
 
 class _WrongPredictor:
+    m = 1
+
     def __init__(self, factor):
         self.factor = factor
 

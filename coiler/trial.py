@@ -8,9 +8,7 @@ the rig (fiber parameters drawn from the fiber's ranges when the task randomises
 from __future__ import annotations
 
 import math
-import sys
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -172,7 +170,6 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
                 return False
             return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
 
-        last_frame: list = []
 
         def on_tick(rec: TickRecord) -> None:
             if video is not None:

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from coiler.cli import main
-from coiler.config import load, load_named
+from coiler.config import load_named
 from coiler.predictor import synthetic
 from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import read_dataset, write_dataset

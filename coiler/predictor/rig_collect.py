@@ -45,7 +45,6 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
                 progress: bool = True):
     """Run the rig; returns (DatasetMeta, {name: Trajectory}) in the dataset format (d = 2, n_u = 3)."""
     from controllers.config import MotionConfig
-    from controllers.kinematics import UR5Kinematics
     from controllers.motion import TwistMotion
     from coiler.config import config_root, load
     from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory

@@ -82,6 +82,7 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int):
         path = model_path or default_model_path(task.fiber.name, "pignn" if name == "pignn" else "no_physics")
         predictor = load_predictor(path, expect_N=n, expect_d=d, expect_dt_s=mpc_cfg.dt_s, expect_n_u=n_u)
         check_model_fiber(path, predictor.metadata.get("fiber", {}), task)
+        predictor.warm_up()  # TorchScript optimises on its first calls: do them at set-up, not in the first ticks
         info = {"model": str(path)}
         source = PredictorSource(predictor) if name in ("pignn", "no_physics") else ResidualSource(predictor, n * d, n_u, mpc_cfg.dt_s, scale)
     return MpcShapeController(source, mpc_cfg, n, d, n_u), info

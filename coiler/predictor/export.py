@@ -160,6 +160,15 @@ class TorchScriptPredictor:
             raise ValueError(f"control must have {self.n_u} entries, got {u.shape[0]}")
         return torch.from_numpy(np.ascontiguousarray(h[-(self.m + 1):])), torch.from_numpy(u)
 
+    def warm_up(self, calls: int = 3) -> None:
+        """Run a few predictions on a straight fiber so TorchScript's profiling executor optimises the graph at set-up
+        (measured in the loop: the first ticks' predict took up to 28 ms against a 1.4 ms median)."""
+        s = np.linspace(0.0, 1.0, self.N)[:, None] * np.eye(self.d)[:1]
+        h = np.repeat(0.3 * s[None], self.m + 1, axis=0)
+        for _ in range(calls):
+            self.jacobian(h, np.zeros(self.n_u))
+            self.predict(h, np.zeros(self.n_u))
+
     def predict(self, history: np.ndarray, control: np.ndarray) -> np.ndarray:
         h, u = self._inputs(history, control)
         with torch.no_grad():

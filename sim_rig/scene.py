@@ -55,20 +55,22 @@ def add_clip(client: int, cfg: RigConfig) -> int:
     return p.createMultiBody(0.0, -1, vis, basePosition=centre, baseOrientation=p.getQuaternionFromEuler((0, 0, yaw)), physicsClientId=client)
 
 
+def arc_points(length_m: float, curvature_1_m: float, heading_rad: float = 0.0, n_points: int = 400) -> np.ndarray:
+    """(n_points, 2) points of a constant-curvature arc of ``length_m`` from the origin along ``heading_rad`` (0: straight)."""
+    s = np.linspace(0.0, length_m, n_points)
+    h0, k = heading_rad, curvature_1_m
+    if abs(k) < 1e-9:
+        return np.column_stack([s * math.cos(h0), s * math.sin(h0)])
+    return np.column_stack([(np.sin(h0 + k * s) - math.sin(h0)) / k, -(np.cos(h0 + k * s) - math.cos(h0)) / k])
+
+
 def arc_layout(cfg: RigConfig, length_m: float, fiber_radius_m: float, n_points: int = 400) -> np.ndarray:
     """(n_points, 3) polyline of the fiber resting on the table (z = fiber radius), leaving the clip along its heading.
 
     The curve has the constant signed curvature ``cfg.initial_layout.curvature_1_m`` (0: straight).
     """
-    s = np.linspace(0.0, length_m, n_points)
-    h0 = cfg.clip_yaw_rad
-    k = cfg.initial_layout.curvature_1_m
-    if abs(k) < 1e-9:
-        x, y = s * math.cos(h0), s * math.sin(h0)
-    else:
-        x = (np.sin(h0 + k * s) - math.sin(h0)) / k
-        y = -(np.cos(h0 + k * s) - math.cos(h0)) / k
-    return np.column_stack([x + cfg.clip_position_m[0], y + cfg.clip_position_m[1], np.full_like(s, fiber_radius_m)])
+    xy = arc_points(length_m, cfg.initial_layout.curvature_1_m, cfg.clip_yaw_rad, n_points) + np.asarray(cfg.clip_position_m)
+    return np.column_stack([xy, np.full(n_points, fiber_radius_m)])
 
 
 def polyline_layout(points_m: np.ndarray, length_m: float, fiber_radius_m: float) -> np.ndarray:

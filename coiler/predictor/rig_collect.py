@@ -28,13 +28,6 @@ from coiler.errors import CoilerError
 from coiler.schemas import FiberConfig
 
 
-def _arc(length_m: float, curvature: float, n: int = 200) -> np.ndarray:
-    s = np.linspace(0.0, length_m, n)
-    if abs(curvature) < 1e-9:
-        return np.column_stack([s, np.zeros_like(s)])
-    return np.column_stack([np.sin(curvature * s) / curvature, (1.0 - np.cos(curvature * s)) / curvature])
-
-
 def _quat_yaw(q: np.ndarray) -> float:
     x, y, z, w = q
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -50,6 +43,7 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
     from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
     from coiler.predictor.synthetic import MotionLimits, TwistProcess
     from sim_rig.rig import SimRig, load_rig_config
+    from sim_rig.scene import arc_points
 
     base = load_rig_config(None)
     rig = SimRig.from_names(fiber=fiber, rig_config=base.model_copy(update={"randomize": randomize}))
@@ -68,7 +62,7 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
             traj_seed = seed * 100003 + i
             kappa = float(rng.uniform(*curvature_range))
             try:
-                rig.reset(traj_seed, layout_m=_arc(L, kappa))
+                rig.reset(traj_seed, layout_m=arc_points(L, kappa, n_points=200))
             except CoilerError:
                 continue  # an unreachable initial end: skip this draw
             motion = TwistMotion(rig.robot_config, motion_cfg)

@@ -68,6 +68,21 @@ def look_at_rotation(position_m, look_at_m, up) -> np.ndarray:
     return np.stack([x, y, z])
 
 
+def opengl_projection(c: CameraConfig, offset_px: tuple[float, float] = RENDERER_OFFSET_PX) -> list[float]:
+    """OpenGL projection (column-major, 16) reproducing the pinhole intrinsics of ``c`` exactly on TinyRenderer's pixel
+    grid (its pixel convention is offset by ``offset_px`` from OpenCV's)."""
+    w, h, n, f = c.width_px, c.height_px, c.near_m, c.far_m
+    cx = c.cx_px + offset_px[0]
+    cy = c.cy_px + offset_px[1]
+    m = np.array([
+        [2.0 * c.fx_px / w, 0.0, 1.0 - 2.0 * cx / w, 0.0],
+        [0.0, 2.0 * c.fy_px / h, 2.0 * cy / h - 1.0, 0.0],
+        [0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n)],
+        [0.0, 0.0, -1.0, 0.0],
+    ])
+    return m.T.flatten().tolist()
+
+
 class SimCamera:
     """Renders `Frame`s of a PyBullet world from a `CameraConfig` pose (table frame).
 
@@ -90,7 +105,7 @@ class SimCamera:
         self.rotation_tc = look_at_rotation(config.position_m, config.look_at_m, config.up)
         self.translation_tc_m = -self.rotation_tc @ np.asarray(config.position_m, dtype=float)
         self.view_matrix = self._view_matrix()
-        self.projection_matrix = self._projection_matrix()
+        self.projection_matrix = opengl_projection(config)
         self._background_rgb, self._background_depth = self._background(background_rgb, table_extent_m, floor_rgb, floor_z_m)
         bg = np.concatenate([self._background_rgb, np.full(self._background_rgb.shape[:2] + (1,), 255, np.uint8)], axis=2)
         self._background_rgba32 = np.ascontiguousarray(bg).view(np.uint32)[:, :, 0]
@@ -115,20 +130,6 @@ class SimCamera:
         m[:3, 3] = self.translation_tc_m
         gl = np.diag([1.0, -1.0, -1.0, 1.0]) @ m
         return gl.T.flatten().tolist()
-
-    def _projection_matrix(self) -> list[float]:
-        """OpenGL projection (column-major, 16) reproducing the intrinsics exactly on TinyRenderer's pixel grid."""
-        c = self.config
-        w, h, n, f = c.width_px, c.height_px, c.near_m, c.far_m
-        cx = c.cx_px + RENDERER_OFFSET_PX[0]
-        cy = c.cy_px + RENDERER_OFFSET_PX[1]
-        m = np.array([
-            [2.0 * c.fx_px / w, 0.0, 1.0 - 2.0 * cx / w, 0.0],
-            [0.0, 2.0 * c.fy_px / h, 2.0 * cy / h - 1.0, 0.0],
-            [0.0, 0.0, -(f + n) / (f - n), -2.0 * f * n / (f - n)],
-            [0.0, 0.0, -1.0, 0.0],
-        ])
-        return m.T.flatten().tolist()
 
     def pixel_rays(self) -> np.ndarray:
         """(H, W, 3) unit-free ray directions in the table frame, scaled so that camera-z component is 1."""

@@ -11,11 +11,10 @@ import numpy as np
 import pybullet as p
 
 from coiler.schemas import CameraConfig
+from sim_rig.camera import RENDERER_OFFSET_PX, opengl_projection
 from perception.calibration import CalibrationResult
 from perception.camera_model import CameraPose, Intrinsics
 
-#: TinyRenderer's sampling offset relative to OpenCV pixel centres (measured: spheres render 1 px high otherwise)
-RENDERER_OFFSET_PX = (0.0, 1.0)
 #: Kinect-v2-like intrinsics scaled to 640×480 (as the rig's camera), 1.2 m above the table
 TEST_CAMERA = CameraConfig(
     width_px=640, height_px=480, fx_px=480.61, fy_px=480.61, cx_px=319.5, cy_px=239.5,
@@ -24,18 +23,6 @@ TEST_CAMERA = CameraConfig(
 BEAD_RADIUS_M = 0.004
 #: bead centres sit on the fiber centre line, a fiber radius above the table (sim_rig/fiber.py)
 BEAD_Z_M = 0.0005
-
-
-def projection_matrix(cam: CameraConfig, offset_px=RENDERER_OFFSET_PX) -> list[float]:
-    w, h, n, f = cam.width_px, cam.height_px, cam.near_m, cam.far_m
-    cx, cy = cam.cx_px + offset_px[0], cam.cy_px + offset_px[1]
-    m = np.array([
-        [2 * cam.fx_px / w, 0, 1 - 2 * cx / w, 0],
-        [0, 2 * cam.fy_px / h, 2 * cy / h - 1, 0],
-        [0, 0, -(f + n) / (f - n), -2 * f * n / (f - n)],
-        [0, 0, -1, 0],
-    ])
-    return m.T.flatten().tolist()
 
 
 def true_calibration(cam: CameraConfig = TEST_CAMERA, pixel_offset=(0.0, 0.0)) -> CalibrationResult:
@@ -54,7 +41,7 @@ class Scene:
             vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[1.2, 1.0, 0.01], rgbaColor=[0.55, 0.47, 0.38, 1], physicsClientId=self.client)
             p.createMultiBody(0, -1, vs, [0.45, 0.0, -0.01], physicsClientId=self.client)
         self._view = p.computeViewMatrix(cam.position_m, cam.look_at_m, cam.up, physicsClientId=self.client)
-        self._proj = projection_matrix(cam, offset_px)
+        self._proj = opengl_projection(cam, offset_px)
 
     def close(self) -> None:
         p.disconnect(self.client)

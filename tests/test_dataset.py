@@ -41,6 +41,39 @@ def test_split_is_70_15_15_and_seeded():
     assert sp == split_names(names, seed=1) and sp != split_names(names, seed=2)
 
 
+def test_pieces_of_one_rollout_share_a_split():
+    names = [f"r{i}" + ("" if k == 0 else f"_{k}") for i in range(30) for k in range(3)]
+    groups = {n: n.split("_")[0] for n in names}
+    sp = split_names(names, seed=4, groups=groups)
+    part_of = {n: p for p, ns in sp.items() for n in ns}
+    assert sorted(part_of) == sorted(names)
+    for i in range(30):
+        assert len({part_of[n] for n in names if groups[n] == f"r{i}"}) == 1
+    assert [len(sp[p]) for p in ("train", "val", "test")] == [3 * 22, 3 * 4, 3 * 4]  # 70/15/15 of the 30 rollouts
+
+
+def test_confidence_and_rollout_round_trip(small, tmp_path):
+    from dataclasses import replace
+
+    _, meta, trajs = small
+    name = sorted(trajs)[0]
+    conf = np.ones(trajs[name].keypoints_m.shape[:2])
+    conf[3, 5] = 0.0
+    edited = dict(trajs)
+    edited[name] = replace(trajs[name], keypoint_confidence=conf, rollout="rec7")
+    ds = read_dataset(write_dataset(tmp_path / "conf.h5", meta, edited))
+    np.testing.assert_array_equal(ds.trajectories[name].confidence(), conf)
+    assert ds.trajectories[name].rollout == "rec7"
+    other = sorted(trajs)[1]
+    assert ds.trajectories[other].keypoint_confidence is None and ds.trajectories[other].rollout == ""
+    w = windows(ds, [name], m=2, horizon=1)
+    assert w.future_confidence.shape == (len(w), 1, 13) and w.future_confidence[0, 0, 5] == 0.0  # sample 3 = window 0's target
+    bad = dict(trajs)
+    bad[name] = replace(trajs[name], keypoint_confidence=conf * 2.0)
+    with pytest.raises(DataError, match="'keypoint_confidence' must lie in"):
+        write_dataset(tmp_path / "bad_conf.h5", meta, bad)
+
+
 def test_windows_shapes(small):
     ds = read_dataset(small[0])
     w = windows(ds, ds.names("train"), m=2, horizon=3)

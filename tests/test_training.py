@@ -49,6 +49,31 @@ def test_pignn_is_selected_among_physics_epochs(data, tmp_path):
     assert res.best_epoch == 3 and [e["physics"] for e in res.log] == [False, False, True]
 
 
+def test_hidden_markers_are_not_labels(data, tmp_path):
+    """A marker the sensor did not see (confidence 0) does not count: garbage in its fill-in changes nothing."""
+    from dataclasses import replace
+
+    ds = read_dataset(data)
+    clean, junk = dict(ds.trajectories), dict(ds.trajectories)
+    for name in ds.names("train"):
+        tr = ds.trajectories[name]
+        conf = np.ones(tr.keypoints_m.shape[:2])
+        conf[-1, 4:7] = 0.0  # the last sample is only ever a target (never in a history)
+        kp = tr.keypoints_m.copy()
+        kp[-1, 4:7] += 0.05
+        clean[name] = replace(tr, keypoint_confidence=conf)
+        junk[name] = replace(tr, keypoint_confidence=conf, keypoints_m=kp)
+    a = train(replace(ds, trajectories=clean), _tiny(), tmp_path / "a", progress=False)
+    b = train(replace(ds, trajectories=junk), _tiny(), tmp_path / "b", progress=False)
+    ma, *_ = load_checkpoint(a.checkpoint)
+    mb, *_ = load_checkpoint(b.checkpoint)
+    for k, v in ma.state_dict().items():
+        torch.testing.assert_close(v, mb.state_dict()[k], rtol=0, atol=0)
+    c = train(replace(ds, trajectories={n: replace(t, keypoint_confidence=None) if n in junk else t for n, t in junk.items()}),
+              _tiny(), tmp_path / "c", progress=False)
+    assert c.best_val_cm != a.best_val_cm  # the same garbage with confidence 1 does change the model
+
+
 def test_network_learns(data, tmp_path):
     from coiler.predictor.baselines import Stay
     from coiler.predictor.dataset import windows

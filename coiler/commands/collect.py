@@ -3,7 +3,8 @@
 Sources:
 - ``synthetic`` — the self-contained planar rod simulator (`coiler.predictor.synthetic`); fast, no rig.
 - ``rig`` — the PyBullet rig (`sim_rig`) driven by random gripper twists through the motion generator
-  (`coiler.predictor.rig_collect`), keypoints from the rig's truth + realistic noise.
+  (`coiler.predictor.rig_collect`); keypoints perceived by the shipped perception stack on the rendered camera
+  (``--perception camera``, the default) or the rig's truth + Gaussian noise (``--perception noise``, faster).
 - ``--from-npz FILE`` — convert your own recordings (see `coiler.predictor.dataset.from_arrays` for the keys).
 
 The paper's 10 000 samples per fiber is the default size (``--samples``), split 70/15/15 by trajectory.
@@ -27,6 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", type=int, default=10000, help="total transitions (paper: 10 000)")
     parser.add_argument("--traj-len", type=int, default=100, help="transitions per trajectory (10 Hz)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--perception", choices=["camera", "noise"], default="camera",
+                        help="rig keypoints: the camera + MarkerSensor, or truth + --noise-m Gaussian noise")
+    parser.add_argument("--calibration", type=Path, default=None,
+                        help="camera calibration file for --perception camera (default: calibrate once, cached under --runs)")
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder of the calibration cache")
     parser.add_argument("--noise-m", type=float, default=5e-4, help="std of the keypoint noise added to the truth (m)")
     parser.add_argument("--no-randomize", action="store_true", help="do not randomise friction/stiffness/damping per trajectory")
     parser.add_argument("--stiffness-scale", type=float, default=1.0, help="multiply the fiber's E (for an 'untrained fiber')")
@@ -84,7 +90,8 @@ def run(args: argparse.Namespace) -> dict:
             from coiler.predictor.rig_collect import collect_rig
 
             meta, trajs = collect_rig(fiber, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
-                                      randomize=not args.no_randomize, command=_command())
+                                      randomize=not args.no_randomize, command=_command(), perception=args.perception,
+                                      calibration_path=args.calibration, runs_root=args.runs)
     path = write_dataset(args.out, meta, trajs)
     ds = read_dataset(path)
     return {"path": str(path), "source": meta.source, "trajectories": len(ds.trajectories),

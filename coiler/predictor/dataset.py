@@ -16,8 +16,15 @@ Group ``trajectories/<name>`` (one per trajectory, T_i samples each, T_i >= 2)
     keypoints_true_m  (T, N, d) float — ground-truth keypoints (equal to keypoints_m for real recordings)
     controls          (T, n_u) float  — control applied from sample t to t+1 (the last row is unused)
     gripper_pose      (T, G, 7) float — pose of each driven node's tool: position (3) + quaternion xyzw (4)
-    attrs: fiber (JSON of this trajectory's actual fiber parameters, may differ from the nominal one)
-Group ``split`` — datasets ``train``, ``val``, ``test``: trajectory names (70/15/15 by trajectory).
+    keypoint_confidence (T, N) float in [0, 1], optional — the sensor's per-marker confidence (0: the marker was
+                      hidden and keypoints_m holds the tracker's estimate); absent = all 1
+    attrs: fiber (JSON of this trajectory's actual fiber parameters, may differ from the nominal one);
+           rollout (optional str): trajectories cut from one recording (e.g. at a lost sensor frame) share it
+Group ``split`` — datasets ``train``, ``val``, ``test``: trajectory names (70/15/15 by trajectory; all
+trajectories of one rollout in the same part).
+
+The optional fields were added without a version bump: files without them read as before, and a reader that
+does not know them ignores them.
 
 Every violation is raised as a one-line `DataError` naming the file, the element and the rule.
 """
@@ -72,6 +79,14 @@ class Trajectory:
     controls: np.ndarray
     gripper_pose: np.ndarray
     fiber: dict = field(default_factory=dict)
+    keypoint_confidence: np.ndarray | None = None
+    rollout: str = ""
+
+    def confidence(self) -> np.ndarray:
+        """(T, N) per-marker confidence (all 1 when the recording has none)."""
+        if self.keypoint_confidence is None:
+            return np.ones(self.keypoints_m.shape[:2])
+        return self.keypoint_confidence
 
 
 @dataclass
@@ -138,17 +153,36 @@ def _check_traj(meta: DatasetMeta, name: str, tr: Trajectory, where: str) -> Non
             raise DataError(f"{where}: trajectory '{name}': '{key}' has NaN/inf (first at sample {bad})")
     if T < 2:
         raise DataError(f"{where}: trajectory '{name}' has {T} samples, need >= 2")
+    c = tr.keypoint_confidence
+    if c is not None:
+        if c.shape != (T, N):
+            raise DataError(f"{where}: trajectory '{name}': 'keypoint_confidence' has shape {c.shape}, expected {(T, N)}")
+        if not np.all((c >= 0.0) & (c <= 1.0)):
+            raise DataError(f"{where}: trajectory '{name}': 'keypoint_confidence' must lie in [0, 1] (NaN or out of range)")
 
 
-def split_names(names: list[str], seed: int, fractions: tuple[float, float, float] = (0.70, 0.15, 0.15)) -> dict[str, list[str]]:
-    """Seeded 70/15/15 split BY TRAJECTORY (a trajectory never straddles two parts); >= 1 each if >= 3 trajectories."""
+def split_names(names: list[str], seed: int, fractions: tuple[float, float, float] = (0.70, 0.15, 0.15),
+                groups: dict[str, str] | None = None) -> dict[str, list[str]]:
+    """Seeded 70/15/15 split BY TRAJECTORY (a trajectory never straddles two parts); >= 1 each if >= 3 groups.
+
+    groups: optional name -> rollout id; the split is then drawn over rollouts and every trajectory of a rollout
+    goes where its rollout goes (pieces of one recording never end up in both training and test).
+    """
+    groups = groups or {}
+    rollouts = sorted({groups.get(n) or n for n in names})
     rng = np.random.default_rng(seed)
-    order = [names[i] for i in rng.permutation(len(names))]
+    order = [rollouts[i] for i in rng.permutation(len(rollouts))]
     n = len(order)
     n_val = max(1, round(fractions[1] * n)) if n >= 3 else 0
     n_test = max(1, round(fractions[2] * n)) if n >= 3 else 0
     n_train = n - n_val - n_test
-    return {"train": sorted(order[:n_train]), "val": sorted(order[n_train:n_train + n_val]), "test": sorted(order[n_train + n_val:])}
+    part_of = {r: "train" for r in order[:n_train]}
+    part_of.update({r: "val" for r in order[n_train:n_train + n_val]})
+    part_of.update({r: "test" for r in order[n_train + n_val:]})
+    out: dict[str, list[str]] = {"train": [], "val": [], "test": []}
+    for name in names:
+        out[part_of[groups.get(name) or name]].append(name)
+    return {k: sorted(v) for k, v in out.items()}
 
 
 # --------------------------------------------------------------------------------------------- io
@@ -163,7 +197,7 @@ def write_dataset(path: Path | str, meta: DatasetMeta, trajectories: dict[str, T
         raise DataError(f"{where}: no trajectories to write")
     for name, tr in trajectories.items():
         _check_traj(meta, name, tr, where)
-    split = split or split_names(list(trajectories), meta.seed)
+    split = split or split_names(list(trajectories), meta.seed, groups={n: t.rollout for n, t in trajectories.items()})
     path.parent.mkdir(parents=True, exist_ok=True)
     with h5py.File(path, "w") as h5:
         a = h5.attrs
@@ -184,7 +218,12 @@ def write_dataset(path: Path | str, meta: DatasetMeta, trajectories: dict[str, T
             g = grp.create_group(name)
             for key in ("keypoints_m", "keypoints_true_m", "controls", "gripper_pose"):
                 g.create_dataset(key, data=np.asarray(getattr(tr, key), dtype=np.float64), compression="gzip", compression_opts=4)
+            if tr.keypoint_confidence is not None:
+                g.create_dataset("keypoint_confidence", data=np.asarray(tr.keypoint_confidence, dtype=np.float32),
+                                 compression="gzip", compression_opts=4)
             g.attrs["fiber"] = json.dumps(tr.fiber)
+            if tr.rollout:
+                g.attrs["rollout"] = tr.rollout
         sp = h5.create_group("split")
         for part in ("train", "val", "test"):
             sp.create_dataset(part, data=np.array(split.get(part, []), dtype=h5py.string_dtype()))
@@ -248,7 +287,10 @@ def read_dataset(path: Path | str) -> FiberDataset:
                 if key not in g:
                     raise DataError(f"{where}: trajectory '{name}': missing dataset '{key}'")
                 arrays[key] = np.asarray(g[key][()], dtype=np.float64)
-            tr = Trajectory(**arrays, fiber=json.loads(g.attrs.get("fiber", "{}")))
+            conf = np.asarray(g["keypoint_confidence"][()], dtype=np.float64) if "keypoint_confidence" in g else None
+            rollout = g.attrs.get("rollout", "")
+            tr = Trajectory(**arrays, fiber=json.loads(g.attrs.get("fiber", "{}")), keypoint_confidence=conf,
+                            rollout=rollout.decode() if isinstance(rollout, bytes) else str(rollout))
             _check_traj(meta, name, tr, where)
             trajs[name] = tr
         split: dict[str, list[str]] = {}
@@ -260,7 +302,7 @@ def read_dataset(path: Path | str) -> FiberDataset:
                     if unknown:
                         raise DataError(f"{where}: split '{part}' names unknown trajectory '{unknown[0]}'")
         if not split:
-            split = split_names(list(trajs), meta.seed)
+            split = split_names(list(trajs), meta.seed, groups={n: t.rollout for n, t in trajs.items()})
     return FiberDataset(meta=meta, trajectories=trajs, split=split, path=path, sha256=_file_sha256(path))
 
 
@@ -329,13 +371,15 @@ class Windows:
     """Training/evaluation windows cut from trajectories.
 
     history: (S, m+1, N, d) perceived keypoints X(t-m..t); controls: (S, H, n_u) u(t..t+H-1);
-    future: (S, H, N, d) perceived X(t+1..t+H); future_true: the same from ground truth.
+    future: (S, H, N, d) perceived X(t+1..t+H); future_true: the same from ground truth;
+    future_confidence: (S, H, N) the sensor's confidence in ``future`` (0 = a hidden marker's fill-in).
     """
 
     history: np.ndarray
     controls: np.ndarray
     future: np.ndarray
     future_true: np.ndarray
+    future_confidence: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.history.shape[0]
@@ -343,16 +387,19 @@ class Windows:
 
 def windows(ds: FiberDataset, names: list[str], m: int, horizon: int = 1, stride: int = 1) -> Windows:
     """All windows with m+1 history states and ``horizon`` future states from the named trajectories."""
-    hs, us, fs, ts = [], [], [], []
+    hs, us, fs, ts, cs = [], [], [], [], []
     for name in names:
         tr = ds.trajectories[name]
         T = tr.keypoints_m.shape[0]
+        conf = tr.confidence()
         for t in range(m, T - horizon, stride):
             hs.append(tr.keypoints_m[t - m:t + 1])
             us.append(tr.controls[t:t + horizon])
             fs.append(tr.keypoints_m[t + 1:t + 1 + horizon])
             ts.append(tr.keypoints_true_m[t + 1:t + 1 + horizon])
+            cs.append(conf[t + 1:t + 1 + horizon])
     N, d, n_u = ds.meta.N, ds.meta.d, ds.meta.n_u
     if not hs:
-        return Windows(np.zeros((0, m + 1, N, d)), np.zeros((0, horizon, n_u)), np.zeros((0, horizon, N, d)), np.zeros((0, horizon, N, d)))
-    return Windows(np.stack(hs), np.stack(us), np.stack(fs), np.stack(ts))
+        return Windows(np.zeros((0, m + 1, N, d)), np.zeros((0, horizon, n_u)), np.zeros((0, horizon, N, d)),
+                       np.zeros((0, horizon, N, d)), np.zeros((0, horizon, N)))
+    return Windows(np.stack(hs), np.stack(us), np.stack(fs), np.stack(ts), np.stack(cs))

@@ -84,6 +84,8 @@ def set_normalisation(model: PIGNN, win: Windows, meta: DatasetMeta) -> None:
     h = win.history
     vel = np.diff(h, axis=1)[:, :, free] / meta.dt_s
     target = (win.future[:, 0] - h[:, -1])[:, free] / meta.dt_s
+    if win.future_confidence is not None:
+        target = target[win.future_confidence[:, 0][:, free] > 0.0]  # a hidden marker's fill-in is not a label
     spacing = np.linalg.norm(np.diff(h[:, -1], axis=1), axis=-1).mean()
     u_std = win.controls[:, 0].std(axis=0)
     model.set_normalisation(float(vel.std()), float(spacing), torch.as_tensor(u_std, dtype=torch.float32), float(target.std()))
@@ -153,8 +155,9 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         hist_all = torch.as_tensor(win.history, dtype=torch.float32)
         ctrl_all = torch.as_tensor(win.controls[:, 0], dtype=torch.float32)
         target_all = torch.as_tensor(win.future[:, 0], dtype=torch.float32)
+        # Loss_d counts free keypoints the sensor saw: a hidden marker's fill-in (confidence 0) is not a label.
+        seen_all = torch.as_tensor(win.future_confidence[:, 0] > 0.0, dtype=torch.float32).unsqueeze(-1)
         free = model.free_mask.view(1, meta.N, 1)
-        n_free = float(free.sum())
         scale = meta.dt_s * float(model.out_std)
         params = [p for p in model.parameters() if p.requires_grad]
         opt = torch.optim.Adam(params, lr=tc.lr)
@@ -181,7 +184,8 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                 vel, _ = model.batched(hist, ctrl_all[idx])
                 pred = hist[:, -1] + meta.dt_s * vel
                 err = (pred - target_all[idx]) / scale
-                loss_d = ((err * err).sum(-1, keepdim=True) * free).sum() / (n_free * len(idx))
+                w = free * seen_all[idx]
+                loss_d = ((err * err).sum(-1, keepdim=True) * w).sum() / w.sum().clamp(min=1.0)
                 if use_phys:
                     loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=tc.physics.residual).float()
                     g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)

@@ -120,3 +120,30 @@ def test_incremental_residual_vanishes_on_exact_solutions_and_cancels_static_noi
     assert float(rod_residual_incremental(noisy, noisy, noisy, kinked, 0.1, p).transverse.norm(dim=-1).max()) > 3 * weight
     hist = torch.cat([noisy] * 3).unsqueeze(0)
     assert float(physics_loss(hist, kinked, 0.1, p, form="incremental")) > 10 * float(physics_loss(hist, noisy, 0.1, p, form="incremental")) + 1.0
+
+
+def test_rollout_residual_ignores_the_observed_noise_and_keeps_the_physics():
+    from coiler.predictor.physics_loss import physics_loss_rollout
+
+    # exact solution over observed t-1, t and predicted t+1..t+3: ≈ 0 relative to a perturbed rollout
+    xs = states(EXACT, steps=(-1, 0, 1, 2, 3))
+    hist, pred = torch.cat(xs[:2]).unsqueeze(0), torch.cat(xs[2:]).unsqueeze(0)
+    bumped = pred.clone()
+    bumped[0, 2, 30, 1] += 1e-6
+    assert float(physics_loss_rollout(hist, pred, DT, P)) < 1e-4 * float(physics_loss_rollout(hist, bumped, DT, P))
+    # a fiber at rest observed with 0.5 mm noise; a perfect (denoised) prediction that it stays put. The one-step
+    # incremental form charges the prediction for not copying the noise; the rollout form does not.
+    p = RodParams(bending_stiffness_nm2=EI, mass_per_length_kg_m=RHO_A, friction=0.3)
+    s = torch.linspace(0.0, L, 13, dtype=torch.float64)
+    shape = torch.stack([s, 0.05 * torch.sin(2 * s)], -1).unsqueeze(0)
+    noise = 5e-4 * torch.randn((1, 3, 13, 2), generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    observed = shape.unsqueeze(1) + noise
+    perfect = torch.cat([shape] * 3).unsqueeze(0)
+    assert float(physics_loss(observed, shape, 0.1, p, form="incremental")) > 10.0
+    assert float(physics_loss_rollout(observed, perfect, 0.1, p)) < 0.05
+    # ... and a kink the rod cannot make, predicted at t+2, is charged
+    kinked = perfect.clone()
+    kinked[0, 1:, 6, 1] += 2e-3
+    assert float(physics_loss_rollout(observed, kinked, 0.1, p)) > 100 * float(physics_loss_rollout(observed, perfect, 0.1, p)) + 1.0
+    with pytest.raises(ValueError, match=">= 2 predicted"):
+        physics_loss_rollout(observed, perfect[:, :1], 0.1, p)

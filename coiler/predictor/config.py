@@ -24,7 +24,11 @@ class PhysicsConfig(StrictModel):
 
     enabled: bool = Field(default=True, description="add Loss_p with gradient-norm balancing (eqs 13-15); false = 'w/o physical'")
     warmup_epochs: int = Field(default=3, ge=0, description="data-only epochs first (the paper trains the GNN, then adds physics)")
-    residual: Literal["absolute", "incremental"] = Field(default="incremental", description="rod residual form (coiler.predictor.physics_loss): the force balance at t+1, or its change from t to t+1 (noise-robust, needs history >= 2)")
+    residual: Literal["absolute", "incremental", "rollout"] = Field(default="incremental", description="rod residual form (coiler.predictor.physics_loss): the force balance at t+1; its change from t to t+1 (needs history >= 2); or that change along a predicted rollout, past the observed state (physics_loss_rollout)")
+    transverse_weight: float = Field(default=1.0, ge=0.0, description="weight of the transverse (bending, tension, friction) residual inside Loss_p")
+    tolerance_rho_a_g: float = Field(default=0.0, ge=0.0, description="model-error allowance: extra dead-zone radius of the transverse residual, in units of the weight per length ρAg")
+    end_margin_nodes: int = Field(default=0, ge=0, le=10, description="leave interior nodes within this many marker spacings of a driven node out of the transverse residual (rollout form)")
+    rollout_steps: int = Field(default=3, ge=2, le=10, description="R: predicted steps of the 'rollout' residual (evaluated at t+2..t+R)")
     damping_n_s_m2: float = Field(default=0.0, ge=0.0, description="viscous damping per length c in the residual (N·s/m²)")
     v_eps_m_s: float = Field(default=2e-3, gt=0.0, description="Coulomb regularisation / stick threshold (m/s)")
     strain_ref: float = Field(default=0.01, gt=0.0, description="strain change counted as one unit of axial residual")
@@ -59,4 +63,6 @@ class PredictorConfig(StrictModel):
         ph = self.training.physics
         if ph.enabled and ph.residual == "incremental" and self.model.history < 2:
             raise ValueError("training.physics.residual 'incremental' needs model.history >= 2 (three states)")
+        if ph.enabled and ph.residual == "rollout" and self.model.history < 1:
+            raise ValueError("training.physics.residual 'rollout' needs model.history >= 1 (two states)")
         return self

@@ -63,6 +63,8 @@ class RodParams:
     strain_ref: float = 0.01
     axial_weight: float = 1.0
     tension_reg: float = 1e-6  # Tikhonov weight of the tension solve (relative)
+    transverse_weight: float = 1.0
+    tolerance_rho_a_g: float = 0.0  # extra dead-zone radius of the transverse residual (model-error allowance), × ρAg
 
     @staticmethod
     def from_fiber(fiber: dict, **overrides) -> "RodParams":
@@ -184,10 +186,36 @@ def rod_residual_incremental(x_tm2: Tensor, x_tm1: Tensor, x_now: Tensor, x_next
     dF = rho_a * (a1 - a0)[:, core] + ei * _d4(x_next - x_now, h) + c * (v1 - v0)[:, core]
     f_kin, stick = _friction(v1[:, core], p)
     z, T = _eliminate_tension(dF - f_kin, _tension_matrix(x_next, h), p.tension_reg, solve_tension)
-    radius = stick + rho_a * G_M_S2 * p.friction
+    radius = stick + rho_a * G_M_S2 * (p.friction + p.tolerance_rho_a_g)
     l_now = _seg_len(x_now)
     strain = (_seg_len(x_next) - l_now) / l_now
     return Residual(transverse=_dead_zone(z, radius), strain_change=strain, tension=T)
+
+
+def physics_loss_rollout(history: Tensor, predicted: Tensor, dt_s: float, p: RodParams, node_weight: Tensor | None = None) -> Tensor:
+    """Loss_p over a predicted trajectory: the incremental residual at every predicted step t+k, k >= 2.
+
+    history: (B, k0, N, d) observed states ending at x(t) (k0 >= 2); predicted: (B, R, N, d) the model's rollout
+    x̂(t+1..t+R) under the recorded controls (R >= 2). Why (measured on the rig data, coiler/models/MODELS.md): any
+    residual whose spatial differences touch the *observed* x(t) sees its perception noise — the true x(t+1) scores
+    ~72 against the noisy x(t) but 0.8 against the true x(t) — so it rewards predictions that copy the input's
+    noise. From k = 2 on, the 4th difference EI·D4(x̂(t+k) − x̂(t+k−1)), the tension tangents and the strain change
+    involve predicted states only; observed states enter only through ρA·r_tt (≈ 0.01 ρAg of noise). The residual
+    is the same incremental rod balance, so exact solutions still give zero.
+    """
+    if predicted.shape[1] < 2:
+        raise ValueError("the rollout residual needs >= 2 predicted states")
+    seq = torch.cat([history[:, -2:], predicted], dim=1)  # x(t-1), x(t), x̂(t+1), ...
+    scale = p.mass_per_length_kg_m * G_M_S2
+    total = seq.new_zeros(())
+    count = 0
+    for k in range(3, seq.shape[1]):  # x_next = x̂(t+k-1+...) with x_now = seq[k-1] predicted
+        res = rod_residual_incremental(seq[:, k - 3], seq[:, k - 2], seq[:, k - 1], seq[:, k], dt_s, p)
+        tr = ((res.transverse / scale) ** 2).sum(-1)  # (B, N-4) on nodes 2..N-3
+        tr = tr.mean() if node_weight is None else (tr * node_weight).sum(-1).mean() / node_weight.sum().clamp(min=1e-12)
+        total = total + p.transverse_weight * tr + p.axial_weight * ((res.strain_change / p.strain_ref) ** 2).mean()
+        count += 1
+    return total / count
 
 
 def physics_loss(history: Tensor, x_next: Tensor, dt_s: float, p: RodParams, form: str = "absolute") -> Tensor:

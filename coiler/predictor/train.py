@@ -32,7 +32,7 @@ from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
-from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss
+from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
 
 CHECKPOINT_FORMAT = "coiler-pignn-checkpoint"
 
@@ -65,7 +65,17 @@ def rod_params(meta: DatasetMeta, cfg: PredictorConfig) -> RodParams:
     """Residual parameters from the dataset's nominal fiber and the physics config."""
     pc = cfg.training.physics
     return RodParams.from_fiber(meta.fiber, damping_n_s_m2=pc.damping_n_s_m2, v_eps_m_s=pc.v_eps_m_s,
-                                strain_ref=pc.strain_ref, axial_weight=pc.axial_weight)
+                                strain_ref=pc.strain_ref, axial_weight=pc.axial_weight, transverse_weight=pc.transverse_weight,
+                                tolerance_rho_a_g=pc.tolerance_rho_a_g)
+
+
+def transverse_node_weight(meta: DatasetMeta, margin: int) -> torch.Tensor:
+    """(N−4,) weights of the transverse residual rows (nodes 2..N−3): 0 within ``margin`` spacings of a driven node."""
+    nodes = torch.arange(2, meta.N - 2, dtype=torch.float64)
+    w = torch.ones(meta.N - 4, dtype=torch.float64)
+    for j in meta.driven_nodes:
+        w[(nodes - j).abs() <= margin] = 0.0
+    return w
 
 
 def select_train_names(ds: FiberDataset, fraction: float, seed: int) -> list[str]:
@@ -144,7 +154,10 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         gen = torch.Generator().manual_seed(tc.seed)
         rng = np.random.default_rng(tc.seed)
         names = select_train_names(ds, tc.data_fraction, tc.seed)
-        win = windows(ds, names, m, horizon=1)
+        # The 'rollout' residual needs the recorded controls of R steps; both variants then train on the same windows.
+        ph = tc.physics
+        horizon = ph.rollout_steps if ph.residual == "rollout" else 1
+        win = windows(ds, names, m, horizon=horizon)
         val_names = ds.names("val") or names
         val = windows(ds, val_names, m, horizon=tc.val_horizon, stride=2)
         if len(win) == 0:
@@ -152,8 +165,10 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         model = build_model(meta, cfg)
         set_normalisation(model, win, meta)
         rod = rod_params(meta, cfg)
+        node_weight = transverse_node_weight(meta, ph.end_margin_nodes)
         hist_all = torch.as_tensor(win.history, dtype=torch.float32)
-        ctrl_all = torch.as_tensor(win.controls[:, 0], dtype=torch.float32)
+        ctrl_seq = torch.as_tensor(win.controls, dtype=torch.float32)
+        ctrl_all = ctrl_seq[:, 0]
         target_all = torch.as_tensor(win.future[:, 0], dtype=torch.float32)
         # Loss_d counts free keypoints the sensor saw: a hidden marker's fill-in (confidence 0) is not a label.
         seen_all = torch.as_tensor(win.future_confidence[:, 0] > 0.0, dtype=torch.float32).unsqueeze(-1)
@@ -187,7 +202,16 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                 w = free * seen_all[idx]
                 loss_d = ((err * err).sum(-1, keepdim=True) * w).sum() / w.sum().clamp(min=1.0)
                 if use_phys:
-                    loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=tc.physics.residual).float()
+                    if ph.residual == "rollout":
+                        states, h = [pred], torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
+                        for k in range(1, horizon):
+                            v_k, _ = model.batched(h, ctrl_seq[idx, k])
+                            states.append(h[:, -1] + meta.dt_s * v_k)
+                            h = torch.cat([h[:, 1:], states[-1].unsqueeze(1)], dim=1)
+                        loss_p = physics_loss_rollout(hist.double(), torch.stack(states, 1).double(), meta.dt_s, rod,
+                                                      node_weight=node_weight).float()
+                    else:
+                        loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=ph.residual).float()
                     g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
                     g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
                     g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]

@@ -139,3 +139,13 @@ def test_eval_model_refuses_dataset_with_other_n(tmp_path, capsys):
     assert main(["eval-model", "--data", str(path), "--pignn", str(model), "--no-physics", str(model)]) == 2
     err = capsys.readouterr().err.strip()
     assert "model has N = 13 but dataset" in err and "has N = 5" in err and "\n" not in err
+
+
+def test_epoch_schedule_counts_passes_over_the_full_training_split():
+    from coiler.predictor.config import TrainConfig, epoch_schedule
+
+    full = TrainConfig(epochs=14, patience=4)
+    assert epoch_schedule(full) == (14, 3, 4)
+    assert epoch_schedule(full.model_copy(update={"data_fraction": 0.1})) == (140, 30, 40)
+    assert epoch_schedule(full.model_copy(update={"data_fraction": 0.01, "max_epochs": 70})) == (70, 15, 20)  # capped
+    assert epoch_schedule(full.model_copy(update={"data_fraction": 0.1, "scale_epochs": False})) == (14, 3, 4)

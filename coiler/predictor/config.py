@@ -48,8 +48,19 @@ class TrainConfig(StrictModel):
     noise_std_m: float = Field(default=3e-4, ge=0.0, description="random-walk input noise on the history (last state's std, m)")
     val_horizon: int = Field(default=10, ge=1, description="validation metric: mean keypoint error over this many rollout steps")
     data_fraction: float = Field(default=1.0, gt=0.0, le=1.0, description="use this fraction of the training trajectories")
+    scale_epochs: bool = Field(default=True, description="count epochs, warm-up and patience in passes over the FULL training split: with data_fraction f each is multiplied by 1/f (capped by max_epochs), so a run on less data takes as many gradient steps")
+    max_epochs: int = Field(default=200, ge=1, le=100000, description="cap of the scaled epoch count")
     threads: int = Field(default=1, ge=1, le=8, description="torch intra-op threads while training")
     physics: PhysicsConfig = Field(default_factory=PhysicsConfig)
+
+
+def epoch_schedule(tc: "TrainConfig") -> tuple[int, int, int]:
+    """(epochs, physics warm-up epochs, patience) of a run, after ``scale_epochs`` (see TrainConfig)."""
+    if not tc.scale_epochs or tc.data_fraction >= 1.0:
+        return tc.epochs, tc.physics.warmup_epochs, tc.patience
+    k = min(1.0 / tc.data_fraction, tc.max_epochs / tc.epochs)
+    k = max(k, 1.0)
+    return max(1, round(tc.epochs * k)), round(tc.physics.warmup_epochs * k), max(1, round(tc.patience * k))
 
 
 class PredictorConfig(StrictModel):

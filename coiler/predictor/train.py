@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from coiler.errors import DataError
-from coiler.predictor.config import PredictorConfig
+from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
@@ -176,7 +176,8 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         scale = meta.dt_s * float(model.out_std)
         params = [p for p in model.parameters() if p.requires_grad]
         opt = torch.optim.Adam(params, lr=tc.lr)
-        gamma = (tc.lr_final / tc.lr) ** (1.0 / max(tc.epochs - 1, 1))
+        n_epochs, warmup, patience = epoch_schedule(tc)
+        gamma = (tc.lr_final / tc.lr) ** (1.0 / max(n_epochs - 1, 1))
         sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
         best = (float("inf"), -1, None)
         log: list[dict] = []
@@ -184,14 +185,14 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         t0 = time.perf_counter()
         S = len(win)
         epochs_run = 0
-        for epoch in range(tc.epochs):
+        for epoch in range(n_epochs):
             epochs_run = epoch + 1
             model.train()
-            use_phys = tc.physics.enabled and epoch >= tc.physics.warmup_epochs
+            use_phys = tc.physics.enabled and epoch >= warmup
             order = torch.as_tensor(rng.permutation(S))
             sums = {"loss_d": 0.0, "loss_p": 0.0, "alpha": 0.0, "beta": 0.0}
             n_batches = 0
-            bar = tqdm(range(0, S, tc.batch_size), desc=f"{name} epoch {epoch + 1}/{tc.epochs}", file=sys.stderr,
+            bar = tqdm(range(0, S, tc.batch_size), desc=f"{name} epoch {epoch + 1}/{n_epochs}", file=sys.stderr,
                        disable=not progress, leave=False)
             for a in bar:
                 idx = order[a:a + tc.batch_size]
@@ -250,7 +251,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                 continue
             if val_cm < best[0] - 1e-6:
                 best = (val_cm, epoch + 1, copy.deepcopy(model.state_dict()))
-            elif epoch + 1 - max(best[1], tc.physics.warmup_epochs if tc.physics.enabled else 0) >= tc.patience:
+            elif epoch + 1 - max(best[1], warmup if tc.physics.enabled else 0) >= patience:
                 break
         if best[2] is None:  # every epoch was warm-up: keep the last weights
             best = (val_cm, epochs_run, copy.deepcopy(model.state_dict()))
@@ -259,6 +260,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         seconds = time.perf_counter() - t0
         info = {"command": command, "dataset_sha256": ds.sha256, "dataset_path": str(ds.path), "train_trajectories": names,
                 "n_train_samples": S, "best_epoch": best[1], "best_val_cm": best[0], "epochs_run": epochs_run,
+                "schedule": {"epochs": n_epochs, "warmup_epochs": warmup, "patience": patience},
                 "seconds": seconds, "log": log, "rod": asdict(rod), "n_parameters": count_parameters(model)}
         ckpt = out_dir / f"{name}.ckpt"
         save_checkpoint(ckpt, model, meta, cfg, info)

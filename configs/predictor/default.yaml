@@ -1,4 +1,7 @@
-# Default PIGNN (= incremental.yaml, the config of the shipped models): ~30k parameters, trains on CPU in minutes on 10 000 samples (coiler/models/MODELS.md).
+# Default PIGNN: the config of the shipped models (coiler/models/MODELS.md). ~30k parameters; trains on CPU in minutes.
+# Physics: the rod residual along a 3-step predicted rollout (coiler.predictor.physics_loss.physics_loss_rollout), with a
+# model-error allowance of 3 ρAg on the transverse part (the rig's true keypoints leave up to ~1.4 ρAg RMS per node at
+# marker resolution, MODELS.md). Epoch counts are passes over the full training split (scale_epochs).
 model:
   history: 2
   hidden: 32
@@ -7,7 +10,9 @@ model:
   radius_spacings: 2.5
 training:
   seed: 0
-  epochs: 14
+  epochs: 16
+  scale_epochs: true
+  max_epochs: 120
   batch_size: 64
   lr: 1.0e-3
   lr_final: 1.0e-4
@@ -18,7 +23,11 @@ training:
   threads: 1
   physics:
     enabled: true
-    residual: incremental
+    residual: rollout
+    rollout_steps: 3
+    tolerance_rho_a_g: 3.0
+    transverse_weight: 1.0
+    end_margin_nodes: 0
     warmup_epochs: 3
     damping_n_s_m2: 0.0
     v_eps_m_s: 2.0e-3

@@ -1,4 +1,4 @@
-# PIGNN with the incremental (noise-robust) rod residual: the recorded config of the shipped models (same as default.yaml).
+# PIGNN with the one-step incremental rod residual (the config of the models shipped before the rollout residual; compare with default.yaml).
 model:
   history: 2
   hidden: 32

@@ -31,6 +31,7 @@ from coiler.clock import LockstepClock, TickClock
 from coiler.config import StrictModel
 from coiler.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
 from coiler.metrics import e_p_m2, shape_error_m
+from coiler.servo import stream_twist
 from coiler.types import ControlTarget, Observation, SensorStatus
 
 
@@ -114,23 +115,9 @@ class CoilingLoop:
 
     def _act(self, twist: np.ndarray) -> tuple[str, bool, float, float, np.ndarray, np.ndarray]:
         """Stream one tick of servo commands; returns (motion status, refused?, motion ms, rig ms, last q, last qd)."""
-        motion_s = rig_s = 0.0
-        status, refused = "ok", False
-        cmd = None
-        for _ in range(self.servo_steps):
-            t0 = time.perf_counter()
-            cmd = self.motion.step(twist)
-            step_status = getattr(self.motion, "status", "ok")
-            status = str(getattr(step_status, "value", step_status))
-            t1 = time.perf_counter()
-            if not self.rig.command(cmd):
-                refused = True
-            self.rig.advance(self.servo_dt_s)
-            t2 = time.perf_counter()
-            motion_s += t1 - t0
-            rig_s += t2 - t1
-        assert cmd is not None
-        return status, refused, motion_s * 1e3, rig_s * 1e3, cmd.positions_rad, cmd.velocities_rad_s
+        tick = stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s)
+        assert tick.last is not None
+        return tick.status, tick.refused > 0, tick.motion_ms, tick.rig_ms, tick.last.positions_rad, tick.last.velocities_rad_s
 
     def run(self, duration_s: float, stop_when: Callable[[list[TickRecord]], bool] | None = None,
             on_tick: Callable[[TickRecord], None] | None = None) -> LoopResult:

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from coiler.interfaces import MotionGenerator, Rig
+from coiler.servo import stream_twist
 
 
 def wrap_angle(a: float) -> float:
@@ -33,10 +34,8 @@ class PathDriver:
         return np.array([T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])])
 
     def tick(self, twist: np.ndarray) -> None:
-        for _ in range(self.servo_steps):
-            if not self.rig.command(self.motion.step(twist)):
-                raise RuntimeError("path driver: the rig refused a joint command (joint limit)")
-            self.rig.advance(self.servo_dt)
+        if stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt, stop_on_fault=True).refused:
+            raise RuntimeError("path driver: the rig refused a joint command (joint limit)")
 
     def go_to(self, x_m: float, y_m: float, yaw_rad: float, tol_m: float = 1e-3, tol_rad: float = 0.01, timeout_s: float = 60.0) -> bool:
         """Move until within tolerance (True) or the timeout (False)."""

@@ -49,8 +49,12 @@ class TrialOptions:
     progress: Callable[[TickRecord], None] | None = None
 
 
-def build_controller(name: str, task: Task, model_path: Path | None, n_u: int):
-    """The named controller for the task's fiber (models: the shipped ones unless ``model_path`` is given)."""
+def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, realtime: bool = True):
+    """The named controller for the task's fiber (models: the shipped ones unless ``model_path`` is given).
+
+    realtime=False (headless lockstep trials): no wall-time cap on a QP solve — the cap would make a trial's result
+    depend on the machine's load, and a seed must fix a trial; the loop still times every tick and counts overruns.
+    """
     from controllers.config import MPCConfig
     from controllers.jacobian_sources import OnlineJacobianSource, PredictorSource, ResidualSource
     from controllers.shape_controller import MpcShapeController
@@ -58,6 +62,8 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int):
     if name not in CONTROLLERS:
         raise UnknownNameError(f"unknown controller '{name}': expected one of {', '.join(CONTROLLERS)}")
     mpc_cfg = load(MPCConfig, config_root() / "controllers" / "mpc.yaml")
+    if not realtime:
+        mpc_cfg = mpc_cfg.model_copy(update={"osqp": mpc_cfg.osqp.model_copy(update={"time_limit_s": 0.0})})
     n, d = task.fiber.n_markers, task.config.dimension
     scale = np.array([0.02, 0.02, 0.2])
     info: dict = {}
@@ -125,7 +131,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     torch.set_num_threads(1)
     cfg = task.config
     n_u = 3 if cfg.dimension == 2 else 6
-    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_u)
+    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_u, realtime=opts.realtime)
     loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
     rng = np.random.default_rng(opts.seed)
     curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m

@@ -18,9 +18,10 @@ class OSQPSettings(StrictModel):
     eps_abs: float = Field(default=1e-5, gt=0.0, description="absolute primal/dual residual tolerance")
     eps_rel: float = Field(default=1e-5, gt=0.0, description="relative residual tolerance")
     max_iter: int = Field(default=2000, ge=10, description="ADMM iteration cap; hitting it is a 'failed' solve")
-    time_limit_s: float = Field(default=0.02, gt=0.0, description="wall-time cap of one solve (s); hitting it is a 'timeout'")
+    time_limit_s: float = Field(default=0.02, ge=0.0, description="wall-time cap of one solve (s); hitting it is a 'timeout'; 0 = none")
     rho: float = Field(default=0.1, gt=0.0, description="initial ADMM step size")
     adaptive_rho: bool = Field(default=True, description="let OSQP adapt rho")
+    adaptive_rho_interval: int = Field(default=25, ge=1, description="iterations between rho adaptations. Never 0 (OSQP's 'automatic'): that derives the interval from the measured setup time, so the same problem takes different iterates under different machine load")
     check_termination: int = Field(default=5, ge=1, description="check the stopping criteria every this many iterations (OSQP default 25)")
 
 

@@ -272,7 +272,9 @@ class LinearizedMPC:
         self._solver.setup(
             self._csc(self._P_sp, P), q, self._csc(self._A_sp, A), l, u,
             verbose=False, polishing=False, warm_starting=True, eps_abs=o.eps_abs, eps_rel=o.eps_rel,
-            max_iter=o.max_iter, time_limit=o.time_limit_s, rho=o.rho, adaptive_rho=o.adaptive_rho,
+            max_iter=o.max_iter, time_limit=o.time_limit_s if o.time_limit_s > 0 else 1e10,  # OSQP 1.x rejects 0: 1e10 s = no cap
+            rho=o.rho, adaptive_rho=o.adaptive_rho,
+            adaptive_rho_interval=o.adaptive_rho_interval,
             check_termination=o.check_termination,
         )  # fmt: skip
         self.reset()

@@ -129,6 +129,7 @@ def test_unconstrained_equals_batch_least_squares(seed):
 
 def test_shipped_config_solves_the_real_size():
     cfg = load_named(MPCConfig, "controllers", "mpc")
+    cfg = cfg.model_copy(update={"osqp": cfg.osqp.model_copy(update={"time_limit_s": 0.0})})  # speed is `coiler bench mpc`
     mpc = LinearizedMPC(cfg, N, D, NU, fiber_length_m=0.6)
     X0, Xs, J = fiber_problem(np.random.default_rng(3))
     sol = mpc.solve(X0, Xs, J @ np.zeros(NU), J, np.zeros(NU), np.zeros(NU))
@@ -318,7 +319,10 @@ def test_closed_loop_with_motion_and_kinematics_reaches_a_reachable_target():
     p0 = kin.tcp_pose(np.array(robot.home_rad))[:2, 3]
     goal = p0 + np.array([0.06, 0.04])
     L = float(np.linalg.norm(goal - clip)) / 0.9
-    cfg = load_named(MPCConfig, "controllers", "mpc").model_copy(update={"workspace_min_m": [-0.6, -0.1], "workspace_max_m": [0.6, 0.7]})
+    cfg = load_named(MPCConfig, "controllers", "mpc")
+    # no wall-time cap: this checks the control chain, and a loaded CI machine must not turn it into a timing test
+    cfg = cfg.model_copy(update={"workspace_min_m": [-0.6, -0.1], "workspace_max_m": [0.6, 0.7],
+                                 "osqp": cfg.osqp.model_copy(update={"time_limit_s": 0.0})})
     mpc = LinearizedMPC(cfg, N, D, NU, fiber_length_m=L)
     J = np.kron(s[:, None], np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
     u = np.zeros(NU)

@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from coiler.servo import stream_twist
 from coiler.types import SensorStatus
 
 
@@ -174,10 +175,7 @@ def run(args: argparse.Namespace) -> dict:
                 # beads closer than a bead radius (a crossing) are not told apart by nearness: not an error
                 ordering_errors += int(np.sum(wrong & (err[seen] > 0.5e3 * fiber.marker_diameter_m)))
             twist = twist_of(rig.time_s(), rig.tcp_pose().position_m[:2], truth)
-            for _ in range(servo_per_tick):
-                if not rig.command(motion.step(twist)):
-                    refused += 1
-                rig.advance(servo_dt)
+            refused += stream_twist(rig, motion, twist, servo_per_tick, servo_dt).refused
             if (k + 1) % 50 == 0:
                 print(f"bench perception: {k + 1}/{args.frames} frames", file=sys.stderr)
         gripper_travel_m = float(np.linalg.norm(rig.tcp_pose().position_m[:2] - home))

@@ -65,6 +65,7 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
     from coiler.config import config_root, load
     from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
     from coiler.predictor.synthetic import MotionLimits, TwistProcess
+    from coiler.servo import stream_twist
     from sim_rig.rig import SimRig, load_rig_config
     from sim_rig.scene import arc_points
 
@@ -130,13 +131,8 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
                     break
                 cmd = process.step(np.array([[T_tcp[0, 3], T_tcp[1, 3], yaw]]))[0]
                 ctrl.append(cmd)
-                for _ in range(servo_steps):
-                    jc = motion.step(cmd)
-                    if motion.status.value in ("error", "stopped") or not rig.command(jc):
-                        ok = False
-                        break
-                    rig.advance(servo_dt)
-                if not ok:
+                if stream_twist(rig, motion, cmd, servo_steps, servo_dt, stop_on_fault=True).faulted:
+                    ok = False
                     ctrl[-1] = np.zeros(3)
                     break
             T = len(kp)

@@ -27,3 +27,4 @@ osqp:
   time_limit_s: 0.02
   rho: 0.1
   adaptive_rho: true
+  adaptive_rho_interval: 25  # fixed: OSQP's automatic interval (0) is timed from the setup, i.e. load-dependent

@@ -1,0 +1,63 @@
+"""One 10 Hz tick of servo streaming: the motion generator's joint commands sent to the rig at the servo rate.
+
+Shared by the loop, the path driver (task making), data collection and the perception bench, which differ only in
+what a refused command or a motion fault means to them — that is the caller's decision, from the returned record.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from coiler.interfaces import MotionGenerator, Rig
+from coiler.types import JointCommand
+
+FAULT_STATUSES = ("error", "stopped")
+
+
+@dataclass(frozen=True)
+class ServoTick:
+    """What streaming one tick did: commands sent, how many the rig refused, the motion generator's last status,
+    CPU time in the motion generator and in the rig (ms), and the last command (None if none was sent)."""
+
+    steps: int
+    refused: int
+    status: str
+    motion_ms: float
+    rig_ms: float
+    last: JointCommand | None
+
+    @property
+    def faulted(self) -> bool:
+        return self.refused > 0 or self.status in FAULT_STATUSES
+
+
+def stream_twist(rig: Rig, motion: MotionGenerator, twist: np.ndarray, steps: int, servo_dt_s: float,
+                 stop_on_fault: bool = False) -> ServoTick:
+    """Send ``steps`` servo commands toward ``twist``, advancing the rig one servo period after each.
+
+    stop_on_fault: stop at the first refused command or faulted motion status (the rig is not advanced past it);
+    otherwise every step is streamed and refusals are counted (the loop reacts once per tick).
+    """
+    motion_s = rig_s = 0.0
+    status, refused, done = "ok", 0, 0
+    cmd = None
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        cmd = motion.step(twist)
+        step_status = getattr(motion, "status", "ok")
+        status = str(getattr(step_status, "value", step_status))
+        t1 = time.perf_counter()
+        motion_s += t1 - t0
+        if stop_on_fault and status in FAULT_STATUSES:
+            break
+        if not rig.command(cmd):
+            refused += 1
+            if stop_on_fault:
+                break
+        rig.advance(servo_dt_s)
+        rig_s += time.perf_counter() - t1
+        done += 1
+    return ServoTick(done, refused, status, motion_s * 1e3, rig_s * 1e3, cmd)

@@ -31,13 +31,26 @@ Discretisation (keypoints at equal arc length; h = mean keypoint spacing observe
   ρA·g, the axial residual is the strain change divided by ``strain_ref`` (1 %, the keypoint-noise level).
 Loss_p = mean(‖R/(ρAg)‖²) + w_axial·mean((Δε/ε_ref)²)  (eq 12 with the above residual).
 
-Measured consistency of this prior (mean ‖R/(ρAg)‖² on consecutive *true* keypoints, nominal EI and μ,
-`coiler.predictor.physics_loss.rod_residual`): the synthetic rod 0.02; the PyBullet rig 13–17 (0.04 only
-if EI is scaled by 0.03, i.e. at marker resolution the rig's shapes are not friction-balanced nominal
-elastica: its capsule chain, inflated inertia and creep differ). On perceived keypoints (0.5 mm noise)
-the residual is ~70–85, dominated by the noise amplified by the 4th difference (≈ 8.4·σ/h⁴·EI ≈ 9 ρAg
-per node at h = 5 cm): the physics term therefore mainly asks the network for a denoised, physically
-consistent predicted shape. See coiler/models/MODELS.md for what it did to the errors.
+Three forms (config ``training.physics.residual``):
+- ``absolute`` (`rod_residual`): the balance at t+1, as the paper writes it.
+- ``incremental`` (`rod_residual_incremental`): its change from t to t+1.
+- ``rollout`` (`physics_loss_rollout`, the default): the incremental residual along a predicted rollout
+  x̂(t+1..t+R) under the recorded controls, at steps t+2..t+R only, so that every spatial difference is taken
+  between *predicted* states.
+Why the rollout form (measured on the rig's camera data, `coiler/models/MODELS.md`): the perceived x(t) carries
+~0.3 mm of perception error and the 4th difference amplifies it (≈ 8.4·σ/h⁴·EI ≈ 5–9 ρAg per node at h = 5 cm).
+Any residual that differences the *observed* x(t) against the prediction therefore scores the true next state
+badly — mean ‖R/ρAg‖² (transverse + axial) of the true next states against the perceived history is 15.7 in the
+incremental form (72 with truth + 0.5 mm Gaussian noise) but 0.78 in the rollout form, the same as against the true
+history (0.78; incremental 0.79) — and rewards predictions that copy the input's noise. The
+incremental form's "noise cancels" holds only for such a copying prediction (an earlier claim here said it
+cancels exactly; that was wrong for the prediction we want).
+Consistency with the rig (rollout form, true keypoints, nominal EI, μ): mean ‖R/ρAg‖² 0.1–0.4 at the inner
+nodes, rising to 1.4–2.0 at the two nodes next to the gripper (not explained by internal damping: a Kelvin–Voigt
+term made it worse; the end is not lifted off the table); strain change 0.0016 (ε_ref units): the rig is
+inextensible at marker resolution. ``tolerance_rho_a_g`` (default config 3 ρAg) widens the dead zone by that
+measured model error (the true rollouts then score 0.022), so the transverse term charges gross violations (kinks, the 7–13 of an unconstrained
+network's rollouts) rather than the prior's own error.
 """
 
 from __future__ import annotations

@@ -49,29 +49,47 @@ def test_pignn_is_selected_among_physics_epochs(data, tmp_path):
     assert res.best_epoch == 3 and [e["physics"] for e in res.log] == [False, False, True]
 
 
-def test_hidden_markers_are_not_labels(data, tmp_path):
+@pytest.mark.parametrize("residual, horizon", [("incremental", 1), ("rollout", 3)])
+def test_hidden_markers_are_not_labels(data, tmp_path, residual, horizon):
     """A marker the sensor did not see (confidence 0) does not count: garbage in its fill-in changes nothing."""
     from dataclasses import replace
 
+    pc = _tiny()
+    ph = pc.training.physics.model_copy(update={"residual": residual, "rollout_steps": max(horizon, 2)})
+    pc = pc.model_copy(update={"training": pc.training.model_copy(update={"physics": ph})})
     ds = read_dataset(data)
     clean, junk = dict(ds.trajectories), dict(ds.trajectories)
     for name in ds.names("train"):
         tr = ds.trajectories[name]
         conf = np.ones(tr.keypoints_m.shape[:2])
-        conf[-1, 4:7] = 0.0  # the last sample is only ever a target (never in a history)
+        conf[-horizon, 4:7] = 0.0  # with windows of `horizon` steps this sample is only ever a one-step target
         kp = tr.keypoints_m.copy()
-        kp[-1, 4:7] += 0.05
+        kp[-horizon, 4:7] += 0.05
         clean[name] = replace(tr, keypoint_confidence=conf)
         junk[name] = replace(tr, keypoint_confidence=conf, keypoints_m=kp)
-    a = train(replace(ds, trajectories=clean), _tiny(), tmp_path / "a", progress=False)
-    b = train(replace(ds, trajectories=junk), _tiny(), tmp_path / "b", progress=False)
+    a = train(replace(ds, trajectories=clean), pc, tmp_path / "a", progress=False)
+    b = train(replace(ds, trajectories=junk), pc, tmp_path / "b", progress=False)
     ma, *_ = load_checkpoint(a.checkpoint)
     mb, *_ = load_checkpoint(b.checkpoint)
     for k, v in ma.state_dict().items():
         torch.testing.assert_close(v, mb.state_dict()[k], rtol=0, atol=0)
     c = train(replace(ds, trajectories={n: replace(t, keypoint_confidence=None) if n in junk else t for n, t in junk.items()}),
-              _tiny(), tmp_path / "c", progress=False)
+              pc, tmp_path / "c", progress=False)
     assert c.best_val_cm != a.best_val_cm  # the same garbage with confidence 1 does change the model
+
+
+def test_rollout_residual_trains_and_is_deterministic(data, tmp_path):
+    pc = _tiny(epochs=2)
+    ph = pc.training.physics.model_copy(update={"residual": "rollout", "rollout_steps": 3})
+    pc = pc.model_copy(update={"training": pc.training.model_copy(update={"physics": ph})})
+    ds = read_dataset(data)
+    a = train(ds, pc, tmp_path / "a", progress=False)
+    b = train(ds, pc, tmp_path / "b", progress=False)
+    phys = [e for e in a.log if e["physics"]]
+    assert phys and all(np.isfinite(e["loss_p"]) and 0.0 < e["alpha"] < 1.0 for e in phys)
+    assert a.best_val_cm == b.best_val_cm
+    ref = train(ds, _tiny(epochs=2, physics=False), tmp_path / "c", progress=False)
+    assert ref.best_val_cm != a.best_val_cm  # the physics term changed the training
 
 
 def test_network_learns(data, tmp_path):

@@ -24,9 +24,9 @@ class PhysicsConfig(StrictModel):
 
     enabled: bool = Field(default=True, description="add Loss_p with gradient-norm balancing (eqs 13-15); false = 'w/o physical'")
     warmup_epochs: int = Field(default=3, ge=0, description="data-only epochs first (the paper trains the GNN, then adds physics)")
-    residual: Literal["absolute", "incremental", "rollout"] = Field(default="incremental", description="rod residual form (coiler.predictor.physics_loss): the force balance at t+1; its change from t to t+1 (needs history >= 2); or that change along a predicted rollout, past the observed state (physics_loss_rollout)")
+    residual: Literal["absolute", "incremental", "rollout"] = Field(default="rollout", description="rod residual form (coiler.predictor.physics_loss): the force balance at t+1; its change from t to t+1 (needs history >= 2); or that change along a predicted rollout, past the observed state (physics_loss_rollout)")
     transverse_weight: float = Field(default=1.0, ge=0.0, description="weight of the transverse (bending, tension, friction) residual inside Loss_p")
-    tolerance_rho_a_g: float = Field(default=0.0, ge=0.0, description="model-error allowance: extra dead-zone radius of the transverse residual, in units of the weight per length ρAg")
+    tolerance_rho_a_g: float = Field(default=3.0, ge=0.0, description="model-error allowance: extra dead-zone radius of the transverse residual, in units of the weight per length ρAg")
     end_margin_nodes: int = Field(default=0, ge=0, le=10, description="leave interior nodes within this many marker spacings of a driven node out of the transverse residual (rollout form)")
     rollout_steps: int = Field(default=3, ge=2, le=10, description="R: predicted steps of the 'rollout' residual (evaluated at t+2..t+R)")
     damping_n_s_m2: float = Field(default=0.0, ge=0.0, description="viscous damping per length c in the residual (N·s/m²)")

@@ -19,6 +19,7 @@ training:
   physics:
     enabled: true
     residual: incremental
+    tolerance_rho_a_g: 0.0
     warmup_epochs: 3
     damping_n_s_m2: 0.0
     v_eps_m_s: 2.0e-3

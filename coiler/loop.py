@@ -13,6 +13,10 @@ Safety policy (each logged in the tick's ``events``):
 - a joint command refused by the rig (outside the limits): protective stop, fault.
 - planar tasks: the TCP height (kinematics) leaving its start value by more than ``height_stop_m`` (the gripper would push
   the fiber into the table or lift it): protective stop, fault.
+- the fiber slipping in the gripper: the marker next to the held one, when seen, is farther from the TCP (kinematics)
+  than the arc length between them plus ``slip_margin_m`` (an inextensible fiber's chord never exceeds its arc) for
+  ``slip_ticks`` consecutive ticks: protective stop, fault. (Measured over the 120 trials of the README's Table 2: at
+  most 3.7 mm beyond the arc length; the default margin is 10 mm.)
 - overrun (tick compute above the period): counted; with the wall clock the missed deadlines are skipped (see `coiler.clock`).
 Latency model (lockstep): the command computed from the frame at t is applied from t on; real latency is one tick at most.
 """
@@ -42,6 +46,8 @@ class LoopConfig(StrictModel):
     lost_ticks_abort: int = Field(default=10, ge=1, description="consecutive 'lost' sensor ticks that end a trial as a fault")
     overstretch_stop_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="gripper-clip distance / fiber length that triggers a protective stop")
     height_stop_m: float = Field(default=0.005, gt=0.0, le=0.1, description="planar tasks: TCP height deviation from its start (kinematics) that triggers a protective stop")
+    slip_margin_m: float = Field(default=0.01, gt=0.0, le=0.2, description="gripper slip: excess of the seen neighbour marker's distance to the TCP over the marker spacing (m)")
+    slip_ticks: int = Field(default=3, ge=1, description="consecutive ticks over the slip margin that trigger a protective stop")
     settle_s: float = Field(default=0.5, ge=0.0, le=10.0, description="rig time after reset before the first tick (fiber comes to rest)")
 
 
@@ -134,6 +140,8 @@ class CoilingLoop:
         overruns = 0
         twist_prev: np.ndarray | None = None
         protective_stop = False
+        slip_run = 0
+        spacing_m = self.target.fiber_length_m / max(self.target.target_m.shape[0] - 1, 1)
         z_ref: float | None = None
         n_ticks = int(round(duration_s * self.config.tick_hz))
         wall0 = time.perf_counter()
@@ -185,6 +193,14 @@ class CoilingLoop:
                 events.append("overstretch_stop")
                 faulted, fault_reason = True, f"overstretch: gripper {reach:.3f} m from the clip (limit {self.config.overstretch_stop_fraction:.2f} L)"
                 protective_stop = True
+            if kp.status != SensorStatus.LOST and len(positions) >= 2 and float(kp.confidence[-2]) > 0.0:
+                gap = float(np.linalg.norm(positions[-2, :2] - np.asarray(g_pos[:2], float))) - spacing_m
+                slip_run = slip_run + 1 if gap > self.config.slip_margin_m else 0
+                if slip_run:
+                    events.append("gripper_slip")
+                if slip_run >= self.config.slip_ticks and not faulted:
+                    faulted, fault_reason = True, f"fiber slipped in the gripper: marker {len(positions) - 2} is {gap * 1e3:.0f} mm farther from the TCP than the marker spacing"
+                    protective_stop = True
             if lost_run > 0:
                 if lost_run >= self.config.lost_ticks_abort and not faulted:
                     faulted, fault_reason = True, f"sensor lost for {lost_run} consecutive ticks"

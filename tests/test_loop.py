@@ -155,6 +155,25 @@ def test_lockstep_clock_counts_overruns():
     assert clock.wait_next(0.02) == 0 and clock.wait_next(0.15) == 1
 
 
+class SlippedSensor(FakeSensor):
+    """The fiber's end has left the gripper: from tick 4 on the keypoints stay behind while the gripper moves on."""
+
+    def step(self, frame, gripper_xy_m=None):
+        kp = super().step(frame, gripper_xy_m)
+        if self.calls >= 4:
+            return Keypoints(kp.positions_m * 0.8, kp.confidence, kp.status, kp.timestamp_s)
+        return kp
+
+
+def test_fiber_slipping_in_the_gripper_is_a_protective_stop():
+    rig = FakeRig()
+    result = make_loop(rig, SlippedSensor(rig), slip_ticks=3).run(duration_s=3.0)
+    assert result.faulted and "slipped" in result.fault_reason
+    assert [("gripper_slip" in r.events) for r in result.ticks] == [False] * 3 + [True] * 3
+    assert np.all(result.ticks[-1].twist == 0)
+    assert not make_loop(FakeRig()).run(duration_s=3.0).faulted  # a held fiber never trips it
+
+
 def test_tcp_height_drift_is_a_protective_stop():
     rig = FakeRig()
     result = make_loop(rig, gripper_pose=lambda q: (np.r_[q[:2], 0.01 * (rig.t > 0.45)], 0.0)).run(duration_s=2.0)

@@ -119,7 +119,7 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
                     conf.append(np.asarray(obs.confidence, float).copy())
                     lost.append(obs.status.value == "lost" or not np.all(np.isfinite(kp[-1])))
                     if lost[-1]:
-                        kp[-1] = xy_true * 0.0  # never stored: the tick splits the recording
+                        kp[-1] = np.zeros_like(kp[-1])  # never stored: a lost tick splits the recording
                 else:
                     kp.append(xy_true + rng.normal(0.0, noise_m, xy_true.shape))
                     conf.append(np.ones(N))

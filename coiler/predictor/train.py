@@ -1,7 +1,9 @@
 """Training the PIGNN: data loss (eq 11) + physics loss (eq 12) balanced by gradient norms (eqs 13–15).
 
-Per step: Loss_d = mean over free keypoints of ‖X̂(t+1) − X(t+1)‖² / (Δt·σ_v)² (dimensionless),
-Loss_p from `physics_loss`; their gradients g_d, g_p w.r.t. all parameters are computed separately,
+Per step: Loss_d = mean over free keypoints the sensor saw at t+1 (confidence > 0) of ‖X̂(t+1) − X(t+1)‖² / (Δt·σ_v)²
+(dimensionless); Loss_p from `physics_loss` or, for ``residual: rollout`` (the default), `physics_loss_rollout` on the
+network's own R-step rollout from X(t) under the recorded controls (the windows then carry R controls, for both
+variants, so "w/o physical" trains on the same samples); their gradients g_d, g_p w.r.t. all parameters are computed separately,
 α = ‖g_p‖/(‖g_d‖+‖g_p‖+ε), β = ‖g_d‖/(…) (eq 14), and the parameters take the step of the combined
 gradient α·g_d + β·g_p (eq 15, with Adam as the optimiser). After ``warmup_epochs`` data-only epochs
 (the paper first trains the GNN, then adds the physics). The no-physics variant ("w/o physical") is the
@@ -9,6 +11,8 @@ same network, data, seed and schedule with the physics term off.
 
 Input noise (Learning to Simulate): a random walk over the history with std ``noise_std_m`` at the last
 state; the target is the observed X(t+1), so the network learns to correct its own drift.
+Epoch counts (epochs, warm-up, patience) are passes over the full training split when ``scale_epochs``
+(`coiler.predictor.config.epoch_schedule`): a run on 10 % of the data takes 10× the epochs, about as many steps.
 Early stopping on the validation split's mean 1..H-step rollout error; the best weights are kept — for the
 physics-informed variant only among epochs trained with the physics term (else the warm-up weights, i.e. a
 network that never saw Loss_p, could be shipped as the PIGNN).

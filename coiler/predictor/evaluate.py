@@ -22,20 +22,25 @@ class Batched(Protocol):
     def batched(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]: ...
 
 
+def predict_rollout(model: Batched, history: Tensor, controls: Tensor, dt_s: float) -> Tensor:
+    """history (B, m+1, N, d), controls (B, H, n_u) → predicted states (B, H, N, d), each fed back into the history.
+
+    Differentiable (training's rollout residual uses it); `rollout` is the batched, gradient-free version.
+    """
+    hist = history
+    preds = []
+    for k in range(controls.shape[1]):
+        vel, _ = model.batched(hist, controls[:, k])
+        nxt = hist[:, -1] + dt_s * vel.to(hist.dtype)
+        preds.append(nxt)
+        hist = torch.cat([hist[:, 1:], nxt.unsqueeze(1)], dim=1)
+    return torch.stack(preds, dim=1)
+
+
 @torch.no_grad()
 def rollout(model: Batched, history: Tensor, controls: Tensor, dt_s: float, batch: int = 2048) -> Tensor:
     """history (S, m+1, N, d), controls (S, H, n_u) → predicted states (S, H, N, d)."""
-    outs = []
-    for a in range(0, history.shape[0], batch):
-        hist = history[a:a + batch].clone()
-        ctrl = controls[a:a + batch]
-        preds = []
-        for k in range(ctrl.shape[1]):
-            vel, _ = model.batched(hist, ctrl[:, k])
-            nxt = hist[:, -1] + dt_s * vel.to(hist.dtype)
-            preds.append(nxt)
-            hist = torch.cat([hist[:, 1:], nxt.unsqueeze(1)], dim=1)
-        outs.append(torch.stack(preds, dim=1))
+    outs = [predict_rollout(model, history[a:a + batch], controls[a:a + batch], dt_s) for a in range(0, history.shape[0], batch)]
     return torch.cat(outs, dim=0)
 
 

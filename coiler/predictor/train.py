@@ -34,7 +34,7 @@ import torch
 from coiler.errors import DataError
 from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
-from coiler.predictor.evaluate import rollout_errors
+from coiler.predictor.evaluate import predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
 from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
 
@@ -207,14 +207,10 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                 w = free * seen_all[idx]
                 loss_d = ((err * err).sum(-1, keepdim=True) * w).sum() / w.sum().clamp(min=1.0)
                 if use_phys:
-                    if ph.residual == "rollout":
-                        states, h = [pred], torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
-                        for k in range(1, horizon):
-                            v_k, _ = model.batched(h, ctrl_seq[idx, k])
-                            states.append(h[:, -1] + meta.dt_s * v_k)
-                            h = torch.cat([h[:, 1:], states[-1].unsqueeze(1)], dim=1)
-                        loss_p = physics_loss_rollout(hist.double(), torch.stack(states, 1).double(), meta.dt_s, rod,
-                                                      node_weight=node_weight).float()
+                    if ph.residual == "rollout":  # x̂(t+1) = pred, then the network's own steps to t+R
+                        h1 = torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
+                        states = torch.cat([pred.unsqueeze(1), predict_rollout(model, h1, ctrl_seq[idx, 1:], meta.dt_s)], dim=1)
+                        loss_p = physics_loss_rollout(hist.double(), states.double(), meta.dt_s, rod, node_weight=node_weight).float()
                     else:
                         loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=ph.residual).float()
                     g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)

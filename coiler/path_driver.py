@@ -34,8 +34,11 @@ class PathDriver:
         return np.array([T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])])
 
     def tick(self, twist: np.ndarray) -> None:
-        if stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt, stop_on_fault=True).refused:
+        tick = stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt, stop_on_fault=True)
+        if tick.refused:
             raise RuntimeError("path driver: the rig refused a joint command (joint limit)")
+        if tick.faulted:  # the streaming stopped early: never leave a path half-driven without saying so
+            raise RuntimeError(f"path driver: the motion generator reported '{tick.status}'")
 
     def go_to(self, x_m: float, y_m: float, yaw_rad: float, tol_m: float = 1e-3, tol_rad: float = 0.01, timeout_s: float = 60.0) -> bool:
         """Move until within tolerance (True) or the timeout (False)."""

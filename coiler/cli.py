@@ -14,7 +14,7 @@ import importlib.util
 import sys
 from types import ModuleType
 
-from coiler.errors import CoilerError
+from coiler.core.errors import CoilerError
 from coiler.report import emit
 
 # (name, module, one-line help). A module that does not exist yet is simply not offered.

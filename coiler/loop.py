@@ -1,6 +1,6 @@
 """The fixed-rate coiling loop: sense → predict/plan → act, one tick every 1/tick_hz seconds.
 
-The loop sees only the interfaces of `coiler.interfaces`: a `Rig` (simulated or a real UR5 driver), a `KeypointSensor`, a
+The loop sees only the interfaces of `coiler.core.interfaces`: a `Rig` (simulated or a real UR5 driver), a `KeypointSensor`, a
 `Controller` (which owns its predictor) and a `MotionGenerator`; the gripper pose comes from the joint state through the arm's
 own kinematics. Ground truth, when the rig offers it, is read at the frame's instant and only logged (evaluation); nothing
 in the tick's decision depends on it.
@@ -32,11 +32,11 @@ import numpy as np
 from pydantic import Field
 
 from coiler.clock import LockstepClock, TickClock
-from coiler.config import StrictModel
-from coiler.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
+from coiler.core.config import StrictModel
+from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
 from coiler.metrics import e_p_m2, shape_error_m
 from coiler.servo import stream_twist
-from coiler.types import ControlTarget, Observation, SensorStatus
+from coiler.core.types import ControlTarget, Observation, SensorStatus
 
 
 class LoopConfig(StrictModel):

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from coiler.interfaces import MotionGenerator, Rig
+from coiler.core.interfaces import MotionGenerator, Rig
 from coiler.servo import stream_twist
 
 

@@ -1,6 +1,6 @@
 """The "pure physical" baseline model: a discrete elastic rod simulated from the perceived keypoints.
 
-A `coiler.interfaces.Predictor` with no learning: the perceived keypoints are densified into a rod (3 nodes per marker
+A `coiler.core.interfaces.Predictor` with no learning: the perceived keypoints are densified into a rod (3 nodes per marker
 interval, inextensible, nominal material of the fiber config), laid at rest, and simulated for one tick under the twist with
 the implicit planar rod of `coiler.predictor.synthetic.PlanarRodSim` (bending, table friction, damping — a different model
 from the PyBullet plant). The Jacobian w.r.t. the twist is by forward differences, all n_u + 1 rollouts in one batch.
@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from coiler.predictor.synthetic import PlanarRodSim, SyntheticFiber
-from coiler.schemas import FiberConfig
+from coiler.core.schemas import FiberConfig
 
 
 class PhysicalRodPredictor:

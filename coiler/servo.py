@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coiler.interfaces import MotionGenerator, Rig
-from coiler.types import JointCommand
+from coiler.core.interfaces import MotionGenerator, Rig
+from coiler.core.types import JointCommand
 
 FAULT_STATUSES = ("error", "stopped")
 

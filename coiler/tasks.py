@@ -12,9 +12,9 @@ import math
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
-from coiler.config import StrictModel, load_named, resolve_named
-from coiler.errors import ConfigError
-from coiler.schemas import FiberConfig
+from coiler.core.config import StrictModel, load_named, resolve_named
+from coiler.core.errors import ConfigError
+from coiler.core.schemas import FiberConfig
 
 
 class Waypoint(StrictModel):

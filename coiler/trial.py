@@ -15,13 +15,13 @@ from typing import Callable
 import numpy as np
 
 from coiler.clock import LockstepClock, WallClock
-from coiler.config import config_root, load
-from coiler.errors import UnknownNameError
+from coiler.core.config import config_root, load
+from coiler.core.errors import UnknownNameError
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
 from coiler.run_folder import VideoWriter, make_run_dir, write_plots, write_summary, write_ticks
 from coiler.tasks import Task
-from coiler.types import ControlTarget
+from coiler.core.types import ControlTarget
 
 SETTLED_M = 1e-3  # a trial ends early when the error, within tolerance, changed less than this over the hold time
 
@@ -70,7 +70,7 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, r
     if name == "online_learning":
         source = OnlineJacobianSource(n * d, n_u, mpc_cfg.dt_s, probe_twist=scale, probe_ticks=2)
     elif name == "fkm":
-        from coiler.commands.fit_fkm import load_fkm
+        from coiler.predictor.fkm import load_fkm
         from coiler.predictor.export import MODELS_DIR
         from controllers.jacobian_sources import ConstantJacobianSource
 
@@ -99,7 +99,7 @@ def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float 
 
     Length is what the model's keypoint spacing depends on; stiffness and friction may differ (the 'untrained fiber').
     """
-    from coiler.errors import DataError
+    from coiler.core.errors import DataError
 
     length = model_fiber.get("length_m")
     if length is None:
@@ -142,7 +142,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     })
     rig = SimRig.from_names(fiber=task.fiber, rig_config=rig_cfg)
     try:
-        from coiler.calibration_cache import ensure_calibration
+        from coiler.rig_calibration import ensure_calibration
 
         calib_path = opts.calibration_path or ensure_calibration(rig, opts.runs_root)
         rig.reset(opts.seed)

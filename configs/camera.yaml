@@ -1,4 +1,4 @@
-# Fixed overhead camera (coiler.schemas.CameraConfig). Intrinsics: a Kinect v2 colour camera (1920x1080,
+# Fixed overhead camera (coiler.core.schemas.CameraConfig). Intrinsics: a Kinect v2 colour camera (1920x1080,
 # fx = fy = 1081.37 px, cx = 959.5, cy = 539.5) cropped to 4:3 (central 1440x1080) and scaled by 4/9 to 640x480
 # (sim_rig.camera.kinect_v2_intrinsics; tests/test_camera.py checks these numbers against it). OpenCV pixel
 # convention (pixel centres at integer coordinates); the rig's renderer is corrected to obey it exactly.

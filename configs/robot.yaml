@@ -1,4 +1,4 @@
-# UR5 (CB3) as mounted in the cell (coiler.schemas.RobotConfig). Limits: Universal Robots UR5 technical specification
+# UR5 (CB3) as mounted in the cell (coiler.core.schemas.RobotConfig). Limits: Universal Robots UR5 technical specification
 # (joint ranges +-360 deg, elbow +-180 deg as in UR's ROS description, max joint speed 180 deg/s); acceleration and
 # jerk are conservative servo limits for this task.
 # Base: DH frame 0 on the table at (0.10, 0.85) m, on the far side of the fiber's half-plane from the clip, yawed +90 deg

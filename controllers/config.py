@@ -9,7 +9,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from coiler.config import StrictModel
+from coiler.core.config import StrictModel
 
 
 class OSQPSettings(StrictModel):

@@ -21,8 +21,8 @@ from typing import Protocol
 
 import numpy as np
 
-from coiler.interfaces import Predictor
-from coiler.types import Observation
+from coiler.core.interfaces import Predictor
+from coiler.core.types import Observation
 
 
 class JacobianSource(Protocol):

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from coiler.schemas import RobotConfig
+from coiler.core.schemas import RobotConfig
 
 #: UR5 standard DH parameters (m, rad), joints 1..6.
 UR5_D_M = np.array([0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823])

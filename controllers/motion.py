@@ -1,4 +1,4 @@
-"""Twist → jerk-limited UR5 joint commands at servo rate (implements `coiler.interfaces.MotionGenerator`).
+"""Twist → jerk-limited UR5 joint commands at servo rate (implements `coiler.core.interfaces.MotionGenerator`).
 
 Per servo cycle (dt = 1 / RobotConfig.servo_hz):
 1. the TCP twist [v; ω] (table frame) becomes joint velocities by damped least squares, q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V, with
@@ -35,9 +35,9 @@ import math
 import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
 
-from coiler.errors import CoilerError
-from coiler.schemas import RobotConfig
-from coiler.types import JointCommand, JointState
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import RobotConfig
+from coiler.core.types import JointCommand, JointState
 from controllers.config import MotionConfig
 from controllers.kinematics import UR5Kinematics
 

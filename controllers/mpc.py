@@ -48,7 +48,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from coiler.errors import ConfigError
+from coiler.core.errors import ConfigError
 from controllers.config import MPCConfig
 
 

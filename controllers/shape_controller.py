@@ -1,4 +1,4 @@
-"""`MpcShapeController`: the shape controller of every method in the paper's tables (implements `coiler.interfaces.Controller`).
+"""`MpcShapeController`: the shape controller of every method in the paper's tables (implements `coiler.core.interfaces.Controller`).
 
 Each tick: ask the model source for a local model Ẋ ≈ f0 + J·(u − u_ref) at the perceived history, linearised at the twist
 applied last tick (u_ref = u_prev), and let the `LinearizedMPC` plan the gripper twist toward the target. The methods differ
@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from coiler.types import ControlDecision, ControlTarget, Observation
+from coiler.core.types import ControlDecision, ControlTarget, Observation
 from controllers.config import MPCConfig
 from controllers.jacobian_sources import JacobianSource
 from controllers.mpc import LinearizedMPC

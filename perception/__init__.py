@@ -5,7 +5,7 @@ Modules, each with one job:
 - `calibration`: ChArUco board detection, camera pose by solvePnP, the calibration file (read/write);
 - `detection`: HSV segmentation of the marker beads, sub-pixel centroids, touching-bead split, partial-occlusion flag;
 - `tracking`: ordering from the clip, identity by assignment + arc-length checks, fill-in of hidden markers, status;
-- `sensor`: `MarkerSensor`, the `coiler.interfaces.KeypointSensor` the loop steps;
+- `sensor`: `MarkerSensor`, the `coiler.core.interfaces.KeypointSensor` the loop steps;
 - `config`: `PerceptionConfig` (configs/perception.yaml).
 
 Nothing here imports pybullet or sim_rig: the simulated board lives in `sim_rig.board`.

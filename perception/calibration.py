@@ -20,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from coiler.errors import CoilerError
+from coiler.core.errors import CoilerError
 from perception.camera_model import CameraPose, Intrinsics
 from perception.config import BoardConfig, BoardPlacement, CalibrationConfig
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coiler.schemas import CameraConfig
+from coiler.core.schemas import CameraConfig
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from pydantic import Field, model_validator
 
-from coiler.config import StrictModel, config_root, load
+from coiler.core.config import StrictModel, config_root, load
 
 
 class ColourRange(StrictModel):

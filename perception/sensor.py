@@ -1,4 +1,4 @@
-"""`MarkerSensor`: camera frames → ordered, tracked fiber keypoints (implements `coiler.interfaces.KeypointSensor`).
+"""`MarkerSensor`: camera frames → ordered, tracked fiber keypoints (implements `coiler.core.interfaces.KeypointSensor`).
 
 Per frame: check the image, segment the marker beads (`detection`), back-project their centroids through the
 calibrated camera onto the plane of the bead centres (z = `marker_centre_height_m`) — or, for a bead the depth
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coiler.schemas import CameraConfig, FiberConfig
-from coiler.types import Frame, Keypoints, SensorStatus
+from coiler.core.schemas import CameraConfig, FiberConfig
+from coiler.core.types import Frame, Keypoints, SensorStatus
 from perception.calibration import CalibrationError, CalibrationResult, load_calibration
 from perception.camera_model import PinholeCamera
 from perception.config import PerceptionConfig, load_perception_config

@@ -49,8 +49,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from coiler.errors import ConfigError
-from coiler.types import SensorStatus
+from coiler.core.errors import ConfigError
+from coiler.core.types import SensorStatus
 from perception.config import TrackingConfig
 
 _BIG = 1.0e6

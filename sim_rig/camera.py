@@ -27,8 +27,8 @@ import cv2
 import numpy as np
 import pybullet as p
 
-from coiler.schemas import CameraConfig
-from coiler.types import Frame
+from coiler.core.schemas import CameraConfig
+from coiler.core.types import Frame
 
 #: Kinect v2 colour camera (1920×1080): focal length (px) and principal point (px, OpenCV convention).
 KINECT_V2 = {"width_px": 1920, "height_px": 1080, "fx_px": 1081.37, "fy_px": 1081.37, "cx_px": 959.5, "cy_px": 539.5}

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pydantic import Field, model_validator
 
-from coiler.config import StrictModel, config_root, load
+from coiler.core.config import StrictModel, config_root, load
 from sim_rig.fiber import FiberModelConfig
 
 Rgba = tuple[float, float, float, float]

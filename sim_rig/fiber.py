@@ -61,9 +61,9 @@ from scipy.spatial.transform import Rotation
 import pybullet as p
 from pydantic import Field
 
-from coiler.config import StrictModel
-from coiler.errors import CoilerError
-from coiler.schemas import FiberConfig
+from coiler.core.config import StrictModel
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import FiberConfig
 
 Rgba = tuple[float, float, float, float]
 

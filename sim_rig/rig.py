@@ -1,6 +1,6 @@
 """`SimRig`: the PyBullet cell — UR5 holding the fiber's free end, fiber clipped on the table, overhead camera.
 
-Implements `coiler.interfaces.Rig` (what a controller may use) and `coiler.interfaces.GroundTruth` (evaluation
+Implements `coiler.core.interfaces.Rig` (what a controller may use) and `coiler.core.interfaces.GroundTruth` (evaluation
 only). One PyBullet DIRECT client per rig; `reset(seed)` rebuilds the world from scratch, so a seed fixes
 everything (fiber parameters when randomised, the initial state, and thereby every later state for the same
 command sequence).
@@ -34,10 +34,10 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from coiler.config import load, load_named
-from coiler.errors import CoilerError
-from coiler.schemas import CameraConfig, FiberConfig, RobotConfig
-from coiler.types import Frame, JointCommand, JointState, Pose, Truth
+from coiler.core.config import load, load_named
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import CameraConfig, FiberConfig, RobotConfig
+from coiler.core.types import Frame, JointCommand, JointState, Pose, Truth
 from sim_rig.camera import SimCamera
 from sim_rig.config import RigConfig, load_rig_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
@@ -48,7 +48,7 @@ log = logging.getLogger(__name__)
 
 
 def _config_file(name: str) -> Path:
-    from coiler.config import config_root
+    from coiler.core.config import config_root
 
     return config_root() / name
 

@@ -81,7 +81,7 @@ def polyline_layout(points_m: np.ndarray, length_m: float, fiber_radius_m: float
     """
     pts = np.asarray(points_m, dtype=float)
     if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.shape[0] < 2:
-        from coiler.errors import CoilerError
+        from coiler.core.errors import CoilerError
 
         raise CoilerError(f"initial fiber layout: expected a (K>=2, 2 or 3) array of points, got shape {pts.shape}")
     if pts.shape[1] == 2:

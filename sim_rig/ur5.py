@@ -29,8 +29,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 import pybullet as p
 
-from coiler.schemas import RobotConfig
-from coiler.types import Pose
+from coiler.core.schemas import RobotConfig
+from coiler.core.types import Pose
 from sim_rig.make_urdf import LINK_NAMES, UR5_DH, visual_boxes
 
 URDF_PATH = Path(__file__).resolve().parent / "assets" / "ur5.urdf"

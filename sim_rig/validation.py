@@ -24,8 +24,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pybullet as p
 
-from coiler.errors import CoilerError
-from coiler.schemas import FiberConfig
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import FiberConfig
 from sim_rig.fiber import FiberChain, FiberModelConfig, FiberParams, nominal_params
 
 G_M_S2 = 9.81

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from coiler.schemas import CameraConfig
+from coiler.core.schemas import CameraConfig
 from sim_rig.camera import RENDERER_OFFSET_PX, opengl_projection
 from perception.calibration import CalibrationResult
 from perception.camera_model import CameraPose, Intrinsics

@@ -5,8 +5,8 @@ import pybullet as p
 import pytest
 from scipy import ndimage
 
-from coiler.config import config_root, load
-from coiler.schemas import CameraConfig
+from coiler.core.config import config_root, load
+from coiler.core.schemas import CameraConfig
 from sim_rig.camera import SimCamera, kinect_v2_intrinsics
 
 CAM = load(CameraConfig, config_root() / "camera.yaml")
@@ -110,7 +110,7 @@ def test_camera_sees_the_0p6_fiber_workspace():
 
 
 def test_bad_camera_config_is_one_line_error(tmp_path):
-    from coiler.errors import ConfigError
+    from coiler.core.errors import ConfigError
     from sim_rig.rig import load_camera_config
 
     path = tmp_path / "camera.yaml"

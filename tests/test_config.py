@@ -2,9 +2,9 @@
 
 import pytest
 
-from coiler.config import load, load_named, resolve_named
-from coiler.errors import ConfigError, UnknownNameError
-from coiler.schemas import FiberConfig
+from coiler.core.config import load, load_named, resolve_named
+from coiler.core.errors import ConfigError, UnknownNameError
+from coiler.core.schemas import FiberConfig
 
 
 def test_shipped_fibers_load_with_paper_material():

@@ -7,11 +7,11 @@ import h5py
 import numpy as np
 import pytest
 
-from coiler.config import load_named
-from coiler.errors import DataError
+from coiler.core.config import load_named
+from coiler.core.errors import DataError
 from coiler.predictor import synthetic
 from coiler.predictor.dataset import from_arrays, read_dataset, split_names, windows, write_dataset
-from coiler.schemas import FiberConfig
+from coiler.core.schemas import FiberConfig
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from coiler.errors import DataError
-from coiler.interfaces import Predictor
+from coiler.core.errors import DataError
+from coiler.core.interfaces import Predictor
 from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta
 from coiler.predictor.export import export_pt2, export_torchscript, load_predictor, make_metadata, read_metadata
 from coiler.predictor.model import PIGNN

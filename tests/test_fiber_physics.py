@@ -10,9 +10,9 @@ import pybullet as p
 import pytest
 
 from coiler import cli
-from coiler.config import load_named
-from coiler.errors import CoilerError
-from coiler.schemas import FiberConfig
+from coiler.core.config import load_named
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import FiberConfig
 from sim_rig import validation
 from sim_rig.fiber import FiberChain, FiberModelConfig, nominal_params, sample_params
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from coiler.types import Keypoints, Observation, SensorStatus
+from coiler.core.types import Keypoints, Observation, SensorStatus
 from controllers.jacobian_sources import (BroydenJacobian, OnlineJacobianSource, ResidualSource, fit_constant_jacobian)
 
 RNG = np.random.default_rng(3)

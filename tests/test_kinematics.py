@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from coiler.config import config_root, load
-from coiler.schemas import RobotConfig
+from coiler.core.config import config_root, load
+from coiler.core.schemas import RobotConfig
 from controllers.kinematics import UR5Kinematics, rotation_error
 
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from coiler.clock import LockstepClock, WallClock
-from coiler.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
+from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
 from coiler.loop import CoilingLoop, LoopConfig
-from coiler.types import (ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, Pose, SensorStatus,
+from coiler.core.types import (ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, Pose, SensorStatus,
                           Truth)
 
 N = 13

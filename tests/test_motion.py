@@ -7,11 +7,11 @@ import pytest
 
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
 
-from coiler.config import config_root, load
-from coiler.errors import CoilerError
-from coiler.interfaces import MotionGenerator
-from coiler.schemas import RobotConfig
-from coiler.types import JointState
+from coiler.core.config import config_root, load
+from coiler.core.errors import CoilerError
+from coiler.core.interfaces import MotionGenerator
+from coiler.core.schemas import RobotConfig
+from coiler.core.types import JointState
 from controllers.config import MotionConfig
 from controllers.motion import MotionStatus, TwistMotion, braking_speed, stopping_distance
 
@@ -200,8 +200,8 @@ def test_reset_rejects_bad_states(robot):
 
 
 def test_shipped_motion_config_loads_and_bad_files_are_one_line_errors(tmp_path):
-    from coiler.config import load_named
-    from coiler.errors import ConfigError
+    from coiler.core.config import load_named
+    from coiler.core.errors import ConfigError
 
     assert load_named(MotionConfig, "controllers", "motion").velocity_scale <= 1.0
     for body, fragment in (("velocity_scale: 1.5\n", "field 'velocity_scale'"), ("synchronization: fast\n", "field 'synchronization'"),

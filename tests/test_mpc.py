@@ -9,8 +9,8 @@ CasADi/OSQP construction — and with each other.
 import numpy as np
 import pytest
 
-from coiler.config import load_named
-from coiler.errors import ConfigError
+from coiler.core.config import load_named
+from coiler.core.errors import ConfigError
 from controllers.config import MPCConfig, OSQPSettings
 from controllers.mpc import LinearizedMPC, MPCStatus
 
@@ -301,9 +301,9 @@ def test_closed_loop_with_motion_and_kinematics_reaches_a_reachable_target():
     Checks the whole control chain and its frames without the simulator: the planar twist the MPC plans in the table
     frame moves the real TCP so that the keypoints reach a target made by the same plant.
     """
-    from coiler.config import config_root, load
-    from coiler.schemas import RobotConfig
-    from coiler.types import JointState
+    from coiler.core.config import config_root, load
+    from coiler.core.schemas import RobotConfig
+    from coiler.core.types import JointState
     from controllers.motion import TwistMotion
 
     robot = load(RobotConfig, config_root() / "robot.yaml")
@@ -353,7 +353,7 @@ def test_closed_loop_with_motion_and_kinematics_reaches_a_reachable_target():
     ],
 )
 def test_bad_mpc_config_files_are_one_line_errors(tmp_path, body, fragment):
-    from coiler.config import load
+    from coiler.core.config import load
 
     path = tmp_path / "mpc.yaml"
     path.write_text(body)

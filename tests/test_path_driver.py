@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from coiler.path_driver import PathDriver
-from coiler.types import JointCommand, JointState
+from coiler.core.types import JointCommand, JointState
 
 
 class Rig:

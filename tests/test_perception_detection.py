@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from coiler.interfaces import KeypointSensor
-from coiler.types import Frame, SensorStatus
+from coiler.core.interfaces import KeypointSensor
+from coiler.core.types import Frame, SensorStatus
 from perception.camera_model import CameraPose, Intrinsics, PinholeCamera
 from perception.config import load_perception_config
 from perception.sensor import MarkerSensor

@@ -9,9 +9,9 @@ import pytest
 import yaml
 
 from coiler.cli import main
-from coiler.config import config_root, load_named
-from coiler.errors import CoilerError
-from coiler.schemas import FiberConfig
+from coiler.core.config import config_root, load_named
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import FiberConfig
 from perception.calibration import load_calibration
 from perception.sensor import MarkerSensor
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coiler.types import SensorStatus
+from coiler.core.types import SensorStatus
 from perception.config import TrackingConfig
 from perception.tracking import MarkerTracker
 from perception_scene import fiber_chain, wavy_fiber

@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from coiler.config import load_named
-from coiler.interfaces import Predictor
+from coiler.core.config import load_named
+from coiler.core.interfaces import Predictor
 from coiler.physical_predictor import PhysicalRodPredictor
-from coiler.schemas import FiberConfig
+from coiler.core.schemas import FiberConfig
 
 
 def _arc(k=2.5, L=0.6):

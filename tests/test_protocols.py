@@ -1,10 +1,10 @@
-"""Each implementation satisfies the interface the loop sees it through (coiler/interfaces.py)."""
+"""Each implementation satisfies the interface the loop sees it through (coiler/core/interfaces.py)."""
 
 import numpy as np
 
-from coiler.config import config_root, load, load_named
-from coiler.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Predictor, Rig
-from coiler.schemas import FiberConfig
+from coiler.core.config import config_root, load, load_named
+from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Predictor, Rig
+from coiler.core.schemas import FiberConfig
 
 
 def test_sim_rig_is_a_rig_with_ground_truth():

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from coiler.cli import main
-from coiler.errors import CoilerError, ConfigError
-from coiler.interfaces import GroundTruth, Rig
-from coiler.types import JointCommand
+from coiler.core.errors import CoilerError, ConfigError
+from coiler.core.interfaces import GroundTruth, Rig
+from coiler.core.types import JointCommand
 from sim_rig.config import RigConfig, load_rig_config
 from sim_rig.rig import SimRig
 

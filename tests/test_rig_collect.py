@@ -54,10 +54,10 @@ def test_lost_ticks_cut_a_recording_into_long_enough_pieces():
 
 
 def test_unknown_perception_mode_is_a_one_line_error():
-    from coiler.errors import CoilerError
+    from coiler.core.errors import CoilerError
     from coiler.predictor.rig_collect import collect_rig
-    from coiler.config import load_named
-    from coiler.schemas import FiberConfig
+    from coiler.core.config import load_named
+    from coiler.core.schemas import FiberConfig
 
     with pytest.raises(CoilerError, match="perception must be"):
         collect_rig(load_named(FiberConfig, "fibers", "fiber_0p6"), 1, 5, seed=0, perception="lidar")

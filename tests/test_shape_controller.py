@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from coiler.config import load
-from coiler.config import config_root
-from coiler.interfaces import Controller
-from coiler.types import ControlTarget, Keypoints, Observation, SensorStatus
+from coiler.core.config import load
+from coiler.core.config import config_root
+from coiler.core.interfaces import Controller
+from coiler.core.types import ControlTarget, Keypoints, Observation, SensorStatus
 from controllers.config import MPCConfig
 from controllers.jacobian_sources import ConstantJacobianSource
 from controllers.shape_controller import MpcShapeController

@@ -3,8 +3,8 @@
 import pytest
 import yaml
 
-from coiler.config import config_root
-from coiler.errors import ConfigError, UnknownNameError
+from coiler.core.config import config_root
+from coiler.core.errors import ConfigError, UnknownNameError
 from coiler.tasks import load_task
 
 

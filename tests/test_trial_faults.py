@@ -7,7 +7,7 @@ import numpy as np
 
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
-from coiler.types import Keypoints, SensorStatus
+from coiler.core.types import Keypoints, SensorStatus
 
 
 def _run(tmp_path, duration=1.5):

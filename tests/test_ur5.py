@@ -6,8 +6,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from coiler.config import config_root, load
-from coiler.schemas import RobotConfig
+from coiler.core.config import config_root, load
+from coiler.core.schemas import RobotConfig
 from sim_rig import make_urdf
 from sim_rig.ur5 import UR5, tool_down_quaternion
 

@@ -19,9 +19,9 @@ from collections import Counter
 
 import numpy as np
 
-from coiler.config import config_root, load, load_named
-from coiler.schemas import RobotConfig
-from coiler.types import JointState
+from coiler.core.config import config_root, load, load_named
+from coiler.core.schemas import RobotConfig
+from coiler.core.types import JointState
 from controllers.config import MotionConfig, MPCConfig
 from controllers.motion import TwistMotion
 from controllers.mpc import LinearizedMPC

@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from coiler.servo import stream_twist
-from coiler.types import SensorStatus
+from coiler.core.types import SensorStatus
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -102,8 +102,8 @@ def _percentile(values: list[float] | np.ndarray, q: float) -> float:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.errors import ConfigError
-    from coiler.commands.calibrate import calibrate_rig, pose_error
+    from coiler.core.errors import ConfigError
+    from coiler.rig_calibration import calibrate_rig, pose_error
     from controllers.kinematics import UR5Kinematics
     from controllers.motion import TwistMotion
     from perception.calibration import load_calibration

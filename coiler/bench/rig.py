@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _servo_command(rig, centre: np.ndarray, radius: float, speed: float, t: float, z0: float, rot0: np.ndarray):
-    from coiler.types import JointCommand
+    from coiler.core.types import JointCommand
 
     dt = 1.0 / rig.robot_config.servo_hz
     t_acc = 0.1  # ramp up to speed in 0.1 s (0.5 m/s² at 0.05 m/s)
@@ -92,7 +92,7 @@ def _bench_one(fiber: str, seconds: float, frames: int, speed: float) -> dict:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.errors import ConfigError
+    from coiler.core.errors import ConfigError
 
     if not (args.seconds > 0 and args.frames >= 1 and args.speed > 0):
         raise ConfigError("bench rig: --seconds and --speed must be > 0, --frames >= 1")

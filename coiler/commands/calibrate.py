@@ -16,11 +16,10 @@ import shlex
 import sys
 from pathlib import Path
 
-import numpy as np
 
-from perception.calibration import CalibrationResult, estimate_camera_pose, save_calibration
-from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
-from perception.config import PerceptionConfig, load_perception_config
+from coiler.rig_calibration import calibrate_rig, pose_error
+from perception.calibration import save_calibration
+from perception.config import load_perception_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,21 +29,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--perception", default=None, help="perception config YAML (default configs/perception.yaml)")
     parser.add_argument("--seed", type=int, default=0, help="rig reset seed (default 0)")
     parser.add_argument("--save-images", default=None, metavar="DIR", help="also write the board images as PNG to DIR")
-
-
-def calibrate_rig(rig, cfg: PerceptionConfig) -> tuple[CalibrationResult, list[np.ndarray]]:
-    """Board images from a reset `SimRig` and the estimated camera pose (raises `CalibrationError` on failure)."""
-    from sim_rig.board import capture_board_images
-
-    images = capture_board_images(rig, cfg.calibration)
-    intrinsics = Intrinsics.from_camera_config(rig.camera_config, cfg.detection.pixel_offset_px)
-    return estimate_camera_pose(images, intrinsics, cfg.calibration), images
-
-
-def pose_error(result: CalibrationResult, camera_config) -> tuple[float, float]:
-    """(camera centre error mm, rotation error deg) of an estimate against a `CameraConfig`'s pose (simulation check)."""
-    truth = CameraPose.from_look_at(camera_config.position_m, camera_config.look_at_m, camera_config.up)
-    return (float(np.linalg.norm(result.pose.centre_m - truth.centre_m) * 1e3), rotation_angle_deg(result.pose.rotation_tc, truth.rotation_tc))
 
 
 def run(args: argparse.Namespace) -> dict:

@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from coiler.errors import DataError
+from coiler.core.errors import DataError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,9 +68,9 @@ def _command() -> str:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.config import load_named
+    from coiler.core.config import load_named
     from coiler.predictor.dataset import read_dataset, write_dataset
-    from coiler.schemas import FiberConfig
+    from coiler.core.schemas import FiberConfig
 
     t0 = time.perf_counter()
     if args.from_npz is not None:

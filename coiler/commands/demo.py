@@ -55,8 +55,8 @@ def _profile(length_m: float, speed: float, accel: float, dt: float) -> np.ndarr
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.errors import ConfigError
-    from coiler.types import JointCommand
+    from coiler.core.errors import ConfigError
+    from coiler.core.types import JointCommand
     from sim_rig.rig import SimRig
 
     if not (args.leg_m > 0 and args.speed > 0 and args.frames >= 0):

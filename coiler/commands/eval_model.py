@@ -13,7 +13,7 @@ import argparse
 import re
 from pathlib import Path
 
-from coiler.errors import DataError
+from coiler.core.errors import DataError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

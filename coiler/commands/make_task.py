@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from coiler.config import config_root, load
-from coiler.errors import ConfigError
+from coiler.core.config import config_root, load
+from coiler.core.errors import ConfigError
 
 
 def _waypoints(text: str) -> list[tuple[float, float, float]]:

@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from coiler.errors import UnknownNameError
+from coiler.core.errors import UnknownNameError
 from coiler.tasks import load_task
 from coiler.trial import CONTROLLERS, TrialOptions, run_trial
 

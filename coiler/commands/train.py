@@ -14,7 +14,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from coiler.errors import ConfigError
+from coiler.core.errors import ConfigError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.config import load_named
+    from coiler.core.config import load_named
     from coiler.predictor.config import PredictorConfig
     from coiler.predictor.dataset import read_dataset
     from coiler.predictor.train import train

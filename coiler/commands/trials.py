@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from coiler.batch import format_table, run_batch
-from coiler.errors import ConfigError
+from coiler.core.errors import ConfigError
 from coiler.trial import CONTROLLERS
 
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 import argparse
 import math
 
-from coiler.config import load_named, validate
-from coiler.errors import ConfigError
-from coiler.schemas import FiberConfig
+from coiler.core.config import load_named, validate
+from coiler.core.errors import ConfigError
+from coiler.core.schemas import FiberConfig
 
 SCENES = ("cantilever", "sag", "drag", "slide", "cost", "convergence")
 

@@ -1,6 +1,6 @@
 """The fiber-dynamics predictor (PIGNN): dataset, model, physics loss, training, evaluation, export.
 
-The loop needs only `load_predictor(path)` (a `coiler.interfaces.Predictor` over a TorchScript file)
+The loop needs only `load_predictor(path)` (a `coiler.core.interfaces.Predictor` over a TorchScript file)
 and `default_model_path(fiber_name)`.
 """
 

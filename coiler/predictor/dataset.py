@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coiler.errors import DataError
+from coiler.core.errors import DataError
 
 FORMAT = "coiler-fiber-dataset"
 FORMAT_VERSION = 1

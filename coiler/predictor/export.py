@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from coiler.errors import DataError, UnknownNameError
+from coiler.core.errors import DataError, UnknownNameError
 from coiler.predictor.dataset import DatasetMeta
 from coiler.predictor.model import PIGNN, count_parameters
 
@@ -136,7 +136,7 @@ def _load(path: Path):
 
 
 class TorchScriptPredictor:
-    """A `coiler.interfaces.Predictor` over a TorchScript PIGNN file (numpy in/out, float64 ok).
+    """A `coiler.core.interfaces.Predictor` over a TorchScript PIGNN file (numpy in/out, float64 ok).
 
     predict(history (m+1, N, d) m, control (n_u,)) → velocities (N, d) m/s;
     jacobian(history, control) → (f0 (N, d) = predict(history, control), J (N*d, n_u)), so that the MPC's

@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coiler.errors import CoilerError
-from coiler.schemas import FiberConfig
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import FiberConfig
 
 
 def _segments(lost: list[bool], min_len: int) -> list[tuple[int, int]]:
@@ -62,7 +62,7 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
     from controllers.config import MotionConfig
     from controllers.kinematics import UR5Kinematics
     from controllers.motion import TwistMotion
-    from coiler.config import config_root, load
+    from coiler.core.config import config_root, load
     from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
     from coiler.predictor.synthetic import MotionLimits, TwistProcess
     from coiler.servo import stream_twist
@@ -88,7 +88,7 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
     try:
         sensor = None
         if perception == "camera":
-            from coiler.calibration_cache import ensure_calibration
+            from coiler.rig_calibration import ensure_calibration
             from perception.sensor import MarkerSensor
 
             calib = calibration_path or ensure_calibration(rig, runs_root)

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from coiler.schemas import FiberConfig
+from coiler.core.schemas import FiberConfig
 
 G_M_S2 = 9.81
 

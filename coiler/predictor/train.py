@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from coiler.errors import DataError
+from coiler.core.errors import DataError
 from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import predict_rollout, rollout_errors

@@ -10,7 +10,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from coiler.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, Observation, Truth
+from coiler.core.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, Observation, Truth
 
 
 @runtime_checkable

@@ -14,7 +14,7 @@ from typing import Any, TypeVar
 import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from coiler.errors import ConfigError, UnknownNameError
+from coiler.core.errors import ConfigError, UnknownNameError
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -28,7 +28,7 @@ class StrictModel(BaseModel):
 def config_root() -> Path:
     """Folder holding the shipped configs: ``$COILER_CONFIGS`` if set, else the repository's ``configs/``."""
     env = os.environ.get("COILER_CONFIGS")
-    root = Path(env) if env else Path(__file__).resolve().parents[1] / "configs"
+    root = Path(env) if env else Path(__file__).resolve().parents[2] / "configs"
     if not root.is_dir():
         raise ConfigError(f"{root}: config folder not found (set COILER_CONFIGS to the project's configs/ folder)")
     return root

@@ -9,7 +9,7 @@ import math
 
 from pydantic import Field, model_validator
 
-from coiler.config import StrictModel
+from coiler.core.config import StrictModel
 
 
 class Range(StrictModel):

@@ -1,0 +1,5 @@
+"""The ground floor: shared types, interfaces (Protocols), errors, config loading and shared config models.
+
+Everything else — `sim_rig`, `perception`, `controllers` and the application in `coiler` — imports from here;
+this package imports nothing above it (only numpy, pydantic and yaml), so the arrows run one way.
+"""

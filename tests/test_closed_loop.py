@@ -1,11 +1,30 @@
 """Closed-loop regression and determinism: a short seeded headless trial against a stored trace.
 
-The trace (tests/data/closed_loop_trace.json) was written by ``python tests/test_closed_loop.py --record``; the failure
-message prints the largest difference. Same seed, same result: two runs in one process agree exactly.
+Three checks, each true where it is asserted:
+- Same seed, same result: two runs in one process agree exactly (one machine repeats itself bit for bit).
+- With OpenBLAS pinned to its Haswell kernels (``OPENBLAS_CORETYPE=Haswell``, any x86-64 with AVX2), the trace matches
+  the stored one to 1e-9: the stored trace was recorded on a machine whose OpenBLAS picked those kernels, and forcing
+  them on an AVX-512 machine reproduced it exactly. This is the strict regression check.
+- With whatever kernels this machine picks, the trace matches the stored one within a tolerance set from a measured
+  cross-machine spread, and the discrete outcome (the controller status of every tick) exactly. Floating-point results
+  differ between processors (OpenBLAS picks its kernels by CPU), and a closed loop amplifies the difference.
+  ``python tests/test_closed_loop.py --spread`` re-measures it: it runs the trace under forced OpenBLAS kernels
+  (Haswell, SkylakeX, Sandybridge, Prescott), torch kernels (ATEN_CPU_CAPABILITY default/avx2) and numpy without its
+  AVX-512 dispatch, and prints the largest pairwise difference. Measured on 2026-12-15 (8 variants + the stored trace):
+  truth keypoints 2.06 mm, twist 3.9e-6 / 1.3e-5 m/s (vx, vy) and 0.119 rad/s (ωz, during the probing phase); every
+  variant gave the same controller statuses. The tolerances below are about 2.5x those figures.
+
+The trace (tests/data/closed_loop_trace.json) was written by ``python tests/test_closed_loop.py --record`` (record with
+``OPENBLAS_CORETYPE=Haswell`` so the strict check stays valid); the failure message prints the largest difference.
 """
 
+import itertools
 import json
+import os
+import platform
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +35,18 @@ from coiler.trial import TrialOptions, run_trial
 
 TRACE = Path(__file__).parent / "data" / "closed_loop_trace.json"
 CASES = [("case1", "online_learning", 3, 2.0)]
+PINNED_ENV = {"OPENBLAS_CORETYPE": "Haswell"}
+CROSS_MACHINE_TOL = {"truth_keypoints_m": 5e-3, "twist_linear_m_s": 1e-4, "twist_angular_rad_s": 0.3}
+SPREAD_VARIANTS = {
+    "default": {},
+    "blas_haswell": {"OPENBLAS_CORETYPE": "Haswell"},
+    "blas_skylakex": {"OPENBLAS_CORETYPE": "SkylakeX"},
+    "blas_sandybridge": {"OPENBLAS_CORETYPE": "Sandybridge"},
+    "blas_prescott": {"OPENBLAS_CORETYPE": "Prescott"},
+    "aten_default": {"ATEN_CPU_CAPABILITY": "default"},
+    "aten_avx2": {"ATEN_CPU_CAPABILITY": "avx2"},
+    "numpy_no_avx512": {"NPY_DISABLE_CPU_FEATURES": "AVX512F,AVX512CD,AVX512_SKX,AVX512_CLX,AVX512_CNL,AVX512_ICL,AVX512_SPR"},
+}
 
 
 def _trace(runs: Path, task: str, controller: str, seed: int, duration: float) -> dict:
@@ -28,21 +59,64 @@ def _trace(runs: Path, task: str, controller: str, seed: int, duration: float) -
     }
 
 
+def _all_traces(runs: Path) -> dict:
+    return {f"{task}/{controller}/{seed}": _trace(runs, task, controller, seed, duration)
+            for task, controller, seed, duration in CASES}
+
+
+def _traces_in_subprocess(env_extra: dict, tmp: Path) -> dict:
+    """The traces computed in a fresh interpreter with ``env_extra`` set before numpy/torch load their kernels."""
+    out = tmp / "trace.json"
+    env = {**os.environ, **env_extra}
+    proc = subprocess.run([sys.executable, __file__, "--trace-out", str(out)], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(out.read_text())
+
+
+def _differences(a: dict, b: dict) -> dict:
+    """Largest absolute differences between two traces of one case, by quantity."""
+    twist = np.abs(np.asarray(a["twist"], float) - np.asarray(b["twist"], float))
+    return {
+        "truth_keypoints_m": float(np.max(np.abs(np.asarray(a["truth_keypoints_m"], float) - np.asarray(b["truth_keypoints_m"], float)))),
+        "twist_linear_m_s": float(twist[:, :2].max()),
+        "twist_angular_rad_s": float(twist[:, 2].max()),
+    }
+
+
+def _has_avx2_x86() -> bool:
+    if platform.machine() not in ("x86_64", "AMD64"):
+        return False
+    try:
+        return " avx2" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     return tmp_path_factory.mktemp("runs")
 
 
 @pytest.mark.parametrize("task, controller, seed, duration", CASES)
-def test_same_seed_same_result_and_matches_stored_trace(runs, task, controller, seed, duration):
+def test_same_seed_same_result_and_within_cross_machine_spread_of_stored_trace(runs, task, controller, seed, duration):
     a = _trace(runs, task, controller, seed, duration)
     b = _trace(runs, task, controller, seed, duration)
     assert a == b, "two runs with the same seed differ"
     stored = json.loads(TRACE.read_text())[f"{task}/{controller}/{seed}"]
     assert a["controller_status"] == stored["controller_status"]
-    for key in ("truth_keypoints_m", "twist"):
-        diff = np.max(np.abs(np.asarray(a[key], float) - np.asarray(stored[key], float)))
-        assert diff < 1e-6, f"{key}: max difference to the stored trace {diff:.3g} (re-record only for an intended change)"
+    for key, diff in _differences(a, stored).items():
+        assert diff < CROSS_MACHINE_TOL[key], (f"{key}: max difference to the stored trace {diff:.3g} exceeds the measured "
+                                               f"cross-machine spread allowance {CROSS_MACHINE_TOL[key]:.3g}")
+
+
+@pytest.mark.skipif(not _has_avx2_x86(), reason="OpenBLAS Haswell kernels need an x86-64 CPU with AVX2")
+def test_pinned_kernels_match_stored_trace_exactly(tmp_path):
+    got = _traces_in_subprocess(PINNED_ENV, tmp_path)
+    stored = json.loads(TRACE.read_text())
+    for key in stored:
+        assert got[key]["controller_status"] == stored[key]["controller_status"]
+        for name, diff in _differences(got[key], stored[key]).items():
+            assert diff < 1e-9, f"{key} {name}: max difference to the stored trace {diff:.3g} (re-record only for an intended change)"
 
 
 def test_other_seed_other_result(runs):
@@ -51,12 +125,31 @@ def test_other_seed_other_result(runs):
     assert a["truth_keypoints_m"] != b["truth_keypoints_m"]
 
 
-if __name__ == "__main__" and "--record" in sys.argv:
-    import tempfile
-
-    out = {}
+def _measure_spread() -> dict:
+    traces = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for task, controller, seed, duration in CASES:
-            out[f"{task}/{controller}/{seed}"] = _trace(Path(tmp), task, controller, seed, duration)
-    TRACE.write_text(json.dumps(out))
-    print(f"wrote {TRACE}")
+        for name, env in SPREAD_VARIANTS.items():
+            print(f"trace under {name} ...", file=sys.stderr)
+            traces[name] = _traces_in_subprocess(env, Path(tmp))
+    traces["stored"] = json.loads(TRACE.read_text())
+    worst: dict = {}
+    same_status = True
+    for a, b in itertools.combinations(traces, 2):
+        for key in traces["stored"]:
+            same_status &= traces[a][key]["controller_status"] == traces[b][key]["controller_status"]
+            for name, diff in _differences(traces[a][key], traces[b][key]).items():
+                worst[name] = max(worst.get(name, 0.0), diff)
+    return {"variants": len(SPREAD_VARIANTS), "same_controller_status": same_status,
+            **{f"max_{k}": v for k, v in worst.items()}}
+
+
+if __name__ == "__main__":
+    if "--record" in sys.argv:
+        with tempfile.TemporaryDirectory() as tmp:
+            TRACE.write_text(json.dumps(_all_traces(Path(tmp))))
+        print(f"wrote {TRACE}")
+    elif "--trace-out" in sys.argv:
+        with tempfile.TemporaryDirectory() as tmp:
+            Path(sys.argv[sys.argv.index("--trace-out") + 1]).write_text(json.dumps(_all_traces(Path(tmp))))
+    elif "--spread" in sys.argv:
+        print(json.dumps(_measure_spread()))

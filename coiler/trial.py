@@ -118,7 +118,7 @@ def _percentiles(values: list[float]) -> dict:
 
 def run_trial(task: Task, opts: TrialOptions) -> dict:
     """Run one trial and write its run folder; returns the summary (also in summary.json)."""
-    from controllers.kinematics import UR5Kinematics
+    from coiler.core.ur5 import UR5Kinematics
     from controllers.motion import TwistMotion
     from controllers.config import MotionConfig
     from perception.sensor import MarkerSensor

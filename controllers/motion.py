@@ -38,8 +38,8 @@ from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ru
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import JointCommand, JointState
+from coiler.core.ur5 import UR5Kinematics
 from controllers.config import MotionConfig
-from controllers.kinematics import UR5Kinematics
 
 _SYNC = {"phase": Synchronization.Phase, "time": Synchronization.Time, "none": Synchronization.No}
 

@@ -1,4 +1,4 @@
-"""Write the UR5 URDF (sim_rig/assets/ur5.urdf) from Universal Robots' published DH parameters.
+"""Write the UR5 URDF (sim_rig/assets/ur5.urdf) from Universal Robots' published DH parameters (`coiler.core.ur5.UR5_DH`).
 
 Run ``python -m sim_rig.make_urdf`` to regenerate the shipped file; `tests/test_ur5.py` checks the file on
 disk equals what this script writes, so the two cannot drift.
@@ -21,15 +21,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-#: Standard DH parameters of the UR5 (CB3/e-series are equal): (d_m, a_m, alpha_rad) per joint.
-UR5_DH: tuple[tuple[float, float, float], ...] = (
-    (0.089159, 0.0, math.pi / 2),
-    (0.0, -0.425, 0.0),
-    (0.0, -0.39225, 0.0),
-    (0.10915, 0.0, math.pi / 2),
-    (0.09465, 0.0, -math.pi / 2),
-    (0.0823, 0.0, 0.0),
-)
+from coiler.core.ur5 import UR5_DH
+
 LINK_MASS_KG = (4.0, 3.7, 8.393, 2.275, 1.219, 1.219, 0.1879)  # base, link_1..link_6
 POSITION_LIMIT_RAD = (2 * math.pi, 2 * math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi)
 VELOCITY_LIMIT_RAD_S = (math.pi,) * 6

@@ -42,7 +42,7 @@ from sim_rig.camera import SimCamera
 from sim_rig.config import RigConfig, load_rig_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
 from sim_rig.scene import add_clip, add_table, arc_layout, polyline_layout, table_extent_m
-from sim_rig.ur5 import UR5, ArmVisual, _fk_floats, tool_down_quaternion
+from sim_rig.ur5 import UR5, ArmVisual, tool_down_quaternion
 
 log = logging.getLogger(__name__)
 
@@ -340,7 +340,7 @@ class SimRig:
 
     def _clamp_pose(self, q: np.ndarray) -> tuple[tuple, tuple]:
         """Where the gripper holds the fiber end at joint positions ``q``: TCP pose ∘ the grasp offset (floats)."""
-        t = _fk_floats(q, self.arm._base_rows, self.arm._tcp_tuple)
+        t = self.arm.kinematics.tcp_rows(q)
         (g00, g01, g02, g03), (g10, g11, g12, g13), (g20, g21, g22, g23) = self._grasp_rows
         m = []
         for a0, a1, a2, a3 in t:

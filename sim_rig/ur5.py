@@ -13,8 +13,8 @@ put the rig far below its real-time-factor target. So:
 
 - the URDF is loaded into a separate, never-stepped *kinematics* client: the reference for forward kinematics
   (link frames), checked against an independent DH implementation in tests/test_ur5.py;
-- the TCP pose used every physics step comes from the DH model (`dh_tcp`, the same parameters the URDF was
-  generated from; agreement with the URDF ~1e-7 m), and the fiber's end is clamped to it
+- the TCP pose used every physics step comes from the DH model (`coiler.core.ur5.UR5Kinematics`, the same
+  parameters the URDF was generated from; agreement with the URDF ~1e-7 m), and the fiber's end is clamped to it
   (`FiberChain.attach_end(-1, ...)` + `move_world_clamp`);
 - the arm is drawn in the rig's world by `ArmVisual`: one static, collision-free visual body per link, posed
   from the kinematics client's link frames before each rendered frame, so it occludes markers like the real arm.
@@ -22,7 +22,6 @@ put the rig far below its real-time-factor target. So:
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -31,10 +30,10 @@ import pybullet as p
 
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import Pose
-from sim_rig.make_urdf import LINK_NAMES, UR5_DH, visual_boxes
+from coiler.core.ur5 import N_JOINTS, UR5Kinematics, rotation_error
+from sim_rig.make_urdf import LINK_NAMES, visual_boxes
 
 URDF_PATH = Path(__file__).resolve().parent / "assets" / "ur5.urdf"
-N_JOINTS = 6
 FLANGE_LINK = N_JOINTS  # the fixed flange joint follows the six revolute joints
 #: Tool pointing down: flange z = −table z, flange x = table x (yaw 0).
 TOOL_DOWN_XYZW = np.array([1.0, 0.0, 0.0, 0.0])
@@ -66,9 +65,8 @@ class UR5:
         self.velocity_max_rad_s = np.array(robot.limits.velocity_max_rad_s, dtype=float)
         self.tcp_offset_m = np.array(robot.tcp_offset_m, dtype=float)
         self.home_rad = np.array(robot.home_rad, dtype=float)
-        self._base = self.base_transform()
-        self._base_rows = tuple(tuple(float(v) for v in row) for row in self._base[:3])
-        self._tcp_tuple = tuple(float(v) for v in self.tcp_offset_m)
+        self.kinematics = UR5Kinematics(robot)
+        self._base = self.kinematics.base_transform
         self.q = self.home_rad.copy()
         self.qd = np.zeros(N_JOINTS)
 
@@ -98,15 +96,11 @@ class UR5:
     # -- kinematics -------------------------------------------------------------------------------------
     def base_transform(self) -> np.ndarray:
         """(4, 4) pose of DH frame 0 (base_link) in the table frame."""
-        t = np.eye(4)
-        yaw = self.config.base_yaw_rad
-        t[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
-        t[:3, 3] = self.config.base_position_m
-        return t
+        return self.kinematics.base_transform.copy()
 
     def tcp_transform(self, q_rad: np.ndarray | None = None) -> np.ndarray:
         """(4, 4) TCP pose in the table frame at ``q_rad`` (default: now), from the DH model (float fast path)."""
-        m = _fk_floats(self.q if q_rad is None else q_rad, self._base_rows, self._tcp_tuple)
+        m = self.kinematics.tcp_rows(self.q if q_rad is None else q_rad)
         return np.array(m + ((0.0, 0.0, 0.0, 1.0),))
 
     def tcp_pose(self, q_rad: np.ndarray | None = None) -> Pose:
@@ -138,9 +132,7 @@ class UR5:
 
     def jacobian(self, q_rad: np.ndarray | None = None) -> np.ndarray:
         """(6, 6) geometric Jacobian of the TCP (rows: linear m/s, angular rad/s; table frame)."""
-        _, _, jac = dh_tcp(self.q if q_rad is None else np.asarray(q_rad, dtype=float), self.tcp_offset_m)
-        r = self._base[:3, :3]
-        return np.vstack([r @ jac[:3], r @ jac[3:]])
+        return self.kinematics.jacobian(self.q if q_rad is None else q_rad)
 
     def solve_ik(self, position_m: np.ndarray, quaternion_xyzw: np.ndarray, seed_rad: np.ndarray | None = None,
                  iterations: int = 200, tolerance_m: float = 1e-6) -> tuple[np.ndarray, float, float]:
@@ -153,9 +145,9 @@ class UR5:
         what is too much.
         """
         target = np.asarray(position_m, dtype=float)
+        rotation = np.array(p.getMatrixFromQuaternion(list(quaternion_xyzw))).reshape(3, 3)
         t_base = np.linalg.inv(self._base)
-        p_b = t_base[:3, :3] @ target + t_base[:3, 3]
-        r_b = t_base[:3, :3] @ np.array(p.getMatrixFromQuaternion(list(quaternion_xyzw))).reshape(3, 3)
+        p_b = t_base[:3, :3] @ target + t_base[:3, 3]  # the target in DH frame 0, for the seed's pan angle
         if seed_rad is None:
             # home with the pan turned towards the target (at home the arm reaches along base -x); then home itself
             seeds = [self.home_rad.copy(), self.home_rad.copy()]
@@ -164,9 +156,9 @@ class UR5:
             seeds = [np.asarray(seed_rad, dtype=float).copy()]
         best, best_err = None, np.inf
         for seed in seeds:
-            q = dls_ik(seed, p_b, r_b, self.tcp_offset_m, self.lower_rad, self.upper_rad, iterations, tolerance_m)
+            q = dls_ik(self.kinematics, seed, target, rotation, self.lower_rad, self.upper_rad, iterations, tolerance_m)
             t = self.tcp_transform(q)
-            err = float(np.linalg.norm(t[:3, 3] - target)) + 0.1 * float(np.linalg.norm(_rotvec(t[:3, :3] @ (self._base[:3, :3] @ r_b).T)))
+            err = float(np.linalg.norm(t[:3, 3] - target)) + 0.1 * float(np.linalg.norm(rotation_error(t[:3, :3], rotation)))
             if err < best_err:
                 best, best_err = q, err
             if err < tolerance_m:
@@ -207,92 +199,19 @@ class ArmVisual:
             p.resetBasePositionAndOrientation(body, pos.tolist(), quat.tolist(), physicsClientId=self.client)
 
 
-# ---------------------------------------------------------------------------------------------------- DH model
-def _dh_constants() -> list[np.ndarray]:
-    """Per joint the constant part Tz(d)·Tx(a)·Rx(α) of the standard DH transform Rz(θ)·Tz(d)·Tx(a)·Rx(α)."""
-    out = []
-    for d, a, alpha in UR5_DH:
-        ca, sa = np.cos(alpha), np.sin(alpha)
-        out.append(np.array([[1.0, 0.0, 0.0, a], [0.0, ca, -sa, 0.0], [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]]))
-    return out
-
-
-_DH_CONST = _dh_constants()
-
-
-def dh_frames(q_rad: np.ndarray) -> list[np.ndarray]:
-    """(4, 4) transforms of DH frames 0..6 in DH frame 0 for joint positions ``q_rad`` (standard DH, `UR5_DH`)."""
-    frames = [np.eye(4)]
-    rz = np.eye(4)
-    for const, th in zip(_DH_CONST, q_rad):
-        ct, st = np.cos(th), np.sin(th)
-        rz[0, 0], rz[0, 1], rz[1, 0], rz[1, 1] = ct, -st, st, ct
-        frames.append(frames[-1] @ (rz @ const))
-    return frames
-
-
-_DH_FLOATS = tuple((float(d), float(a), float(np.cos(al)), float(np.sin(al))) for d, a, al in UR5_DH)
-
-
-def _fk_floats(q_rad, base_rows, tcp) -> tuple:
-    """TCP pose as three rows (r0, r1, r2, t) of floats: base · A1…A6 · Trans(tcp); plain-float arithmetic.
-
-    The same standard-DH product as `dh_frames` (tests/test_ur5.py checks both against an independent DH
-    implementation), ~4x faster for one pose because it avoids small-array overhead (runs every physics step).
-    """
-    (r00, r01, r02, t0), (r10, r11, r12, t1), (r20, r21, r22, t2) = base_rows
-    if isinstance(q_rad, np.ndarray):
-        q_rad = q_rad.tolist()  # plain floats: numpy scalars make the arithmetic below ~2x slower
-    for (d, a, ca, sa), th in zip(_DH_FLOATS, q_rad):
-        c, s = math.cos(th), math.sin(th)
-        # A = [[c, -s ca, s sa, a c], [s, c ca, -c sa, a s], [0, sa, ca, d]]
-        a00, a01, a02, a03 = c, -s * ca, s * sa, a * c
-        a10, a11, a12, a13 = s, c * ca, -c * sa, a * s
-        a21, a22 = sa, ca
-        t0, t1, t2 = r00 * a03 + r01 * a13 + r02 * d + t0, r10 * a03 + r11 * a13 + r12 * d + t1, r20 * a03 + r21 * a13 + r22 * d + t2
-        r00, r01, r02 = r00 * a00 + r01 * a10, r00 * a01 + r01 * a11 + r02 * a21, r00 * a02 + r01 * a12 + r02 * a22
-        r10, r11, r12 = r10 * a00 + r11 * a10, r10 * a01 + r11 * a11 + r12 * a21, r10 * a02 + r11 * a12 + r12 * a22
-        r20, r21, r22 = r20 * a00 + r21 * a10, r20 * a01 + r21 * a11 + r22 * a21, r20 * a02 + r21 * a12 + r22 * a22
-    x, y, z = tcp
-    return (
-        (r00, r01, r02, t0 + r00 * x + r01 * y + r02 * z),
-        (r10, r11, r12, t1 + r10 * x + r11 * y + r12 * z),
-        (r20, r21, r22, t2 + r20 * x + r21 * y + r22 * z),
-    )
-
-
-def dh_flange(q_rad: np.ndarray) -> np.ndarray:
-    """(4, 4) flange (DH frame 6) in DH frame 0."""
-    return dh_frames(q_rad)[-1]
-
-
-def dh_tcp(q_rad: np.ndarray, tcp_offset_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """TCP position (3,), flange rotation (3, 3) and TCP geometric Jacobian (6, 6: linear; angular), DH frame 0."""
-    frames = dh_frames(q_rad)
-    flange = frames[-1]
-    tcp = flange[:3, 3] + flange[:3, :3] @ tcp_offset_m
-    jac = np.zeros((6, 6))
-    for i in range(6):
-        z, o = frames[i][:3, 2], frames[i][:3, 3]
-        r = tcp - o
-        jac[0, i] = z[1] * r[2] - z[2] * r[1]
-        jac[1, i] = z[2] * r[0] - z[0] * r[2]
-        jac[2, i] = z[0] * r[1] - z[1] * r[0]
-        jac[3:, i] = z
-    return tcp, flange[:3, :3], jac
-
-
-def dls_ik(q_rad: np.ndarray, position_m: np.ndarray, rotation: np.ndarray, tcp_offset_m: np.ndarray,
+# ---------------------------------------------------------------------------------------------------- IK
+def dls_ik(kinematics: UR5Kinematics, q_rad: np.ndarray, position_m: np.ndarray, rotation: np.ndarray,
            lower_rad: np.ndarray, upper_rad: np.ndarray, iterations: int = 200, tolerance_m: float = 1e-6,
            damping: float = 0.02) -> np.ndarray:
-    """Damped-least-squares IK in DH frame 0: joint positions (6,) reaching ``position_m`` / ``rotation``.
+    """Damped-least-squares IK: joint positions (6,) putting the TCP at ``position_m`` with ``rotation`` (table frame).
 
-    Steps are capped at 0.3 rad per joint per iteration; iterates are kept within the joint limits.
+    Newton steps on the DH kinematics (`coiler.core.ur5`), capped at 0.3 rad per joint per iteration; iterates are
+    kept within the joint limits.
     """
     q = np.asarray(q_rad, dtype=float).copy()
     for _ in range(iterations):
-        tcp, rot, jac = dh_tcp(q, tcp_offset_m)
-        err = np.concatenate([position_m - tcp, _rotvec(rotation @ rot.T)])
+        t, jac = kinematics.tcp_pose_and_jacobian(q)
+        err = np.concatenate([position_m - t[:3, 3], rotation_error(t[:3, :3], rotation)])
         if np.linalg.norm(err[:3]) < tolerance_m and np.linalg.norm(err[3:]) < tolerance_m:
             break
         jjt = jac @ jac.T + (damping**2) * np.eye(6)
@@ -304,20 +223,6 @@ def dls_ik(q_rad: np.ndarray, position_m: np.ndarray, rotation: np.ndarray, tcp_
 
 def _wrap(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
-
-
-def _rotvec(r: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis·angle) of a rotation matrix."""
-    cos = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    if angle < 1e-9:
-        return 0.5 * w
-    if np.pi - angle < 1e-6:  # near pi: axis from the diagonal
-        axis = np.sqrt(np.maximum((np.diag(r) + 1.0) / 2.0, 0.0))
-        axis *= np.where(w < 0.0, -1.0, 1.0)
-        return angle * axis / np.linalg.norm(axis)
-    return angle * w / (2.0 * np.sin(angle))
 
 
 def _angle_between(q1: np.ndarray, q2: np.ndarray) -> float:

@@ -7,7 +7,7 @@ import pytest
 
 from coiler.core.config import config_root, load
 from coiler.core.schemas import RobotConfig
-from controllers.kinematics import UR5Kinematics, rotation_error
+from coiler.core.ur5 import UR5Kinematics, rotation_error
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +52,24 @@ def test_fast_chain_equals_reference_chain(robot):
         q = rng.uniform(-math.pi, math.pi, 6)
         T, _ = kin.tcp_pose_and_jacobian(q)
         np.testing.assert_allclose(T, kin.frames(q)[-1], atol=1e-12)
+        np.testing.assert_array_equal(np.array(kin.tcp_rows(q)), T[:3])  # one float chain, with or without Jacobian
+        np.testing.assert_array_equal(kin.tcp_rows(list(q)), kin.tcp_rows(q))
+
+
+def test_rig_and_controllers_share_one_kinematics(robot):
+    """The URDF generator and the simulated arm use the one DH table and chain of `coiler.core.ur5`."""
+    from coiler.core import ur5
+    from sim_rig import make_urdf
+    from sim_rig.ur5 import UR5
+
+    assert make_urdf.UR5_DH is ur5.UR5_DH
+    arm = UR5(robot)
+    try:
+        q = np.array([0.3, -1.2, 1.4, -1.7, -1.5, 0.2])
+        np.testing.assert_array_equal(arm.tcp_transform(q), UR5Kinematics(robot).tcp_pose_and_jacobian(q)[0])
+        np.testing.assert_array_equal(arm.jacobian(q), UR5Kinematics(robot).jacobian(q))
+    finally:
+        arm.close()
 
 
 def test_jacobian_matches_finite_differences_of_fk(robot):
@@ -74,7 +92,7 @@ def test_jacobian_matches_finite_differences_of_fk(robot):
 
 def test_rotation_error_recovers_a_known_rotation():
     axis = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])
-    for angle in (1e-4, 0.5, 2.5, math.pi - 1e-3):
+    for angle in (1e-4, 0.5, 2.5, math.pi - 1e-3, math.pi - 1e-7):
         K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
         R = np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
         np.testing.assert_allclose(rotation_error(np.eye(3), R), angle * axis, atol=1e-6)

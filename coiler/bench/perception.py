@@ -104,7 +104,7 @@ def _percentile(values: list[float] | np.ndarray, q: float) -> float:
 def run(args: argparse.Namespace) -> dict:
     from coiler.core.errors import ConfigError
     from coiler.rig_calibration import calibrate_rig, pose_error
-    from controllers.kinematics import UR5Kinematics
+    from coiler.core.ur5 import UR5Kinematics
     from controllers.motion import TwistMotion
     from perception.calibration import load_calibration
     from perception.config import load_perception_config

@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     from controllers.config import MotionConfig
-    from controllers.kinematics import UR5Kinematics
+    from coiler.core.ur5 import UR5Kinematics
     from controllers.motion import TwistMotion
     from coiler.path_driver import PathDriver
     from sim_rig.rig import SimRig, load_rig_config

@@ -60,7 +60,7 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
     calibration file for "camera" (default: calibrate once and cache it under ``runs_root/calibration``).
     """
     from controllers.config import MotionConfig
-    from controllers.kinematics import UR5Kinematics
+    from coiler.core.ur5 import UR5Kinematics
     from controllers.motion import TwistMotion
     from coiler.core.config import config_root, load
     from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory

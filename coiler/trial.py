@@ -79,7 +79,7 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, r
         source = ConstantJacobianSource(J)
         info = {"model": str(path)}
     elif name == "pure_physical":
-        from coiler.physical_predictor import PhysicalRodPredictor
+        from controllers.rod_model import PhysicalRodPredictor
 
         source = PredictorSource(PhysicalRodPredictor(task.fiber, mpc_cfg.dt_s))
     else:

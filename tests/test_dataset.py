@@ -12,6 +12,7 @@ from coiler.core.errors import DataError
 from coiler.predictor import synthetic
 from coiler.predictor.dataset import from_arrays, read_dataset, split_names, windows, write_dataset
 from coiler.core.schemas import FiberConfig
+from controllers.rod_model import RodFiber
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +137,7 @@ def test_not_hdf5_and_missing_file(tmp_path):
 
 def test_synthetic_is_deterministic_inextensible_and_safe():
     cfg = load_named(FiberConfig, "fibers", "fiber_0p6")
-    fib = synthetic.SyntheticFiber.from_config(cfg)
+    fib = RodFiber.from_config(cfg)
     a = synthetic.simulate([fib] * 3, 40, seed=4)
     b = synthetic.simulate([fib] * 3, 40, seed=4)
     np.testing.assert_array_equal(a.keypoints_m, b.keypoints_m)

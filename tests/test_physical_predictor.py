@@ -4,7 +4,7 @@ import numpy as np
 
 from coiler.core.config import load_named
 from coiler.core.interfaces import Predictor
-from coiler.physical_predictor import PhysicalRodPredictor
+from controllers.rod_model import PhysicalRodPredictor
 from coiler.core.schemas import FiberConfig
 
 

@@ -31,7 +31,7 @@ def test_twist_motion_is_a_motion_generator():
 
 
 def test_shape_controller_and_predictors():
-    from coiler.physical_predictor import PhysicalRodPredictor
+    from controllers.rod_model import PhysicalRodPredictor
     from coiler.predictor import default_model_path, load_predictor
     from controllers.config import MPCConfig
     from controllers.jacobian_sources import PredictorSource

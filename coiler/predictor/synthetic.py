@@ -1,28 +1,13 @@
-"""A small self-contained planar fiber simulator for predictor development and tests (not the rig).
+"""Synthetic predictor data from a small self-contained planar fiber simulator, for development and tests (not the rig).
 
 Why it exists: the predictor (model, loss, training, evaluation, export) must be buildable and testable
 without the PyBullet rig. This generator produces data with the same layout the rig gives — 13
 keypoints from the clip (node 0, fixed) to the gripper (last node, driven by the planar gripper twist
 (vx, vy m/s, wz rad/s), table frame, 10 Hz zero-order hold) — from a documented, deterministic model.
 
-Model (a discrete elastic rod on a table, all SI):
-- The centreline is a chain of ``S = (n_markers-1)·sub`` segments of rest length h = L/S, node masses
-  ρA·h. Markers sit on every ``sub``-th node (equal arc length).
-- Bending: the discrete energy E_b = EI/(2h³) · Σ |x_{i-1} − 2x_i + x_{i+1}|², which equals
-  EI/(2h)·Σ 2(1−cos φ_i) ≈ Σ EI φ_i²/(2h) for an inextensible chain (φ_i the turning angle) and is
-  *linear* in the positions, so an implicit-Euler step is one linear solve. A ghost node before the
-  clip (along +x) clamps the clip tangent; a ghost node beyond the gripper, along the gripper's yaw,
-  makes the gripper hold the end tangent (so wz bends the fiber).
-- Inextensibility: stiff axial springs (k_a = 1e4·EI/h³), linearised about the current segment directions,
-  inside the implicit solve (without them the bending-only solve shortens curved parts and the projection
-  then buckles the chain into zigzags), then the segment lengths are projected back to h (position-based
-  red–black Gauss–Seidel, mass weighted, boundary nodes immovable); velocities are re-derived from the
-  projected positions. 10 substeps per 0.1 s tick; measured strain < 2e-4.
-- Table friction: regularised Coulomb, lagged-implicit: a per-node viscous coefficient
-  μ·g·m_i / max(|v_i|, v_eps), so a node below v_eps practically sticks and a moving node feels μ·m·g.
-- Material damping: stiffness-proportional (Rayleigh) damping c_K·K with c_K = damping_ratio·2e-3 s.
-- Inertia is kept (ρA·h masses) though it is tiny: at 10 Hz a 1 mm fiber on a table is quasi-static,
-  its shape set by bending against friction.
+Model: the planar elastic rod of `controllers.rod_model.PlanarRodSim` (bending, inextensibility, Coulomb table
+friction, damping; documented there), the same rod the `pure_physical` controller predicts with. This module only adds
+what data generation needs: random initial shapes (`initial_state`), the random gripper twists and the noise.
 
 Gripper motion: `TwistProcess` — per trajectory a smooth random twist (first-order autoregressive, 10 Hz)
 plus a pull toward random goal poses, with random holds, limited speed, and a workspace guard that keeps the gripper-to-clip distance within
@@ -38,43 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coiler.core.schemas import FiberConfig
-
-G_M_S2 = 9.81
-
-
-@dataclass(frozen=True)
-class SyntheticFiber:
-    """Physical parameters of one synthetic fiber (SI)."""
-
-    length_m: float
-    bending_stiffness_nm2: float
-    mass_per_length_kg_m: float
-    friction: float
-    damping_ratio: float
-    n_markers: int = 13
-
-    @staticmethod
-    def from_config(cfg: FiberConfig, stiffness_scale: float = 1.0, friction: float | None = None,
-                    damping_scale: float = 1.0, length_m: float | None = None) -> "SyntheticFiber":
-        """The fiber of a `FiberConfig`, optionally with scaled stiffness / other friction / length."""
-        return SyntheticFiber(
-            length_m=float(length_m if length_m is not None else cfg.length_m),
-            bending_stiffness_nm2=cfg.bending_stiffness_nm2 * stiffness_scale,
-            mass_per_length_kg_m=cfg.mass_per_length_kg_m,
-            friction=float(cfg.friction if friction is None else friction),
-            damping_ratio=cfg.damping_ratio * damping_scale,
-            n_markers=cfg.n_markers,
-        )
-
-    def as_dict(self) -> dict:
-        return {
-            "length_m": self.length_m,
-            "bending_stiffness_nm2": self.bending_stiffness_nm2,
-            "mass_per_length_kg_m": self.mass_per_length_kg_m,
-            "friction": self.friction,
-            "damping_ratio": self.damping_ratio,
-            "n_markers": self.n_markers,
-        }
+from controllers.rod_model import PlanarRodSim, RodFiber
 
 
 @dataclass(frozen=True)
@@ -108,153 +57,33 @@ class Trajectories:
     controls: np.ndarray
     gripper_pose: np.ndarray
     dt_s: float
-    fibers: list[SyntheticFiber] = field(default_factory=list)
+    fibers: list[RodFiber] = field(default_factory=list)
 
 
-class PlanarRodSim:
-    """Batched implicit planar rod (B fibers of identical length and node count, per-fiber EI, μ, damping).
+def initial_state(sim: PlanarRodSim, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Random smooth initial shapes (end-to-end distance in [0.5, 0.85] L), clip at the origin along +x.
 
-    Node layout per fiber: [ghost_clip, 0, 1, ..., S, ghost_gripper]; prescribed: ghost_clip, 0, S, ghost.
+    Returns padded node positions (B, n, 2) and gripper poses (B, 3).
     """
-
-    def __init__(self, fibers: list[SyntheticFiber], sub: int = 3, substeps: int = 10, projection_iters: int = 4,
-                 v_eps_m_s: float = 1e-3):
-        lengths = {round(f.length_m, 12) for f in fibers}
-        markers = {f.n_markers for f in fibers}
-        if len(lengths) != 1 or len(markers) != 1:
-            raise ValueError("a batch must share length and marker count")
-        self.fibers = fibers
-        self.B = len(fibers)
-        self.L = fibers[0].length_m
-        self.n_markers = fibers[0].n_markers
-        self.sub = sub
-        self.S = (self.n_markers - 1) * sub
-        self.h = self.L / self.S
-        self.n_nodes = self.S + 3
-        self.substeps = substeps
-        self.projection_iters = projection_iters
-        self.v_eps = v_eps_m_s
-        self.EI = np.array([f.bending_stiffness_nm2 for f in fibers])
-        self.mass = np.array([f.mass_per_length_kg_m for f in fibers]) * self.h  # (B,)
-        self.mu = np.array([f.friction for f in fibers])
-        self.c_k = np.array([f.damping_ratio for f in fibers]) * 2e-3
-        # Bending matrix D^T D for triples (j-1, j, j+1), j = 1..n_nodes-2 (in the padded indexing).
-        n = self.n_nodes
-        D = np.zeros((n - 2, n))
-        for r in range(n - 2):
-            D[r, r:r + 3] = (1.0, -2.0, 1.0)
-        self.K0 = D.T @ D  # (n, n), multiply by EI/h^3
-        self.prescribed = np.array([0, 1, n - 2, n - 1])
-        self.free = np.arange(2, n - 2)
-        self.marker_index = 1 + np.arange(self.n_markers) * sub
-
-    # ------------------------------------------------------------------ state
-    def initial_state(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Random smooth initial shapes (end-to-end distance in [0.5, 0.85] L), clip at the origin along +x.
-
-        Returns padded node positions (B, n, 2) and gripper poses (B, 3).
-        """
-        B, S, h = self.B, self.S, self.h
-        x = np.zeros((B, self.n_nodes, 2))
-        pose = np.zeros((B, 3))
-        s = (np.arange(S) + 0.5) / S
-        for b in range(B):
-            for _ in range(200):
-                a = rng.normal(0.0, 1.0, 4) * np.array([1.2, 1.5, 1.0, 0.6])
-                kappa = (a[0] + a[1] * np.cos(math.pi * s) + a[2] * np.sin(2 * math.pi * s) + a[3] * np.cos(3 * math.pi * s)) / self.L
-                theta = np.concatenate([[0.0], np.cumsum(kappa * h)])[:-1] + 0.5 * kappa * h
-                pts = np.concatenate([[[0.0, 0.0]], np.cumsum(h * np.stack([np.cos(theta), np.sin(theta)], 1), 0)])
-                dist = np.linalg.norm(pts[-1])
-                if 0.5 * self.L <= dist <= 0.85 * self.L and np.all(pts[:, 0] > -0.05 * self.L):
-                    break
-            x[b, 1:-1] = pts
-            x[b, 0] = (-h, 0.0)
-            yaw = theta[-1] + 0.5 * kappa[-1] * h
-            x[b, -1] = pts[-1] + h * np.array([math.cos(yaw), math.sin(yaw)])
-            pose[b] = (pts[-1, 0], pts[-1, 1], yaw)
-        return x, pose
-
-    def _boundary(self, pose: np.ndarray) -> np.ndarray:
-        """Positions of the 4 prescribed nodes (B, 4, 2) for gripper poses (B, 3)."""
-        B, h = self.B, self.h
-        out = np.zeros((B, 4, 2))
-        out[:, 0] = (-h, 0.0)
-        out[:, 2] = pose[:, :2]
-        out[:, 3] = pose[:, :2] + h * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], 1)
-        return out
-
-    def _project(self, x: np.ndarray) -> None:
-        """In-place inextensibility projection of the physical segments (node 1..S+1 in padded indexing)."""
-        h = self.h
-        first, last = 1, self.n_nodes - 2  # clip node and gripper node (immovable)
-        for _ in range(self.projection_iters):
-            for parity in (0, 1):
-                i = np.arange(first + parity, last, 2)  # segment (i, i+1)
-                a, b = x[:, i], x[:, i + 1]
-                d = b - a
-                ln = np.linalg.norm(d, axis=-1, keepdims=True)
-                corr = (ln - h) / np.maximum(ln, 1e-12) * d
-                wa = np.where(i == first, 0.0, 1.0)[None, :, None]
-                wb = np.where(i + 1 == last, 0.0, 1.0)[None, :, None]
-                wsum = np.maximum(wa + wb, 1e-12)
-                x[:, i] += wa / wsum * corr
-                x[:, i + 1] -= wb / wsum * corr
-
-    def step(self, x: np.ndarray, v: np.ndarray, pose: np.ndarray, twist: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Advance by dt under a constant twist (B, 3); returns new (x, v, pose).
-
-        Each substep is one linearly-implicit Euler step of the 2n×2n system
-        (M + h_t·C + h_t²·(K_bend + K_axial)) v⁺ = M v + h_t f(x), with K_axial the tangent stiffness of
-        stiff axial springs (k_a = 1e4·EI/h³) linearised about the current segment directions, the
-        prescribed nodes moved to the right-hand side, followed by the inextensibility projection.
-        """
-        ht = dt / self.substeps
-        B, n, h = self.B, self.n_nodes, self.h
-        F, P = self.free, self.prescribed
-        F2 = (2 * F[:, None] + np.arange(2)[None]).ravel()
-        P2 = (2 * P[:, None] + np.arange(2)[None]).ravel()
-        kb = (self.EI / h**3)[:, None, None] * self.K0[None]  # (B, n, n) per coordinate
-        Kb2 = np.einsum("bij,kl->bikjl", kb, np.eye(2)).reshape(B, 2 * n, 2 * n)
-        ka = (1e4 * self.EI / h**3)  # (B,)
-        seg_a = np.arange(1, n - 2)  # physical segments (a, a+1)
-        mass2 = np.repeat(self.mass[:, None], 2 * len(F), axis=1)
-        for _ in range(self.substeps):
-            pose = pose + ht * twist
-            xb_new = self._boundary(pose)
-            vP = ((xb_new - x[:, P]) / ht).reshape(B, -1)  # (B, 8)
-            d = x[:, seg_a + 1] - x[:, seg_a]
-            ln = np.linalg.norm(d, axis=-1, keepdims=True)
-            t = d / np.maximum(ln, 1e-12)
-            tt = ka[:, None, None, None] * t[..., :, None] * t[..., None, :]  # (B, S, 2, 2)
-            Ka = np.zeros((B, n, n, 2, 2))
-            ia, ib = seg_a, seg_a + 1
-            Ka[:, ia, ia] += tt
-            Ka[:, ib, ib] += tt
-            Ka[:, ia, ib] -= tt
-            Ka[:, ib, ia] -= tt
-            Ka = Ka.transpose(0, 1, 3, 2, 4).reshape(B, 2 * n, 2 * n)
-            f_ax = np.zeros((B, n, 2))
-            fa = ka[:, None, None] * (ln - h) * t  # pulls a toward b when stretched
-            np.add.at(f_ax, (slice(None), ia), fa)
-            np.add.at(f_ax, (slice(None), ib), -fa)
-            force = (-np.einsum("bij,bjk->bik", kb, x) + f_ax).reshape(B, -1)
-            speed = np.linalg.norm(v[:, F], axis=-1)
-            c_fric = self.mu[:, None] * G_M_S2 * self.mass[:, None] / np.maximum(speed, self.v_eps)  # (B, nF)
-            Kt = Kb2 + Ka
-            A = (ht * ht) * Kt + (self.c_k[:, None, None] * ht) * Kb2
-            AFF = A[:, F2][:, :, F2]
-            idx = np.arange(len(F2))
-            AFF[:, idx, idx] += mass2 + ht * np.repeat(c_fric, 2, axis=1)
-            rhs = mass2 * v[:, F].reshape(B, -1) + ht * force[:, F2]
-            rhs -= np.einsum("bij,bj->bi", A[:, F2][:, :, P2], vP)
-            vF = np.linalg.solve(AFF, rhs[..., None])[..., 0].reshape(B, len(F), 2)
-            x_new = x.copy()
-            x_new[:, F] = x[:, F] + ht * vF
-            x_new[:, P] = xb_new
-            self._project(x_new)
-            v = (x_new - x) / ht
-            x = x_new
-        return x, v, pose
+    B, S, h = sim.B, sim.S, sim.h
+    x = np.zeros((B, sim.n_nodes, 2))
+    pose = np.zeros((B, 3))
+    s = (np.arange(S) + 0.5) / S
+    for b in range(B):
+        for _ in range(200):
+            a = rng.normal(0.0, 1.0, 4) * np.array([1.2, 1.5, 1.0, 0.6])
+            kappa = (a[0] + a[1] * np.cos(math.pi * s) + a[2] * np.sin(2 * math.pi * s) + a[3] * np.cos(3 * math.pi * s)) / sim.L
+            theta = np.concatenate([[0.0], np.cumsum(kappa * h)])[:-1] + 0.5 * kappa * h
+            pts = np.concatenate([[[0.0, 0.0]], np.cumsum(h * np.stack([np.cos(theta), np.sin(theta)], 1), 0)])
+            dist = np.linalg.norm(pts[-1])
+            if 0.5 * sim.L <= dist <= 0.85 * sim.L and np.all(pts[:, 0] > -0.05 * sim.L):
+                break
+        x[b, 1:-1] = pts
+        x[b, 0] = (-h, 0.0)
+        yaw = theta[-1] + 0.5 * kappa[-1] * h
+        x[b, -1] = pts[-1] + h * np.array([math.cos(yaw), math.sin(yaw)])
+        pose[b] = (pts[-1, 0], pts[-1, 1], yaw)
+    return x, pose
 
 
 def _guard_twist(u: np.ndarray, pose: np.ndarray, L: float, lim: MotionLimits, dt: float) -> np.ndarray:
@@ -335,7 +164,7 @@ class TwistProcess:
 
 
 
-def simulate(fibers: list[SyntheticFiber], n_ticks: int, seed: int, dt_s: float = 0.1, noise_m: float = 5e-4,
+def simulate(fibers: list[RodFiber], n_ticks: int, seed: int, dt_s: float = 0.1, noise_m: float = 5e-4,
              limits: MotionLimits | None = None, settle_ticks: int = 5) -> Trajectories:
     """Simulate B = len(fibers) trajectories of ``n_ticks`` transitions (n_ticks + 1 states) with random twists.
 
@@ -345,7 +174,7 @@ def simulate(fibers: list[SyntheticFiber], n_ticks: int, seed: int, dt_s: float 
     lim = limits or MotionLimits()
     rng = np.random.default_rng(seed)
     sim = PlanarRodSim(fibers)
-    x, pose = sim.initial_state(rng)
+    x, pose = initial_state(sim, rng)
     v = np.zeros_like(x)
     zero = np.zeros((sim.B, 3))
     for _ in range(settle_ticks):
@@ -380,16 +209,16 @@ def make_dataset(cfg: FiberConfig, n_trajectories: int, n_ticks: int, seed: int,
 
     rng = np.random.default_rng(seed)
     rz = cfg.randomization
-    fibers: list[SyntheticFiber] = []
+    fibers: list[RodFiber] = []
     for _ in range(n_trajectories):
         if randomize:
-            fibers.append(SyntheticFiber.from_config(
+            fibers.append(RodFiber.from_config(
                 cfg, stiffness_scale=stiffness_scale * rng.uniform(rz.stiffness_scale.low, rz.stiffness_scale.high),
                 friction=rng.uniform(rz.friction.low, rz.friction.high) * ((friction / cfg.friction) if friction is not None else 1.0),
                 damping_scale=rng.uniform(rz.damping_scale.low, rz.damping_scale.high), length_m=length_m))
         else:
-            fibers.append(SyntheticFiber.from_config(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m))
-    nominal = SyntheticFiber.from_config(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m)
+            fibers.append(RodFiber.from_config(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m))
+    nominal = RodFiber.from_config(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m)
     N = cfg.n_markers
     trajs = {}
     for a in range(0, n_trajectories, batch):

@@ -370,26 +370,51 @@ class FiberChain:
         self.fixed_start = fixed_start
         self.dt_s = physics_dt_s
         L = params.length_m
-        self.segment_length_m = l = L / S
-        r = 0.5 * params.diameter_m
-        self._radius_m = r
+        self.segment_length_m = L / S
+        self._radius_m = 0.5 * params.diameter_m
         nodes = resample_polyline(nodes_m, L, S)
+        base_R, seg_R = self._segment_frames(nodes, self.segment_length_m, clip_tangent)
+        self._set_joint_gains()
+        cols, vis = self._make_shapes()
+        self._base_q = Rotation.from_matrix(base_R).as_quat()
+        if fixed_start:
+            rel_q = self._create_clamped_body(nodes, base_R, seg_R, cols, vis)
+        else:
+            rel_q = self._create_free_body(nodes, seg_R, cols, vis)
+        self._joints = list(range(len(rel_q)))
+        self._surface_friction = 1.0
+        self._set_link_dynamics()
+        self._release_joints(rel_q)
+        self._gains = list(zip(self.k_bend.tolist(), self.k_twist.tolist(), self.c_bend.tolist(), self.c_twist.tolist()))
+        self._beads = self._make_beads()
+        self._attachment: _Attachment | None = None
+        self._clamp: _WorldClamp | None = None
+        self._zero_torques = [[0.0, 0.0, 0.0]] * len(self._joints)
 
-        # --- segment frames (parallel transported, zero initial twist)
+    # ------------------------------------------------------------------------------------------------ construction
+    @staticmethod
+    def _segment_frames(nodes: np.ndarray, l: float, clip_tangent: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Base frame (3, 3) and segment frames (S, 3, 3), z along each segment: parallel transported, zero twist.
+
+        The base frame's z is ``clip_tangent`` if given, else the first segment's direction.
+        """
         d = np.diff(nodes, axis=0) / l
         if clip_tangent is not None:
             t0 = np.asarray(clip_tangent, dtype=float)
             base_R = _frame_with_z(t0)
         else:
             base_R = _frame_with_z(d[0])
-        seg_R = np.empty((S, 3, 3))
+        seg_R = np.empty((len(d), 3, 3))
         prev_R = base_R
-        for j in range(S):
+        for j in range(len(d)):
             seg_R[j] = _min_rotation(prev_R[:, 2], d[j]) @ prev_R
             prev_R = seg_R[j]
+        return base_R, seg_R
 
-        # --- stiffness, inertia, damping
-        self.k_bend, self.k_twist = self._joint_stiffness(params, l, S, fixed_start)
+    def _set_joint_gains(self) -> None:
+        """Joint stiffness, (inflated) segment inertia and damping: ``k_*``, ``inertia_*``, ``c_*``, ``segment_mass_kg``."""
+        params, model, l, r, S = self.params, self.model, self.segment_length_m, self._radius_m, self.segments
+        self.k_bend, self.k_twist = self._joint_stiffness(params, l, S, self.fixed_start)
         mass = params.mass_per_length_kg_m * l
         i_perp = mass * (l * l / 12.0 + r * r / 4.0)
         i_axial = 0.5 * mass * r * r
@@ -398,7 +423,7 @@ class FiberChain:
         # damping is stable only while c dt / I = 2 zeta sqrt(k/I) dt stays small (zeta = 3 blew up at 0.125,
         # measured), so for zeta > 1 the inertia is inflated further, keeping c dt / I <= 2 joint_omega_dt.
         zeta = params.damping_ratio * model.joint_damping_gain
-        w_target = model.joint_omega_dt / max(1.0, zeta) / physics_dt_s  # rad/s
+        w_target = model.joint_omega_dt / max(1.0, zeta) / self.dt_s  # rad/s
         k_ref_b = params.bending_stiffness_nm2 / l
         k_ref_t = min(params.torsional_stiffness_nm2, params.bending_stiffness_nm2) / l
         self.inertia_bend = max(i_perp, k_ref_b / w_target**2)
@@ -407,7 +432,10 @@ class FiberChain:
         self.c_twist = zeta * 2.0 * np.sqrt(self.k_twist * self.inertia_twist)
         self.segment_mass_kg = mass
 
-        # --- shapes
+    def _make_shapes(self) -> tuple[list[int], list[int]]:
+        """Per segment its collision shape (every ``contact_every``-th segment and the last; -1 = none) and visual
+        shape; also places the markers on the segments."""
+        model, l, r, S, client = self.model, self.segment_length_m, self._radius_m, self.segments, self.client
         if model.collision == "sphere":
             col = p.createCollisionShape(p.GEOM_SPHERE, radius=r, collisionFramePosition=[0, 0, l / 2], physicsClientId=client)
         else:
@@ -415,73 +443,77 @@ class FiberChain:
         n_c = model.contact_every
         cols = [col if (j % n_c == 0 or j == S - 1) else -1 for j in range(S)]
         vis_r = model.fiber_visual_radius_m or r
-        self._marker_seg, self._marker_off = self._marker_placement(params.marker_arclengths_m, l, S)
+        self._marker_seg, self._marker_off = self._marker_placement(self.params.marker_arclengths_m, l, S)
         vis = [self._segment_visual(l, vis_r)] * S
+        return cols, vis
 
-        base_q = Rotation.from_matrix(base_R).as_quat()
-        rel_q = []  # joint rest = identity (straight); initial joint rotations set below
-        if fixed_start:
-            link_idx = list(range(S))
-            body = p.createMultiBody(
-                baseMass=0.0,
-                baseCollisionShapeIndex=-1,
-                baseVisualShapeIndex=-1,
-                basePosition=nodes[0].tolist(),
-                baseOrientation=base_q.tolist(),
-                linkMasses=[mass] * S,
-                linkCollisionShapeIndices=cols,
-                linkVisualShapeIndices=vis,
-                linkPositions=[[0.0, 0.0, 0.0]] + [[0.0, 0.0, l]] * (S - 1),
-                linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * S,
-                linkInertialFramePositions=[[0.0, 0.0, l / 2]] * S,
-                linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * S,
-                linkParentIndices=list(range(S)),
-                linkJointTypes=[p.JOINT_SPHERICAL] * S,
-                linkJointAxis=[[0.0, 0.0, 1.0]] * S,
-                flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS if model.self_collision else 0,
-                physicsClientId=client,
-            )
-            parents = [base_R] + [seg_R[j] for j in range(S - 1)]
-            for j in range(S):
-                rel_q.append(Rotation.from_matrix(parents[j].T @ seg_R[j]).as_quat())
-        else:
-            link_idx = [-1] + list(range(S - 1))
-            body = p.createMultiBody(
-                baseMass=mass,
-                baseCollisionShapeIndex=cols[0],
-                baseVisualShapeIndex=vis[0],
-                basePosition=nodes[0].tolist(),
-                baseOrientation=Rotation.from_matrix(seg_R[0]).as_quat().tolist(),
-                baseInertialFramePosition=[0.0, 0.0, l / 2],
-                linkMasses=[mass] * (S - 1),
-                linkCollisionShapeIndices=cols[1:],
-                linkVisualShapeIndices=vis[1:],
-                linkPositions=[[0.0, 0.0, l]] * (S - 1),
-                linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * (S - 1),
-                linkInertialFramePositions=[[0.0, 0.0, l / 2]] * (S - 1),
-                linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * (S - 1),
-                linkParentIndices=list(range(S - 1)),
-                linkJointTypes=[p.JOINT_SPHERICAL] * (S - 1),
-                linkJointAxis=[[0.0, 0.0, 1.0]] * (S - 1),
-                flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS if model.self_collision else 0,
-                physicsClientId=client,
-            )
-            for j in range(1, S):
-                rel_q.append(Rotation.from_matrix(seg_R[j - 1].T @ seg_R[j]).as_quat())
-        self.body_id = body
-        self._links = link_idx  # bullet link index of segment j (-1 = base)
-        self._joints = list(range(len(rel_q)))
-        n_j = len(self._joints)
-        self._surface_friction = 1.0
+    def _self_collision_flags(self) -> int:
+        return p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS if self.model.self_collision else 0
 
-        # --- dynamics: inertia first, damping/friction in a separate call (Bullet ignores one if both are given)
-        for li in link_idx:
-            p.changeDynamics(body, li, mass=mass, localInertiaDiagonal=[self.inertia_bend, self.inertia_bend, self.inertia_twist], physicsClientId=client)
-        for li in link_idx:
+    def _create_clamped_body(self, nodes: np.ndarray, base_R: np.ndarray, seg_R: np.ndarray, cols: list[int],
+                             vis: list[int]) -> list[np.ndarray]:
+        """The chain on a massless fixed base at the clip (every segment a link); returns the initial joint rotations."""
+        S, l, mass = self.segments, self.segment_length_m, self.segment_mass_kg
+        self.body_id = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            baseVisualShapeIndex=-1,
+            basePosition=nodes[0].tolist(),
+            baseOrientation=self._base_q.tolist(),
+            linkMasses=[mass] * S,
+            linkCollisionShapeIndices=cols,
+            linkVisualShapeIndices=vis,
+            linkPositions=[[0.0, 0.0, 0.0]] + [[0.0, 0.0, l]] * (S - 1),
+            linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * S,
+            linkInertialFramePositions=[[0.0, 0.0, l / 2]] * S,
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * S,
+            linkParentIndices=list(range(S)),
+            linkJointTypes=[p.JOINT_SPHERICAL] * S,
+            linkJointAxis=[[0.0, 0.0, 1.0]] * S,
+            flags=self._self_collision_flags(),
+            physicsClientId=self.client,
+        )
+        self._links = list(range(S))  # bullet link index of segment j (-1 = base)
+        parents = [base_R] + [seg_R[j] for j in range(S - 1)]
+        return [Rotation.from_matrix(parents[j].T @ seg_R[j]).as_quat() for j in range(S)]
+
+    def _create_free_body(self, nodes: np.ndarray, seg_R: np.ndarray, cols: list[int], vis: list[int]) -> list[np.ndarray]:
+        """The chain with segment 0 as a free base (no clip); returns the initial joint rotations."""
+        S, l, mass = self.segments, self.segment_length_m, self.segment_mass_kg
+        self.body_id = p.createMultiBody(
+            baseMass=mass,
+            baseCollisionShapeIndex=cols[0],
+            baseVisualShapeIndex=vis[0],
+            basePosition=nodes[0].tolist(),
+            baseOrientation=Rotation.from_matrix(seg_R[0]).as_quat().tolist(),
+            baseInertialFramePosition=[0.0, 0.0, l / 2],
+            linkMasses=[mass] * (S - 1),
+            linkCollisionShapeIndices=cols[1:],
+            linkVisualShapeIndices=vis[1:],
+            linkPositions=[[0.0, 0.0, l]] * (S - 1),
+            linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * (S - 1),
+            linkInertialFramePositions=[[0.0, 0.0, l / 2]] * (S - 1),
+            linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * (S - 1),
+            linkParentIndices=list(range(S - 1)),
+            linkJointTypes=[p.JOINT_SPHERICAL] * (S - 1),
+            linkJointAxis=[[0.0, 0.0, 1.0]] * (S - 1),
+            flags=self._self_collision_flags(),
+            physicsClientId=self.client,
+        )
+        self._links = [-1] + list(range(S - 1))  # bullet link index of segment j (-1 = base)
+        return [Rotation.from_matrix(seg_R[j - 1].T @ seg_R[j]).as_quat() for j in range(1, S)]
+
+    def _set_link_dynamics(self) -> None:
+        """Mass and inertia first, damping and friction in a separate call (Bullet ignores one if both are given)."""
+        body, client, model = self.body_id, self.client, self.model
+        for li in self._links:
+            p.changeDynamics(body, li, mass=self.segment_mass_kg,
+                             localInertiaDiagonal=[self.inertia_bend, self.inertia_bend, self.inertia_twist], physicsClientId=client)
+        for li in self._links:
             p.changeDynamics(
                 body,
                 li,
-                lateralFriction=params.friction / self._surface_friction,
+                lateralFriction=self.params.friction / self._surface_friction,
                 spinningFriction=0.0,
                 rollingFriction=0.0,
                 restitution=0.0,
@@ -490,21 +522,20 @@ class FiberChain:
                 frictionAnchor=1 if model.friction_anchor else 0,
                 physicsClientId=client,
             )
-        # --- disable the default joint motors (targetPosition must be given, else the zero force is not applied)
-        if n_j:
-            p.setJointMotorControlMultiDofArray(
-                body, self._joints, p.POSITION_CONTROL, targetPositions=[[0.0, 0.0, 0.0, 1.0]] * n_j, forces=[[0.0, 0.0, 0.0]] * n_j, physicsClientId=client
-            )
-            for ji, q in zip(self._joints, rel_q):
-                p.resetJointStateMultiDof(body, ji, q.tolist(), [0.0, 0.0, 0.0], physicsClientId=client)
-        self._gains = list(zip(self.k_bend.tolist(), self.k_twist.tolist(), self.c_bend.tolist(), self.c_twist.tolist()))
-        self._beads = self._make_beads()
-        self._attachment: _Attachment | None = None
-        self._clamp: _WorldClamp | None = None
-        self._zero_torques = [[0.0, 0.0, 0.0]] * n_j
-        self._base_q = base_q
 
-    # ------------------------------------------------------------------------------------------------ construction
+    def _release_joints(self, rel_q: list[np.ndarray]) -> None:
+        """Disable the default joint motors (targetPosition must be given, else the zero force is not applied) and set
+        the initial joint rotations ``rel_q`` (quaternions xyzw)."""
+        n_j = len(self._joints)
+        if not n_j:
+            return
+        body, client = self.body_id, self.client
+        p.setJointMotorControlMultiDofArray(
+            body, self._joints, p.POSITION_CONTROL, targetPositions=[[0.0, 0.0, 0.0, 1.0]] * n_j, forces=[[0.0, 0.0, 0.0]] * n_j, physicsClientId=client
+        )
+        for ji, q in zip(self._joints, rel_q):
+            p.resetJointStateMultiDof(body, ji, q.tolist(), [0.0, 0.0, 0.0], physicsClientId=client)
+
     @staticmethod
     def _joint_stiffness(params: FiberParams, l: float, S: int, fixed_start: bool) -> tuple[np.ndarray, np.ndarray]:
         """Per-joint bending and twist stiffness (N m / rad), joint 0 first.

@@ -7,6 +7,7 @@ read once at start-up and never mutated.
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 from pathlib import Path
 from typing import Any, TypeVar
@@ -25,10 +26,25 @@ class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True)
 
 
+#: The package the repository's top-level ``configs/`` folder is installed as (pyproject.toml: package-dir).
+CONFIG_PACKAGE = "coiler._configs"
+
+
 def config_root() -> Path:
-    """Folder holding the shipped configs: ``$COILER_CONFIGS`` if set, else the repository's ``configs/``."""
+    """Folder holding the shipped configs: ``$COILER_CONFIGS`` if set, else the installed `CONFIG_PACKAGE`.
+
+    The package is the repository's ``configs/`` itself in an editable install and a copy of it inside the wheel, so
+    the same lookup works for both (importlib.resources; neither the working directory nor the checkout matters).
+    """
     env = os.environ.get("COILER_CONFIGS")
-    root = Path(env) if env else Path(__file__).resolve().parents[2] / "configs"
+    if env:
+        root = Path(env)
+    else:
+        try:
+            root = Path(str(importlib.resources.files(CONFIG_PACKAGE)))
+        except ModuleNotFoundError:
+            raise ConfigError(f"shipped configs not found: package {CONFIG_PACKAGE} is not installed "
+                              "(install coiler with pip, or set COILER_CONFIGS to the project's configs/ folder)") from None
     if not root.is_dir():
         raise ConfigError(f"{root}: config folder not found (set COILER_CONFIGS to the project's configs/ folder)")
     return root

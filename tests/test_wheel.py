@@ -106,12 +106,13 @@ def test_installed_wheel_runs_a_trial_outside_the_checkout(installed, tmp_path):
     env_dir, _ = installed
     py, coiler = env_dir / "bin" / "python", env_dir / "bin" / "coiler"
     env = _clean_env()
-    where = subprocess.run(
+    proc = subprocess.run(
         [str(py), "-c", "import coiler, controllers, sim_rig; from coiler.core.config import config_root; "
                         "from coiler.predictor.export import MODELS_DIR; "
                         "print(coiler.__file__); print(sim_rig.__file__); print(config_root()); print(MODELS_DIR)"],
-        check=True, capture_output=True, text=True, cwd=tmp_path, env=env).stdout.split()
-    for path in where:
+        capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for path in proc.stdout.split():
         assert Path(path).resolve().is_relative_to(env_dir.resolve()), f"{path} is not inside the fresh venv"
 
     runs = tmp_path / "runs"

@@ -79,7 +79,7 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, r
         source = ConstantJacobianSource(J)
         info = {"model": str(path)}
     elif name == "pure_physical":
-        from coiler.physical_predictor import PhysicalRodPredictor
+        from controllers.rod_model import PhysicalRodPredictor
 
         source = PredictorSource(PhysicalRodPredictor(task.fiber, mpc_cfg.dt_s))
     else:
@@ -118,7 +118,7 @@ def _percentiles(values: list[float]) -> dict:
 
 def run_trial(task: Task, opts: TrialOptions) -> dict:
     """Run one trial and write its run folder; returns the summary (also in summary.json)."""
-    from controllers.kinematics import UR5Kinematics
+    from coiler.core.ur5 import UR5Kinematics
     from controllers.motion import TwistMotion
     from controllers.config import MotionConfig
     from perception.sensor import MarkerSensor

@@ -36,7 +36,7 @@ from coiler.core.config import StrictModel
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
 from coiler.metrics import e_p_m2, shape_error_m
 from coiler.servo import stream_twist
-from coiler.core.types import ControlTarget, Observation, SensorStatus
+from coiler.core.types import ControlTarget, Frame, Observation, SensorStatus, n_controls
 
 
 class LoopConfig(StrictModel):
@@ -44,7 +44,7 @@ class LoopConfig(StrictModel):
 
     tick_hz: float = Field(default=10.0, gt=0.0, le=1000.0, description="control rate (Hz); the paper's 10 Hz")
     lost_ticks_abort: int = Field(default=10, ge=1, description="consecutive 'lost' sensor ticks that end a trial as a fault")
-    overstretch_stop_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="gripper-clip distance / fiber length that triggers a protective stop")
+    overstretch_stop_fraction: float = Field(default=0.98, gt=0.0, le=1.0, description="gripper-clip distance / fiber length that triggers a protective stop")
     height_stop_m: float = Field(default=0.005, gt=0.0, le=0.1, description="planar tasks: TCP height deviation from its start (kinematics) that triggers a protective stop")
     slip_margin_m: float = Field(default=0.01, gt=0.0, le=0.2, description="gripper slip: excess of the seen neighbour marker's distance to the TCP over the marker spacing (m)")
     slip_ticks: int = Field(default=3, ge=1, description="consecutive ticks over the slip margin that trigger a protective stop")
@@ -126,8 +126,12 @@ class CoilingLoop:
         return tick.status, tick.refused > 0, tick.motion_ms, tick.rig_ms, tick.last.positions_rad, tick.last.velocities_rad_s
 
     def run(self, duration_s: float, stop_when: Callable[[list[TickRecord]], bool] | None = None,
-            on_tick: Callable[[TickRecord], None] | None = None) -> LoopResult:
-        """Run ticks until ``duration_s`` of rig time, a fault, or ``stop_when(ticks)`` is true."""
+            on_tick: Callable[[TickRecord, Frame], None] | None = None) -> LoopResult:
+        """Run ticks until ``duration_s`` of rig time, a fault, or ``stop_when(ticks)`` is true.
+
+        ``on_tick(record, frame)`` after each tick: ``frame`` is the camera frame the tick perceived (the one its
+        keypoints came from), so a caller draws on it without rendering again.
+        """
         if self.config.settle_s > 0:
             self.rig.advance(self.config.settle_s)
         self.sensor.reset()
@@ -174,7 +178,7 @@ class CoilingLoop:
             else:
                 history.append(positions.copy())
             if twist_prev is None:
-                twist_prev = np.zeros(3 if self.target.target_m.shape[1] == 2 else 6)  # planar: vx, vy, wz
+                twist_prev = np.zeros(n_controls(self.target.target_m.shape[1]))  # planar: vx, vy, wz
             obs = Observation(kp, np.stack(history), g_pos, g_yaw, twist_prev.copy(), t)
             decision = self.controller.step(obs)
             c3 = time.perf_counter()
@@ -240,7 +244,7 @@ class CoilingLoop:
             ticks.append(rec)
             twist_prev = twist
             if on_tick is not None:
-                on_tick(rec)
+                on_tick(rec, frame)
             if faulted and (lost_run >= self.config.lost_ticks_abort or protective_stop):
                 break
             if stop_when is not None and stop_when(ticks):

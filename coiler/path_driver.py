@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from coiler.core.errors import ConfigError
 from coiler.core.interfaces import MotionGenerator, Rig
 from coiler.servo import stream_twist
 
@@ -19,12 +20,19 @@ def wrap_angle(a: float) -> float:
 
 
 class PathDriver:
-    """tick_hz control of the TCP toward waypoints; ``speed_m_s`` / ``rate_rad_s`` cap the twist."""
+    """tick_hz control of the TCP toward waypoints; ``speed_m_s`` / ``rate_rad_s`` cap the twist.
 
-    def __init__(self, rig: Rig, motion: MotionGenerator, tcp_pose, servo_hz: float, tick_hz: float = 10.0,
+    tick_hz: the loop's tick rate (configs/loop.yaml), so a path is driven as the loop would drive it; it must divide
+    servo_hz (a tick streams a whole number of servo commands).
+    """
+
+    def __init__(self, rig: Rig, motion: MotionGenerator, tcp_pose, servo_hz: float, tick_hz: float,
                  speed_m_s: float = 0.05, rate_rad_s: float = 0.4, gain_1_s: float = 1.5) -> None:
         self.rig, self.motion, self.tcp_pose = rig, motion, tcp_pose
-        self.servo_steps = int(round(servo_hz / tick_hz))
+        steps = servo_hz / tick_hz
+        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+            raise ConfigError(f"path driver: tick rate {tick_hz:g} Hz does not divide the servo rate {servo_hz:g} Hz")
+        self.servo_steps = int(round(steps))
         self.servo_dt = 1.0 / servo_hz
         self.tick_dt = 1.0 / tick_hz
         self.speed, self.rate, self.gain = speed_m_s, rate_rad_s, gain_1_s

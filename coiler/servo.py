@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from coiler.core.interfaces import MotionGenerator, Rig
-from coiler.core.types import JointCommand
+from coiler.core.types import JointCommand, MotionStatus
 
-FAULT_STATUSES = ("error", "stopped")
+FAULT_STATUSES = (MotionStatus.ERROR.value, MotionStatus.STOPPED.value)
 
 
 @dataclass(frozen=True)
@@ -47,8 +47,7 @@ def stream_twist(rig: Rig, motion: MotionGenerator, twist: np.ndarray, steps: in
     for _ in range(steps):
         t0 = time.perf_counter()
         cmd = motion.step(twist)
-        step_status = getattr(motion, "status", "ok")
-        status = str(getattr(step_status, "value", step_status))
+        status = motion.status.value
         t1 = time.perf_counter()
         motion_s += t1 - t0
         if stop_on_fault and status in FAULT_STATUSES:

@@ -1,7 +1,8 @@
 """One headless coiling trial: build rig, sensor, controller and motion for a task; run the loop; write the run folder.
 
-Everything here is wiring; behaviour lives in the components. The controller is chosen by name (`CONTROLLERS`): the
-PIGNN-MPC ("pignn") and the paper's baselines, all the same MPC with a different model source. The trial's seed fixes
+Everything here is wiring; behaviour lives in the components. The controller is chosen by name from
+`coiler.controller_registry` (the PIGNN-MPC "pignn" and the paper's baselines, all the same MPC with a different model
+source) or given as ``package.module:Factory``. The trial's seed fixes
 the rig (fiber parameters drawn from the fiber's ranges when the task randomises them; initial curvature jitter).
 """
 
@@ -16,24 +17,19 @@ import numpy as np
 
 from coiler.clock import LockstepClock, WallClock
 from coiler.core.config import config_root, load
-from coiler.core.errors import UnknownNameError
+from coiler import controller_registry
+from coiler.controller_registry import ControllerContext
+from coiler.core.interfaces import Controller
+from coiler.core.types import Frame, n_controls
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
 from coiler.run_folder import VideoWriter, make_run_dir, write_plots, write_summary, write_ticks
+from coiler.settings_check import check_rates, check_stretch
 from coiler.tasks import Task
 from coiler.core.types import ControlTarget
+from controllers.config import MPCConfig
 
 SETTLED_M = 1e-3  # a trial ends early when the error, within tolerance, changed less than this over the hold time
-
-CONTROLLERS: dict[str, str] = {
-    "pignn": "Ours: PIGNN predictor + MPC",
-    "no_physics": "Ours (w/o physical): the same network trained without the physics loss + MPC",
-    "gnn_online_residual": "GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
-    "online_learning": "Online learning: probed + Broyden-updated quasi-static Jacobian + MPC",
-    "fkm": "FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online",
-    "pure_physical": "Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
-}
-
 
 @dataclass
 class TrialOptions:
@@ -49,64 +45,23 @@ class TrialOptions:
     progress: Callable[[TickRecord], None] | None = None
 
 
-def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, realtime: bool = True):
-    """The named controller for the task's fiber (models: the shipped ones unless ``model_path`` is given).
-
-    realtime=False (headless lockstep trials): no wall-time cap on a QP solve — the cap would make a trial's result
-    depend on the machine's load, and a seed must fix a trial; the loop still times every tick and counts overruns.
-    """
-    from controllers.config import MPCConfig
-    from controllers.jacobian_sources import OnlineJacobianSource, PredictorSource, ResidualSource
-    from controllers.shape_controller import MpcShapeController
-
-    if name not in CONTROLLERS:
-        raise UnknownNameError(f"unknown controller '{name}': expected one of {', '.join(CONTROLLERS)}")
+def load_mpc_config(realtime: bool = True) -> MPCConfig:
+    """configs/controllers/mpc.yaml; realtime=False (headless lockstep trials): no wall-time cap on a QP solve — the cap
+    would make a trial's result depend on the machine's load, and a seed must fix a trial; the loop still times every
+    tick and counts overruns."""
     mpc_cfg = load(MPCConfig, config_root() / "controllers" / "mpc.yaml")
     if not realtime:
         mpc_cfg = mpc_cfg.model_copy(update={"osqp": mpc_cfg.osqp.model_copy(update={"time_limit_s": 0.0})})
-    n, d = task.fiber.n_markers, task.config.dimension
-    scale = np.array([0.02, 0.02, 0.2])
-    info: dict = {}
-    if name == "online_learning":
-        source = OnlineJacobianSource(n * d, n_u, mpc_cfg.dt_s, probe_twist=scale, probe_ticks=2)
-    elif name == "fkm":
-        from coiler.predictor.fkm import load_fkm
-        from coiler.predictor.export import MODELS_DIR
-        from controllers.jacobian_sources import ConstantJacobianSource
-
-        path = model_path or MODELS_DIR / f"fkm_{task.fiber.name}.npz"
-        J, _ = load_fkm(path, n * d, n_u)
-        source = ConstantJacobianSource(J)
-        info = {"model": str(path)}
-    elif name == "pure_physical":
-        from coiler.physical_predictor import PhysicalRodPredictor
-
-        source = PredictorSource(PhysicalRodPredictor(task.fiber, mpc_cfg.dt_s))
-    else:
-        from coiler.predictor import default_model_path, load_predictor
-
-        path = model_path or default_model_path(task.fiber.name, "pignn" if name == "pignn" else "no_physics")
-        predictor = load_predictor(path, expect_N=n, expect_d=d, expect_dt_s=mpc_cfg.dt_s, expect_n_u=n_u)
-        check_model_fiber(path, predictor.metadata.get("fiber", {}), task)
-        predictor.warm_up()  # TorchScript optimises on its first calls: do them at set-up, not in the first ticks
-        info = {"model": str(path)}
-        source = PredictorSource(predictor) if name in ("pignn", "no_physics") else ResidualSource(predictor, n * d, n_u, mpc_cfg.dt_s, scale)
-    return MpcShapeController(source, mpc_cfg, n, d, n_u), info
+    return mpc_cfg
 
 
-def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float = 0.05) -> None:
-    """A model trained on a fiber of another length than the task's is a one-line `DataError`.
-
-    Length is what the model's keypoint spacing depends on; stiffness and friction may differ (the 'untrained fiber').
-    """
-    from coiler.core.errors import DataError
-
-    length = model_fiber.get("length_m")
-    if length is None:
-        raise DataError(f"{path}: model metadata has no fiber length; cannot check it fits fiber '{task.fiber.name}'")
-    if abs(float(length) - task.fiber.length_m) > rel_tol * task.fiber.length_m:
-        raise DataError(f"{path}: model was trained on a {float(length):.2f} m fiber ('{model_fiber.get('name', '?')}'), "
-                        f"task '{task.name}' uses '{task.fiber.name}' ({task.fiber.length_m:.2f} m)")
+def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, realtime: bool = True,
+                     mpc_config: MPCConfig | None = None) -> tuple[Controller, dict]:
+    """The named controller (a `coiler.controller_registry` name or ``package.module:Factory``) for the task's fiber
+    (models: the shipped ones unless ``model_path`` is given); returns it and what the summary records about it."""
+    mpc_cfg = mpc_config if mpc_config is not None else load_mpc_config(realtime)
+    built = controller_registry.build(name, ControllerContext(task, n_u, mpc_cfg, model_path))
+    return built.controller, built.info
 
 
 def _percentiles(values: list[float]) -> dict:
@@ -122,7 +77,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     from controllers.motion import TwistMotion
     from controllers.config import MotionConfig
     from perception.sensor import MarkerSensor
-    from sim_rig.rig import SimRig, load_rig_config
+    from sim_rig.rig import SimRig, load_rig_config, load_robot_config
 
     import torch
 
@@ -130,9 +85,12 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     # here: 670 ms median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
     torch.set_num_threads(1)
     cfg = task.config
-    n_u = 3 if cfg.dimension == 2 else 6
-    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_u, realtime=opts.realtime)
     loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
+    mpc_cfg = load_mpc_config(opts.realtime)
+    check_rates(loop_cfg, mpc_cfg, load_robot_config(None).servo_hz, config_root())
+    check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, cfg.dimension, config_root())
+    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_controls(cfg.dimension),
+                                             mpc_config=mpc_cfg)
     rng = np.random.default_rng(opts.seed)
     curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m
     base_rig = load_rig_config(None)
@@ -161,7 +119,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
                                keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
         clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
-        loop = CoilingLoop(rig, sensor, controller, motion, gripper_pose, target, history_len=controller.source.history_len,
+        loop = CoilingLoop(rig, sensor, controller, motion, gripper_pose, target, history_len=controller.history_len,
                            servo_hz=rig.robot_config.servo_hz, config=loop_cfg, truth=rig, clock=clock)
         run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
         video = None
@@ -178,9 +136,8 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
             return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
 
 
-        def on_tick(rec: TickRecord) -> None:
-            if video is not None:
-                frame = rig.capture()
+        def on_tick(rec: TickRecord, frame: Frame) -> None:
+            if video is not None:  # the frame the tick perceived: its keypoints are drawn on the image they came from
                 video.add(frame.rgb, rec.keypoints_m, rec.confidence, cfg.target,
                           f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
             if opts.progress is not None:

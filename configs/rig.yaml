@@ -1,7 +1,6 @@
 # The simulated cell (sim_rig.config.RigConfig). Table frame: origin on the table top at the clip, z up; the fiber
 # leaves the clip along +x and works in the half-plane y >= 0; the UR5 stands behind the clip (configs/robot.yaml).
 solver_iterations: 10
-gravity_m_s2: 9.81
 table_size_m: [2.4, 1.6]
 table_center_m: [0.0, 0.3]
 table_friction: 1.0          # Bullet multiplies coefficients; the fiber's is set so that the product is the fiber's mu

@@ -1,6 +1,7 @@
 """Configs of the controllers: the linearised MPC and the twist → joint motion generator (SI units).
 
-Shipped values: configs/controllers/mpc.yaml and configs/controllers/motion.yaml.
+Shipped values: configs/controllers/mpc.yaml, motion.yaml, and the online model sources' settings
+online_learning.yaml and gnn_online_residual.yaml.
 """
 
 from __future__ import annotations
@@ -62,6 +63,42 @@ class MPCConfig(StrictModel):
             raise ValueError("workspace_min_m and workspace_max_m must have the same length")
         if any(hi <= lo for lo, hi in zip(self.workspace_min_m, self.workspace_max_m)):
             raise ValueError("workspace_max_m must be > workspace_min_m in every axis")
+        return self
+
+
+def _positive(name: str, values: list[float]) -> None:
+    if not values or any(not v > 0 for v in values):
+        raise ValueError(f"{name}: expected one value per twist component (or one for all), every entry > 0")
+
+
+class OnlineLearningConfig(StrictModel):
+    """The "Online learning" baseline's model source (`controllers.jacobian_sources.OnlineJacobianSource`).
+
+    At the start it probes: each twist component in turn at +probe_twist for probe_ticks ticks, then −probe_twist as
+    long (2·n_u·probe_ticks ticks in all), and fits J by least squares; then Broyden-updates it every tick.
+    """
+
+    probe_twist: list[float] = Field(default=[0.02, 0.02, 0.2], description="probe amplitude per twist component (m/s, rad/s; one value for all or n_u values); also the Broyden scale that makes them commensurate")
+    probe_ticks: int = Field(default=2, ge=1, le=50, description="ticks per probe direction and sign")
+    gain: float = Field(default=0.3, gt=0.0, le=1.0, description="Broyden update step after probing")
+
+    @model_validator(mode="after")
+    def _check(self) -> "OnlineLearningConfig":
+        _positive("probe_twist", self.probe_twist)
+        return self
+
+
+class ResidualConfig(StrictModel):
+    """The "GNN + Online Residual" baseline's online correction ΔJ of the learned Jacobian (`ResidualSource`)."""
+
+    twist_scale: list[float] = Field(default=[0.02, 0.02, 0.2], description="per twist component (m/s, rad/s; one value for all or n_u values): makes them commensurate in the Broyden update")
+    gain: float = Field(default=0.1, gt=0.0, le=1.0, description="Broyden update step")
+    min_scaled_twist: float = Field(default=0.5, ge=0.0, description="ticks whose twist / twist_scale is smaller than this are not informative: no update")
+    max_ratio: float = Field(default=0.3, gt=0.0, description="‖ΔJ‖_F is kept ≤ max_ratio·‖J‖_F (unbounded it drifted on case4)")
+
+    @model_validator(mode="after")
+    def _check(self) -> "ResidualConfig":
+        _positive("twist_scale", self.twist_scale)
         return self
 
 

@@ -29,7 +29,6 @@ decelerating command and status ERROR; `stop()` latches a protective stop (veloc
 
 from __future__ import annotations
 
-import enum
 import math
 
 import numpy as np
@@ -37,21 +36,11 @@ from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ru
 
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import RobotConfig
-from coiler.core.types import JointCommand, JointState
+from coiler.core.types import JointCommand, JointState, MotionStatus  # MotionStatus: re-exported, defined in the core
 from controllers.config import MotionConfig
 from controllers.kinematics import UR5Kinematics
 
 _SYNC = {"phase": Synchronization.Phase, "time": Synchronization.Time, "none": Synchronization.No}
-
-
-class MotionStatus(str, enum.Enum):
-    """Outcome of one servo cycle (the worst that applied)."""
-
-    OK = "ok"
-    SINGULAR = "singular"  # manipulability below threshold: damped, the twist is tracked only approximately
-    LIMITED = "limited"  # joint velocity or position limit scaled the motion down (or a limit brake)
-    STOPPED = "stopped"  # protective stop latched by stop()
-    ERROR = "error"  # bad twist (NaN, wrong shape) or a trajectory-generator error: decelerating
 
 
 def stopping_distance(v: float, a: float, a_max: float, j_max: float) -> float:

@@ -41,7 +41,8 @@ from __future__ import annotations
 import enum
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -95,6 +96,43 @@ class MPCSolution:
         return self.status in (MPCStatus.SOLVED, MPCStatus.SOLVED_INACCURATE)
 
 
+@dataclass(frozen=True)
+class QPParams:
+    """The numbers that change from tick to tick, by name: the input of the CasADi function that emits the QP.
+
+    The same struct holds the symbols (at build) and the numbers (per tick); `values()` gives them in the packing order.
+    N keypoints of dimension d, n_u controls, n_x = N·d; positions in the table frame (m).
+    """
+
+    keypoints: Any  # X0 (n_x,): the measured keypoints, keypoint-major
+    target: Any  # X* (n_x,)
+    f0: Any  # (n_x,) m/s: the model's drift at the linearisation point
+    jacobian: Any  # J (n_x, n_u): keypoint velocity per unit control
+    u_ref: Any  # (n_u,) the control the model was linearised at
+    u_prev: Any  # (n_u,) the twist applied last tick
+    weights: Any  # (N,) per-keypoint cost weights
+    gripper: Any  # p0 (d,) the gripper position now
+    clip: Any  # (d,) the fixed end
+    stretch_dir: Any  # n (d,) unit direction clip → gripper: the overstretch half-plane's normal
+    yaw_dev0: Any  # () gripper yaw − clip→gripper chord direction, now (rad)
+    chord_grad: Any  # (2,) gradient of the chord direction w.r.t. the gripper's (x, y) (rad/m)
+    yaw_limit: Any  # () the yaw-deviation bound (rad; huge = inactive)
+    keepout_centre: Any  # (d,) centre of the keep-out disk around the robot base
+    keepout_dir: Any  # m (d,) unit direction centre → gripper: the keep-out half-plane's normal
+    keepout_radius: Any  # () the keep-out radius (m; hugely negative = inactive)
+
+    @staticmethod
+    def shapes(N: int, d: int, n_u: int) -> dict[str, tuple[int, ...]]:
+        """Each field's shape, in the packing order."""
+        n_x = N * d
+        return {"keypoints": (n_x,), "target": (n_x,), "f0": (n_x,), "jacobian": (n_x, n_u), "u_ref": (n_u,),
+                "u_prev": (n_u,), "weights": (N,), "gripper": (d,), "clip": (d,), "stretch_dir": (d,), "yaw_dev0": (),
+                "chord_grad": (2,), "yaw_limit": (), "keepout_centre": (d,), "keepout_dir": (d,), "keepout_radius": ()}
+
+    def values(self) -> tuple:
+        return tuple(getattr(self, f.name) for f in fields(self))
+
+
 def _broadcast(values: list[float], n: int, name: str) -> np.ndarray:
     if len(values) == 1:
         return np.full(n, float(values[0]))
@@ -136,18 +174,13 @@ class LinearizedMPC:
     def _build(self) -> None:
         N, d, n_u, H, n_x, dt = self.N, self.d, self.n_u, self.H, self.n_x, self.dt
         cfg = self.config
-        X0, Xs, f0 = ca.SX.sym("X0", n_x), ca.SX.sym("Xs", n_x), ca.SX.sym("f0", n_x)
-        J = ca.SX.sym("J", n_x, n_u)
-        u_ref, u_prev = ca.SX.sym("u_ref", n_u), ca.SX.sym("u_prev", n_u)
-        w, p0, clip, nvec = ca.SX.sym("w", N), ca.SX.sym("p0", d), ca.SX.sym("clip", d), ca.SX.sym("n", d)
-        # Yaw deviation: the gripper yaw minus the clip→gripper chord direction (now), the chord's gradient w.r.t. the
-        # gripper's (x, y), and the bound (a huge number when the caller gives no yaw: the rows are then inactive).
-        dev0, gchord, yaw_lim = ca.SX.sym("yaw_dev0"), ca.SX.sym("gchord", 2), ca.SX.sym("yaw_lim")
-        # Keep-out disk around the robot base (its singular region): mᵀ(p(k) − centre) ≥ radius, m = the current
-        # direction from the centre to the gripper (a half-plane re-linearised every tick, like the overstretch one).
-        kcen, mvec, r_keep = ca.SX.sym("keep_centre", d), ca.SX.sym("keep_m", d), ca.SX.sym("keep_r")
-        params = [X0, Xs, f0, J, u_ref, u_prev, w, p0, clip, nvec, dev0, gchord, yaw_lim, kcen, mvec, r_keep]
-        self._param_sizes = [n_x, n_x, n_x, n_x * n_u, n_u, n_u, N, d, d, d, 1, 2, 1, d, d, 1]
+        shapes = QPParams.shapes(N, d, n_u)
+        sym = QPParams(**{f: ca.SX.sym(f, *shape) for f, shape in shapes.items()})
+        X0, Xs, f0, J, u_ref, u_prev = sym.keypoints, sym.target, sym.f0, sym.jacobian, sym.u_ref, sym.u_prev
+        w, p0, clip, nvec = sym.weights, sym.gripper, sym.clip, sym.stretch_dir
+        dev0, gchord, yaw_lim = sym.yaw_dev0, sym.chord_grad, sym.yaw_limit
+        kcen, mvec, r_keep = sym.keepout_centre, sym.keepout_dir, sym.keepout_radius
+        self._param_sizes = [int(np.prod(shape)) for shape in shapes.values()]
 
         U = ca.SX.sym("U", n_u, H)
         z = ca.vec(U)
@@ -245,7 +278,7 @@ class LinearizedMPC:
         self._nnz_P, self._nnz_A = P.nnz(), A.nnz()
         self.n_con = g.size1()
         out = ca.vertcat(ca.vertcat(*P.nonzeros()), q, ca.vertcat(*A.nonzeros()), lbg - g0, ubg - g0, c0)
-        pvec = ca.vertcat(*[ca.vec(s) for s in params])
+        pvec = ca.vertcat(*[ca.vec(v) for v in sym.values()])
         self._qp_numbers = ca.Function("mpc_qp", [pvec], [out], ["params"], ["numbers"])
         self._slices = np.cumsum([0, self._nnz_P, self.n_z, self._nnz_A, self.n_con, self.n_con, 2])
         # Zero-copy evaluation into fixed numpy buffers (a plain Function call costs ~8x more in conversions).
@@ -367,8 +400,11 @@ class LinearizedMPC:
             dk = math.sqrt(float(off @ off)) if np.isfinite(off).all() else float("nan")
             km = off / dk if dk > 1e-9 else np.eye(d)[0]
             kr = float(keepout_radius_m)
-        for i, v in enumerate((X0, Xs, f, Jm.T.ravel(), ur, up, w, p0, c, n, dev0, gchord, yaw_lim, kc, km, kr)):
-            buf[o[i] : o[i + 1]] = v
+        numbers = QPParams(keypoints=X0, target=Xs, f0=f, jacobian=Jm, u_ref=ur, u_prev=up, weights=w, gripper=p0, clip=c,
+                           stretch_dir=n, yaw_dev0=dev0, chord_grad=gchord, yaw_limit=yaw_lim, keepout_centre=kc,
+                           keepout_dir=km, keepout_radius=kr)
+        for i, v in enumerate(numbers.values()):
+            buf[o[i] : o[i + 1]] = np.ravel(v, order="F")  # column-major, as CasADi's vec() stacks a matrix
         if not np.isfinite(buf).all():  # every input is in the parameter vector: one check covers them all
             return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "non-finite input")
         self._evaluate()

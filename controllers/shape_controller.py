@@ -31,6 +31,11 @@ class MpcShapeController:
         self._mpc_key: tuple | None = None
         self.target: ControlTarget | None = None
 
+    @property
+    def history_len(self) -> int:
+        """Perceived states the model source needs (the loop keeps this many in `Observation.history_m`)."""
+        return self.source.history_len
+
     def reset(self, target: ControlTarget) -> None:
         if target.target_m.shape != (self.N, self.d):
             raise ValueError(f"controller: target has shape {target.target_m.shape}, expected {(self.N, self.d)}")

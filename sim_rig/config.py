@@ -17,6 +17,7 @@ from pathlib import Path
 from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel, config_root, load
+from coiler.core.constants import G_M_S2
 from sim_rig.fiber import FiberModelConfig
 
 Rgba = tuple[float, float, float, float]
@@ -38,7 +39,7 @@ class RigConfig(StrictModel):
 
     fiber_model: FiberModelConfig = Field(default_factory=FiberModelConfig, description="fiber discretisation and physics rate")
     solver_iterations: int = Field(default=10, ge=1, le=500, description="Bullet constraint-solver iterations per step")
-    gravity_m_s2: float = Field(default=9.81, ge=0.0, le=20.0, description="gravitational acceleration (m/s², along −z)")
+    gravity_m_s2: float = Field(default=G_M_S2, ge=0.0, le=20.0, description="gravitational acceleration (m/s², along −z)")
     table_size_m: tuple[float, float] = Field(default=(2.4, 1.6), description="table top extent in x and y (m); camera background only")
     table_center_m: tuple[float, float] = Field(default=(0.0, 0.3), description="table top centre in the table frame (m)")
     table_friction: float = Field(

@@ -24,11 +24,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pybullet as p
 
+from coiler.core.constants import G_M_S2
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import FiberConfig
 from sim_rig.fiber import FiberChain, FiberModelConfig, FiberParams, nominal_params
-
-G_M_S2 = 9.81
 
 
 def _world(dt_s: float, gravity: bool) -> int:

@@ -6,8 +6,8 @@ import pytest
 from coiler.clock import LockstepClock, WallClock
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
 from coiler.loop import CoilingLoop, LoopConfig
-from coiler.core.types import (ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, Pose, SensorStatus,
-                          Truth)
+from coiler.core.types import (ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Pose,
+                               SensorStatus, Truth)
 
 N = 13
 
@@ -61,6 +61,8 @@ class FakeSensor:
 class PController:
     """Drives the gripper (last keypoint) toward the target's last keypoint."""
 
+    history_len = 3
+
     def reset(self, target): self.target = target
 
     def step(self, obs):
@@ -69,7 +71,7 @@ class PController:
 
 
 class IntegratingMotion:
-    def __init__(self, dt): self.dt, self.status = dt, "ok"
+    def __init__(self, dt): self.dt, self.status = dt, MotionStatus.OK
     def reset(self, state): self.q = state.positions_rad.copy()
 
     def step(self, twist):

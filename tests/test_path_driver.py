@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from coiler.path_driver import PathDriver
-from coiler.core.types import JointCommand, JointState
+from coiler.core.types import JointCommand, JointState, MotionStatus
 
 
 class Rig:
@@ -22,17 +22,17 @@ class Rig:
 
 
 class Motion:
-    def __init__(self, fault_at=None): self.calls, self.fault_at, self.status = 0, fault_at, "ok"
+    def __init__(self, fault_at=None): self.calls, self.fault_at, self.status = 0, fault_at, MotionStatus.OK
 
     def step(self, twist):
         self.calls += 1
         if self.fault_at is not None and self.calls >= self.fault_at:
-            self.status = "error"
+            self.status = MotionStatus.ERROR
         return JointCommand(np.zeros(6), np.zeros(6))
 
 
 def _driver(rig, motion):
-    return PathDriver(rig, motion, tcp_pose=lambda q: np.eye(4), servo_hz=500.0)
+    return PathDriver(rig, motion, tcp_pose=lambda q: np.eye(4), servo_hz=500.0, tick_hz=10.0)
 
 
 def test_a_full_tick_streams_every_servo_step():

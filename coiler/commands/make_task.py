@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> dict:
     from controllers.config import MotionConfig
     from controllers.kinematics import UR5Kinematics
     from controllers.motion import TwistMotion
+    from coiler.loop import LoopConfig
     from coiler.path_driver import PathDriver
     from sim_rig.rig import SimRig, load_rig_config
 
@@ -65,7 +66,8 @@ def run(args: argparse.Namespace) -> dict:
         rig.reset(0)
         motion = TwistMotion(rig.robot_config, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
         motion.reset(rig.joint_state())
-        driver = PathDriver(rig, motion, UR5Kinematics(rig.robot_config).tcp_pose, rig.robot_config.servo_hz)
+        tick_hz = load(LoopConfig, config_root() / "loop.yaml").tick_hz  # drive the path at the loop's rate
+        driver = PathDriver(rig, motion, UR5Kinematics(rig.robot_config).tcp_pose, rig.robot_config.servo_hz, tick_hz)
         for i, (x, y, yaw) in enumerate(path):
             print(f"make-task: waypoint {i + 1}/{len(path)} ({x:.3f}, {y:.3f}, {yaw:.2f})", file=sys.stderr)
             if not driver.go_to(x, y, yaw):

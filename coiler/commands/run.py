@@ -7,14 +7,14 @@ import shlex
 import sys
 from pathlib import Path
 
-from coiler.core.errors import UnknownNameError
+from coiler.controller_registry import names_help, resolve
 from coiler.tasks import load_task
-from coiler.trial import CONTROLLERS, TrialOptions, run_trial
+from coiler.trial import TrialOptions, run_trial
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, help="task name (configs/tasks) or path to a task YAML")
-    parser.add_argument("--controller", default="pignn", help=f"one of: {', '.join(CONTROLLERS)}")
+    parser.add_argument("--controller", default="pignn", help=f"one of: {names_help()}")
     parser.add_argument("--seed", type=int, default=0, help="trial seed (fiber parameters, initial layout jitter)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks by the wall clock (as on a real cell)")
     parser.add_argument("--video", action="store_true", help="write video.mp4 of the annotated camera")
@@ -23,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", type=Path, default=None, help="camera calibration file (default: calibrate and cache)")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder for run folders")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
+    parser.set_defaults(_fail_on_unsuccessful=True)  # exit code 1 when the trial did not succeed
 
 
 def _progress(rec) -> None:
@@ -34,8 +35,8 @@ def _progress(rec) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    if args.controller not in CONTROLLERS:
-        raise UnknownNameError(f"unknown controller '{args.controller}': expected one of {', '.join(CONTROLLERS)}")
+    """One trial; exits 1 when it did not succeed (the CLI reads ``_fail_on_unsuccessful``), 2 on bad input."""
+    resolve(args.controller)  # a bad name fails before the task and the rig are loaded
     task = load_task(args.task)
     opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
                         runs_root=args.runs, duration_s=args.duration, model_path=args.model,

@@ -9,13 +9,13 @@ import sys
 from pathlib import Path
 
 from coiler.batch import format_table, run_batch
+from coiler.controller_registry import CONTROLLERS, names_help, resolve
 from coiler.core.errors import ConfigError
-from coiler.trial import CONTROLLERS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", default="case1,case4", help="comma-separated task names or paths (Table 2: case1,case4)")
-    parser.add_argument("--controllers", default="all", help=f"comma-separated, or 'all' ({', '.join(CONTROLLERS)})")
+    parser.add_argument("--controllers", default="all", help=f"comma-separated, or 'all' ({names_help()})")
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per (task, controller) (the paper: 10)")
     parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder for run folders")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
@@ -27,9 +27,8 @@ def _split(text: str) -> list[str]:
 
 def run(args: argparse.Namespace) -> dict:
     controllers = list(CONTROLLERS) if args.controllers == "all" else _split(args.controllers)
-    unknown = [c for c in controllers if c not in CONTROLLERS]
-    if unknown:
-        raise ConfigError(f"--controllers: unknown controller '{unknown[0]}': expected one of {', '.join(CONTROLLERS)}")
+    for name in controllers:
+        resolve(name)  # every name checked before any trial runs
     if args.seeds < 1:
         raise ConfigError(f"--seeds: expected a positive number of seeds, got {args.seeds}")
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")

@@ -10,7 +10,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from coiler.core.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, Observation, Truth
+from coiler.core.types import (ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Observation,
+                               Truth)
 
 
 @runtime_checkable
@@ -66,7 +67,12 @@ class Predictor(Protocol):
 
 @runtime_checkable
 class MotionGenerator(Protocol):
-    """Twist → jerk-limited joint commands at servo rate, always within the limits."""
+    """Twist → jerk-limited joint commands at servo rate, always within the limits.
+
+    `status`: how the last `step` went (the worst that applied); `MotionStatus.ERROR` and `STOPPED` are faults.
+    """
+
+    status: MotionStatus
 
     def reset(self, state: JointState) -> None: ...
     def step(self, twist: np.ndarray) -> JointCommand: ...
@@ -77,7 +83,11 @@ class Controller(Protocol):
     """A shape controller: the PIGNN-MPC and every baseline implement this.
 
     `reset` is set-up (may raise on bad input); `step` never raises: failures give a safe (decelerating) twist and a status.
+    history_len: how many perceived states (this tick's included) the controller needs in `Observation.history_m`
+    (>= 2 when it uses observed keypoint velocities); the loop keeps that many.
     """
+
+    history_len: int
 
     def reset(self, target: ControlTarget) -> None: ...
     def step(self, obs: Observation) -> ControlDecision: ...

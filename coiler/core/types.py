@@ -25,6 +25,35 @@ class Frame:
     timestamp_s: float
 
 
+class MotionStatus(str, enum.Enum):
+    """Outcome of one servo cycle of a `MotionGenerator` (the worst that applied)."""
+
+    OK = "ok"
+    SINGULAR = "singular"  # manipulability below threshold: damped, the twist is tracked only approximately
+    LIMITED = "limited"  # joint velocity or position limit scaled the motion down (or a limit brake)
+    STOPPED = "stopped"  # protective stop latched by stop()
+    ERROR = "error"  # bad twist (NaN, wrong shape) or a trajectory-generator error: decelerating
+
+
+PLANAR_TWIST = ("vx_m_s", "vy_m_s", "wz_rad_s")
+SPATIAL_TWIST = ("vx_m_s", "vy_m_s", "vz_m_s", "wx_rad_s", "wy_rad_s", "wz_rad_s")
+
+
+def twist_layout(dim: int) -> tuple[str, ...]:
+    """The gripper twist's components (table frame) for a task of dimension ``dim``: planar (d = 2) tasks drive
+    (vx, vy, ωz), spatial (d = 3) ones the full twist (v, ω). Its length is the controls' n_u."""
+    if dim == 2:
+        return PLANAR_TWIST
+    if dim == 3:
+        return SPATIAL_TWIST
+    raise ValueError(f"task dimension must be 2 or 3, got {dim}")
+
+
+def n_controls(dim: int) -> int:
+    """n_u, the number of twist components a controller commands for a task of dimension ``dim`` (3 planar, 6 spatial)."""
+    return len(twist_layout(dim))
+
+
 class SensorStatus(str, enum.Enum):
     """Health of a keypoint estimate; the loop reacts to it (degraded: hold on; lost: protective stop)."""
 

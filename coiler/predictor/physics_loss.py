@@ -61,7 +61,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-G_M_S2 = 9.81
+from coiler.core.constants import G_M_S2
 
 
 @dataclass(frozen=True)

@@ -37,9 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from coiler.core.constants import G_M_S2
 from coiler.core.schemas import FiberConfig
-
-G_M_S2 = 9.81
 
 
 @dataclass(frozen=True)

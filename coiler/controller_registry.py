@@ -1,0 +1,205 @@
+"""Controllers by name: one table (`CONTROLLERS`, name → factory), one validation (`resolve`), one error message.
+
+Every method of the paper's tables is the same MPC (`controllers.shape_controller.MpcShapeController`) with a different
+model source; each entry's factory builds it from a `ControllerContext` (the task, n_u, the MPC config, settings files).
+
+A name of the form ``package.module:Attr`` is imported instead of looked up: ``Attr`` is a factory — any callable taking a
+`ControllerContext` and returning a `coiler.core.interfaces.Controller` (or a `BuiltController`); a class whose
+``__init__(self, ctx)`` takes the context qualifies. So a user's own controller plugs in without editing this table.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from coiler.core.config import config_root, load
+from coiler.core.errors import ConfigError, DataError, UnknownNameError
+from coiler.core.interfaces import Controller
+from coiler.core.types import twist_layout
+from coiler.tasks import Task
+from controllers.config import MPCConfig
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a controller factory is given.
+
+    task: the task (fiber, dimension, target); n_u: twist components the controller commands (`coiler.core.types.n_controls`);
+    mpc: the MPC config (configs/controllers/mpc.yaml, already adjusted for lockstep/realtime); model_path: a model file
+    chosen by the user (None: the shipped one for the task's fiber); configs: the config folder.
+    """
+
+    task: Task
+    n_u: int
+    mpc: MPCConfig
+    model_path: Path | None = None
+    configs: Path = field(default_factory=config_root)
+
+    @property
+    def n_out(self) -> int:
+        """Stacked keypoint coordinates N·d."""
+        return self.task.fiber.n_markers * self.task.config.dimension
+
+    def settings(self, model: type, name: str):
+        """The validated settings file ``configs/controllers/<name>.yaml`` as ``model``."""
+        return load(model, self.configs / "controllers" / f"{name}.yaml")
+
+    def per_input(self, values: list[float], name: str, field_name: str) -> np.ndarray:
+        """A per-twist-component list from ``configs/controllers/<name>.yaml`` as (n_u,): one value for all, or n_u."""
+        if len(values) == 1:
+            return np.full(self.n_u, float(values[0]))
+        if len(values) != self.n_u:
+            comps = ", ".join(twist_layout(self.task.config.dimension))
+            raise ConfigError(f"{self.configs / 'controllers' / (name + '.yaml')}: field '{field_name}': expected 1 or "
+                              f"{self.n_u} values (one per twist component {comps}), got {len(values)}")
+        return np.asarray(values, float)
+
+
+@dataclass(frozen=True)
+class BuiltController:
+    """A controller and what its run's summary records about it (e.g. the model file)."""
+
+    controller: Controller
+    info: dict = field(default_factory=dict)
+
+
+Factory = Callable[[ControllerContext], "BuiltController | Controller"]
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    description: str
+    build: Factory
+
+
+def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float = 0.05) -> None:
+    """A model trained on a fiber of another length than the task's is a one-line `DataError`.
+
+    Length is what the model's keypoint spacing depends on; stiffness and friction may differ (the 'untrained fiber').
+    """
+    length = model_fiber.get("length_m")
+    if length is None:
+        raise DataError(f"{path}: model metadata has no fiber length; cannot check it fits fiber '{task.fiber.name}'")
+    if abs(float(length) - task.fiber.length_m) > rel_tol * task.fiber.length_m:
+        raise DataError(f"{path}: model was trained on a {float(length):.2f} m fiber ('{model_fiber.get('name', '?')}'), "
+                        f"task '{task.name}' uses '{task.fiber.name}' ({task.fiber.length_m:.2f} m)")
+
+
+def _mpc_controller(ctx: ControllerContext, source) -> Controller:
+    from controllers.shape_controller import MpcShapeController
+
+    return MpcShapeController(source, ctx.mpc, ctx.task.fiber.n_markers, ctx.task.config.dimension, ctx.n_u)
+
+
+def _learned(ctx: ControllerContext, kind: str):
+    """The shipped (or given) TorchScript predictor of ``kind`` for the task's fiber, checked and warmed up."""
+    from coiler.predictor import default_model_path, load_predictor
+
+    path = ctx.model_path or default_model_path(ctx.task.fiber.name, kind)
+    predictor = load_predictor(path, expect_N=ctx.task.fiber.n_markers, expect_d=ctx.task.config.dimension,
+                               expect_dt_s=ctx.mpc.dt_s, expect_n_u=ctx.n_u)
+    check_model_fiber(path, predictor.metadata.get("fiber", {}), ctx.task)
+    predictor.warm_up()  # TorchScript optimises on its first calls: do them at set-up, not in the first ticks
+    return predictor, {"model": str(path)}
+
+
+def _predictor_mpc(kind: str) -> Factory:
+    def build(ctx: ControllerContext) -> BuiltController:
+        from controllers.jacobian_sources import PredictorSource
+
+        predictor, info = _learned(ctx, kind)
+        return BuiltController(_mpc_controller(ctx, PredictorSource(predictor)), info)
+
+    return build
+
+
+def _residual(ctx: ControllerContext) -> BuiltController:
+    from controllers.config import ResidualConfig
+    from controllers.jacobian_sources import ResidualSource
+
+    name = "gnn_online_residual"
+    cfg = ctx.settings(ResidualConfig, name)
+    scale = ctx.per_input(cfg.twist_scale, name, "twist_scale")
+    predictor, info = _learned(ctx, "no_physics")
+    source = ResidualSource(predictor, ctx.n_out, ctx.n_u, ctx.mpc.dt_s, scale, gain=cfg.gain,
+                            min_scaled_twist=cfg.min_scaled_twist, max_ratio=cfg.max_ratio)
+    return BuiltController(_mpc_controller(ctx, source), info)
+
+
+def _online_learning(ctx: ControllerContext) -> BuiltController:
+    from controllers.config import OnlineLearningConfig
+    from controllers.jacobian_sources import OnlineJacobianSource
+
+    name = "online_learning"
+    cfg = ctx.settings(OnlineLearningConfig, name)
+    probe = ctx.per_input(cfg.probe_twist, name, "probe_twist")
+    source = OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain)
+    return BuiltController(_mpc_controller(ctx, source))
+
+
+def _fkm(ctx: ControllerContext) -> BuiltController:
+    from coiler.predictor.export import MODELS_DIR
+    from coiler.predictor.fkm import load_fkm
+    from controllers.jacobian_sources import ConstantJacobianSource
+
+    path = ctx.model_path or MODELS_DIR / f"fkm_{ctx.task.fiber.name}.npz"
+    J, _ = load_fkm(path, ctx.n_out, ctx.n_u)
+    return BuiltController(_mpc_controller(ctx, ConstantJacobianSource(J)), {"model": str(path)})
+
+
+def _pure_physical(ctx: ControllerContext) -> BuiltController:
+    from coiler.physical_predictor import PhysicalRodPredictor
+    from controllers.jacobian_sources import PredictorSource
+
+    return BuiltController(_mpc_controller(ctx, PredictorSource(PhysicalRodPredictor(ctx.task.fiber, ctx.mpc.dt_s))))
+
+
+CONTROLLERS: dict[str, ControllerEntry] = {
+    "pignn": ControllerEntry("Ours: PIGNN predictor + MPC", _predictor_mpc("pignn")),
+    "no_physics": ControllerEntry("Ours (w/o physical): the same network trained without the physics loss + MPC",
+                                  _predictor_mpc("no_physics")),
+    "gnn_online_residual": ControllerEntry("GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
+                                           _residual),
+    "online_learning": ControllerEntry("Online learning: probed + Broyden-updated quasi-static Jacobian + MPC", _online_learning),
+    "fkm": ControllerEntry("FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online", _fkm),
+    "pure_physical": ControllerEntry("Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
+                                     _pure_physical),
+}
+
+
+def names_help() -> str:
+    """The registered names, for --help texts."""
+    return ", ".join(CONTROLLERS) + ", or package.module:Factory"
+
+
+def resolve(name: str) -> Factory:
+    """The factory for a registered name or a ``package.module:Attr`` import path; else a one-line `UnknownNameError`."""
+    entry = CONTROLLERS.get(name)
+    if entry is not None:
+        return entry.build
+    if ":" not in name:
+        raise UnknownNameError(f"unknown controller '{name}': expected one of {names_help()}")
+    module_name, _, attr = name.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as err:
+        raise UnknownNameError(f"controller '{name}': cannot import module '{module_name}' ({err})") from None
+    factory = getattr(module, attr, None) if attr else None
+    if not callable(factory):
+        raise UnknownNameError(f"controller '{name}': module '{module_name}' has no callable '{attr}'")
+    return factory
+
+
+def build(name: str, ctx: ControllerContext) -> BuiltController:
+    """Build the named controller; what the factory returns must satisfy the `Controller` Protocol (one-line error if not)."""
+    made = resolve(name)(ctx)
+    built = made if isinstance(made, BuiltController) else BuiltController(made, {"factory": name} if name not in CONTROLLERS else {})
+    if not isinstance(built.controller, Controller):
+        raise ConfigError(f"controller '{name}': built a {type(built.controller).__name__}, which is not a Controller "
+                          "(needs history_len, reset(target), step(observation))")
+    return built

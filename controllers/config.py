@@ -44,7 +44,7 @@ class MPCConfig(StrictModel):
     accel_max: list[float] = Field(default=[0.4, 0.4, 3.0], description="|u_i(k) − u_i(k−1)| / dt bound (m/s², rad/s²)")
     workspace_min_m: list[float] = Field(default=[-0.65, 0.0], description="gripper position box, lower corner (d values, table frame, m)")
     workspace_max_m: list[float] = Field(default=[0.65, 0.65], description="gripper position box, upper corner (d values, table frame, m)")
-    overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="|gripper − clip| ≤ fraction · fiber length")
+    overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="|gripper − clip| ≤ fraction · fiber length, as the tangent half-plane along the current clip→gripper direction (re-linearised each tick): one tick of sideways motion at the bound reaches √(r² + (|v_max|·dt)²), which must stay below the loop's overstretch stop (checked when a trial is set up)")
     yaw_deviation_max_rad: float = Field(default=2.0, gt=0.0, le=3.1, description="|gripper yaw − clip→gripper chord direction| bound (rad), linearised; active when the caller passes the gripper yaw. Keeps the plan where the predictors were trained (their data: within ±1.2 rad synthetic, ±1.8 rad rig) and the wrist from winding up")
     min_height_m: float = Field(default=0.005, description="gripper height above the table (3D tasks only; inactive for d = 2)")
     cost_scale: float = Field(default=100.0, gt=0.0, description="the whole cost is multiplied by this inside the QP (numerical conditioning for OSQP's absolute tolerances; the reported cost is unscaled)")

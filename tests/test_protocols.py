@@ -23,11 +23,19 @@ def test_marker_sensor_is_a_keypoint_sensor():
     assert issubclass(MarkerSensor, KeypointSensor)
 
 
-def test_twist_motion_is_a_motion_generator():
+def test_twist_motion_is_a_motion_generator_with_a_typed_status():
     from controllers.motion import TwistMotion
+    from coiler.core.types import JointState, MotionStatus
     from sim_rig.rig import load_robot_config
 
-    assert isinstance(TwistMotion(load_robot_config(None)), MotionGenerator)
+    robot = load_robot_config(None)
+    motion = TwistMotion(robot)
+    assert isinstance(motion, MotionGenerator)
+    motion.reset(JointState(np.asarray(robot.home_rad, float), np.zeros(6), 0.0))
+    for twist in (np.array([0.02, 0.0, 0.1]), np.array([np.nan, 0.0, 0.0])):
+        motion.step(twist)
+        assert isinstance(motion.status, MotionStatus)
+    assert motion.status is MotionStatus.ERROR
 
 
 def test_shape_controller_and_predictors():

@@ -1,4 +1,5 @@
-"""`coiler run` end to end for a few simulated seconds: the JSON contract, the run folder, and bad-input exit codes."""
+"""`coiler run` end to end for a few simulated seconds: the JSON contract, the run folder, and the exit codes
+(0 the trial succeeded, 1 it did not, 2 bad input)."""
 
 import json
 import subprocess
@@ -23,9 +24,10 @@ def smoke_run(tmp_path_factory):
 
 def test_run_prints_one_json_object_last_and_writes_the_folder(smoke_run):
     proc, runs = smoke_run
-    assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert RUN_KEYS <= set(out)
+    # 1.5 s is too short to reach and hold the tolerance: the trial fails, and the exit code says so.
+    assert out["success"] is False and proc.returncode == 1, proc.stderr[-2000:]
     run_dir = out["run_dir"]
     import pathlib
 
@@ -51,6 +53,25 @@ def test_bad_names_exit_2_with_one_line(capsys, argv, fragment):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert fragment in err and len(err.splitlines()) == 1
+
+
+def test_bad_task_name_exits_2_with_one_line_on_stderr_in_a_subprocess():
+    proc = subprocess.run([sys.executable, "-m", "coiler.cli", "run", "--task", "no_such_task", "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert len(proc.stderr.strip().splitlines()) == 1 and "unknown task 'no_such_task'" in proc.stderr
+
+
+@pytest.mark.parametrize("success, code", [(True, 0), (False, 1)])
+def test_run_exit_code_follows_the_trial(monkeypatch, capsys, success, code):
+    import coiler.commands.run as run_cmd
+
+    summary = {"success": success, "reason": "ok" if success else "tolerance not reached", "task_error_cm": 0.3,
+               "task_time_s": 5.0 if success else None, "tick_compute_ms_p50": 1.0, "tick_compute_ms_p99": 2.0,
+               "overruns": 0, "run_dir": "runs/x", "final_shape_error_cm": 0.3, "wall_time_s": 1.0, "sim_time_s": 3.0}
+    monkeypatch.setattr(run_cmd, "run_trial", lambda task, opts: summary)
+    assert main(["run", "--task", "case1", "--json"]) == code
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["success"] is success
 
 
 def test_task_with_wrong_target_shape_exits_2(tmp_path, capsys):

@@ -14,7 +14,7 @@ twist_max: [0.08, 0.08, 0.6]     # m/s, m/s, rad/s
 accel_max: [0.4, 0.4, 3.0]       # m/s^2, m/s^2, rad/s^2
 workspace_min_m: [-0.65, 0.0]   # gripper box in the table frame (m): the fiber lies in y >= 0, clip at the origin
 workspace_max_m: [0.65, 0.65]   # tasks override it (ControlTarget); the UR5 (base at (0.10, 0.85)) reaches ~0.85 m at table height
-overstretch_fraction: 0.97   # |gripper - clip| <= 0.97 * fiber length
+overstretch_fraction: 0.97   # |gripper - clip| <= 0.97 * fiber length (tangent half-plane); the loop stops at 0.98 L
 base_keepout_radius_m: 0.30 # the gripper stays 0.30 m from the UR5 base axis: nearer, damped least squares let the TCP sink 6.5 mm (case4)
 yaw_deviation_max_rad: 2.0   # |gripper yaw - clip->gripper chord| (rad), when the caller passes the yaw; training data: +-1.2 / +-1.8 rad
 min_height_m: 0.005          # 3D tasks only

@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 
 from coiler.core.errors import ConfigError
+from coiler.core.types import n_controls
 from coiler.loop import LoopConfig
 from controllers.config import MPCConfig
 
@@ -38,6 +39,9 @@ def check_rates(loop: LoopConfig, mpc: MPCConfig, servo_hz: float, configs: Path
 def sideways_reach_m(mpc: MPCConfig, fiber_length_m: float, dim: int) -> float:
     """The farthest clip–gripper distance one tick can reach from the MPC's stretch limit by moving along the tangent
     at the linear speed bound: √(r² + s²), r = overstretch_fraction·L, s = |twist_max[:d]|·dt_s."""
+    n_u = n_controls(dim)
+    if len(mpc.twist_max) not in (1, n_u):  # the MPC itself rejects this config with its own one-line error
+        raise ConfigError(f"mpc config: field 'twist_max': expected 1 or {n_u} values (one per control input), got {len(mpc.twist_max)}")
     lin = mpc.twist_max * dim if len(mpc.twist_max) == 1 else mpc.twist_max[:dim]
     s = math.hypot(*lin) * mpc.dt_s
     r = mpc.overstretch_fraction * fiber_length_m

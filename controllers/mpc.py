@@ -121,16 +121,22 @@ class QPParams:
     keepout_dir: Any  # m (d,) unit direction centre → gripper: the keep-out half-plane's normal
     keepout_radius: Any  # () the keep-out radius (m; hugely negative = inactive)
 
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The fields in the packing order."""
+        return tuple(f.name for f in fields(cls))
+
     @staticmethod
     def shapes(N: int, d: int, n_u: int) -> dict[str, tuple[int, ...]]:
-        """Each field's shape, in the packing order."""
+        """Each field's shape (a matrix is packed column-major)."""
         n_x = N * d
         return {"keypoints": (n_x,), "target": (n_x,), "f0": (n_x,), "jacobian": (n_x, n_u), "u_ref": (n_u,),
                 "u_prev": (n_u,), "weights": (N,), "gripper": (d,), "clip": (d,), "stretch_dir": (d,), "yaw_dev0": (),
                 "chord_grad": (2,), "yaw_limit": (), "keepout_centre": (d,), "keepout_dir": (d,), "keepout_radius": ()}
 
     def values(self) -> tuple:
-        return tuple(getattr(self, f.name) for f in fields(self))
+        """The fields' values in the packing order."""
+        return tuple(getattr(self, name) for name in self.names())
 
 
 def _broadcast(values: list[float], n: int, name: str) -> np.ndarray:
@@ -180,7 +186,7 @@ class LinearizedMPC:
         w, p0, clip, nvec = sym.weights, sym.gripper, sym.clip, sym.stretch_dir
         dev0, gchord, yaw_lim = sym.yaw_dev0, sym.chord_grad, sym.yaw_limit
         kcen, mvec, r_keep = sym.keepout_centre, sym.keepout_dir, sym.keepout_radius
-        self._param_sizes = [int(np.prod(shape)) for shape in shapes.values()]
+        self._param_sizes = [int(np.prod(shapes[name])) for name in QPParams.names()]  # the packing order
 
         U = ca.SX.sym("U", n_u, H)
         z = ca.vec(U)

@@ -1,6 +1,7 @@
 """Configs of the controllers: the linearised MPC and the twist → joint motion generator (SI units).
 
-Shipped values: configs/controllers/mpc.yaml and configs/controllers/motion.yaml.
+Shipped values: configs/controllers/mpc.yaml, motion.yaml, and the online model sources' settings
+online_learning.yaml and gnn_online_residual.yaml.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ class MPCConfig(StrictModel):
     accel_max: list[float] = Field(default=[0.4, 0.4, 3.0], description="|u_i(k) − u_i(k−1)| / dt bound (m/s², rad/s²)")
     workspace_min_m: list[float] = Field(default=[-0.65, 0.0], description="gripper position box, lower corner (d values, table frame, m)")
     workspace_max_m: list[float] = Field(default=[0.65, 0.65], description="gripper position box, upper corner (d values, table frame, m)")
-    overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="|gripper − clip| ≤ fraction · fiber length")
+    overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="|gripper − clip| ≤ fraction · fiber length, as the tangent half-plane along the current clip→gripper direction (re-linearised each tick): one tick of sideways motion at the bound reaches √(r² + (|v_max|·dt)²), which must stay below the loop's overstretch stop (checked when a trial is set up)")
     yaw_deviation_max_rad: float = Field(default=2.0, gt=0.0, le=3.1, description="|gripper yaw − clip→gripper chord direction| bound (rad), linearised; active when the caller passes the gripper yaw. Keeps the plan where the predictors were trained (their data: within ±1.2 rad synthetic, ±1.8 rad rig) and the wrist from winding up")
     min_height_m: float = Field(default=0.005, description="gripper height above the table (3D tasks only; inactive for d = 2)")
     cost_scale: float = Field(default=100.0, gt=0.0, description="the whole cost is multiplied by this inside the QP (numerical conditioning for OSQP's absolute tolerances; the reported cost is unscaled)")
@@ -62,6 +63,42 @@ class MPCConfig(StrictModel):
             raise ValueError("workspace_min_m and workspace_max_m must have the same length")
         if any(hi <= lo for lo, hi in zip(self.workspace_min_m, self.workspace_max_m)):
             raise ValueError("workspace_max_m must be > workspace_min_m in every axis")
+        return self
+
+
+def _positive(name: str, values: list[float]) -> None:
+    if not values or any(not v > 0 for v in values):
+        raise ValueError(f"{name}: expected one value per twist component (or one for all), every entry > 0")
+
+
+class OnlineLearningConfig(StrictModel):
+    """The "Online learning" baseline's model source (`controllers.jacobian_sources.OnlineJacobianSource`).
+
+    At the start it probes: each twist component in turn at +probe_twist for probe_ticks ticks, then −probe_twist as
+    long (2·n_u·probe_ticks ticks in all), and fits J by least squares; then Broyden-updates it every tick.
+    """
+
+    probe_twist: list[float] = Field(default=[0.02, 0.02, 0.2], description="probe amplitude per twist component (m/s, rad/s; one value for all or n_u values); also the Broyden scale that makes them commensurate")
+    probe_ticks: int = Field(default=2, ge=1, le=50, description="ticks per probe direction and sign")
+    gain: float = Field(default=0.3, gt=0.0, le=1.0, description="Broyden update step after probing")
+
+    @model_validator(mode="after")
+    def _check(self) -> "OnlineLearningConfig":
+        _positive("probe_twist", self.probe_twist)
+        return self
+
+
+class ResidualConfig(StrictModel):
+    """The "GNN + Online Residual" baseline's online correction ΔJ of the learned Jacobian (`ResidualSource`)."""
+
+    twist_scale: list[float] = Field(default=[0.02, 0.02, 0.2], description="per twist component (m/s, rad/s; one value for all or n_u values): makes them commensurate in the Broyden update")
+    gain: float = Field(default=0.1, gt=0.0, le=1.0, description="Broyden update step")
+    min_scaled_twist: float = Field(default=0.5, ge=0.0, description="ticks whose twist / twist_scale is smaller than this are not informative: no update")
+    max_ratio: float = Field(default=0.3, gt=0.0, description="‖ΔJ‖_F is kept ≤ max_ratio·‖J‖_F (unbounded it drifted on case4)")
+
+    @model_validator(mode="after")
+    def _check(self) -> "ResidualConfig":
+        _positive("twist_scale", self.twist_scale)
         return self
 
 

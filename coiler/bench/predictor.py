@@ -4,6 +4,8 @@ Times the scripted module's ``forward`` and ``predict_with_jacobian`` (the MPC's
 the numpy `Predictor` wrapper the loop uses (``--raw`` times the bare module calls on ready tensors).
 Targets (issue 4): forward ≤ 1 ms, forward + Jacobian ≤ 3 ms (medians). ``torch.set_num_threads(1)``:
 a second intra-op thread gave 30–300 ms spikes on this machine class.
+``--cpp BINARY`` also times the C++ example (examples/cpp, built with CMake) on the same input and model, so the
+C++ figures (``cpp_forward_ms_median``, ``cpp_jacobian_ms_median``) come from the same run and machine load.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--iterations", type=int, default=2000)
     parser.add_argument("--warmup", type=int, default=200)
     parser.add_argument("--raw", action="store_true", help="time the bare module on tensors instead of the numpy wrapper")
+    parser.add_argument("--cpp", type=Path, default=None, help="built examples/cpp coiler_predict binary: time it too")
 
 
 def _stats(ts: list[float]) -> tuple[float, float, float]:
@@ -64,7 +67,34 @@ def run(args: argparse.Namespace) -> dict:
             out[f"{name}_ms_median"] = round(med, 4)
             out[f"{name}_ms_p95"] = round(p95, 4)
             out[f"{name}_ms_max"] = round(mx, 4)
+    if args.cpp is not None:
+        out.update(_time_cpp(args.cpp, path, history, control, p.predict(history, control), args.iterations, args.warmup))
     out.update(model=str(path), threads=torch.get_num_threads(), iterations=args.iterations, raw=bool(args.raw),
                n_parameters=p.metadata.get("n_parameters"), forward_target_ms=1.0, jacobian_target_ms=3.0,
                forward_ok=out["forward_ms_median"] <= 1.0, jacobian_ok=out["jacobian_ms_median"] <= 3.0)
     return out
+
+
+def _time_cpp(binary: Path, model: Path, history, control, velocities, iterations: int, warmup: int) -> dict:
+    """Run the C++ example on the bench's input; its medians under ``cpp_*`` keys (and its outputs checked against ours)."""
+    import json
+    import subprocess
+    import tempfile
+
+    import numpy as np
+
+    from coiler.core.errors import DataError
+    from coiler.predictor.inputs_file import write_inputs
+
+    if not Path(binary).is_file():
+        raise DataError(f"{binary}: no such C++ binary (build examples/cpp with CMake first, see docs/predictor.md)")
+    with tempfile.TemporaryDirectory() as tmp:
+        inputs = write_inputs(Path(tmp) / "inputs.txt", history[None], control[None])
+        res = subprocess.run([str(binary), str(model), str(inputs), "--iterations", str(iterations), "--warmup", str(warmup)],
+                             capture_output=True, text=True)
+    if res.returncode != 0:
+        raise DataError(f"{binary}: exited with {res.returncode}: {res.stderr.strip()[:300]}")
+    cpp = json.loads(res.stdout.strip().splitlines()[-1])
+    return {"cpp_forward_ms_median": round(cpp["forward_ms_median"], 4), "cpp_jacobian_ms_median": round(cpp["jacobian_ms_median"], 4),
+            "cpp_threads": cpp["threads"],
+            "cpp_max_abs_diff_m_s": float(np.abs(np.asarray(cpp["cases"][0]["velocities_m_s"]) - np.ravel(velocities)).max())}

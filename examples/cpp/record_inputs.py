@@ -5,10 +5,7 @@
 
 Runs ``coiler run --task TASK --seed SEED --duration DURATION`` in a temporary runs folder and takes, at evenly spaced
 ticks, the perceived keypoints of the last m+1 ticks (oldest first) and the twist applied at the tick before — exactly
-the (history, control) the MPC linearises the predictor at. Format (see coiler_predict.cpp and docs/predictor.md)::
-
-    coiler-predictor-inputs 1 CASES M1 N D NU
-    <M1*N*D history values, oldest state first, keypoint, axis> <NU control values>     (one case per line)
+the (history, control) the MPC linearises the predictor at. The file format: `coiler.predictor.inputs_file`.
 """
 
 from __future__ import annotations
@@ -22,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coiler.predictor.inputs_file import write_inputs
+
 
 def record(task: str, seed: int, duration_s: float, cases: int, m: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """(histories (cases, m+1, N, d) m, controls (cases, n_u)) from a seeded trial's ticks.jsonl."""
@@ -34,26 +33,6 @@ def record(task: str, seed: int, duration_s: float, cases: int, m: int = 2) -> t
     tw = np.array([t["twist"] for t in ticks], float)
     picks = np.linspace(m + 1, len(ticks) - 1, cases).round().astype(int)
     return np.stack([kp[k - m:k + 1] for k in picks]), np.stack([tw[k - 1] for k in picks])
-
-
-def write_inputs(path: Path, histories: np.ndarray, controls: np.ndarray) -> None:
-    c, m1, n, d = histories.shape
-    lines = [f"coiler-predictor-inputs 1 {c} {m1} {n} {d} {controls.shape[1]}"]
-    for h, u in zip(histories, controls):
-        lines.append(" ".join(f"{v:.9g}" for v in np.concatenate([h.ravel(), u]).astype(np.float32)))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-
-
-def read_inputs(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Parse an inputs file back into float32 (histories, controls)."""
-    text = "\n".join(line.split("#", 1)[0] for line in Path(path).read_text(encoding="utf-8").splitlines())
-    tok = text.split()
-    if tok[:2] != ["coiler-predictor-inputs", "1"]:
-        raise ValueError(f"{path}: not a coiler-predictor-inputs 1 file")
-    c, m1, n, d, nu = (int(v) for v in tok[2:7])
-    vals = np.array(tok[7:], dtype=np.float32).reshape(c, m1 * n * d + nu)
-    return vals[:, : m1 * n * d].reshape(c, m1, n, d), vals[:, m1 * n * d:]
 
 
 def main() -> None:

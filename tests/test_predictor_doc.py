@@ -1,0 +1,59 @@
+"""docs/predictor.md stays true: its Python example runs against every shipped model, and its metadata table lists
+exactly the keys the shipped files carry."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+import torch
+
+from coiler.predictor.export import read_metadata
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "predictor.md"
+MODELS = sorted((ROOT / "coiler" / "models").glob("*.pt"))
+
+
+def _blocks(lang: str) -> list[str]:
+    return re.findall(rf"^```{lang}\n(.*?)^```", DOC.read_text(encoding="utf-8"), flags=re.S | re.M)
+
+
+def _section(title: str) -> str:
+    text = DOC.read_text(encoding="utf-8")
+    start = text.index(f"## {title}\n")
+    end = text.find("\n## ", start + 1)
+    return text[start:end]
+
+
+@pytest.mark.parametrize("model", MODELS, ids=[p.name for p in MODELS])
+def test_python_example_runs_on_shipped_model(model, monkeypatch, capsys):
+    (code,) = _blocks("python")
+    assert 'MODEL = "coiler/models/pignn_fiber_0p6.pt"' in code
+    monkeypatch.chdir(ROOT)
+    threads = torch.get_num_threads()
+    try:
+        exec(compile(code.replace("coiler/models/pignn_fiber_0p6.pt", str(model.relative_to(ROOT))), str(DOC), "exec"), {})
+    finally:
+        torch.set_num_threads(threads)
+    out = capsys.readouterr().out
+    assert "vx_m_s" in out
+
+
+def test_metadata_table_lists_every_key_of_the_shipped_files():
+    rows = [line for line in _section("Metadata").splitlines() if line.startswith("| `")]
+    documented = {key for row in rows for key in re.findall(r"`([a-z_A-Z0-9]+)`", row.split("|")[1])}
+    for model in MODELS:
+        assert documented == set(read_metadata(model)), model.name
+
+
+def test_control_layout_table_matches_shipped_planar_models():
+    meta = read_metadata(ROOT / "coiler" / "models" / "pignn_fiber_0p6.pt")
+    row = next(line for line in _section("Control layout per cell").splitlines() if line.startswith("| planar"))
+    (group,) = meta["control_layout"]
+    assert json.dumps({"node": group["node"], "inputs": group["inputs"], "kind": group["kind"]}) in row
+    assert json.dumps(meta["fixed_nodes"]) in row
+    assert all(name in row for name in meta["control_names"])
+    assert f"| {meta['d']} | {meta['n_u']} |" in row

@@ -47,6 +47,7 @@ class TrialOptions:
     calibration_path: Path | None = None
     command: str = ""
     progress: Callable[[TickRecord], None] | None = None
+    rerun: bool = False  # --rerun: record run.rrd (coiler.rerun_log, extra coiler[viz])
 
 
 def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, realtime: bool = True):
@@ -129,6 +130,9 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (FACTS.md; measured
     # here: 670 ms median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
     torch.set_num_threads(1)
+    if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing
+        from coiler.rerun_log import import_rerun
+        import_rerun()
     cfg = task.config
     n_u = 3 if cfg.dimension == 2 else 6
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_u, realtime=opts.realtime)
@@ -167,6 +171,10 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         video = None
         if opts.video:
             video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, sensor.camera.project)
+        rerun_log = None  # --rerun (coiler.rerun_log)
+        if opts.rerun:
+            from coiler.rerun_log import RRD_NAME, RerunTickLogger
+            rerun_log = RerunTickLogger(run_dir / RRD_NAME, cfg.target, sensor.camera.project, gripper_pose, recording_name=run_dir.name)
         hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
         tol = cfg.tolerance_m
 
@@ -183,6 +191,8 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
                 frame = rig.capture()
                 video.add(frame.rgb, rec.keypoints_m, rec.confidence, cfg.target,
                           f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
+            if rerun_log is not None:  # --rerun
+                rerun_log(rec, rig.capture().rgb)
             if opts.progress is not None:
                 opts.progress(rec)
 
@@ -191,6 +201,8 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         if video is not None:
             video.close()
         summary = _summarise(task, opts, result, run_dir, ctrl_info, rig, curvature)
+        if rerun_log is not None:  # --rerun
+            summary["rerun_path"] = str(rerun_log.close())
         write_ticks(run_dir / "ticks.jsonl", result.ticks)
         write_summary(run_dir / "summary.json", summary)
         if result.ticks:

@@ -18,6 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="trial seed (fiber parameters, initial layout jitter)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks by the wall clock (as on a real cell)")
     parser.add_argument("--video", action="store_true", help="write video.mp4 of the annotated camera")
+    parser.add_argument("--rerun", action="store_true", help="record run.rrd for the Rerun viewer (extra coiler[viz]; open with coiler view)")
     parser.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: the task's time limit)")
     parser.add_argument("--model", type=Path, default=None, help="TorchScript predictor (default: the shipped model for the fiber)")
     parser.add_argument("--calibration", type=Path, default=None, help="camera calibration file (default: calibrate and cache)")
@@ -40,7 +41,7 @@ def run(args: argparse.Namespace) -> dict:
     opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
                         runs_root=args.runs, duration_s=args.duration, model_path=args.model,
                         calibration_path=args.calibration, command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-                        progress=_progress)
+                        progress=_progress, rerun=args.rerun)
     print(f"task {task.name} ({task.fiber.name}), controller {args.controller}, seed {args.seed}", file=sys.stderr)
     s = run_trial(task, opts)
     t = "never" if s["task_time_s"] is None else f"{s['task_time_s']:.1f} s"
@@ -50,4 +51,6 @@ def run(args: argparse.Namespace) -> dict:
     out = {k: s[k] for k in keys}
     out.update({"reason": s["reason"], "final_shape_error_cm": s["final_shape_error_cm"], "wall_time_s": s["wall_time_s"],
                 "sim_time_s": s["sim_time_s"]})
+    if "rerun_path" in s:  # --rerun
+        out["rerun_path"] = s["rerun_path"]
     return out

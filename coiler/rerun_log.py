@@ -17,6 +17,7 @@ Timelines: ``tick`` (sequence k) and ``sim_time`` (the tick's time, s). Entities
 | ``twist/<name>`` | Scalars | the commanded twist per input (vx_m_s, vy_m_s, wz_rad_s for planar cells) |
 | ``metrics/shape_error_cm``, ``metrics/e_p_cm2`` | Scalars | against the ground truth (evaluation only) |
 | ``status/controller``, ``status/sensor``, ``status/events`` | TextLog | per-tick statuses (WARN when not ok), events |
+| ``controller/<key>`` | TextLog / Scalars | the controller's diagnostics (MPC: ``mpc_status``, ``iterations``, ``cost``) |
 | ``timings/<stage>_ms`` | Scalars | every stage timing of the tick and ``compute`` |
 """
 
@@ -114,6 +115,11 @@ class RerunTickLogger:
         log("status/sensor", rr.TextLog(rec.sensor_status, level="INFO" if rec.sensor_status == "ok" else "WARN"))
         if rec.events:
             log("status/events", rr.TextLog(", ".join(rec.events), level="WARN"))
+        for key, value in rec.controller_info.items():  # e.g. the MPC's mpc_status, iterations, cost
+            if isinstance(value, str):
+                log(f"controller/{key}", rr.TextLog(value))
+            elif isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+                log(f"controller/{key}", rr.Scalars(float(value)))
         for stage, ms in {**rec.timings_ms, "compute": rec.compute_ms}.items():
             log(f"timings/{stage.removesuffix('_ms')}_ms", rr.Scalars(float(ms)))
         self.ticks += 1

@@ -18,7 +18,7 @@ PER_TICK = {
     "/table/keypoints/perceived", "/table/keypoints/true", "/table/gripper", "/table/gripper_measured", "/table/twist",
     "/twist/vx_m_s", "/twist/vy_m_s", "/twist/wz_rad_s", "/metrics/shape_error_cm", "/metrics/e_p_cm2",
     "/status/controller", "/status/sensor", "/timings/render_ms", "/timings/perceive_ms", "/timings/control_ms",
-    "/timings/motion_ms", "/timings/physics_ms", "/timings/ctrl_predict_ms", "/timings/ctrl_plan_ms", "/timings/compute_ms",
+    "/controller/mpc_status", "/controller/iterations", "/controller/cost", "/timings/motion_ms", "/timings/physics_ms", "/timings/ctrl_predict_ms", "/timings/ctrl_plan_ms", "/timings/compute_ms",
 }
 STATIC = {"/table", "/table/keypoints/target"}
 

@@ -100,11 +100,16 @@ int run(int argc, char** argv) {
   if (argc < 3) throw BadInput("usage: coiler_predict MODEL.pt INPUTS.txt [--iterations N] [--warmup N]");
   std::string model_path = argv[1], input_path = argv[2];
   int iterations = 1000, warmup = 100;
-  for (int a = 3; a + 1 < argc; a += 2) {
+  for (int a = 3; a < argc; a += 2) {
     std::string opt = argv[a];
-    if (opt == "--iterations") iterations = std::stoi(argv[a + 1]);
-    else if (opt == "--warmup") warmup = std::stoi(argv[a + 1]);
-    else throw BadInput("unknown option " + opt);
+    if (opt != "--iterations" && opt != "--warmup") throw BadInput("unknown option " + opt);
+    int value = -1;
+    try {
+      value = a + 1 < argc ? std::stoi(argv[a + 1]) : -1;
+    } catch (const std::exception&) {
+    }
+    if (value < 0) throw BadInput(opt + " needs a whole number >= 0");
+    (opt == "--iterations" ? iterations : warmup) = value;
   }
   // One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores.
   at::set_num_threads(1);

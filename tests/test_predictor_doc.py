@@ -57,3 +57,31 @@ def test_control_layout_table_matches_shipped_planar_models():
     assert json.dumps(meta["fixed_nodes"]) in row
     assert all(name in row for name in meta["control_names"])
     assert f"| {meta['d']} | {meta['n_u']} |" in row
+
+
+def test_refusals_and_dtypes_are_as_documented():
+    """The 'What a model refuses' and dtype paragraphs, checked on the bare TorchScript module."""
+    from coiler.predictor.export import quiet_jit
+
+    with quiet_jit():
+        module = torch.jit.load(str(ROOT / "coiler" / "models" / "pignn_fiber_0p6.pt")).eval()
+    meta = json.loads(module.metadata_json)
+    m1, N, d, n_u = meta["m"] + 1, meta["N"], meta["d"], meta["n_u"]
+    h = 0.3 * torch.rand(m1, N, d, generator=torch.Generator().manual_seed(0))
+    u = torch.tensor([0.02, -0.01, 0.1])
+    with torch.no_grad():
+        for bad_h, bad_u, fragment in ((torch.zeros(m1 + 1, N, d), u, "history must have shape"),
+                                       (h.transpose(1, 2), u, "history must have shape"),
+                                       (h, torch.zeros(n_u + 1), "control must have shape"),
+                                       (h, u.view(1, n_u), "control must have shape")):
+            for method in (module.forward, module.predict_with_jacobian, module.step):
+                with pytest.raises(torch.jit.Error, match=fragment):
+                    method(bad_h, bad_u)
+        v32, J32 = module.predict_with_jacobian(h, u)
+        v64, J64 = module.predict_with_jacobian(h.double(), u.double())
+        assert v64.dtype == torch.float32 and torch.equal(v64, v32) and torch.equal(J64, J32)
+        h_nan = h.clone()
+        h_nan[-1, 5, 0] = float("nan")
+        v_nan, J_nan = module.predict_with_jacobian(h_nan, u)
+        assert torch.isnan(v_nan).all() and torch.isnan(J_nan).all()  # not refused: NaN everywhere, fixed rows included
+        assert torch.all(v32[meta["fixed_nodes"]] == 0) and torch.all(J32.view(N, d, n_u)[meta["fixed_nodes"]] == 0)

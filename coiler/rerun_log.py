@@ -2,6 +2,9 @@
 
 Optional: needs the ``viz`` extra (``pip install -e '.[viz]'``, rerun-sdk); without it, building the logger is a one-line
 `DataError` naming the extra. Open the file with ``coiler view RUN_DIR`` (or ``rerun RUN_DIR/run.rrd``).
+Cost (measured, case1 5 s, 2-core machine under load): 20-55 ms of wall time per tick (one more camera render and a
+JPEG), outside the loop's measured compute, like ``--video``; with ``--realtime`` that can cause overruns. About 25 kB per
+tick on disk (JPEG quality 85). Lockstep results are unchanged (same ticks.jsonl with and without it).
 
 Timelines: ``tick`` (sequence k) and ``sim_time`` (the tick's time, s). Entities (SI units, table frame unless stated):
 

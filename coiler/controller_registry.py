@@ -11,6 +11,8 @@ A name of the form ``package.module:Attr`` is imported instead of looked up: ``A
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -177,6 +179,19 @@ def names_help() -> str:
     return ", ".join(CONTROLLERS) + ", or package.module:Factory"
 
 
+def _import_from_cwd(module_name: str):
+    """Import ``module_name`` as ``python -m`` would: the current directory first, then the usual path."""
+    cwd = os.getcwd()
+    added = cwd not in sys.path
+    if added:
+        sys.path.insert(0, cwd)
+    try:
+        return importlib.import_module(module_name)
+    finally:
+        if added:
+            sys.path.remove(cwd)
+
+
 def resolve(name: str) -> Factory:
     """The factory for a registered name or a ``package.module:Attr`` import path; else a one-line `UnknownNameError`."""
     entry = CONTROLLERS.get(name)
@@ -186,7 +201,7 @@ def resolve(name: str) -> Factory:
         raise UnknownNameError(f"unknown controller '{name}': expected one of {names_help()}")
     module_name, _, attr = name.partition(":")
     try:
-        module = importlib.import_module(module_name)
+        module = _import_from_cwd(module_name)
     except ImportError as err:
         raise UnknownNameError(f"controller '{name}': cannot import module '{module_name}' ({err})") from None
     factory = getattr(module, attr, None) if attr else None

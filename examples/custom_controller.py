@@ -7,6 +7,12 @@ the speed (uniformly, keeping the direction) and drop any outward motion near fu
 numpy, torch and coiler's plain data types (the `coiler.core.interfaces.Controller` protocol: reset / step, plus
 ``history_len``, the states of perceived history it needs).
 
+Plug it into coiler's loop, beside the paper's methods on the same tasks and seeds, through the factory `make` (from the
+repository root, so that ``examples`` is importable)::
+
+    coiler run --task case1 --controller examples.custom_controller:make
+    coiler trials --tasks case1 --controllers pignn,examples.custom_controller:make --seeds 3
+
 Measured in coiler's loop (tests/test_custom_controller.py wiring, lockstep, the shipped pignn models): case1 seeds 0-2,
 shape error 9.1-10.1 cm -> 0.38-0.49 cm after 10 s, below 1 cm between 6 and 8 s; case4 seed 0, 20.2 -> 0.20 cm after
 30 s, below 1 cm between 14 and 16 s. (The MPC, README Table 2: 1 cm after 5.1 s / 9.2 s, task error 0.24 / 0.33 cm.)
@@ -67,3 +73,11 @@ class JacobianStepController:
             u[lin] -= (u[lin] @ r) / (r @ r) * r
         return ControlDecision(u, "ok", {"predict_ms": (t1 - t0) * 1e3, "plan_ms": (time.perf_counter() - t1) * 1e3,
                                          "rms_keypoint_error_m": float(np.linalg.norm(e) / np.sqrt(len(e) / self.d))})
+
+
+def make(ctx) -> JacobianStepController:
+    """coiler's controller factory (``--controller examples.custom_controller:make``): the shipped pignn model of the
+    task's fiber, or the user's ``--model``. ``ctx`` is a `coiler.controller_registry.ControllerContext`."""
+    from coiler.predictor import default_model_path
+
+    return JacobianStepController(ctx.model_path or default_model_path(ctx.task.fiber.name, "pignn"))

@@ -37,6 +37,16 @@ def _clean_env(**extra: str) -> dict[str, str]:
     return env
 
 
+def _build_backend_flags() -> list[str]:
+    """Build with this environment's setuptools when it can write wheels itself (>= 70.1; offline, fast), else let pip
+    install the backend pyproject.toml asks for."""
+    try:
+        import setuptools.command.bdist_wheel  # noqa: F401
+    except ImportError:
+        return []
+    return ["--no-build-isolation", "--no-index"]
+
+
 def _copy_sources(dest: Path) -> None:
     """The files a build needs (a copy, so the build leaves no build/ or egg-info in the checkout)."""
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
@@ -75,8 +85,8 @@ def installed(tmp_path_factory):
     src = base / "src"
     _copy_sources(src)
     dist = base / "dist"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "--no-index",
-                    "-w", str(dist), str(src)], check=True, cwd=base, env=_clean_env())
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", *_build_backend_flags(), "-w", str(dist), str(src)],
+                   check=True, cwd=base, env=_clean_env())
     wheels = list(dist.glob("coiler-*.whl"))
     assert len(wheels) == 1, wheels
     env_dir = base / "venv"

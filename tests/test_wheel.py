@@ -31,10 +31,9 @@ NOT_SHIPPED_SUFFIXES = (".md",)
 pytestmark = pytest.mark.wheel
 
 
-def _clean_env(**extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "COILER_CONFIGS", "PYTHONHOME", "VIRTUAL_ENV")}
-    env.update(extra)
-    return env
+def _clean_env() -> dict[str, str]:
+    """This environment without what would point Python or coiler at the checkout."""
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "COILER_CONFIGS", "PYTHONHOME", "VIRTUAL_ENV")}
 
 
 def _build_backend_flags() -> list[str]:

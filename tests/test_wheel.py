@@ -31,10 +31,19 @@ NOT_SHIPPED_SUFFIXES = (".md",)
 pytestmark = pytest.mark.wheel
 
 
-def _clean_env(**extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "COILER_CONFIGS", "PYTHONHOME", "VIRTUAL_ENV")}
-    env.update(extra)
-    return env
+def _clean_env() -> dict[str, str]:
+    """This environment without what would point Python or coiler at the checkout."""
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "COILER_CONFIGS", "PYTHONHOME", "VIRTUAL_ENV")}
+
+
+def _build_backend_flags() -> list[str]:
+    """Build with this environment's setuptools when it can write wheels itself (>= 70.1; offline, fast), else let pip
+    install the backend pyproject.toml asks for."""
+    try:
+        import setuptools.command.bdist_wheel  # noqa: F401
+    except ImportError:
+        return []
+    return ["--no-build-isolation", "--no-index"]
 
 
 def _copy_sources(dest: Path) -> None:
@@ -75,8 +84,8 @@ def installed(tmp_path_factory):
     src = base / "src"
     _copy_sources(src)
     dist = base / "dist"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "--no-index",
-                    "-w", str(dist), str(src)], check=True, cwd=base, env=_clean_env())
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", *_build_backend_flags(), "-w", str(dist), str(src)],
+                   check=True, cwd=base, env=_clean_env())
     wheels = list(dist.glob("coiler-*.whl"))
     assert len(wheels) == 1, wheels
     env_dir = base / "venv"

@@ -4,17 +4,33 @@ Aggregates per (task, controller), as in the paper's Tables 1-2: successes / tri
 task time (s). The paper does not say whether the averages cover failed trials; we report the task error over all trials
 (``task_error_cm_mean``) and over successful ones (``task_error_cm_mean_success``), and the task time over the trials that
 reached the tolerance (``task_time_s_mean``), with how many those were.
+
+A batch lives in a folder (see `coiler.result_store` for its layout): each finished trial's record is written as it
+finishes, a rerun of the same command resumes (only trials without a valid record run), and the table is rebuilt from
+the records at any time (`coiler report DIR`).
 """
 
 from __future__ import annotations
 
+import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from coiler.tasks import load_task
+import coiler
+from coiler.cache import atomic_write_text
+from coiler.core.errors import DataError
+from coiler.parallel import Runner
+from coiler.report import to_json
+from coiler.result_store import KeyMaker, ResultStore, TrialKey
+from coiler.tasks import Task, load_task
 from coiler.trial import TrialOptions, run_trial
+
+MANIFEST_FORMAT = "coiler.batch"
+TRIAL_FIELDS = ("task", "controller", "seed", "success", "reason", "task_error_cm", "task_time_s", "tick_compute_ms_p99",
+                "overruns", "wall_time_s", "sim_time_s", "run_dir")
 
 
 def _mean(values: list) -> float | None:
@@ -41,28 +57,137 @@ def aggregate(summaries: list[dict]) -> dict:
     }
 
 
-def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], runs_root: Path, video: bool = False) -> dict:
-    """Run every (task, controller, seed); returns {"table": {task: {controller: row}}, "trials": [...]}."""
-    loaded = [load_task(t) for t in tasks]  # fail on a bad name before any trial runs
-    table: dict = {}
-    trials: list[dict] = []
-    total = len(loaded) * len(controllers) * len(seeds)
-    i = 0
-    for task in loaded:
-        for ctrl in controllers:
-            rows = []
-            for seed in seeds:
-                i += 1
-                s = run_trial(task, TrialOptions(controller=ctrl, seed=seed, runs_root=runs_root, video=video,
-                                                 command=f"batch {task.name} {ctrl} seed {seed}"))
+@dataclass(frozen=True)
+class TrialJob:
+    """One trial of a batch, as sent to a worker."""
+
+    task: Task
+    controller: str
+    seed: int
+    duration_s: float | None
+    runs_root: Path
+    key: str
+
+
+def run_trial_job(job: TrialJob) -> dict:
+    """Run one batch trial (in whatever process the backend chose); returns its summary."""
+    return run_trial(job.task, TrialOptions(controller=job.controller, seed=job.seed, runs_root=job.runs_root,
+                                            duration_s=job.duration_s,
+                                            command=f"batch {job.task.name} {job.controller} seed {job.seed} (key {job.key})"))
+
+
+def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], duration_s: float | None = None) -> list[tuple[TrialKey, Task]]:
+    """Every (task, controller, seed) in table order with its key; a bad task or controller fails here, before any trial."""
+    loaded = [load_task(t) for t in tasks]
+    keys = KeyMaker()
+    return [(keys(task, ctrl, seed, duration_s), task) for task in loaded for ctrl in controllers for seed in seeds]
+
+
+def write_manifest(out: Path, plan: list[tuple[TrialKey, Task]], command: str = "") -> Path:
+    """``out/batch.json``: the grid `coiler report` tabulates (the last `coiler trials` on the folder)."""
+    doc = {"format": MANIFEST_FORMAT, "version": 1, "command": command, "coiler_version": coiler.__version__,
+           "trials": [{"task": k.task, "controller": k.controller, "seed": k.seed, "key": k.key} for k, _ in plan]}
+    return atomic_write_text(out / "batch.json", json.dumps(doc, indent=1) + "\n")
+
+
+def _tally_text(tally: dict) -> str:
+    return " ".join(f"{c} {ok}/{n}" for c, (ok, n) in tally.items())
+
+
+def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: Path, workers: int = 1,
+              backend: str = "local", address: str | None = None, duration_s: float | None = None,
+              command: str = "", progress: bool = True) -> dict:
+    """Run every (task, controller, seed) not yet finished in ``out``; write records and the table; return the table.
+
+    Finished trials (valid records under ``out/records``) are reused; the others run on ``workers`` local processes or
+    Ray, each record written as its trial finishes. The table files are (re)written at the end, also after an interrupt
+    or a failed trial (then from what finished) before the exception propagates. Returns `build_table`'s dict plus
+    ``trials_run`` and ``trials_reused``.
+    """
+    from tqdm import tqdm
+
+    out = Path(out)
+    plan = plan_batch(tasks, controllers, seeds, duration_s)
+    store = ResultStore(out)
+    write_manifest(out, plan, command)
+    todo = [(k, t) for k, t in plan if store.read(k.key) is None]
+    reused = len(plan) - len(todo)
+    tally: dict = {c: [0, 0] for c in controllers}
+    for k, _ in plan:
+        s = store.read(k.key)
+        if s is not None:
+            tally[k.controller][0] += bool(s["success"])
+            tally[k.controller][1] += 1
+    runs_root = out / "runs"
+    jobs = [TrialJob(t, k.controller, k.seed, k.duration_s, runs_root, k.key) for k, t in todo]
+    bar = tqdm(total=len(plan), initial=reused, desc="trials", unit="trial", file=sys.stderr, disable=not progress,
+               dynamic_ncols=True, smoothing=0.1)
+    bar.set_postfix_str(_tally_text(tally))
+    if reused:
+        bar.write(f"{out}: {reused} of {len(plan)} trials already finished, reusing their records", file=sys.stderr)
+    ran = 0
+    try:
+        with Runner(workers, backend, address) as runner:
+            for i, s in runner.run(run_trial_job, jobs):
+                key = todo[i][0]
+                store.write(key, s)
+                ran += 1
+                tally[key.controller][0] += bool(s["success"])
+                tally[key.controller][1] += 1
                 t = "-" if s["task_time_s"] is None else f"{s['task_time_s']:.1f}s"
-                print(f"[{i}/{total}] {task.name} {ctrl:20s} seed {seed}: {'ok  ' if s['success'] else 'FAIL'} "
-                      f"error {s['task_error_cm']:.2f} cm, time {t} ({s['reason']})", file=sys.stderr, flush=True)
-                rows.append(s)
-                trials.append({k: s[k] for k in ("task", "controller", "seed", "success", "reason", "task_error_cm",
-                                                  "task_time_s", "tick_compute_ms_p99", "overruns", "wall_time_s", "sim_time_s", "run_dir")})
-            table.setdefault(task.name, {})[ctrl] = aggregate(rows)
-    return {"table": table, "trials": trials}
+                bar.write(f"{s['task']} {s['controller']:20s} seed {s['seed']}: {'ok  ' if s['success'] else 'FAIL'} "
+                          f"error {s['task_error_cm']:.2f} cm, time {t} ({s['reason']})", file=sys.stderr)
+                bar.set_postfix_str(_tally_text(tally))
+                bar.update(1)
+    finally:
+        bar.close()
+        result = write_table(out)
+    result.update({"trials_run": ran, "trials_reused": reused})
+    return result
+
+
+def build_table(out: Path) -> dict:
+    """The table of the finished trials of the grid in ``out/batch.json`` (all records if there is none), in grid order."""
+    out = Path(out)
+    store = ResultStore(out)
+    manifest = out / "batch.json"
+    if manifest.is_file():
+        try:
+            doc = json.loads(manifest.read_text(encoding="utf-8"))
+            planned = [(t["task"], t["controller"], int(t["seed"]), t["key"]) for t in doc["trials"]]
+        except (ValueError, KeyError, TypeError) as err:
+            raise DataError(f"{manifest}: not a batch manifest ({err})") from None
+    elif store.records.is_dir():
+        planned = []
+        for key in store.keys():
+            s = store.read(key)
+            planned.append((s["task"], s["controller"], int(s["seed"]), key))
+        planned.sort(key=lambda p: (p[0], p[1], p[2]))
+    else:
+        raise DataError(f"{out}: not a batch folder (no batch.json, no records/): expected the --out of `coiler trials`")
+    rows: dict = {}
+    trials: list[dict] = []
+    for task, ctrl, _seed, key in planned:
+        s = store.read(key)
+        rows.setdefault(task, {}).setdefault(ctrl, [])
+        if s is not None:
+            rows[task][ctrl].append(s)
+            trials.append({k: s.get(k) for k in TRIAL_FIELDS})
+    table = {task: {ctrl: aggregate(ss) for ctrl, ss in by_ctrl.items() if ss} for task, by_ctrl in rows.items()}
+    table = {task: r for task, r in table.items() if r}
+    return {"table": table, "trials": trials, "trials_finished": len(trials), "trials_planned": len(planned),
+            "complete": len(trials) == len(planned), "batch_dir": str(out)}
+
+
+def write_table(out: Path) -> dict:
+    """Rebuild ``table.json``, ``table.md`` and ``table.png`` in ``out`` from its finished records; returns the table."""
+    from coiler.batch_plot import plot_table
+
+    result = build_table(out)
+    atomic_write_text(Path(out) / "table.json", to_json(result) + "\n")
+    atomic_write_text(Path(out) / "table.md", format_markdown(result))
+    plot_table(result, Path(out) / "table.png")
+    return result
 
 
 def format_table(table: dict) -> str:
@@ -76,3 +201,19 @@ def format_table(table: dict) -> str:
             t = "-" if r["task_time_s_mean"] is None else f"{r['task_time_s_mean']:.2f}"
             lines.append(f"{'':7s}{ctrl:22s} {r['success_rate']:>8s} {e_all + ' / ' + e_ok:>24s} {t:>8s}")
     return "\n".join(lines)
+
+
+def format_markdown(result: dict) -> str:
+    """The table as Markdown: one row per (task, controller), and how much of the grid is finished."""
+    lines = [f"Trials finished: {result['trials_finished']} of {result['trials_planned']}", "",
+             "| task | controller | successes | task error cm (all) | task error cm (successful) | task time s |",
+             "|---|---|---|---|---|---|"]
+
+    def f(v, nd):
+        return "–" if v is None else f"{v:.{nd}f}"
+
+    for task, rows in result["table"].items():
+        for ctrl, r in rows.items():
+            lines.append(f"| {task} | {ctrl} | {r['success_rate']} | {f(r['task_error_cm_mean'], 3)} | "
+                         f"{f(r['task_error_cm_mean_success'], 3)} | {f(r['task_time_s_mean'], 2)} |")
+    return "\n".join(lines) + "\n"

@@ -21,6 +21,7 @@ from coiler.report import emit
 COMMANDS: list[tuple[str, str, str]] = [
     ("run", "coiler.commands.run", "run one headless coiling trial on a task"),
     ("trials", "coiler.commands.trials", "run a batch of seeded trials: ours beside every baseline"),
+    ("report", "coiler.commands.report", "rebuild a batch folder's table from its finished trials"),
     ("validate", "coiler.commands.validate", "validate the rig's fiber physics against analytic references"),
     ("demo", "coiler.commands.demo", "a short rig demo: the arm drags the fiber, frames and a plot are written"),
     ("calibrate", "coiler.commands.calibrate", "estimate the camera pose from a calibration board image"),
@@ -37,6 +38,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("predictor", "coiler.bench.predictor", "TorchScript predictor forward / Jacobian latency"),
     ("mpc", "coiler.bench.mpc", "MPC solve time"),
     ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
+    ("trials", "coiler.bench.trials", "batch wall time with 1 and 2 workers, and a SIGKILL + resume"),
 ]
 
 

@@ -1,19 +1,24 @@
 """Camera calibration on the simulated cell: board images → camera pose, its check against the rendered pose, and a cache.
 
 As on a real cell, the pose is estimated from images of a ChArUco board laid on the table (never read from the
-simulator). The result is cached under ``<runs_root>/calibration/<hash>.json``, the hash covering the camera config and
-the calibration settings, so a changed camera is recalibrated. The rig must be reset again after calibrating.
+simulator). The result is cached in the user-level cache (``$COILER_CACHE``, see `coiler.cache`) as
+``calibration/camera_<hash>.json``, the hash covering the camera config and the calibration settings: every batch, run and
+collection with the same camera shares one file, and a changed camera is recalibrated. The file is written atomically, so
+parallel workers that calibrate at the same time never read a half-written one. The rig must be reset again after calibrating.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from coiler.cache import TMP_SUFFIX, cache_dir
 from perception.calibration import CalibrationResult, estimate_camera_pose, save_calibration
 from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
 from perception.config import PerceptionConfig, load_perception_config
@@ -34,16 +39,29 @@ def pose_error(result: CalibrationResult, camera_config) -> tuple[float, float]:
     return (float(np.linalg.norm(result.pose.centre_m - truth.centre_m) * 1e3), rotation_angle_deg(result.pose.rotation_tc, truth.rotation_tc))
 
 
-def ensure_calibration(rig, runs_root: Path) -> Path:
-    """Path of a calibration file valid for this rig's camera; calibrates (and caches) when there is none."""
+def calibration_cache_path(camera_config, cache_root: Path | None = None) -> Path:
+    """Where the calibration for ``camera_config`` is cached (under ``cache_root``, default `coiler.cache.cache_dir`)."""
     cfg = load_perception_config(None)
-    key = json.dumps([rig.camera_config.model_dump(mode="json"), cfg.calibration.model_dump(mode="json")], sort_keys=True)
+    key = json.dumps([camera_config.model_dump(mode="json"), cfg.calibration.model_dump(mode="json")], sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:12]
-    path = Path(runs_root) / "calibration" / f"camera_{digest}.json"
+    return Path(cache_root if cache_root is not None else cache_dir()) / "calibration" / f"camera_{digest}.json"
+
+
+def ensure_calibration(rig, cache_root: Path | None = None) -> Path:
+    """Path of a calibration file valid for this rig's camera; calibrates (and caches, atomically) when there is none."""
+    path = calibration_cache_path(rig.camera_config, cache_root)
     if not path.is_file():
         print(f"calibrating the camera from ChArUco board images -> {path}", file=sys.stderr)
         rig.reset(0)
-        result, _ = calibrate_rig(rig, cfg)
-        save_calibration(path, result, command="coiler run (automatic calibration)")
+        result, _ = calibrate_rig(rig, load_perception_config(None))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
+        os.close(fd)
+        try:
+            save_calibration(tmp, result, command="coiler (automatic calibration)")
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
         print(f"  reprojection error {result.reprojection_rms_px:.3f} px over {result.n_corners} corners", file=sys.stderr)
     return path

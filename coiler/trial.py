@@ -144,7 +144,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     try:
         from coiler.rig_calibration import ensure_calibration
 
-        calib_path = opts.calibration_path or ensure_calibration(rig, opts.runs_root)
+        calib_path = opts.calibration_path or ensure_calibration(rig)
         rig.reset(opts.seed)
         clip = np.asarray(rig_cfg.clip_position_m, float)
         sensor = MarkerSensor.from_files(calib_path, task.fiber, clip, camera=rig.camera_config,

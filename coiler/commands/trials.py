@@ -1,15 +1,21 @@
-"""`coiler trials`: the paper's tables — every controller on the same tasks and seeds (headless, lockstep)."""
+"""`coiler trials`: the paper's tables — every controller on the same tasks and seeds (headless, lockstep).
+
+Resumable and parallel: finished trials are kept as records in the batch folder (``--out``; see `coiler.result_store`),
+a rerun of the same command on the same folder runs only what is missing, and trials run on ``--workers`` local
+processes or as Ray tasks (``--backend ray``).
+"""
 
 from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
+import shlex
 import sys
 from pathlib import Path
 
 from coiler.batch import format_table, run_batch
 from coiler.core.errors import ConfigError
+from coiler.parallel import BACKENDS, default_workers
 from coiler.trial import CONTROLLERS
 
 
@@ -17,7 +23,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", default="case1,case4", help="comma-separated task names or paths (Table 2: case1,case4)")
     parser.add_argument("--controllers", default="all", help=f"comma-separated, or 'all' ({', '.join(CONTROLLERS)})")
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per (task, controller) (the paper: 10)")
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder for run folders")
+    parser.add_argument("--duration", type=float, default=None, help="simulated seconds per trial (default: the task's time limit)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="batch folder: records, run folders, table; rerunning on it resumes (default: a new runs/trials_<UTC time>)")
+    parser.add_argument("--runs", type=Path, default=Path("runs"), help="parent of the default --out folder")
+    parser.add_argument("--workers", type=int, default=None, help=f"parallel trials, one thread each (default: the cores, {default_workers()})")
+    parser.add_argument("--backend", choices=BACKENDS, default="local", help="local processes, or Ray tasks (pip install 'coiler[ray]')")
+    parser.add_argument("--address", default=None, help="with --backend ray: the cluster to join (default: start a local one)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
 
@@ -32,9 +45,18 @@ def run(args: argparse.Namespace) -> dict:
         raise ConfigError(f"--controllers: unknown controller '{unknown[0]}': expected one of {', '.join(CONTROLLERS)}")
     if args.seeds < 1:
         raise ConfigError(f"--seeds: expected a positive number of seeds, got {args.seeds}")
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
-    root = args.runs / f"trials_{stamp}"
-    result = run_batch(_split(args.tasks), controllers, list(range(args.seeds)), root)
-    (root / "table.json").write_text(json.dumps(result, indent=2))
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration: expected a positive number of seconds, got {args.duration}")
+    workers = default_workers() if args.workers is None else args.workers
+    out = args.out
+    if out is None:
+        out = args.runs / f"trials_{_dt.datetime.now(_dt.timezone.utc).strftime('%Y%m%dT%H%M%S')}"
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out: {out} is a file, expected a batch folder")
+    result = run_batch(_split(args.tasks), controllers, list(range(args.seeds)), out, workers=workers, backend=args.backend,
+                       address=args.address, duration_s=args.duration, progress=not args.no_progress,
+                       command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
     print(format_table(result["table"]), file=sys.stderr)
-    return {"table": result["table"], "batch_dir": str(root)}
+    return {"table": result["table"], "batch_dir": str(out), "trials_run": result["trials_run"],
+            "trials_reused": result["trials_reused"], "trials_finished": result["trials_finished"],
+            "trials_planned": result["trials_planned"], "workers": workers, "backend": args.backend}

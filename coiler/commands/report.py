@@ -1,0 +1,29 @@
+"""`coiler report DIR`: rebuild a batch folder's table (table.json, table.md, table.png) from its finished trial records.
+
+Works on a batch that is still running, was interrupted or killed: it tabulates whatever is finished.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from coiler.batch import format_table, write_table
+from coiler.core.errors import DataError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dir", type=Path, help="batch folder (the --out of `coiler trials`)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
+
+
+def run(args: argparse.Namespace) -> dict:
+    if not args.dir.is_dir():
+        raise DataError(f"{args.dir}: batch folder not found")
+    result = write_table(args.dir)
+    print(format_table(result["table"]), file=sys.stderr)
+    print(f"{result['trials_finished']} of {result['trials_planned']} trials finished; wrote "
+          f"{', '.join(str(args.dir / n) for n in ('table.json', 'table.md', 'table.png'))}", file=sys.stderr)
+    return {"table": result["table"], "batch_dir": str(args.dir), "trials_finished": result["trials_finished"],
+            "trials_planned": result["trials_planned"], "complete": result["complete"]}

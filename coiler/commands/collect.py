@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from coiler.core.errors import DataError
+from coiler.core.errors import ConfigError, DataError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,8 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--perception", choices=["camera", "noise"], default="camera",
                         help="rig keypoints: the camera + MarkerSensor, or truth + --noise-m Gaussian noise")
     parser.add_argument("--calibration", type=Path, default=None,
-                        help="camera calibration file for --perception camera (default: calibrate once, cached under --runs)")
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder of the calibration cache")
+                        help="camera calibration file for --perception camera (default: calibrate once, cached in $COILER_CACHE)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="--source rig: record trajectories in N processes (default: the cores); the dataset is the same for any N")
     parser.add_argument("--noise-m", type=float, default=5e-4, help="std of the keypoint noise added to the truth (m)")
     parser.add_argument("--no-randomize", action="store_true", help="do not randomise friction/stiffness/damping per trajectory")
     parser.add_argument("--stiffness-scale", type=float, default=1.0, help="multiply the fiber's E (for an 'untrained fiber')")
@@ -64,7 +65,16 @@ def _npz(args) -> tuple:
 
 
 def _command() -> str:
-    return "coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    """The command line as recorded in the dataset, without --workers (which does not change the data)."""
+    argv, out, skip = sys.argv[1:], [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--workers":
+            skip = True
+        elif not a.startswith("--workers="):
+            out.append(a)
+    return "coiler " + " ".join(shlex.quote(a) for a in out)
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -73,6 +83,10 @@ def run(args: argparse.Namespace) -> dict:
     from coiler.core.schemas import FiberConfig
 
     t0 = time.perf_counter()
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers: expected a positive number of workers, got {args.workers}")
+    if args.workers not in (None, 1) and (args.source != "rig" or args.from_npz is not None):
+        raise ConfigError("--workers: only --source rig collects in parallel (the synthetic source is batched in one process)")
     if args.from_npz is not None:
         meta, trajs = _npz(args)
     else:
@@ -87,11 +101,13 @@ def run(args: argparse.Namespace) -> dict:
                                        randomize=not args.no_randomize, stiffness_scale=args.stiffness_scale,
                                        friction=args.friction, length_m=args.length_m, command=_command())
         else:
+            from coiler.parallel import default_workers
             from coiler.predictor.rig_collect import collect_rig
 
             meta, trajs = collect_rig(fiber, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
                                       randomize=not args.no_randomize, command=_command(), perception=args.perception,
-                                      calibration_path=args.calibration, runs_root=args.runs)
+                                      calibration_path=args.calibration,
+                                      workers=default_workers() if args.workers is None else args.workers)
     path = write_dataset(args.out, meta, trajs)
     ds = read_dataset(path)
     return {"path": str(path), "source": meta.source, "trajectories": len(ds.trajectories),

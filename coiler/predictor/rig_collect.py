@@ -1,6 +1,7 @@
 """Training data from the PyBullet rig: random gripper twists through the same motion generator as the loop.
 
-Per trajectory (seed_i = seed·100003 + i): the rig resets with randomised fiber parameters (friction,
+Per trajectory i (rig seed seed·100003 + i; random stream from (seed, i) alone, so trajectories are independent of each
+other and of how `coiler collect --workers N` shares them out): the rig resets with randomised fiber parameters (friction,
 stiffness, damping, marker jitter from the fiber's ranges) and a random initial arc (curvature drawn in
 [curvature_min, curvature_max] 1/m, leaving the clip along +x into the working half-plane y >= 0); then at
 10 Hz the random twist of `coiler.predictor.synthetic.TwistProcess` (smooth AR(1) noise + pull toward random
@@ -29,6 +30,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -50,114 +52,195 @@ def _segments(lost: list[bool], min_len: int) -> list[tuple[int, int]]:
     return out
 
 
+@dataclass(frozen=True)
+class _Spec:
+    """What a collection worker needs (picklable): everything but the trajectory indices."""
+
+    fiber: FiberConfig
+    n_ticks: int
+    seed: int
+    noise_m: float
+    randomize: bool
+    curvature_range: tuple[float, float]
+    perception: str
+    calibration_path: Path | None
+    min_ticks: int
+
+
+def _trajectory_rng(seed: int, i: int) -> np.random.Generator:
+    """Trajectory i's random stream: a function of (seed, i) only, so a trajectory does not depend on the others."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(i)]))
+
+
+class _Collector:
+    """One rig (+ sensor) that records trajectories by index; `close` releases the rig."""
+
+    def __init__(self, spec: _Spec) -> None:
+        from controllers.config import MotionConfig
+        from controllers.kinematics import UR5Kinematics
+        from coiler.core.config import config_root, load
+        from sim_rig.rig import SimRig, load_rig_config
+
+        self.spec = spec
+        self.base = load_rig_config(None)
+        self.rig = SimRig.from_names(fiber=spec.fiber, rig_config=self.base.model_copy(update={"randomize": spec.randomize}))
+        try:
+            self.motion_cfg = load(MotionConfig, config_root() / "controllers" / "motion.yaml")
+            self.kin = UR5Kinematics(self.rig.robot_config)
+            self.sensor = None
+            if spec.perception == "camera":
+                from coiler.rig_calibration import ensure_calibration
+                from perception.sensor import MarkerSensor
+
+                calib = spec.calibration_path or ensure_calibration(self.rig)
+                self.sensor = MarkerSensor.from_files(calib, spec.fiber, np.asarray(self.base.clip_position_m, float),
+                                                      camera=self.rig.camera_config, clip_heading_rad=self.base.clip_yaw_rad)
+        except BaseException:
+            self.rig.close()
+            raise
+
+    def close(self) -> None:
+        self.rig.close()
+
+    def trajectory(self, i: int) -> tuple[dict, dict]:
+        """Record trajectory i: ({name: Trajectory} (none if its draw was unreachable, several if lost ticks cut it), stats)."""
+        from controllers.motion import TwistMotion
+        from coiler.predictor.dataset import Trajectory
+        from coiler.predictor.synthetic import MotionLimits, TwistProcess
+        from coiler.servo import stream_twist
+        from sim_rig.scene import arc_points
+
+        spec, rig, kin, sensor = self.spec, self.rig, self.kin, self.sensor
+        servo_hz = rig.robot_config.servo_hz
+        servo_steps = int(round(servo_hz * 0.1))
+        servo_dt = 1.0 / servo_hz
+        L, N = spec.fiber.length_m, spec.fiber.n_markers
+        lim = MotionLimits(yaw_dev_max_rad=1.8, y_min_m=0.03)
+        rng = _trajectory_rng(spec.seed, i)
+        stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0}
+        trajs: dict = {}
+        traj_seed = spec.seed * 100003 + i
+        kappa = float(rng.uniform(*spec.curvature_range))
+        try:
+            rig.reset(traj_seed, layout_m=arc_points(L, kappa, n_points=200))
+        except CoilerError:
+            return trajs, stats  # an unreachable initial end: skip this draw
+        motion = TwistMotion(rig.robot_config, self.motion_cfg)
+        motion.reset(rig.joint_state())
+        if sensor is not None:
+            sensor.reset()
+        kp, kp_true, conf, lost, ctrl, poses = [], [], [], [], [], []
+        process = TwistProcess(1, L, lim, rng)
+        ok = True
+        for t in range(spec.n_ticks + 1):
+            truth = rig.truth()
+            xy_true = np.asarray(truth.keypoints_m)[:, :2].copy()
+            T_tcp = kin.tcp_pose(rig.joint_state().positions_rad)
+            yaw = math.atan2(T_tcp[1, 0], T_tcp[0, 0])
+            if sensor is not None:
+                obs = sensor.step(rig.capture(), T_tcp[:2, 3].copy())
+                kp.append(np.asarray(obs.positions_m, float)[:, :2].copy())
+                conf.append(np.asarray(obs.confidence, float).copy())
+                lost.append(obs.status.value == "lost" or not np.all(np.isfinite(kp[-1])))
+                if lost[-1]:
+                    kp[-1] = np.zeros_like(kp[-1])  # never stored: a lost tick splits the recording
+            else:
+                kp.append(xy_true + rng.normal(0.0, spec.noise_m, xy_true.shape))
+                conf.append(np.ones(N))
+                lost.append(False)
+            kp_true.append(xy_true)
+            poses.append(np.concatenate([T_tcp[:3, 3], _yaw_quat(yaw)]))
+            if t == spec.n_ticks:
+                ctrl.append(np.zeros(3))
+                break
+            cmd = process.step(np.array([[T_tcp[0, 3], T_tcp[1, 3], yaw]]))[0]
+            ctrl.append(cmd)
+            if stream_twist(rig, motion, cmd, servo_steps, servo_dt, stop_on_fault=True).faulted:
+                ok = False
+                ctrl[-1] = np.zeros(3)
+                break
+        T = len(kp)
+        if not ok:
+            stats["cut_short"] += 1
+            T = len(ctrl)  # the last tick's command did not complete: drop the state after it
+        stats["lost_ticks"] += int(sum(lost[:T]))
+        params = {k: float(v) for k, v in rig.truth().extra.items() if k in ("friction", "stiffness_scale", "damping_scale")}
+        for k, (a, b) in enumerate(_segments(lost[:T], spec.min_ticks)):
+            c = np.asarray(ctrl[a:b])
+            c[-1] = 0.0  # the command after the last kept state is not part of this trajectory
+            cf = np.asarray(conf[a:b])
+            stats["hidden_markers"] += int((cf[:-1] <= 0.0).sum())
+            name = f"traj_{i:05d}" if k == 0 else f"traj_{i:05d}_{k}"
+            trajs[name] = Trajectory(keypoints_m=np.asarray(kp[a:b]), keypoints_true_m=np.asarray(kp_true[a:b]),
+                                     controls=c, gripper_pose=np.asarray(poses[a:b])[:, None, :],
+                                     keypoint_confidence=cf, rollout=f"traj_{i:05d}",
+                                     fiber={"seed": traj_seed, "initial_curvature_1_m": kappa, "first_tick": a, **params})
+            stats["ticks"] += b - a - 1
+        return trajs, stats
+
+
+def _collect_chunk(job: tuple[_Spec, list[int]]) -> list[tuple[int, dict, dict]]:
+    """A worker's share: one rig records the listed trajectories; [(index, trajectories, stats)]."""
+    spec, indices = job
+    collector = _Collector(spec)
+    try:
+        return [(i, *collector.trajectory(i)) for i in indices]
+    finally:
+        collector.close()
+
+
 def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int, noise_m: float = 5e-4,
                 randomize: bool = True, command: str = "", curvature_range: tuple[float, float] = (1.5, 5.0),
                 progress: bool = True, perception: str = "camera", calibration_path: Path | None = None,
-                runs_root: Path = Path("runs"), min_ticks: int = 10):
+                min_ticks: int = 10, workers: int = 1):
     """Run the rig; returns (DatasetMeta, {name: Trajectory}) in the dataset format (d = 2, n_u = 3).
 
     perception: "camera" (render + `MarkerSensor`) or "noise" (truth + N(0, noise_m²)); calibration_path: a camera
-    calibration file for "camera" (default: calibrate once and cache it under ``runs_root/calibration``).
+    calibration file for "camera" (default: calibrate once, cached in the user-level cache, see `coiler.cache`).
+    workers > 1: trajectories are recorded in that many local processes (chunks of consecutive trajectories, one rig
+    each); each trajectory depends only on (seed, index), so the dataset is the same whatever the number of workers.
     """
-    from controllers.config import MotionConfig
-    from controllers.kinematics import UR5Kinematics
-    from controllers.motion import TwistMotion
-    from coiler.core.config import config_root, load
-    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
-    from coiler.predictor.synthetic import MotionLimits, TwistProcess
-    from coiler.servo import stream_twist
-    from sim_rig.rig import SimRig, load_rig_config
-    from sim_rig.scene import arc_points
+    from coiler.parallel import Runner
+    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta
 
     if perception not in ("camera", "noise"):
         raise CoilerError(f"collect rig: perception must be 'camera' or 'noise', got '{perception}'")
-    base = load_rig_config(None)
-    rig = SimRig.from_names(fiber=fiber, rig_config=base.model_copy(update={"randomize": randomize}))
-    motion_cfg = load(MotionConfig, config_root() / "controllers" / "motion.yaml")
-    kin = UR5Kinematics(rig.robot_config)
-    servo_hz = rig.robot_config.servo_hz
-    servo_steps = int(round(servo_hz * 0.1))
-    servo_dt = 1.0 / servo_hz
-    L = fiber.length_m
+    spec = _Spec(fiber, n_ticks, seed, noise_m, randomize, tuple(curvature_range), perception, calibration_path, min_ticks)
     N = fiber.n_markers
-    lim = MotionLimits(yaw_dev_max_rad=1.8, y_min_m=0.03)
-    rng = np.random.default_rng(seed)
-    trajs: dict = {}
+    parts: dict[int, tuple[dict, dict]] = {}
     t_start = time.perf_counter()
-    stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0}
-    try:
-        sensor = None
-        if perception == "camera":
-            from coiler.rig_calibration import ensure_calibration
-            from perception.sensor import MarkerSensor
 
-            calib = calibration_path or ensure_calibration(rig, runs_root)
-            sensor = MarkerSensor.from_files(calib, fiber, np.asarray(base.clip_position_m, float), camera=rig.camera_config,
-                                             clip_heading_rad=base.clip_yaw_rad)
-        for i in range(n_trajectories):
-            traj_seed = seed * 100003 + i
-            kappa = float(rng.uniform(*curvature_range))
-            try:
-                rig.reset(traj_seed, layout_m=arc_points(L, kappa, n_points=200))
-            except CoilerError:
-                continue  # an unreachable initial end: skip this draw
-            motion = TwistMotion(rig.robot_config, motion_cfg)
-            motion.reset(rig.joint_state())
-            if sensor is not None:
-                sensor.reset()
-            kp, kp_true, conf, lost, ctrl, poses = [], [], [], [], [], []
-            process = TwistProcess(1, L, lim, rng)
-            ok = True
-            for t in range(n_ticks + 1):
-                truth = rig.truth()
-                xy_true = np.asarray(truth.keypoints_m)[:, :2].copy()
-                T_tcp = kin.tcp_pose(rig.joint_state().positions_rad)
-                yaw = math.atan2(T_tcp[1, 0], T_tcp[0, 0])
-                if sensor is not None:
-                    obs = sensor.step(rig.capture(), T_tcp[:2, 3].copy())
-                    kp.append(np.asarray(obs.positions_m, float)[:, :2].copy())
-                    conf.append(np.asarray(obs.confidence, float).copy())
-                    lost.append(obs.status.value == "lost" or not np.all(np.isfinite(kp[-1])))
-                    if lost[-1]:
-                        kp[-1] = np.zeros_like(kp[-1])  # never stored: a lost tick splits the recording
-                else:
-                    kp.append(xy_true + rng.normal(0.0, noise_m, xy_true.shape))
-                    conf.append(np.ones(N))
-                    lost.append(False)
-                kp_true.append(xy_true)
-                poses.append(np.concatenate([T_tcp[:3, 3], _yaw_quat(yaw)]))
-                if t == n_ticks:
-                    ctrl.append(np.zeros(3))
-                    break
-                cmd = process.step(np.array([[T_tcp[0, 3], T_tcp[1, 3], yaw]]))[0]
-                ctrl.append(cmd)
-                if stream_twist(rig, motion, cmd, servo_steps, servo_dt, stop_on_fault=True).faulted:
-                    ok = False
-                    ctrl[-1] = np.zeros(3)
-                    break
-            T = len(kp)
-            if not ok:
-                stats["cut_short"] += 1
-                T = len(ctrl)  # the last tick's command did not complete: drop the state after it
-            stats["lost_ticks"] += int(sum(lost[:T]))
-            params = {k: float(v) for k, v in rig.truth().extra.items() if k in ("friction", "stiffness_scale", "damping_scale")}
-            for k, (a, b) in enumerate(_segments(lost[:T], min_ticks)):
-                c = np.asarray(ctrl[a:b])
-                c[-1] = 0.0  # the command after the last kept state is not part of this trajectory
-                cf = np.asarray(conf[a:b])
-                stats["hidden_markers"] += int((cf[:-1] <= 0.0).sum())
-                name = f"traj_{i:05d}" if k == 0 else f"traj_{i:05d}_{k}"
-                trajs[name] = Trajectory(keypoints_m=np.asarray(kp[a:b]), keypoints_true_m=np.asarray(kp_true[a:b]),
-                                         controls=c, gripper_pose=np.asarray(poses[a:b])[:, None, :],
-                                         keypoint_confidence=cf, rollout=f"traj_{i:05d}",
-                                         fiber={"seed": traj_seed, "initial_curvature_1_m": kappa, "first_tick": a, **params})
-                stats["ticks"] += b - a - 1
-            if progress:
-                el = time.perf_counter() - t_start
-                print(f"collect rig: trajectory {i + 1}/{n_trajectories}, {stats['ticks']} samples, {el:.0f} s "
-                      f"({1e3 * el / max(stats['ticks'], 1):.1f} ms/sample), lost ticks {stats['lost_ticks']}", file=sys.stderr)
-    finally:
-        rig.close()
+    def report(done: int) -> None:
+        if progress:
+            el = time.perf_counter() - t_start
+            ticks = sum(st["ticks"] for _, st in parts.values())
+            lost = sum(st["lost_ticks"] for _, st in parts.values())
+            print(f"collect rig: trajectory {done}/{n_trajectories}, {ticks} samples, {el:.0f} s "
+                  f"({1e3 * el / max(ticks, 1):.1f} ms/sample), lost ticks {lost}", file=sys.stderr)
+
+    if workers <= 1:
+        collector = _Collector(spec)
+        try:
+            for i in range(n_trajectories):
+                parts[i] = collector.trajectory(i)
+                report(len(parts))
+        finally:
+            collector.close()
+    else:
+        n_chunks = min(n_trajectories, 4 * workers)  # several chunks per worker: the slow ones do not leave a core idle
+        bounds = np.linspace(0, n_trajectories, n_chunks + 1).round().astype(int)
+        jobs = [(spec, list(range(a, b))) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        with Runner(workers) as runner:
+            for _, results in runner.run(_collect_chunk, jobs):
+                for i, trajs_i, stats_i in results:
+                    parts[i] = (trajs_i, stats_i)
+                report(len(parts))
+    trajs: dict = {}
+    stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0}
+    for i in sorted(parts):
+        trajs.update(parts[i][0])
+        for k in stats:
+            stats[k] += parts[i][1][k]
     if not trajs:
         raise CoilerError("collect rig: no usable trajectory (every reset or motion failed)")
     fiber_meta = dict(fiber.model_dump(mode="json"))

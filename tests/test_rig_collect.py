@@ -29,14 +29,15 @@ def test_rig_collection_with_noise_model(tmp_path):
         np.testing.assert_array_equal(tr.confidence(), 1.0)
 
 
-def test_rig_collection_through_the_camera_and_marker_sensor(tmp_path):
+def test_rig_collection_through_the_camera_and_marker_sensor(tmp_path, monkeypatch):
+    monkeypatch.setenv("COILER_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "cam.h5"
     assert main(["collect", "--source", "rig", "--fiber", "fiber_0p6", "--samples", "40", "--traj-len", "20",
-                 "--seed", "2", "--runs", str(tmp_path / "runs"), "--out", str(out)]) == 0
+                 "--seed", "2", "--workers", "1", "--out", str(out)]) == 0
     ds = read_dataset(out)
     _check_rig_dataset(ds, 0.6)
     assert "MarkerSensor" in ds.meta.perception
-    assert (tmp_path / "runs" / "calibration").is_dir()  # calibrated from board images, cached
+    assert len(list((tmp_path / "cache" / "calibration").glob("camera_*.json"))) == 1  # calibrated from board images, cached
     err = np.concatenate([np.linalg.norm(t.keypoints_m - t.keypoints_true_m, axis=-1).ravel() for t in ds.trajectories.values()])
     # perceived, not copied: sub-millimetre but never exactly the truth (perception bench: median ~0.3 mm)
     assert 5e-5 < np.median(err) < 1.5e-3 and np.percentile(err, 99) < 5e-3
@@ -44,6 +45,23 @@ def test_rig_collection_through_the_camera_and_marker_sensor(tmp_path):
         c = tr.confidence()
         assert c.shape == tr.keypoints_m.shape[:2] and np.all((c >= 0) & (c <= 1))
         assert tr.rollout.startswith("traj_") and name.startswith(tr.rollout)
+
+
+def test_parallel_collection_writes_the_same_dataset_bytes(tmp_path, monkeypatch):
+    import hashlib
+
+    digests = []
+    for workers in ("1", "2"):
+        folder = tmp_path / f"w{workers}"
+        folder.mkdir()
+        monkeypatch.chdir(folder)  # the same relative --out: the recorded command line is the same
+        assert main(["collect", "--source", "rig", "--perception", "noise", "--samples", "30", "--traj-len", "10",
+                     "--seed", "4", "--workers", workers, "--out", "data.h5"]) == 0
+        digests.append(hashlib.sha256((folder / "data.h5").read_bytes()).hexdigest())
+    assert digests[0] == digests[1]
+    ds = read_dataset(tmp_path / "w2" / "data.h5")
+    assert sorted(ds.trajectories) == ["traj_00000", "traj_00001", "traj_00002"]
+    assert "--workers" not in ds.meta.command
 
 
 def test_lost_ticks_cut_a_recording_into_long_enough_pieces():

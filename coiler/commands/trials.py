@@ -48,6 +48,8 @@ def run(args: argparse.Namespace) -> dict:
     if args.duration is not None and not args.duration > 0:
         raise ConfigError(f"--duration: expected a positive number of seconds, got {args.duration}")
     workers = default_workers() if args.workers is None else args.workers
+    if workers < 1:
+        raise ConfigError(f"--workers: expected a positive number of workers, got {workers}")
     out = args.out
     if out is None:
         out = args.runs / f"trials_{_dt.datetime.now(_dt.timezone.utc).strftime('%Y%m%dT%H%M%S')}"

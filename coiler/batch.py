@@ -21,10 +21,10 @@ import numpy as np
 
 import coiler
 from coiler.cache import atomic_write_text
-from coiler.core.errors import DataError
+from coiler.core.errors import ConfigError, DataError
 from coiler.parallel import Runner
 from coiler.report import to_json
-from coiler.result_store import KeyMaker, ResultStore, TrialKey
+from coiler.result_store import KeyMaker, ResultStore, TrialKey, task_sha256
 from coiler.tasks import Task, load_task
 from coiler.trial import TrialOptions, run_trial
 
@@ -79,8 +79,22 @@ def run_trial_job(job: TrialJob) -> dict:
 def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], duration_s: float | None = None) -> list[tuple[TrialKey, Task]]:
     """Every (task, controller, seed) in table order with its key; a bad task or controller fails here, before any trial."""
     loaded = [load_task(t) for t in tasks]
+    by_name: dict[str, Task] = {}
+    for task in loaded:
+        other = by_name.setdefault(task.name, task)
+        if task_sha256(other) != task_sha256(task):
+            raise ConfigError(f"--tasks: {other.source} and {task.source} are different tasks with the same name "
+                              f"'{task.name}': rename one (the table is per task name)")
     keys = KeyMaker()
-    return [(keys(task, ctrl, seed, duration_s), task) for task in loaded for ctrl in controllers for seed in seeds]
+    plan, seen = [], set()
+    for task in loaded:
+        for ctrl in controllers:
+            for seed in seeds:
+                key = keys(task, ctrl, seed, duration_s)
+                if key.key not in seen:  # a task, controller or seed given twice runs once
+                    seen.add(key.key)
+                    plan.append((key, task))
+    return plan
 
 
 def write_manifest(out: Path, plan: list[tuple[TrialKey, Task]], command: str = "") -> Path:

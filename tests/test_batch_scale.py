@@ -140,3 +140,8 @@ def test_bad_batch_options_are_one_line_errors(tmp_path, monkeypatch, capsys):
     assert "--workers" in capsys.readouterr().err
     with pytest.raises(Exception, match="unknown controller"):
         plan_batch(["case1"], ["nope"], [0])
+    assert len(plan_batch(["case1", "case1"], ["fkm"], [0, 0])) == 1  # given twice, run once
+    other = tmp_path / "other.yaml"
+    other.write_text(open(load_task("case1").source).read().replace("tolerance_m:", "tolerance_m: 0.009  #", 1))
+    with pytest.raises(ConfigError, match="same name 'case1'"):
+        plan_batch(["case1", str(other)], ["fkm"], [0])

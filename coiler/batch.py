@@ -132,7 +132,7 @@ def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: P
         if s is not None:
             tally[k.controller][0] += bool(s["success"])
             tally[k.controller][1] += 1
-    runs_root = out / "runs"
+    runs_root = out.resolve() / "runs"  # absolute: Ray workers do not share our working directory
     jobs = [TrialJob(t, k.controller, k.seed, k.duration_s, runs_root, k.key) for k, t in todo]
     bar = tqdm(total=len(plan), initial=reused, desc="trials", unit="trial", file=sys.stderr, disable=not progress,
                dynamic_ncols=True, smoothing=0.1)

@@ -3,7 +3,8 @@
 Every worker runs with one compute thread (OpenMP/BLAS pools sized by environment variables set before torch or numpy
 is imported in it, and ``torch.set_num_threads(1)`` in the job): N workers on N cores do not oversubscribe, and a job's
 floating point does not depend on how many threads it had. Local workers are spawned (not forked: torch and PyBullet
-state do not survive a fork) and ignore SIGINT; on an interrupt or an error the caller's ``with`` block ends them.
+state do not survive a fork) and ignore SIGINT; on an interrupt or an error the caller's ``with`` block ends them, and on
+Linux they die with the parent process (also when it is SIGKILLed).
 Ray is imported only for ``backend="ray"``.
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -29,9 +31,25 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _init_local_worker() -> None:
+def _die_with_parent(parent_pid: int) -> None:
+    """Linux: have the kernel end this worker when the batch process dies (also by SIGKILL), not finish a trial nobody
+    will record. Elsewhere a worker left behind ends after its current job."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent_pid:  # the parent died before the call above
+        os._exit(1)
+
+
+def _init_local_worker(parent_pid: int) -> None:
     os.environ.update(THREAD_ENV)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and ends the workers
+    _die_with_parent(parent_pid)
 
 
 def _call(fn: Callable[[Any], Any], job: Any) -> Any:
@@ -81,7 +99,7 @@ class Runner:
             from concurrent.futures import ProcessPoolExecutor
 
             self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_init_local_worker)
+                                             initializer=_init_local_worker, initargs=(os.getpid(),))
         return self
 
     def __exit__(self, *exc) -> None:

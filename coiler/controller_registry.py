@@ -73,10 +73,29 @@ class BuiltController:
 Factory = Callable[[ControllerContext], "BuiltController | Controller"]
 
 
+def _shipped_model(kind: str) -> Callable[[Task], Path]:
+    def path(task: Task) -> Path:
+        from coiler.predictor import default_model_path
+
+        return default_model_path(task.fiber.name, kind)
+
+    return path
+
+
+def _shipped_fkm(task: Task) -> Path:
+    from coiler.predictor.export import MODELS_DIR
+
+    return MODELS_DIR / f"fkm_{task.fiber.name}.npz"
+
+
 @dataclass(frozen=True)
 class ControllerEntry:
+    """description: one line for --help and tables; build: the factory; model_file: the shipped model it loads for a
+    task (None: a model-free controller)."""
+
     description: str
     build: Factory
+    model_file: Callable[[Task], Path] | None = None
 
 
 def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float = 0.05) -> None:
@@ -100,9 +119,9 @@ def _mpc_controller(ctx: ControllerContext, source) -> Controller:
 
 def _learned(ctx: ControllerContext, kind: str):
     """The shipped (or given) TorchScript predictor of ``kind`` for the task's fiber, checked and warmed up."""
-    from coiler.predictor import default_model_path, load_predictor
+    from coiler.predictor import load_predictor
 
-    path = ctx.model_path or default_model_path(ctx.task.fiber.name, kind)
+    path = ctx.model_path or _shipped_model(kind)(ctx.task)
     predictor = load_predictor(path, expect_N=ctx.task.fiber.n_markers, expect_d=ctx.task.config.dimension,
                                expect_dt_s=ctx.mpc.dt_s, expect_n_u=ctx.n_u)
     check_model_fiber(path, predictor.metadata.get("fiber", {}), ctx.task)
@@ -145,11 +164,10 @@ def _online_learning(ctx: ControllerContext) -> BuiltController:
 
 
 def _fkm(ctx: ControllerContext) -> BuiltController:
-    from coiler.predictor.export import MODELS_DIR
     from coiler.predictor.fkm import load_fkm
     from controllers.jacobian_sources import ConstantJacobianSource
 
-    path = ctx.model_path or MODELS_DIR / f"fkm_{ctx.task.fiber.name}.npz"
+    path = ctx.model_path or _shipped_fkm(ctx.task)
     J, _ = load_fkm(path, ctx.n_out, ctx.n_u)
     return BuiltController(_mpc_controller(ctx, ConstantJacobianSource(J)), {"model": str(path)})
 
@@ -162,13 +180,13 @@ def _pure_physical(ctx: ControllerContext) -> BuiltController:
 
 
 CONTROLLERS: dict[str, ControllerEntry] = {
-    "pignn": ControllerEntry("Ours: PIGNN predictor + MPC", _predictor_mpc("pignn")),
+    "pignn": ControllerEntry("Ours: PIGNN predictor + MPC", _predictor_mpc("pignn"), _shipped_model("pignn")),
     "no_physics": ControllerEntry("Ours (w/o physical): the same network trained without the physics loss + MPC",
-                                  _predictor_mpc("no_physics")),
+                                  _predictor_mpc("no_physics"), _shipped_model("no_physics")),
     "gnn_online_residual": ControllerEntry("GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
-                                           _residual),
+                                           _residual, _shipped_model("no_physics")),
     "online_learning": ControllerEntry("Online learning: probed + Broyden-updated quasi-static Jacobian + MPC", _online_learning),
-    "fkm": ControllerEntry("FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online", _fkm),
+    "fkm": ControllerEntry("FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online", _fkm, _shipped_fkm),
     "pure_physical": ControllerEntry("Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
                                      _pure_physical),
 }
@@ -208,6 +226,16 @@ def resolve(name: str) -> Factory:
     if not callable(factory):
         raise UnknownNameError(f"controller '{name}': module '{module_name}' has no callable '{attr}'")
     return factory
+
+
+def model_file(name: str, task: Task, model_path: Path | None = None) -> Path | None:
+    """The model file the named controller loads for ``task`` (``model_path`` if the user gave one; None if model-free
+    or a plug-in, whose files coiler does not know)."""
+    resolve(name)
+    entry = CONTROLLERS.get(name)
+    if entry is None or entry.model_file is None:
+        return None
+    return Path(model_path) if model_path is not None else entry.model_file(task)
 
 
 def build(name: str, ctx: ControllerContext) -> BuiltController:

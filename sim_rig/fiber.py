@@ -583,6 +583,13 @@ class FiberChain:
         for b, pos in zip(self._beads, self.marker_positions_m()):
             p.resetBasePositionAndOrientation(b, pos.tolist(), [0.0, 0.0, 0.0, 1.0], physicsClientId=self.client)
 
+    def set_visible(self, visible: bool) -> None:
+        """Draw the fiber and its beads, or not (alpha 0: TinyRenderer skips them); visual only, physics untouched."""
+        fiber = list(self.model.fiber_rgba) if visible else [0.0, 0.0, 0.0, 0.0]
+        for link in range(-1, p.getNumJoints(self.body_id, physicsClientId=self.client)):
+            p.changeVisualShape(self.body_id, link, rgbaColor=fiber, physicsClientId=self.client)
+        self.set_marker_rgba(self.model.marker_rgba if visible else (0.0, 0.0, 0.0, 0.0))
+
     def set_marker_rgba(self, rgba: Rgba) -> None:
         """Recolour the marker beads (RGBA, 0..1)."""
         for b in self._beads:

@@ -27,6 +27,8 @@ limit allows within ``command_timeout_s`` — a jump the real arm could not make
 
 from __future__ import annotations
 
+import contextlib
+
 import logging
 import math
 from pathlib import Path
@@ -79,6 +81,7 @@ class SimRig:
         self.client = p.connect(p.DIRECT)
         self.arm: UR5 | None = None
         self.arm_visual: ArmVisual | None = None
+        self._table_cleared = False  # inside `cleared_table`: the arm stays parked out of view
         self.fiber: FiberChain | None = None
         self.camera: SimCamera | None = None
         self.params: FiberParams | None = None
@@ -213,8 +216,28 @@ class SimRig:
         self._require_reset()
         if np.isfinite(self.fiber.marker_positions_m()).all():  # a blown-up fiber keeps its last drawing
             self.fiber.sync_visuals()
-        self.arm_visual.sync()
+        if not self._table_cleared:
+            self.arm_visual.sync()
         return self.camera.render(self.physics_time_s())
+
+    @contextlib.contextmanager
+    def cleared_table(self):
+        """Within: the camera sees the table as it is cleared for calibration — no fiber, no markers, no arm.
+
+        Visual only (physics untouched). Calibration images must not depend on the fiber that happens to be loaded:
+        its length decides where the arm stands and which board corners the fiber and the arm hide, and so the
+        estimated pose, which every later trial uses.
+        """
+        self._require_reset()
+        self.fiber.set_visible(False)
+        self.arm_visual.park_out_of_view()
+        self._table_cleared = True
+        try:
+            yield self
+        finally:
+            self._table_cleared = False
+            self.fiber.set_visible(True)
+            self.arm_visual.sync()
 
     def joint_state(self) -> JointState:
         """The arm's joint positions (rad) and velocities (rad/s) at the rig clock `time_s()`."""

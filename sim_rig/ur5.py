@@ -193,6 +193,11 @@ class ArmVisual:
             self.bodies.append(body)
         self.sync()
 
+    def park_out_of_view(self) -> None:
+        """Move the link bodies far below the table (drawn nowhere) until the next `sync`."""
+        for body in self.bodies:
+            p.resetBasePositionAndOrientation(body, [0.0, 0.0, -100.0], [0.0, 0.0, 0.0, 1.0], physicsClientId=self.client)
+
     def sync(self) -> None:
         """Pose the link bodies at the arm's current joint state."""
         for body, (pos, quat) in zip(self.bodies, self.arm.link_frames()):

@@ -21,7 +21,7 @@ from pathlib import Path
 from coiler.batch import run_batch
 from coiler.parallel import default_workers
 from coiler.result_store import ResultStore, figures
-from coiler.trial import CONTROLLERS
+from coiler.controller_registry import CONTROLLERS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -3,7 +3,8 @@
 Each sub-command lives in its own module under `coiler.commands` (top-level verbs) or `coiler.bench`
 (`coiler bench <name>`), exposing ``add_arguments(parser)`` and ``run(args) -> dict | None``. A returned
 dict is the command's figures: printed as text, and with ``--json`` as exactly one JSON object on the
-last stdout line. User mistakes (`CoilerError`) print one line on stderr and exit with code 2.
+last stdout line. User mistakes (`CoilerError`, argparse's complaints included) print one line on stderr and exit
+with code 2: numbers and output paths are checked while parsing (`coiler.core.checks`), before anything is built.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import importlib.util
 import sys
 from types import ModuleType
 
-from coiler.core.errors import CoilerError
+from coiler.core.errors import CoilerError, UsageError
 from coiler.report import emit
 
 # (name, module, one-line help). A module that does not exist yet is simply not offered.
@@ -40,6 +41,14 @@ BENCHES: list[tuple[str, str, str]] = [
 ]
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are a `UsageError` (one line, exit 2) instead of usage text + SystemExit."""
+
+    def error(self, message: str):  # noqa: D401 — argparse's hook
+        where = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        raise UsageError(f"{where}: {message}" if where else message)
+
+
 def _available(module: str) -> bool:
     try:
         return importlib.util.find_spec(module) is not None
@@ -57,7 +66,7 @@ def _add(sub: argparse._SubParsersAction, name: str, module: str, help_: str) ->
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="coiler", description="Robotic fiber coiling: PIGNN + MPC on a UR5 (simulated or real).")
+    parser = OneLineParser(prog="coiler", description="Robotic fiber coiling: PIGNN + MPC on a UR5 (simulated or real).")
     sub = parser.add_subparsers(dest="command", metavar="<command>")
     sub.required = True
     for name, module, help_ in COMMANDS:
@@ -75,8 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        args = parser.parse_args(argv)
         result = importlib.import_module(args._module).run(args)
     except CoilerError as err:
         print(f"coiler: error: {err}", file=sys.stderr)

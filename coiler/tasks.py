@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from coiler.core.config import StrictModel, load_named, resolve_named
 from coiler.core.errors import ConfigError
@@ -71,7 +71,16 @@ class TaskConfig(StrictModel):
                 raise ValueError(f"has {len(w)} entries, expected one per target keypoint ({n})")
             if any(v < 0 for v in w):
                 raise ValueError("weights must be >= 0")
+            if sum(w) <= 0:
+                raise ValueError("at least one weight must be > 0")
         return w
+
+    @model_validator(mode="after")
+    def _workspace(self) -> "TaskConfig":
+        for axis, lo, hi in zip("xy", self.workspace_min_m, self.workspace_max_m):
+            if not hi > lo:
+                raise ValueError(f"workspace_max_m.{axis} ({hi}) must be > workspace_min_m.{axis} ({lo})")
+        return self
 
     @property
     def target(self) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 
 from coiler.clock import LockstepClock, WallClock
 from coiler.core.config import config_root, load
-from coiler.core.errors import UnknownNameError
+from coiler.core.errors import ConfigError, UnknownNameError
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
 from coiler.run_folder import VideoWriter, make_run_dir, write_plots, write_summary, write_ticks
@@ -47,6 +47,13 @@ class TrialOptions:
     calibration_path: Path | None = None
     command: str = ""
     progress: Callable[[TickRecord], None] | None = None
+
+    def __post_init__(self) -> None:
+        """Refuse a bad seed or duration before anything is built (one-line `ConfigError`)."""
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
+            raise ConfigError(f"trial seed: expected an integer in [0, 2^32), got {self.seed!r}")
+        if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ConfigError(f"trial duration_s: expected a finite number > 0 (s), got {self.duration_s!r}")
 
 
 def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, realtime: bool = True):
@@ -122,7 +129,6 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     from controllers.motion import TwistMotion
     from controllers.config import MotionConfig
     from perception.sensor import MarkerSensor
-    from sim_rig.rig import SimRig, load_rig_config
 
     import torch
 
@@ -132,6 +138,8 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     cfg = task.config
     n_u = 3 if cfg.dimension == 2 else 6
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_u, realtime=opts.realtime)
+    from sim_rig.rig import SimRig, load_rig_config  # after the model checks: importing pybullet prints a banner
+
     loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
     rng = np.random.default_rng(opts.seed)
     curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m

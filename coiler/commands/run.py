@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from pathlib import Path
 
+from coiler.core.checks import float_range, in_file, out_dir, seed
 from coiler.core.errors import UnknownNameError
 from coiler.tasks import load_task
 from coiler.trial import CONTROLLERS, TrialOptions, run_trial
@@ -15,13 +15,14 @@ from coiler.trial import CONTROLLERS, TrialOptions, run_trial
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, help="task name (configs/tasks) or path to a task YAML")
     parser.add_argument("--controller", default="pignn", help=f"one of: {', '.join(CONTROLLERS)}")
-    parser.add_argument("--seed", type=int, default=0, help="trial seed (fiber parameters, initial layout jitter)")
+    parser.add_argument("--seed", type=seed, default=0, help="trial seed (fiber parameters, initial layout jitter)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks by the wall clock (as on a real cell)")
     parser.add_argument("--video", action="store_true", help="write video.mp4 of the annotated camera")
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: the task's time limit)")
-    parser.add_argument("--model", type=Path, default=None, help="TorchScript predictor (default: the shipped model for the fiber)")
-    parser.add_argument("--calibration", type=Path, default=None, help="camera calibration file (default: calibrate and cache)")
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder for run folders")
+    parser.add_argument("--duration", type=float_range(0.0, 3600.0, lo_open=True, unit="s"), default=None,
+                        help="simulated seconds to run, in (0, 3600] (default: the task's time limit)")
+    parser.add_argument("--model", type=in_file, default=None, help="TorchScript predictor (default: the shipped model for the fiber)")
+    parser.add_argument("--calibration", type=in_file, default=None, help="camera calibration file (default: calibrate and cache)")
+    parser.add_argument("--runs", type=out_dir, default="runs", help="folder for run folders")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
 

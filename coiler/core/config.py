@@ -20,9 +20,9 @@ M = TypeVar("M", bound=BaseModel)
 
 
 class StrictModel(BaseModel):
-    """Base for every config model: frozen, unknown keys forbidden, no silent type coercion of strings."""
+    """Base for every config model: frozen, unknown keys forbidden, no NaN/inf in any float field."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True, allow_inf_nan=False)
 
 
 def config_root() -> Path:
@@ -62,14 +62,19 @@ def validate(model: type[M], data: Any, source: Path | str) -> M:
 
 
 def read_yaml(path: Path | str) -> Any:
-    """Read a YAML file; missing or malformed files raise a one-line `ConfigError`."""
+    """Read a YAML file; a missing, unreadable, non-UTF-8 or malformed file raises a one-line `ConfigError`."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: file not found")
     try:
-        with path.open("r", encoding="utf-8") as fh:
-            return yaml.safe_load(fh)
-    except yaml.YAMLError as err:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start}); expected a YAML file") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read ({err.strerror or type(err).__name__})") from None
+    try:
+        return yaml.safe_load(text)
+    except (yaml.YAMLError, RecursionError) as err:
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
         raise ConfigError(f"{path}: not valid YAML{where}") from None

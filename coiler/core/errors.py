@@ -23,3 +23,7 @@ class UnknownNameError(CoilerError, KeyError):
 
 class DataError(CoilerError, ValueError):
     """A dataset or model file is missing fields, has wrong shapes/NaNs, or does not fit."""
+
+
+class UsageError(CoilerError):
+    """A command-line argument is missing or out of range (argparse's own complaints included)."""

@@ -28,25 +28,38 @@ class Range(StrictModel):
 class FiberRandomization(StrictModel):
     """Ranges for per-seed randomisation (training data, 'untrained fiber' tests). Scales multiply the nominal value."""
 
-    friction: Range = Field(default=Range(low=0.2, high=0.5), description="table friction coefficient μ")
-    stiffness_scale: Range = Field(default=Range(low=0.8, high=1.25), description="multiplies E (bending & twist stiffness)")
-    damping_scale: Range = Field(default=Range(low=0.7, high=1.4), description="multiplies the joint damping ratio")
-    marker_jitter_m: float = Field(default=0.002, ge=0.0, description="max arc-length offset of each inner marker (m)")
+    friction: Range = Field(default=Range(low=0.2, high=0.5), description="table friction coefficient μ, within [0, 2]")
+    stiffness_scale: Range = Field(default=Range(low=0.8, high=1.25), description="multiplies E (bending & twist stiffness), within [0.01, 100]")
+    damping_scale: Range = Field(default=Range(low=0.7, high=1.4), description="multiplies the joint damping ratio, within [0.01, 100]")
+    marker_jitter_m: float = Field(default=0.002, ge=0.0, le=0.05, description="max arc-length offset of each inner marker (m), [0, 0.05]")
+
+    @model_validator(mode="after")
+    def _bounds(self) -> "FiberRandomization":
+        for name, lo, hi in (("friction", 0.0, 2.0), ("stiffness_scale", 0.01, 100.0), ("damping_scale", 0.01, 100.0)):
+            r = getattr(self, name)
+            if r.low < lo or r.high > hi:
+                raise ValueError(f"{name} range [{r.low}, {r.high}] must lie within [{lo}, {hi}]")
+        return self
 
 
 class FiberConfig(StrictModel):
-    """An optical fiber (paper §4.2): a 1 mm coated fiber, E = 2.5 GPa, ρ = 1.2 g/cm³, ν = 0.38."""
+    """An optical fiber (paper §4.2): a 1 mm coated fiber, E = 2.5 GPa, ρ = 1.2 g/cm³, ν = 0.38.
+
+    Every physical field has a range of real materials (bounds in the field descriptions): E from soft silicone
+    rubber (1 MPa) to above steel (1 TPa), ρ from foams (50 kg/m³) to above the densest metals (25 000 kg/m³).
+    A value outside is a typo, not a fiber, and is refused at load.
+    """
 
     name: str = Field(description="short name, e.g. fiber_0p6")
-    length_m: float = Field(gt=0.0, le=5.0, description="fiber length between clip and gripper (m)")
-    diameter_m: float = Field(default=1.0e-3, gt=0.0, le=0.05, description="outer diameter (m)")
-    youngs_modulus_pa: float = Field(default=2.5e9, gt=0.0, description="Young's modulus E (Pa)")
-    density_kg_m3: float = Field(default=1200.0, gt=0.0, description="density ρ (kg/m³)")
-    poisson_ratio: float = Field(default=0.38, gt=-1.0, lt=0.5, description="Poisson's ratio ν (G = E / (2(1+ν)))")
-    friction: float = Field(default=0.3, ge=0.0, le=2.0, description="Coulomb friction coefficient fiber–table μ")
-    damping_ratio: float = Field(default=1.0, gt=0.0, le=10.0, description="damping ratio of the bending joints (1 = critical)")
+    length_m: float = Field(ge=0.05, le=5.0, description="fiber length between clip and gripper (m), [0.05, 5]")
+    diameter_m: float = Field(default=1.0e-3, ge=1.0e-5, le=0.05, description="outer diameter (m), [1e-5, 0.05]")
+    youngs_modulus_pa: float = Field(default=2.5e9, ge=1.0e6, le=1.0e12, description="Young's modulus E (Pa), [1e6, 1e12]")
+    density_kg_m3: float = Field(default=1200.0, ge=50.0, le=25000.0, description="density ρ (kg/m³), [50, 25000]")
+    poisson_ratio: float = Field(default=0.38, gt=-1.0, lt=0.5, description="Poisson's ratio ν (G = E / (2(1+ν))), (−1, 0.5)")
+    friction: float = Field(default=0.3, ge=0.0, le=2.0, description="Coulomb friction coefficient fiber–table μ, [0, 2]")
+    damping_ratio: float = Field(default=1.0, gt=0.0, le=10.0, description="damping ratio of the bending joints (1 = critical), (0, 10]")
     n_markers: int = Field(default=13, ge=2, le=64, description="markers at equal arc length, first at the clip, last at the gripper")
-    marker_diameter_m: float = Field(default=0.008, gt=0.0, le=0.05, description="visual marker bead diameter (m)")
+    marker_diameter_m: float = Field(default=0.008, ge=1.0e-3, le=0.05, description="visual marker bead diameter (m), [0.001, 0.05]")
     randomization: FiberRandomization = Field(default_factory=FiberRandomization)
 
     @property
@@ -84,15 +97,15 @@ class CameraConfig(StrictModel):
 
     width_px: int = Field(default=640, ge=64, le=4096)
     height_px: int = Field(default=480, ge=48, le=4096)
-    fx_px: float = Field(gt=0.0, description="focal length x (px)")
-    fy_px: float = Field(gt=0.0, description="focal length y (px)")
+    fx_px: float = Field(ge=1.0, le=1.0e5, description="focal length x (px), [1, 1e5]")
+    fy_px: float = Field(ge=1.0, le=1.0e5, description="focal length y (px), [1, 1e5]")
     cx_px: float = Field(description="principal point x (px)")
     cy_px: float = Field(description="principal point y (px)")
     position_m: tuple[float, float, float] = Field(description="camera centre in the table frame (m)")
     look_at_m: tuple[float, float, float] = Field(description="point the optical axis passes through (m)")
     up: tuple[float, float, float] = Field(default=(1.0, 0.0, 0.0), description="image-up direction in the table frame")
-    near_m: float = Field(default=0.05, gt=0.0)
-    far_m: float = Field(default=3.0, gt=0.0)
+    near_m: float = Field(default=0.05, gt=0.0, le=10.0, description="near clipping plane (m), (0, 10]")
+    far_m: float = Field(default=3.0, gt=0.0, le=100.0, description="far clipping plane (m), (0, 100], > near_m")
 
     @model_validator(mode="after")
     def _check(self) -> "CameraConfig":
@@ -134,5 +147,5 @@ class RobotConfig(StrictModel):
     base_yaw_rad: float = Field(default=0.0, description="rotation of the DH base frame about table z (rad)")
     tcp_offset_m: tuple[float, float, float] = Field(description="TCP (fiber grip point) in the flange (DH frame 6) frame (m)")
     home_rad: tuple[float, float, float, float, float, float] = Field(description="joint configuration at reset (rad)")
-    servo_hz: float = Field(default=500.0, gt=0.0, description="joint command rate (UR e-series 500 Hz, CB 125 Hz)")
+    servo_hz: float = Field(default=500.0, ge=10.0, le=2000.0, description="joint command rate (Hz), [10, 2000] (UR e-series 500 Hz, CB 125 Hz)")
     limits: JointLimits

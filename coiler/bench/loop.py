@@ -9,23 +9,27 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import sys
-from pathlib import Path
 
+from coiler.core.checks import int_range, names, out_dir
 from coiler.batch import format_table, run_batch
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--tasks", default="case1,case4")
+    parser.add_argument("--tasks", type=names, default="case1,case4", help="comma-separated task names or paths")
     parser.add_argument("--controller", default="pignn")
-    parser.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per task")
-    parser.add_argument("--runs", type=Path, default=Path("runs"))
+    parser.add_argument("--seeds", type=int_range(1, 10000), default=3, help="seeds 0..N-1 per task")
+    parser.add_argument("--runs", type=out_dir, default="runs", help="folder for the batch's run folders")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
 
 def run(args: argparse.Namespace) -> dict:
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
-    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
-    result = run_batch(tasks, [args.controller], list(range(max(1, args.seeds))), args.runs / f"bench_loop_{stamp}")
+    from coiler.core.errors import UnknownNameError
+    from coiler.trial import CONTROLLERS
+
+    if args.controller not in CONTROLLERS:
+        raise UnknownNameError(f"--controller: unknown controller '{args.controller}': expected one of {', '.join(CONTROLLERS)}")
+    result = run_batch(args.tasks, [args.controller], list(range(args.seeds)), args.runs / f"bench_loop_{stamp}")
     print(format_table(result["table"]), file=sys.stderr)
     out: dict = {}
     for task, rows in result["table"].items():

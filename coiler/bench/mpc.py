@@ -19,6 +19,7 @@ from collections import Counter
 
 import numpy as np
 
+from coiler.core.checks import int_range, seed
 from coiler.core.config import config_root, load, load_named
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import JointState
@@ -30,11 +31,11 @@ N_KEYPOINTS, DIM, N_U = 13, 2, 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random problems (default 0)")
-    parser.add_argument("--problems", type=int, default=50, help="number of random problems (default 50)")
-    parser.add_argument("--ticks", type=int, default=20, help="closed-loop ticks per problem (default 20)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the random problems (default 0)")
+    parser.add_argument("--problems", type=int_range(1, 100000), default=50, help="number of random problems (default 50)")
+    parser.add_argument("--ticks", type=int_range(1, 100000), default=20, help="closed-loop ticks per problem (default 20)")
     parser.add_argument("--mpc-config", default="mpc", help="MPC config name in configs/controllers/ or a YAML path (default mpc)")
-    parser.add_argument("--motion-steps", type=int, default=5000, help="motion generator servo steps to time (default 5000)")
+    parser.add_argument("--motion-steps", type=int_range(1, 10000000), default=5000, help="motion generator servo steps to time (default 5000)")
 
 
 def random_problem(rng: np.random.Generator, length_m: float = 0.6) -> dict:

@@ -28,17 +28,18 @@ import time
 
 import numpy as np
 
+from coiler.core.checks import float_range, in_file, int_range, seed
 from coiler.servo import stream_twist
 from coiler.core.types import SensorStatus
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or YAML path (default fiber_0p6)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the rig reset and the arm motion (default 0)")
-    parser.add_argument("--frames", type=int, default=300, help="number of 10 Hz frames (default 300, at least 1)")
-    parser.add_argument("--speed", type=float, default=0.06, help="max gripper speed of the random motion (m/s, default 0.06)")
-    parser.add_argument("--segment-s", type=float, default=4.0, help="at most this long toward each random waypoint (s, default 4)")
-    parser.add_argument("--calibration", default=None, help="calibration file to use (default: calibrate from board images first)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the rig reset and the arm motion (default 0)")
+    parser.add_argument("--frames", type=int_range(1, 100000), default=300, help="number of 10 Hz frames (default 300, at least 1)")
+    parser.add_argument("--speed", type=float_range(0.0, 0.25, lo_open=True, unit="m/s"), default=0.06, help="max gripper speed of the random motion (m/s, default 0.06)")
+    parser.add_argument("--segment-s", type=float_range(0.0, 600.0, lo_open=True, unit="s"), default=4.0, help="at most this long toward each random waypoint (s, default 4)")
+    parser.add_argument("--calibration", type=in_file, default=None, help="calibration file to use (default: calibrate from board images first)")
     parser.add_argument("--perception", default=None, help="perception config YAML (default configs/perception.yaml)")
     parser.add_argument(
         "--layout", choices=("arc", "straight"), default="arc",

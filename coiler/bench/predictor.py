@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
+from coiler.core.checks import in_file, int_range
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", type=Path, default=None, help="TorchScript model (default: the shipped pignn for --fiber)")
+    parser.add_argument("--model", type=in_file, default=None, help="TorchScript model (default: the shipped pignn for --fiber)")
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber name for the default model")
-    parser.add_argument("--iterations", type=int, default=2000)
-    parser.add_argument("--warmup", type=int, default=200)
+    parser.add_argument("--iterations", type=int_range(1, 10000000), default=2000, help="timed calls per method (>= 1)")
+    parser.add_argument("--warmup", type=int_range(0, 10000000), default=200, help="untimed calls first (>= 0)")
     parser.add_argument("--raw", action="store_true", help="time the bare module on tensors instead of the numpy wrapper")
 
 

@@ -18,13 +18,14 @@ import argparse
 import time
 
 import numpy as np
+from coiler.core.checks import float_range, int_range
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fibers", nargs="+", default=["fiber_0p6", "fiber_1p0"], help="fiber config names")
-    parser.add_argument("--seconds", type=float, default=5.0, help="simulated seconds of motion per fiber")
-    parser.add_argument("--frames", type=int, default=40, help="frames rendered per fiber for the render timing")
-    parser.add_argument("--speed", type=float, default=0.05, help="gripper speed along the circle (m/s)")
+    parser.add_argument("--seconds", type=float_range(0.0, 600.0, lo_open=True, unit="s"), default=5.0, help="simulated seconds of motion per fiber, (0, 600]")
+    parser.add_argument("--frames", type=int_range(1, 100000), default=40, help="frames rendered per fiber for the render timing (>= 1)")
+    parser.add_argument("--speed", type=float_range(0.0, 0.25, lo_open=True, unit="m/s"), default=0.05, help="gripper speed along the circle (m/s), (0, 0.25]")
 
 
 def _servo_command(rig, centre: np.ndarray, radius: float, speed: float, t: float, z0: float, rot0: np.ndarray):

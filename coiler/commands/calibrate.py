@@ -17,25 +17,31 @@ import sys
 from pathlib import Path
 
 
+from coiler.core.checks import in_file, out_dir, out_file, seed
 from coiler.rig_calibration import calibrate_rig, pose_error
 from perception.calibration import save_calibration
 from perception.config import load_perception_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="runs/calibration.json", help="calibration file to write (default runs/calibration.json)")
+    parser.add_argument("--out", type=out_file(".json"), default="runs/calibration.json", help="calibration file to write (default runs/calibration.json)")
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or YAML path of the rig (default fiber_0p6)")
-    parser.add_argument("--camera", default=None, help="camera config YAML (default configs/camera.yaml)")
-    parser.add_argument("--perception", default=None, help="perception config YAML (default configs/perception.yaml)")
-    parser.add_argument("--seed", type=int, default=0, help="rig reset seed (default 0)")
-    parser.add_argument("--save-images", default=None, metavar="DIR", help="also write the board images as PNG to DIR")
+    parser.add_argument("--camera", type=in_file, default=None, help="camera config YAML (default configs/camera.yaml)")
+    parser.add_argument("--perception", type=in_file, default=None, help="perception config YAML (default configs/perception.yaml)")
+    parser.add_argument("--seed", type=seed, default=0, help="rig reset seed (default 0)")
+    parser.add_argument("--save-images", type=out_dir, default=None, metavar="DIR", help="also write the board images as PNG to DIR")
 
 
 def run(args: argparse.Namespace) -> dict:
-    from sim_rig.rig import SimRig
+    from coiler.core.config import load, load_named
+    from coiler.core.schemas import CameraConfig, FiberConfig
 
     cfg = load_perception_config(args.perception)
-    rig = SimRig.from_names(args.fiber, camera_config=args.camera)
+    fiber = load_named(FiberConfig, "fibers", args.fiber)
+    camera = load(CameraConfig, args.camera) if args.camera is not None else None
+    from sim_rig.rig import SimRig  # after the config checks: importing pybullet prints a banner
+
+    rig = SimRig.from_names(fiber, camera_config=camera)
     try:
         rig.reset(args.seed)
         result, images = calibrate_rig(rig, cfg)

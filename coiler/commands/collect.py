@@ -17,50 +17,79 @@ import math
 import shlex
 import sys
 import time
-from pathlib import Path
 
-from coiler.core.errors import DataError
+from coiler.core.checks import float_range, in_file, int_range, out_dir, out_file, seed
+from coiler.core.errors import ConfigError, DataError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--source", choices=["synthetic", "rig"], default="synthetic", help="where the data comes from")
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or path (configs/fibers)")
-    parser.add_argument("--samples", type=int, default=10000, help="total transitions (paper: 10 000)")
-    parser.add_argument("--traj-len", type=int, default=100, help="transitions per trajectory (10 Hz)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--samples", type=int_range(1, 10_000_000), default=10000, help="total transitions (paper: 10 000)")
+    parser.add_argument("--traj-len", type=int_range(3, 1_000_000), default=100, help="transitions per trajectory (10 Hz)")
+    parser.add_argument("--seed", type=seed, default=0, help="seed of the fiber draws, motions and split")
     parser.add_argument("--perception", choices=["camera", "noise"], default="camera",
                         help="rig keypoints: the camera + MarkerSensor, or truth + --noise-m Gaussian noise")
-    parser.add_argument("--calibration", type=Path, default=None,
+    parser.add_argument("--calibration", type=in_file, default=None,
                         help="camera calibration file for --perception camera (default: calibrate once, cached under --runs)")
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder of the calibration cache")
-    parser.add_argument("--noise-m", type=float, default=5e-4, help="std of the keypoint noise added to the truth (m)")
+    parser.add_argument("--runs", type=out_dir, default="runs", help="folder of the calibration cache")
+    parser.add_argument("--noise-m", type=float_range(0.0, 0.05, unit="m"), default=5e-4, help="std of the keypoint noise added to the truth (m), [0, 0.05]")
     parser.add_argument("--no-randomize", action="store_true", help="do not randomise friction/stiffness/damping per trajectory")
-    parser.add_argument("--stiffness-scale", type=float, default=1.0, help="multiply the fiber's E (for an 'untrained fiber')")
-    parser.add_argument("--friction", type=float, default=None, help="override the nominal friction coefficient")
-    parser.add_argument("--length-m", type=float, default=None, help="override the fiber length (m)")
-    parser.add_argument("--from-npz", type=Path, default=None, help="convert an .npz of your own recordings instead")
-    parser.add_argument("--out", type=Path, required=True, help="output .h5 file")
+    parser.add_argument("--stiffness-scale", type=float_range(0.0, lo_open=True), default=1.0, help="multiply the fiber's E (for an 'untrained fiber')")
+    parser.add_argument("--friction", type=float_range(), default=None, help="override the nominal friction coefficient")
+    parser.add_argument("--length-m", type=float_range(), default=None, help="override the fiber length (m)")
+    parser.add_argument("--from-npz", type=in_file, default=None, help="convert an .npz of your own recordings instead")
+    parser.add_argument("--out", type=out_file(".h5", ".hdf5"), required=True, help="output .h5 file")
 
 
 def _npz(args) -> tuple:
+    """Convert an .npz of recordings; anything unreadable or malformed in it is a one-line `DataError`."""
     import json
+    import zipfile
 
     import numpy as np
 
     from coiler.predictor.dataset import from_arrays
 
-    if not args.from_npz.is_file():
-        raise DataError(f"{args.from_npz}: file not found")
-    z = np.load(args.from_npz, allow_pickle=False)
-    for key in ("keypoints_m", "controls", "dt_s", "fixed_nodes", "control_layout"):
-        if key not in z:
-            raise DataError(f"{args.from_npz}: missing array '{key}' (need keypoints_m, controls, dt_s, fixed_nodes, control_layout)")
-    layout = json.loads(str(z["control_layout"]))
-    return from_arrays(z["keypoints_m"], z["controls"], float(z["dt_s"]), z["fixed_nodes"].tolist(), layout,
-                       control_names=json.loads(str(z["control_names"])) if "control_names" in z else None,
-                       keypoints_true_m=z["keypoints_true_m"] if "keypoints_true_m" in z else None,
-                       gripper_pose=z["gripper_pose"] if "gripper_pose" in z else None,
-                       seed=args.seed, command=_command(), source="numpy")
+    try:
+        with np.load(args.from_npz, allow_pickle=False) as z:
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise DataError(f"{args.from_npz}: a single .npy array, expected an .npz archive of named arrays")
+            for key in ("keypoints_m", "controls", "dt_s", "fixed_nodes", "control_layout"):
+                if key not in z:
+                    raise DataError(f"{args.from_npz}: missing array '{key}' (need keypoints_m, controls, dt_s, fixed_nodes, control_layout)")
+            layout = json.loads(str(z["control_layout"]))
+            if not isinstance(layout, list) or not all(isinstance(g, dict) for g in layout):
+                raise DataError(f"{args.from_npz}: 'control_layout' must be a JSON list of {{\"node\", \"inputs\"}} objects")
+            return from_arrays(z["keypoints_m"], z["controls"], float(z["dt_s"]), np.atleast_1d(z["fixed_nodes"]).tolist(), layout,
+                               control_names=json.loads(str(z["control_names"])) if "control_names" in z else None,
+                               keypoints_true_m=z["keypoints_true_m"] if "keypoints_true_m" in z else None,
+                               gripper_pose=z["gripper_pose"] if "gripper_pose" in z else None,
+                               seed=args.seed, command=_command(), source="numpy")
+    except DataError:
+        raise
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, OSError, EOFError, zipfile.BadZipFile) as err:
+        raise DataError(f"{args.from_npz}: not a readable .npz of recordings ({type(err).__name__}: "
+                        f"{str(err).splitlines()[0][:80] if str(err) else ''})") from None
+
+
+def _check_overrides(fiber, args) -> None:
+    """--length-m/--friction/--stiffness-scale must give a fiber inside FiberConfig's physical ranges."""
+    from coiler.core.config import validate
+    from coiler.core.schemas import FiberConfig
+
+    updates = {}
+    if args.length_m is not None:
+        updates["length_m"] = args.length_m
+    if args.friction is not None:
+        updates["friction"] = args.friction
+    if args.stiffness_scale != 1.0:
+        updates["youngs_modulus_pa"] = fiber.youngs_modulus_pa * args.stiffness_scale
+    if updates:
+        try:
+            validate(FiberConfig, {**fiber.model_dump(), **updates}, "command line (--length-m/--friction/--stiffness-scale)")
+        except ConfigError as err:
+            raise ConfigError(str(err).replace("youngs_modulus_pa", "youngs_modulus_pa (fiber E × --stiffness-scale)")) from None
 
 
 def _command() -> str:
@@ -77,8 +106,7 @@ def run(args: argparse.Namespace) -> dict:
         meta, trajs = _npz(args)
     else:
         fiber = load_named(FiberConfig, "fibers", args.fiber)
-        if args.samples < 1 or args.traj_len < 3:
-            raise DataError(f"--samples must be >= 1 and --traj-len >= 3, got {args.samples}, {args.traj_len}")
+        _check_overrides(fiber, args)
         n_traj = max(3, math.ceil(args.samples / args.traj_len))
         if args.source == "synthetic":
             from coiler.predictor.synthetic import make_dataset

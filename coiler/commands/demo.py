@@ -18,15 +18,16 @@ import time
 from pathlib import Path
 
 import numpy as np
+from coiler.core.checks import float_range, int_range, out_dir, seed
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or YAML path (configs/fibers)")
-    parser.add_argument("--seed", type=int, default=0, help="world seed")
-    parser.add_argument("--leg-m", type=float, default=0.12, help="length of each of the two path legs (m)")
-    parser.add_argument("--speed", type=float, default=0.1, help="cruise speed of the gripper (m/s)")
-    parser.add_argument("--frames", type=int, default=4, help="camera frames to write (PNG)")
-    parser.add_argument("--out", type=Path, default=Path("runs"), help="folder the run folder is created in")
+    parser.add_argument("--seed", type=seed, default=0, help="world seed")
+    parser.add_argument("--leg-m", type=float_range(0.0, 0.5, lo_open=True, unit="m"), default=0.12, help="length of each of the two path legs (m)")
+    parser.add_argument("--speed", type=float_range(0.0, 0.5, lo_open=True, unit="m/s"), default=0.1, help="cruise speed of the gripper (m/s)")
+    parser.add_argument("--frames", type=int_range(0, 10000), default=4, help="camera frames to write (PNG)")
+    parser.add_argument("--out", type=out_dir, default="runs", help="folder the run folder is created in")
 
 
 def _legs(start_xy: np.ndarray, leg_m: float) -> list[np.ndarray]:

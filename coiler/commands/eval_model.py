@@ -13,16 +13,19 @@ import argparse
 import re
 from pathlib import Path
 
+from coiler.core.checks import in_file, int_range
 from coiler.core.errors import DataError
+
+LENGTH_REL_TOL = 0.05  # a model fits a dataset's fiber if their lengths differ by at most 5 % (keypoint spacing)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, required=True, help="dataset .h5; its test split is used")
-    parser.add_argument("--pignn", type=Path, default=None, help="PIGNN model (.pt or .ckpt); default: the shipped one")
-    parser.add_argument("--no-physics", type=Path, default=None, help="'w/o physical' model; default: the shipped one")
+    parser.add_argument("--data", type=in_file, required=True, help="dataset .h5; its test split is used")
+    parser.add_argument("--pignn", type=in_file, default=None, help="PIGNN model (.pt or .ckpt); default: the shipped one")
+    parser.add_argument("--no-physics", type=in_file, default=None, help="'w/o physical' model; default: the shipped one")
     parser.add_argument("--fractions-dir", type=Path, default=None, help="folder with <variant>_f<fraction>.pt/.ckpt")
-    parser.add_argument("--untrained-data", type=Path, default=None, help="dataset of an untrained fiber (test split used)")
-    parser.add_argument("--horizon", type=int, default=10, help="rollout steps (paper: 10)")
+    parser.add_argument("--untrained-data", type=in_file, default=None, help="dataset of an untrained fiber (test split used)")
+    parser.add_argument("--horizon", type=int_range(1, 1000), default=10, help="rollout steps (paper: 10)")
 
 
 def load_any(path: Path):
@@ -31,19 +34,27 @@ def load_any(path: Path):
         from coiler.predictor.train import load_checkpoint
 
         model, meta, _, _ = load_checkpoint(path)
-        return model, {"N": meta.N, "d": meta.d, "dt_s": meta.dt_s, "m": model.m}
+        return model, {"N": meta.N, "d": meta.d, "dt_s": meta.dt_s, "m": model.m, "fiber": dict(meta.fiber)}
     from coiler.predictor.export import load_predictor
 
     p = load_predictor(path)
-    return p, {"N": p.N, "d": p.d, "dt_s": p.dt_s, "m": p.m}
+    return p, {"N": p.N, "d": p.d, "dt_s": p.dt_s, "m": p.m, "fiber": dict(p.metadata.get("fiber") or {})}
 
 
-def _check_fits(path: Path, md: dict, ds) -> None:
+def _check_fits(path: Path, md: dict, ds, check_length: bool = True) -> None:
+    """The model's layout (N, d, dt) must match the dataset's; its fiber length too unless ``check_length`` is off
+    (the 'untrained fiber' study evaluates on another length on purpose)."""
     for key in ("N", "d"):
         if md[key] != getattr(ds.meta, key):
             raise DataError(f"{path}: model has {key} = {md[key]} but dataset {ds.path} has {key} = {getattr(ds.meta, key)}")
     if abs(md["dt_s"] - ds.meta.dt_s) > 1e-9:
         raise DataError(f"{path}: model has dt_s = {md['dt_s']} but dataset {ds.path} has dt_s = {ds.meta.dt_s}")
+    model_len, data_len = md["fiber"].get("length_m"), ds.meta.fiber.get("length_m")
+    if not check_length or model_len is None or data_len is None:
+        return  # a recording without a fiber description: nothing to compare
+    if abs(float(model_len) - float(data_len)) > LENGTH_REL_TOL * float(data_len):
+        raise DataError(f"{path}: model was trained on a {float(model_len):.2f} m fiber ('{md['fiber'].get('name', '?')}'), "
+                        f"dataset {ds.path} is of a {float(data_len):.2f} m fiber ('{ds.meta.fiber.get('name', '?')}')")
 
 
 def _figures(fig: dict, H: int) -> dict:
@@ -75,8 +86,8 @@ def run(args: argparse.Namespace) -> dict:
     from coiler.predictor.export import default_model_path
 
     H = args.horizon
-    if H < 1:
-        raise DataError(f"--horizon must be >= 1, got {H}")
+    if args.fractions_dir is not None and not args.fractions_dir.is_dir():
+        raise DataError(f"--fractions-dir {args.fractions_dir}: not a folder")
     ds = read_dataset(args.data)
     fiber_name = str(ds.meta.fiber.get("name", "fiber_0p6"))
     paths = {"pignn": args.pignn or default_model_path(fiber_name, "pignn"),
@@ -108,7 +119,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.untrained_data is not None:
         uds = read_dataset(args.untrained_data)
         for name, (model, md) in models.items():
-            _check_fits(Path(paths[name]), md, uds)
+            _check_fits(Path(paths[name]), md, uds, check_length=False)
         unt = evaluate_all(uds, models, H)
         unt["fiber"] = uds.meta.fiber
         unt["ratio_err10_pignn"] = round(unt["pignn"][f"err{H}_cm"] / max(result["predictors"]["pignn"][f"err{H}_cm"], 1e-12), 3)

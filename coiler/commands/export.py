@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+
+from coiler.core.checks import in_file, out_file
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", type=Path, required=True, help="a .ckpt written by `coiler train`")
-    parser.add_argument("--out", type=Path, required=True, help="output TorchScript file (.pt); the .pt2 goes beside it")
+    parser.add_argument("--checkpoint", type=in_file, required=True, help="a .ckpt written by `coiler train`")
+    parser.add_argument("--out", type=out_file(".pt"), required=True, help="output TorchScript file (.pt); the .pt2 goes beside it")
     parser.add_argument("--no-pt2", action="store_true", help="skip the torch.export artefact")
 
 

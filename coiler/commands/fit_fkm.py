@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from pathlib import Path
 
+from coiler.core.checks import in_file, out_file
 from coiler.predictor.fkm import fit_fkm, save_fkm
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, required=True, help="dataset (coiler collect)")
-    parser.add_argument("--out", type=Path, required=True, help="output .npz (e.g. coiler/models/fkm_fiber_0p6.npz)")
+    parser.add_argument("--data", type=in_file, required=True, help="dataset (coiler collect)")
+    parser.add_argument("--out", type=out_file(".npz"), required=True, help="output .npz (e.g. coiler/models/fkm_fiber_0p6.npz)")
 
 
 def run(args: argparse.Namespace) -> dict:

@@ -8,15 +8,18 @@ command and the rig's seed are written into the task file, so the target can be 
 from __future__ import annotations
 
 import argparse
+import math
+import re
 import shlex
 import sys
-from pathlib import Path
 
 import numpy as np
 import yaml
 
-from coiler.core.config import config_root, load
+from coiler.core.checks import check_writable_file, float_range, out_file
+from coiler.core.config import config_root, load, load_named, validate
 from coiler.core.errors import ConfigError
+from coiler.core.schemas import FiberConfig
 
 
 def _waypoints(text: str) -> list[tuple[float, float, float]]:
@@ -31,6 +34,8 @@ def _waypoints(text: str) -> list[tuple[float, float, float]]:
             out.append(tuple(float(v) for v in parts))
         except ValueError:
             raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected numbers") from None
+        if not all(math.isfinite(v) for v in out[-1]):
+            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected finite numbers (no NaN/inf)")
     if not out:
         raise ConfigError("--path: expected at least one waypoint 'x y yaw; x y yaw; ...'")
     return out
@@ -40,27 +45,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--name", required=True, help="task name")
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber name or YAML path")
     parser.add_argument("--path", required=True, help="gripper waypoints 'x y yaw; ...' (m, m, rad, table frame)")
-    parser.add_argument("--curvature", type=float, default=4.0, help="initial arc curvature (1/m)")
-    parser.add_argument("--jitter", type=float, default=0.25, help="seeded initial curvature perturbation of trials (1/m)")
-    parser.add_argument("--settle", type=float, default=2.0, help="hold time after the last waypoint (s)")
+    parser.add_argument("--curvature", type=float_range(), default=4.0, help="initial arc curvature (1/m)")
+    parser.add_argument("--jitter", type=float_range(), default=0.25, help="seeded initial curvature perturbation of trials (1/m)")
+    parser.add_argument("--settle", type=float_range(0.0, 60.0, unit="s"), default=2.0, help="hold time after the last waypoint (s), [0, 60]")
     parser.add_argument("--description", default="")
-    parser.add_argument("--tolerance", type=float, default=0.01, help="success tolerance (m)")
-    parser.add_argument("--time-limit", type=float, default=30.0, help="time limit (s)")
-    parser.add_argument("--out", type=Path, default=None, help="output file (default configs/tasks/<name>.yaml)")
+    parser.add_argument("--tolerance", type=float_range(), default=0.01, help="success tolerance (m)")
+    parser.add_argument("--time-limit", type=float_range(), default=30.0, help="time limit (s)")
+    parser.add_argument("--out", type=out_file(".yaml", ".yml"), default=None, help="output file (default configs/tasks/<name>.yaml)")
 
 
 def run(args: argparse.Namespace) -> dict:
+    from coiler.tasks import TaskConfig
     from controllers.config import MotionConfig
     from controllers.kinematics import UR5Kinematics
     from controllers.motion import TwistMotion
     from coiler.path_driver import PathDriver
-    from sim_rig.rig import SimRig, load_rig_config
 
     path = _waypoints(args.path)
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", args.name):
+        raise ConfigError(f"--name: expected letters, digits, '_', '-', '.' (it names the file), got {args.name!r}")
+    fiber = load_named(FiberConfig, "fibers", args.fiber)
+    out = args.out or check_writable_file(config_root() / "tasks" / f"{args.name}.yaml", "task file")
+    # Every task field is checked before the rig moves (a placeholder target of the fiber's marker count).
+    validate(TaskConfig, _body(args, path, np.zeros((fiber.n_markers, 2))), "make-task arguments")
+    from sim_rig.rig import SimRig, load_rig_config  # after the checks: importing pybullet prints a banner
+
     base = load_rig_config(None)
     rig_cfg = base.model_copy(update={"randomize": False,
                                       "initial_layout": base.initial_layout.model_copy(update={"curvature_1_m": args.curvature})})
-    rig = SimRig.from_names(fiber=args.fiber, rig_config=rig_cfg)
+    rig = SimRig.from_names(fiber=fiber, rig_config=rig_cfg)
     try:
         rig.reset(0)
         motion = TwistMotion(rig.robot_config, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
@@ -76,7 +89,16 @@ def run(args: argparse.Namespace) -> dict:
     finally:
         rig.close()
     target = np.round(truth.keypoints_m[:, :2], 5)
-    body = {
+    body = _body(args, path, target)
+    validate(TaskConfig, body, str(out))
+    header = f"# {args.name}: {args.description}\n# Target made by driving the rig along recorded_path (see made_by); do not edit target_m by hand.\n"
+    out.write_text(header + yaml.safe_dump(body, sort_keys=False, default_flow_style=None))
+    return {"task_file": str(out), "target_span_m": float(np.ptp(target, axis=0).max()), "max_joint_gap_mm": gap * 1e3}
+
+
+def _body(args: argparse.Namespace, path: list[tuple[float, float, float]], target: np.ndarray) -> dict:
+    """The task file's fields (see `coiler.tasks.TaskConfig`)."""
+    return {
         "name": args.name,
         "description": args.description,
         "fiber": args.fiber,
@@ -90,7 +112,3 @@ def run(args: argparse.Namespace) -> dict:
         "recorded_path": [{"x_m": x, "y_m": y, "yaw_rad": yaw} for x, y, yaw in path],
         "made_by": "coiler make-task " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
     }
-    out = args.out or (config_root() / "tasks" / f"{args.name}.yaml")
-    header = f"# {args.name}: {args.description}\n# Target made by driving the rig along recorded_path (see made_by); do not edit target_m by hand.\n"
-    out.write_text(header + yaml.safe_dump(body, sort_keys=False, default_flow_style=None))
-    return {"task_file": str(out), "target_span_m": float(np.ptp(target, axis=0).max()), "max_joint_gap_mm": gap * 1e3}

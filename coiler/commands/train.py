@@ -12,17 +12,17 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from pathlib import Path
 
+from coiler.core.checks import in_file, int_range, out_dir, seed
 from coiler.core.errors import ConfigError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, required=True, help="dataset .h5 (from `coiler collect`)")
+    parser.add_argument("--data", type=in_file, required=True, help="dataset .h5 (from `coiler collect`)")
     parser.add_argument("--config", default="default", help="configs/predictor/<name>.yaml or a path")
-    parser.add_argument("--out", type=Path, default=Path("runs/train"), help="folder for checkpoints (git-ignored runs/)")
-    parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
-    parser.add_argument("--epochs", type=int, default=None, help="override the config's epochs")
+    parser.add_argument("--out", type=out_dir, default="runs/train", help="folder for checkpoints (git-ignored runs/)")
+    parser.add_argument("--seed", type=seed, default=None, help="override the config's seed")
+    parser.add_argument("--epochs", type=int_range(1, 1_000_000), default=None, help="override the config's epochs")
     parser.add_argument("--variants", default="pignn", help="comma list of pignn, no_physics")
     parser.add_argument("--fractions", default=None, help="comma list of training-data fractions (default: the config's)")
     parser.add_argument("--export", action="store_true", help="also write <out>/<variant>_f<fraction>.pt (TorchScript)")
@@ -40,8 +40,6 @@ def run(args: argparse.Namespace) -> dict:
     if args.seed is not None:
         tc_over["seed"] = args.seed
     if args.epochs is not None:
-        if args.epochs < 1:
-            raise ConfigError(f"--epochs must be >= 1, got {args.epochs}")
         tc_over["epochs"] = args.epochs
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     for v in variants:

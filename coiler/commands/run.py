@@ -34,6 +34,19 @@ def _progress(rec) -> None:
               file=sys.stderr, flush=True)
 
 
+def _with_header(header: str):
+    """`_progress`, printing ``header`` first at the first tick (so a bad model or file before it stays a one-line error)."""
+    shown = []
+
+    def progress(rec) -> None:
+        if not shown:
+            print(header, file=sys.stderr)
+            shown.append(True)
+        _progress(rec)
+
+    return progress
+
+
 def run(args: argparse.Namespace) -> dict:
     if args.controller not in CONTROLLERS:
         raise UnknownNameError(f"unknown controller '{args.controller}': expected one of {', '.join(CONTROLLERS)}")
@@ -41,8 +54,7 @@ def run(args: argparse.Namespace) -> dict:
     opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
                         runs_root=args.runs, duration_s=args.duration, model_path=args.model,
                         calibration_path=args.calibration, command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-                        progress=_progress)
-    print(f"task {task.name} ({task.fiber.name}), controller {args.controller}, seed {args.seed}", file=sys.stderr)
+                        progress=_with_header(f"task {task.name} ({task.fiber.name}), controller {args.controller}, seed {args.seed}"))
     s = run_trial(task, opts)
     t = "never" if s["task_time_s"] is None else f"{s['task_time_s']:.1f} s"
     print(f"result: {'SUCCESS' if s['success'] else 'FAILURE'} ({s['reason']}); task error {s['task_error_cm']:.2f} cm; "

@@ -38,6 +38,8 @@ def _format_validation_error(path: Path | str, err: ValidationError) -> str:
     first = err.errors()[0]
     loc = ".".join(str(p) for p in first["loc"]) or "<root>"
     kind = first["type"]
+    if kind == "value_error":  # our own validators: drop pydantic's "Value error, " prefix
+        first = {**first, "msg": str(first["msg"]).removeprefix("Value error, ")}
     if kind == "extra_forbidden":
         return f"{path}: unknown key '{loc}'"
     if kind == "missing":

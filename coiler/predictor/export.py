@@ -202,7 +202,37 @@ def load_predictor(path: Path | str, expect_N: int | None = None, expect_d: int 
             module = torch.jit.freeze(module.eval(), preserved_attrs=["predict_with_jacobian", "batched"])
     except Exception as err:  # noqa: BLE001
         raise DataError(f"{path}: model lacks the PIGNN methods (forward, predict_with_jacobian, batched): {type(err).__name__}") from None
+    probe_outputs(module, meta, path)
     return TorchScriptPredictor(module, meta, path)
+
+
+def probe_outputs(module, meta: dict, path: Path) -> None:
+    """Call every method once on a zero input and check the outputs' shapes and finiteness against the metadata.
+
+    A file whose metadata promises (N, d, n_u) but whose network returns something else is refused at load,
+    in every command, instead of failing (or silently misbehaving) in the middle of a run.
+    """
+    N, d, m, n_u = int(meta["N"]), int(meta["d"]), int(meta["m"]), int(meta["n_u"])
+    h, u = torch.zeros(m + 1, N, d), torch.zeros(n_u)
+    want = {"forward": [(N, d)], "predict_with_jacobian": [(N, d), (N * d, n_u)], "batched": [(1, N, d), (1, N * d, n_u)]}
+    for name, shapes in want.items():
+        try:
+            with torch.no_grad():
+                if name == "forward":
+                    out = (module(h, u),)
+                elif name == "predict_with_jacobian":
+                    out = tuple(module.predict_with_jacobian(h, u))
+                else:
+                    out = tuple(module.batched(h[None], u[None]))
+        except Exception as err:  # noqa: BLE001 — any failure of a probe call means the file is not a usable model
+            raise DataError(f"{path}: model's {name}() fails on a zero input of the shapes in its metadata "
+                            f"({type(err).__name__})") from None
+        got = [tuple(t.shape) if isinstance(t, torch.Tensor) else type(t).__name__ for t in out]
+        if got != shapes:
+            raise DataError(f"{path}: model's {name}() returns shapes {got}, its metadata (N={N}, d={d}, n_u={n_u}) "
+                            f"needs {shapes}")
+        if not all(bool(torch.isfinite(t).all()) for t in out):
+            raise DataError(f"{path}: model's {name}() returns NaN/inf on a zero input")
 
 
 def default_model_path(fiber_name: str, variant: str = "pignn") -> Path:

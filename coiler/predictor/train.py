@@ -39,6 +39,7 @@ from coiler.predictor.model import PIGNN, count_parameters
 from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
 
 CHECKPOINT_FORMAT = "coiler-pignn-checkpoint"
+CHECKPOINT_VERSION = 2  # 2: plain data only (metadata as JSON strings), read with weights_only=True
 
 
 @dataclass
@@ -114,31 +115,63 @@ def _noisy(hist: torch.Tensor, std: float, gen: torch.Generator) -> torch.Tensor
 
 
 def save_checkpoint(path: Path, model: PIGNN, meta: DatasetMeta, cfg: PredictorConfig, info: dict) -> None:
-    torch.save({"format": CHECKPOINT_FORMAT, "state_dict": model.state_dict(), "meta": asdict(meta),
-                "config": cfg.model_dump(), "info": info}, path)
+    """Write a checkpoint of plain data only (loadable with ``torch.load(weights_only=True)``, so no code runs).
+
+    Layout (format_version 2): ``format``, ``format_version``, ``state_dict`` (name → tensor), and ``meta_json``,
+    ``config_json``, ``info_json`` (the dataset meta, the predictor config and the training record as JSON strings).
+    """
+    from coiler.report import to_json
+
+    torch.save({"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
+                "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
+                "meta_json": to_json(asdict(meta)), "config_json": to_json(cfg.model_dump()), "info_json": to_json(info)}, path)
 
 
 def load_checkpoint(path: Path | str) -> tuple[PIGNN, DatasetMeta, PredictorConfig, dict]:
-    """Rebuild the model of a training checkpoint; a foreign or corrupt file is a one-line `DataError`."""
+    """Rebuild the model of a training checkpoint; a foreign, corrupt or crafted file is a one-line `DataError`.
+
+    Read with ``weights_only=True``: a pickle that would construct anything but tensors and plain containers is
+    refused before any of it runs. Version-1 checkpoints (the same fields as dicts) still load if they hold only
+    plain data.
+    """
+    from coiler.core.config import validate
+
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: checkpoint not found")
     try:
-        blob = torch.load(path, map_location="cpu", weights_only=False)
+        blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # noqa: BLE001 — any unpickling failure means "not a checkpoint"
-        raise DataError(f"{path}: not a readable checkpoint ({type(err).__name__})") from None
+        raise DataError(f"{path}: not a readable {CHECKPOINT_FORMAT} file: it is corrupt or holds objects other than "
+                        f"tensors and plain data (refused without running them; {type(err).__name__})") from None
     if not isinstance(blob, dict) or blob.get("format") != CHECKPOINT_FORMAT:
         raise DataError(f"{path}: not a {CHECKPOINT_FORMAT} file")
-    m = dict(blob["meta"])
-    m["fixed_nodes"] = tuple(m["fixed_nodes"])
-    m["control_layout"] = tuple(m["control_layout"])
-    m["control_names"] = tuple(m["control_names"])
-    meta = DatasetMeta(**m)
-    cfg = PredictorConfig.model_validate(blob["config"])
-    model = build_model(meta, cfg)
-    model.load_state_dict(blob["state_dict"])
+    try:
+        if "meta_json" in blob:
+            m, raw_cfg, info = (json.loads(blob[k]) for k in ("meta_json", "config_json", "info_json"))
+        else:
+            m, raw_cfg, info = dict(blob["meta"]), blob["config"], dict(blob["info"])
+        state = blob["state_dict"]
+        if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+            raise DataError(f"{path}: field 'state_dict' must map parameter names to tensors")
+        m = dict(m)
+        for key in ("fixed_nodes", "control_layout", "control_names"):
+            m[key] = tuple(m[key])
+        meta = DatasetMeta(**m)
+    except DataError:
+        raise
+    except (KeyError, TypeError, ValueError) as err:
+        raise DataError(f"{path}: malformed checkpoint ({type(err).__name__}: {err})") from None
+    cfg = validate(PredictorConfig, raw_cfg, f"{path} (config)")
+    if not all(bool(torch.isfinite(v).all()) for v in state.values() if v.is_floating_point()):
+        raise DataError(f"{path}: checkpoint weights hold NaN/inf")
+    try:
+        model = build_model(meta, cfg)
+        model.load_state_dict(state)
+    except (RuntimeError, ValueError, TypeError, KeyError, IndexError) as err:
+        raise DataError(f"{path}: checkpoint weights do not fit its model config ({type(err).__name__})") from None
     model.eval()
-    return model, meta, cfg, dict(blob["info"])
+    return model, meta, cfg, dict(info)
 
 
 def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: str = "", progress: bool = True,

@@ -113,8 +113,11 @@ def read_metadata(path: Path | str) -> dict:
 
 
 def _load(path: Path):
+    from coiler.predictor.manifest import verify
+
     if not path.is_file():
         raise DataError(f"{path}: model file not found")
+    verify(path)  # a file of a folder with a manifest (the shipped models) must match its sha256 before it is run
     extra = {"metadata.json": ""}
     try:
         with quiet_jit():

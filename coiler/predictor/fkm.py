@@ -8,6 +8,7 @@ and does not adapt online. J is the least-squares fit over the training split (v
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -42,11 +43,16 @@ def load_fkm(path: Path, n_out: int, n_u: int) -> tuple[np.ndarray, dict]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: FKM model file not found (make it with coiler fit-fkm)")
+    from coiler.predictor.manifest import verify
+
+    verify(path)
     try:
-        with np.load(path) as z:
+        with np.load(path, allow_pickle=False) as z:
             J, meta = np.asarray(z["J"], float), json.loads(str(z["metadata"]))
-    except (OSError, KeyError, ValueError) as err:
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as err:
         raise DataError(f"{path}: not a fit-fkm file ({type(err).__name__})") from None
     if J.shape != (n_out, n_u):
         raise DataError(f"{path}: J has shape {J.shape}, expected {(n_out, n_u)}")
+    if not np.all(np.isfinite(J)):
+        raise DataError(f"{path}: J holds NaN/inf")
     return J, meta

@@ -246,7 +246,17 @@ def _attr(attrs, key: str, where: str):
 
 
 def read_dataset(path: Path | str) -> FiberDataset:
-    """Load and validate a dataset file; any defect is a one-line `DataError`."""
+    """Load and validate a dataset file; any defect (also a corrupt HDF5 block or attribute) is a one-line `DataError`."""
+    try:
+        return _read_dataset(path)
+    except DataError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, IndexError, AttributeError, RuntimeError) as err:
+        detail = str(err).splitlines()[0][:100] if str(err) else ""
+        raise DataError(f"{path}: corrupt dataset file ({type(err).__name__}: {detail})") from None
+
+
+def _read_dataset(path: Path | str) -> FiberDataset:
     import h5py
 
     path = Path(path)

@@ -60,7 +60,10 @@ def describe(path: Path) -> dict:
     """The manifest entry of one model file."""
     path = Path(path)
     kind = KINDS[path.suffix]
-    meta = _metadata(path, kind)
+    try:
+        meta = _metadata(path, kind)
+    except Exception:  # noqa: BLE001 — an unreadable archive still gets its sha256 entry, with unknown fields
+        meta = {}
     variant = next((v for v in VARIANTS if path.stem.startswith(v + "_")), "")
     fiber = meta.get("fiber") or {}
     return {"name": path.name, "kind": kind, "variant": variant, "fiber": fiber.get("name", path.stem[len(variant) + 1:]),

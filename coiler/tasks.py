@@ -16,6 +16,8 @@ from coiler.core.config import StrictModel, load_named, resolve_named
 from coiler.core.errors import ConfigError
 from coiler.core.schemas import FiberConfig
 
+TABLE_EXTENT_M = 5.0  # target keypoints lie within this distance of the clip along each axis (m)
+
 
 class Waypoint(StrictModel):
     """A gripper (TCP) waypoint on the table: position x, y (m) and yaw about z (rad) of the fiber's end tangent."""
@@ -58,8 +60,8 @@ class TaskConfig(StrictModel):
         for i, row in enumerate(rows):
             if len(row) != dim:
                 raise ValueError(f"row {i} has {len(row)} coordinates, expected {dim}")
-            if not all(math.isfinite(v) for v in row):
-                raise ValueError(f"row {i} is not finite")
+            if not all(math.isfinite(v) and abs(v) <= TABLE_EXTENT_M for v in row):
+                raise ValueError(f"row {i} must be finite numbers within ±{TABLE_EXTENT_M} m of the clip")
         return rows
 
     @field_validator("keypoint_weights")
@@ -105,6 +107,14 @@ class Task:
             raise ConfigError(
                 f"{source}: field 'target_m': has {len(config.target_m)} keypoints, fiber '{fiber.name}' has {fiber.n_markers} markers"
             )
+        # An inextensible fiber: neighbouring target keypoints at most one marker spacing apart (+ the marker jitter).
+        spacing = fiber.length_m / (fiber.n_markers - 1)
+        gap = np.linalg.norm(np.diff(config.target, axis=0), axis=1)
+        allowed = 1.02 * spacing + 2.0 * fiber.randomization.marker_jitter_m
+        if gap.size and gap.max() > allowed:
+            i = int(gap.argmax())
+            raise ConfigError(f"{source}: field 'target_m': keypoints {i} and {i + 1} are {gap[i]:.4g} m apart, more than the "
+                              f"fiber's marker spacing {spacing:.4g} m allows ({allowed:.4g} m): not a shape fiber '{fiber.name}' can take")
 
     @property
     def name(self) -> str:

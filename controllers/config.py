@@ -17,7 +17,7 @@ class OSQPSettings(StrictModel):
 
     eps_abs: float = Field(default=1e-5, gt=0.0, description="absolute primal/dual residual tolerance")
     eps_rel: float = Field(default=1e-5, gt=0.0, description="relative residual tolerance")
-    max_iter: int = Field(default=2000, ge=10, description="ADMM iteration cap; hitting it is a 'failed' solve")
+    max_iter: int = Field(default=2000, ge=10, le=1_000_000, description="ADMM iteration cap, [10, 1e6]; hitting it is a 'failed' solve")
     time_limit_s: float = Field(default=0.02, ge=0.0, description="wall-time cap of one solve (s); hitting it is a 'timeout'; 0 = none")
     rho: float = Field(default=0.1, gt=0.0, description="initial ADMM step size")
     adaptive_rho: bool = Field(default=True, description="let OSQP adapt rho")

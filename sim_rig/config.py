@@ -16,10 +16,10 @@ from pathlib import Path
 
 from pydantic import Field, model_validator
 
-from coiler.core.config import StrictModel, config_root, load
+from coiler.core.config import StrictModel, UnitFloat, config_root, load
 from sim_rig.fiber import FiberModelConfig
 
-Rgba = tuple[float, float, float, float]
+Rgba = tuple[UnitFloat, UnitFloat, UnitFloat, UnitFloat]  # colour channels in [0, 1]
 
 
 class LayoutConfig(StrictModel):
@@ -63,8 +63,8 @@ class RigConfig(StrictModel):
 
     @model_validator(mode="after")
     def _check(self) -> "RigConfig":
-        if min(self.table_size_m) <= 0.0:
-            raise ValueError("table_size_m must be > 0 in x and y")
+        if not 0.0 < min(self.table_size_m) <= max(self.table_size_m) <= 20.0:
+            raise ValueError("table_size_m must be in (0, 20] m in x and y")
         return self
 
     @property

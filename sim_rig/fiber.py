@@ -61,11 +61,11 @@ from scipy.spatial.transform import Rotation
 import pybullet as p
 from pydantic import Field
 
-from coiler.core.config import StrictModel
+from coiler.core.config import StrictModel, UnitFloat
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import FiberConfig
 
-Rgba = tuple[float, float, float, float]
+Rgba = tuple[UnitFloat, UnitFloat, UnitFloat, UnitFloat]  # colour channels in [0, 1]
 
 
 class FiberModelConfig(StrictModel):
@@ -79,7 +79,8 @@ class FiberModelConfig(StrictModel):
         "31 spherical joints (128 position coordinates: joint states come back empty, resets write NaN; measured)",
     )
     physics_hz: float = Field(
-        default=120.0, gt=0.0, description="physics rate the model was validated at (Hz); the rig should step at this rate"
+        default=120.0, ge=30.0, le=2000.0,
+        description="physics rate the model was validated at (Hz), [30, 2000]; the rig should step at this rate"
     )
     joint_omega_dt: float = Field(
         default=0.125,
@@ -96,9 +97,9 @@ class FiberModelConfig(StrictModel):
         "4 seeds); with 0.3 the worst of 20 seeded runs (both fibers, all segments in contact) was 0.16 mm/s (measured)",
     )
     angular_damping: float = Field(
-        default=0.0, ge=0.0, description="Bullet's absolute angular damping of the multibody (1/s); 0 = only joint damping"
+        default=0.0, ge=0.0, le=100.0, description="Bullet's absolute angular damping of the multibody (1/s), [0, 100]; 0 = only joint damping"
     )
-    linear_damping: float = Field(default=0.0, ge=0.0, description="Bullet's absolute linear damping of the multibody (1/s)")
+    linear_damping: float = Field(default=0.0, ge=0.0, le=100.0, description="Bullet's absolute linear damping of the multibody (1/s), [0, 100]")
     friction_anchor: bool = Field(
         default=True, description="Bullet friction anchors: keep sticking contacts in place (cuts creep at rest)"
     )
@@ -124,7 +125,8 @@ class FiberModelConfig(StrictModel):
     clamp_max_force_n: float = Field(
         default=0.1,
         gt=0.0,
-        description="force/torque limit of the gripper clamp constraint (N, N m); large values make milligram links jump",
+        le=100.0,
+        description="force/torque limit of the gripper clamp constraint (N, N m), (0, 100]; large values make milligram links jump",
     )
     clamp_erp: float = Field(default=0.8, gt=0.0, le=1.0, description="error reduction parameter of the gripper clamp")
     fiber_rgba: Rgba = Field(default=(0.92, 0.92, 0.85, 1.0), description="fiber colour (RGBA, 0..1)")
@@ -132,7 +134,7 @@ class FiberModelConfig(StrictModel):
         default=(1.0, 0.0, 0.0, 1.0), description="marker bead colour (RGBA, 0..1): saturated, for colour thresholding"
     )
     fiber_visual_radius_m: float = Field(
-        default=0.0, ge=0.0, description="visual radius of the fiber capsules (m); 0 = the true radius"
+        default=0.0, ge=0.0, le=0.05, description="visual radius of the fiber capsules (m), [0, 0.05]; 0 = the true radius"
     )
 
 

@@ -102,26 +102,31 @@ def test_fuzz_yaml_files(base, monkeypatch, capsys):
 
 
 def _numbers_cases(d: Path, rng: random.Random) -> list[tuple[list[str], str]]:
-    def num(valid: list[str]) -> str:
-        return rng.choice(valid) if rng.random() < 0.35 else rng.choice(EVIL_NUMBERS)
+    def num(valid: list[str], most: float | None = None) -> str:
+        """A small valid value (35 %) or an evil one; with ``most``, evil values that parse to a valid number above it
+        (e.g. ' 2 ', '1_0', '1e3') are left out, so that a valid case stays short."""
+        if rng.random() < 0.35:
+            return rng.choice(valid)
+        pool = [v for v in EVIL_NUMBERS if most is None or not _parses_above(v, most)]
+        return rng.choice(pool)
 
     cases = []
     for _ in range(_n(10)):
-        cases.append(["collect", "--samples", num(["40", "60"]), "--traj-len", num(["3", "10"]), "--noise-m", num(["0", "0.001"]),
+        cases.append(["collect", "--samples", num(["40", "60"], 200), "--traj-len", num(["3", "10"], 100), "--noise-m", num(["0", "0.001"]),
                       "--length-m", num(["0.5", "0.8"]), "--friction", num(["0.1", "1.5"]), "--stiffness-scale", num(["0.5", "2"]),
                       "--seed", num(["0", "7"]), "--out", str(d / "n.h5")])
     for _ in range(_n(6)):
-        cases.append(["bench", "mpc", "--problems", num(["1", "2"]), "--ticks", num(["1", "3"]), "--motion-steps", num(["5", "20"]),
+        cases.append(["bench", "mpc", "--problems", num(["1", "2"], 10), "--ticks", num(["1", "3"], 10), "--motion-steps", num(["5", "20"], 2000),
                       "--seed", num(["0", "3"])])
     for _ in range(_n(4)):
-        cases.append(["bench", "predictor", "--iterations", num(["1", "3"]), "--warmup", num(["0", "1"])])
+        cases.append(["bench", "predictor", "--iterations", num(["1", "3"], 1000), "--warmup", num(["0", "1"], 1000)])
     for _ in range(_n(6)):
-        cases.append(["run", "--task", "case1", "--controller", "fkm", "--seed", num(["0", "5"]), "--duration", num(["0.1", "0.2"]),
+        cases.append(["run", "--task", "case1", "--controller", "fkm", "--seed", num(["0", "5"]), "--duration", num(["0.1", "0.2"], 0.5),
                       "--runs", str(d / "runs"), "--calibration", str(d / "calib.json")])
     for _ in range(_n(4)):
-        cases.append(["trials", "--tasks", "case1", "--controllers", "fkm", "--seeds", rng.choice(EVIL_NUMBERS), "--runs", str(d / "runs")])
+        cases.append(["trials", "--tasks", "case1", "--controllers", "fkm", "--seeds", num(["0"], 0), "--runs", str(d / "runs")])
     for _ in range(_n(4)):
-        cases.append(["eval-model", "--data", str(d / "ds.h5"), "--horizon", num(["1", "2"])])
+        cases.append(["eval-model", "--data", str(d / "ds.h5"), "--horizon", num(["1", "2"], 5)])
     for _ in range(_n(6)):
         # make-task: at least one number is bad, so no case drives the rig for long
         args = {"--curvature": num(["3", "-2"]), "--jitter": num(["0.1"]), "--settle": num(["0.1"]), "--tolerance": num(["0.01"]),
@@ -132,6 +137,13 @@ def _numbers_cases(d: Path, rng: random.Random) -> list[tuple[list[str], str]]:
         cases.append(["make-task", "--name", "fz", "--path", path, "--out", str(d / "fz.yaml"),
                       *[t for kv in args.items() for t in kv]])
     return cases
+
+
+def _parses_above(text: str, most: float) -> bool:
+    try:
+        return float(text) > most
+    except ValueError:
+        return False
 
 
 def test_fuzz_cli_numbers(base, capsys):
@@ -224,10 +236,15 @@ def test_fuzz_file_bytes(base, tmp_path):
         cases.append({"argv": ["collect", "--from-npz", str(path), "--out", str(d / f"rec_{k}.h5")]})
         described.append(f"recordings {path.name}: {what}")
     (d / "cases.json").write_text(json.dumps(cases))
-    proc = subprocess.run([sys.executable, str(HERE / "fuzz_inputs.py"), str(d / "cases.json")], capture_output=True, text=True,
-                          timeout=300, cwd=HERE.parent)
+    try:
+        proc = subprocess.run([sys.executable, str(HERE / "fuzz_inputs.py"), str(d / "cases.json")], capture_output=True,
+                              text=True, timeout=180, cwd=HERE.parent)
+        stdout, rc, stderr = proc.stdout, proc.returncode, proc.stderr
+    except subprocess.TimeoutExpired as err:  # stuck in native code, where the per-case alarm cannot reach
+        stdout = err.stdout.decode() if isinstance(err.stdout, bytes) else (err.stdout or "")
+        rc, stderr = "timeout (hang)", ""
     results, started = {}, -1
-    for line in proc.stdout.splitlines():
+    for line in stdout.splitlines():
         if not line.startswith("{"):
             continue  # e.g. a command's own stdout if it escaped the capture
         rec = json.loads(line)
@@ -236,8 +253,8 @@ def test_fuzz_file_bytes(base, tmp_path):
         else:
             results[rec["i"]] = rec
     failures = []
-    if proc.returncode != 0:
-        failures.append(f"child process died (rc {proc.returncode}) in case {started}: {described[started]}\n{proc.stderr[-1500:]}")
+    if rc != 0:
+        failures.append(f"child process ended (rc {rc}) in case {started}: {described[started]}\n{stderr[-1500:]}")
     kinds = {}
     for i, rec in results.items():
         kinds[rec["kind"]] = kinds.get(rec["kind"], 0) + 1

@@ -46,6 +46,7 @@ def _npz(args) -> tuple:
     """Convert an .npz of recordings; anything unreadable or malformed in it is a one-line `DataError`."""
     import json
     import zipfile
+    import zlib
 
     import numpy as np
 
@@ -68,7 +69,8 @@ def _npz(args) -> tuple:
                                seed=args.seed, command=_command(), source="numpy")
     except DataError:
         raise
-    except (ValueError, TypeError, KeyError, IndexError, AttributeError, OSError, EOFError, zipfile.BadZipFile) as err:
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, OSError, EOFError, NotImplementedError,
+            zipfile.BadZipFile, zlib.error) as err:
         raise DataError(f"{args.from_npz}: not a readable .npz of recordings ({type(err).__name__}: "
                         f"{str(err).splitlines()[0][:80] if str(err) else ''})") from None
 

@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from coiler.core.errors import ConfigError, UnknownNameError
 
 M = TypeVar("M", bound=BaseModel)
+UnitFloat = Annotated[float, Field(ge=0.0, le=1.0)]  # a number in [0, 1] (colour channels, fractions)
 
 
 class StrictModel(BaseModel):

@@ -199,7 +199,10 @@ def write_dataset(path: Path | str, meta: DatasetMeta, trajectories: dict[str, T
         _check_traj(meta, name, tr, where)
     split = split or split_names(list(trajectories), meta.seed, groups={n: t.rollout for n, t in trajectories.items()})
     path.parent.mkdir(parents=True, exist_ok=True)
-    with h5py.File(path, "w") as h5:
+    # libver="latest": version-2 object headers carry checksums, and fletcher32 checksums every data chunk, so a
+    # corrupted file is reported by HDF5 instead of parsed (a zeroed header block of an old-format file made
+    # libhdf5 loop forever reading an attribute, found by tests/test_fuzz_inputs.py).
+    with h5py.File(path, "w", libver="latest") as h5:
         a = h5.attrs
         a["format"] = FORMAT
         a["format_version"] = FORMAT_VERSION
@@ -217,10 +220,11 @@ def write_dataset(path: Path | str, meta: DatasetMeta, trajectories: dict[str, T
         for name, tr in trajectories.items():
             g = grp.create_group(name)
             for key in ("keypoints_m", "keypoints_true_m", "controls", "gripper_pose"):
-                g.create_dataset(key, data=np.asarray(getattr(tr, key), dtype=np.float64), compression="gzip", compression_opts=4)
+                g.create_dataset(key, data=np.asarray(getattr(tr, key), dtype=np.float64), compression="gzip", compression_opts=4,
+                                 fletcher32=True)
             if tr.keypoint_confidence is not None:
                 g.create_dataset("keypoint_confidence", data=np.asarray(tr.keypoint_confidence, dtype=np.float32),
-                                 compression="gzip", compression_opts=4)
+                                 compression="gzip", compression_opts=4, fletcher32=True)
             g.attrs["fiber"] = json.dumps(tr.fiber)
             if tr.rollout:
                 g.attrs["rollout"] = tr.rollout

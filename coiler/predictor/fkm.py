@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +50,7 @@ def load_fkm(path: Path, n_out: int, n_u: int) -> tuple[np.ndarray, dict]:
     try:
         with np.load(path, allow_pickle=False) as z:
             J, meta = np.asarray(z["J"], float), json.loads(str(z["metadata"]))
-    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as err:
+    except (OSError, KeyError, ValueError, TypeError, EOFError, NotImplementedError, zipfile.BadZipFile, zlib.error) as err:
         raise DataError(f"{path}: not a fit-fkm file ({type(err).__name__})") from None
     if J.shape != (n_out, n_u):
         raise DataError(f"{path}: J has shape {J.shape}, expected {(n_out, n_u)}")

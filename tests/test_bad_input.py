@@ -72,6 +72,11 @@ def fx(tmp_path_factory) -> dict:
     fx["inverted"] = write("inverted.yaml", {**task, "workspace_min_m": [0.8, 0.8], "workspace_max_m": [-0.6, -0.05]})
     fx["nan_weights"] = write("nanw.yaml", {**task, "keypoint_weights": [float("nan")] * 13})
     fx["zero_weights"] = write("zerow.yaml", {**task, "keypoint_weights": [0.0] * 13})
+    far = [list(p) for p in task["target_m"]]
+    far[9][1] = -1e20
+    fx["far_target"] = write("far.yaml", {**task, "target_m": far})
+    stretched = [[x * 1.5, y * 1.5] for x, y in task["target_m"]]
+    fx["stretched_target"] = write("stretched.yaml", {**task, "target_m": stretched})
     for key, field, value in (("e_fiber", "youngs_modulus_pa", 1e20), ("rho_fiber", "density_kg_m3", 1e9)):
         path = write(f"{key}.yaml", {**fiber, field: value})
         fx[key] = write(f"{key}_task.yaml", {**task, "fiber": path})
@@ -105,6 +110,9 @@ CASES = [
     ("camera-not-utf8", ["calibrate", "--camera", F("latin1"), "--out", P("c.json")], "not UTF-8"),
     ("perception-not-utf8", ["calibrate", "--perception", F("latin1"), "--out", P("c.json")], "not UTF-8"),
     ("inverted-workspace", ["run", "--task", F("inverted"), "--duration", "0.3", *RUNS], "workspace_max_m.x"),
+    ("far-target-keypoint", ["run", "--task", F("far_target"), *RUNS], "target_m"),
+    ("stretched-target", ["run", "--task", F("stretched_target"), *RUNS], "marker spacing"),
+    ("validate-nan-force-ratio", ["validate", "slide", "--force-ratio", "nan"], "--force-ratio"),
     ("nan-keypoint-weights", ["run", "--task", F("nan_weights"), *RUNS], "keypoint_weights"),
     ("zero-keypoint-weights", ["run", "--task", F("zero_weights"), *RUNS], "keypoint_weights"),
     ("absurd-youngs-modulus", ["run", "--task", F("e_fiber"), *RUNS], "youngs_modulus_pa"),

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from coiler.core.checks import float_range, int_range
 from coiler.core.config import load_named, validate
 from coiler.core.errors import ConfigError
 from coiler.core.schemas import FiberConfig
@@ -23,13 +24,13 @@ SCENES = ("cantilever", "sag", "drag", "slide", "cost", "convergence")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", choices=SCENES, help="validation scene")
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or YAML path (default fiber_0p6)")
-    parser.add_argument("--length", type=float, default=None, help="fiber length (m); overrides the fiber config")
-    parser.add_argument("--alpha", type=float, default=1.0, help="cantilever load alpha = P L^2 / EI (default 1)")
-    parser.add_argument("--segments", type=int, default=None, help="number of fiber segments (default: model default)")
-    parser.add_argument("--hz", type=float, default=None, help="physics rate (Hz) (default: model default)")
-    parser.add_argument("--friction", type=float, default=None, help="slide: fiber-table friction coefficient")
-    parser.add_argument("--force-ratio", type=float, default=1.5, help="slide: pushing force / (mu m g) (default 1.5)")
-    parser.add_argument("--direction", type=float, default=0.0, help="slide: push direction in the table plane (deg from the piece axis)")
+    parser.add_argument("--length", type=float_range(), default=None, help="fiber length (m); overrides the fiber config")
+    parser.add_argument("--alpha", type=float_range(0.0, 100.0), default=1.0, help="cantilever load alpha = P L^2 / EI (default 1)")
+    parser.add_argument("--segments", type=int_range(), default=None, help="number of fiber segments (default: model default)")
+    parser.add_argument("--hz", type=float_range(), default=None, help="physics rate (Hz) (default: model default)")
+    parser.add_argument("--friction", type=float_range(), default=None, help="slide: fiber-table friction coefficient")
+    parser.add_argument("--force-ratio", type=float_range(0.0, 100.0), default=1.5, help="slide: pushing force / (mu m g) (default 1.5)")
+    parser.add_argument("--direction", type=float_range(-360.0, 360.0, unit="deg"), default=0.0, help="slide: push direction in the table plane (deg from the piece axis)")
 
 
 def _fiber(args: argparse.Namespace) -> FiberConfig:

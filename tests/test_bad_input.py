@@ -244,3 +244,30 @@ def test_checkpoint_is_plain_data(tmp_path):
     assert meta2 == meta and cfg2 == cfg and info["log"] == [{"epoch": 1}]
     for (k, a), (_, b) in zip(model.state_dict().items(), model2.state_dict().items()):
         assert torch.equal(a, b), k
+
+
+def test_version1_checkpoint_upgrades(tmp_path):
+    """A version-1 checkpoint (a full pickle with numpy scalars) is refused, and converts to version 2 on request."""
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from coiler.core.config import load_named
+    from coiler.core.errors import DataError
+    from coiler.predictor.config import PredictorConfig
+    from coiler.predictor.dataset import DatasetMeta, PLANAR_CONTROL_NAMES, PLANAR_TWIST
+    from coiler.predictor.train import build_model, load_checkpoint
+    from coiler.predictor.upgrade_checkpoint import main as upgrade_main
+
+    cfg = load_named(PredictorConfig, "predictor", "default")
+    meta = DatasetMeta(N=13, d=2, n_u=3, dt_s=0.1, fixed_nodes=(0,), control_layout=tuple(PLANAR_TWIST),
+                       control_names=tuple(PLANAR_CONTROL_NAMES), fiber={"name": "fiber_0p6", "length_m": 0.6})
+    model = build_model(meta, cfg)
+    torch.save({"format": "coiler-pignn-checkpoint", "state_dict": model.state_dict(), "meta": asdict(meta),
+                "config": cfg.model_dump(), "info": {"best_val_cm": np.float64(0.7)}}, tmp_path / "v1.ckpt")
+    with pytest.raises(DataError, match="upgrade_checkpoint"):
+        load_checkpoint(tmp_path / "v1.ckpt")
+    assert upgrade_main([str(tmp_path / "v1.ckpt"), str(tmp_path / "v2.ckpt")]) == 0
+    model2, _, _, info = load_checkpoint(tmp_path / "v2.ckpt")
+    assert info["best_val_cm"] == 0.7
+    assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(), model2.state_dict().values()))

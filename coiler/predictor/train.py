@@ -143,7 +143,8 @@ def load_checkpoint(path: Path | str) -> tuple[PIGNN, DatasetMeta, PredictorConf
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # noqa: BLE001 — any unpickling failure means "not a checkpoint"
         raise DataError(f"{path}: not a readable {CHECKPOINT_FORMAT} file: it is corrupt or holds objects other than "
-                        f"tensors and plain data (refused without running them; {type(err).__name__})") from None
+                        f"tensors and plain data (refused without running them; {type(err).__name__}; a version-1 checkpoint "
+                        f"you wrote yourself converts with `python -m coiler.predictor.upgrade_checkpoint`)") from None
     if not isinstance(blob, dict) or blob.get("format") != CHECKPOINT_FORMAT:
         raise DataError(f"{path}: not a {CHECKPOINT_FORMAT} file")
     try:

@@ -8,6 +8,7 @@ the rig (fiber parameters drawn from the fiber's ranges when the task randomises
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -50,7 +51,7 @@ class TrialOptions:
 
     def __post_init__(self) -> None:
         """Refuse a bad seed or duration before anything is built (one-line `ConfigError`)."""
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or not 0 <= self.seed < 2**32:
             raise ConfigError(f"trial seed: expected an integer in [0, 2^32), got {self.seed!r}")
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"trial duration_s: expected a finite number > 0 (s), got {self.duration_s!r}")

@@ -271,3 +271,25 @@ def test_version1_checkpoint_upgrades(tmp_path):
     model2, _, _, info = load_checkpoint(tmp_path / "v2.ckpt")
     assert info["best_val_cm"] == 0.7
     assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(), model2.state_dict().values()))
+
+
+def test_output_checks_create_nothing_and_refuse_unwritable(tmp_path, monkeypatch):
+    """check_writable_dir/file: a new nested folder is fine and not created; a file parent, a folder where a file is
+    expected and an unwritable folder are refused (os.access stubbed: the tests may run as root, who may write anywhere)."""
+    from coiler.core.checks import check_writable_dir, check_writable_file
+    from coiler.core.errors import UsageError
+
+    assert check_writable_dir(tmp_path / "a/b/c") == tmp_path / "a/b/c" and not (tmp_path / "a").exists()
+    assert check_writable_file(tmp_path / "x/y.h5", suffixes=(".h5",)) and not (tmp_path / "x").exists()
+    (tmp_path / "f").write_text("")
+    for call in (lambda: check_writable_dir(tmp_path / "f"), lambda: check_writable_dir(tmp_path / "f/sub"),
+                 lambda: check_writable_file(tmp_path), lambda: check_writable_file(tmp_path / "f/y.h5"),
+                 lambda: check_writable_file(tmp_path / "y.txt", suffixes=(".h5",))):
+        with pytest.raises(UsageError):
+            call()
+    monkeypatch.setattr(os, "access", lambda path, mode: False)
+    with pytest.raises(UsageError, match="not writable"):
+        check_writable_dir(tmp_path / "new")
+    with pytest.raises(UsageError, match="not writable"):
+        check_writable_file(tmp_path / "out.json")
+    assert main(["run", "--task", "case1", "--runs", str(tmp_path / "runs")]) == 2

@@ -9,6 +9,7 @@ the rig (fiber parameters drawn from the fiber's ranges when the task randomises
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -21,6 +22,8 @@ from coiler import controller_registry
 from coiler.controller_registry import ControllerContext
 from coiler.core.interfaces import Controller
 from coiler.core.types import Frame, n_controls
+from coiler.core.errors import ConfigError
+from coiler.core.schemas import RobotConfig
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
 from coiler.run_folder import VideoWriter, make_run_dir, write_plots, write_summary, write_ticks
@@ -44,6 +47,13 @@ class TrialOptions:
     command: str = ""
     progress: Callable[[TickRecord], None] | None = None
     rerun: bool = False  # --rerun: record run.rrd (coiler.rerun_log, extra coiler[viz])
+
+    def __post_init__(self) -> None:
+        """Refuse a bad seed or duration before anything is built (one-line `ConfigError`)."""
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or not 0 <= self.seed < 2**32:
+            raise ConfigError(f"trial seed: expected an integer in [0, 2^32), got {self.seed!r}")
+        if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ConfigError(f"trial duration_s: expected a finite number > 0 (s), got {self.duration_s!r}")
 
 
 def load_mpc_config(realtime: bool = True) -> MPCConfig:
@@ -78,12 +88,11 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     from controllers.motion import TwistMotion
     from controllers.config import MotionConfig
     from perception.sensor import MarkerSensor
-    from sim_rig.rig import SimRig, load_rig_config, load_robot_config
 
     import torch
 
-    # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (FACTS.md; measured
-    # here: 670 ms median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
+    # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (measured here: 670 ms
+    # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
     torch.set_num_threads(1)
     if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing
         from coiler.rerun_log import import_rerun
@@ -91,10 +100,12 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     cfg = task.config
     loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
     mpc_cfg = load_mpc_config(opts.realtime)
-    check_rates(loop_cfg, mpc_cfg, load_robot_config(None).servo_hz, config_root())
+    check_rates(loop_cfg, mpc_cfg, load(RobotConfig, config_root() / "robot.yaml").servo_hz, config_root())
     check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, cfg.dimension, config_root())
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_controls(cfg.dimension),
                                              mpc_config=mpc_cfg)
+    from sim_rig.rig import SimRig, load_rig_config  # after the model checks: importing pybullet prints a banner
+
     rng = np.random.default_rng(opts.seed)
     curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m
     base_rig = load_rig_config(None)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
-from pathlib import Path
 
 from coiler.controller_registry import names_help, resolve
+from coiler.core.checks import float_range, in_file, out_dir, seed
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
 
@@ -15,14 +15,15 @@ from coiler.trial import TrialOptions, run_trial
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, help="task name (configs/tasks) or path to a task YAML")
     parser.add_argument("--controller", default="pignn", help=f"one of: {names_help()}")
-    parser.add_argument("--seed", type=int, default=0, help="trial seed (fiber parameters, initial layout jitter)")
+    parser.add_argument("--seed", type=seed, default=0, help="trial seed (fiber parameters, initial layout jitter)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks by the wall clock (as on a real cell)")
     parser.add_argument("--video", action="store_true", help="write video.mp4 of the annotated camera")
+    parser.add_argument("--duration", type=float_range(0.0, 3600.0, lo_open=True, unit="s"), default=None,
+                        help="simulated seconds to run, in (0, 3600] (default: the task's time limit)")
+    parser.add_argument("--model", type=in_file, default=None, help="TorchScript predictor (default: the shipped model for the fiber)")
+    parser.add_argument("--calibration", type=in_file, default=None, help="camera calibration file (default: calibrate and cache)")
+    parser.add_argument("--runs", type=out_dir, default="runs", help="folder for run folders")
     parser.add_argument("--rerun", action="store_true", help="record run.rrd for the Rerun viewer (extra coiler[viz]; open with coiler view)")
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: the task's time limit)")
-    parser.add_argument("--model", type=Path, default=None, help="TorchScript predictor (default: the shipped model for the fiber)")
-    parser.add_argument("--calibration", type=Path, default=None, help="camera calibration file (default: calibrate and cache)")
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="folder for run folders")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
     parser.set_defaults(_fail_on_unsuccessful=True)  # exit code 1 when the trial did not succeed
 
@@ -35,6 +36,19 @@ def _progress(rec) -> None:
               file=sys.stderr, flush=True)
 
 
+def _with_header(header: str):
+    """`_progress`, printing ``header`` first at the first tick (so a bad model or file before it stays a one-line error)."""
+    shown = []
+
+    def progress(rec) -> None:
+        if not shown:
+            print(header, file=sys.stderr)
+            shown.append(True)
+        _progress(rec)
+
+    return progress
+
+
 def run(args: argparse.Namespace) -> dict:
     """One trial; exits 1 when it did not succeed (the CLI reads ``_fail_on_unsuccessful``), 2 on bad input."""
     resolve(args.controller)  # a bad name fails before the task and the rig are loaded
@@ -42,8 +56,8 @@ def run(args: argparse.Namespace) -> dict:
     opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
                         runs_root=args.runs, duration_s=args.duration, model_path=args.model,
                         calibration_path=args.calibration, command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-                        progress=_progress, rerun=args.rerun)
-    print(f"task {task.name} ({task.fiber.name}), controller {args.controller}, seed {args.seed}", file=sys.stderr)
+                        progress=_with_header(f"task {task.name} ({task.fiber.name}), controller {args.controller}, seed {args.seed}"),
+                        rerun=args.rerun)
     s = run_trial(task, opts)
     t = "never" if s["task_time_s"] is None else f"{s['task_time_s']:.1f} s"
     print(f"result: {'SUCCESS' if s['success'] else 'FAILURE'} ({s['reason']}); task error {s['task_error_cm']:.2f} cm; "

@@ -11,50 +11,38 @@ import argparse
 import datetime as _dt
 import shlex
 import sys
-from pathlib import Path
 
+from coiler.core.checks import float_range, int_range, names, out_dir
 from coiler.batch import format_table, run_batch
 from coiler.controller_registry import CONTROLLERS, names_help, resolve
-from coiler.core.errors import ConfigError
 from coiler.parallel import BACKENDS, default_workers
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--tasks", default="case1,case4", help="comma-separated task names or paths (Table 2: case1,case4)")
-    parser.add_argument("--controllers", default="all", help=f"comma-separated, or 'all' ({names_help()})")
-    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per (task, controller) (the paper: 10)")
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds per trial (default: the task's time limit)")
-    parser.add_argument("--out", type=Path, default=None,
+    parser.add_argument("--tasks", type=names, default="case1,case4", help="comma-separated task names or paths (Table 2: case1,case4)")
+    parser.add_argument("--controllers", type=names, default="all", help=f"comma-separated, or 'all' ({names_help()})")
+    parser.add_argument("--seeds", type=int_range(1, 10000), default=10, help="seeds 0..N-1 per (task, controller) (the paper: 10)")
+    parser.add_argument("--duration", type=float_range(0.0, 3600.0, lo_open=True, unit="s"), default=None,
+                        help="simulated seconds per trial, in (0, 3600] (default: the task's time limit)")
+    parser.add_argument("--out", type=out_dir, default=None,
                         help="batch folder: records, run folders, table; rerunning on it resumes (default: a new runs/trials_<UTC time>)")
-    parser.add_argument("--runs", type=Path, default=Path("runs"), help="parent of the default --out folder")
-    parser.add_argument("--workers", type=int, default=None, help=f"parallel trials, one thread each (default: the cores, {default_workers()})")
+    parser.add_argument("--runs", type=out_dir, default="runs", help="parent of the default --out folder")
+    parser.add_argument("--workers", type=int_range(1, 1024), default=None, help=f"parallel trials, one thread each (default: the cores, {default_workers()})")
     parser.add_argument("--backend", choices=BACKENDS, default="local", help="local processes, or Ray tasks (pip install 'coiler[ray]')")
     parser.add_argument("--address", default=None, help="with --backend ray: the cluster to join (default: start a local one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
 
-def _split(text: str) -> list[str]:
-    return [t.strip() for t in text.split(",") if t.strip()]
-
-
 def run(args: argparse.Namespace) -> dict:
-    controllers = list(CONTROLLERS) if args.controllers == "all" else _split(args.controllers)
+    controllers = list(CONTROLLERS) if args.controllers == ["all"] else args.controllers
     for name in controllers:
         resolve(name)  # every name checked before any trial runs
-    if args.seeds < 1:
-        raise ConfigError(f"--seeds: expected a positive number of seeds, got {args.seeds}")
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"--duration: expected a positive number of seconds, got {args.duration}")
     workers = default_workers() if args.workers is None else args.workers
-    if workers < 1:
-        raise ConfigError(f"--workers: expected a positive number of workers, got {workers}")
     out = args.out
     if out is None:
         out = args.runs / f"trials_{_dt.datetime.now(_dt.timezone.utc).strftime('%Y%m%dT%H%M%S')}"
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out: {out} is a file, expected a batch folder")
-    result = run_batch(_split(args.tasks), controllers, list(range(args.seeds)), out, workers=workers, backend=args.backend,
+    result = run_batch(args.tasks, controllers, list(range(args.seeds)), out, workers=workers, backend=args.backend,
                        address=args.address, duration_s=args.duration, progress=not args.no_progress,
                        command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
     print(format_table(result["table"]), file=sys.stderr)

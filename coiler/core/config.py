@@ -10,20 +10,21 @@ from __future__ import annotations
 import importlib.resources
 import os
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from coiler.core.errors import ConfigError, UnknownNameError
 
 M = TypeVar("M", bound=BaseModel)
+UnitFloat = Annotated[float, Field(ge=0.0, le=1.0)]  # a number in [0, 1] (colour channels, fractions)
 
 
 class StrictModel(BaseModel):
-    """Base for every config model: frozen, unknown keys forbidden, no silent type coercion of strings."""
+    """Base for every config model: frozen, unknown keys forbidden, no NaN/inf in any float field."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, validate_default=True, allow_inf_nan=False)
 
 
 #: The package the repository's top-level ``configs/`` folder is installed as (pyproject.toml: package-dir).
@@ -54,6 +55,8 @@ def _format_validation_error(path: Path | str, err: ValidationError) -> str:
     first = err.errors()[0]
     loc = ".".join(str(p) for p in first["loc"]) or "<root>"
     kind = first["type"]
+    if kind == "value_error":  # our own validators: drop pydantic's "Value error, " prefix
+        first = {**first, "msg": str(first["msg"]).removeprefix("Value error, ")}
     if kind == "extra_forbidden":
         return f"{path}: unknown key '{loc}'"
     if kind == "missing":
@@ -78,14 +81,19 @@ def validate(model: type[M], data: Any, source: Path | str) -> M:
 
 
 def read_yaml(path: Path | str) -> Any:
-    """Read a YAML file; missing or malformed files raise a one-line `ConfigError`."""
+    """Read a YAML file; a missing, unreadable, non-UTF-8 or malformed file raises a one-line `ConfigError`."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: file not found")
     try:
-        with path.open("r", encoding="utf-8") as fh:
-            return yaml.safe_load(fh)
-    except yaml.YAMLError as err:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start}); expected a YAML file") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read ({err.strerror or type(err).__name__})") from None
+    try:
+        return yaml.safe_load(text)
+    except (yaml.YAMLError, RecursionError) as err:
         mark = getattr(err, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
         raise ConfigError(f"{path}: not valid YAML{where}") from None

@@ -24,11 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
-    from coiler.core.errors import UnknownNameError
-    from coiler.trial import CONTROLLERS
+    from coiler.controller_registry import resolve
 
-    if args.controller not in CONTROLLERS:
-        raise UnknownNameError(f"--controller: unknown controller '{args.controller}': expected one of {', '.join(CONTROLLERS)}")
+    resolve(args.controller)  # one-line error for an unknown name, before any trial
     result = run_batch(args.tasks, [args.controller], list(range(args.seeds)), args.runs / f"bench_loop_{stamp}")
     print(format_table(result["table"]), file=sys.stderr)
     out: dict = {}

@@ -3,7 +3,8 @@
 Each sub-command lives in its own module under `coiler.commands` (top-level verbs) or `coiler.bench`
 (`coiler bench <name>`), exposing ``add_arguments(parser)`` and ``run(args) -> dict | None``. A returned
 dict is the command's figures: printed as text, and with ``--json`` as exactly one JSON object on the
-last stdout line. User mistakes (`CoilerError`) print one line on stderr and exit with code 2.
+last stdout line. User mistakes (`CoilerError`) print one line on stderr and exit with code 2; SIGINT exits with 130 and
+SIGTERM with 143 (both raised as exceptions inside the command, so a trial brakes the arm and writes its run folder).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 from types import ModuleType
 
 from coiler.core.errors import CoilerError
+from coiler.interrupts import Interrupted, interrupt_exit_code, signals_as_exceptions
 from coiler.report import emit
 
 # (name, module, one-line help). A module that does not exist yet is simply not offered.
@@ -77,13 +79,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        result = importlib.import_module(args._module).run(args)
+        with signals_as_exceptions():
+            result = importlib.import_module(args._module).run(args)
     except CoilerError as err:
         print(f"coiler: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("coiler: interrupted", file=sys.stderr)
-        return 130
+    except (KeyboardInterrupt, Interrupted) as err:
+        code = interrupt_exit_code(err)
+        print(f"coiler: interrupted ({'SIGTERM' if code == 143 else 'SIGINT'})", file=sys.stderr)
+        return code
     if isinstance(result, dict):
         emit(result, as_json=getattr(args, "json", False))
         if result.get("success") is False and getattr(args, "_fail_on_unsuccessful", False):

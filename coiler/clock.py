@@ -13,6 +13,8 @@ from typing import Callable, Protocol
 
 
 class TickClock(Protocol):
+    realtime: bool  # True: ticks are paced by the wall clock (a missed deadline is real)
+
     def start(self) -> None: ...
     def wait_next(self, compute_s: float) -> int:
         """Block until the next tick's deadline; return how many deadlines were missed (0 = on time)."""
@@ -21,6 +23,8 @@ class TickClock(Protocol):
 
 class LockstepClock:
     """Simulated-time pacing: never waits; a tick is an overrun when its compute time exceeds the period."""
+
+    realtime = False
 
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
@@ -34,6 +38,8 @@ class LockstepClock:
 
 class WallClock:
     """Wall-clock pacing on a fixed grid of deadlines (monotonic clock)."""
+
+    realtime = True
 
     def __init__(self, period_s: float, now: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
         self.period_s = period_s

@@ -5,19 +5,16 @@ The loop sees only the interfaces of `coiler.core.interfaces`: a `Rig` (simulate
 own kinematics. Ground truth, when the rig offers it, is read at the frame's instant and only logged (evaluation); nothing
 in the tick's decision depends on it.
 
-Safety policy (each logged in the tick's ``events``):
-- sensor ``lost``: zero twist (the motion generator decelerates within its jerk limits); ``lost_ticks_abort`` consecutive lost
-  ticks end the trial as a fault. ``degraded``: the controller runs on the sensor's filled-in estimates.
-- controller status other than ok: the controller has already returned a safe decelerating twist; the loop applies it.
-- gripper-to-clip distance above ``overstretch_stop_fraction`` of the fiber length (from kinematics): protective stop, fault.
-- a joint command refused by the rig (outside the limits): protective stop, fault.
-- planar tasks: the TCP height (kinematics) leaving its start value by more than ``height_stop_m`` (the gripper would push
-  the fiber into the table or lift it): protective stop, fault.
-- the fiber slipping in the gripper: the marker next to the held one, when seen, is farther from the TCP (kinematics)
-  than the arc length between them plus ``slip_margin_m`` (an inextensible fiber's chord never exceeds its arc) for
-  ``slip_ticks`` consecutive ticks: protective stop, fault. (Measured over the 120 trials of the README's Table 2: at
-  most 3.7 mm beyond the arc length; the default margin is 10 mm.)
+Safety: the rules of `coiler.safety` (thresholds in configs/loop.yaml) are asked in turn every tick; the first to trip
+names the stop, which ends the trial after the arm has been braked to rest with zero twist through the jerk-limited
+motion generator. The loop's own reactions, each logged in the tick's ``events``:
+- sensor ``lost`` (or non-finite keypoints, or a sensor that raised): the last keypoints are held and the twist is zero
+  (the motion generator decelerates within its jerk limits). ``degraded``: the controller runs on the sensor's filled-in
+  estimates.
+- controller status other than ok: the controller has already returned a safe decelerating twist; the loop applies it. An
+  invalid twist (wrong shape, non-finite) or a controller that raised gives a zero twist (``controller_bad_output``).
 - overrun (tick compute above the period): counted; with the wall clock the missed deadlines are skipped (see `coiler.clock`).
+- an exception or interrupt (SIGINT/SIGTERM) inside the loop: the arm is braked to rest, then the exception propagates.
 Latency model (lockstep): the command computed from the frame at t is applied from t on; real latency is one tick at most.
 """
 
@@ -32,22 +29,17 @@ import numpy as np
 from pydantic import Field
 
 from coiler.clock import LockstepClock, TickClock
-from coiler.core.config import StrictModel
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
 from coiler.metrics import e_p_m2, shape_error_m
 from coiler.servo import stream_twist
-from coiler.core.types import ControlTarget, Observation, SensorStatus
+from coiler.core.types import ControlDecision, ControlTarget, Keypoints, Observation, SensorStatus
+from coiler.safety import Phase, SafetyConfig, SafetyRule, TickContext, default_rules
 
 
-class LoopConfig(StrictModel):
-    """Loop rates and safety thresholds."""
+class LoopConfig(SafetyConfig):
+    """Loop rate, settling time and the safety thresholds (`coiler.safety.SafetyConfig`)."""
 
     tick_hz: float = Field(default=10.0, gt=0.0, le=1000.0, description="control rate (Hz); the paper's 10 Hz")
-    lost_ticks_abort: int = Field(default=10, ge=1, description="consecutive 'lost' sensor ticks that end a trial as a fault")
-    overstretch_stop_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="gripper-clip distance / fiber length that triggers a protective stop")
-    height_stop_m: float = Field(default=0.005, gt=0.0, le=0.1, description="planar tasks: TCP height deviation from its start (kinematics) that triggers a protective stop")
-    slip_margin_m: float = Field(default=0.01, gt=0.0, le=0.2, description="gripper slip: excess of the seen neighbour marker's distance to the TCP over the marker spacing (m)")
-    slip_ticks: int = Field(default=3, ge=1, description="consecutive ticks over the slip margin that trigger a protective stop")
     settle_s: float = Field(default=0.5, ge=0.0, le=10.0, description="rig time after reset before the first tick (fiber comes to rest)")
 
 
@@ -76,6 +68,22 @@ class TickRecord:
     motion_status: str = "ok"
 
 
+@dataclass(frozen=True)
+class StopRecord:
+    """A stop that ended a trial: its kind (protective / fault), the rule and event that tripped, the reason, the tick,
+    and the braking that followed (rig time streamed at zero twist, whether the arm reached rest, refused commands)."""
+
+    kind: str
+    rule: str
+    event: str
+    reason: str
+    tick: int
+    time_s: float
+    brake_s: float
+    at_rest: bool
+    brake_refused: int = 0
+
+
 @dataclass
 class LoopResult:
     ticks: list[TickRecord]
@@ -84,6 +92,7 @@ class LoopResult:
     overruns: int
     wall_time_s: float
     sim_time_s: float
+    stop: StopRecord | None = None
 
 
 GripperPose = Callable[[np.ndarray], tuple[np.ndarray, float]]
@@ -105,6 +114,7 @@ class CoilingLoop:
         config: LoopConfig,
         truth: GroundTruth | None = None,
         clock: TickClock | None = None,
+        rules: list[SafetyRule] | None = None,
     ) -> None:
         self.rig, self.sensor, self.controller, self.motion = rig, sensor, controller, motion
         self.gripper_pose = gripper_pose
@@ -118,34 +128,91 @@ class CoilingLoop:
             raise ValueError(f"servo rate {servo_hz} Hz is not a whole multiple of the tick rate {config.tick_hz} Hz")
         self.servo_dt_s = 1.0 / servo_hz
         self.clock = clock or LockstepClock(self.period_s)
+        self.rules = rules if rules is not None else default_rules(config, target, getattr(self.clock, "realtime", False))
+        self.n_u = 3 if target.target_m.shape[1] == 2 else 6  # planar: vx, vy, wz
 
-    def _act(self, twist: np.ndarray) -> tuple[str, bool, float, float, np.ndarray, np.ndarray]:
-        """Stream one tick of servo commands; returns (motion status, refused?, motion ms, rig ms, last q, last qd)."""
-        tick = stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s)
-        assert tick.last is not None
-        return tick.status, tick.refused > 0, tick.motion_ms, tick.rig_ms, tick.last.positions_rad, tick.last.velocities_rad_s
+    def _sense(self, frame, g_xy: np.ndarray) -> Keypoints:
+        """The sensor's keypoints; a sensor that raises (against its contract) counts as lost for this tick."""
+        try:
+            return self.sensor.step(frame, g_xy)
+        except Exception:  # noqa: BLE001 - the loop must go on to a safe stop
+            n, d = self.target.target_m.shape
+            return Keypoints(np.full((n, d), np.nan), np.zeros(n), SensorStatus.LOST, frame.timestamp_s)
+
+    def _decide(self, obs: Observation) -> ControlDecision:
+        """The controller's decision; a controller that raises (against its contract) gives no twist and a status."""
+        try:
+            return self.controller.step(obs)
+        except Exception as err:  # noqa: BLE001 - the loop must go on to a safe stop
+            return ControlDecision(np.full(self.n_u, np.nan), f"controller_error: {type(err).__name__}", {})
+
+    def _ask(self, phase: Phase, ctx: TickContext, events: list[str], tripped: tuple | None) -> tuple | None:
+        """Ask the phase's rules; log their events; the first trip (rule, verdict) stays the one that names the stop."""
+        for rule in self.rules:
+            if rule.phase is not phase:
+                continue
+            verdict = rule.check(ctx)
+            if verdict is None:
+                continue
+            events.append(verdict.event)
+            if verdict.stop is not None and tripped is None:
+                tripped = (rule, verdict)
+        return tripped
+
+    def brake(self) -> tuple[float, bool, int]:
+        """Stream zero twist until the commanded joint speeds are below the rest speed (at most ``brake_timeout_s``).
+
+        Returns (rig time streamed s, at rest?, refused commands). Used after a stop and on an exception or interrupt.
+        """
+        zero = np.zeros(self.n_u)
+        streamed, refused = 0.0, 0
+        qd = np.asarray(self.rig.joint_state().velocities_rad_s, float)
+        while float(np.max(np.abs(qd))) >= self.config.rest_speed_rad_s:
+            if streamed >= self.config.brake_timeout_s - 1e-9:
+                return streamed, False, refused
+            tick = stream_twist(self.rig, self.motion, zero, self.servo_steps, self.servo_dt_s)
+            streamed += self.period_s
+            refused += tick.refused
+            self.clock.wait_next(tick.motion_ms / 1e3)
+            qd = np.asarray(tick.last.velocities_rad_s if tick.last is not None else np.zeros(6), float)
+        return streamed, True, refused
+
+    def _brake_quietly(self) -> None:
+        """Best-effort brake while an exception is propagating (its own failure must not hide the first one)."""
+        try:
+            self.brake()
+        except BaseException:  # noqa: BLE001
+            pass
 
     def run(self, duration_s: float, stop_when: Callable[[list[TickRecord]], bool] | None = None,
             on_tick: Callable[[TickRecord], None] | None = None) -> LoopResult:
-        """Run ticks until ``duration_s`` of rig time, a fault, or ``stop_when(ticks)`` is true."""
+        """Run ticks until ``duration_s`` of rig time, a stop, or ``stop_when(ticks)`` is true.
+
+        An exception or interrupt (KeyboardInterrupt, a signal turned into an exception) brakes the arm and propagates.
+        """
         if self.config.settle_s > 0:
             self.rig.advance(self.config.settle_s)
         self.sensor.reset()
         self.controller.reset(self.target)
         self.motion.reset(self.rig.joint_state())
+        for rule in self.rules:
+            rule.reset()
+        self._ticks: list[TickRecord] = []
+        self._overruns = 0
+        self._t_start = self.rig.time_s()
+        self._wall0 = time.perf_counter()
+        try:
+            return self._run(duration_s, stop_when, on_tick)
+        except BaseException:
+            self._brake_quietly()
+            raise
+
+    def _run(self, duration_s: float, stop_when, on_tick) -> LoopResult:
         history: deque[np.ndarray] = deque(maxlen=self.history_len)
-        ticks: list[TickRecord] = []
-        lost_run = 0
-        faulted, fault_reason = False, ""
-        overruns = 0
-        twist_prev: np.ndarray | None = None
-        protective_stop = False
-        slip_run = 0
-        spacing_m = self.target.fiber_length_m / max(self.target.target_m.shape[0] - 1, 1)
-        z_ref: float | None = None
+        ticks = self._ticks
+        stop: StopRecord | None = None
+        twist_prev = np.zeros(self.n_u)
         n_ticks = int(round(duration_s * self.config.tick_hz))
-        wall0 = time.perf_counter()
-        t_start = self.rig.time_s()
         self.clock.start()
         for k in range(n_ticks):
             events: list[str] = []
@@ -156,16 +223,14 @@ class CoilingLoop:
             frame = self.rig.capture()
             c1 = time.perf_counter()
             truth = self.truth.truth() if self.truth is not None else None  # same instant as the frame; evaluation only
-            kp = self.sensor.step(frame, g_pos[:2])
+            kp = self._sense(frame, g_pos[:2])
             c2 = time.perf_counter()
             positions = kp.positions_m[:, : self.target.target_m.shape[1]]
-            if kp.status == SensorStatus.LOST or not np.all(np.isfinite(positions)):
-                lost_run += 1
+            lost = kp.status == SensorStatus.LOST or not np.all(np.isfinite(positions))
+            if lost:
                 events.append("sensor_lost")
                 if history:
                     positions = history[-1]
-            else:
-                lost_run = 0
             if not history:
                 if not np.all(np.isfinite(positions)):
                     positions = np.zeros_like(self.target.target_m)
@@ -173,54 +238,31 @@ class CoilingLoop:
                     history.append(positions.copy())
             else:
                 history.append(positions.copy())
-            if twist_prev is None:
-                twist_prev = np.zeros(3 if self.target.target_m.shape[1] == 2 else 6)  # planar: vx, vy, wz
             obs = Observation(kp, np.stack(history), g_pos, g_yaw, twist_prev.copy(), t)
-            decision = self.controller.step(obs)
+            decision = self._decide(obs)
             c3 = time.perf_counter()
             twist = np.asarray(decision.twist, dtype=float)
-            if twist.shape != twist_prev.shape or not np.all(np.isfinite(twist)):
+            bad_output = twist.shape != twist_prev.shape or not np.all(np.isfinite(twist))
+            if bad_output:
                 events.append("controller_bad_output")
                 twist = np.zeros_like(twist_prev)
-            if z_ref is None:
-                z_ref = float(g_pos[2])
-            if self.target.target_m.shape[1] == 2 and abs(float(g_pos[2]) - z_ref) > self.config.height_stop_m and not faulted:
-                events.append("height_stop")
-                faulted, fault_reason = True, f"TCP height left its start by {abs(float(g_pos[2]) - z_ref) * 1e3:.1f} mm"
-                protective_stop = True
-            reach = float(np.linalg.norm(g_pos[: self.target.clip_m.shape[0]] - self.target.clip_m))
-            if reach > self.config.overstretch_stop_fraction * self.target.fiber_length_m:
-                events.append("overstretch_stop")
-                faulted, fault_reason = True, f"overstretch: gripper {reach:.3f} m from the clip (limit {self.config.overstretch_stop_fraction:.2f} L)"
-                protective_stop = True
-            if kp.status != SensorStatus.LOST and len(positions) >= 2 and float(kp.confidence[-2]) > 0.0:
-                gap = float(np.linalg.norm(positions[-2, :2] - np.asarray(g_pos[:2], float))) - spacing_m
-                slip_run = slip_run + 1 if gap > self.config.slip_margin_m else 0
-                if slip_run:
-                    events.append("gripper_slip")
-                if slip_run >= self.config.slip_ticks and not faulted:
-                    faulted, fault_reason = True, f"fiber slipped in the gripper: marker {len(positions) - 2} is {gap * 1e3:.0f} mm farther from the TCP than the marker spacing"
-                    protective_stop = True
-            if lost_run > 0:
-                if lost_run >= self.config.lost_ticks_abort and not faulted:
-                    faulted, fault_reason = True, f"sensor lost for {lost_run} consecutive ticks"
-                    events.append("sensor_abort")
+            ctx = TickContext(k, g_pos, kp, positions, lost, str(decision.status), bad_output)
+            tripped = self._ask(Phase.PLAN, ctx, events, None)
+            if lost or tripped is not None:
                 twist = np.zeros_like(twist)
-            if protective_stop:
-                twist = np.zeros_like(twist)
-            m_status, refused, motion_ms, rig_ms, q_cmd, qd_cmd = self._act(twist)
-            if refused:
-                events.append("command_refused")
-                if not faulted:
-                    faulted, fault_reason = True, "a joint command outside the limits was refused by the rig"
-                protective_stop = True
+            servo = stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s)
+            assert servo.last is not None
+            m_status, motion_ms, rig_ms = servo.status, servo.motion_ms, servo.rig_ms
+            ctx.refused_commands, ctx.motion_errors = servo.refused, servo.errors
+            tripped = self._ask(Phase.ACT, ctx, events, tripped)
             if m_status not in ("ok", "limited"):
                 events.append(f"motion_{m_status}")
             compute_ms = ((c2 - c1) + (c3 - c2)) * 1e3 + motion_ms
             rec = TickRecord(
                 k=k, time_s=t, keypoints_m=positions.copy(), confidence=np.asarray(kp.confidence, float).copy(),
                 sensor_status=kp.status.value, twist=twist.copy(), controller_status=decision.status,
-                joint_positions_rad=np.asarray(q_cmd, float).copy(), joint_velocities_rad_s=np.asarray(qd_cmd, float).copy(),
+                joint_positions_rad=np.asarray(servo.last.positions_rad, float).copy(),
+                joint_velocities_rad_s=np.asarray(servo.last.velocities_rad_s, float).copy(),
                 gripper_position_m=np.asarray(g_pos, float).copy(),
                 timings_ms={"render": (c1 - c0) * 1e3, "perceive": (c2 - c1) * 1e3, "control": (c3 - c2) * 1e3,
                             "motion": motion_ms, "physics": rig_ms, **{f"ctrl_{k_}": v for k_, v in decision.info.items() if k_.endswith("_ms")}},
@@ -235,14 +277,28 @@ class CoilingLoop:
             missed = self.clock.wait_next(compute_ms / 1e3)
             rec.missed_deadlines = missed
             if missed:
-                overruns += 1
+                self._overruns += 1
                 events.append("overrun")
+            ctx.missed_deadlines = missed
+            tripped = self._ask(Phase.PACE, ctx, events, tripped)
             ticks.append(rec)
             twist_prev = twist
+            if tripped is not None:
+                rule, verdict = tripped
+                brake_s, at_rest, brake_refused = self.brake()
+                stop = StopRecord(verdict.stop.value, rule.name, verdict.event, verdict.reason, k, t, brake_s, at_rest, brake_refused)
             if on_tick is not None:
                 on_tick(rec)
-            if faulted and (lost_run >= self.config.lost_ticks_abort or protective_stop):
+            if stop is not None:
                 break
             if stop_when is not None and stop_when(ticks):
                 break
-        return LoopResult(ticks, faulted, fault_reason, overruns, time.perf_counter() - wall0, self.rig.time_s() - t_start)
+        return LoopResult(ticks, stop is not None, stop.reason if stop is not None else "", self._overruns,
+                          time.perf_counter() - self._wall0, self.rig.time_s() - self._t_start, stop)
+
+    def partial_result(self) -> LoopResult:
+        """The ticks run so far (for a run ended by an exception or interrupt), as an unfaulted result."""
+        ticks = list(getattr(self, "_ticks", []))
+        wall = time.perf_counter() - getattr(self, "_wall0", time.perf_counter())
+        return LoopResult(ticks, False, "", getattr(self, "_overruns", 0), wall,
+                          self.rig.time_s() - getattr(self, "_t_start", self.rig.time_s()))

@@ -3,8 +3,10 @@
 Layout::
 
     runs/<UTC time>_<task>_<controller>_s<seed>/
-        summary.json     result, metrics, timing percentiles, config provenance
-        ticks.jsonl      per tick: time, keypoints + confidence, truth, errors, twist, joint command, timings, statuses, events
+        summary.json     result, metrics, timing percentiles, config provenance; written atomically (temp file + rename),
+                         also for a run ended by an exception or an interrupt (reason "interrupted")
+        ticks.jsonl      per tick: time, keypoints + confidence, truth, errors, twist, joint command, timings, statuses, events;
+                         a line per tick, written and flushed as the run goes
         shape.png        target vs achieved shape (truth) and the initial shape
         error.png        shape error vs time with the tolerance
         twist.png        commanded twist vs time
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -59,14 +62,48 @@ def tick_to_dict(rec: TickRecord) -> dict:
     }
 
 
+class TickLog:
+    """ticks.jsonl written as the run goes: one JSON line per tick, flushed, so an interrupted run keeps its ticks."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fh = path.open("w", encoding="utf-8")
+
+    def write(self, rec: TickRecord) -> None:
+        self._fh.write(to_json(tick_to_dict(rec)) + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.close()
+
+
 def write_ticks(path: Path, ticks: list[TickRecord]) -> None:
-    with path.open("w", encoding="utf-8") as fh:
+    log = TickLog(path)
+    try:
         for rec in ticks:
-            fh.write(to_json(tick_to_dict(rec)) + "\n")
+            log.write(rec)
+    finally:
+        log.close()
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temp file in the same folder and `os.replace`: readers see the old file or the
+    whole new one, never a part, whatever interrupts the writer."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with tmp.open("w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def write_summary(path: Path, summary: dict) -> None:
-    path.write_text(json.dumps(json.loads(to_json(summary)), indent=2) + "\n", encoding="utf-8")
+    write_atomic(path, json.dumps(json.loads(to_json(summary)), indent=2) + "\n")
 
 
 def write_plots(run_dir: Path, ticks: list[TickRecord], target_m: np.ndarray, tolerance_m: float, clip_m: np.ndarray) -> None:

@@ -20,7 +20,8 @@ FAULT_STATUSES = ("error", "stopped")
 @dataclass(frozen=True)
 class ServoTick:
     """What streaming one tick did: commands sent, how many the rig refused, the motion generator's last status,
-    CPU time in the motion generator and in the rig (ms), and the last command (None if none was sent)."""
+    CPU time in the motion generator and in the rig (ms), the last command (None if none was sent), and on how many
+    servo cycles the motion generator reported an error (a mid-tick error would otherwise hide behind the last status)."""
 
     steps: int
     refused: int
@@ -28,6 +29,7 @@ class ServoTick:
     motion_ms: float
     rig_ms: float
     last: JointCommand | None
+    errors: int = 0
 
     @property
     def faulted(self) -> bool:
@@ -42,13 +44,14 @@ def stream_twist(rig: Rig, motion: MotionGenerator, twist: np.ndarray, steps: in
     otherwise every step is streamed and refusals are counted (the loop reacts once per tick).
     """
     motion_s = rig_s = 0.0
-    status, refused, done = "ok", 0, 0
+    status, refused, done, errors = "ok", 0, 0, 0
     cmd = None
     for _ in range(steps):
         t0 = time.perf_counter()
         cmd = motion.step(twist)
         step_status = getattr(motion, "status", "ok")
         status = str(getattr(step_status, "value", step_status))
+        errors += status == "error"
         t1 = time.perf_counter()
         motion_s += t1 - t0
         if stop_on_fault and status in FAULT_STATUSES:
@@ -60,4 +63,4 @@ def stream_twist(rig: Rig, motion: MotionGenerator, twist: np.ndarray, steps: in
         rig.advance(servo_dt_s)
         rig_s += time.perf_counter() - t1
         done += 1
-    return ServoTick(done, refused, status, motion_s * 1e3, rig_s * 1e3, cmd)
+    return ServoTick(done, refused, status, motion_s * 1e3, rig_s * 1e3, cmd, errors)

@@ -8,7 +8,7 @@ the rig (fiber parameters drawn from the fiber's ranges when the task randomises
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -19,7 +19,9 @@ from coiler.core.config import config_root, load
 from coiler.core.errors import UnknownNameError
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
-from coiler.run_folder import VideoWriter, make_run_dir, write_plots, write_summary, write_ticks
+from coiler.interrupts import interrupt_exit_code
+from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_plots, write_summary
+from coiler.safety import MODEL_FAULT_PREFIXES
 from coiler.tasks import Task
 from coiler.core.types import ControlTarget
 
@@ -47,6 +49,9 @@ class TrialOptions:
     calibration_path: Path | None = None
     command: str = ""
     progress: Callable[[TickRecord], None] | None = None
+    # Test/bench hook: (rig, sensor, controller, seed) -> the (rig, sensor, controller) the loop uses, e.g. fault-injecting
+    # or monitoring wrappers (coiler.bench.faults); production code never sets it.
+    wrap: Callable[..., tuple] | None = None
 
 
 def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, realtime: bool = True):
@@ -161,37 +166,52 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
                                keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
         clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
-        loop = CoilingLoop(rig, sensor, controller, motion, gripper_pose, target, history_len=controller.source.history_len,
-                           servo_hz=rig.robot_config.servo_hz, config=loop_cfg, truth=rig, clock=clock)
+        loop_rig, loop_sensor, loop_controller = rig, sensor, controller
+        if opts.wrap is not None:
+            loop_rig, loop_sensor, loop_controller = opts.wrap(rig, sensor, controller, opts.seed)
+        loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, gripper_pose, target,
+                           history_len=controller.source.history_len, servo_hz=rig.robot_config.servo_hz, config=loop_cfg,
+                           truth=rig, clock=clock)
         run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
+        tick_log = TickLog(run_dir / "ticks.jsonl")
         video = None
-        if opts.video:
-            video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, sensor.camera.project)
-        hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
-        tol = cfg.tolerance_m
+        try:
+            if opts.video:
+                video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, sensor.camera.project)
+            hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
+            tol = cfg.tolerance_m
 
-        def stop_when(ticks: list[TickRecord]) -> bool:
-            """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
-            tail = ticks[-hold_ticks - 1:]
-            if len(tail) <= hold_ticks or not all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail):
-                return False
-            return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
+            def stop_when(ticks: list[TickRecord]) -> bool:
+                """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
+                tail = ticks[-hold_ticks - 1:]
+                if len(tail) <= hold_ticks or not all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail):
+                    return False
+                return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
 
+            def on_tick(rec: TickRecord) -> None:
+                tick_log.write(rec)
+                if video is not None:
+                    frame = rig.capture()
+                    video.add(frame.rgb, rec.keypoints_m, rec.confidence, cfg.target,
+                              f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
+                if opts.progress is not None:
+                    opts.progress(rec)
 
-        def on_tick(rec: TickRecord) -> None:
-            if video is not None:
-                frame = rig.capture()
-                video.add(frame.rgb, rec.keypoints_m, rec.confidence, cfg.target,
-                          f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
-            if opts.progress is not None:
-                opts.progress(rec)
-
-        duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
-        result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
+            duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
+            result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
+        except BaseException as err:
+            # An exception or interrupt: the loop has braked the arm; the folder still gets the ticks so far and a
+            # summary that says why the run ended (then the exception goes on to the caller / the CLI's exit code).
+            tick_log.close()
+            _close_quietly(video)
+            ended = "interrupted" if interrupt_exit_code(err) is not None else f"error: {type(err).__name__}: {err}"
+            summary = _summarise(task, opts, loop.partial_result(), run_dir, ctrl_info, rig, curvature, ended=ended)
+            write_summary(run_dir / "summary.json", summary)
+            raise
+        tick_log.close()
         if video is not None:
             video.close()
         summary = _summarise(task, opts, result, run_dir, ctrl_info, rig, curvature)
-        write_ticks(run_dir / "ticks.jsonl", result.ticks)
         write_summary(run_dir / "summary.json", summary)
         if result.ticks:
             write_plots(run_dir, result.ticks, cfg.target, tol, clip)
@@ -200,12 +220,44 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         rig.close()
 
 
-def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float) -> dict:
+def _close_quietly(video) -> None:
+    try:
+        if video is not None:
+            video.close()
+    except Exception:  # noqa: BLE001 - the run is ending on another error already
+        pass
+
+
+def fault_counts(ticks: list[TickRecord]) -> dict[str, int]:
+    """Ticks with each kind of fault the loop rode through (they may spoil a run without stopping it)."""
+    counts = {"model_fault": 0, "sensor_lost": 0, "solver_failure": 0, "motion_error": 0}
+    for r in ticks:
+        status = str(r.controller_status)
+        counts["model_fault"] += status.startswith(MODEL_FAULT_PREFIXES) or "controller_bad_output" in r.events
+        counts["sensor_lost"] += "sensor_lost" in r.events
+        counts["solver_failure"] += status.startswith("mpc_")
+        counts["motion_error"] += r.motion_status == "error"
+    return counts
+
+
+def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float,
+               ended: str | None = None) -> dict:
+    """The run's summary. ``ended``: why a run ended early by an exception or interrupt ("interrupted", "error: ...").
+
+    ``reason`` names what ended or spoiled the run: a stop's reason; for a failed run without a stop, the faults the loop
+    rode through (model faults, lost sensor, solver failures, motion errors), if any.
+    """
     ticks = result.ticks
     cfg = task.config
     times = np.array([r.time_s for r in ticks])
     errors = np.array([np.nan if r.shape_error_m is None else r.shape_error_m for r in ticks])
-    outcome = judge(times, errors, cfg.tolerance_m, cfg.hold_s, cfg.time_limit_s, result.faulted, result.fault_reason)
+    faulted, fault_reason = (True, ended) if ended is not None else (result.faulted, result.fault_reason)
+    outcome = judge(times, errors, cfg.tolerance_m, cfg.hold_s, cfg.time_limit_s, faulted, fault_reason)
+    faults = fault_counts(ticks)
+    reason = outcome.reason
+    if not outcome.success and not faulted and any(faults.values()):
+        spoiled = ", ".join(f"{k.replace('_', ' ')} in {v} ticks" for k, v in faults.items() if v)
+        reason = f"{reason} ({spoiled})"
     stage = {}
     for key in ("render", "perceive", "control", "motion", "physics", "ctrl_predict_ms", "ctrl_plan_ms"):
         vals = [r.timings_ms[key] for r in ticks if key in r.timings_ms]
@@ -221,7 +273,9 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "controller": opts.controller,
         "seed": opts.seed,
         "success": outcome.success,
-        "reason": outcome.reason,
+        "reason": reason,
+        "stop": None if result.stop is None else asdict(result.stop),
+        "fault_ticks": faults,
         "task_error_cm": outcome.task_error_m * 100.0,
         "task_time_s": outcome.task_time_s,
         "final_shape_error_cm": None if last is None or last.shape_error_m is None else last.shape_error_m * 100.0,

@@ -80,4 +80,7 @@ class MotionConfig(StrictModel):
     feedback_speed_max: float = Field(default=0.05, gt=0.0, description="cap on the height feedback velocity (m/s)")
     feedback_rate_max: float = Field(default=0.5, gt=0.0, description="cap on the tilt feedback angular velocity (rad/s)")
     ik_rate_hz: float = Field(default=50.0, gt=0.0, description="rate at which the joint-velocity target is recomputed for an unchanged twist (a new twist is taken at once); ≥ servo_hz means every cycle")
+    tcp_floor_m: float = Field(default=2e-5, ge=-1.0, le=1.0, description="lowest TCP height the generator steers to, table frame (z = 0 is the table top) (m)")
+    floor_zone_m: float = Field(default=2e-4, ge=0.0, le=0.1, description="the TCP's downward speed is limited to floor_gain x its height above tcp_floor_m + this, so inside this zone it is pushed up (m)")
+    floor_gain: float = Field(default=20.0, gt=0.0, le=1000.0, description="gain of the floor's approach limit and push-up (1/s)")
     synchronization: Literal["phase", "time", "none"] = Field(default="time", description="Ruckig DoF synchronization (time keeps the joint motion coordinated)")

@@ -14,7 +14,11 @@ Per servo cycle (dt = 1 / RobotConfig.servo_hz):
    its acceleration/jerk limits, leaving slack for the jerk-limited lag);
 3. Ruckig (velocity interface) moves the commanded joint state towards that velocity within the velocity /
    acceleration / jerk limits;
-4. a braking check guards the position limits exactly (skipped for joints farther from both limits than any stop
+4. the table floor: the TCP's commanded downward speed is limited to ``floor_gain`` × its height above the top of the
+   floor zone (``tcp_floor_m`` + ``floor_zone_m``), which pushes it up inside the zone; the approach to the floor is
+   exponential, so no twist, however bad, drives the tool into the table (the jerk-limited lag and damped tracking
+   near singularities still leave a transient: the loop's height rule stops a trial at the table top itself);
+5. a braking check guards the position limits exactly (skipped for joints farther from both limits than any stop
    from within the velocity limit needs): if from the new state some joint could no longer stop
    before `limit − position_margin_rad` with full acceleration/jerk, the cycle is recomputed as a per-joint
    time-optimal stop from the current (safe) state instead. By induction every command stays inside the limits.
@@ -219,12 +223,20 @@ class TwistMotion:
         self._cache = (tw, target, status, 1)
         return self._advance(target, self._sync, status)
 
+    def _floor_vz(self, vz: float, z: float) -> float:
+        """The TCP's vertical speed with the floor's approach limit / push-up (m/s) at TCP height z."""
+        cfg = self.config
+        return max(vz, min(cfg.floor_gain * (cfg.tcp_floor_m + cfg.floor_zone_m - z), cfg.feedback_speed_max))
+
     def _full_twist(self, tw: tuple[float, ...], T: np.ndarray) -> np.ndarray:
-        """The 6D TCP twist at TCP pose T (4, 4); planar twists get the height / tilt feedback."""
+        """The 6D TCP twist at TCP pose T (4, 4); planar twists get the height / tilt feedback; both the floor limit."""
         if len(tw) == 6:
-            return np.array(tw)
+            V = np.array(tw)
+            V[2] = self._floor_vz(float(V[2]), float(T[2, 3]))
+            return V
         cfg = self.config
         vz = min(max(cfg.height_gain * (self._height_ref_m - float(T[2, 3])), -cfg.feedback_speed_max), cfg.feedback_speed_max)
+        vz = self._floor_vz(vz, float(T[2, 3]))
         ax, ay, az = float(T[0, 2]), float(T[1, 2]), float(T[2, 2])
         cx, cy = -ay, ax  # tool axis × (0, 0, −1): the rotation axis that turns the tool down
         sin_t = math.hypot(cx, cy)

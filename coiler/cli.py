@@ -39,6 +39,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("predictor", "coiler.bench.predictor", "TorchScript predictor forward / Jacobian latency"),
     ("mpc", "coiler.bench.mpc", "MPC solve time"),
     ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
+    ("faults", "coiler.bench.faults", "closed-loop trials clean and under a standard fault mix: successes kept, limit exceedances, crashes"),
 ]
 
 

@@ -14,10 +14,11 @@ Per servo cycle (dt = 1 / RobotConfig.servo_hz):
    its acceleration/jerk limits, leaving slack for the jerk-limited lag);
 3. Ruckig (velocity interface) moves the commanded joint state towards that velocity within the velocity /
    acceleration / jerk limits;
-4. the table floor: the TCP's commanded downward speed is limited to ``floor_gain`` × its height above the top of the
-   floor zone (``tcp_floor_m`` + ``floor_zone_m``), which pushes it up inside the zone; the approach to the floor is
-   exponential, so no twist, however bad, drives the tool into the table (the jerk-limited lag and damped tracking
-   near singularities still leave a transient: the loop's height rule stops a trial at the table top itself);
+4. the table floor: above the floor zone (``tcp_floor_m`` + ``floor_zone_m``) the TCP's commanded downward speed is
+   limited to ``floor_gain`` × its height above the zone (an exponential approach, slow enough for the jerk-limited lag
+   not to overshoot), inside the zone it is pushed up at ``floor_push_gain`` × the depth; so no twist, however bad,
+   drives the tool into the table (damped tracking near singularities can still leave a transient: the loop's height
+   rule stops a trial at the table top itself);
 5. a braking check guards the position limits exactly (skipped for joints farther from both limits than any stop
    from within the velocity limit needs): if from the new state some joint could no longer stop
    before `limit − position_margin_rad` with full acceleration/jerk, the cycle is recomputed as a per-joint
@@ -226,7 +227,8 @@ class TwistMotion:
     def _floor_vz(self, vz: float, z: float) -> float:
         """The TCP's vertical speed with the floor's approach limit / push-up (m/s) at TCP height z."""
         cfg = self.config
-        return max(vz, min(cfg.floor_gain * (cfg.tcp_floor_m + cfg.floor_zone_m - z), cfg.feedback_speed_max))
+        room = cfg.tcp_floor_m + cfg.floor_zone_m - z  # > 0 inside the zone
+        return max(vz, min((cfg.floor_push_gain if room > 0.0 else cfg.floor_gain) * room, cfg.feedback_speed_max))
 
     def _full_twist(self, tw: tuple[float, ...], T: np.ndarray) -> np.ndarray:
         """The 6D TCP twist at TCP pose T (4, 4); planar twists get the height / tilt feedback; both the floor limit."""

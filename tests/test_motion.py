@@ -216,3 +216,20 @@ def test_shipped_motion_config_loads_and_bad_files_are_one_line_errors(tmp_path)
 def test_step_before_reset_is_a_setup_error(robot):
     with pytest.raises(CoilerError, match="before reset"):
         TwistMotion(robot).step(np.zeros(3))
+
+
+def test_no_twist_drives_the_tcp_through_the_floor(robot):
+    """A twist straight down (a bad target) slows to the floor zone and never crosses the floor, on any servo command."""
+    from controllers.kinematics import UR5Kinematics
+
+    kin = UR5Kinematics(robot)
+    q0 = np.array(robot.home_rad)
+    z0 = float(kin.tcp_pose(q0)[2, 3])
+    cfg = MotionConfig(tcp_floor_m=z0 - 0.01, floor_zone_m=2e-4)  # the 'table' 10 mm under the start
+    motion = TwistMotion(robot, cfg)
+    motion.reset(_state(q0))
+    z = [float(kin.tcp_pose(motion.step(np.array([0.02, 0.0, -0.05, 0.0, 0.0, 0.0])).positions_rad)[2, 3])
+         for _ in range(int(2.0 * robot.servo_hz))]
+    assert min(z) >= cfg.tcp_floor_m  # every command
+    assert z[-1] == pytest.approx(cfg.tcp_floor_m + cfg.floor_zone_m, abs=1e-4)  # it rests at the zone's top
+    assert z[100] < z0 - 0.004  # and it did go down at the commanded speed while far from the floor

@@ -12,6 +12,7 @@ feedback_speed_max: 0.05     # m/s
 feedback_rate_max: 0.5       # rad/s
 ik_rate_hz: 50.0
 synchronization: time
-tcp_floor_m: 2.0e-5          # table frame z = 0 is the table top: the TCP is never commanded below 0.02 mm above it
+tcp_floor_m: 2.0e-5          # table frame z = 0 is the table top: the lowest height the TCP is steered to (0.02 mm above it)
 floor_zone_m: 2.0e-4         # ...and is pushed up when lower than 0.22 mm (it holds the 1 mm fiber's axis at 0.5 mm)
-floor_gain: 20.0             # 1/s
+floor_gain: 5.0              # 1/s, approach from above: below ~1/(4 x the ~45 ms jerk-limited lag), so it does not overshoot
+floor_push_gain: 20.0        # 1/s, push-up inside the zone

@@ -232,8 +232,10 @@ def run(args: argparse.Namespace) -> dict:
             for condition, m in (("clean", None), ("faults", mix)):
                 i += 1
                 monitors: list = []
+                calibration = next(iter(sorted((root / "clean" / "calibration").glob("camera_*.json"))), None)  # once for all
                 opts = TrialOptions(controller=args.controller, seed=seed, runs_root=root / condition, duration_s=args.duration,
-                                    command=f"bench faults {task.name} {condition} seed {seed}", wrap=make_wrap(task, m, monitors))
+                                    calibration_path=calibration, wrap=make_wrap(task, m, monitors),
+                                    command=f"bench faults {task.name} {condition} seed {seed}")
                 try:
                     s = run_trial(task, opts)
                 except Exception as err:  # noqa: BLE001 - a crash is a figure of this bench

@@ -16,7 +16,9 @@ Every trial's rig is wrapped by ``LimitMonitor``, which checks *every* servo com
 robot's joint speed limits, the task's workspace box (TCP x, y by kinematics) and the table top (TCP z < 0).
 
 Keys: ``clean_successes``, ``fault_successes`` (of ``trials_per_condition``), ``success_kept_ratio`` (aim ≥ 0.8),
-``limit_exceedances`` (servo commands beyond a limit, clean + fault trials; aim 0), ``crashes`` (trials that raised; aim 0).
+``limit_exceedances`` (servo commands beyond a limit, clean + fault trials; aim 0; ``limit_exceedances_by_kind`` splits
+them by condition and limit), ``crashes`` (trials that raised; aim 0), ``fault_trial_endings`` (the stop rule that ended
+each fault trial, or its outcome).
 """
 
 from __future__ import annotations
@@ -221,7 +223,7 @@ def run(args: argparse.Namespace) -> dict:
     root = Path(args.runs) / f"bench_faults_{stamp}"
     per_task: dict = {}
     totals = {"clean_successes": 0, "fault_successes": 0, "crashes": 0, "servo_commands": 0}
-    exceed = {"joint_speed": 0, "workspace": 0, "below_table": 0}
+    exceed = {c: {"joint_speed": 0, "workspace": 0, "below_table": 0} for c in ("clean", "faults")}
     lowest = math.inf
     reasons: dict[str, int] = {}
     n_total = 2 * len(loaded) * args.seeds
@@ -249,13 +251,14 @@ def run(args: argparse.Namespace) -> dict:
                         totals["servo_commands"] += mon.commands
                         lowest = min(lowest, mon.lowest_tcp_m)
                         for k, v in mon.counts.items():
-                            exceed[k] += v
+                            exceed[condition][k] += v
                 key = "clean" if m is None else "fault"
                 row[f"{key}_successes"] += bool(s["success"])
                 totals[f"{key}_successes"] += bool(s["success"])
                 row[f"{key}_task_error_cm"].append(s["task_error_cm"])
-                if m is not None:
-                    reasons[s["reason"]] = reasons.get(s["reason"], 0) + 1
+                if m is not None:  # grouped by what ended the trial: a stop's rule, else the outcome
+                    why = s["stop"]["rule"] if s.get("stop") else ("ok" if s["success"] else "tolerance_not_reached")
+                    reasons[why] = reasons.get(why, 0) + 1
                 print(f"[{i}/{n_total}] {task.name} {condition:6s} seed {seed}: {'ok  ' if s['success'] else 'FAIL'} "
                       f"error {s['task_error_cm']:.2f} cm ({s['reason']})", file=sys.stderr, flush=True)
         for key in ("fault_task_error_cm", "clean_task_error_cm"):
@@ -271,12 +274,12 @@ def run(args: argparse.Namespace) -> dict:
         "clean_successes": clean,
         "fault_successes": totals["fault_successes"],
         "success_kept_ratio": (totals["fault_successes"] / clean) if clean else None,
-        "limit_exceedances": sum(exceed.values()),
+        "limit_exceedances": sum(sum(c.values()) for c in exceed.values()),
         "limit_exceedances_by_kind": exceed,
         "servo_commands_checked": totals["servo_commands"],
         "lowest_tcp_mm": None if not math.isfinite(lowest) else lowest * 1e3,
         "crashes": totals["crashes"],
-        "fault_reasons": reasons,
+        "fault_trial_endings": reasons,
         "per_task": per_task,
         "fault_mix": mix.model_dump(mode="json"),
         "runs": str(root),

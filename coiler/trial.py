@@ -122,7 +122,11 @@ def _percentiles(values: list[float]) -> dict:
 
 
 def run_trial(task: Task, opts: TrialOptions) -> dict:
-    """Run one trial and write its run folder; returns the summary (also in summary.json)."""
+    """Run one trial and write its run folder; returns the summary (also in summary.json).
+
+    The folder is always true: ticks.jsonl grows a line per tick; summary.json is written atomically at the end, and also
+    when the run ends by an exception or interrupt (reason "interrupted" or "error: ..."), before the exception goes on.
+    """
     from controllers.kinematics import UR5Kinematics
     from controllers.motion import TwistMotion
     from controllers.config import MotionConfig
@@ -199,6 +203,11 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
 
             duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
             result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
+            tick_log.close()
+            if video is not None:
+                video.close()
+            summary = _summarise(task, opts, result, run_dir, ctrl_info, rig, curvature)
+            write_summary(run_dir / "summary.json", summary)
         except BaseException as err:
             # An exception or interrupt: the loop has braked the arm; the folder still gets the ticks so far and a
             # summary that says why the run ended (then the exception goes on to the caller / the CLI's exit code).
@@ -208,11 +217,6 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
             summary = _summarise(task, opts, loop.partial_result(), run_dir, ctrl_info, rig, curvature, ended=ended)
             write_summary(run_dir / "summary.json", summary)
             raise
-        tick_log.close()
-        if video is not None:
-            video.close()
-        summary = _summarise(task, opts, result, run_dir, ctrl_info, rig, curvature)
-        write_summary(run_dir / "summary.json", summary)
         if result.ticks:
             write_plots(run_dir, result.ticks, cfg.target, tol, clip)
         return summary

@@ -49,7 +49,7 @@ class SafetyConfig(StrictModel):
     overrun_stop_ticks: int = Field(default=5, ge=1, description="wall-clock pacing: consecutive overrun ticks that trigger a protective stop")
     overstretch_stop_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="gripper-clip distance / fiber length that triggers a protective stop")
     height_stop_m: float = Field(default=0.005, gt=0.0, le=0.1, description="planar tasks: TCP height deviation from its start (kinematics) that triggers a protective stop")
-    table_clearance_m: float = Field(default=0.0, ge=0.0, le=0.05, description="planar tasks: the TCP below the table top + this (table frame z = 0 is the table top) triggers a protective stop")
+    table_clearance_m: float = Field(default=0.0, ge=-0.01, le=0.05, description="planar tasks: the TCP below the table top + this (table frame z = 0 is the table top) triggers a protective stop; a negative value tolerates that depth under the table (only to reproduce results recorded before this rule, never on a real cell)")
     slip_margin_m: float = Field(default=0.01, gt=0.0, le=0.2, description="gripper slip: excess of the seen neighbour marker's distance to the TCP over the marker spacing (m)")
     slip_ticks: int = Field(default=3, ge=1, description="consecutive ticks over the slip margin that trigger a protective stop")
     brake_timeout_s: float = Field(default=2.0, gt=0.0, le=30.0, description="after a stop, zero twist is streamed until the arm is at rest, at most this long (rig time)")

@@ -5,6 +5,8 @@ Each sub-command lives in its own module under `coiler.commands` (top-level verb
 dict is the command's figures: printed as text, and with ``--json`` as exactly one JSON object on the
 last stdout line. User mistakes (`CoilerError`, argparse's complaints included) print one line on stderr and exit
 with code 2: numbers and output paths are checked while parsing (`coiler.core.checks`), before anything is built.
+SIGINT exits with 130 and SIGTERM with 143 (both raised as exceptions inside the command, so a trial brakes the arm and
+writes its run folder).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import sys
 from types import ModuleType
 
 from coiler.core.errors import CoilerError, UsageError
+from coiler.interrupts import Interrupted, interrupt_exit_code, signals_as_exceptions
 from coiler.report import emit
 
 # (name, module, one-line help). A module that does not exist yet is simply not offered.
@@ -41,6 +44,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("mpc", "coiler.bench.mpc", "MPC solve time"),
     ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
     ("trials", "coiler.bench.trials", "batch wall time with 1 and 2 workers, and a SIGKILL + resume"),
+    ("faults", "coiler.bench.faults", "closed-loop trials clean and under a standard fault mix: successes kept, limit exceedances, crashes"),
 ]
 
 
@@ -89,13 +93,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        result = importlib.import_module(args._module).run(args)
+        with signals_as_exceptions():
+            result = importlib.import_module(args._module).run(args)
     except CoilerError as err:
         print(f"coiler: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("coiler: interrupted", file=sys.stderr)
-        return 130
+    except (KeyboardInterrupt, Interrupted) as err:
+        code = interrupt_exit_code(err)
+        print(f"coiler: interrupted ({'SIGTERM' if code == 143 else 'SIGINT'})", file=sys.stderr)
+        return code
     if isinstance(result, dict):
         emit(result, as_json=getattr(args, "json", False))
         if result.get("success") is False and getattr(args, "_fail_on_unsuccessful", False):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -26,7 +26,9 @@ from coiler.core.errors import ConfigError
 from coiler.core.schemas import RobotConfig
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
-from coiler.run_folder import VideoWriter, make_run_dir, write_plots, write_summary, write_ticks
+from coiler.interrupts import interrupt_exit_code
+from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_plots, write_summary
+from coiler.safety import MODEL_FAULT_PREFIXES
 from coiler.settings_check import check_rates, check_stretch
 from coiler.tasks import Task
 from coiler.core.types import ControlTarget
@@ -54,6 +56,9 @@ class TrialOptions:
             raise ConfigError(f"trial seed: expected an integer in [0, 2^32), got {self.seed!r}")
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"trial duration_s: expected a finite number > 0 (s), got {self.duration_s!r}")
+    # Test/bench hook: (rig, sensor, controller, seed) -> the (rig, sensor, controller) the loop uses, e.g. fault-injecting
+    # or monitoring wrappers (coiler.bench.faults); production code never sets it.
+    wrap: Callable[..., tuple] | None = None
 
 
 def load_mpc_config(realtime: bool = True) -> MPCConfig:
@@ -83,7 +88,11 @@ def _percentiles(values: list[float]) -> dict:
 
 
 def run_trial(task: Task, opts: TrialOptions) -> dict:
-    """Run one trial and write its run folder; returns the summary (also in summary.json)."""
+    """Run one trial and write its run folder; returns the summary (also in summary.json).
+
+    The folder is always true: ticks.jsonl grows a line per tick; summary.json is written atomically at the end, and also
+    when the run ends by an exception or interrupt (reason "interrupted" or "error: ..."), before the exception goes on.
+    """
     from coiler.core.ur5 import UR5Kinematics
     from controllers.motion import TwistMotion
     from controllers.config import MotionConfig
@@ -134,45 +143,61 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
                                keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
         clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
-        loop = CoilingLoop(rig, sensor, controller, motion, gripper_pose, target, history_len=controller.history_len,
-                           servo_hz=rig.robot_config.servo_hz, config=loop_cfg, truth=rig, clock=clock)
+        loop_rig, loop_sensor, loop_controller = rig, sensor, controller
+        if opts.wrap is not None:
+            loop_rig, loop_sensor, loop_controller = opts.wrap(rig, sensor, controller, opts.seed)
+        loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, gripper_pose, target,
+                           history_len=controller.history_len, servo_hz=rig.robot_config.servo_hz, config=loop_cfg,
+                           truth=rig, clock=clock)
         run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
+        tick_log = TickLog(run_dir / "ticks.jsonl")
         video = None
-        if opts.video:
-            video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, sensor.camera.project)
         rerun_log = None  # --rerun (coiler.rerun_log)
-        if opts.rerun:
-            from coiler.rerun_log import RRD_NAME, RerunTickLogger
-            rerun_log = RerunTickLogger(run_dir / RRD_NAME, cfg.target, sensor.camera.project, gripper_pose, recording_name=run_dir.name)
-        hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
-        tol = cfg.tolerance_m
+        try:
+            if opts.video:
+                video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, sensor.camera.project)
+            if opts.rerun:
+                from coiler.rerun_log import RRD_NAME, RerunTickLogger
+                rerun_log = RerunTickLogger(run_dir / RRD_NAME, cfg.target, sensor.camera.project, gripper_pose, recording_name=run_dir.name)
+            hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
+            tol = cfg.tolerance_m
 
-        def stop_when(ticks: list[TickRecord]) -> bool:
-            """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
-            tail = ticks[-hold_ticks - 1:]
-            if len(tail) <= hold_ticks or not all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail):
-                return False
-            return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
+            def stop_when(ticks: list[TickRecord]) -> bool:
+                """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
+                tail = ticks[-hold_ticks - 1:]
+                if len(tail) <= hold_ticks or not all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail):
+                    return False
+                return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
 
+            def on_tick(rec: TickRecord, frame: Frame) -> None:
+                tick_log.write(rec)
+                if video is not None:  # the frame the tick perceived: its keypoints are drawn on the image they came from
+                    video.add(frame.rgb, rec.keypoints_m, rec.confidence, cfg.target,
+                              f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
+                if rerun_log is not None:  # --rerun
+                    rerun_log(rec, frame.rgb)
+                if opts.progress is not None:
+                    opts.progress(rec)
 
-        def on_tick(rec: TickRecord, frame: Frame) -> None:
-            if video is not None:  # the frame the tick perceived: its keypoints are drawn on the image they came from
-                video.add(frame.rgb, rec.keypoints_m, rec.confidence, cfg.target,
-                          f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
+            duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
+            result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
+            tick_log.close()
+            if video is not None:
+                video.close()
+            summary = _summarise(task, opts, result, run_dir, ctrl_info, rig, curvature)
             if rerun_log is not None:  # --rerun
-                rerun_log(rec, rig.capture().rgb)
-            if opts.progress is not None:
-                opts.progress(rec)
-
-        duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
-        result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
-        if video is not None:
-            video.close()
-        summary = _summarise(task, opts, result, run_dir, ctrl_info, rig, curvature)
-        if rerun_log is not None:  # --rerun
-            summary["rerun_path"] = str(rerun_log.close())
-        write_ticks(run_dir / "ticks.jsonl", result.ticks)
-        write_summary(run_dir / "summary.json", summary)
+                summary["rerun_path"] = str(rerun_log.close())
+            write_summary(run_dir / "summary.json", summary)
+        except BaseException as err:
+            # An exception or interrupt: the loop has braked the arm; the folder still gets the ticks so far and a
+            # summary that says why the run ended (then the exception goes on to the caller / the CLI's exit code).
+            tick_log.close()
+            _close_quietly(video)
+            _close_quietly(rerun_log)
+            ended = "interrupted" if interrupt_exit_code(err) is not None else f"error: {type(err).__name__}: {err}"
+            summary = _summarise(task, opts, loop.partial_result(), run_dir, ctrl_info, rig, curvature, ended=ended)
+            write_summary(run_dir / "summary.json", summary)
+            raise
         if result.ticks:
             write_plots(run_dir, result.ticks, cfg.target, tol, clip)
         return summary
@@ -180,12 +205,44 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         rig.close()
 
 
-def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float) -> dict:
+def _close_quietly(video) -> None:
+    try:
+        if video is not None:
+            video.close()
+    except Exception:  # noqa: BLE001 - the run is ending on another error already
+        pass
+
+
+def fault_counts(ticks: list[TickRecord]) -> dict[str, int]:
+    """Ticks with each kind of fault the loop rode through (they may spoil a run without stopping it)."""
+    counts = {"model_fault": 0, "sensor_lost": 0, "solver_failure": 0, "motion_error": 0}
+    for r in ticks:
+        status = str(r.controller_status)
+        counts["model_fault"] += status.startswith(MODEL_FAULT_PREFIXES) or "controller_bad_output" in r.events
+        counts["sensor_lost"] += "sensor_lost" in r.events
+        counts["solver_failure"] += status.startswith("mpc_")
+        counts["motion_error"] += r.motion_status == "error"
+    return counts
+
+
+def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float,
+               ended: str | None = None) -> dict:
+    """The run's summary. ``ended``: why a run ended early by an exception or interrupt ("interrupted", "error: ...").
+
+    ``reason`` names what ended or spoiled the run: a stop's reason; for a failed run without a stop, the faults the loop
+    rode through (model faults, lost sensor, solver failures, motion errors), if any.
+    """
     ticks = result.ticks
     cfg = task.config
     times = np.array([r.time_s for r in ticks])
     errors = np.array([np.nan if r.shape_error_m is None else r.shape_error_m for r in ticks])
-    outcome = judge(times, errors, cfg.tolerance_m, cfg.hold_s, cfg.time_limit_s, result.faulted, result.fault_reason)
+    faulted, fault_reason = (True, ended) if ended is not None else (result.faulted, result.fault_reason)
+    outcome = judge(times, errors, cfg.tolerance_m, cfg.hold_s, cfg.time_limit_s, faulted, fault_reason)
+    faults = fault_counts(ticks)
+    reason = outcome.reason
+    if not outcome.success and not faulted and any(faults.values()):
+        spoiled = ", ".join(f"{k.replace('_', ' ')} in {v} ticks" for k, v in faults.items() if v)
+        reason = f"{reason} ({spoiled})"
     stage = {}
     for key in ("render", "perceive", "control", "motion", "physics", "ctrl_predict_ms", "ctrl_plan_ms"):
         vals = [r.timings_ms[key] for r in ticks if key in r.timings_ms]
@@ -201,7 +258,9 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "controller": opts.controller,
         "seed": opts.seed,
         "success": outcome.success,
-        "reason": outcome.reason,
+        "reason": reason,
+        "stop": None if result.stop is None else asdict(result.stop),
+        "fault_ticks": faults,
         "task_error_cm": outcome.task_error_m * 100.0,
         "task_time_s": outcome.task_time_s,
         "final_shape_error_cm": None if last is None or last.shape_error_m is None else last.shape_error_m * 100.0,

@@ -87,4 +87,4 @@ def test_bad_bench_arguments_exit_2(capsys):
     assert main(["bench", "faults", "--tasks", ","]) == 2
     assert main(["bench", "faults", "--duration", "nan"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and all(line.startswith("coiler: error: --") for line in err)
+    assert len(err) == 3 and all(line.startswith("coiler: error: bench faults: argument --") for line in err)

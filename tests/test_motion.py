@@ -220,7 +220,7 @@ def test_step_before_reset_is_a_setup_error(robot):
 
 def test_no_twist_drives_the_tcp_through_the_floor(robot):
     """A twist straight down (a bad target) slows to the floor zone and never crosses the floor, on any servo command."""
-    from controllers.kinematics import UR5Kinematics
+    from coiler.core.ur5 import UR5Kinematics
 
     kin = UR5Kinematics(robot)
     q0 = np.array(robot.home_rad)

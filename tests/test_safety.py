@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from coiler.clock import WallClock
-from coiler.core.types import ControlDecision, ControlTarget, JointCommand, Keypoints, SensorStatus
+from coiler.core.types import ControlDecision, ControlTarget, JointCommand, Keypoints, MotionStatus, SensorStatus
 from coiler.loop import LoopConfig
 from coiler.safety import (CommandRefusedRule, GripperSlipRule, IntermittentSensorRule, ModelFaultRule, MotionErrorRule,
                            OverrunRule, OverstretchRule, SafetyConfig, SafetyRule, SensorLostRule, StopKind, TcpHeightRule,
@@ -173,7 +173,7 @@ class ErrorMotion(IntegratingMotion):
 
     def step(self, twist):
         self.n += 1
-        self.status = "error" if self.n == self.bad + 1 else "ok"
+        self.status = MotionStatus.ERROR if self.n == self.bad + 1 else MotionStatus.OK
         return super().step(twist)
 
 

@@ -33,7 +33,6 @@ import numpy as np
 from pydantic import Field
 
 from coiler.core.config import StrictModel
-from coiler.core.errors import ConfigError
 from coiler.core.types import ControlDecision, JointCommand, Keypoints, SensorStatus
 
 
@@ -175,7 +174,7 @@ def make_wrap(task, mix: FaultMix | None, monitors: list):
     """The trial hook (`TrialOptions.wrap`): a LimitMonitor always; the fault wrappers when ``mix`` is given."""
 
     def wrap(rig, sensor, controller, seed):
-        from controllers.kinematics import UR5Kinematics
+        from coiler.core.ur5 import UR5Kinematics
 
         cfg = task.config
         mon = LimitMonitor(rig, UR5Kinematics(rig.robot_config), rig.robot_config.limits.velocity_max_rad_s,
@@ -194,29 +193,25 @@ def make_wrap(task, mix: FaultMix | None, monitors: list):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--tasks", default="case1,case4", help="comma-separated task names")
-    parser.add_argument("--controller", default="pignn")
-    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per task")
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds per trial (default: the task's time limit)")
-    parser.add_argument("--runs", type=Path, default=Path("runs"))
+    from coiler.controller_registry import names_help
+    from coiler.core.checks import float_range, int_range, names, out_dir
+
+    parser.add_argument("--tasks", type=names, default="case1,case4", help="comma-separated task names")
+    parser.add_argument("--controller", default="pignn", help=f"one of: {names_help()}")
+    parser.add_argument("--seeds", type=int_range(1, 10000), default=10, help="seeds 0..N-1 per task")
+    parser.add_argument("--duration", type=float_range(0.0, 3600.0, lo_open=True, unit="s"), default=None,
+                        help="simulated seconds per trial, in (0, 3600] (default: the task's time limit)")
+    parser.add_argument("--runs", type=out_dir, default="runs", help="folder for the bench's run folders")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
 
 def run(args: argparse.Namespace) -> dict:
+    from coiler.controller_registry import resolve
     from coiler.tasks import load_task
-    from coiler.trial import CONTROLLERS, TrialOptions, run_trial
+    from coiler.trial import TrialOptions, run_trial
 
-    tasks = [t.strip() for t in str(args.tasks).split(",") if t.strip()]
-    if not tasks:
-        raise ConfigError("--tasks: expected at least one task name")
-    if args.seeds < 1:
-        raise ConfigError(f"--seeds: expected a whole number >= 1, got {args.seeds}")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise ConfigError(f"--duration: expected a positive number of seconds, got {args.duration}")
-    if args.controller not in CONTROLLERS:
-        from coiler.core.errors import UnknownNameError
-
-        raise UnknownNameError(f"unknown controller '{args.controller}': expected one of {', '.join(CONTROLLERS)}")
+    tasks = list(args.tasks)
+    resolve(args.controller)  # one-line error for an unknown name, before any trial
     loaded = [load_task(t) for t in tasks]
     mix = FaultMix()
     stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")

@@ -13,9 +13,9 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -173,8 +173,8 @@ def _fkm(ctx: ControllerContext) -> BuiltController:
 
 
 def _pure_physical(ctx: ControllerContext) -> BuiltController:
-    from controllers.rod_model import PhysicalRodPredictor
     from controllers.jacobian_sources import PredictorSource
+    from controllers.rod_model import PhysicalRodPredictor
 
     return BuiltController(_mpc_controller(ctx, PredictorSource(PhysicalRodPredictor(ctx.task.fiber, ctx.mpc.dt_s))))
 

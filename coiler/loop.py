@@ -22,18 +22,18 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from pydantic import Field
 
 from coiler.clock import LockstepClock, TickClock
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
-from coiler.metrics import e_p_m2, shape_error_m
-from coiler.servo import stream_twist
 from coiler.core.types import ControlDecision, ControlTarget, Frame, Keypoints, Observation, SensorStatus, n_controls
+from coiler.metrics import e_p_m2, shape_error_m
 from coiler.safety import Phase, SafetyConfig, SafetyRule, TickContext, default_rules
+from coiler.servo import stream_twist
 
 
 class LoopConfig(SafetyConfig):

@@ -77,7 +77,7 @@ class Runner:
         self._ray = None
         self._pending: list = []
 
-    def __enter__(self) -> "Runner":
+    def __enter__(self) -> Runner:
         if self.backend == "ray":
             try:
                 import ray

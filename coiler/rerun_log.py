@@ -26,8 +26,8 @@ Timelines: ``tick`` (sequence k) and ``sim_time`` (the tick's time, s). Entities
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 

@@ -28,7 +28,7 @@ from coiler.report import to_json
 
 def make_run_dir(root: Path, task: str, controller: str, seed: int) -> Path:
     """Create a fresh, uniquely named run folder under ``root``."""
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
     base = root / f"{stamp}_{task}_{controller}_s{seed}"
     path, i = base, 1
     while path.exists():

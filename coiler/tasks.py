@@ -78,7 +78,7 @@ class TaskConfig(StrictModel):
         return w
 
     @model_validator(mode="after")
-    def _workspace(self) -> "TaskConfig":
+    def _workspace(self) -> TaskConfig:
         for axis, lo, hi in zip("xy", self.workspace_min_m, self.workspace_max_m):
             if not hi > lo:
                 raise ValueError(f"workspace_max_m.{axis} ({hi}) must be > workspace_min_m.{axis} ({lo})")

@@ -10,28 +10,27 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from coiler.clock import LockstepClock, WallClock
-from coiler.core.config import config_root, load
 from coiler import controller_registry
+from coiler.clock import LockstepClock, WallClock
 from coiler.controller_registry import ControllerContext
-from coiler.core.interfaces import Controller
-from coiler.core.types import Frame, n_controls
+from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
+from coiler.core.interfaces import Controller
 from coiler.core.schemas import RobotConfig
+from coiler.core.types import ControlTarget, Frame, n_controls
+from coiler.interrupts import interrupt_exit_code
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
-from coiler.interrupts import interrupt_exit_code
 from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_plots, write_summary
 from coiler.safety import MODEL_FAULT_PREFIXES
 from coiler.settings_check import check_rates, check_stretch
 from coiler.tasks import Task
-from coiler.core.types import ControlTarget
 from controllers.config import MPCConfig
 
 SETTLED_M = 1e-3  # a trial ends early when the error, within tolerance, changed less than this over the hold time
@@ -93,12 +92,12 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     The folder is always true: ticks.jsonl grows a line per tick; summary.json is written atomically at the end, and also
     when the run ends by an exception or interrupt (reason "interrupted" or "error: ..."), before the exception goes on.
     """
-    from coiler.core.ur5 import UR5Kinematics
-    from controllers.motion import TwistMotion
-    from controllers.config import MotionConfig
-    from perception.sensor import MarkerSensor
-
     import torch
+
+    from coiler.core.ur5 import UR5Kinematics
+    from controllers.config import MotionConfig
+    from controllers.motion import TwistMotion
+    from perception.sensor import MarkerSensor
 
     # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (measured here: 670 ms
     # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).

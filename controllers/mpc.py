@@ -52,7 +52,6 @@ import scipy.sparse as sp
 from coiler.core.errors import ConfigError
 from controllers.config import MPCConfig
 
-
 _RELAX_MARGIN_M = 1e-4  # a relaxed bound sits this far beyond the reachable extreme, so the feasible set keeps an interior
 _RELAX_MARGIN_RAD = 1e-3
 _YAW_INACTIVE = 1e6  # yaw-deviation bound used when the caller gives no gripper yaw
@@ -246,7 +245,7 @@ class LinearizedMPC:
         w_hi = w_lo = u_prev[n_u - 1]
         dev_lo = dev_hi = dev0
         yaw_lo, yaw_hi = [], []
-        for k in range(H):
+        for _ in range(H):
             # Reachable yaw-deviation extremes: yaw rate at its bound, the gripper moving to change the chord most.
             w_hi = ca.fmin(w_hi + self.du_max[n_u - 1], self.u_max[n_u - 1])
             w_lo = ca.fmax(w_lo - self.du_max[n_u - 1], -self.u_max[n_u - 1])

@@ -55,7 +55,7 @@ class RodFiber:
 
     @staticmethod
     def from_config(cfg: FiberConfig, stiffness_scale: float = 1.0, friction: float | None = None,
-                    damping_scale: float = 1.0, length_m: float | None = None) -> "RodFiber":
+                    damping_scale: float = 1.0, length_m: float | None = None) -> RodFiber:
         """The fiber of a `FiberConfig`, optionally with scaled stiffness / other friction / length."""
         return RodFiber(
             length_m=float(length_m if length_m is not None else cfg.length_m),

@@ -131,7 +131,7 @@ def save_calibration(path: Path | str, result: CalibrationResult, command: str =
         },
         "reprojection_rms_px": result.reprojection_rms_px,
         "n_corners": result.n_corners,
-        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "command": command,
     }
     path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")

@@ -34,7 +34,7 @@ class Intrinsics:
     pixel_offset_px: tuple[float, float] = (0.0, 0.0)
 
     @classmethod
-    def from_camera_config(cls, cfg: CameraConfig, pixel_offset_px: tuple[float, float] = (0.0, 0.0)) -> "Intrinsics":
+    def from_camera_config(cls, cfg: CameraConfig, pixel_offset_px: tuple[float, float] = (0.0, 0.0)) -> Intrinsics:
         """The intrinsics part of a `CameraConfig` (its pose is ignored: the pose is estimated by calibration)."""
         return cls(cfg.fx_px, cfg.fy_px, cfg.cx_px, cfg.cy_px, cfg.width_px, cfg.height_px, tuple(pixel_offset_px))
 
@@ -61,7 +61,7 @@ class CameraPose:
         return -self.rotation_tc.T @ self.translation_tc_m
 
     @classmethod
-    def from_look_at(cls, position_m, look_at_m, up) -> "CameraPose":
+    def from_look_at(cls, position_m, look_at_m, up) -> CameraPose:
         """The pose of a camera at position_m looking at look_at_m with image-up along `up` (gluLookAt semantics)."""
         c = np.asarray(position_m, dtype=np.float64)
         z = np.asarray(look_at_m, dtype=np.float64) - c

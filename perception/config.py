@@ -21,7 +21,7 @@ class ColourRange(StrictModel):
     val_min: int = Field(default=60, ge=0, le=255, description="lowest value (brightness)")
 
     @model_validator(mode="after")
-    def _check(self) -> "ColourRange":
+    def _check(self) -> ColourRange:
         if self.hue_max < self.hue_min:
             raise ValueError("hue_max must be >= hue_min (split a wrapping range in two)")
         return self
@@ -132,7 +132,7 @@ class BoardConfig(StrictModel):
     texture_px_per_square: int = Field(default=96, ge=16, le=512, description="texture resolution used by the sim board (px per square)")
 
     @model_validator(mode="after")
-    def _check(self) -> "BoardConfig":
+    def _check(self) -> BoardConfig:
         if self.marker_length_m >= self.square_length_m:
             raise ValueError("marker_length_m must be < square_length_m")
         return self

@@ -33,7 +33,7 @@ class Detections:
     depth_m: np.ndarray
 
     @classmethod
-    def empty(cls) -> "Detections":
+    def empty(cls) -> Detections:
         return cls(np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0))
 
     def __len__(self) -> int:

@@ -64,7 +64,7 @@ class MarkerSensor:
         config_path: Path | str | None = None,
         camera: CameraConfig | None = None,
         clip_heading_rad: float | None = None,
-    ) -> "MarkerSensor":
+    ) -> MarkerSensor:
         """Build from a calibration file, the fiber config (marker count and spacing) and configs/perception.yaml (or a path).
 
         camera: if given, its intrinsics must be the ones the calibration was made with (else a `CalibrationError`:

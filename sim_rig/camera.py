@@ -12,7 +12,8 @@ with the textbook OpenGL matrix (principal point term 1 − 2cx/W, 2cy/H − 1) 
 +0.5; `RENDERER_OFFSET_PX` shifts the principal point used in the matrix so that rendered images obey the
 configured intrinsics with *no* offset — perception on this rig needs pixel offset (0, 0), as on a real camera.
 
-Cost. TinyRenderer's time grows with the screen area of big triangles (FACTS.md: table visible 49–62 ms).
+Cost. TinyRenderer's time grows with the screen area of big triangles (measured at 640×480: 49–62 ms with the
+table visible, 6 ms for fiber and markers alone).
 The table is therefore not rendered: pixels the renderer leaves empty (z-buffer = 1) are filled with the
 table's colour and with the exact metric depth of the table plane along that pixel's ray (both precomputed
 once, the camera is fixed). The fiber, the markers and the arm are rendered, so the arm does occlude markers.

@@ -56,14 +56,14 @@ class RigConfig(StrictModel):
         default=0.05, gt=0.0, le=1.0,
         description="the arm extrapolates the last joint command with its velocity for at most this long, then holds",
     )
-    ik_iterations: int = Field(default=200, ge=100, le=5000, description="IK iterations at reset (FACTS: 100+ needed)")
+    ik_iterations: int = Field(default=200, ge=100, le=5000, description="IK iterations at reset (measured: 20 left 20–77 mm from a far start, 100+ converge)")
     ik_tolerance_m: float = Field(default=1.0e-5, gt=0.0, le=1.0e-2, description="max TCP error accepted at reset (m)")
     gripper_yaw_offset_rad: float = Field(
         default=0.0, ge=-math.pi, le=math.pi, description="tool x heading relative to the fiber's end tangent at reset (rad)"
     )
 
     @model_validator(mode="after")
-    def _check(self) -> "RigConfig":
+    def _check(self) -> RigConfig:
         if not 0.0 < min(self.table_size_m) <= max(self.table_size_m) <= 20.0:
             raise ValueError("table_size_m must be in (0, 20] m in x and y")
         return self

@@ -1,6 +1,7 @@
 """The fiber as a PyBullet multibody: a chain of capsules joined by spherical joints with explicit elastic torques.
 
-Why this model (see /work/shared/FACTS.md): PyBullet's soft-body rope stretches, sinks and explodes; a Featherstone
+Why this model: PyBullet's soft-body rope (mass-spring tube) stretched 2–45 % at rest, sank into the table and exploded
+on a plane in our trials, and its only stable setting had no bending stiffness; a Featherstone
 chain of rigid capsules is inextensible by construction (reduced coordinates: neighbouring segments cannot separate)
 and gets its elasticity from torques we apply ourselves before every physics step:
 
@@ -17,7 +18,7 @@ S equal segments of length l = L/S:
 - The segments of a 1 mm fiber weigh milligrams; their rotational inertia (~1e-9 kg m^2) against k ~ 5e-3 N m/rad
   gives joint frequencies of ~2000 rad/s, far beyond what explicit torques at a few hundred Hz can integrate. The
   rotational inertia of every segment is therefore inflated until a single joint's sqrt(k/I) * dt equals
-  `FiberModelConfig.joint_omega_dt` (0.125, i.e. the measured-stable 16 k / (0.5/dt)^2 recipe of FACTS.md; 0.25
+  `FiberModelConfig.joint_omega_dt` (0.125, i.e. the inertia s = 16 k / (I (0.5/dt)^2) found stable in a 240 Hz spike; 0.25
   blew up in the drag test), and the joints are damped with c = zeta * 2 sqrt(k I_eff), zeta = the fiber's
   damping_ratio (x damping_scale) x `joint_damping_gain` (0.3: less creep at rest, see the field). Statics
   (equilibria, sag, cantilever) are untouched by the inflation; the dynamics become slower (rotary inertia
@@ -57,9 +58,9 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 import pybullet as p
 from pydantic import Field
+from scipy.spatial.transform import Rotation
 
 from coiler.core.config import StrictModel, UnitFloat
 from coiler.core.errors import CoilerError
@@ -621,7 +622,7 @@ class FiberChain:
 
         Joint rotation and relative angular velocity come straight from `getJointStatesMultiDof` (the quaternion of
         the child in the parent frame, the angular velocity in the child frame: checked equal to the computation from
-        link states); that call returns empty tuples from joint index 31 up (FACTS.md), hence segments <= 31.
+        link states); that call returns empty tuples from joint index 31 up (pybullet 3.2.7, measured), hence segments <= 31.
         """
         return np.asarray(self._torque_list(), dtype=float).reshape(-1, 3)
 
@@ -779,7 +780,8 @@ class FiberChain:
             body_id, link_index = self._clamp.body_id, -1
             child_p, child_q = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
         elif body_id >= 0:
-            # constraint frames are relative to the centre of mass (FACTS.md pitfall)
+            # constraint frames are relative to the centre of mass, not the joint frame (a wrong offset silently stretched
+            # the fiber by 15 mm in an early trial)
             inv_p, inv_q = p.invertTransform(com_p.tolist(), com_q.tolist())
             child_p, child_q = p.multiplyTransforms(inv_p, inv_q, lp.tolist(), lq.tolist())
         last = self._links[-1]

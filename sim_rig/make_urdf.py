@@ -204,7 +204,8 @@ def urdf_text() -> str:
         "link_5": (0, 0, 0.5 * d5),
         "link_6": (0, 0, 0.5 * d6),
         # the flange link's centre of mass is its frame origin, so constraint frames given relative to the
-        # centre of mass (PyBullet's convention) equal frames relative to the flange (FACTS.md pitfall)
+        # centre of mass (PyBullet's convention) equal frames relative to the flange
+        # (createConstraint's parent/child frames are relative to the centre of mass, not the joint frame)
         "flange": (0, 0, 0),
     }
     sizes = {  # (radius, length, axis along x?) for inertia

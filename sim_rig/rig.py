@@ -28,7 +28,6 @@ limit allows within ``command_timeout_s`` — a jump the real arm could not make
 from __future__ import annotations
 
 import contextlib
-
 import logging
 import math
 from pathlib import Path
@@ -94,7 +93,7 @@ class SimRig:
     @classmethod
     def from_names(cls, fiber: str | FiberConfig = "fiber_0p6", rig_config: str | Path | RigConfig | None = None,
                    camera_config: str | Path | CameraConfig | None = None,
-                   robot_config: str | Path | RobotConfig | None = None) -> "SimRig":
+                   robot_config: str | Path | RobotConfig | None = None) -> SimRig:
         """A rig from config names/paths (None = the shipped configs/rig.yaml, camera.yaml, robot.yaml).
 
         ``fiber``: a name under configs/fibers/ or a YAML path, or a `FiberConfig`. Unknown names and bad files
@@ -116,7 +115,7 @@ class SimRig:
             self.arm.close()
             self.arm = None
 
-    def __enter__(self) -> "SimRig":
+    def __enter__(self) -> SimRig:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -25,8 +25,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 import pybullet as p
+from scipy.spatial.transform import Rotation
 
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import Pose

@@ -513,7 +513,7 @@ def slide(
         # release: coast to rest
         x_rel = centre()
         vs = []
-        for k in range(int(round(max(1.0, 3.0 * v_rel / (mu * G_M_S2 + 1e-12)) / dt)) if v_rel > 1e-4 else 0):
+        for _ in range(int(round(max(1.0, 3.0 * v_rel / (mu * G_M_S2 + 1e-12)) / dt)) if v_rel > 1e-4 else 0):
             chain.apply_forces()
             p.stepSimulation(physicsClientId=client)
             vs.append(float((chain.segment_velocities_m_s() @ u).mean()))

@@ -11,9 +11,9 @@ import numpy as np
 import pybullet as p
 
 from coiler.core.schemas import CameraConfig
-from sim_rig.camera import RENDERER_OFFSET_PX, opengl_projection
 from perception.calibration import CalibrationResult
 from perception.camera_model import CameraPose, Intrinsics
+from sim_rig.camera import RENDERER_OFFSET_PX, opengl_projection
 
 #: Kinect-v2-like intrinsics scaled to 640×480 (as the rig's camera), 1.2 m above the table
 TEST_CAMERA = CameraConfig(

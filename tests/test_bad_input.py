@@ -228,7 +228,7 @@ def test_checkpoint_is_plain_data(tmp_path):
     """save_checkpoint writes only tensors and plain data: it loads with weights_only=True and rebuilds the model."""
     from coiler.core.config import load_named
     from coiler.predictor.config import PredictorConfig
-    from coiler.predictor.dataset import DatasetMeta, PLANAR_CONTROL_NAMES, PLANAR_TWIST
+    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, PLANAR_TWIST, DatasetMeta
     from coiler.predictor.train import build_model, load_checkpoint, save_checkpoint
 
     cfg = load_named(PredictorConfig, "predictor", "default")
@@ -255,7 +255,7 @@ def test_version1_checkpoint_upgrades(tmp_path):
     from coiler.core.config import load_named
     from coiler.core.errors import DataError
     from coiler.predictor.config import PredictorConfig
-    from coiler.predictor.dataset import DatasetMeta, PLANAR_CONTROL_NAMES, PLANAR_TWIST
+    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, PLANAR_TWIST, DatasetMeta
     from coiler.predictor.train import build_model, load_checkpoint
     from coiler.predictor.upgrade_checkpoint import main as upgrade_main
 

@@ -9,9 +9,9 @@ import pytest
 
 from coiler.core.config import load_named
 from coiler.core.errors import DataError
+from coiler.core.schemas import FiberConfig
 from coiler.predictor import synthetic
 from coiler.predictor.dataset import from_arrays, read_dataset, split_names, windows, write_dataset
-from coiler.core.schemas import FiberConfig
 from controllers.rod_model import RodFiber
 
 

@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from fuzz_inputs import EVIL_NUMBERS, mutate_bytes, mutate_doc, mutate_text, run_case
 
 from coiler.cli import main
 from coiler.core.config import config_root
-from fuzz_inputs import EVIL_NUMBERS, mutate_bytes, mutate_doc, mutate_text, run_case
 
 SEED = int(os.environ.get("COILER_FUZZ_SEED", "20261215"))
 SCALE = float(os.environ.get("COILER_FUZZ_SCALE", "1"))
@@ -198,7 +198,7 @@ def test_fuzz_file_bytes(base, tmp_path):
 
     from coiler.core.config import load_named
     from coiler.predictor.config import PredictorConfig
-    from coiler.predictor.dataset import DatasetMeta, PLANAR_CONTROL_NAMES, PLANAR_TWIST
+    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, PLANAR_TWIST, DatasetMeta
     from coiler.predictor.export import MODELS_DIR
     from coiler.predictor.train import build_model, save_checkpoint
 

@@ -3,7 +3,7 @@
 import numpy as np
 
 from coiler.core.types import Keypoints, Observation, SensorStatus
-from controllers.jacobian_sources import (BroydenJacobian, OnlineJacobianSource, ResidualSource, fit_constant_jacobian)
+from controllers.jacobian_sources import BroydenJacobian, OnlineJacobianSource, ResidualSource, fit_constant_jacobian
 
 RNG = np.random.default_rng(3)
 N, D, NU, DT = 13, 2, 3, 0.1

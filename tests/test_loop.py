@@ -5,9 +5,8 @@ import pytest
 
 from coiler.clock import LockstepClock, WallClock
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
+from coiler.core.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Pose, SensorStatus, Truth
 from coiler.loop import CoilingLoop, LoopConfig
-from coiler.core.types import (ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Pose,
-                               SensorStatus, Truth)
 
 N = 13
 

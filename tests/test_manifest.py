@@ -11,7 +11,8 @@ from coiler.cli import main
 from coiler.core.errors import DataError
 from coiler.predictor import export
 from coiler.predictor.fkm import load_fkm
-from coiler.predictor.manifest import MANIFEST_NAME, build_manifest, file_sha256, main as manifest_main
+from coiler.predictor.manifest import MANIFEST_NAME, build_manifest, file_sha256
+from coiler.predictor.manifest import main as manifest_main
 
 FIELDS = {"name", "kind", "fiber", "length_m", "variant", "N", "d", "n_u", "dt_s", "sha256"}
 

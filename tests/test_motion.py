@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
 
 from coiler.core.config import config_root, load

@@ -4,8 +4,8 @@ generator raises, and streaming stops at that step."""
 import numpy as np
 import pytest
 
-from coiler.path_driver import PathDriver
 from coiler.core.types import JointCommand, JointState, MotionStatus
+from coiler.path_driver import PathDriver
 
 
 class Rig:

@@ -6,12 +6,12 @@ import json
 
 import numpy as np
 import pytest
+from perception_scene import TEST_CAMERA, Scene
 
 from coiler.core.errors import CoilerError
 from perception.calibration import CalibrationError, estimate_camera_pose, load_calibration, save_calibration
 from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
 from perception.config import BoardPlacement, load_perception_config
-from perception_scene import TEST_CAMERA, Scene
 from sim_rig.board import place_board
 
 PLACEMENTS = [

@@ -5,13 +5,13 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from perception_scene import BEAD_Z_M, TEST_CAMERA, Scene, true_calibration, wavy_fiber
 
 from coiler.core.interfaces import KeypointSensor
 from coiler.core.types import Frame, SensorStatus
 from perception.camera_model import CameraPose, Intrinsics, PinholeCamera
 from perception.config import load_perception_config
 from perception.sensor import MarkerSensor
-from perception_scene import BEAD_Z_M, TEST_CAMERA, Scene, true_calibration, wavy_fiber
 
 SPACING_M = 0.05  # 0.6 m fiber, 13 markers
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from perception_scene import fiber_chain, wavy_fiber
 
 from coiler.core.types import SensorStatus
 from perception.config import TrackingConfig
 from perception.tracking import MarkerTracker
-from perception_scene import fiber_chain, wavy_fiber
 
 S = 0.05  # arc spacing (0.6 m fiber)
 N = 13

@@ -4,8 +4,8 @@ import numpy as np
 
 from coiler.core.config import load_named
 from coiler.core.interfaces import Predictor
-from controllers.rod_model import PhysicalRodPredictor
 from coiler.core.schemas import FiberConfig
+from controllers.rod_model import PhysicalRodPredictor
 
 
 def _arc(k=2.5, L=0.6):

@@ -24,8 +24,8 @@ def test_marker_sensor_is_a_keypoint_sensor():
 
 
 def test_twist_motion_is_a_motion_generator_with_a_typed_status():
-    from controllers.motion import TwistMotion
     from coiler.core.types import JointState, MotionStatus
+    from controllers.motion import TwistMotion
     from sim_rig.rig import load_robot_config
 
     robot = load_robot_config(None)
@@ -39,10 +39,10 @@ def test_twist_motion_is_a_motion_generator_with_a_typed_status():
 
 
 def test_shape_controller_and_predictors():
-    from controllers.rod_model import PhysicalRodPredictor
     from coiler.predictor import default_model_path, load_predictor
     from controllers.config import MPCConfig
     from controllers.jacobian_sources import PredictorSource
+    from controllers.rod_model import PhysicalRodPredictor
     from controllers.shape_controller import MpcShapeController
 
     fiber = load_named(FiberConfig, "fibers", "fiber_0p6")

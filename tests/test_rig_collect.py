@@ -72,10 +72,10 @@ def test_lost_ticks_cut_a_recording_into_long_enough_pieces():
 
 
 def test_unknown_perception_mode_is_a_one_line_error():
-    from coiler.core.errors import CoilerError
-    from coiler.predictor.rig_collect import collect_rig
     from coiler.core.config import load_named
+    from coiler.core.errors import CoilerError
     from coiler.core.schemas import FiberConfig
+    from coiler.predictor.rig_collect import collect_rig
 
     with pytest.raises(CoilerError, match="perception must be"):
         collect_rig(load_named(FiberConfig, "fibers", "fiber_0p6"), 1, 5, seed=0, perception="lidar")

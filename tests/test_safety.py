@@ -2,14 +2,28 @@
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
+from test_loop import FakeRig, FakeSensor, IntegratingMotion, N, PController, make_loop
 
 from coiler.clock import WallClock
 from coiler.core.types import ControlDecision, ControlTarget, JointCommand, Keypoints, MotionStatus, SensorStatus
 from coiler.loop import LoopConfig
-from coiler.safety import (CommandRefusedRule, GripperSlipRule, IntermittentSensorRule, ModelFaultRule, MotionErrorRule,
-                           OverrunRule, OverstretchRule, SafetyConfig, SafetyRule, SensorLostRule, StopKind, TcpHeightRule,
-                           TickContext, default_rules)
-from test_loop import N, FakeRig, FakeSensor, IntegratingMotion, PController, make_loop
+from coiler.safety import (
+    CommandRefusedRule,
+    GripperSlipRule,
+    IntermittentSensorRule,
+    ModelFaultRule,
+    MotionErrorRule,
+    OverrunRule,
+    OverstretchRule,
+    SafetyConfig,
+    SafetyRule,
+    SensorLostRule,
+    StopKind,
+    TcpHeightRule,
+    TickContext,
+    default_rules,
+)
 
 
 def ctx(k=0, g=(0.3, 0.0, 0.0005), lost=False, status="ok", bad=False, conf=None, positions=None, refused=0, motion_errors=0,
@@ -27,9 +41,9 @@ def test_rules_satisfy_the_protocol_and_config_is_validated():
     assert all(isinstance(r, SafetyRule) for r in rules)
     assert any(isinstance(r, OverrunRule) for r in rules)
     assert not any(isinstance(r, OverrunRule) for r in default_rules(SafetyConfig(), target, realtime=False))
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         SafetyConfig(lost_window_fraction=1.5)
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         LoopConfig(model_fault_ticks=0)
 
 

@@ -63,7 +63,9 @@ class _PlanarArm:
     def reset(self, seed=0): pass
     def capture(self): return Frame(np.zeros((2, 2, 3), np.uint8), None, self.t)
     def joint_state(self): return JointState(self.q.copy(), np.zeros(6), self.t)
-    def command(self, cmd): self.q = cmd.positions_rad.copy(); return True
+    def command(self, cmd):
+        self.q = cmd.positions_rad.copy()
+        return True
     def advance(self, dt_s): self.t += dt_s
     def time_s(self): return self.t
 

@@ -2,8 +2,7 @@
 
 import numpy as np
 
-from coiler.core.config import load
-from coiler.core.config import config_root
+from coiler.core.config import config_root, load
 from coiler.core.interfaces import Controller
 from coiler.core.types import ControlTarget, Keypoints, Observation, SensorStatus
 from controllers.config import MPCConfig

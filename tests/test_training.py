@@ -9,11 +9,11 @@ import torch
 
 from coiler.cli import main
 from coiler.core.config import load_named
+from coiler.core.schemas import FiberConfig
 from coiler.predictor import synthetic
 from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import read_dataset, write_dataset
 from coiler.predictor.train import load_checkpoint, train
-from coiler.core.schemas import FiberConfig
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ from pathlib import Path
 
 import numpy as np
 
+from coiler.core.types import Keypoints, SensorStatus
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
-from coiler.core.types import Keypoints, SensorStatus
 
 
 def _run(tmp_path, duration=1.5):

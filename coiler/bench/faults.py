@@ -214,7 +214,7 @@ def run(args: argparse.Namespace) -> dict:
     resolve(args.controller)  # one-line error for an unknown name, before any trial
     loaded = [load_task(t) for t in tasks]
     mix = FaultMix()
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
     root = Path(args.runs) / f"bench_faults_{stamp}"
     per_task: dict = {}
     totals = {"clean_successes": 0, "fault_successes": 0, "crashes": 0, "servo_commands": 0}

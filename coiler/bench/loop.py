@@ -10,8 +10,8 @@ import argparse
 import datetime as _dt
 import sys
 
-from coiler.core.checks import int_range, names, out_dir
 from coiler.batch import format_table, run_batch
+from coiler.core.checks import int_range, names, out_dir
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
     from coiler.controller_registry import resolve
 
     resolve(args.controller)  # one-line error for an unknown name, before any trial

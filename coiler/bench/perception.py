@@ -29,8 +29,8 @@ import time
 import numpy as np
 
 from coiler.core.checks import float_range, in_file, int_range, seed
-from coiler.servo import stream_twist
 from coiler.core.types import SensorStatus
+from coiler.servo import stream_twist
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -104,8 +104,8 @@ def _percentile(values: list[float] | np.ndarray, q: float) -> float:
 
 def run(args: argparse.Namespace) -> dict:
     from coiler.core.errors import ConfigError
-    from coiler.rig_calibration import calibrate_rig, pose_error
     from coiler.core.ur5 import UR5Kinematics
+    from coiler.rig_calibration import calibrate_rig, pose_error
     from controllers.motion import TwistMotion
     from perception.calibration import load_calibration
     from perception.config import load_perception_config

@@ -18,6 +18,7 @@ import argparse
 import time
 
 import numpy as np
+
 from coiler.core.checks import float_range, int_range
 
 

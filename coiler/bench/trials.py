@@ -19,9 +19,9 @@ import time
 from pathlib import Path
 
 from coiler.batch import run_batch
+from coiler.controller_registry import CONTROLLERS
 from coiler.parallel import default_workers
 from coiler.result_store import ResultStore, figures
-from coiler.controller_registry import CONTROLLERS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> dict:
     tasks = _split(args.tasks)
     controllers = list(CONTROLLERS) if args.controllers == "all" else _split(args.controllers)
     seeds = list(range(max(1, args.seeds)))
-    root = args.runs / f"bench_trials_{_dt.datetime.now(_dt.timezone.utc).strftime('%Y%m%dT%H%M%S')}"
+    root = args.runs / f"bench_trials_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
     load0 = os.getloadavg()[0]
     walls, tables = {}, {}
     for w in (1, args.workers):

@@ -16,7 +16,6 @@ import shlex
 import sys
 from pathlib import Path
 
-
 from coiler.core.checks import in_file, out_dir, out_file, seed
 from coiler.rig_calibration import calibrate_rig, pose_error
 from perception.calibration import save_calibration

@@ -110,8 +110,8 @@ def _command() -> str:
 
 def run(args: argparse.Namespace) -> dict:
     from coiler.core.config import load_named
-    from coiler.predictor.dataset import read_dataset, write_dataset
     from coiler.core.schemas import FiberConfig
+    from coiler.predictor.dataset import read_dataset, write_dataset
 
     t0 = time.perf_counter()
     if args.workers is not None and args.workers < 1:

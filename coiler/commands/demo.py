@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from coiler.core.checks import float_range, int_range, out_dir, seed
 
 
@@ -77,7 +78,7 @@ def run(args: argparse.Namespace) -> dict:
         path = np.array(path)
         n = len(path)
         frame_ticks = set(np.linspace(0, n - 1, args.frames).round().astype(int).tolist()) if args.frames else set()
-        run_dir = args.out / f"{_dt.datetime.now(_dt.timezone.utc).strftime('%Y%m%dT%H%M%S')}_demo_{rig.fiber_config.name}_s{args.seed}"
+        run_dir = args.out / f"{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}_demo_{rig.fiber_config.name}_s{args.seed}"
         i = 1
         while run_dir.exists():
             run_dir = args.out / f"{run_dir.name}_{i}"

@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> dict:
             result["data_fraction"][frac] = evaluate_all(ds, fm, H, baselines=False)
     if args.untrained_data is not None:
         uds = read_dataset(args.untrained_data)
-        for name, (model, md) in models.items():
+        for name, (_model, md) in models.items():
             _check_fits(Path(paths[name]), md, uds, check_length=False)
         unt = evaluate_all(uds, models, H)
         unt["fiber"] = uds.meta.fiber

@@ -55,12 +55,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.tasks import TaskConfig
-    from controllers.config import MotionConfig
     from coiler.core.ur5 import UR5Kinematics
-    from controllers.motion import TwistMotion
     from coiler.loop import LoopConfig
     from coiler.path_driver import PathDriver
+    from coiler.tasks import TaskConfig
+    from controllers.config import MotionConfig
+    from controllers.motion import TwistMotion
 
     path = _waypoints(args.path)
     if not re.fullmatch(r"[A-Za-z0-9_.-]+", args.name):

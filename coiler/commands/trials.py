@@ -12,9 +12,9 @@ import datetime as _dt
 import shlex
 import sys
 
-from coiler.core.checks import float_range, int_range, names, out_dir
 from coiler.batch import format_table, run_batch
 from coiler.controller_registry import CONTROLLERS, names_help, resolve
+from coiler.core.checks import float_range, int_range, names, out_dir
 from coiler.parallel import BACKENDS, default_workers
 
 
@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> dict:
     workers = default_workers() if args.workers is None else args.workers
     out = args.out
     if out is None:
-        out = args.runs / f"trials_{_dt.datetime.now(_dt.timezone.utc).strftime('%Y%m%dT%H%M%S')}"
+        out = args.runs / f"trials_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
     result = run_batch(args.tasks, controllers, list(range(args.seeds)), out, workers=workers, backend=args.backend,
                        address=args.address, duration_s=args.duration, progress=not args.no_progress,
                        command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]))

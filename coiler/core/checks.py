@@ -18,8 +18,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from coiler.core.errors import UsageError
 

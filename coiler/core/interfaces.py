@@ -10,8 +10,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from coiler.core.types import (ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Observation,
-                               Truth)
+from coiler.core.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Observation, Truth
 
 
 @runtime_checkable

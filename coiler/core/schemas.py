@@ -19,7 +19,7 @@ class Range(StrictModel):
     high: float
 
     @model_validator(mode="after")
-    def _ordered(self) -> "Range":
+    def _ordered(self) -> Range:
         if self.high < self.low:
             raise ValueError(f"high ({self.high}) must be >= low ({self.low})")
         return self
@@ -34,7 +34,7 @@ class FiberRandomization(StrictModel):
     marker_jitter_m: float = Field(default=0.002, ge=0.0, le=0.05, description="max arc-length offset of each inner marker (m), [0, 0.05]")
 
     @model_validator(mode="after")
-    def _bounds(self) -> "FiberRandomization":
+    def _bounds(self) -> FiberRandomization:
         for name, lo, hi in (("friction", 0.0, 2.0), ("stiffness_scale", 0.01, 100.0), ("damping_scale", 0.01, 100.0)):
             r = getattr(self, name)
             if r.low < lo or r.high > hi:
@@ -108,7 +108,7 @@ class CameraConfig(StrictModel):
     far_m: float = Field(default=3.0, gt=0.0, le=100.0, description="far clipping plane (m), (0, 100], > near_m")
 
     @model_validator(mode="after")
-    def _check(self) -> "CameraConfig":
+    def _check(self) -> CameraConfig:
         if not (0.0 <= self.cx_px <= self.width_px and 0.0 <= self.cy_px <= self.height_px):
             raise ValueError("principal point must lie inside the image")
         if self.far_m <= self.near_m:
@@ -126,7 +126,7 @@ class JointLimits(StrictModel):
     jerk_max_rad_s3: tuple[float, float, float, float, float, float]
 
     @model_validator(mode="after")
-    def _check(self) -> "JointLimits":
+    def _check(self) -> JointLimits:
         for i, (lo, hi) in enumerate(zip(self.position_min_rad, self.position_max_rad)):
             if hi <= lo:
                 raise ValueError(f"joint {i}: position_max_rad must be > position_min_rad")

@@ -54,7 +54,7 @@ class TrainConfig(StrictModel):
     physics: PhysicsConfig = Field(default_factory=PhysicsConfig)
 
 
-def epoch_schedule(tc: "TrainConfig") -> tuple[int, int, int]:
+def epoch_schedule(tc: TrainConfig) -> tuple[int, int, int]:
     """(epochs, physics warm-up epochs, patience) of a run, after ``scale_epochs`` (see TrainConfig)."""
     if not tc.scale_epochs or tc.data_fraction >= 1.0:
         return tc.epochs, tc.physics.warmup_epochs, tc.patience
@@ -70,7 +70,7 @@ class PredictorConfig(StrictModel):
     training: TrainConfig = Field(default_factory=TrainConfig)
 
     @model_validator(mode="after")
-    def _history_fits_residual(self) -> "PredictorConfig":
+    def _history_fits_residual(self) -> PredictorConfig:
         ph = self.training.physics
         if ph.enabled and ph.residual == "incremental" and self.model.history < 2:
             raise ValueError("training.physics.residual 'incremental' needs model.history >= 2 (three states)")

@@ -27,7 +27,6 @@ Integration (eq 1): X(t+1) = X(t) + Δt·Ẋ(t).
 from __future__ import annotations
 
 import math
-from typing import List, Tuple
 
 import torch
 from torch import Tensor, nn
@@ -40,7 +39,7 @@ class MLP(nn.Module):
 
     def __init__(self, n_in: int, n_hidden: int, n_out: int, layers: int = 2, layer_norm: bool = True):
         super().__init__()
-        mods: List[nn.Module] = []
+        mods: list[nn.Module] = []
         width = n_in
         for _ in range(layers - 1):
             mods += [nn.Linear(width, n_hidden), nn.ReLU()]
@@ -107,7 +106,7 @@ class PIGNN(nn.Module):
     dt_s, fixed_nodes, and per control group the driven keypoint ``driven_nodes[g]``.
     """
 
-    def __init__(self, N: int, d: int, n_u: int, m: int, dt_s: float, fixed_nodes: List[int], driven_nodes: List[int],
+    def __init__(self, N: int, d: int, n_u: int, m: int, dt_s: float, fixed_nodes: list[int], driven_nodes: list[int],
                  hidden: int = 48, message_steps: int = 3, attention: bool = True, radius_spacings: float = 2.5):
         super().__init__()
         self.N, self.d, self.n_u, self.m = N, d, n_u, m
@@ -170,7 +169,7 @@ class PIGNN(nn.Module):
         self.u_std.copy_(torch.clamp(u_std.to(self.u_std), min=1e-6))
         self.out_std.fill_(max(float(out_std), 1e-6))
 
-    def batched(self, history: Tensor, control: Tensor) -> Tuple[Tensor, Tensor]:
+    def batched(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
         """history (B, m+1, N, d) m, control (B, n_u) → velocities (B, N, d) m/s, Jacobian (B, N*d, n_u)."""
         B = history.shape[0]
         N, d, M = self.N, self.d, self.M
@@ -219,7 +218,7 @@ class PIGNN(nn.Module):
         return vel[0]
 
     @torch.jit.export
-    def predict_with_jacobian(self, history: Tensor, control: Tensor) -> Tuple[Tensor, Tensor]:
+    def predict_with_jacobian(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
         """(velocities (N, d) m/s, J = ∂Ẋ/∂u (N*d, n_u)) in one pass; exact because the head is control-affine."""
         self._check(history, control)
         vel, jac = self.batched(history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0))

@@ -80,7 +80,7 @@ class RodParams:
     tolerance_rho_a_g: float = 0.0  # extra dead-zone radius of the transverse residual (model-error allowance), × ρAg
 
     @staticmethod
-    def from_fiber(fiber: dict, **overrides) -> "RodParams":
+    def from_fiber(fiber: dict, **overrides) -> RodParams:
         """From a dataset's fiber dict: either FiberConfig fields (E, ρ, diameter) or EI / ρA directly."""
         if "bending_stiffness_nm2" in fiber:
             ei, rho_a = float(fiber["bending_stiffness_nm2"]), float(fiber["mass_per_length_kg_m"])

@@ -76,9 +76,9 @@ class _Collector:
     """One rig (+ sensor) that records trajectories by index; `close` releases the rig."""
 
     def __init__(self, spec: _Spec) -> None:
-        from controllers.config import MotionConfig
-        from coiler.core.ur5 import UR5Kinematics
         from coiler.core.config import config_root, load
+        from coiler.core.ur5 import UR5Kinematics
+        from controllers.config import MotionConfig
         from sim_rig.rig import SimRig, load_rig_config
 
         self.spec = spec
@@ -104,10 +104,10 @@ class _Collector:
 
     def trajectory(self, i: int) -> tuple[dict, dict]:
         """Record trajectory i: ({name: Trajectory} (none if its draw was unreachable, several if lost ticks cut it), stats)."""
-        from controllers.motion import TwistMotion
         from coiler.predictor.dataset import Trajectory
         from coiler.predictor.synthetic import MotionLimits, TwistProcess
         from coiler.servo import stream_twist
+        from controllers.motion import TwistMotion
         from sim_rig.scene import arc_points
 
         spec, rig, kin, sensor = self.spec, self.rig, self.kin, self.sensor

@@ -32,7 +32,7 @@ def calibrate_rig(rig, cfg: PerceptionConfig) -> tuple[CalibrationResult, list[n
     rig happened to hold (with the fiber and arm in view, a 1.0 m fiber's case4 trial gave 19.3 or 20.6 cm depending on
     whether a 0.6 m or a 1.0 m rig had made the cached calibration).
     """
-    from sim_rig.board import capture_board_images
+    from coiler.sim_board import capture_board_images
 
     with rig.cleared_table():
         images = capture_board_images(rig, cfg.calibration)

@@ -8,5 +8,5 @@ Modules, each with one job:
 - `sensor`: `MarkerSensor`, the `coiler.core.interfaces.KeypointSensor` the loop steps;
 - `config`: `PerceptionConfig` (configs/perception.yaml).
 
-Nothing here imports pybullet or sim_rig: the simulated board lives in `sim_rig.board`.
+Nothing here imports pybullet or sim_rig: the simulated board lives in `coiler.sim_board` (it joins the rig and perception's board, so it sits above both).
 """

@@ -9,10 +9,10 @@ import pytest
 from perception_scene import TEST_CAMERA, Scene
 
 from coiler.core.errors import CoilerError
+from coiler.sim_board import place_board
 from perception.calibration import CalibrationError, estimate_camera_pose, load_calibration, save_calibration
 from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
 from perception.config import BoardPlacement, load_perception_config
-from sim_rig.board import place_board
 
 PLACEMENTS = [
     BoardPlacement(origin_m=(0.00, 0.62, 0.0002), yaw_rad=0.25),

@@ -1,5 +1,7 @@
 """A textured ChArUco calibration board lying on the simulated table (visual only: no collision, no mass).
 
+It joins perception's board definition and the PyBullet rig, so it lives on the application floor, above both.
+
 The board is one textured quad (two triangles with explicit texture coordinates), so the printed pattern
 maps onto the table exactly as `perception.calibration.board_to_table` says, with a white margin of half a
 square around it (ArUco needs a quiet zone). The texture PNG is written to a temporary folder that lives as

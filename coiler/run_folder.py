@@ -18,6 +18,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +27,15 @@ from coiler.loop import TickRecord
 from coiler.report import to_json
 
 
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+
+
 def make_run_dir(root: Path, task: str, controller: str, seed: int) -> Path:
-    """Create a fresh, uniquely named run folder under ``root``."""
+    """Create a fresh, uniquely named run folder under ``root`` (characters other than letters, digits, ``_.-`` in the
+    task and controller names, e.g. the ``:`` of a plug-in ``package.module:Factory``, become ``_``)."""
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
-    base = root / f"{stamp}_{task}_{controller}_s{seed}"
+    base = root / f"{stamp}_{_safe(task)}_{_safe(controller)}_s{seed}"
     path, i = base, 1
     while path.exists():
         path = Path(f"{base}_{i}")

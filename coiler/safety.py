@@ -177,10 +177,8 @@ class GripperSlipRule:
         return Verdict("gripper_slip")
 
 
-class SensorLostRule:
-    """The sensor lost for several consecutive ticks (the loop holds the arm still meanwhile)."""
-
-    name, phase = "sensor_lost", Phase.PLAN
+class _ConsecutiveTicks:
+    """Counts consecutive ticks on which a condition held (the shared part of the run-length rules)."""
 
     def __init__(self, ticks: int) -> None:
         self.ticks = ticks
@@ -189,9 +187,19 @@ class SensorLostRule:
     def reset(self) -> None:
         self._run = 0
 
+    def _count(self, condition: bool) -> bool:
+        """Count this tick; True once the condition has held for ``ticks`` ticks in a row."""
+        self._run = self._run + 1 if condition else 0
+        return self._run >= self.ticks
+
+
+class SensorLostRule(_ConsecutiveTicks):
+    """The sensor lost for several consecutive ticks (the loop holds the arm still meanwhile)."""
+
+    name, phase = "sensor_lost", Phase.PLAN
+
     def check(self, ctx: TickContext) -> Verdict | None:
-        self._run = self._run + 1 if ctx.sensor_lost else 0
-        if self._run >= self.ticks:
+        if self._count(bool(ctx.sensor_lost)):
             return Verdict("sensor_abort", StopKind.FAULT, f"sensor lost for {self._run} consecutive ticks")
         return None
 
@@ -270,21 +278,13 @@ class MotionErrorRule:
         return None
 
 
-class OverrunRule:
+class OverrunRule(_ConsecutiveTicks):
     """Wall-clock pacing: ticks that keep missing their deadline mean the cell is not controlled at its rate."""
 
     name, phase = "overrun", Phase.PACE
 
-    def __init__(self, ticks: int) -> None:
-        self.ticks = ticks
-        self._run = 0
-
-    def reset(self) -> None:
-        self._run = 0
-
     def check(self, ctx: TickContext) -> Verdict | None:
-        self._run = self._run + 1 if ctx.missed_deadlines else 0
-        if self._run >= self.ticks:
+        if self._count(bool(ctx.missed_deadlines)):
             return Verdict("overrun_stop", StopKind.PROTECTIVE, f"{self._run} consecutive ticks overran their deadline")
         return None
 

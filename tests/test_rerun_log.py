@@ -33,7 +33,7 @@ def recorded(tmp_path_factory):
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         code = main(["run", "--task", "case1", "--duration", "1.2", "--rerun", "--runs", str(runs), "--json"])
-    assert code == 0
+    assert code == 1  # 1.2 s is too short to succeed: exit 1, the run folder and recording are written all the same
     out = json.loads(buf.getvalue().strip().splitlines()[-1])
     run_dir = Path(out["run_dir"])
     ticks = [json.loads(line) for line in (run_dir / "ticks.jsonl").read_text().splitlines()]

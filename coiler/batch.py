@@ -67,17 +67,20 @@ class TrialJob:
     duration_s: float | None
     runs_root: Path
     key: str
+    models_dir: Path | None = None
 
 
 def run_trial_job(job: TrialJob) -> dict:
     """Run one batch trial (in whatever process the backend chose); returns its summary."""
     return run_trial(job.task, TrialOptions(controller=job.controller, seed=job.seed, runs_root=job.runs_root,
-                                            duration_s=job.duration_s,
+                                            duration_s=job.duration_s, models_dir=job.models_dir,
                                             command=f"batch {job.task.name} {job.controller} seed {job.seed} (key {job.key})"))
 
 
-def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], duration_s: float | None = None) -> list[tuple[TrialKey, Task]]:
-    """Every (task, controller, seed) in table order with its key; a bad task or controller fails here, before any trial."""
+def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], duration_s: float | None = None,
+               models_dir: Path | None = None) -> list[tuple[TrialKey, Task]]:
+    """Every (task, controller, seed) in table order with its key; a bad task or controller, or a task no model of
+    ``models_dir`` (default the shipped folder) fits, fails here, before any trial."""
     loaded = [load_task(t) for t in tasks]
     by_name: dict[str, Task] = {}
     for task in loaded:
@@ -85,7 +88,7 @@ def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], durat
         if task_sha256(other) != task_sha256(task):
             raise ConfigError(f"--tasks: {other.source} and {task.source} are different tasks with the same name "
                               f"'{task.name}': rename one (the table is per task name)")
-    keys = KeyMaker()
+    keys = KeyMaker(models_dir)
     plan, seen = [], set()
     for task in loaded:
         for ctrl in controllers:
@@ -110,7 +113,7 @@ def _tally_text(tally: dict) -> str:
 
 def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: Path, workers: int = 1,
               backend: str = "local", address: str | None = None, duration_s: float | None = None,
-              command: str = "", progress: bool = True) -> dict:
+              command: str = "", progress: bool = True, models_dir: Path | None = None) -> dict:
     """Run every (task, controller, seed) not yet finished in ``out``; write records and the table; return the table.
 
     Finished trials (valid records under ``out/records``) are reused; the others run on ``workers`` local processes or
@@ -121,7 +124,7 @@ def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: P
     from tqdm import tqdm
 
     out = Path(out)
-    plan = plan_batch(tasks, controllers, seeds, duration_s)
+    plan = plan_batch(tasks, controllers, seeds, duration_s, models_dir)
     store = ResultStore(out)
     write_manifest(out, plan, command)
     todo = [(k, t) for k, t in plan if store.read(k.key) is None]
@@ -133,7 +136,8 @@ def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: P
             tally[k.controller][0] += bool(s["success"])
             tally[k.controller][1] += 1
     runs_root = out.resolve() / "runs"  # absolute: Ray workers do not share our working directory
-    jobs = [TrialJob(t, k.controller, k.seed, k.duration_s, runs_root, k.key) for k, t in todo]
+    models_dir = None if models_dir is None else Path(models_dir).resolve()  # absolute, as runs_root
+    jobs = [TrialJob(t, k.controller, k.seed, k.duration_s, runs_root, k.key, models_dir) for k, t in todo]
     bar = tqdm(total=len(plan), initial=reused, desc="trials", unit="trial", file=sys.stderr, disable=not progress,
                dynamic_ncols=True, smoothing=0.1)
     bar.set_postfix_str(_tally_text(tally))

@@ -35,6 +35,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("eval-model", "coiler.commands.eval_model", "evaluate predictors on a dataset's test split"),
     ("fit-fkm", "coiler.commands.fit_fkm", "fit the FKM + MPC baseline's constant Jacobian to a dataset"),
     ("export", "coiler.commands.export", "export a trained predictor to TorchScript and torch.export"),
+    ("models", "coiler.commands.models", "list the model files a models folder offers and what each fits"),
     ("view", "coiler.commands.view", "open a run's Rerun recording (run.rrd from coiler run --rerun)"),
 ]
 BENCHES: list[tuple[str, str, str]] = [

@@ -22,7 +22,7 @@ import numpy as np
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError, DataError, UnknownNameError
 from coiler.core.interfaces import Controller
-from coiler.core.types import twist_layout
+from coiler.core.types import n_controls, twist_layout
 from coiler.tasks import Task
 from controllers.config import MPCConfig
 
@@ -33,7 +33,8 @@ class ControllerContext:
 
     task: the task (fiber, dimension, target); n_u: twist components the controller commands (`coiler.core.types.n_controls`);
     mpc: the MPC config (configs/controllers/mpc.yaml, already adjusted for lockstep/realtime); model_path: a model file
-    chosen by the user (None: the shipped one for the task's fiber); configs: the config folder.
+    chosen by the user (None: the one of ``models_dir`` that fits the task, see `coiler.predictor.manifest.select`);
+    configs: the config folder; models_dir: a models folder with its own manifest.json (None: the shipped coiler/models).
     """
 
     task: Task
@@ -41,6 +42,7 @@ class ControllerContext:
     mpc: MPCConfig
     model_path: Path | None = None
     configs: Path = field(default_factory=config_root)
+    models_dir: Path | None = None
 
     @property
     def n_out(self) -> int:
@@ -73,29 +75,49 @@ class BuiltController:
 Factory = Callable[[ControllerContext], "BuiltController | Controller"]
 
 
-def _shipped_model(kind: str) -> Callable[[Task], Path]:
-    def path(task: Task) -> Path:
-        from coiler.predictor import default_model_path
+def task_cell(task: Task) -> str:
+    """The cell a task runs in: its dimension, with one gripper driving the last keypoint by the dimension's twist."""
+    from coiler.predictor.manifest import cell_name
 
-        return default_model_path(task.fiber.name, kind)
+    d = task.config.dimension
+    return cell_name(d, n_controls(d))
+
+
+def _models_folder(models_dir: Path | None) -> Path:
+    from coiler.predictor.export import MODELS_DIR
+
+    return Path(models_dir) if models_dir is not None else MODELS_DIR
+
+
+def _select(task: Task, variant: str, kinds: tuple[str, ...], models_dir: Path | None) -> Path:
+    """The file of the models folder that fits ``task`` (cell, fiber length) and has ``variant`` (one-line error if none)."""
+    from coiler.predictor.manifest import select
+
+    return select(_models_folder(models_dir), task_cell(task), task.fiber.length_m, variant, kinds,
+                  wanted_for=f"task '{task.name}' (fiber '{task.fiber.name}')")
+
+
+def _shipped_model(kind: str) -> Callable[[Task, Path | None], Path]:
+    """The TorchScript predictor of variant ``kind`` that fits the task, from the models folder's manifest."""
+    def path(task: Task, models_dir: Path | None = None) -> Path:
+        return _select(task, kind, ("torchscript",), models_dir)
 
     return path
 
 
-def _shipped_fkm(task: Task) -> Path:
-    from coiler.predictor.export import MODELS_DIR
-
-    return MODELS_DIR / f"fkm_{task.fiber.name}.npz"
+def _shipped_fkm(task: Task, models_dir: Path | None = None) -> Path:
+    """The fit-fkm Jacobian that fits the task, from the models folder's manifest."""
+    return _select(task, "fkm", ("fkm",), models_dir)
 
 
 @dataclass(frozen=True)
 class ControllerEntry:
-    """description: one line for --help and tables; build: the factory; model_file: the shipped model it loads for a
-    task (None: a model-free controller)."""
+    """description: one line for --help and tables; build: the factory; model_file: the model it loads for a task from a
+    models folder (``(task, models_dir)``; None: a model-free controller)."""
 
     description: str
     build: Factory
-    model_file: Callable[[Task], Path] | None = None
+    model_file: Callable[[Task, Path | None], Path] | None = None
 
 
 def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float = 0.05) -> None:
@@ -111,20 +133,46 @@ def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float 
                         f"task '{task.name}' uses '{task.fiber.name}' ({task.fiber.length_m:.2f} m)")
 
 
+def check_model_cell(path: Path, metadata: dict, task: Task) -> None:
+    """A model made for another cell (dimension, control inputs or layout) than the task's is a one-line `DataError`."""
+    from coiler.predictor.manifest import cell_name
+
+    got = cell_name(metadata.get("d"), metadata.get("n_u"), metadata.get("control_layout"), metadata.get("N"))
+    want = task_cell(task)
+    if got != want:
+        raise DataError(f"{path}: model is for cell {got or 'unknown (no d/n_u in its metadata)'}, task '{task.name}' "
+                        f"runs in cell {want}")
+
+
+def check_model_variant(path: Path, metadata: dict, variant: str, controller: str) -> None:
+    """Weights of the wrong variant (pignn weights under a no_physics controller, or the reverse) are a one-line
+    `DataError`: the model's metadata ``physics_loss`` says whether it was trained with the physics term."""
+    if "physics_loss" not in metadata:
+        raise DataError(f"{path}: model metadata has no 'physics_loss': cannot tell whether it is a pignn or a no_physics "
+                        f"model (controller '{controller}' needs {variant})")
+    got = "pignn" if metadata["physics_loss"] else "no_physics"
+    if got != variant:
+        raise DataError(f"{path}: a {got} model (physics_loss: {str(bool(metadata['physics_loss'])).lower()}) cannot run "
+                        f"as controller '{controller}', which needs a {variant} model")
+
+
 def _mpc_controller(ctx: ControllerContext, source) -> Controller:
     from controllers.shape_controller import MpcShapeController
 
     return MpcShapeController(source, ctx.mpc, ctx.task.fiber.n_markers, ctx.task.config.dimension, ctx.n_u)
 
 
-def _learned(ctx: ControllerContext, kind: str):
-    """The shipped (or given) TorchScript predictor of ``kind`` for the task's fiber, checked and warmed up."""
+def _learned(ctx: ControllerContext, kind: str, controller: str):
+    """The TorchScript predictor of variant ``kind`` for the task (given, or the one of the models folder that fits),
+    checked (shapes, rate, cell, fiber length, variant) and warmed up."""
     from coiler.predictor import load_predictor
 
-    path = ctx.model_path or _shipped_model(kind)(ctx.task)
+    path = ctx.model_path or _shipped_model(kind)(ctx.task, ctx.models_dir)
     predictor = load_predictor(path, expect_N=ctx.task.fiber.n_markers, expect_d=ctx.task.config.dimension,
                                expect_dt_s=ctx.mpc.dt_s, expect_n_u=ctx.n_u)
+    check_model_cell(path, predictor.metadata, ctx.task)
     check_model_fiber(path, predictor.metadata.get("fiber", {}), ctx.task)
+    check_model_variant(path, predictor.metadata, kind, controller)
     predictor.warm_up()  # TorchScript optimises on its first calls: do them at set-up, not in the first ticks
     return predictor, {"model": str(path)}
 
@@ -133,7 +181,7 @@ def _predictor_mpc(kind: str) -> Factory:
     def build(ctx: ControllerContext) -> BuiltController:
         from controllers.jacobian_sources import PredictorSource
 
-        predictor, info = _learned(ctx, kind)
+        predictor, info = _learned(ctx, kind, kind)
         return BuiltController(_mpc_controller(ctx, PredictorSource(predictor)), info)
 
     return build
@@ -146,7 +194,7 @@ def _residual(ctx: ControllerContext) -> BuiltController:
     name = "gnn_online_residual"
     cfg = ctx.settings(ResidualConfig, name)
     scale = ctx.per_input(cfg.twist_scale, name, "twist_scale")
-    predictor, info = _learned(ctx, "no_physics")
+    predictor, info = _learned(ctx, "no_physics", name)
     source = ResidualSource(predictor, ctx.n_out, ctx.n_u, ctx.mpc.dt_s, scale, gain=cfg.gain,
                             min_scaled_twist=cfg.min_scaled_twist, max_ratio=cfg.max_ratio)
     return BuiltController(_mpc_controller(ctx, source), info)
@@ -167,8 +215,13 @@ def _fkm(ctx: ControllerContext) -> BuiltController:
     from coiler.predictor.fkm import load_fkm
     from controllers.jacobian_sources import ConstantJacobianSource
 
-    path = ctx.model_path or _shipped_fkm(ctx.task)
-    J, _ = load_fkm(path, ctx.n_out, ctx.n_u)
+    path = ctx.model_path or _shipped_fkm(ctx.task, ctx.models_dir)
+    J, meta = load_fkm(path, ctx.n_out, ctx.n_u)  # J's shape (N·d, n_u) is checked there
+    meta = meta if isinstance(meta, dict) else {}
+    if "d" in meta:  # fit-fkm records d, n_u and the fiber; a hand-made J of the right shape is the user's choice
+        check_model_cell(path, meta, ctx.task)
+    if isinstance(meta.get("fiber"), dict) and "length_m" in meta["fiber"]:
+        check_model_fiber(path, meta["fiber"], ctx.task)
     return BuiltController(_mpc_controller(ctx, ConstantJacobianSource(J)), {"model": str(path)})
 
 
@@ -228,14 +281,15 @@ def resolve(name: str) -> Factory:
     return factory
 
 
-def model_file(name: str, task: Task, model_path: Path | None = None) -> Path | None:
-    """The model file the named controller loads for ``task`` (``model_path`` if the user gave one; None if model-free
-    or a plug-in, whose files coiler does not know)."""
+def model_file(name: str, task: Task, model_path: Path | None = None, models_dir: Path | None = None) -> Path | None:
+    """The model file the named controller loads for ``task`` (``model_path`` if the user gave one, else the one of
+    ``models_dir`` — default the shipped folder — that fits the task; None if model-free or a plug-in, whose files
+    coiler does not know). Nothing fits: a one-line `DataError`."""
     resolve(name)
     entry = CONTROLLERS.get(name)
     if entry is None or entry.model_file is None:
         return None
-    return Path(model_path) if model_path is not None else entry.model_file(task)
+    return Path(model_path) if model_path is not None else entry.model_file(task, models_dir)
 
 
 def build(name: str, ctx: ControllerContext) -> BuiltController:

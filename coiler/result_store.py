@@ -77,11 +77,12 @@ def configs_sha256(root: Path | None = None) -> str:
     return h.hexdigest()
 
 
-def controller_model_path(controller: str, task: Task) -> Path | None:
-    """The model file a controller loads for the task's fiber (None for the model-free ones and plug-ins)."""
+def controller_model_path(controller: str, task: Task, models_dir: Path | None = None) -> Path | None:
+    """The model file a controller loads for the task (the one of ``models_dir``, default the shipped folder, that fits
+    it; None for the model-free ones and plug-ins)."""
     from coiler.controller_registry import model_file
 
-    return model_file(controller, task)
+    return model_file(controller, task, models_dir=models_dir)
 
 
 @dataclass(frozen=True)
@@ -106,14 +107,16 @@ class TrialKey:
 
 
 class KeyMaker:
-    """Builds `TrialKey`s, hashing each model file and the configs once."""
+    """Builds `TrialKey`s, hashing each model file and the configs once; ``models_dir``: where models are chosen from
+    (None: the shipped folder) — the key holds the chosen file's sha256."""
 
-    def __init__(self) -> None:
+    def __init__(self, models_dir: Path | None = None) -> None:
         self._model: dict[Path, str] = {}
         self._configs = configs_sha256()
+        self.models_dir = models_dir
 
     def __call__(self, task: Task, controller: str, seed: int, duration_s: float | None = None) -> TrialKey:
-        path = controller_model_path(controller, task)
+        path = controller_model_path(controller, task, self.models_dir)
         digest = None
         if path is not None:
             if path not in self._model:

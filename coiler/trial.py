@@ -44,6 +44,7 @@ class TrialOptions:
     runs_root: Path = Path("runs")
     duration_s: float | None = None
     model_path: Path | None = None
+    models_dir: Path | None = None  # --models DIR: a models folder with its own manifest.json (None: the shipped models)
     calibration_path: Path | None = None
     command: str = ""
     progress: Callable[[TickRecord], None] | None = None
@@ -71,11 +72,12 @@ def load_mpc_config(realtime: bool = True) -> MPCConfig:
 
 
 def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, realtime: bool = True,
-                     mpc_config: MPCConfig | None = None) -> tuple[Controller, dict]:
-    """The named controller (a `coiler.controller_registry` name or ``package.module:Factory``) for the task's fiber
-    (models: the shipped ones unless ``model_path`` is given); returns it and what the summary records about it."""
+                     mpc_config: MPCConfig | None = None, models_dir: Path | None = None) -> tuple[Controller, dict]:
+    """The named controller (a `coiler.controller_registry` name or ``package.module:Factory``) for the task
+    (models: ``model_path`` if given, else the one of ``models_dir`` — default the shipped folder — that fits the task's
+    cell and fiber length); returns it and what the summary records about it."""
     mpc_cfg = mpc_config if mpc_config is not None else load_mpc_config(realtime)
-    built = controller_registry.build(name, ControllerContext(task, n_u, mpc_cfg, model_path))
+    built = controller_registry.build(name, ControllerContext(task, n_u, mpc_cfg, model_path, models_dir=models_dir))
     return built.controller, built.info
 
 
@@ -111,7 +113,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     check_rates(loop_cfg, mpc_cfg, load(RobotConfig, config_root() / "robot.yaml").servo_hz, config_root())
     check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, cfg.dimension, config_root())
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_controls(cfg.dimension),
-                                             mpc_config=mpc_cfg)
+                                             mpc_config=mpc_cfg, models_dir=opts.models_dir)
     from sim_rig.rig import SimRig, load_rig_config  # after the model checks: importing pybullet prints a banner
 
     rng = np.random.default_rng(opts.seed)

@@ -7,7 +7,7 @@ import shlex
 import sys
 
 from coiler.controller_registry import names_help, resolve
-from coiler.core.checks import float_range, in_file, out_dir, seed
+from coiler.core.checks import float_range, in_dir, in_file, out_dir, seed
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
 
@@ -20,7 +20,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--video", action="store_true", help="write video.mp4 of the annotated camera")
     parser.add_argument("--duration", type=float_range(0.0, 3600.0, lo_open=True, unit="s"), default=None,
                         help="simulated seconds to run, in (0, 3600] (default: the task's time limit)")
-    parser.add_argument("--model", type=in_file, default=None, help="TorchScript predictor (default: the shipped model for the fiber)")
+    parser.add_argument("--model", type=in_file, default=None,
+                        help="model file (default: the one of --models that fits the task's cell and fiber length)")
+    parser.add_argument("--models", type=in_dir, default=None,
+                        help="a models folder with its own manifest.json to choose from (default: the shipped coiler/models)")
     parser.add_argument("--calibration", type=in_file, default=None, help="camera calibration file (default: calibrate and cache)")
     parser.add_argument("--runs", type=out_dir, default="runs", help="folder for run folders")
     parser.add_argument("--rerun", action="store_true", help="record run.rrd for the Rerun viewer (extra coiler[viz]; open with coiler view)")
@@ -54,7 +57,7 @@ def run(args: argparse.Namespace) -> dict:
     resolve(args.controller)  # a bad name fails before the task and the rig are loaded
     task = load_task(args.task)
     opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
-                        runs_root=args.runs, duration_s=args.duration, model_path=args.model,
+                        runs_root=args.runs, duration_s=args.duration, model_path=args.model, models_dir=args.models,
                         calibration_path=args.calibration, command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
                         progress=_with_header(f"task {task.name} ({task.fiber.name}), controller {args.controller}, seed {args.seed}"),
                         rerun=args.rerun)

@@ -14,7 +14,7 @@ import sys
 
 from coiler.batch import format_table, run_batch
 from coiler.controller_registry import CONTROLLERS, names_help, resolve
-from coiler.core.checks import float_range, int_range, names, out_dir
+from coiler.core.checks import float_range, in_dir, int_range, names, out_dir
 from coiler.parallel import BACKENDS, default_workers
 
 
@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int_range(1, 1024), default=None, help=f"parallel trials, one thread each (default: the cores, {default_workers()})")
     parser.add_argument("--backend", choices=BACKENDS, default="local", help="local processes, or Ray tasks (pip install 'coiler[ray]')")
     parser.add_argument("--address", default=None, help="with --backend ray: the cluster to join (default: start a local one)")
+    parser.add_argument("--models", type=in_dir, default=None,
+                        help="a models folder with its own manifest.json to choose each controller's model from (default: the shipped coiler/models)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
@@ -43,7 +45,7 @@ def run(args: argparse.Namespace) -> dict:
     if out is None:
         out = args.runs / f"trials_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
     result = run_batch(args.tasks, controllers, list(range(args.seeds)), out, workers=workers, backend=args.backend,
-                       address=args.address, duration_s=args.duration, progress=not args.no_progress,
+                       address=args.address, duration_s=args.duration, progress=not args.no_progress, models_dir=args.models,
                        command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
     print(format_table(result["table"]), file=sys.stderr)
     return {"table": result["table"], "batch_dir": str(out), "trials_run": result["trials_run"],

@@ -77,6 +77,16 @@ def check_readable_file(path: Path | str, what: str = "input file") -> Path:
     return path
 
 
+def check_readable_dir(path: Path | str, what: str = "input folder") -> Path:
+    """``path`` is an existing folder."""
+    path = Path(path)
+    if path.is_file():
+        raise UsageError(f"{what} {path}: is a file, expected a folder")
+    if not path.is_dir():
+        raise UsageError(f"{what} {path}: folder not found")
+    return path
+
+
 # ------------------------------------------------------------------------------------ argparse types
 def _typed(fn: Callable, name: str) -> Callable:
     fn.__name__ = name  # argparse names the type in some of its messages
@@ -161,3 +171,8 @@ def out_file(*suffixes: str) -> Callable[[str], Path]:
 def in_file(text: str) -> Path:
     """argparse type: an existing input file (`check_readable_file`)."""
     return _argparse_check(check_readable_file)(text)
+
+
+def in_dir(text: str) -> Path:
+    """argparse type: an existing input folder (`check_readable_dir`)."""
+    return _argparse_check(check_readable_dir)(text)

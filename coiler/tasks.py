@@ -97,12 +97,13 @@ class TaskConfig(StrictModel):
 
 
 class Task:
-    """A loaded task: its config, its fiber config and where it came from."""
+    """A loaded task: its config, its fiber config and where they came from (``fiber_source``: the fiber file)."""
 
-    def __init__(self, config: TaskConfig, fiber: FiberConfig, source: str) -> None:
+    def __init__(self, config: TaskConfig, fiber: FiberConfig, source: str, fiber_source: str | None = None) -> None:
         self.config = config
         self.fiber = fiber
         self.source = source
+        self.fiber_source = fiber_source
         if len(config.target_m) != fiber.n_markers:
             raise ConfigError(
                 f"{source}: field 'target_m': has {len(config.target_m)} keypoints, fiber '{fiber.name}' has {fiber.n_markers} markers"
@@ -125,5 +126,6 @@ def load_task(name_or_path: str) -> Task:
     """Load a task by name (``configs/tasks/<name>.yaml``) or path, with its fiber; one-line errors on bad input."""
     path = resolve_named("tasks", name_or_path)
     config = load_named(TaskConfig, "tasks", str(path))
-    fiber = load_named(FiberConfig, "fibers", config.fiber)
-    return Task(config, fiber, str(path))
+    fiber_path = resolve_named("fibers", config.fiber)
+    fiber = load_named(FiberConfig, "fibers", str(fiber_path))
+    return Task(config, fiber, str(path), str(fiber_path))

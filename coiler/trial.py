@@ -117,7 +117,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     from sim_rig.rig import SimRig, load_rig_config  # after the model checks: importing pybullet prints a banner
 
     rng = np.random.default_rng(opts.seed)
-    curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m
+    curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m  # drawn: in the summary
     base_rig = load_rig_config(None)
     rig_cfg = base_rig.model_copy(update={
         "randomize": cfg.randomize_fiber,
@@ -226,6 +226,33 @@ def fault_counts(ticks: list[TickRecord]) -> dict[str, int]:
     return counts
 
 
+def fiber_file_info(task: Task) -> dict:
+    """The fiber file a trial ran on: its path and the sha256 of its bytes (None when the task was built in memory)."""
+    from coiler.result_store import sha256_file
+
+    path = task.fiber_source
+    if path is None or not Path(path).is_file():
+        return {"fiber_file": path, "fiber_file_sha256": None}
+    return {"fiber_file": str(path), "fiber_file_sha256": sha256_file(Path(path))}
+
+
+def drawn_values(task: Task, params, curvature: float) -> dict:
+    """Every value the seed drew for the trial, beside the nominal it was drawn around: friction (and its scale of the
+    fiber's μ), stiffness and damping scales, each inner marker's arc-length offset from equal spacing, the initial
+    curvature (and its offset from the task's). ``randomized``: whether the fiber's values were drawn at all."""
+    cfg = task.config
+    out = {"randomized": bool(cfg.randomize_fiber), "initial_curvature_1_m": float(curvature),
+           "initial_curvature_offset_1_m": float(curvature - cfg.initial.curvature_1_m)}
+    if params is None:
+        return out
+    nominal = np.linspace(0.0, task.fiber.length_m, task.fiber.n_markers)
+    out.update({"friction": float(params.friction), "friction_nominal": float(task.fiber.friction),
+                "friction_scale": float(params.friction_scale), "stiffness_scale": float(params.stiffness_scale),
+                "damping_scale": float(params.damping_scale),
+                "marker_offsets_m": (np.asarray(params.marker_arclengths_m, float) - nominal).tolist()})
+    return out
+
+
 def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float,
                ended: str | None = None) -> dict:
     """The run's summary. ``ended``: why a run ended early by an exception or interrupt ("interrupted", "error: ...").
@@ -275,7 +302,9 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "stage_ms": stage,
         "status_counts": statuses,
         "fiber": task.fiber.name,
+        **fiber_file_info(task),
         "fiber_params": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in vars(rig.params).items()} if rig.params is not None else None,
+        "drawn": drawn_values(task, rig.params, curvature),
         "initial_curvature_1_m": curvature,
         "realtime": opts.realtime,
         "run_dir": str(run_dir),

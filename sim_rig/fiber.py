@@ -157,13 +157,15 @@ class FiberParams:
     stiffness_scale: float
     damping_scale: float
     marker_arclengths_m: np.ndarray = field(repr=False)
+    friction_scale: float = 1.0  # friction / the fiber's nominal friction (the drawn scale; 1 without randomisation)
 
     @property
     def n_markers(self) -> int:
         return int(self.marker_arclengths_m.shape[0])
 
 
-def _params(fiber: FiberConfig, friction: float, stiffness_scale: float, damping_scale: float, arclengths: np.ndarray) -> FiberParams:
+def _params(fiber: FiberConfig, friction: float, stiffness_scale: float, damping_scale: float, arclengths: np.ndarray,
+            friction_scale: float = 1.0) -> FiberParams:
     arclengths = np.asarray(arclengths, dtype=float).copy()
     arclengths.setflags(write=False)
     return FiberParams(
@@ -177,6 +179,7 @@ def _params(fiber: FiberConfig, friction: float, stiffness_scale: float, damping
         stiffness_scale=stiffness_scale,
         damping_scale=damping_scale,
         marker_arclengths_m=arclengths,
+        friction_scale=friction_scale,
     )
 
 
@@ -188,18 +191,21 @@ def nominal_params(fiber: FiberConfig) -> FiberParams:
 def sample_params(fiber: FiberConfig, rng: np.random.Generator) -> FiberParams:
     """Draw friction, stiffness scale, damping scale and inner-marker jitter uniformly from ``fiber.randomization``.
 
+    Every draw is a scale of the fiber's nominal value: friction = μ × friction_scale (μ the file's ``friction``).
+
     The end markers stay at the clip and the gripper; inner markers move by at most ``marker_jitter_m`` (and never
     closer than a quarter spacing to a neighbour's nominal place, so their order is kept).
     """
     rnd = fiber.randomization
-    friction = float(rng.uniform(rnd.friction.low, rnd.friction.high))
+    friction_scale = float(rng.uniform(rnd.friction_scale.low, rnd.friction_scale.high))
+    friction = fiber.friction * friction_scale
     stiffness = float(rng.uniform(rnd.stiffness_scale.low, rnd.stiffness_scale.high))
     damping = float(rng.uniform(rnd.damping_scale.low, rnd.damping_scale.high))
     s = np.linspace(0.0, fiber.length_m, fiber.n_markers)
     jitter = min(rnd.marker_jitter_m, 0.25 * fiber.length_m / (fiber.n_markers - 1))
     if fiber.n_markers > 2:
         s[1:-1] += rng.uniform(-jitter, jitter, size=fiber.n_markers - 2)
-    return _params(fiber, friction, stiffness, damping, s)
+    return _params(fiber, friction, stiffness, damping, s, friction_scale)
 
 
 # ---------------------------------------------------------------------------------------------------- quaternions

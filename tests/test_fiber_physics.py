@@ -44,7 +44,8 @@ def test_params_nominal_and_seeded_sampling():
     assert a.friction == b.friction and np.array_equal(a.marker_arclengths_m, b.marker_arclengths_m)
     assert a.friction != c.friction
     rnd = fiber.randomization
-    assert rnd.friction.low <= a.friction <= rnd.friction.high
+    assert fiber.friction * rnd.friction_scale.low <= a.friction <= fiber.friction * rnd.friction_scale.high
+    assert a.friction == fiber.friction * a.friction_scale
     assert a.bending_stiffness_nm2 == pytest.approx(fiber.bending_stiffness_nm2 * a.stiffness_scale)
     assert np.all(np.diff(a.marker_arclengths_m) > 0)
     assert a.marker_arclengths_m[0] == 0.0 and a.marker_arclengths_m[-1] == pytest.approx(0.6)

@@ -37,7 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise-m", type=float_range(0.0, 0.05, unit="m"), default=5e-4, help="std of the keypoint noise added to the truth (m), [0, 0.05]")
     parser.add_argument("--no-randomize", action="store_true", help="do not randomise friction/stiffness/damping per trajectory")
     parser.add_argument("--stiffness-scale", type=float_range(0.0, lo_open=True), default=1.0, help="multiply the fiber's E (for an 'untrained fiber')")
-    parser.add_argument("--friction", type=float_range(), default=None, help="override the nominal friction coefficient")
+    parser.add_argument("--friction", type=float_range(), default=None,
+                        help="override the nominal friction coefficient (the randomised friction is it × the fiber's friction_scale)")
     parser.add_argument("--length-m", type=float_range(), default=None, help="override the fiber length (m)")
     parser.add_argument("--from-npz", type=in_file, default=None, help="convert an .npz of your own recordings instead")
     parser.add_argument("--out", type=out_file(".h5", ".hdf5"), required=True, help="output .h5 file")
@@ -76,8 +77,9 @@ def _npz(args) -> tuple:
                         f"{str(err).splitlines()[0][:80] if str(err) else ''})") from None
 
 
-def _check_overrides(fiber, args) -> None:
-    """--length-m/--friction/--stiffness-scale must give a fiber inside FiberConfig's physical ranges."""
+def _check_overrides(fiber, args):
+    """--length-m/--friction/--stiffness-scale must give a fiber inside FiberConfig's physical ranges; returns that
+    fiber (the randomisation scales then apply around its values, on either source)."""
     from coiler.core.config import validate
     from coiler.core.schemas import FiberConfig
 
@@ -88,11 +90,12 @@ def _check_overrides(fiber, args) -> None:
         updates["friction"] = args.friction
     if args.stiffness_scale != 1.0:
         updates["youngs_modulus_pa"] = fiber.youngs_modulus_pa * args.stiffness_scale
-    if updates:
-        try:
-            validate(FiberConfig, {**fiber.model_dump(), **updates}, "command line (--length-m/--friction/--stiffness-scale)")
-        except ConfigError as err:
-            raise ConfigError(str(err).replace("youngs_modulus_pa", "youngs_modulus_pa (fiber E × --stiffness-scale)")) from None
+    if not updates:
+        return fiber
+    try:
+        return validate(FiberConfig, {**fiber.model_dump(), **updates}, "command line (--length-m/--friction/--stiffness-scale)")
+    except ConfigError as err:
+        raise ConfigError(str(err).replace("youngs_modulus_pa", "youngs_modulus_pa (fiber E × --stiffness-scale)")) from None
 
 
 def _command() -> str:
@@ -122,7 +125,7 @@ def run(args: argparse.Namespace) -> dict:
         meta, trajs = _npz(args)
     else:
         fiber = load_named(FiberConfig, "fibers", args.fiber)
-        _check_overrides(fiber, args)
+        overridden = _check_overrides(fiber, args)
         n_traj = max(3, math.ceil(args.samples / args.traj_len))
         if args.source == "synthetic":
             from coiler.predictor.synthetic import make_dataset
@@ -134,7 +137,7 @@ def run(args: argparse.Namespace) -> dict:
             from coiler.parallel import default_workers
             from coiler.predictor.rig_collect import collect_rig
 
-            meta, trajs = collect_rig(fiber, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
+            meta, trajs = collect_rig(overridden, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
                                       randomize=not args.no_randomize, command=_command(), perception=args.perception,
                                       calibration_path=args.calibration,
                                       workers=default_workers() if args.workers is None else args.workers)

@@ -26,16 +26,29 @@ class Range(StrictModel):
 
 
 class FiberRandomization(StrictModel):
-    """Ranges for per-seed randomisation (training data, 'untrained fiber' tests). Scales multiply the nominal value."""
+    """Ranges for per-seed randomisation (training data, seeded trials, 'untrained fiber' tests). Every range is a scale
+    of the fiber's own nominal value, so a fiber file's ``friction`` (or E, damping ratio) is the centre of its trials.
 
-    friction: Range = Field(default=Range(low=0.2, high=0.5), description="table friction coefficient μ, within [0, 2]")
+    The default friction scale 2/3 … 5/3 gives the shipped fibers (μ = 0.3) the interval 0.2 … 0.5 they were trained on.
+    """
+
+    friction_scale: Range = Field(default=Range(low=2.0 / 3.0, high=5.0 / 3.0),
+                                  description="multiplies the fiber's friction μ (μ × high must stay ≤ 2), within [0, 10]")
     stiffness_scale: Range = Field(default=Range(low=0.8, high=1.25), description="multiplies E (bending & twist stiffness), within [0.01, 100]")
     damping_scale: Range = Field(default=Range(low=0.7, high=1.4), description="multiplies the joint damping ratio, within [0.01, 100]")
     marker_jitter_m: float = Field(default=0.002, ge=0.0, le=0.05, description="max arc-length offset of each inner marker (m), [0, 0.05]")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _absolute_friction_replaced(cls, data):
+        if isinstance(data, dict) and "friction" in data:
+            raise ValueError("'friction' (an absolute μ range) was replaced by 'friction_scale', a scale of the fiber's "
+                             "own friction: write friction_scale: {low: <low/μ>, high: <high/μ>}")
+        return data
+
     @model_validator(mode="after")
     def _bounds(self) -> FiberRandomization:
-        for name, lo, hi in (("friction", 0.0, 2.0), ("stiffness_scale", 0.01, 100.0), ("damping_scale", 0.01, 100.0)):
+        for name, lo, hi in (("friction_scale", 0.0, 10.0), ("stiffness_scale", 0.01, 100.0), ("damping_scale", 0.01, 100.0)):
             r = getattr(self, name)
             if r.low < lo or r.high > hi:
                 raise ValueError(f"{name} range [{r.low}, {r.high}] must lie within [{lo}, {hi}]")
@@ -61,6 +74,15 @@ class FiberConfig(StrictModel):
     n_markers: int = Field(default=13, ge=2, le=64, description="markers at equal arc length, first at the clip, last at the gripper")
     marker_diameter_m: float = Field(default=0.008, ge=1.0e-3, le=0.05, description="visual marker bead diameter (m), [0.001, 0.05]")
     randomization: FiberRandomization = Field(default_factory=FiberRandomization)
+
+    @model_validator(mode="after")
+    def _randomized_friction_in_range(self) -> FiberConfig:
+        top = self.friction * self.randomization.friction_scale.high
+        if top > 2.0:
+            raise ValueError(f"friction {self.friction} × randomization.friction_scale.high "
+                             f"{self.randomization.friction_scale.high:.4g} = {top:.4g} exceeds the friction range [0, 2]: "
+                             "lower friction_scale.high")
+        return self
 
     @property
     def area_m2(self) -> float:

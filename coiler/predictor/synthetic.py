@@ -202,19 +202,21 @@ def make_dataset(cfg: FiberConfig, n_trajectories: int, n_ticks: int, seed: int,
     """Synthetic trajectories in the dataset format: returns (DatasetMeta, {name: Trajectory}).
 
     With ``randomize`` each trajectory draws friction, stiffness and damping scales from the fiber's
-    randomisation ranges (domain randomisation, as the rig does); ``stiffness_scale``, ``friction`` and
-    ``length_m`` override the nominal fiber (used to make an 'untrained fiber').
+    randomisation ranges (domain randomisation, as the rig does: every range a scale of the nominal value, so
+    friction = μ × friction_scale); ``stiffness_scale``, ``friction`` and ``length_m`` override the nominal fiber
+    (used to make an 'untrained fiber'; the scales then apply around the overridden values).
     """
     from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory, yaw_to_quat
 
     rng = np.random.default_rng(seed)
     rz = cfg.randomization
+    mu0 = cfg.friction if friction is None else friction  # the nominal μ the friction scale multiplies
     fibers: list[RodFiber] = []
     for _ in range(n_trajectories):
         if randomize:
             fibers.append(RodFiber.from_config(
                 cfg, stiffness_scale=stiffness_scale * rng.uniform(rz.stiffness_scale.low, rz.stiffness_scale.high),
-                friction=rng.uniform(rz.friction.low, rz.friction.high) * ((friction / cfg.friction) if friction is not None else 1.0),
+                friction=mu0 * rng.uniform(rz.friction_scale.low, rz.friction_scale.high),
                 damping_scale=rng.uniform(rz.damping_scale.low, rz.damping_scale.high), length_m=length_m))
         else:
             fibers.append(RodFiber.from_config(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m))

@@ -1,0 +1,87 @@
+"""Fiber files mean what they say: randomisation is a scale around the file's own nominal values (rig, synthetic data),
+and the legacy absolute friction range is refused with a one-line migration hint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from coiler.core.config import load, validate
+from coiler.core.errors import ConfigError
+from coiler.core.schemas import FiberConfig
+from sim_rig.fiber import nominal_params, sample_params
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _fiber(**kw) -> FiberConfig:
+    data = yaml.safe_load((ROOT / "configs/fibers/fiber_0p6.yaml").read_text())
+    data.update(kw)
+    return validate(FiberConfig, data, "test fiber")
+
+
+def test_default_scale_keeps_the_shipped_fibers_interval():
+    fib = _fiber()
+    r = fib.randomization.friction_scale
+    assert fib.friction * r.low == pytest.approx(0.2, abs=1e-12)
+    assert fib.friction * r.high == pytest.approx(0.5, abs=1e-12)
+    draws = [sample_params(fib, np.random.default_rng(s)).friction for s in range(200)]
+    assert 0.2 - 1e-12 <= min(draws) and max(draws) <= 0.5 + 1e-12
+    assert min(draws) < 0.22 and max(draws) > 0.48  # the whole interval is used
+
+
+def test_friction_draws_are_around_the_files_own_friction():
+    low, high = _fiber(friction=0.3), _fiber(friction=0.6)
+    for s in range(20):
+        a, b = sample_params(low, np.random.default_rng(s)), sample_params(high, np.random.default_rng(s))
+        assert a.friction_scale == b.friction_scale  # same draw, same scale ...
+        assert b.friction == pytest.approx(2.0 * a.friction, rel=1e-14)  # ... of a doubled nominal
+        assert a.stiffness_scale == b.stiffness_scale and np.array_equal(a.marker_arclengths_m, b.marker_arclengths_m)
+    draws = np.array([sample_params(high, np.random.default_rng(s)).friction for s in range(400)])
+    assert 0.4 - 1e-12 <= draws.min() and draws.max() <= 1.0 + 1e-12
+    assert draws.mean() == pytest.approx(0.7, abs=0.03)  # 0.6 × the scale's mean 7/6
+    assert nominal_params(high).friction == 0.6 and nominal_params(high).friction_scale == 1.0
+
+
+def test_a_custom_scale_is_used():
+    fib = _fiber(friction=0.4, randomization={"friction_scale": {"low": 0.9, "high": 1.1}})
+    draws = [sample_params(fib, np.random.default_rng(s)).friction for s in range(50)]
+    assert 0.36 - 1e-12 <= min(draws) and max(draws) <= 0.44 + 1e-12
+
+
+def test_legacy_absolute_friction_range_is_one_line_with_the_migration(tmp_path):
+    data = yaml.safe_load((ROOT / "configs/fibers/fiber_0p6.yaml").read_text())
+    data["randomization"] = {"friction": {"low": 0.2, "high": 0.5}}
+    path = tmp_path / "old.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError) as err:
+        load(FiberConfig, path)
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg and "friction_scale" in msg
+
+
+def test_a_scale_that_takes_friction_past_its_range_is_refused():
+    with pytest.raises(ConfigError, match=r"friction_scale\.high"):
+        _fiber(friction=1.5)  # 1.5 × 5/3 = 2.5 > 2
+    _fiber(friction=1.5, randomization={"friction_scale": {"low": 0.8, "high": 1.3}})
+
+
+def test_no_shipped_config_uses_the_absolute_range():
+    for path in (ROOT / "configs").rglob("*.yaml"):
+        doc = yaml.safe_load(path.read_text())
+        rnd = doc.get("randomization") if isinstance(doc, dict) else None
+        assert not (isinstance(rnd, dict) and "friction" in rnd), path
+
+
+def test_synthetic_data_randomises_around_the_nominal_or_overridden_friction():
+    from coiler.predictor.synthetic import make_dataset
+
+    fib = _fiber(friction=0.6)
+    _, trajs = make_dataset(fib, 6, 3, seed=1)
+    mus = [t.fiber["friction"] for t in trajs.values()]
+    assert all(0.4 - 1e-12 <= m <= 1.0 + 1e-12 for m in mus) and len(set(mus)) == 6
+    _, over = make_dataset(fib, 6, 3, seed=1, friction=0.3)  # the override is the new nominal: same scales, half μ
+    assert [t.fiber["friction"] for t in over.values()] == pytest.approx([m / 2 for m in mus], rel=1e-12)

@@ -108,6 +108,8 @@ class Task:
             raise ConfigError(
                 f"{source}: field 'target_m': has {len(config.target_m)} keypoints, fiber '{fiber.name}' has {fiber.n_markers} markers"
             )
+        if config.randomize_fiber:  # the seeded draws must be frictions a fiber can have
+            fiber.friction_range(where=f"{source}: fiber '{fiber.name}' (randomize_fiber: true)")
         # An inextensible fiber: neighbouring target keypoints at most one marker spacing apart (+ the marker jitter).
         spacing = fiber.length_m / (fiber.n_markers - 1)
         gap = np.linalg.norm(np.diff(config.target, axis=0), axis=1)

@@ -197,6 +197,7 @@ def sample_params(fiber: FiberConfig, rng: np.random.Generator) -> FiberParams:
     closer than a quarter spacing to a neighbour's nominal place, so their order is kept).
     """
     rnd = fiber.randomization
+    fiber.friction_range()  # the drawn μ must stay within [0, 2] (one-line ConfigError)
     friction_scale = float(rng.uniform(rnd.friction_scale.low, rnd.friction_scale.high))
     friction = fiber.friction * friction_scale
     stiffness = float(rng.uniform(rnd.stiffness_scale.low, rnd.stiffness_scale.high))

@@ -63,10 +63,26 @@ def test_legacy_absolute_friction_range_is_one_line_with_the_migration(tmp_path)
     assert "\n" not in msg and str(path) in msg and "friction_scale" in msg
 
 
-def test_a_scale_that_takes_friction_past_its_range_is_refused():
-    with pytest.raises(ConfigError, match=r"friction_scale\.high"):
-        _fiber(friction=1.5)  # 1.5 × 5/3 = 2.5 > 2
-    _fiber(friction=1.5, randomization={"friction_scale": {"low": 0.8, "high": 1.3}})
+def test_a_scale_that_takes_friction_past_its_range_is_refused_where_it_is_drawn(tmp_path):
+    from coiler.tasks import load_task
+
+    fib = _fiber(friction=1.5)  # 1.5 × 5/3 = 2.5 > 2: fine for a fiber that is never randomised ...
+    assert nominal_params(fib).friction == 1.5
+    with pytest.raises(ConfigError, match=r"friction_scale\.high"):  # ... refused where it is
+        sample_params(fib, np.random.default_rng(0))
+    assert _fiber(friction=1.5, randomization={"friction_scale": {"low": 0.8, "high": 1.3}}).friction_range() == pytest.approx((1.2, 1.95))
+    fiber_path = tmp_path / "grippy.yaml"
+    fiber_path.write_text(yaml.safe_dump({**fib.model_dump(exclude={"randomization"}), "name": "grippy"}))
+    task = yaml.safe_load((ROOT / "configs/tasks/case1.yaml").read_text())
+    task["fiber"] = str(fiber_path)
+    task_path = tmp_path / "t.yaml"
+    task_path.write_text(yaml.safe_dump(task))
+    with pytest.raises(ConfigError) as err:  # a randomised task says so at load, before anything is built
+        load_task(str(task_path))
+    assert "\n" not in str(err.value) and "randomize_fiber" in str(err.value)
+    task["randomize_fiber"] = False
+    task_path.write_text(yaml.safe_dump(task))
+    assert load_task(str(task_path)).fiber.friction == 1.5
 
 
 def test_no_shipped_config_uses_the_absolute_range():

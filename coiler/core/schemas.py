@@ -10,6 +10,7 @@ import math
 from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel
+from coiler.core.errors import ConfigError
 
 
 class Range(StrictModel):
@@ -75,14 +76,17 @@ class FiberConfig(StrictModel):
     marker_diameter_m: float = Field(default=0.008, ge=1.0e-3, le=0.05, description="visual marker bead diameter (m), [0.001, 0.05]")
     randomization: FiberRandomization = Field(default_factory=FiberRandomization)
 
-    @model_validator(mode="after")
-    def _randomized_friction_in_range(self) -> FiberConfig:
-        top = self.friction * self.randomization.friction_scale.high
-        if top > 2.0:
-            raise ValueError(f"friction {self.friction} × randomization.friction_scale.high "
-                             f"{self.randomization.friction_scale.high:.4g} = {top:.4g} exceeds the friction range [0, 2]: "
-                             "lower friction_scale.high")
-        return self
+    def friction_range(self, nominal: float | None = None, where: str = "") -> tuple[float, float]:
+        """The interval randomised frictions are drawn from: μ × randomization.friction_scale (μ: ``nominal``, default
+        the fiber's ``friction``). Past μ's range [0, 2]: a one-line `ConfigError` (checked wherever fibers are
+        randomised — a randomised task at load, the rig, synthetic data — not for a fiber that is never randomised)."""
+        mu = self.friction if nominal is None else float(nominal)
+        scale = self.randomization.friction_scale
+        if mu * scale.high > 2.0:
+            raise ConfigError(f"{where or 'fiber ' + repr(self.name)}: friction {mu:g} × randomization.friction_scale.high "
+                              f"{scale.high:.4g} = {mu * scale.high:.4g} exceeds the friction range [0, 2]: "
+                              "lower friction_scale.high")
+        return mu * scale.low, mu * scale.high
 
     @property
     def area_m2(self) -> float:

@@ -211,6 +211,8 @@ def make_dataset(cfg: FiberConfig, n_trajectories: int, n_ticks: int, seed: int,
     rng = np.random.default_rng(seed)
     rz = cfg.randomization
     mu0 = cfg.friction if friction is None else friction  # the nominal μ the friction scale multiplies
+    if randomize:
+        cfg.friction_range(mu0)  # the drawn μ must stay within [0, 2] (one-line ConfigError)
     fibers: list[RodFiber] = []
     for _ in range(n_trajectories):
         if randomize:

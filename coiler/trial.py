@@ -44,6 +44,7 @@ class TrialOptions:
     runs_root: Path = Path("runs")
     duration_s: float | None = None
     model_path: Path | None = None
+    models_dir: Path | None = None  # --models DIR: a models folder with its own manifest.json (None: the shipped models)
     calibration_path: Path | None = None
     command: str = ""
     progress: Callable[[TickRecord], None] | None = None
@@ -71,11 +72,12 @@ def load_mpc_config(realtime: bool = True) -> MPCConfig:
 
 
 def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, realtime: bool = True,
-                     mpc_config: MPCConfig | None = None) -> tuple[Controller, dict]:
-    """The named controller (a `coiler.controller_registry` name or ``package.module:Factory``) for the task's fiber
-    (models: the shipped ones unless ``model_path`` is given); returns it and what the summary records about it."""
+                     mpc_config: MPCConfig | None = None, models_dir: Path | None = None) -> tuple[Controller, dict]:
+    """The named controller (a `coiler.controller_registry` name or ``package.module:Factory``) for the task
+    (models: ``model_path`` if given, else the one of ``models_dir`` — default the shipped folder — that fits the task's
+    cell and fiber length); returns it and what the summary records about it."""
     mpc_cfg = mpc_config if mpc_config is not None else load_mpc_config(realtime)
-    built = controller_registry.build(name, ControllerContext(task, n_u, mpc_cfg, model_path))
+    built = controller_registry.build(name, ControllerContext(task, n_u, mpc_cfg, model_path, models_dir=models_dir))
     return built.controller, built.info
 
 
@@ -111,11 +113,11 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     check_rates(loop_cfg, mpc_cfg, load(RobotConfig, config_root() / "robot.yaml").servo_hz, config_root())
     check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, cfg.dimension, config_root())
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_controls(cfg.dimension),
-                                             mpc_config=mpc_cfg)
+                                             mpc_config=mpc_cfg, models_dir=opts.models_dir)
     from sim_rig.rig import SimRig, load_rig_config  # after the model checks: importing pybullet prints a banner
 
     rng = np.random.default_rng(opts.seed)
-    curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m
+    curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m  # drawn: in the summary
     base_rig = load_rig_config(None)
     rig_cfg = base_rig.model_copy(update={
         "randomize": cfg.randomize_fiber,
@@ -224,6 +226,33 @@ def fault_counts(ticks: list[TickRecord]) -> dict[str, int]:
     return counts
 
 
+def fiber_file_info(task: Task) -> dict:
+    """The fiber file a trial ran on: its path and the sha256 of its bytes (None when the task was built in memory)."""
+    from coiler.result_store import sha256_file
+
+    path = task.fiber_source
+    if path is None or not Path(path).is_file():
+        return {"fiber_file": path, "fiber_file_sha256": None}
+    return {"fiber_file": str(path), "fiber_file_sha256": sha256_file(Path(path))}
+
+
+def drawn_values(task: Task, params, curvature: float) -> dict:
+    """Every value the seed drew for the trial, beside the nominal it was drawn around: friction (and its scale of the
+    fiber's μ), stiffness and damping scales, each inner marker's arc-length offset from equal spacing, the initial
+    curvature (and its offset from the task's). ``randomized``: whether the fiber's values were drawn at all."""
+    cfg = task.config
+    out = {"randomized": bool(cfg.randomize_fiber), "initial_curvature_1_m": float(curvature),
+           "initial_curvature_offset_1_m": float(curvature - cfg.initial.curvature_1_m)}
+    if params is None:
+        return out
+    nominal = np.linspace(0.0, task.fiber.length_m, task.fiber.n_markers)
+    out.update({"friction": float(params.friction), "friction_nominal": float(task.fiber.friction),
+                "friction_scale": float(params.friction_scale), "stiffness_scale": float(params.stiffness_scale),
+                "damping_scale": float(params.damping_scale),
+                "marker_offsets_m": (np.asarray(params.marker_arclengths_m, float) - nominal).tolist()})
+    return out
+
+
 def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float,
                ended: str | None = None) -> dict:
     """The run's summary. ``ended``: why a run ended early by an exception or interrupt ("interrupted", "error: ...").
@@ -273,7 +302,9 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "stage_ms": stage,
         "status_counts": statuses,
         "fiber": task.fiber.name,
+        **fiber_file_info(task),
         "fiber_params": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in vars(rig.params).items()} if rig.params is not None else None,
+        "drawn": drawn_values(task, rig.params, curvature),
         "initial_curvature_1_m": curvature,
         "realtime": opts.realtime,
         "run_dir": str(run_dir),

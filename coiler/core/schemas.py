@@ -10,6 +10,7 @@ import math
 from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel
+from coiler.core.errors import ConfigError
 
 
 class Range(StrictModel):
@@ -26,16 +27,29 @@ class Range(StrictModel):
 
 
 class FiberRandomization(StrictModel):
-    """Ranges for per-seed randomisation (training data, 'untrained fiber' tests). Scales multiply the nominal value."""
+    """Ranges for per-seed randomisation (training data, seeded trials, 'untrained fiber' tests). Every range is a scale
+    of the fiber's own nominal value, so a fiber file's ``friction`` (or E, damping ratio) is the centre of its trials.
 
-    friction: Range = Field(default=Range(low=0.2, high=0.5), description="table friction coefficient μ, within [0, 2]")
+    The default friction scale 2/3 … 5/3 gives the shipped fibers (μ = 0.3) the interval 0.2 … 0.5 they were trained on.
+    """
+
+    friction_scale: Range = Field(default=Range(low=2.0 / 3.0, high=5.0 / 3.0),
+                                  description="multiplies the fiber's friction μ (μ × high must stay ≤ 2), within [0, 10]")
     stiffness_scale: Range = Field(default=Range(low=0.8, high=1.25), description="multiplies E (bending & twist stiffness), within [0.01, 100]")
     damping_scale: Range = Field(default=Range(low=0.7, high=1.4), description="multiplies the joint damping ratio, within [0.01, 100]")
     marker_jitter_m: float = Field(default=0.002, ge=0.0, le=0.05, description="max arc-length offset of each inner marker (m), [0, 0.05]")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _absolute_friction_replaced(cls, data):
+        if isinstance(data, dict) and "friction" in data:
+            raise ValueError("'friction' (an absolute μ range) was replaced by 'friction_scale', a scale of the fiber's "
+                             "own friction: write friction_scale: {low: <low/μ>, high: <high/μ>}")
+        return data
+
     @model_validator(mode="after")
     def _bounds(self) -> FiberRandomization:
-        for name, lo, hi in (("friction", 0.0, 2.0), ("stiffness_scale", 0.01, 100.0), ("damping_scale", 0.01, 100.0)):
+        for name, lo, hi in (("friction_scale", 0.0, 10.0), ("stiffness_scale", 0.01, 100.0), ("damping_scale", 0.01, 100.0)):
             r = getattr(self, name)
             if r.low < lo or r.high > hi:
                 raise ValueError(f"{name} range [{r.low}, {r.high}] must lie within [{lo}, {hi}]")
@@ -61,6 +75,18 @@ class FiberConfig(StrictModel):
     n_markers: int = Field(default=13, ge=2, le=64, description="markers at equal arc length, first at the clip, last at the gripper")
     marker_diameter_m: float = Field(default=0.008, ge=1.0e-3, le=0.05, description="visual marker bead diameter (m), [0.001, 0.05]")
     randomization: FiberRandomization = Field(default_factory=FiberRandomization)
+
+    def friction_range(self, nominal: float | None = None, where: str = "") -> tuple[float, float]:
+        """The interval randomised frictions are drawn from: μ × randomization.friction_scale (μ: ``nominal``, default
+        the fiber's ``friction``). Past μ's range [0, 2]: a one-line `ConfigError` (checked wherever fibers are
+        randomised — a randomised task at load, the rig, synthetic data — not for a fiber that is never randomised)."""
+        mu = self.friction if nominal is None else float(nominal)
+        scale = self.randomization.friction_scale
+        if mu * scale.high > 2.0:
+            raise ConfigError(f"{where or 'fiber ' + repr(self.name)}: friction {mu:g} × randomization.friction_scale.high "
+                              f"{scale.high:.4g} = {mu * scale.high:.4g} exceeds the friction range [0, 2]: "
+                              "lower friction_scale.high")
+        return mu * scale.low, mu * scale.high
 
     @property
     def area_m2(self) -> float:

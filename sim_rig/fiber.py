@@ -392,6 +392,8 @@ class FiberChain:
         self._beads = self._make_beads()
         self._attachment: _Attachment | None = None
         self._clamp: _WorldClamp | None = None
+        self._start_clamp: _WorldClamp | None = None  # `attach_start_world`: the start end held by a second gripper
+        self._start_constraint = -1
         self._zero_torques = [[0.0, 0.0, 0.0]] * len(self._joints)
 
     # ------------------------------------------------------------------------------------------------ construction
@@ -451,7 +453,10 @@ class FiberChain:
         return cols, vis
 
     def _self_collision_flags(self) -> int:
-        return p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS if self.model.self_collision else 0
+        """Self-collision of non-adjacent segments. EXCLUDE_PARENT, not EXCLUDE_ALL_PARENTS: in a chain every earlier
+        segment is an ancestor, so the latter turns all self-contact off (pybullet 3.2.7: a loop pulled tight passed
+        through itself with it, measured in tests/test_fiber_self_contact.py)."""
+        return p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT if self.model.self_collision else 0
 
     def _create_clamped_body(self, nodes: np.ndarray, base_R: np.ndarray, seg_R: np.ndarray, cols: list[int],
                              vis: list[int]) -> list[np.ndarray]:
@@ -654,6 +659,8 @@ class FiberChain:
         """
         if self._clamp is not None:
             self._clamp.drive()
+        if self._start_clamp is not None:
+            self._start_clamp.drive()
         if not self._joints:
             return
         p.setJointMotorControlMultiDofArray(
@@ -709,6 +716,8 @@ class FiberChain:
         gap = float(gaps.max()) if gaps.size else 0.0
         if self._attachment is not None:
             gap = max(gap, self.attachment_error_m())
+        if self._start_clamp is not None:
+            gap = max(gap, self.start_attachment_error_m())
         return gap
 
     def attachment_error_m(self) -> float:
@@ -820,6 +829,48 @@ class FiberChain:
             self._clamp.remove()
             self._clamp = None
 
+    # -- the start end held by a second (kinematic) gripper: two-arm cells, no clip ------------------------------------
+    def start_pose_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) and orientation (4,) xyzw of the start-end frame (the first node; +z = tangent into the fiber)."""
+        pos, q, _ = self._states()
+        return pos[0].copy(), q[0].copy()
+
+    def attach_start_world(self) -> None:
+        """Clamp the start end (position + orientation, where it is now) to a driven world clamp (`_WorldClamp`).
+
+        Only for a chain built with ``fixed_start=False`` (with a clip the start is the fixed base already). Steer it
+        with `move_start_clamp`; force-limited like the end clamp (``clamp_max_force_n``): a fiber pulled beyond its
+        length trails the clamp, i.e. slips (`start_attachment_error_m`).
+        """
+        if self.fixed_start:
+            raise CoilerError("fiber: attach_start_world needs a chain without a clip (fixed_start=False)")
+        if self._start_clamp is not None:
+            raise CoilerError("fiber: the start end is already attached")
+        c = self.client
+        start_p, start_q = self.start_pose_world()
+        self._start_clamp = _WorldClamp(c, start_p, start_q, self.dt_s)
+        # the base's constraint frame is relative to its centre of mass, at l/2 along the segment
+        cid = p.createConstraint(
+            self.body_id, -1, self._start_clamp.body_id, -1, p.JOINT_FIXED, [0.0, 0.0, 0.0],
+            parentFramePosition=[0.0, 0.0, -self.segment_length_m / 2], childFramePosition=[0.0, 0.0, 0.0],
+            parentFrameOrientation=[0.0, 0.0, 0.0, 1.0], childFrameOrientation=[0.0, 0.0, 0.0, 1.0], physicsClientId=c,
+        )
+        p.changeConstraint(cid, maxForce=self.model.clamp_max_force_n, erp=self.model.clamp_erp, physicsClientId=c)
+        self._start_constraint = cid
+
+    def move_start_clamp(self, position_m, orientation_xyzw) -> None:
+        """Where the start clamp is at the END of the next physics step (world frame); see `move_world_clamp`."""
+        if self._start_clamp is None:
+            raise CoilerError("fiber: move_start_clamp needs attach_start_world() first")
+        self._start_clamp.move(position_m, orientation_xyzw)
+
+    def start_attachment_error_m(self) -> float:
+        """Distance between the fiber's start and its clamp point (m); 0 when not attached."""
+        if self._start_clamp is None:
+            return 0.0
+        start, _ = self.start_pose_world()
+        return float(np.linalg.norm(start - self._start_clamp.position_m()))
+
     def match_surface_friction(self, surface_body_id: int, surface_link_index: int = -1) -> None:
         """Set the fiber's Bullet friction so that (fiber x surface) = params.friction for that surface.
 
@@ -835,6 +886,10 @@ class FiberChain:
     def remove(self) -> None:
         """Remove the fiber (and its clamp) from the world."""
         self.detach_end()
+        if self._start_clamp is not None:
+            p.removeConstraint(self._start_constraint, physicsClientId=self.client)
+            self._start_clamp.remove()
+            self._start_clamp = None
         for b in self._beads:
             p.removeBody(b, physicsClientId=self.client)
         self._beads = []

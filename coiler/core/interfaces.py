@@ -6,11 +6,12 @@ Hot-path methods return a status rather than raising; raising is for set-up (bui
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from coiler.core.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Observation, Truth
+from coiler.core.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Observation, Pose, Truth
 
 
 @runtime_checkable
@@ -26,6 +27,27 @@ class Rig(Protocol):
     def capture(self) -> Frame: ...
     def joint_state(self) -> JointState: ...
     def command(self, cmd: JointCommand) -> bool: ...
+    def advance(self, dt_s: float) -> None: ...
+    def time_s(self) -> float: ...
+
+
+@runtime_checkable
+class MultiArmRig(Protocol):
+    """Several UR5s holding the fiber (the two-arm cell: arm 0 holds its start, arm 1 its end), a camera; simulated or real.
+
+    The multi-arm form of `Rig`: one joint command, one joint state and one TCP pose per arm, arm 0 first.
+    `command_arms` takes all arms' commands at once and accepts them together or refuses them together (False,
+    nothing moves), so the arms stay in lockstep; the limits are `Rig`'s, per arm. `tcp_poses` are the tools' poses
+    in the table frame (what the arms' kinematics give a controller from `joint_states`).
+    """
+
+    arm_count: int
+
+    def reset(self, seed: int) -> None: ...
+    def capture(self) -> Frame: ...
+    def joint_states(self) -> tuple[JointState, ...]: ...
+    def command_arms(self, cmds: Sequence[JointCommand]) -> bool: ...
+    def tcp_poses(self) -> tuple[Pose, ...]: ...
     def advance(self, dt_s: float) -> None: ...
     def time_s(self) -> float: ...
 

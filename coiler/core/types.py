@@ -107,7 +107,8 @@ class Truth:
     """Simulator ground truth, for evaluation and dataset labels only — never given to a controller.
 
     keypoints_m: (13, 3) true marker centres; gripper: tool pose; fiber_nodes_m: (S+1, 3) segment joint
-    positions from the clip to the gripper; time_s: simulated time.
+    positions from the clip to the gripper; time_s: simulated time; grippers: every arm's tool pose in a multi-arm
+    cell (arm 0 first; ``gripper`` is arm 0's), empty in the one-arm cell.
     """
 
     keypoints_m: np.ndarray
@@ -115,6 +116,7 @@ class Truth:
     fiber_nodes_m: np.ndarray
     time_s: float
     extra: dict = field(default_factory=dict)
+    grippers: tuple[Pose, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,7 @@ from typing import Literal
 
 import numpy as np
 import pybullet as p
-from pydantic import Field
+from pydantic import Field, model_validator
 from scipy.spatial.transform import Rotation
 
 from coiler.core.config import StrictModel, UnitFloat
@@ -121,7 +121,10 @@ class FiberModelConfig(StrictModel):
         "12 seeded runs, measured)",
     )
     self_collision: bool = Field(
-        default=False, description="collide non-adjacent segments with each other (costly; off: the fiber may cross itself)"
+        default=False,
+        description="collide non-adjacent segments with each other (off: the fiber may pass through itself; the planar "
+        "cell keeps it off, the two-arm cell turns it on); needs contact_every 1: with 3 a loop pulled tight still passed "
+        "through itself (measured)",
     )
     clamp_max_force_n: float = Field(
         default=0.1,
@@ -137,6 +140,12 @@ class FiberModelConfig(StrictModel):
     fiber_visual_radius_m: float = Field(
         default=0.0, ge=0.0, le=0.05, description="visual radius of the fiber capsules (m), [0, 0.05]; 0 = the true radius"
     )
+
+    @model_validator(mode="after")
+    def _check_self_collision(self) -> FiberModelConfig:
+        if self.self_collision and self.contact_every != 1:
+            raise ValueError("self_collision needs contact_every 1 (segments without a collision shape pass through the fiber)")
+        return self
 
 
 @dataclass(frozen=True)

@@ -336,6 +336,25 @@ class SimRig:
         self._require_reset()
         return self.arm.tcp_pose()
 
+    # ------------------------------------------------------------------------------------------- MultiArmRig (one arm)
+    arm_count = 1
+
+    def joint_states(self) -> tuple[JointState, ...]:
+        """`joint_state` as the one-arm form of `coiler.core.interfaces.MultiArmRig`."""
+        return (self.joint_state(),)
+
+    def command_arms(self, cmds) -> bool:
+        """`command` for a sequence of exactly one command (`MultiArmRig`); another count is refused."""
+        if len(cmds) != 1:
+            self.stats["refused_commands"] += 1
+            log.warning("rig: %d joint commands for 1 arm refused", len(cmds))
+            return False
+        return self.command(cmds[0])
+
+    def tcp_poses(self) -> tuple[Pose, ...]:
+        """`tcp_pose` as a one-element tuple (`MultiArmRig`)."""
+        return (self.tcp_pose(),)
+
     # ------------------------------------------------------------------------------------------- internals
     def _require_reset(self) -> None:
         if self.fiber is None:

@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float_range(0.0, 600.0, lo_open=True, unit="s"), default=5.0, help="simulated seconds of motion per fiber, (0, 600]")
     parser.add_argument("--frames", type=int_range(1, 100000), default=40, help="frames rendered per fiber for the render timing (>= 1)")
     parser.add_argument("--speed", type=float_range(0.0, 0.25, lo_open=True, unit="m/s"), default=0.05, help="gripper speed along the circle (m/s), (0, 0.25]")
+    parser.add_argument("--cell", choices=("planar", "dual"), default="planar",
+                        help="planar: one UR5, fiber clipped on the table (per fiber); dual: two UR5s holding the 0.6 m fiber in the air")
 
 
 def _servo_command(rig, centre: np.ndarray, radius: float, speed: float, t: float, z0: float, rot0: np.ndarray):
@@ -98,4 +100,8 @@ def run(args: argparse.Namespace) -> dict:
 
     if not (args.seconds > 0 and args.frames >= 1 and args.speed > 0):
         raise ConfigError("bench rig: --seconds and --speed must be > 0, --frames >= 1")
+    if getattr(args, "cell", "planar") == "dual":
+        from coiler.bench.rig_dual import bench_dual
+
+        return bench_dual(args.seconds, args.frames, args.speed)
     return {fiber: _bench_one(fiber, args.seconds, args.frames, args.speed) for fiber in args.fibers}

@@ -1,0 +1,107 @@
+"""`coiler bench rig --cell dual`: real-time factor and render time of the two-arm cell (0.6 m fiber, self-contact on).
+
+The cell is reset (seed 0) and both grippers are driven in 6 DOF for ``seconds`` of simulated time by 500 Hz servo
+setpoints (resolved rate on each arm's TCP Jacobian): each TCP runs around a 5 cm circle in its vertical plane across
+the span at ``speed`` (ramped up over 0.1 s; arm 1 a quarter turn ahead, so the span varies between 0.38 and 0.52 m of the
+0.6 m fiber), while its tool rolls ±0.2 rad about the span axis and yaws ±0.2 rad (period 2 s). Figures as for the
+planar bench (`coiler.bench.rig`): ``real_time_factor`` (simulated s per wall s of `command_arms` + `advance`, no
+rendering), its CPU-time form, ``physics_step_ms``, and ``render_ms_median`` / ``_p95`` of `capture()` (one overhead
+camera, 640×480 RGB + depth, both arms drawn) over ``frames`` frames at 10 Hz along the motion; plus the worst
+self-clearance and clamp error seen at the frames (a check that the motion held the fiber).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def arm_servo_command(arm, q: np.ndarray, target_p: np.ndarray, target_r: np.ndarray, dt: float):
+    """A servo setpoint moving the TCP from joint state ``q`` to (target_p, target_r) in one period ``dt``."""
+    from coiler.core.types import JointCommand
+
+    now = arm.tcp_transform(q)
+    err_p = target_p - now[:3, 3]
+    r_err = target_r @ now[:3, :3].T
+    err_w = 0.5 * np.array([r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]])
+    qd = np.linalg.solve(arm.jacobian(q), np.concatenate([err_p, err_w]) / dt)
+    return JointCommand(q + qd * dt, qd)
+
+
+def _targets(starts, rots, radius: float, speed: float, t: float):
+    """Both TCP targets (position, rotation) at time t."""
+    t_acc = 0.1
+    arc = 0.5 * speed / t_acc * t * t if t < t_acc else speed * (t - 0.5 * t_acc)
+    out = []
+    for i, (p0, r0) in enumerate(zip(starts, rots)):
+        d = 0.5 * math.pi * i  # arm 1 a quarter turn ahead: the span varies within [0.38, 0.52] m
+        phase = arc / radius + d
+        # a circle in the x-z plane through the start point (x along the span)
+        offset = radius * np.array([math.cos(phase) - math.cos(d), 0.0, math.sin(phase) - math.sin(d)])
+        wobble = 0.2 * math.sin(math.pi * t) * min(1.0, t / 0.5)
+        rot = Rotation.from_rotvec([wobble, 0.0, 0.0]).as_matrix() @ Rotation.from_rotvec([0.0, 0.0, 0.5 * wobble]).as_matrix() @ r0
+        out.append((p0 + offset, rot))
+    return out
+
+
+def bench_dual(seconds: float, frames: int, speed: float, fiber: str = "fiber_0p6") -> dict:
+    from sim_rig.dual import DualArmRig
+
+    with DualArmRig.from_names(fiber) as rig:
+        rig.reset(0)
+        dt = 1.0 / rig.robots.arms[0].servo_hz
+        tcp = [arm.tcp_transform() for arm in rig.arms]
+        starts = [t[:3, 3].copy() for t in tcp]
+        rots = [t[:3, :3].copy() for t in tcp]
+        radius = 0.05
+
+        def commands(t: float):
+            states = rig.joint_states()
+            return [arm_servo_command(arm, s.positions_rad, tp, tr, dt)
+                    for arm, s, (tp, tr) in zip(rig.arms, states, _targets(starts, rots, radius, speed, t))]
+
+        n = int(round(seconds / dt))
+        refused0 = rig.stats["refused_commands"]
+        wall = cpu = 0.0
+        for k in range(n):
+            cmds = commands(k * dt)
+            w0, c0 = time.perf_counter(), time.process_time()
+            rig.command_arms(cmds)
+            rig.advance(dt)
+            wall += time.perf_counter() - w0
+            cpu += time.process_time() - c0
+        steps = rig.stats["physics_steps"]
+        render, render_cpu, clearance, clamp = [], [], [], []
+        for k in range(frames):
+            per_frame = int(round(0.1 / dt))
+            for j in range(per_frame):
+                rig.command_arms(commands((n + k * per_frame + j) * dt))
+                rig.advance(dt)
+            w0, c0 = time.perf_counter(), time.process_time()
+            rig.capture()
+            render.append(time.perf_counter() - w0)
+            render_cpu.append(time.process_time() - c0)
+            truth = rig.truth()
+            clearance.append(truth.extra["self_clearance_m"])
+            clamp.append(max(truth.extra["clamp_errors_m"]))
+        render_ms = 1e3 * np.array(render)
+        return {
+            "cell": "dual",
+            "fiber": fiber,
+            "real_time_factor": round(seconds / wall, 2),
+            "real_time_factor_cpu": round(seconds / cpu, 2),
+            "physics_step_ms": round(1e3 * wall / max(steps, 1), 4),
+            "physics_hz": rig.config.physics_hz,
+            "segments": rig.config.fiber_model.segments,
+            "solver_iterations": rig.config.solver_iterations,
+            "render_ms_median": round(float(np.median(render_ms)), 2),
+            "render_ms_p95": round(float(np.percentile(render_ms, 95)), 2),
+            "render_ms_cpu_median": round(float(np.median(1e3 * np.array(render_cpu))), 2),
+            "resolution_px": [rig.camera_config.width_px, rig.camera_config.height_px],
+            "refused_commands": rig.stats["refused_commands"] - refused0,
+            "min_self_clearance_mm": round(1e3 * min(clearance), 3),
+            "max_clamp_error_mm": round(1e3 * max(clamp), 4),
+        }

@@ -31,7 +31,7 @@ from sim_rig.camera import SimCamera
 from sim_rig.contact import self_clearance_m
 from sim_rig.dual_config import DualRigConfig, DualRobotConfig, load_dual_rig_config, load_dual_robot_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
-from sim_rig.rig import _quat_floats, _rgb255
+from sim_rig.rig import _rgb255, grasp_pose
 from sim_rig.scene import add_table, table_extent_m
 from sim_rig.servo import ArmServo
 from sim_rig.ur5 import UR5, ArmVisual, tool_down_quaternion
@@ -258,7 +258,7 @@ class DualArmRig:
             reason, kind, checked = f"{len(cmds)} commands for {self.arm_count} arms", "count", []
         else:
             checked = [s.check(cmd, t) for s, cmd in zip(self.servos, cmds)]
-            bad = [(i, r, k) for i, (_, _, r, k) in enumerate(checked) if r is not None]
+            bad = [(i, r, k) for i, (_, _, _, r, k) in enumerate(checked) if r is not None]
             reason, kind = (f"arm {bad[0][0]}: {bad[0][1]}", bad[0][2]) if bad else (None, "")
         if reason is not None:
             self.stats["refused_commands"] += 1
@@ -266,8 +266,8 @@ class DualArmRig:
                 self._warned.add(kind)
                 log.warning("rig_dual: joint commands refused: %s", reason)
             return False
-        for s, (q, qd, _, _) in zip(self.servos, checked):
-            s.accept(q, qd, t)
+        for s, (q, qd, now_q, _, _) in zip(self.servos, checked):
+            s.accept(q, qd, now_q, t)
         self.stats["accepted_commands"] += 1
         return True
 
@@ -336,15 +336,6 @@ class DualArmRig:
         if self.fiber is None:
             raise CoilerError("DualArmRig: call reset(seed) first")
 
-    def _clamp_pose(self, i: int, q: np.ndarray) -> tuple[tuple, tuple]:
-        t = self.arms[i].kinematics.tcp_rows(q)
-        (g00, g01, g02, g03), (g10, g11, g12, g13), (g20, g21, g22, g23) = self._grasp_rows[i]
-        m = []
-        for a0, a1, a2, a3 in t:
-            m.append((a0 * g00 + a1 * g10 + a2 * g20, a0 * g01 + a1 * g11 + a2 * g21, a0 * g02 + a1 * g12 + a2 * g22,
-                      a0 * g03 + a1 * g13 + a2 * g23 + a3))
-        return (m[0][3], m[1][3], m[2][3]), _quat_floats(m)
-
     def _physics_step(self, hold: bool = False) -> None:
         """One physics step: both arms to their setpoints at t + dt, the clamps to the TCPs, fiber torques, step."""
         t_end = (self._steps + 1) * self.dt_s
@@ -356,7 +347,7 @@ class DualArmRig:
                 q, qd = s.target(t_end)
                 held = held or s.holding(t_end)
             arm.set_joint_state(q, qd)
-            position, quaternion = self._clamp_pose(i, q)
+            position, quaternion = grasp_pose(arm.kinematics.tcp_rows(q), self._grasp_rows[i])
             if i == 0:
                 self.fiber.move_start_clamp(position, quaternion)
             else:

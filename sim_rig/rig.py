@@ -43,6 +43,7 @@ from sim_rig.camera import SimCamera
 from sim_rig.config import RigConfig, load_rig_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
 from sim_rig.scene import add_clip, add_table, arc_layout, polyline_layout, table_extent_m
+from sim_rig.servo import ArmServo
 from sim_rig.ur5 import UR5, ArmVisual, tool_down_quaternion
 
 log = logging.getLogger(__name__)
@@ -189,14 +190,8 @@ class SimRig:
             self.camera = SimCamera(
                 c, self.camera_config, background_rgb=_rgb255(cfg.table_rgba), table_extent_m=table_extent_m(cfg),
             )
-        self._cmd_q = q.copy()
-        self._cmd_from_q = q.copy()
-        self._cmd_qd = np.zeros(6)
-        self._servo_period_s = 1.0 / self.robot_config.servo_hz
-        self._qd_limit = self.arm.velocity_max_rad_s * (1.0 + 1e-9)
-        self._jump_limit = self.arm.velocity_max_rad_s * cfg.command_timeout_s
-        self._limit_lists = (self.arm.lower_rad.tolist(), self.arm.upper_rad.tolist(), self._qd_limit.tolist(), self._jump_limit.tolist())
-        self._cmd_t = 0.0
+        self.servo = ArmServo(self.arm, self.robot_config.servo_hz, cfg.command_timeout_s)
+        self.servo.reset(q)
         self._requested_s = 0.0
         self._steps = 0
         self.stats = {"refused_commands": 0, "held_steps": 0, "accepted_commands": 0, "physics_steps": 0}
@@ -206,7 +201,7 @@ class SimRig:
             self._physics_step(hold=True)
         self._steps = 0
         self._requested_s = 0.0
-        self._cmd_t = 0.0
+        self.servo.cmd_t = 0.0
         self.stats["physics_steps"] = 0
 
     # ------------------------------------------------------------------------------------------- Rig
@@ -241,54 +236,22 @@ class SimRig:
     def joint_state(self) -> JointState:
         """The arm's joint positions (rad) and velocities (rad/s) at the rig clock `time_s()`."""
         self._require_reset()
-        q, qd = self._arm_target(self._requested_s)
+        q, qd = self.servo.target(self._requested_s)
         return JointState(q, qd, self.time_s())
 
     def command(self, cmd: JointCommand) -> bool:
         """Accept ``cmd`` as the arm's setpoint from the current requested time, or refuse it (False)."""
         self._require_reset()
-        try:
-            q = np.asarray(cmd.positions_rad, dtype=float)
-            qd = np.asarray(cmd.velocities_rad_s, dtype=float)
-        except (TypeError, ValueError, AttributeError):
-            q = qd = np.zeros(0)
-        reason, kind = None, ""
-        if q.shape != (6,) or qd.shape != (6,):
-            reason, kind = f"shape {q.shape}/{qd.shape}, expected (6,)/(6,)", "shape"
-        else:
-            now_q, _ = self._arm_target(self._requested_s)
-            # fast path (runs at servo rate): every check in plain floats; NaN fails every comparison
-            ok = all(
-                lo <= x <= hi and -v <= y <= v and -jl <= x - n <= jl
-                for x, y, n, lo, hi, v, jl in zip(q.tolist(), qd.tolist(), now_q.tolist(), *self._limit_lists)
-            )
-            if not ok:
-                reason, kind = self._refusal(q, qd, now_q)
+        q, qd, now_q, reason, kind = self.servo.check(cmd, self._requested_s)
         if reason is not None:
             self.stats["refused_commands"] += 1
             if kind not in self._warned:
                 self._warned.add(kind)
                 log.warning("rig: joint command refused: %s", reason)
             return False
-        self._cmd_from_q = now_q
-        self._cmd_q, self._cmd_qd, self._cmd_t = q.copy(), qd.copy(), self._requested_s
+        self.servo.accept(q, qd, now_q, self._requested_s)
         self.stats["accepted_commands"] += 1
         return True
-
-    def _refusal(self, q: np.ndarray, qd: np.ndarray, now_q: np.ndarray) -> tuple[str, str]:
-        """Why a (6,)/(6,) command fails the limits: (message, kind)."""
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-            return "non-finite value", "nan"
-        bad = (q < self.arm.lower_rad) | (q > self.arm.upper_rad)
-        if bad.any():
-            j = int(np.argmax(bad))
-            return f"joint {j} position {q[j]:.4f} rad outside [{self.arm.lower_rad[j]:.4f}, {self.arm.upper_rad[j]:.4f}]", "position"
-        if (np.abs(qd) > self._qd_limit).any():
-            j = int(np.argmax(np.abs(qd) / self.arm.velocity_max_rad_s))
-            return f"joint {j} velocity {qd[j]:.4f} rad/s above the limit {self.arm.velocity_max_rad_s[j]:.4f}", "velocity"
-        jump = np.abs(q - now_q)
-        j = int(np.argmax(jump / self._jump_limit))
-        return f"joint {j} jumps {jump[j]:.4f} rad from the current position (max {self._jump_limit[j]:.4f} rad)", "jump"
 
     def advance(self, dt_s: float) -> None:
         """Move simulated time forward by ``dt_s`` (s): run the physics steps that fit, keep the remainder."""
@@ -360,43 +323,18 @@ class SimRig:
         if self.fiber is None:
             raise CoilerError("SimRig: call reset(seed) first")
 
-    def _arm_target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Joint position/velocity the arm tracks at time ``t_s`` (extrapolated command, hold after the timeout)."""
-        age = t_s - self._cmd_t
-        period = self._servo_period_s
-        timeout = self.config.command_timeout_s
-        if age < period:  # servoj: reach the target one servo period after it was sent
-            qd = (self._cmd_q - self._cmd_from_q) / period
-            q = self._cmd_from_q + qd * max(age, 0.0)
-        elif age <= timeout:
-            q, qd = self._cmd_q + self._cmd_qd * (age - period), self._cmd_qd
-        else:
-            q, qd = self._cmd_q + self._cmd_qd * max(timeout - period, 0.0), np.zeros(6)
-        low, high = self.arm.lower_rad, self.arm.upper_rad
-        if (q < low).any() or (q > high).any():  # the extrapolation ran into a limit: stop there
-            stop = (q < low) | (q > high)
-            q = np.clip(q, low, high)
-            qd = np.where(stop, 0.0, qd)
-        return q, qd
-
     def _clamp_pose(self, q: np.ndarray) -> tuple[tuple, tuple]:
         """Where the gripper holds the fiber end at joint positions ``q``: TCP pose ∘ the grasp offset (floats)."""
-        t = self.arm.kinematics.tcp_rows(q)
-        (g00, g01, g02, g03), (g10, g11, g12, g13), (g20, g21, g22, g23) = self._grasp_rows
-        m = []
-        for a0, a1, a2, a3 in t:
-            m.append((a0 * g00 + a1 * g10 + a2 * g20, a0 * g01 + a1 * g11 + a2 * g21, a0 * g02 + a1 * g12 + a2 * g22,
-                      a0 * g03 + a1 * g13 + a2 * g23 + a3))
-        return (m[0][3], m[1][3], m[2][3]), _quat_floats(m)
+        return grasp_pose(self.arm.kinematics.tcp_rows(q), self._grasp_rows)
 
     def _physics_step(self, hold: bool = False) -> None:
         """One fixed physics step from t to t + dt: arm to its setpoint at t + dt, clamp to the TCP, fiber torques."""
         t_end = (self._steps + 1) * self.dt_s
         if hold:
-            q, qd = self._cmd_q, np.zeros(6)
+            q, qd = self.servo.cmd_q, np.zeros(6)
         else:
-            q, qd = self._arm_target(t_end)
-            if t_end - self._cmd_t > self.config.command_timeout_s and self._cmd_qd.any():
+            q, qd = self.servo.target(t_end)
+            if self.servo.holding(t_end):
                 self.stats["held_steps"] += 1
         self.arm.set_joint_state(q, qd)
         position, quaternion = self._clamp_pose(q)
@@ -405,6 +343,17 @@ class SimRig:
         p.stepSimulation(physicsClientId=self.client)
         self._steps += 1
         self.stats["physics_steps"] += 1
+
+
+def grasp_pose(tcp_rows, grasp_rows) -> tuple[tuple, tuple]:
+    """(position, xyzw quaternion) of the TCP pose ``tcp_rows`` ∘ the grasp offset ``grasp_rows`` (3×4 row lists, floats:
+    runs every physics step)."""
+    (g00, g01, g02, g03), (g10, g11, g12, g13), (g20, g21, g22, g23) = grasp_rows
+    m = []
+    for a0, a1, a2, a3 in tcp_rows:
+        m.append((a0 * g00 + a1 * g10 + a2 * g20, a0 * g01 + a1 * g11 + a2 * g21, a0 * g02 + a1 * g12 + a2 * g22,
+                  a0 * g03 + a1 * g13 + a2 * g23 + a3))
+    return (m[0][3], m[1][3], m[2][3]), _quat_floats(m)
 
 
 def _quat_floats(m) -> tuple[float, float, float, float]:

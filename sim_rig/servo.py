@@ -4,7 +4,8 @@ The same model as the planar `SimRig` (see its module docstring): a command rece
 the arm at q_r moves the joints linearly to q_cmd at t_r + T (T = 1/servo_hz, UR's ``servoj``), then on with q̇_cmd;
 after ``command_timeout_s`` without a new command the arm holds. A command is refused (nothing moves) for a wrong
 shape, non-finite values, a position outside the joint limits, a velocity above the joint speed limit, or a jump
-from the current position larger than the speed limit allows within the timeout. Used per arm by the two-arm cell.
+from the current position larger than the speed limit allows within the timeout. Used by the planar `SimRig` and per
+arm by the two-arm cell.
 """
 
 from __future__ import annotations
@@ -34,28 +35,29 @@ class ArmServo:
         self.cmd_qd = np.zeros(6)
         self.cmd_t = 0.0
 
-    def check(self, cmd: JointCommand, t_s: float) -> tuple[np.ndarray, np.ndarray, str | None, str]:
-        """(q, q̇, refusal message or None, refusal kind) for ``cmd`` received at ``t_s``; changes nothing."""
+    def check(self, cmd: JointCommand, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, str | None, str]:
+        """(q, q̇, the arm's position at t_s, refusal message or None, refusal kind) for ``cmd`` received at ``t_s``;
+        changes nothing. Runs at servo rate: the limits are checked in plain floats (NaN fails every comparison)."""
         try:
             q = np.asarray(cmd.positions_rad, dtype=float)
             qd = np.asarray(cmd.velocities_rad_s, dtype=float)
         except (TypeError, ValueError, AttributeError):
             q = qd = np.zeros(0)
         if q.shape != (6,) or qd.shape != (6,):
-            return q, qd, f"shape {q.shape}/{qd.shape}, expected (6,)/(6,)", "shape"
+            return q, qd, None, f"shape {q.shape}/{qd.shape}, expected (6,)/(6,)", "shape"
         now_q, _ = self.target(t_s)
         ok = all(
             lo <= x <= hi and -v <= y <= v and -jl <= x - n <= jl
             for x, y, n, lo, hi, v, jl in zip(q.tolist(), qd.tolist(), now_q.tolist(), *self._limit_lists)
         )
         if ok:
-            return q, qd, None, ""
+            return q, qd, now_q, None, ""
         reason, kind = self._refusal(q, qd, now_q)
-        return q, qd, reason, kind
+        return q, qd, now_q, reason, kind
 
-    def accept(self, q: np.ndarray, qd: np.ndarray, t_s: float) -> None:
-        """Make a checked command the setpoint from ``t_s``."""
-        self.cmd_from_q, _ = self.target(t_s)
+    def accept(self, q: np.ndarray, qd: np.ndarray, now_q: np.ndarray, t_s: float) -> None:
+        """Make a checked command (q, q̇; ``now_q`` from `check`) the setpoint from ``t_s``."""
+        self.cmd_from_q = now_q
         self.cmd_q, self.cmd_qd, self.cmd_t = q.copy(), qd.copy(), t_s
 
     def _refusal(self, q: np.ndarray, qd: np.ndarray, now_q: np.ndarray) -> tuple[str, str]:

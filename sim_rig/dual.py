@@ -28,6 +28,7 @@ from coiler.core.errors import CoilerError
 from coiler.core.schemas import CameraConfig, FiberConfig
 from coiler.core.types import Frame, JointCommand, JointState, Pose, Truth
 from sim_rig.camera import SimCamera
+from sim_rig.clock import FixedStepClock
 from sim_rig.contact import self_clearance_m
 from sim_rig.dual_config import DualRigConfig, DualRobotConfig, load_dual_rig_config, load_dual_robot_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
@@ -105,10 +106,11 @@ def touching_catenary_points(start_m: np.ndarray, end_m: np.ndarray, length_m: f
     return np.column_stack([start[:2] + xz[:, :1] * u, xz[:, 1]])
 
 
-class DualArmRig:
+class DualArmRig(FixedStepClock):
     """The simulated two-arm cell. Build once (`DualArmRig(...)` or `from_names`), then `reset(seed)` per trial."""
 
     arm_count = 2
+    _log_name = "rig_dual"
 
     def __init__(self, fiber: FiberConfig, rig_config: DualRigConfig, camera_config: CameraConfig, robots: DualRobotConfig) -> None:
         self.fiber_config = fiber
@@ -270,26 +272,6 @@ class DualArmRig:
             s.accept(q, qd, now_q, t)
         self.stats["accepted_commands"] += 1
         return True
-
-    def advance(self, dt_s: float) -> None:
-        """Move simulated time forward by ``dt_s`` (s): run the physics steps that fit, keep the remainder."""
-        self._require_reset()
-        if not (math.isfinite(dt_s) and dt_s >= 0.0):
-            self.stats["bad_advance"] = self.stats.get("bad_advance", 0) + 1
-            log.warning("rig_dual: advance(%r) ignored: dt must be finite and >= 0", dt_s)
-            return
-        self._requested_s += dt_s
-        target_steps = int(math.floor(self._requested_s / self.dt_s + 1e-9))
-        while self._steps < target_steps:
-            self._physics_step()
-
-    def time_s(self) -> float:
-        """The rig clock (s): the sum of the `advance` calls since reset."""
-        return self._requested_s
-
-    def physics_time_s(self) -> float:
-        """Time of the physics state (s)."""
-        return self._steps * self.dt_s
 
     def tcp_poses(self) -> tuple[Pose, ...]:
         """Each arm's TCP pose in the table frame at its current joint state (evaluation/helpers), arm 0 first."""

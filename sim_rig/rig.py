@@ -40,6 +40,7 @@ from coiler.core.errors import CoilerError
 from coiler.core.schemas import CameraConfig, FiberConfig, RobotConfig
 from coiler.core.types import Frame, JointCommand, JointState, Pose, Truth
 from sim_rig.camera import SimCamera
+from sim_rig.clock import FixedStepClock
 from sim_rig.config import RigConfig, load_rig_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
 from sim_rig.scene import add_clip, add_table, arc_layout, polyline_layout, table_extent_m
@@ -69,7 +70,7 @@ def _rgb255(rgba) -> tuple[int, int, int]:
     return tuple(int(round(255 * c)) for c in rgba[:3])
 
 
-class SimRig:
+class SimRig(FixedStepClock):
     """The simulated rig. Build once (``SimRig(...)`` or `from_names`), then `reset(seed)` before each trial."""
 
     def __init__(self, fiber: FiberConfig, rig_config: RigConfig, camera_config: CameraConfig, robot_config: RobotConfig) -> None:
@@ -252,26 +253,6 @@ class SimRig:
         self.servo.accept(q, qd, now_q, self._requested_s)
         self.stats["accepted_commands"] += 1
         return True
-
-    def advance(self, dt_s: float) -> None:
-        """Move simulated time forward by ``dt_s`` (s): run the physics steps that fit, keep the remainder."""
-        self._require_reset()
-        if not (math.isfinite(dt_s) and dt_s >= 0.0):
-            self.stats["bad_advance"] = self.stats.get("bad_advance", 0) + 1
-            log.warning("rig: advance(%r) ignored: dt must be finite and >= 0", dt_s)
-            return
-        self._requested_s += dt_s
-        target_steps = int(math.floor(self._requested_s / self.dt_s + 1e-9))
-        while self._steps < target_steps:
-            self._physics_step()
-
-    def time_s(self) -> float:
-        """The rig clock (s): the sum of the `advance` calls since reset."""
-        return self._requested_s
-
-    def physics_time_s(self) -> float:
-        """Time of the physics state (s): physics steps since reset × dt (≤ `time_s()`, by less than one step)."""
-        return self._steps * self.dt_s
 
     # ------------------------------------------------------------------------------------------- GroundTruth
     def truth(self) -> Truth:

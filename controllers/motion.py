@@ -86,6 +86,7 @@ def _parse_twist(twist: object) -> tuple[float, ...] | None:
 
 
 _ZERO6 = [0.0] * 6
+_JERK_TRIES = (1.0, 0.5, 0.25)  # Cartesian jerk fractions tried per cycle before the joint-space filter takes over
 
 
 class TwistMotion:
@@ -126,10 +127,22 @@ class TwistMotion:
         self._sync = _SYNC[self.config.synchronization]
         self._stopped = False
         self._ready = False
-        # Joint-velocity target (FK, Jacobian, DLS, approach caps) is recomputed at ik_rate_hz while the twist is
-        # unchanged, at once when it changes; Ruckig and the braking check run every servo cycle.
-        self._ik_every = max(1, round(robot.servo_hz / self.config.ik_rate_hz))
-        self._cache: tuple[tuple[float, ...], list[float], MotionStatus, int] | None = None  # twist, target, status, age
+        # Cartesian twist shaping: one Ruckig (velocity interface) on the 6 twist components [v; ω] the caller asks for
+        # (a planar twist is lifted to (vx, vy, 0, 0, 0, ωz)); its state is the shaped twist, live while following twists.
+        c = self.config
+        self._cotg = Ruckig(6, self.dt_s)
+        self._cinp = InputParameter(6)
+        self._cout = OutputParameter(6)
+        self._cinp.control_interface = ControlInterface.Velocity
+        self._cinp.max_velocity = [1e3] * 6  # unused by the velocity interface; kept valid
+        self._cinp.max_acceleration = [c.linear_acceleration_max_m_s2] * 3 + [c.angular_acceleration_max_rad_s2] * 3
+        self._cart_jerk = [c.linear_jerk_max_m_s3] * 3 + [c.angular_jerk_max_rad_s3] * 3
+        self._cinp.max_jerk = self._cart_jerk
+        self._cinp.synchronization = _SYNC[c.cartesian_synchronization]
+        self._cart_live = False
+        self._target_prev: list[float] | None = None  # the previous direct target (its rate feeds the limit filter)
+        self._v_prev = [0.0] * 6  # commanded joint velocity one cycle earlier (the direct path's difference checks)
+        self.direct = False  # the last command was the direct DLS velocity (the joint-space filter did not bind)
         self._height_ref_m = 0.0
         self.status = MotionStatus.ERROR
         self.manipulability = float("nan")
@@ -155,8 +168,9 @@ class TwistMotion:
         self._inp.target_velocity = [0.0] * 6
         self._inp.target_acceleration = [0.0] * 6
         self._height_ref_m = float(self.kinematics.tcp_pose(q)[2, 3])
+        self._v_prev = list(self._inp.current_velocity)
         self._stopped = False
-        self._cache = None
+        self._cart_live = False
         self._ready = True
         self.status = MotionStatus.OK
         self.acceleration = np.zeros(6)
@@ -195,23 +209,49 @@ class TwistMotion:
             raise CoilerError("motion: step() called before reset(joint_state)")
         tw = _parse_twist(twist)
         if tw is None:
-            self._cache = None
-            return self._advance(_ZERO6, self._sync, MotionStatus.ERROR)
+            self._cart_live = False
+            return self._advance(_ZERO6, self._sync, MotionStatus.ERROR, direct=False)
         if self._stopped:
-            self._cache = None
-            return self._advance(_ZERO6, self._sync, MotionStatus.STOPPED)
-        cache = self._cache
-        if cache is not None and cache[3] < self._ik_every and cache[0] == tw:
-            self._cache = (cache[0], cache[1], cache[2], cache[3] + 1)
-            return self._advance(cache[1], self._sync, cache[2])
+            self._cart_live = False
+            return self._advance(_ZERO6, self._sync, MotionStatus.STOPPED, direct=False)
         q = np.array(self._inp.current_position)
-        # The target is held for up to _ik_every cycles: evaluate the Jacobian at the hold interval's midpoint
-        # (q advanced by the current velocity), which makes the hold error second order in the interval.
-        q_mid = q + np.array(self._inp.current_velocity) * (0.5 * self._ik_every * self.dt_s)
-        T, J = self.kinematics.tcp_pose_and_jacobian(q_mid)
-        target, status = self._joint_velocity_target(self._full_twist(tw, T), q, J)
-        self._cache = (tw, target, status, 1)
-        return self._advance(target, self._sync, status)
+        qd = np.array(self._inp.current_velocity)
+        # Jacobian at the cycle's midpoint (q advanced half a cycle at the current velocity): second-order hold error.
+        T, J = self.kinematics.tcp_pose_and_jacobian(q + qd * (0.5 * self.dt_s))
+        cinp = self._cinp
+        if not self._cart_live:
+            # (Re)start the shaping from the twist the commanded joints make now.
+            cinp.current_velocity = (J @ qd).tolist()
+            cinp.current_acceleration = [0.0] * 6
+            cinp.current_position = [0.0] * 6
+            self._target_prev = None
+            self._cart_live = True
+        cinp.target_velocity = self._full_twist(tw, T).tolist()
+        v0, a0 = cinp.current_velocity, cinp.current_acceleration
+        target: list[float] = _ZERO6
+        status = MotionStatus.ERROR
+        for scale in _JERK_TRIES:
+            # Where the joint limits cannot follow the shaped twist this cycle, shape it more gently (lower Cartesian
+            # jerk) before handing over to the joint-space limit filter: the TCP then stays on the Cartesian path.
+            cinp.current_velocity, cinp.current_acceleration = v0, a0
+            cinp.max_jerk = [j * scale for j in self._cart_jerk]
+            if self._cotg.update(cinp, self._cout) not in (Result.Working, Result.Finished):
+                self._cart_live = False
+                return self._advance(_ZERO6, self._sync, MotionStatus.ERROR, direct=False)
+            target, status = self._joint_velocity_target(np.array(self._cout.new_velocity), q, J)
+            cmd = self._direct(target)
+            if cmd is not None:
+                self._cout.pass_to_input(cinp)
+                cinp.current_position = [0.0] * 6  # the shaping needs no pose: keep the integrated position from growing
+                self._target_prev = list(target)
+                self.status = status
+                self.direct = True
+                return cmd
+        self._cout.pass_to_input(cinp)
+        cinp.current_position = [0.0] * 6
+        if status is MotionStatus.OK:
+            status = MotionStatus.LIMITED  # the joint limits shape this command (the filter below binds)
+        return self._advance(target, self._sync, status, direct=True)
 
     def _floor_vz(self, vz: float, z: float) -> float:
         """The TCP's vertical speed with the floor's approach limit / push-up (m/s) at TCP height z."""
@@ -277,30 +317,75 @@ class TwistMotion:
             status = MotionStatus.LIMITED
         return [v * scale for v in qd_l], status
 
-    def _advance(self, target: list[float], sync: Synchronization, status: MotionStatus) -> JointCommand:
-        """Ruckig cycle towards the joint-velocity target (6 floats), with the exact braking check on the position limits."""
+    def _advance(self, target: list[float], sync: Synchronization, status: MotionStatus, direct: bool) -> JointCommand:
+        """Next joint command towards the joint-velocity target (6 floats).
+
+        direct: take the target itself as the next commanded velocity (positions by the trapezoid rule) when its first
+        and second differences stay within the acceleration / jerk limits and the braking check passes; the
+        Cartesian shaping makes this the normal case, and then the TCP follows the shaped twist exactly. Otherwise
+        (or not direct) the limit filter: a Ruckig cycle towards the target, with the exact braking check.
+        """
         inp, out = self._inp, self._out
+        prev = self._target_prev if direct else None
+        self._target_prev = list(target) if direct else None
+        self.direct = False
         inp.target_velocity = target
+        # A moving direct target (the shaped twist through DLS) is handed on with its rate, so that Ruckig converges
+        # onto its trajectory and the direct path can take over again.
+        inp.target_acceleration = [0.0] * 6 if prev is None else [
+            min(max((target[i] - prev[i]) / self.dt_s, -self._a[i]), self._a[i]) for i in range(6)]
         inp.synchronization = sync
         result = self._otg.update(inp, out)
-        if result not in (Result.Working, Result.Finished) or not self._can_stop(out):
+        if result not in (Result.Working, Result.Finished) or not self._can_stop(out.new_position, out.new_velocity, out.new_acceleration):
             # Per-joint time-optimal stop from the current state, which passed this check in the previous cycle.
             if status is MotionStatus.OK or status is MotionStatus.SINGULAR:
                 status = MotionStatus.LIMITED
             inp.target_velocity = [0.0] * 6
+            inp.target_acceleration = [0.0] * 6
             inp.synchronization = Synchronization.No
             result = self._otg.update(inp, out)
             if result not in (Result.Working, Result.Finished):
                 self.status = MotionStatus.ERROR
+                self._v_prev = list(inp.current_velocity)
                 return JointCommand(positions_rad=np.array(inp.current_position), velocities_rad_s=np.array(inp.current_velocity))
+        self._v_prev = list(inp.current_velocity)
         out.pass_to_input(inp)
         self.status = status
         self.acceleration = np.array(out.new_acceleration)
         return JointCommand(positions_rad=np.array(out.new_position), velocities_rad_s=np.array(out.new_velocity))
 
-    def _can_stop(self, out: OutputParameter) -> bool:
-        """True if every joint can still brake before its (margin-reduced) position limit from the new state."""
-        p, v, a = out.new_position, out.new_velocity, out.new_acceleration
+    def _direct(self, target: list[float]) -> JointCommand | None:
+        """The command with velocity = target if within every limit, else None.
+
+        Checked as the command stream is judged: velocity, first difference / dt (acceleration), second difference / dt²
+        (jerk), and that every joint can still brake before its position limit. The commanded acceleration handed on to
+        the limit filter is the last first difference (the mean over the cycle), which keeps the differences within
+        the limits across a switch to Ruckig too.
+        """
+        inp, dt = self._inp, self.dt_s
+        p, v, v_prev = inp.current_position, inp.current_velocity, self._v_prev
+        a_new = [0.0] * 6
+        p_new = [0.0] * 6
+        for i in range(6):
+            vi = target[i]
+            if abs(vi) > self._v[i]:
+                return None
+            ai = (vi - v[i]) / dt
+            if abs(ai) > self._a[i] or abs(ai - (v[i] - v_prev[i]) / dt) > self._j[i] * dt:
+                return None
+            a_new[i] = ai
+            p_new[i] = p[i] + 0.5 * dt * (v[i] + vi)
+        if not self._can_stop(p_new, target, a_new):
+            return None
+        self._v_prev = list(v)
+        inp.current_position = p_new
+        inp.current_velocity = list(target)
+        inp.current_acceleration = a_new
+        self.acceleration = np.array(a_new)
+        return JointCommand(positions_rad=np.array(p_new), velocities_rad_s=np.array(target))
+
+    def _can_stop(self, p: list[float], v: list[float], a: list[float]) -> bool:
+        """True if every joint can still brake before its (margin-reduced) position limit from state (p, v, a)."""
         lo, hi, far = self._lo, self._hi, self._far
         for i in range(6):
             pi = p[i]

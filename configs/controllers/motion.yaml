@@ -10,7 +10,13 @@ height_gain: 2.0             # 1/s
 tilt_gain: 2.0               # 1/s
 feedback_speed_max: 0.05     # m/s
 feedback_rate_max: 0.5       # rad/s
-ik_rate_hz: 50.0
+# Cartesian twist shaping (Ruckig, velocity interface, on the 6 twist components): the TCP twist itself is jerk-limited,
+# then mapped to joint velocities every servo cycle, so the TCP stays in its plane while a twist changes.
+linear_acceleration_max_m_s2: 1.0
+linear_jerk_max_m_s3: 15.0       # a 0.04 m/s step: ~100 ms ramp, ~52 ms lag (coiler bench mpc: twist_step_lag_ms); 20 would give 47 ms but outruns the joint jerk limits (40 rad/s³) near home
+angular_acceleration_max_rad_s2: 4.0
+angular_jerk_max_rad_s3: 60.0        # yaw about the TCP swings the wrist: higher values make the joint-space filter bind
+cartesian_synchronization: phase
 synchronization: time
 tcp_floor_m: 2.0e-5          # table frame z = 0 is the table top: the lowest height the TCP is steered to (0.02 mm above it)
 floor_zone_m: 2.0e-4         # ...and is pushed up when lower than 0.22 mm (it holds the 1 mm fiber's axis at 0.5 mm)

@@ -1,35 +1,44 @@
 """Twist → jerk-limited UR5 joint commands at servo rate (implements `coiler.core.interfaces.MotionGenerator`).
 
+The TCP must stay in its plane (tool on the table) while the twist changes. Shaping each joint's velocity on its own
+(jerk-limited per joint) does not do that: the joints reach their new speeds with different lags and the TCP leaves
+its plane transiently (up to ~1.5 mm below it when a twist restarts from zero). So the twist itself is shaped in
+Cartesian space and every servo cycle's joint velocity is the exact DLS image of the shaped twist.
+
 Per servo cycle (dt = 1 / RobotConfig.servo_hz):
-1. the TCP twist [v; ω] (table frame) becomes joint velocities by damped least squares, q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V, with
-   the manipulability-based damping of Nakamura & Hanafusa (λ² = λ_max²(1 − w/w₀)² below w₀, w = √det(JJᵀ) = |det J|
-   for the square UR5 Jacobian; above w₀, λ = 0 and this is the plain inverse); a planar twist (vx, vy, ωz) is
-   completed by feedback terms that hold the TCP height (at its value at `reset`) and keep the tool axis pointing down
-   (table −z). This target is recomputed when the twist changes and otherwise at `ik_rate_hz` (50 Hz), with the
-   Jacobian taken at the hold interval's midpoint: it is the costly part of a cycle in Python (~100 µs against ~15 µs
-   for the rest), and held this way it tracks a 0.07 m/s line within 0.13 mm over 1.5 s (0.03 mm when recomputed
-   every cycle);
-2. the joint-velocity vector is scaled uniformly (the Cartesian direction is kept) to the velocity limits and,
-   near a position limit, to the speed from which the joint can still brake before it (with `approach_scale` of
-   its acceleration/jerk limits, leaving slack for the jerk-limited lag);
-3. Ruckig (velocity interface) moves the commanded joint state towards that velocity within the velocity /
-   acceleration / jerk limits;
-4. the table floor: above the floor zone (``tcp_floor_m`` + ``floor_zone_m``) the TCP's commanded downward speed is
-   limited to ``floor_gain`` × its height above the zone (an exponential approach, slow enough for the jerk-limited lag
-   not to overshoot), inside the zone it is pushed up at ``floor_push_gain`` × the depth; so no twist, however bad,
-   drives the tool into the table (damped tracking near singularities can still leave a transient: the loop's height
-   rule stops a trial at the table top itself);
-5. a braking check guards the position limits exactly (skipped for joints farther from both limits than any stop
-   from within the velocity limit needs): if from the new state some joint could no longer stop
-   before `limit − position_margin_rad` with full acceleration/jerk, the cycle is recomputed as a per-joint
-   time-optimal stop from the current (safe) state instead. By induction every command stays inside the limits.
+1. the full TCP twist target [v; ω] (table frame): a 6D twist as given; a planar twist (vx, vy, ωz) completed by
+   feedback terms that hold the TCP height (at its value at `reset`) and keep the tool axis pointing down (table −z);
+   both with the table floor: above the floor zone (``tcp_floor_m`` + ``floor_zone_m``) the TCP's downward speed is
+   limited to ``floor_gain`` × its height above the zone (an exponential approach, slow enough for the shaping lag
+   not to overshoot), inside the zone it is pushed up at ``floor_push_gain`` × the depth;
+2. Cartesian shaping: a 6-DoF Ruckig (velocity interface, ``cartesian_synchronization``, phase by default: the twist
+   moves on the straight line from old to new) moves the shaped twist towards that target within the Cartesian
+   acceleration / jerk limits (``linear_*``, ``angular_*``; they set the twist-step lag, ~52 ms for a 0.04 m/s step
+   with the shipped values, `coiler bench mpc`);
+3. the shaped twist becomes joint velocities by damped least squares, q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V, with the
+   manipulability-based damping of Nakamura & Hanafusa (λ² = λ_max²(1 − w/w₀)² below w₀, w = √det(JJᵀ) = |det J| for
+   the square UR5 Jacobian; above w₀, λ = 0 and this is the plain inverse), the Jacobian taken at the cycle's
+   midpoint; the joint-velocity vector is scaled uniformly (the Cartesian direction is kept) to the velocity limits
+   and, near a position limit, to the speed from which the joint can still brake before it (with `approach_scale` of
+   its acceleration/jerk limits);
+4. direct path (the normal case): that joint velocity is the command itself (positions by the trapezoid rule) when its
+   first and second differences stay within the joint acceleration / jerk limits and every joint can still brake
+   before its limits. If not, the cycle is retried with the Cartesian jerk at ½ and ¼ (the TCP stays on its path,
+   only slower to change);
+5. limit filter (when even that cannot be followed): Ruckig in joint space (velocity interface, ``synchronization``)
+   moves the commanded joints towards the DLS velocity (with its rate as target acceleration, so it converges back
+   onto the direct path), followed by the exact braking check on the position limits (skipped for joints farther
+   from both limits than any stop from within the velocity limit needs): if from the new state some joint could no
+   longer stop before `limit − position_margin_rad` with full acceleration/jerk, the cycle is recomputed as a
+   per-joint time-optimal stop from the current (safe) state. By induction every command stays inside the limits.
+   Status LIMITED says the filter bound (or step 3 scaled).
 
 The generator integrates its own commanded state (as a UR servo interface expects: the command stream must be
-continuous); the measured state is read only at `reset`. The jerk limits make a twist change take effect with a lag
-(~45 ms for a 0.04 m/s step with the shipped limits, `coiler bench mpc`); the MPC does not model it, the learned
-predictor sees it in its training data (collected through this generator). `step` never raises: a NaN or malformed twist yields a
-decelerating command and status ERROR; `stop()` latches a protective stop (velocity target zero) until
-`resume()` or `reset()`.
+continuous); the measured state is read only at `reset`. The MPC does not model the shaping lag; the shipped learned
+predictors were trained on data collected through the earlier joint-space shaping (~45 ms lag). `step` never raises:
+a NaN or malformed twist yields a decelerating command (joint-space stop) and status ERROR; `stop()` latches a
+protective stop (velocity target zero, jerk-limited joint-space braking) until `resume()` or `reset()`; the shaping
+restarts from the twist the joints then make.
 """
 
 from __future__ import annotations
@@ -127,8 +136,8 @@ class TwistMotion:
         self._sync = _SYNC[self.config.synchronization]
         self._stopped = False
         self._ready = False
-        # Cartesian twist shaping: one Ruckig (velocity interface) on the 6 twist components [v; ω] the caller asks for
-        # (a planar twist is lifted to (vx, vy, 0, 0, 0, ωz)); its state is the shaped twist, live while following twists.
+        # Cartesian twist shaping: one Ruckig (velocity interface) on the 6 components of the full twist target [v; ω]
+        # (a planar twist with its height / tilt feedback); its state is the shaped twist, live while following twists.
         c = self.config
         self._cotg = Ruckig(6, self.dt_s)
         self._cinp = InputParameter(6)

@@ -233,3 +233,41 @@ def test_no_twist_drives_the_tcp_through_the_floor(robot):
     assert min(z) >= cfg.tcp_floor_m  # every command
     assert z[-1] == pytest.approx(cfg.tcp_floor_m + cfg.floor_zone_m, abs=1e-4)  # it rests at the zone's top
     assert z[100] < z0 - 0.004  # and it did go down at the commanded speed while far from the floor
+
+
+def test_twist_steps_keep_the_tcp_in_its_plane(robot):
+    """Planar twists restarting from zero and reversing (case4-like: 0.08 m/s, 0.6 rad/s about the TCP) keep every
+    commanded TCP pose (forward kinematics of the commanded joints) in the start plane, tool down: the twist is shaped
+    in Cartesian space, not joint by joint."""
+    motion = TwistMotion(robot, load_named_motion())
+    q0 = np.array(robot.home_rad)
+    motion.reset(_state(q0))
+    kin = motion.kinematics
+    z0 = float(kin.tcp_pose(q0)[2, 3])
+    twists = [(0.08, 0.0, 0.6), (0.0, 0.0, 0.0), (-0.05, 0.06, -0.6), (0.0, 0.0, 0.0), (0.06, 0.06, 0.0), (-0.06, -0.06, 0.6)]
+    commands = []
+    for tw in twists:
+        commands += [motion.step(np.array(tw)) for _ in range(int(0.1 * robot.servo_hz))]  # one 10 Hz tick each
+    poses = [kin.tcp_pose(c.positions_rad) for c in commands]
+    dz = np.array([T[2, 3] for T in poses]) - z0
+    assert np.abs(dz).max() < 5e-5  # m (joint-by-joint shaping left the plane by ~1 mm here)
+    assert np.arccos(np.clip([-T[2, 2] for T in poses], -1, 1)).max() < 1e-3  # tool down (rad)
+    _check_limits(motion, commands, q0, "twist steps")
+
+
+def test_six_vector_twist_step_moves_the_tcp_on_its_line(robot):
+    """A 6D twist step from rest along x: the TCP leaves the x line by under 0.05 mm while the twist ramps up."""
+    motion = TwistMotion(robot, load_named_motion())
+    q0 = np.array(robot.home_rad)
+    motion.reset(_state(q0))
+    kin = motion.kinematics
+    p0 = kin.tcp_pose(q0)[:3, 3]
+    P = np.array([kin.tcp_pose(motion.step(np.array([0.08, 0.0, 0.0, 0.0, 0.0, 0.0])).positions_rad)[:3, 3] for _ in range(200)])
+    assert P[-1, 0] - p0[0] > 0.01  # it moved along x
+    assert np.abs(P[:, 1:] - p0[1:]).max() < 5e-5
+
+
+def load_named_motion() -> MotionConfig:
+    from coiler.core.config import load_named
+
+    return load_named(MotionConfig, "controllers", "motion")

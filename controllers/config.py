@@ -103,7 +103,7 @@ class ResidualConfig(StrictModel):
 
 
 class MotionConfig(StrictModel):
-    """Twist → joint velocities (damped least squares) → Ruckig jerk-limited joint commands."""
+    """Twist → Cartesian jerk-limited twist (Ruckig) → joint velocities (damped least squares) each servo cycle; a joint-space Ruckig as the limit filter."""
 
     velocity_scale: float = Field(default=0.5, gt=0.0, le=1.0, description="fraction of the UR5 joint velocity limits the generator may use")
     acceleration_scale: float = Field(default=1.0, gt=0.0, le=1.0, description="fraction of the joint acceleration limits")

@@ -52,7 +52,7 @@ class MPCConfig(StrictModel):
     osqp: OSQPSettings = Field(default_factory=OSQPSettings)
 
     @model_validator(mode="after")
-    def _check(self) -> "MPCConfig":
+    def _check(self) -> MPCConfig:
         for name in ("twist_max", "accel_max"):
             if any(v <= 0 for v in getattr(self, name)):
                 raise ValueError(f"{name}: every entry must be > 0")
@@ -83,7 +83,7 @@ class OnlineLearningConfig(StrictModel):
     gain: float = Field(default=0.3, gt=0.0, le=1.0, description="Broyden update step after probing")
 
     @model_validator(mode="after")
-    def _check(self) -> "OnlineLearningConfig":
+    def _check(self) -> OnlineLearningConfig:
         _positive("probe_twist", self.probe_twist)
         return self
 
@@ -97,13 +97,13 @@ class ResidualConfig(StrictModel):
     max_ratio: float = Field(default=0.3, gt=0.0, description="‖ΔJ‖_F is kept ≤ max_ratio·‖J‖_F (unbounded it drifted on case4)")
 
     @model_validator(mode="after")
-    def _check(self) -> "ResidualConfig":
+    def _check(self) -> ResidualConfig:
         _positive("twist_scale", self.twist_scale)
         return self
 
 
 class MotionConfig(StrictModel):
-    """Twist → joint velocities (damped least squares) → Ruckig jerk-limited joint commands."""
+    """Twist → Cartesian jerk-limited twist (Ruckig) → joint velocities (damped least squares) each servo cycle; a joint-space Ruckig as the limit filter."""
 
     velocity_scale: float = Field(default=0.5, gt=0.0, le=1.0, description="fraction of the UR5 joint velocity limits the generator may use")
     acceleration_scale: float = Field(default=1.0, gt=0.0, le=1.0, description="fraction of the joint acceleration limits")
@@ -116,9 +116,13 @@ class MotionConfig(StrictModel):
     tilt_gain: float = Field(default=2.0, ge=0.0, description="planar twists: feedback gain holding the tool axis pointing down (1/s)")
     feedback_speed_max: float = Field(default=0.05, gt=0.0, description="cap on the height feedback velocity (m/s)")
     feedback_rate_max: float = Field(default=0.5, gt=0.0, description="cap on the tilt feedback angular velocity (rad/s)")
-    ik_rate_hz: float = Field(default=50.0, gt=0.0, description="rate at which the joint-velocity target is recomputed for an unchanged twist (a new twist is taken at once); ≥ servo_hz means every cycle")
+    linear_acceleration_max_m_s2: float = Field(default=1.0, gt=0.0, description="Cartesian twist shaping: |d/dt| of each linear twist component (m/s²)")
+    linear_jerk_max_m_s3: float = Field(default=15.0, gt=0.0, description="Cartesian twist shaping: |d²/dt²| of each linear twist component (m/s³); with 1 m/s² a 0.04 m/s step takes ~100 ms (~52 ms lag)")
+    angular_acceleration_max_rad_s2: float = Field(default=4.0, gt=0.0, description="Cartesian twist shaping: |d/dt| of each angular twist component (rad/s²)")
+    angular_jerk_max_rad_s3: float = Field(default=60.0, gt=0.0, description="Cartesian twist shaping: |d²/dt²| of each angular twist component (rad/s³)")
+    cartesian_synchronization: Literal["phase", "time", "none"] = Field(default="phase", description="Ruckig synchronization of the twist components (phase: the twist changes along a straight line from old to new)")
     tcp_floor_m: float = Field(default=2e-5, ge=-1.0, le=1.0, description="lowest TCP height the generator steers to, table frame (z = 0 is the table top) (m)")
     floor_zone_m: float = Field(default=2e-4, ge=0.0, le=0.1, description="height of the zone above tcp_floor_m inside which the TCP is pushed up (m)")
     floor_gain: float = Field(default=5.0, gt=0.0, le=1000.0, description="above the floor zone: the TCP's downward speed is limited to this x its height above the zone (1/s)")
     floor_push_gain: float = Field(default=20.0, gt=0.0, le=1000.0, description="inside the floor zone: the TCP is pushed up at this x its depth in the zone (1/s)")
-    synchronization: Literal["phase", "time", "none"] = Field(default="time", description="Ruckig DoF synchronization (time keeps the joint motion coordinated)")
+    synchronization: Literal["phase", "time", "none"] = Field(default="time", description="joint-space Ruckig (the limit filter) DoF synchronization (time keeps the joint motion coordinated)")

@@ -10,9 +10,10 @@ Three checks, each true where it is asserted:
   differ between processors (OpenBLAS picks its kernels by CPU), and a closed loop amplifies the difference.
   ``python tests/test_closed_loop.py --spread`` re-measures it: it runs the trace under forced OpenBLAS kernels
   (Haswell, SkylakeX, Sandybridge, Prescott), torch kernels (ATEN_CPU_CAPABILITY default/avx2) and numpy without its
-  AVX-512 dispatch, and prints the largest pairwise difference. Measured on 2026-12-15 (8 variants + the stored trace):
-  truth keypoints 2.06 mm, twist 3.9e-6 / 1.3e-5 m/s (vx, vy) and 0.119 rad/s (ωz, during the probing phase); every
-  variant gave the same controller statuses. The tolerances below are about 2.5x those figures.
+  AVX-512 dispatch, and prints the largest pairwise difference. Measured on 2026-12-15 with the Cartesian motion shaping
+  (8 variants + the stored trace): truth keypoints 3.9 mm, twist 0.010 m/s (linear) and 0.178 rad/s (ωz, during the
+  probing phase); every variant gave the same controller statuses. The tolerances below are about 2.5x those figures:
+  loose for the angular rate, which is why the pinned check above is the strict one.
 
 The trace (tests/data/closed_loop_trace.json) was written by ``python tests/test_closed_loop.py --record`` (record with
 ``OPENBLAS_CORETYPE=Haswell`` so the strict check stays valid); the failure message prints the largest difference.
@@ -36,7 +37,7 @@ from coiler.trial import TrialOptions, run_trial
 TRACE = Path(__file__).parent / "data" / "closed_loop_trace.json"
 CASES = [("case1", "online_learning", 3, 2.0)]
 PINNED_ENV = {"OPENBLAS_CORETYPE": "Haswell"}
-CROSS_MACHINE_TOL = {"truth_keypoints_m": 5e-3, "twist_linear_m_s": 1e-4, "twist_angular_rad_s": 0.3}
+CROSS_MACHINE_TOL = {"truth_keypoints_m": 1e-2, "twist_linear_m_s": 0.025, "twist_angular_rad_s": 0.45}
 SPREAD_VARIANTS = {
     "default": {},
     "blas_haswell": {"OPENBLAS_CORETYPE": "Haswell"},

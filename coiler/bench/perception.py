@@ -46,6 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="initial fiber layout: the rig's arc (configs/rig.yaml, as the tasks start; default) or straight along +x",
     )
     parser.add_argument("--no-gripper-hint", action="store_true", help="do not give the sensor the gripper position from kinematics")
+    parser.add_argument(
+        "--cell", choices=("planar", "dual"), default="planar",
+        help="planar: the one-arm rig and its camera (default); dual: the two-camera 3D sensor on a synthetic rendered "
+        "two-arm scene (coiler/bench/perception_dual.py)",
+    )
+    parser.add_argument("--cameras", type=in_file, default=None, help="--cell dual: camera set YAML (default configs/cameras_dual.yaml)")
 
 
 class _WaypointTwist:
@@ -103,6 +109,10 @@ def _percentile(values: list[float] | np.ndarray, q: float) -> float:
 
 
 def run(args: argparse.Namespace) -> dict:
+    if getattr(args, "cell", "planar") == "dual":
+        from coiler.bench.perception_dual import run as run_dual
+
+        return run_dual(args)
     from coiler.core.errors import ConfigError
     from coiler.core.ur5 import UR5Kinematics
     from coiler.rig_calibration import calibrate_rig, pose_error

@@ -6,6 +6,7 @@ Hot-path methods return a status rather than raising; raising is for set-up (bui
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -90,3 +91,16 @@ class Controller(Protocol):
 
     def reset(self, target: ControlTarget) -> None: ...
     def step(self, obs: Observation) -> ControlDecision: ...
+
+
+@runtime_checkable
+class MultiViewKeypointSensor(Protocol):
+    """The 3D cell's keypoint sensor: the frames of several calibrated cameras of one tick → ordered 3D keypoints.
+
+    frames: one per calibrated view, in calibration order; gripper_positions_m: optional (n_grippers, 3) table-frame TCP
+    positions from the arms' kinematics (the grippers hold the fiber's ends: they anchor the ends and the ordering).
+    Returns `Keypoints` with (N, 3) positions; never raises inside the loop.
+    """
+
+    def reset(self) -> None: ...
+    def step(self, frames: Sequence[Frame], gripper_positions_m: np.ndarray | None = None) -> Keypoints: ...

@@ -1,0 +1,98 @@
+"""Settings of the two-camera (3D) cell's perception: the cameras (configs/cameras_dual.yaml) and the multi-view
+marker sensor (configs/perception_dual.yaml).
+
+All lengths in metres, image quantities in pixels. The planar cell's `PerceptionConfig` is untouched; the bead
+detection settings and the ChArUco calibration flow are the same models (`DetectionConfig`, `CalibrationConfig`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, model_validator
+
+from coiler.core.config import StrictModel, config_root, load
+from coiler.core.schemas import CameraConfig
+from perception.config import CalibrationConfig, DetectionConfig
+
+
+class CameraSetConfig(StrictModel):
+    """The cell's calibrated colour cameras (name → intrinsics + the pose the simulator renders from) and the board
+    placements every camera is calibrated from (each camera must see the board at every placement)."""
+
+    cameras: dict[str, CameraConfig] = Field(min_length=2, description="camera name → CameraConfig; at least two views")
+    calibration: CalibrationConfig
+
+    @model_validator(mode="after")
+    def _names(self) -> CameraSetConfig:
+        for name in self.cameras:
+            if not name or not name.replace("_", "").isalnum():
+                raise ValueError(f"camera name {name!r}: letters, digits and '_' only")
+        return self
+
+
+class TriangulationConfig(StrictModel):
+    """Two-view triangulation of each marker: DLT start, Gauss–Newton refinement of the reprojection error."""
+
+    refine_iterations: int = Field(default=3, ge=0, le=20, description="Gauss–Newton steps on the summed squared reprojection error")
+    max_reprojection_error_px: float = Field(
+        default=2.0, gt=0.0,
+        description="a marker whose refined point reprojects farther than this from a view's detection is not a two-view "
+        "match: the view nearer the track's prediction is kept, the other dropped",
+    )
+    min_ray_angle_deg: float = Field(
+        default=3.0, gt=0.0, lt=90.0, description="two rays closer to parallel than this give no depth: treated as one view"
+    )
+
+
+class MultiViewTrackingConfig(StrictModel):
+    """Ordering (gripper 0 → gripper 1), identity and fill-in of the markers in 3D."""
+
+    n_markers: int = Field(default=13, ge=2, le=64, description="markers on the fiber, marker 0 at gripper 0, the last at gripper 1")
+    gate_m: float = Field(default=0.012, gt=0.0, description="base gate around a marker's predicted position (m), converted to px per view")
+    gate_speed_gain: float = Field(default=0.5, ge=0.0, description="the gate widens by this times the marker's last per-frame displacement")
+    gate_growth_m: float = Field(default=0.002, ge=0.0, description="per frame a marker is hidden, its gate widens by this (m)")
+    gate_max_m: float = Field(default=0.04, gt=0.0, description="upper bound of the widened gate (m)")
+    spacing_slack: float = Field(default=0.15, ge=0.0, le=1.0, description="a chord between neighbours may exceed the arc spacing by this fraction")
+    velocity_gain: float = Field(default=0.8, ge=0.0, le=1.0, description="constant-velocity prediction weight (0 = previous position)")
+    hidden_velocity_decay: float = Field(default=0.7, ge=0.0, le=1.0, description="per-frame decay of a hidden marker's extrapolated velocity")
+    single_view_confidence: float = Field(
+        default=0.3, gt=0.0, lt=1.0,
+        description="confidence of a marker seen in one view only (its depth along that ray comes from the track)",
+    )
+    anchor_tolerance_m: float = Field(default=0.03, gt=0.0, description="an end marker must be seen within this of its gripper's TCP (m)")
+    max_gap: int = Field(default=4, ge=1, description="more consecutive markers hidden in both views than this → lost")
+    min_visible: int = Field(default=6, ge=2, description="fewer markers seen (in at least one view) than this → lost")
+    reorder_margin: int = Field(
+        default=2, ge=1,
+        description="if ordering afresh from gripper 0 triangulates this many more markers than the track, the track is "
+        "replaced: recovery from a wrong depth or a shifted identity",
+    )
+    max_lost_frames: int = Field(default=10, ge=1, description="after this many lost frames in a row the track is dropped and re-initialised")
+
+
+class MultiViewConfig(StrictModel):
+    """Everything `MultiViewMarkerSensor` needs besides the cameras' calibrations and the fiber."""
+
+    detection: DetectionConfig
+    triangulation: TriangulationConfig = Field(default_factory=TriangulationConfig)
+    tracking: MultiViewTrackingConfig = Field(default_factory=MultiViewTrackingConfig)
+    work_centre_m: tuple[float, float, float] = Field(
+        default=(0.0, 0.3, 0.3), description="a point in the middle of the work volume (table frame, m): sets each view's expected bead area"
+    )
+
+    @model_validator(mode="after")
+    def _gates(self) -> MultiViewConfig:
+        if self.tracking.gate_max_m < self.tracking.gate_m:
+            raise ValueError("tracking.gate_max_m must be >= tracking.gate_m")
+        return self
+
+
+def load_camera_set(path: Path | str | None = None) -> CameraSetConfig:
+    """configs/cameras_dual.yaml (or `path`); one-line `ConfigError` on any problem."""
+    return load(CameraSetConfig, config_root() / "cameras_dual.yaml" if path is None else path)
+
+
+def load_multiview_config(path: Path | str | None = None) -> MultiViewConfig:
+    """configs/perception_dual.yaml (or `path`); one-line `ConfigError` on any problem."""
+    return load(MultiViewConfig, config_root() / "perception_dual.yaml" if path is None else path)

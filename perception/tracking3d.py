@@ -1,0 +1,198 @@
+"""The 3D marker chain between two grippers: ordering at start-up, prediction, fill-in of hidden markers, status.
+
+Both ends are held (marker 0 by gripper 0, the last marker by gripper 1) and the grippers' TCP positions are known
+from the arms' kinematics, so both ends of every hidden stretch are anchored: a marker hidden in both views is
+filled in between its nearest known neighbours (seen in at least one view, or a gripper) by moving the stretch's
+last estimate with the rotation that carries its old chord onto the new one, plus a correction spread along the
+stretch so it ends on the far neighbour; before any estimate exists, by straight interpolation. Filled-in markers
+are then projected onto the chain constraint |p_k − p_{k±1}| ≤ s and carry confidence 0.
+
+Ordering (first frame, after a lost track): grow the chain from gripper 0 through the two-view candidate points at
+about the arc spacing s, preferring the straightest continuation, skipping up to `max_gap` hidden markers; accepted
+only if the chain's last marker can reach gripper 1 within the arc length left (a ghost path from wrong two-view
+pairings cannot).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.multiview_config import MultiViewTrackingConfig
+
+
+def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) taking direction a to direction b (identity for zero or opposite vectors)."""
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if na < 1e-12 or nb < 1e-12:
+        return np.eye(3)
+    a, b = a / na, b / nb
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1.0 + 1e-9:
+        return np.eye(3)
+    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def grow_chain(candidates_m: np.ndarray, n: int, spacing_m: float, slack: float, max_gap: int, start_m: np.ndarray,
+               end_m: np.ndarray | None, start_tolerance_m: float, conflicts=None) -> np.ndarray | None:
+    """Order candidate points (K, 3) from `start_m` (gripper 0): (n,) candidate index per marker or −1; None if it fails.
+
+    conflicts(i) → indices of candidates that cannot be used together with candidate i (they share a detection).
+    """
+    assign = np.full(n, -1)
+    usable = np.ones(len(candidates_m), dtype=bool)
+    if len(candidates_m) == 0:
+        return None
+
+    def take(k: int, j: int) -> None:
+        assign[k] = j
+        usable[j] = False
+        if conflicts is not None:
+            usable[conflicts(j)] = False
+
+    max_chord = spacing_m * (1.0 + slack)
+    d0 = np.linalg.norm(candidates_m - start_m, axis=1)
+    j0 = int(np.argmin(d0))
+    last, last_k = start_m, 0
+    if d0[j0] <= start_tolerance_m:
+        take(0, j0)
+        last = candidates_m[j0]
+    direction = None
+    k = 1
+    while k < n:
+        best, best_cost, best_step = -1, np.inf, 0
+        d = np.linalg.norm(candidates_m - last, axis=1)
+        for step in range(1, max_gap + 2):
+            kk = k - 1 + step
+            if kk >= n:
+                break
+            expected = spacing_m * (kk - last_k)
+            cand = np.nonzero(usable & (d <= max_chord * (kk - last_k)) & (d >= 0.3 * spacing_m))[0]
+            for j in cand:
+                cost = abs(d[j] - expected) / spacing_m + 0.5 * (step - 1)
+                if direction is not None:
+                    cost += 0.5 * (1.0 - float(np.dot((candidates_m[j] - last) / d[j], direction)))
+                if cost < best_cost:
+                    best, best_cost, best_step = int(j), cost, step
+            if best >= 0:
+                break
+        if best < 0:
+            break
+        kk = k - 1 + best_step
+        direction = (candidates_m[best] - last) / max(float(np.linalg.norm(candidates_m[best] - last)), 1e-9)
+        last, last_k = candidates_m[best], kk
+        take(kk, best)
+        k = kk + 1
+    if end_m is not None and last_k < n - 1 and np.linalg.norm(end_m - last) > max_chord * (n - 1 - last_k):
+        return None  # the chain cannot reach gripper 1: a wrong turn (or ghost points) somewhere
+    if n - 1 - last_k > max_gap + (0 if end_m is None else 1):
+        return None
+    return assign
+
+
+class ChainState:
+    """Positions (N, 3), per-frame velocities and hidden-frame counts of the marker chain; fill-in and prediction."""
+
+    def __init__(self, cfg: MultiViewTrackingConfig, spacing_m: float) -> None:
+        self.cfg = cfg
+        self.n = cfg.n_markers
+        self.spacing_m = float(spacing_m)
+        self.reset()
+
+    def reset(self) -> None:
+        self.pos: np.ndarray | None = None
+        self.vel = np.zeros((self.n, 3))
+        self.hidden_for = np.zeros(self.n, dtype=int)
+        self.lost_frames = 0
+
+    @property
+    def tracking(self) -> bool:
+        return self.pos is not None and self.lost_frames == 0
+
+    def predicted(self) -> np.ndarray:
+        """(N, 3) where the markers are expected this frame (constant velocity)."""
+        return self.pos + self.cfg.velocity_gain * self.vel
+
+    def gates_m(self) -> np.ndarray:
+        """(N,) gate radius per marker: base + speed share + growth while hidden, capped."""
+        c = self.cfg
+        g = c.gate_m + c.gate_speed_gain * np.linalg.norm(self.vel, axis=1) + c.gate_growth_m * self.hidden_for
+        return np.minimum(g, c.gate_max_m)
+
+    def fill(self, measured: np.ndarray, known: np.ndarray) -> np.ndarray:
+        """Positions (N, 3): `measured` where `known`, hidden stretches filled between their known neighbours."""
+        pos = np.array(measured, dtype=np.float64)
+        prev = self.pos
+        k = 0
+        while k < self.n:
+            if known[k]:
+                k += 1
+                continue
+            a = k - 1
+            b = k
+            while b < self.n and not known[b]:
+                b += 1
+            hidden = np.arange(k, b)
+            if a < 0 and b >= self.n:
+                break  # nothing known: callers declare the frame lost
+            if a < 0 or b >= self.n:  # an unanchored end stretch: continue rigidly with the nearest known marker
+                ref = b if a < 0 else a
+                if prev is not None:
+                    pos[hidden] = prev[hidden] + (pos[ref] - prev[ref])
+                else:
+                    pos[hidden] = pos[ref]
+            else:
+                frac = (hidden - a) / (b - a)
+                if prev is not None:
+                    rot = _rotation_between(prev[b] - prev[a], pos[b] - pos[a])
+                    moved = pos[a] + (prev[hidden] - prev[a]) @ rot.T
+                    end = pos[a] + rot @ (prev[b] - prev[a])
+                    pos[hidden] = moved + frac[:, None] * (pos[b] - end)
+                else:
+                    pos[hidden] = pos[a] + frac[:, None] * (pos[b] - pos[a])
+            k = b
+        return self._constrain(pos, known)
+
+    def commit(self, pos: np.ndarray, seen: np.ndarray, known: np.ndarray) -> None:
+        """Accept this frame's estimate: velocities of known markers (seen, or an end at its gripper), decayed ones of
+        the others; the hidden-frame count (which widens the gate) restarts for known markers."""
+        if self.pos is not None and self.lost_frames == 0:
+            self.vel = np.where(known[:, None], pos - self.pos, self.vel * self.cfg.hidden_velocity_decay)
+        else:
+            self.vel = np.zeros((self.n, 3))
+        self.hidden_for = np.where(known, 0, self.hidden_for + 1)
+        self.pos = pos.copy()
+        self.lost_frames = 0
+
+    def lose(self) -> None:
+        """A lost frame; after `max_lost_frames` in a row the chain is forgotten (re-ordered from the grippers)."""
+        self.lost_frames += 1
+        if self.lost_frames > self.cfg.max_lost_frames:
+            self.reset()
+
+    def _constrain(self, pos: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+        """Move free markers so every chord to a neighbour is ≤ the arc spacing (Gauss–Seidel sweeps)."""
+        if fixed.all():
+            return pos
+        s = self.spacing_m
+        pairs = [k for k in range(self.n - 1) if not (fixed[k] and fixed[k + 1])]
+        for _ in range(10):
+            moved = False
+            for i in pairs + pairs[::-1]:
+                d = pos[i + 1] - pos[i]
+                length = float(np.linalg.norm(d))
+                if length <= s * (1.0 + 1e-9) or length < 1e-12:
+                    continue
+                moved = True
+                corr = (length - s) * d / length
+                if fixed[i]:
+                    pos[i + 1] -= corr
+                elif fixed[i + 1]:
+                    pos[i] += corr
+                else:
+                    pos[i] += 0.5 * corr
+                    pos[i + 1] -= 0.5 * corr
+            if not moved:
+                break
+        return pos

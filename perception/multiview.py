@@ -187,10 +187,57 @@ class MultiViewMarkerSensor:
             pred[0], pred[-1] = anchors[0], anchors[1]
             gates[0] = gates[-1] = self.cfg.tracking.gate_m
         assign = np.stack([self._assign_view(v, d, pred, gates) for v, d in enumerate(dets)])  # (V, N)
-        pos, views, conf, reproj = self._localise(dets, assign, pred, gates)
+        pos, views, conf, reproj = self._localise(dets, assign, pred, gates, anchors)
+        if np.any(views[1:-1] < 2) and self._reacquire(dets, assign, pos, views, pred, anchors):
+            pos, views, conf, reproj = self._localise(dets, assign, pred, gates, anchors)
         if int((views > 0).sum()) < self.cfg.tracking.min_visible:
             return None
         return pos, views, conf, reproj
+
+    def _reacquire(self, dets, assign, pos, views, pred, anchors) -> bool:
+        """Take back inner markers seen in < 2 views: a pair of otherwise unused detections of views 0 and 1 (or the
+        marker's own detection and an unused one) that is epipolar-consistent and lies within the arc length of the
+        marker's known neighbours. Nearest to the prediction wins. Updates `assign` in place; True if anything changed.
+
+        This is how a marker is found again after it moved outside its gate while hidden, and how a one-view marker's
+        depth (taken from the track) is replaced by a measurement as soon as the second view sees it again.
+        """
+        tri = self.cfg.triangulation
+        limit = self.spacing_m * (1.0 + self.cfg.tracking.spacing_slack)
+        known = views > 0
+        ref = pos.copy()
+        if anchors is not None:
+            for k, g in ((0, anchors[0]), (self.n - 1, anchors[1])):
+                if not known[k]:
+                    ref[k], known[k] = g, True
+        changed = False
+        for k in range(1, self.n - 1):
+            if views[k] >= 2:
+                continue
+            cands = []
+            for v in (0, 1):
+                used = set(assign[v][assign[v] >= 0].tolist())
+                cands.append([assign[v, k]] if assign[v, k] >= 0 else [j for j in range(len(dets[v])) if j not in used])
+            if not cands[0] or not cands[1]:
+                continue
+            i, j = np.meshgrid(cands[0], cands[1], indexing="ij")
+            i, j = i.ravel(), j.ravel()
+            uv = np.stack([dets[0].uv_px[i], dets[1].uv_px[j]])
+            x = refine(self.cams[:2], triangulate_dlt(self.cams[:2], uv), uv, tri.refine_iterations)
+            ok = np.nanmax(reprojection_errors(self.cams[:2], x, uv), axis=0) <= tri.max_reprojection_error_px
+            for step in (-1, 1):
+                kk = k + step
+                while 0 <= kk < self.n and not known[kk]:
+                    kk += step
+                if 0 <= kk < self.n:
+                    ok &= np.linalg.norm(x - ref[kk], axis=1) <= limit * abs(kk - k)
+            if not ok.any():
+                continue
+            best = int(np.argmin(np.where(ok, np.linalg.norm(x - pred[k], axis=1), np.inf)))
+            assign[0, k], assign[1, k] = i[best], j[best]
+            ref[k], known[k] = x[best], True
+            changed = True
+        return changed
 
     def _uv(self, dets: list[Detections], assign: np.ndarray) -> np.ndarray:
         uv = np.full((len(self.cams), self.n, 2), np.nan)
@@ -199,7 +246,7 @@ class MultiViewMarkerSensor:
             uv[v, m] = d.uv_px[assign[v, m]]
         return uv
 
-    def _localise(self, dets, assign, pred, gates):
+    def _localise(self, dets, assign, pred, gates, anchors=None):
         """3D positions from the per-view matches: two-view triangulation, checks, one-view rays; arc-length check."""
         tri = self.cfg.triangulation
         for _ in range(self.n):
@@ -213,12 +260,20 @@ class MultiViewMarkerSensor:
                 x = refine(self.cams, triangulate_dlt(self.cams, uv), uv, tri.refine_iterations)
                 err = reprojection_errors(self.cams, x, uv)  # (V, N)
                 worst = np.nanmax(np.where(seen_v, err, np.nan), axis=0, initial=0.0) if two.any() else None
-                # no 3D gate on a consistent pair: each view's detection is already gated in pixels, and the
-                # prediction's depth may be the error (after one-view frames) — the pair is what corrects it
-                bad = two & ((worst > tri.max_reprojection_error_px) | ~np.all(np.isfinite(x), axis=1)
+                # 3D gate (twice the pixel gate's radius) only for markers triangulated last frame: after one-view
+                # frames the prediction's depth may be the error, and the pair is what corrects it. It catches a ghost
+                # pair (two markers near one epipolar line, matched crosswise) that the reprojection check cannot.
+                far = (np.linalg.norm(x - pred, axis=1) > 2.0 * gates) & (self.last_views_seen >= 2)
+                bad = two & ((worst > tri.max_reprojection_error_px) | ~np.all(np.isfinite(x), axis=1) | far
                              | (ray_angle_deg(self.cams, np.nan_to_num(x)) < tri.min_ray_angle_deg))
+                if anchors is not None:  # an end marker is in its gripper: a point elsewhere is another bead
+                    for k, g in ((0, anchors[0]), (self.n - 1, anchors[1])):
+                        if two[k] and np.linalg.norm(x[k] - g) > self.cfg.tracking.anchor_tolerance_m:
+                            assign[:, k] = -1
+                            bad[k] = True
                 for k in np.nonzero(bad)[0]:
-                    assign[self._worse_view(k, uv, pred), k] = -1
+                    if (assign[:, k] >= 0).sum() >= 2:
+                        assign[self._worse_view(k, uv, pred), k] = -1
                 if bad.any():
                     continue
                 pos[two] = x[two]
@@ -227,6 +282,13 @@ class MultiViewMarkerSensor:
             for k in np.nonzero(one)[0]:
                 v = int(np.nonzero(seen_v[:, k])[0][0])
                 pos[k] = closest_on_ray(self.cams[v], uv[v, k][None], pred[k][None])[0]
+            if anchors is not None:  # a one-view end marker whose ray misses its gripper is another bead
+                for k, g in ((0, anchors[0]), (self.n - 1, anchors[1])):
+                    if one[k] and np.linalg.norm(pos[k] - g) > self.cfg.tracking.anchor_tolerance_m:
+                        assign[:, k] = -1
+                        one[k] = False
+                        n_views[k] = 0
+                        pos[k] = np.nan
             # arc-length check between matched neighbours: the worse match (relative to its gate) goes
             seen = n_views > 0
             limit = self.spacing_m * (1.0 + self.cfg.tracking.spacing_slack)
@@ -289,7 +351,7 @@ class MultiViewMarkerSensor:
         pos[m] = cx[chain[m]]
         known = self._known(m, anchors, pos)
         filled = ChainState(t, self.spacing_m).fill(np.where(known[:, None], pos, 0.0), known)
-        return self._localise(dets, assign, filled, gates)
+        return self._localise(dets, assign, filled, gates, anchors)
 
     # ------------------------------------------------------------------ output
     def _known(self, seen: np.ndarray, anchors, pos: np.ndarray) -> np.ndarray:

@@ -54,18 +54,27 @@ def _curve(g0, g1, sag_m, lateral_m, loop_radius_m, loop_tilt_rad, samples):
 
 
 def fiber_markers(g0_m, g1_m, length_m: float, n: int, lateral_m: float = 0.0, loop_radius_m: float = 0.0,
-                  loop_tilt_rad: float = 0.0, samples: int = 600) -> np.ndarray:
+                  loop_tilt_rad: float = 0.0, samples: int = 600, shrink_to_fit: bool = False) -> np.ndarray:
     """(n, 3) marker centres from g0 to g1 on a curve of arc length `length_m` (the sag is solved by bisection).
 
     The curve: chord + sag·sin(πu)·(−z) + lateral·sin(πu)·(horizontal normal) + an optional coil turn of radius
     loop_radius_m around the middle, in the plane of the chord and a normal tilted loop_tilt_rad from +z toward the
-    horizontal normal. Raises ValueError if the curve is already longer than the fiber without sag.
+    horizontal normal. Raises ValueError if the curve is already longer than the fiber without sag — unless
+    shrink_to_fit, which scales the bend and the coil turn down (continuously in the grippers' positions) until 3 % of
+    the length is left to sag.
     """
     g0, g1 = np.asarray(g0_m, float), np.asarray(g1_m, float)
 
-    def length(sag):
-        pts = _curve(g0, g1, sag, lateral_m, loop_radius_m, loop_tilt_rad, samples)
+    def length(sag, scale=1.0):
+        pts = _curve(g0, g1, sag, scale * lateral_m, scale * loop_radius_m, loop_tilt_rad, samples)
         return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+    if shrink_to_fit and length(0.0) > 0.97 * length_m:
+        lo, hi = 0.0, 1.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if length(0.0, mid) < 0.97 * length_m else (lo, mid)
+        lateral_m, loop_radius_m = lo * lateral_m, lo * loop_radius_m
 
     if length(0.0) > length_m:
         raise ValueError(f"fiber curve: {length(0.0):.3f} m without sag > the fiber length {length_m} m")

@@ -116,12 +116,7 @@ def run(args: argparse.Namespace) -> dict:
         for k in range(args.frames):
             t = k * dt
             grippers, shape, hints = motion.step(t, dt)
-            for _ in range(20):
-                try:
-                    truth = fiber_markers(grippers[0], grippers[1], fiber.length_m, fiber.n_markers, **shape)
-                    break
-                except ValueError:  # too long for the fiber: relax the bend and the coil turn
-                    shape = {key: (0.7 * v if key != "loop_tilt_rad" else v) for key, v in shape.items()}
+            truth = fiber_markers(grippers[0], grippers[1], fiber.length_m, fiber.n_markers, shrink_to_fit=True, **shape)
             scene.set_state(truth, grippers, hints)
             r0 = time.perf_counter()
             frames = scene.render(t)

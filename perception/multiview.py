@@ -279,9 +279,15 @@ class MultiViewMarkerSensor:
                 pos[two] = x[two]
                 reproj[two] = worst[two]
             one = n_views == 1
-            for k in np.nonzero(one)[0]:
-                v = int(np.nonzero(seen_v[:, k])[0][0])
-                pos[k] = closest_on_ray(self.cams[v], uv[v, k][None], pred[k][None])[0]
+            if one.any():
+                # a one-view marker lies on its ray, at the point nearest where the triangulated markers around it
+                # put it (the fill-in between them): bounded by its neighbours, so its depth cannot drift
+                base = np.where(two[:, None], pos, 0.0)
+                known3 = self._known(two, anchors, base)
+                ref = self.chain.fill(base, known3) if known3.any() else pred
+                for k in np.nonzero(one)[0]:
+                    v = int(np.nonzero(seen_v[:, k])[0][0])
+                    pos[k] = closest_on_ray(self.cams[v], uv[v, k][None], ref[k][None])[0]
             if anchors is not None:  # a one-view end marker whose ray misses its gripper is another bead
                 for k, g in ((0, anchors[0]), (self.n - 1, anchors[1])):
                     if one[k] and np.linalg.norm(pos[k] - g) > self.cfg.tracking.anchor_tolerance_m:
@@ -376,7 +382,7 @@ class MultiViewMarkerSensor:
         for kn in known:
             run = 0 if kn else run + 1
             gap = max(gap, run)
-        self.chain.commit(pos, seen, known)
+        self.chain.commit(pos, views >= 2, known)
         self.last_views_seen = views.astype(int)
         self.last_reprojection_px = reproj
         reasons = list(problems)

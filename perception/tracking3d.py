@@ -154,11 +154,13 @@ class ChainState:
             k = b
         return self._constrain(pos, known)
 
-    def commit(self, pos: np.ndarray, seen: np.ndarray, known: np.ndarray) -> None:
-        """Accept this frame's estimate: velocities of known markers (seen, or an end at its gripper), decayed ones of
-        the others; the hidden-frame count (which widens the gate) restarts for known markers."""
+    def commit(self, pos: np.ndarray, measured: np.ndarray, known: np.ndarray) -> None:
+        """Accept this frame's estimate: velocities of markers measured in 3D (two views) or at a gripper, decayed ones
+        of the others; the hidden-frame count (which widens the gate) restarts for known markers (seen in a view)."""
         if self.pos is not None and self.lost_frames == 0:
-            self.vel = np.where(known[:, None], pos - self.pos, self.vel * self.cfg.hidden_velocity_decay)
+            anchored = known.copy()
+            anchored[1:-1] = False
+            self.vel = np.where((measured | anchored)[:, None], pos - self.pos, self.vel * self.cfg.hidden_velocity_decay)
         else:
             self.vel = np.zeros((self.n, 3))
         self.hidden_for = np.where(known, 0, self.hidden_for + 1)

@@ -116,8 +116,8 @@ class DualScene:
         self._link_len: float | None = None
         gr = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.022, 0.022, 0.035], rgbaColor=list(GRIPPER_RGBA), physicsClientId=c)
         self.grippers = [p.createMultiBody(0, -1, gr, [0, 0, -1], physicsClientId=c) for _ in range(2)]
-        #: shoulders of the two arms (table frame, m): the UR5 bases face each other along x
-        self.shoulders_m = np.array([[-0.75, 0.30, 0.45], [0.75, 0.30, 0.45]])
+        #: shoulders of the two arms (table frame, m): the bases stand behind the fiber (+y), left and right, facing each other
+        self.shoulders_m = np.array([[-0.30, 0.85, 0.45], [0.30, 0.85, 0.45]])
         self.arm_links = [[self._arm_body(self.FOREARM_M, 0.03), self._arm_body(self.UPPER_ARM_M, 0.04)] for _ in range(2)] if arms else []
 
     def close(self) -> None:

@@ -31,9 +31,10 @@ from coiler.core.errors import UsageError
 from coiler.core.types import SensorStatus
 
 
-def _percentile(values, q: float) -> float:
+def _percentile(values, q: float, digits: int = 3) -> float | None:
+    """The q-th percentile rounded, or None (JSON null) when there are no values (e.g. no marker was filled in)."""
     a = np.asarray(values, dtype=float)
-    return float(np.percentile(a, q)) if a.size else float("nan")
+    return round(float(np.percentile(a, q)), digits) if a.size else None
 
 
 class _SceneMotion:
@@ -46,8 +47,8 @@ class _SceneMotion:
         self.rng, self.speed, self.length = rng, speed_m_s, length_m
         self.grippers = self.HOME.copy()
         self.waypoints = self.HOME.copy()
-        self.periods = rng.uniform(6.0, 16.0, size=5)
-        self.phases = rng.uniform(0.0, 2 * np.pi, size=5)
+        self.periods = rng.uniform(6.0, 16.0, size=7)
+        self.phases = rng.uniform(0.0, 2 * np.pi, size=7)
 
     def _wave(self, i: int, t: float) -> float:
         return math.sin(2 * math.pi * t / self.periods[i] + self.phases[i])
@@ -74,7 +75,8 @@ class _SceneMotion:
         hints = []
         for i in range(2):
             a = 0.8 + 0.7 * self._wave(3 + i, t_s)  # 0.1 rad: toward the oblique camera; 1.5 rad: straight up
-            hints.append([0.0, -math.cos(a), math.sin(a)])
+            inward = (1.0 if i == 0 else -1.0) * 2.0 * max(0.0, self._wave(5 + i, t_s))  # leaning over the fiber
+            hints.append([inward, -math.cos(a), math.sin(a)])
         return self.grippers.copy(), shape, np.asarray(hints)
 
 
@@ -152,12 +154,12 @@ def run(args: argparse.Namespace) -> dict:
         "fiber": fiber.name,
         "seed": args.seed,
         "frames": args.frames,
-        "median_error_mm": round(_percentile(errs["all"], 50), 3),
-        "p95_error_mm": round(_percentile(errs["all"], 95), 3),
+        "median_error_mm": _percentile(errs["all"], 50, 3),
+        "p95_error_mm": _percentile(errs["all"], 95, 3),
     }
     for key, name in (("interior", "interior"), ("two", "two_view"), ("one", "one_view"), ("filled", "filled")):
-        out[f"{name}_median_error_mm"] = round(_percentile(errs[key], 50), 3)
-        out[f"{name}_p95_error_mm"] = round(_percentile(errs[key], 95), 3)
+        out[f"{name}_median_error_mm"] = _percentile(errs[key], 50, 3)
+        out[f"{name}_p95_error_mm"] = _percentile(errs[key], 95, 3)
     out.update({
         "ordering_errors": ordering_errors,
         "marker_frames_two_views": int(view_counts[2]),
@@ -165,11 +167,11 @@ def run(args: argparse.Namespace) -> dict:
         "marker_frames_no_view": int(view_counts[0]),
         "degraded_frames": degraded,
         "lost_frames": lost,
-        "ms_per_frame_median": round(_percentile(step_ms, 50), 3),
-        "ms_per_frame_p95": round(_percentile(step_ms, 95), 3),
-        "cpu_ms_per_frame_median": round(_percentile(cpu_ms, 50), 3),
-        "cpu_ms_per_frame_p95": round(_percentile(cpu_ms, 95), 3),
-        "render_ms_median": round(_percentile(render_ms, 50), 2),
+        "ms_per_frame_median": _percentile(step_ms, 50, 3),
+        "ms_per_frame_p95": _percentile(step_ms, 95, 3),
+        "cpu_ms_per_frame_median": _percentile(cpu_ms, 50, 3),
+        "cpu_ms_per_frame_p95": _percentile(cpu_ms, 95, 3),
+        "render_ms_median": _percentile(render_ms, 50, 2),
         **calib_figures,
     })
     return out

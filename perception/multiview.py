@@ -17,7 +17,8 @@ Implements `coiler.core.interfaces.MultiViewKeypointSensor`. Per tick:
 
 Start-up (and after a lost track): every pair of detections from views 0 and 1 consistent with the epipolar geometry
 (reprojection error ≤ the limit) is a candidate 3D point, and the chain is grown through them from gripper 0
-(`tracking3d.grow_chain`). Status: ``ok`` — every marker triangulated from two views with full weight (an end hidden
+(`tracking3d.grow_chain`) — and grown from gripper 1 it must give the same ordering, else the frame is ``lost``
+(ambiguous) and the next one is tried. Status: ``ok`` — every marker triangulated from two views with full weight (an end hidden
 under its gripper counts as anchored); ``degraded`` — some seen in one view, partly hidden or filled in; ``lost`` —
 fewer than `min_visible` seen, more than `max_gap` consecutive filled in, or no ordering. `step` never raises.
 """
@@ -343,9 +344,16 @@ class MultiViewMarkerSensor:
         order = np.argsort(cerr, kind="stable")  # best pairs first: ties in the chain growth favour them
         ci, cj, cx = ci[order], cj[order], cx[order]
         t = self.cfg.tracking
-        chain = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m,
-                           conflicts=lambda q: np.nonzero((ci == ci[q]) | (cj == cj[q]))[0])
+        def conflicts(q):
+            return np.nonzero((ci == ci[q]) | (cj == cj[q]))[0]
+
+        chain = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
         if chain is None or int((chain >= 0).sum()) < t.min_visible:
+            return None
+        # grown from gripper 1 the chain must come out the same: where a marker is missing among the two-view points
+        # (seen in one view only) a bent fiber can let the chain skip it without a gap, shifting every identity after it
+        back = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
+        if back is None or not np.array_equal(chain, back[::-1]):
             return None
         assign = np.full((len(self.cams), self.n), -1)
         m = chain >= 0

@@ -6,7 +6,9 @@ Modules, each with one job:
 - `detection`: HSV segmentation of the marker beads, sub-pixel centroids, touching-bead split, partial-occlusion flag;
 - `tracking`: ordering from the clip, identity by assignment + arc-length checks, fill-in of hidden markers, status;
 - `sensor`: `MarkerSensor`, the `coiler.core.interfaces.KeypointSensor` the loop steps;
-- `config`: `PerceptionConfig` (configs/perception.yaml).
+- `config`: `PerceptionConfig` (configs/perception.yaml);
+- two cameras, 3D keypoints (the two-arm cell): `multiview` (`MultiViewMarkerSensor`), `triangulation` (DLT + refinement),
+  `tracking3d` (the marker chain between two grippers), `multiview_config` (configs/cameras_dual.yaml, perception_dual.yaml).
 
 Nothing here imports pybullet or sim_rig: the simulated board lives in `coiler.sim_board` (it joins the rig and perception's board, so it sits above both).
 """

@@ -31,6 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from coiler.core.errors import ConfigError
 from coiler.core.types import Frame, Keypoints, SensorStatus
 from perception.calibration import CalibrationResult
 from perception.camera_model import PinholeCamera
@@ -51,9 +52,9 @@ class MultiViewMarkerSensor:
 
     def __init__(self, cfg: MultiViewConfig, calibrations: Sequence[CalibrationResult], spacing_m: float) -> None:
         if len(calibrations) < 2:
-            raise ValueError(f"multi-view sensor: needs at least 2 calibrated views, got {len(calibrations)}")
+            raise ConfigError(f"multi-view sensor: needs at least 2 calibrated views, got {len(calibrations)}")
         if not spacing_m > 0:
-            raise ValueError(f"multi-view sensor: spacing_m must be > 0, got {spacing_m}")
+            raise ConfigError(f"multi-view sensor: spacing_m must be > 0 (fiber length / (n_markers - 1)), got {spacing_m}")
         self.cfg = cfg
         self.n = cfg.tracking.n_markers
         self.spacing_m = float(spacing_m)
@@ -92,6 +93,8 @@ class MultiViewMarkerSensor:
         except (TypeError, ValueError, IndexError, KeyError):
             pass
         try:
+            if len(frames) != len(self.cams):
+                return self._lost(f"{len(frames)} frames for {len(self.cams)} calibrated views", ts)
             anchors = self._anchors(gripper_positions_m)
             dets, problems = self._detect_all(frames)
             self.last_detections = dets
@@ -123,8 +126,6 @@ class MultiViewMarkerSensor:
         return g
 
     def _detect_all(self, frames: Sequence[Frame]) -> tuple[list[Detections], list[str]]:
-        if len(frames) != len(self.cams):
-            raise ValueError(f"{len(frames)} frames for {len(self.cams)} calibrated views")
         pred = self.chain.predicted() if self.chain.tracking else None
         dets, problems = [], []
         for v, frame in enumerate(frames):

@@ -191,3 +191,9 @@ def test_bench_dual_prints_its_figures_and_refuses_planar_only_options(capsys):
     for key in ("p95_error_mm", "ms_per_frame_median", "calibration_oblique_centre_error_mm"):
         assert key in out
     assert main(["bench", "perception", "--cell", "dual", "--no-gripper-hint"]) == 2
+
+
+def test_sensor_needs_two_calibrated_views(cell):
+    _, _, calibs = cell
+    with pytest.raises(ConfigError, match="at least 2 calibrated views"):
+        MultiViewMarkerSensor(load_multiview_config(), calibs[:1], SPACING_M)

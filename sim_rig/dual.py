@@ -32,7 +32,7 @@ from sim_rig.clock import FixedStepClock
 from sim_rig.contact import self_clearance_m
 from sim_rig.dual_config import DualRigConfig, DualRobotConfig, load_dual_rig_config, load_dual_robot_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
-from sim_rig.rig import _rgb255, grasp_pose
+from sim_rig.rig import _rgb255, fiber_truth_extra, grasp_pose
 from sim_rig.scene import add_table, table_extent_m
 from sim_rig.servo import ArmServo
 from sim_rig.ur5 import UR5, ArmVisual, tool_down_quaternion
@@ -301,15 +301,9 @@ class DualArmRig(FixedStepClock):
             time_s=self.physics_time_s(),
             grippers=poses,
             extra={
-                "max_joint_gap_m": self.fiber.max_joint_gap_m(),
+                **fiber_truth_extra(self.fiber, params, self.seed, self.stats),
                 "clamp_errors_m": self.clamp_errors_m(),
                 "self_clearance_m": self_clearance_m(nodes, params.diameter_m),
-                "seed": self.seed,
-                "friction": params.friction,
-                "stiffness_scale": params.stiffness_scale,
-                "damping_scale": params.damping_scale,
-                "marker_arclengths_m": np.asarray(params.marker_arclengths_m).copy(),
-                **dict(self.stats),
             },
         )
 

@@ -66,6 +66,19 @@ def load_robot_config(path: Path | str | None = None) -> RobotConfig:
     return load(RobotConfig, _config_file("robot.yaml") if path is None else path)
 
 
+def fiber_truth_extra(fiber, params, seed: int, stats: dict) -> dict:
+    """The evaluation-only extras every cell's `truth()` reports: joint gap, the seed's drawn fiber values, rig counters."""
+    return {
+        "max_joint_gap_m": fiber.max_joint_gap_m(),
+        "seed": seed,
+        "friction": params.friction,
+        "stiffness_scale": params.stiffness_scale,
+        "damping_scale": params.damping_scale,
+        "marker_arclengths_m": np.asarray(params.marker_arclengths_m).copy(),
+        **dict(stats),
+    }
+
+
 def _rgb255(rgba) -> tuple[int, int, int]:
     return tuple(int(round(255 * c)) for c in rgba[:3])
 
@@ -264,15 +277,7 @@ class SimRig(FixedStepClock):
             gripper=self.arm.tcp_pose(),
             fiber_nodes_m=self.fiber.node_positions_m(),
             time_s=self.physics_time_s(),
-            extra={
-                "max_joint_gap_m": self.fiber.max_joint_gap_m(),
-                "seed": self.seed,
-                "friction": params.friction,
-                "stiffness_scale": params.stiffness_scale,
-                "damping_scale": params.damping_scale,
-                "marker_arclengths_m": np.asarray(params.marker_arclengths_m).copy(),
-                **{k: v for k, v in self.stats.items()},
-            },
+            extra=fiber_truth_extra(self.fiber, params, self.seed, self.stats),
         )
 
     def tcp_pose(self) -> Pose:

@@ -40,6 +40,18 @@ class Detections:
         return len(self.uv_px)
 
 
+def pixel_box(uv: np.ndarray, margin_px: float, shape: tuple[int, ...]) -> tuple[int, int, int, int] | None:
+    """The region of interest (x0, y0, x1, y1) around projected points ``uv`` (K, 2) px, widened by ``margin_px`` and
+    clipped to an image of ``shape`` (H, W, ...); None when less than 2 px remain in either direction."""
+    h, w = shape[:2]
+    x0, y0 = np.floor(uv.min(axis=0) - margin_px).astype(int)
+    x1, y1 = np.ceil(uv.max(axis=0) + margin_px).astype(int) + 1
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    return int(x0), int(y0), int(x1), int(y1)
+
+
 def _split_blob(ys: np.ndarray, xs: np.ndarray, k: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """Split a blob's pixel coordinates into k groups along its principal axis (deterministic Lloyd iterations)."""
     pts = np.column_stack([xs, ys]).astype(np.float64)

@@ -35,7 +35,7 @@ from coiler.core.errors import ConfigError
 from coiler.core.types import Frame, Keypoints, SensorStatus
 from perception.calibration import CalibrationResult
 from perception.camera_model import PinholeCamera
-from perception.detection import Detections, MarkerDetector
+from perception.detection import Detections, MarkerDetector, pixel_box
 from perception.multiview_config import MultiViewConfig
 from perception.tracking3d import ChainState, grow_chain
 from perception.triangulation import closest_on_ray, ray_angle_deg, refine, reprojection_errors, triangulate_dlt
@@ -154,13 +154,7 @@ class MultiViewMarkerSensor:
         uv = cam.project(pred)
         f = math.sqrt(cam.intrinsics.fx_px * cam.intrinsics.fy_px)
         m = (self.cfg.tracking.gate_max_m + self.cfg.detection.marker_diameter_m) * f / float(z.min()) * 1.5 + 3.0
-        h, w = self._shapes[v][:2]
-        x0, y0 = np.floor(uv.min(axis=0) - m).astype(int)
-        x1, y1 = np.ceil(uv.max(axis=0) + m).astype(int) + 1
-        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
-        if x1 - x0 < 2 or y1 - y0 < 2:
-            return None
-        return int(x0), int(y0), int(x1), int(y1)
+        return pixel_box(uv, m, self._shapes[v])
 
     # ------------------------------------------------------------------ tracking
     def _assign_view(self, v: int, det: Detections, pred: np.ndarray, gates_m: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from coiler.core.types import Frame, Keypoints, SensorStatus
 from perception.calibration import CalibrationError, CalibrationResult, load_calibration
 from perception.camera_model import PinholeCamera
 from perception.config import PerceptionConfig, load_perception_config
-from perception.detection import Detections, MarkerDetector
+from perception.detection import Detections, MarkerDetector, pixel_box
 from perception.tracking import MarkerTracker, TrackResult
 
 
@@ -150,14 +150,7 @@ class MarkerSensor:
         uv = self.camera.project(pts)
         if not np.all(np.isfinite(uv)):
             return None
-        h, w = self._shape[:2]
-        m = self._roi_margin_px
-        x0, y0 = np.floor(uv.min(axis=0) - m).astype(int)
-        x1, y1 = np.ceil(uv.max(axis=0) + m).astype(int) + 1
-        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
-        if x1 - x0 < 2 or y1 - y0 < 2:
-            return None
-        return int(x0), int(y0), int(x1), int(y1)
+        return pixel_box(uv, self._roi_margin_px, self._shape)
 
     def _detect(self, rgb: np.ndarray, depth: np.ndarray | None) -> Detections:
         """Detect in the region of interest when tracking (the gate bounds where a marker can be), else everywhere."""

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import coiler
+from coiler import controller_registry
 from coiler.cache import atomic_write_text
 from coiler.core.config import config_root
 from coiler.core.errors import DataError
@@ -77,14 +78,6 @@ def configs_sha256(root: Path | None = None) -> str:
     return h.hexdigest()
 
 
-def controller_model_path(controller: str, task: Task, models_dir: Path | None = None) -> Path | None:
-    """The model file a controller loads for the task (the one of ``models_dir``, default the shipped folder, that fits
-    it; None for the model-free ones and plug-ins)."""
-    from coiler.controller_registry import model_file
-
-    return model_file(controller, task, models_dir=models_dir)
-
-
 @dataclass(frozen=True)
 class TrialKey:
     """What fixes a trial's result; ``key`` is its hash (the record's file name)."""
@@ -116,7 +109,7 @@ class KeyMaker:
         self.models_dir = models_dir
 
     def __call__(self, task: Task, controller: str, seed: int, duration_s: float | None = None) -> TrialKey:
-        path = controller_model_path(controller, task, self.models_dir)
+        path = controller_registry.model_file(controller, task, models_dir=self.models_dir)
         digest = None
         if path is not None:
             if path not in self._model:

@@ -39,6 +39,11 @@ PLANAR_TWIST = ("vx_m_s", "vy_m_s", "wz_rad_s")
 SPATIAL_TWIST = ("vx_m_s", "vy_m_s", "vz_m_s", "wx_rad_s", "wy_rad_s", "wz_rad_s")
 
 
+#: The two-arm cell's control u (12,): arm 0's spatial twist, then arm 1's (each of its TCP point, table frame).
+DUAL_TWIST = tuple(f"arm{a}_{c}" for a in (0, 1) for c in SPATIAL_TWIST)
+DUAL_N_U = len(DUAL_TWIST)
+
+
 def twist_layout(dim: int) -> tuple[str, ...]:
     """The gripper twist's components (table frame) for a task of dimension ``dim``: planar (d = 2) tasks drive
     (vx, vy, ωz), spatial (d = 3) ones the full twist (v, ω). Its length is the controls' n_u."""
@@ -162,3 +167,39 @@ class ControlDecision:
     twist: np.ndarray
     status: str
     info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DualControlTarget:
+    """What the two-arm shape controller is asked to achieve (from the task and the cell's layout; no simulator state).
+
+    target_m: (N, 3) target keypoints, table frame, ordered from arm 0's gripper to arm 1's; weights: (N,) cost weights;
+    fiber_length_m: gripper-to-gripper arc length; start_grippers: both TCP poses at the start (arm 0 first; the tool
+    orientation stays within a cone about each start tool axis, the TCP frame's z); base_positions_m: (2, 3) the arms'
+    base axes (DH frame 0 origins, table frame), around which the TCPs keep out; workspace_min_m / workspace_max_m:
+    (2, 3) per-arm TCP box (table frame; z lower bound ≥ the table), None: the MPC config's boxes.
+    """
+
+    target_m: np.ndarray
+    weights: np.ndarray
+    fiber_length_m: float
+    start_grippers: tuple[Pose, ...]
+    base_positions_m: np.ndarray
+    workspace_min_m: np.ndarray | None = None
+    workspace_max_m: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class DualObservation:
+    """What the two-arm shape controller sees at a tick.
+
+    keypoints: this tick's perceived keypoints (N, 3); history_m: (m+1, N, 3) perceived positions, oldest first, last =
+    now; grippers: both TCP poses (arm 0 first) from the joint states and each arm's kinematics; previous_twist: (12,)
+    the control commanded at the last tick (`DUAL_TWIST` order); time_s: tick time.
+    """
+
+    keypoints: Keypoints
+    history_m: np.ndarray
+    grippers: tuple[Pose, ...]
+    previous_twist: np.ndarray
+    time_s: float

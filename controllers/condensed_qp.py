@@ -130,12 +130,16 @@ class CondensedMPC:
     n_x: int
     config: Any
 
+    def _per_input(self, values: list[float], name: str) -> np.ndarray:
+        """A per-input config list as (n_u,) (`broadcast`; a subclass may accept other layouts)."""
+        return broadcast(values, self.n_u, name)
+
     def _init_bounds(self) -> None:
-        cfg, n_u = self.config, self.n_u
-        self.u_max = broadcast(cfg.twist_max, n_u, "twist_max")
-        self.du_max = broadcast(cfg.accel_max, n_u, "accel_max") * self.dt
-        self.R = broadcast(cfg.effort_weight, n_u, "effort_weight")
-        self.S = broadcast(cfg.rate_weight, n_u, "rate_weight")
+        cfg = self.config
+        self.u_max = self._per_input(cfg.twist_max, "twist_max")
+        self.du_max = self._per_input(cfg.accel_max, "accel_max") * self.dt
+        self.R = self._per_input(cfg.effort_weight, "effort_weight")
+        self.S = self._per_input(cfg.rate_weight, "rate_weight")
 
     # --- build (once) ----------------------------------------------------------------------------------------
     def _horizon_cost(self, U: Any, X0: Any, Xs: Any, f0: Any, J: Any, u_ref: Any, u_prev: Any, w: Any) -> Any:

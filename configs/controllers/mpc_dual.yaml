@@ -1,0 +1,32 @@
+# The two-arm cell's linearised keypoint MPC (controllers.config.DualMPCConfig): u = [arm 0 twist, arm 1 twist] (12,),
+# each (vx, vy, vz m/s, wx, wy, wz rad/s) of the TCP point, table frame. Per-component lists are used for both arms.
+# Weights and bounds per component as the planar MPC's (configs/controllers/mpc.yaml): linear like its vx, vy,
+# angular like its wz.
+horizon: 10                  # steps of dt_s: 1 s look-ahead
+dt_s: 0.1                    # the 10 Hz loop period
+keypoint_weight: 1.0
+terminal_weight: 5.0
+effort_weight: [0.02, 0.02, 0.02, 0.002, 0.002, 0.002]
+rate_weight: [0.2, 0.2, 0.2, 0.02, 0.02, 0.02]
+twist_max: [0.08, 0.08, 0.08, 0.6, 0.6, 0.6]     # m/s, rad/s
+accel_max: [0.4, 0.4, 0.4, 3.0, 3.0, 3.0]       # m/s^2, rad/s^2
+# Per-arm TCP box (table frame, m). Bases at (-0.60, 0.30) and (0.60, 0.30); the separating plane (x = 0 here) and
+# the base keep-out below cut each arm's share out of it. Tasks may override the boxes (DualControlTarget).
+workspace_min_m: [[-0.55, -0.20, 0.0], [-0.55, -0.20, 0.0]]
+workspace_max_m: [[0.55, 0.80, 0.70], [0.55, 0.80, 0.70]]
+min_height_m: 0.02           # both TCPs at least 2 cm above the table (the z lower bound of both boxes)
+overstretch_fraction: 0.97   # gripper-to-gripper distance <= 0.97 * fiber length (half-plane along the current chord)
+min_distance_m: 0.10         # ... and >= 0.10 m: the two tools keep clear of each other
+cone_half_angle_rad: 0.8     # each tool axis within 46 deg of its start direction (linearised)
+base_keepout_radius_m: 0.30  # both TCPs >= 0.30 m (horizontally) from both base axes, as the planar cell's 0.30 m
+arm_separation_m: 0.02       # each TCP >= 2 cm on its own side of the mid-plane between the bases
+cost_scale: 100.0
+osqp:
+  check_termination: 5
+  eps_abs: 1.0e-5
+  eps_rel: 1.0e-5
+  max_iter: 4000
+  time_limit_s: 0.02
+  rho: 0.1
+  adaptive_rho: true
+  adaptive_rho_interval: 25

@@ -81,7 +81,10 @@ class DualQPParams(PackedParams):
 
 
 def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    n = math.sqrt(float(v @ v)) if np.isfinite(v).all() else float("nan")
+    """v / |v|; ``fallback`` for a (near) zero v; NaN for a non-finite v (then the input check rejects the tick)."""
+    if not np.isfinite(v).all():
+        return np.full(3, np.nan)
+    n = math.sqrt(float(v @ v))
     return v / n if n > 1e-9 else fallback
 
 

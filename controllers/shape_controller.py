@@ -17,7 +17,7 @@ import numpy as np
 from coiler.core.types import ControlDecision, ControlTarget, Observation
 from controllers.config import MPCConfig
 from controllers.jacobian_sources import JacobianSource
-from controllers.mpc import LinearizedMPC
+from controllers.mpc import LinearizedMPC, MPCSolution
 
 
 class MpcShapeController:
@@ -51,9 +51,17 @@ class MpcShapeController:
         self.source.reset()
         self.target = target
 
+    def _plan(self, obs: Observation, keypoints: np.ndarray, f0: np.ndarray, J: np.ndarray, u_prev: np.ndarray) -> MPCSolution:
+        """The MPC's plan from the local model (f0, J) linearised at u_prev."""
+        tgt = self.target
+        return self.mpc.solve(keypoints, tgt.target_m, f0, J, u_prev, u_prev, tgt.weights,
+                              gripper_m=obs.gripper_position_m[: self.d], clip_m=tgt.clip_m,
+                              gripper_yaw_rad=obs.gripper_yaw_rad, keepout_center_m=tgt.keepout_center_m,
+                              keepout_radius_m=self.mpc_config.base_keepout_radius_m)
+
     def step(self, obs: Observation) -> ControlDecision:
         assert self.mpc is not None and self.target is not None, "reset() before step()"
-        mpc, tgt = self.mpc, self.target
+        mpc = self.mpc
         u_prev = np.asarray(obs.previous_twist, float)
         try:
             probe = self.source.probe(obs)
@@ -70,10 +78,7 @@ class MpcShapeController:
         t1 = time.perf_counter()
         if not (np.all(np.isfinite(f0)) and np.all(np.isfinite(J))):
             return ControlDecision(mpc.safe_twist(u_prev), "model_nan", {"predict_ms": (t1 - t0) * 1e3})
-        sol = mpc.solve(keypoints, tgt.target_m, f0, J, u_prev, u_prev, tgt.weights,
-                        gripper_m=obs.gripper_position_m[: self.d], clip_m=tgt.clip_m,
-                        gripper_yaw_rad=obs.gripper_yaw_rad, keepout_center_m=tgt.keepout_center_m,
-                        keepout_radius_m=self.mpc_config.base_keepout_radius_m)
+        sol = self._plan(obs, keypoints, f0, J, u_prev)
         out = {"predict_ms": info.get("predict_ms", (t1 - t0) * 1e3), "plan_ms": sol.solve_time_s * 1e3,
                "mpc_status": sol.status.value, "iterations": sol.iterations, "cost": sol.cost}
         return ControlDecision(sol.twist, "ok" if sol.ok else f"mpc_{sol.status.value}", out)

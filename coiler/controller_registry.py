@@ -3,6 +3,9 @@
 Every method of the paper's tables is the same MPC (`controllers.shape_controller.MpcShapeController`) with a different
 model source; each entry's factory builds it from a `ControllerContext` (the task, n_u, the MPC config, settings files).
 
+The two-arm cell (a task with ``n_u = 12``, `coiler.core.types.DUAL_N_U`): an entry's ``dual`` factory builds its
+two-arm version (`controllers.dual_shape_controller.DualShapeController`); a name without one is a one-line error.
+
 A name of the form ``package.module:Attr`` is imported instead of looked up: ``Attr`` is a factory — any callable taking a
 `ControllerContext` and returning a `coiler.core.interfaces.Controller` (or a `BuiltController`); a class whose
 ``__init__(self, ctx)`` takes the context qualifies. So a user's own controller plugs in without editing this table.
@@ -22,9 +25,9 @@ import numpy as np
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError, DataError, UnknownNameError
 from coiler.core.interfaces import Controller
-from coiler.core.types import n_controls, twist_layout
+from coiler.core.types import DUAL_N_U, DUAL_TWIST, n_controls, twist_layout
 from coiler.tasks import Task
-from controllers.config import MPCConfig
+from controllers.config import DualMPCConfig, MPCConfig
 
 
 @dataclass(frozen=True)
@@ -35,11 +38,13 @@ class ControllerContext:
     mpc: the MPC config (configs/controllers/mpc.yaml, already adjusted for lockstep/realtime); model_path: a model file
     chosen by the user (None: the one of ``models_dir`` that fits the task, see `coiler.predictor.manifest.select`);
     configs: the config folder; models_dir: a models folder with its own manifest.json (None: the shipped coiler/models).
+    A two-arm task (``n_u = 12``) may pass the planar `MPCConfig` (then configs/controllers/mpc_dual.yaml is used, with its
+    OSQP time limit) or a `DualMPCConfig`.
     """
 
     task: Task
     n_u: int
-    mpc: MPCConfig
+    mpc: MPCConfig | DualMPCConfig
     model_path: Path | None = None
     configs: Path = field(default_factory=config_root)
     models_dir: Path | None = None
@@ -53,15 +58,35 @@ class ControllerContext:
         """The validated settings file ``configs/controllers/<name>.yaml`` as ``model``."""
         return load(model, self.configs / "controllers" / f"{name}.yaml")
 
+    @property
+    def dual(self) -> bool:
+        """True for the two-arm cell (12 controls: both arms' spatial twists)."""
+        return self.n_u == DUAL_N_U
+
     def per_input(self, values: list[float], name: str, field_name: str) -> np.ndarray:
-        """A per-twist-component list from ``configs/controllers/<name>.yaml`` as (n_u,): one value for all, or n_u."""
+        """A per-twist-component list from ``configs/controllers/<name>.yaml`` as (n_u,): one value for all, or n_u
+        (two-arm cell: also 6, one per spatial twist component, used for both arms)."""
         if len(values) == 1:
             return np.full(self.n_u, float(values[0]))
+        if self.dual and len(values) == DUAL_N_U // 2:
+            return np.tile(np.asarray(values, float), 2)
         if len(values) != self.n_u:
-            comps = ", ".join(twist_layout(self.task.config.dimension))
-            raise ConfigError(f"{self.configs / 'controllers' / (name + '.yaml')}: field '{field_name}': expected 1 or "
+            comps = ", ".join(DUAL_TWIST if self.dual else twist_layout(self.task.config.dimension))
+            also = f", {DUAL_N_U // 2} (used for both arms)" if self.dual else ""
+            raise ConfigError(f"{self.configs / 'controllers' / (name + '.yaml')}: field '{field_name}': expected 1{also} or "
                               f"{self.n_u} values (one per twist component {comps}), got {len(values)}")
         return np.asarray(values, float)
+
+    def dual_mpc(self) -> DualMPCConfig:
+        """The two-arm MPC config: ``mpc`` if it is one, else configs/controllers/mpc_dual.yaml with ``mpc``'s OSQP time
+        limit (the loop's lockstep / realtime choice) — its step must equal ``mpc``'s (the loop period)."""
+        if isinstance(self.mpc, DualMPCConfig):
+            return self.mpc
+        path = self.configs / "controllers" / "mpc_dual.yaml"
+        cfg = load(DualMPCConfig, path)
+        if cfg.dt_s != self.mpc.dt_s:
+            raise ConfigError(f"{path}: field 'dt_s': {cfg.dt_s} s, expected the loop period {self.mpc.dt_s} s (mpc.yaml)")
+        return cfg.model_copy(update={"osqp": cfg.osqp.model_copy(update={"time_limit_s": self.mpc.osqp.time_limit_s})})
 
 
 @dataclass(frozen=True)
@@ -113,11 +138,13 @@ def _shipped_fkm(task: Task, models_dir: Path | None = None) -> Path:
 @dataclass(frozen=True)
 class ControllerEntry:
     """description: one line for --help and tables; build: the factory; model_file: the model it loads for a task from a
-    models folder (``(task, models_dir)``; None: a model-free controller)."""
+    models folder (``(task, models_dir)``; None: a model-free controller); dual: the factory of its two-arm version
+    (None: planar only)."""
 
     description: str
     build: Factory
     model_file: Callable[[Task, Path | None], Path] | None = None
+    dual: Factory | None = None
 
 
 def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float = 0.05) -> None:
@@ -232,16 +259,46 @@ def _pure_physical(ctx: ControllerContext) -> BuiltController:
     return BuiltController(_mpc_controller(ctx, PredictorSource(PhysicalRodPredictor(ctx.task.fiber, ctx.mpc.dt_s))))
 
 
+def _dual_controller(ctx: ControllerContext, source) -> Controller:
+    from controllers.dual_shape_controller import DualShapeController
+
+    return DualShapeController(source, ctx.dual_mpc(), ctx.task.fiber.n_markers)
+
+
+def _online_learning_dual(ctx: ControllerContext) -> BuiltController:
+    from controllers.config import OnlineLearningConfig
+    from controllers.jacobian_sources import OnlineJacobianSource
+
+    name = "online_learning_dual"
+    cfg = ctx.settings(OnlineLearningConfig, name)
+    probe = ctx.per_input(cfg.probe_twist, name, "probe_twist")
+    source = OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain)
+    return BuiltController(_dual_controller(ctx, source))
+
+
+def _pure_physical_dual(ctx: ControllerContext) -> BuiltController:
+    from controllers.jacobian_sources import PosedPredictorSource
+
+    try:
+        from controllers.rod3d import Rod3DPredictor
+    except ImportError:
+        raise ConfigError("controller 'pure_physical' for the two-arm cell needs the 3D rod predictor controllers/rod3d.py, "
+                          "which this installation lacks") from None
+    predictor = Rod3DPredictor(ctx.task.fiber, dt_s=ctx.mpc.dt_s)
+    return BuiltController(_dual_controller(ctx, PosedPredictorSource(predictor)))
+
+
 CONTROLLERS: dict[str, ControllerEntry] = {
     "pignn": ControllerEntry("Ours: PIGNN predictor + MPC", _predictor_mpc("pignn"), _shipped_model("pignn")),
     "no_physics": ControllerEntry("Ours (w/o physical): the same network trained without the physics loss + MPC",
                                   _predictor_mpc("no_physics"), _shipped_model("no_physics")),
     "gnn_online_residual": ControllerEntry("GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
                                            _residual, _shipped_model("no_physics")),
-    "online_learning": ControllerEntry("Online learning: probed + Broyden-updated quasi-static Jacobian + MPC", _online_learning),
+    "online_learning": ControllerEntry("Online learning: probed + Broyden-updated quasi-static Jacobian + MPC", _online_learning,
+                                       dual=_online_learning_dual),
     "fkm": ControllerEntry("FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online", _fkm, _shipped_fkm),
     "pure_physical": ControllerEntry("Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
-                                     _pure_physical),
+                                     _pure_physical, dual=_pure_physical_dual),
 }
 
 
@@ -263,10 +320,24 @@ def _import_from_cwd(module_name: str):
             sys.path.remove(cwd)
 
 
-def resolve(name: str) -> Factory:
-    """The factory for a registered name or a ``package.module:Attr`` import path; else a one-line `UnknownNameError`."""
+def dual_names() -> list[str]:
+    """The registered controllers that have a two-arm version."""
+    return [n for n, e in CONTROLLERS.items() if e.dual is not None]
+
+
+def resolve(name: str, ctx: ControllerContext | None = None) -> Factory:
+    """The factory for a registered name or a ``package.module:Attr`` import path; else a one-line `UnknownNameError`.
+
+    With ``ctx`` of a two-arm task (``ctx.dual``) a registered name gives its two-arm factory, or a one-line
+    `ConfigError` if it is planar only. A plug-in factory is given the context as it is.
+    """
     entry = CONTROLLERS.get(name)
     if entry is not None:
+        if ctx is not None and ctx.dual:
+            if entry.dual is None:
+                raise ConfigError(f"controller '{name}' is planar only: task '{ctx.task.name}' runs in the two-arm cell "
+                                  f"(n_u = {DUAL_N_U}), for which the controllers are: {', '.join(dual_names())}")
+            return entry.dual
         return entry.build
     if ":" not in name:
         raise UnknownNameError(f"unknown controller '{name}': expected one of {names_help()}")
@@ -294,7 +365,7 @@ def model_file(name: str, task: Task, model_path: Path | None = None, models_dir
 
 def build(name: str, ctx: ControllerContext) -> BuiltController:
     """Build the named controller; what the factory returns must satisfy the `Controller` Protocol (one-line error if not)."""
-    made = resolve(name)(ctx)
+    made = resolve(name, ctx)(ctx)
     built = made if isinstance(made, BuiltController) else BuiltController(made, {"factory": name} if name not in CONTROLLERS else {})
     if not isinstance(built.controller, Controller):
         raise ConfigError(f"controller '{name}': built a {type(built.controller).__name__}, which is not a Controller "

@@ -3,7 +3,8 @@
 The MPC is the same for every method of the paper's tables; what differs is the model it is given:
 
 - `PredictorSource` — a learned predictor (the PIGNN, or the same network trained without the physics loss) linearised at the
-  current history and the previous twist through its prediction-and-Jacobian method ("Ours", "Ours (w/o physical)").
+  current history and the previous twist through its prediction-and-Jacobian method ("Ours", "Ours (w/o physical)");
+  `PosedPredictorSource` also hands it both gripper poses (the two-arm cell's 3D rod, "Pure physical").
 - `OnlineJacobianSource` — no offline model: a quasi-static Jacobian (f0 = 0) first *probed* by moving the gripper along each
   control direction in turn, then refined every tick by a Broyden rank-one update from the observed keypoint velocities
   ("Online learning", after Navarro-Alarcon et al.).
@@ -62,6 +63,18 @@ class PredictorSource:
         t0 = time.perf_counter()
         f0, jac = self.predictor.jacobian(obs.history_m, u_ref)
         return np.asarray(f0, float).reshape(-1), np.asarray(jac, float), {"predict_ms": (time.perf_counter() - t0) * 1e3}
+
+
+class PosedPredictorSource(PredictorSource):
+    """A predictor that also needs both gripper poses each tick (the two-arm cell's 3D rod: ``set_grippers(poses)``,
+    and ``reset()`` at a trial's start); the poses come from `coiler.core.types.DualObservation.grippers`."""
+
+    def reset(self) -> None:
+        self.predictor.reset()
+
+    def linearize(self, obs: Observation, u_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+        self.predictor.set_grippers(obs.grippers)
+        return super().linearize(obs, u_ref)
 
 
 class BroydenJacobian:

@@ -7,7 +7,7 @@ import pytest
 from test_dual_mpc import BASES, GRIP, WIDE, hanging
 
 from coiler.core.interfaces import Controller
-from coiler.core.types import DualControlTarget, DualObservation, Keypoints, Pose, SensorStatus
+from coiler.core.types import DualControlTarget, DualObservation, JointState, Keypoints, MotionStatus, Pose, SensorStatus
 from controllers.config import DualMPCConfig
 from controllers.dual_shape_controller import DualShapeController, tool_axis
 from controllers.jacobian_sources import ConstantJacobianSource, OnlineJacobianSource
@@ -131,3 +131,52 @@ def test_wrong_targets_are_errors_and_the_tool_axis_of_a_pose():
     np.testing.assert_allclose(tool_axis(Pose(np.zeros(3), DOWN_Q)), [0.0, 0.0, -1.0])
     c, s = np.cos(0.3), np.sin(0.3)  # 0.6 rad about y: z → (sin 0.6, 0, cos 0.6)
     np.testing.assert_allclose(tool_axis(Pose(np.zeros(3), np.array([0.0, s, 0.0, c]))), [np.sin(0.6), 0.0, np.cos(0.6)], atol=1e-15)
+
+
+def test_closed_loop_with_both_arms_and_kinematics_reaches_a_reachable_target():
+    """DualShapeController → DualTwistMotion (500 Hz, both arms) → each UR5's forward kinematics → a string-like fiber
+    (keypoints on a fixed sag below the TCP-to-TCP segment). Checks the whole two-arm chain and its frames without the
+    simulator: the 12-D control planned in the table frame moves both real TCPs so the keypoints reach a target made by
+    the same plant; the tools stay within their cone; the shipped two-arm MPC config (no wall cap)."""
+    from controllers.config import load_dual_mpc_config
+    from controllers.dual_motion import DualTwistMotion
+    from sim_rig.dual_config import load_dual_robot_config
+
+    arms = load_dual_robot_config().arms
+    motion = DualTwistMotion(arms)
+    states = [JointState(np.asarray(a.home_rad, float), np.zeros(6), 0.0) for a in arms]
+    motion.reset(states)
+    s = np.linspace(0, 1, N)
+    sag = np.c_[np.zeros(N), np.zeros(N), -0.1 * 4 * s * (1 - s)]
+
+    def layout(p):
+        return (1 - s)[:, None] * p[0] + s[:, None] * p[1] + sag
+
+    J = np.zeros((3 * N, NU))
+    for i in range(N):
+        J[3 * i : 3 * i + 3, 0:3] = (1 - s[i]) * np.eye(3)
+        J[3 * i : 3 * i + 3, 6:9] = s[i] * np.eye(3)
+    start = motion.tcp_poses(states)
+    p_start = np.array([p.position_m for p in start])
+    goal = np.array([[-0.20, 0.40, 0.30], [0.20, 0.22, 0.38]])
+    cfg = load_dual_mpc_config(realtime=False)
+    ctrl = DualShapeController(ConstantJacobianSource(J), cfg, N)
+    ctrl.reset(DualControlTarget(layout(goal), np.ones(N), 0.6, start, BASES.copy()))
+    u = np.zeros(NU)
+    steps = round(arms[0].servo_hz * cfg.dt_s)
+    X_prev = layout(p_start)
+    errors, worst_tilt = [], 0.0
+    for _ in range(80):
+        q = motion.commanded_positions()
+        poses = motion.tcp_poses([JointState(qa, np.zeros(6), 0.0) for qa in q])
+        X = layout(np.array([p.position_m for p in poses]))
+        errors.append(np.linalg.norm(X - layout(goal), axis=1).mean())
+        dec = ctrl.step(DualObservation(Keypoints(X, np.ones(N), SensorStatus.OK, 0.0), np.stack([X_prev, X]), poses, u, 0.0))
+        assert dec.status == "ok", dec.status
+        u, X_prev = dec.twist, X
+        for _ in range(steps):
+            motion.step(u)
+            assert motion.status in (MotionStatus.OK, MotionStatus.LIMITED)
+        worst_tilt = max(worst_tilt, *(np.arccos(np.clip(-tool_axis(p)[2], -1, 1)) for p in poses))
+    assert errors[0] > 0.05 and errors[-1] < 1e-3
+    assert worst_tilt < 0.05  # nothing asks the tools to turn: they stay down

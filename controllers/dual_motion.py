@@ -123,12 +123,10 @@ class DualTwistMotion:
             uv = np.asarray(u, dtype=float).reshape(-1)
         except (TypeError, ValueError):
             uv = None
-        if uv is None or uv.shape != (DUAL_N_U,) or not np.all(np.isfinite(uv)):
-            twists = (_BAD,) * len(self.arms)  # both decelerate, status ERROR
-        else:
-            twists = (uv[:6], uv[6:])
+        valid = uv is not None and uv.shape == (DUAL_N_U,) and bool(np.all(np.isfinite(uv)))
+        twists = (uv[:6], uv[6:]) if valid else (_BAD,) * len(self.arms)  # invalid: both decelerate, status ERROR
         cmds = tuple(m.step(t) for m, t in zip(self.arms, twists))
-        if uv is not None and twists[0] is not _BAD and any(m.status is MotionStatus.ERROR for m in self.arms):
+        if valid and any(m.status is MotionStatus.ERROR for m in self.arms):
             self.stop()  # one arm's generator failed on a valid twist: both brake from the next cycle on
         self._update_status()
         return cmds

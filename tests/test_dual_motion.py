@@ -129,3 +129,25 @@ def test_quaternion_of_half_turns_and_worst_status():
         assert np.isclose(np.linalg.norm(q), 1.0) and q[3] >= 0
     assert worst_status([MotionStatus.OK, MotionStatus.LIMITED]) is MotionStatus.LIMITED
     assert worst_status([MotionStatus.ERROR, MotionStatus.STOPPED]) is MotionStatus.ERROR
+
+
+def test_an_internal_error_of_one_arm_stops_both(arms, monkeypatch):
+    motion = DualTwistMotion(arms)
+    motion.reset(_states(arms))
+    u = np.r_[0.03, 0.0, 0.0, 0.0, 0.0, 0.0, -0.03, 0.0, 0.0, 0.0, 0.0, 0.0]
+    _run(motion, u, 200)
+    arm1 = motion.arms[1]
+    real_step = arm1.step
+
+    def failing_step(twist):  # the generator's own failure on a valid twist (e.g. a Ruckig error)
+        cmd = real_step(twist)
+        arm1.status = MotionStatus.ERROR
+        return cmd
+
+    monkeypatch.setattr(arm1, "step", failing_step)
+    motion.step(u)
+    assert motion.status is MotionStatus.ERROR and motion.stopped
+    monkeypatch.setattr(arm1, "step", real_step)
+    _run(motion, u, 300)
+    assert motion.statuses == (MotionStatus.STOPPED, MotionStatus.STOPPED)
+    assert np.abs(motion.commanded_velocities()).max() < 1e-9

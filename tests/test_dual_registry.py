@@ -2,6 +2,7 @@
 from configs/controllers/*_dual.yaml), a planar-only controller is a one-line error, the planar entries are unchanged."""
 
 import shutil
+import sys
 
 import numpy as np
 import pytest
@@ -90,19 +91,27 @@ def test_a_planar_only_controller_for_a_two_arm_task_is_a_one_line_error(dual_ta
     assert msg.endswith("online_learning, pure_physical")
 
 
-def test_pure_physical_builds_with_the_3d_rod_or_says_what_is_missing(dual_task):
-    try:
-        import controllers.rod3d  # noqa: F401
-    except ImportError:
-        with pytest.raises(ConfigError, match=r"needs the 3D rod predictor controllers/rod3d.py") as info:
-            reg.build("pure_physical", _ctx(dual_task))
-        assert "\n" not in str(info.value)
-        return
+def test_pure_physical_plans_with_the_3d_rod_towards_a_shifted_target(dual_task):
+    """The rod3d predictor behind the two-arm MPC: a target 2 cm further along +y (the whole fiber shifted) makes both
+    grippers move along +y first, and nothing else much."""
     ctrl = reg.build("pure_physical", _ctx(dual_task)).controller
-    assert isinstance(ctrl, DualShapeController)
-    ctrl.reset(_target(dual_task))
+    assert isinstance(ctrl, DualShapeController) and type(ctrl.source.predictor).__name__ == "Rod3DPredictor"
+    target = _target(dual_task)
+    shifted = DualControlTarget(target.target_m + np.array([0.0, 0.02, 0.0]), target.weights, target.fiber_length_m,
+                                target.start_grippers, target.base_positions_m)
+    ctrl.reset(shifted)
     dec = ctrl.step(_obs(dual_task, ctrl.history_len))
-    assert dec.twist.shape == (DUAL_N_U,) and np.all(np.isfinite(dec.twist)) and dec.status == "ok"
+    assert dec.status == "ok" and dec.twist.shape == (DUAL_N_U,)
+    v = dec.twist.reshape(2, 6)
+    assert np.all(v[:, 1] > 0.01)  # vy of both arms towards the target (the rate bound allows 0.04 m/s)
+    assert np.all(np.abs(v[:, [0, 2]]) < 0.5 * v[:, [1]])
+
+
+def test_pure_physical_without_the_3d_rod_is_a_one_line_error(dual_task, monkeypatch):
+    monkeypatch.setitem(sys.modules, "controllers.rod3d", None)  # as if controllers/rod3d.py were absent
+    with pytest.raises(ConfigError, match=r"needs the 3D rod predictor controllers/rod3d.py") as info:
+        reg.build("pure_physical", _ctx(dual_task))
+    assert "\n" not in str(info.value)
 
 
 def test_planar_tasks_still_get_the_planar_controllers():

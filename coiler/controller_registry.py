@@ -227,15 +227,18 @@ def _residual(ctx: ControllerContext) -> BuiltController:
     return BuiltController(_mpc_controller(ctx, source), info)
 
 
-def _online_learning(ctx: ControllerContext) -> BuiltController:
+def _online_source(ctx: ControllerContext, name: str):
+    """The probe-then-Broyden model source with the settings of ``configs/controllers/<name>.yaml``."""
     from controllers.config import OnlineLearningConfig
     from controllers.jacobian_sources import OnlineJacobianSource
 
-    name = "online_learning"
     cfg = ctx.settings(OnlineLearningConfig, name)
     probe = ctx.per_input(cfg.probe_twist, name, "probe_twist")
-    source = OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain)
-    return BuiltController(_mpc_controller(ctx, source))
+    return OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain)
+
+
+def _online_learning(ctx: ControllerContext) -> BuiltController:
+    return BuiltController(_mpc_controller(ctx, _online_source(ctx, "online_learning")))
 
 
 def _fkm(ctx: ControllerContext) -> BuiltController:
@@ -266,14 +269,7 @@ def _dual_controller(ctx: ControllerContext, source) -> Controller:
 
 
 def _online_learning_dual(ctx: ControllerContext) -> BuiltController:
-    from controllers.config import OnlineLearningConfig
-    from controllers.jacobian_sources import OnlineJacobianSource
-
-    name = "online_learning_dual"
-    cfg = ctx.settings(OnlineLearningConfig, name)
-    probe = ctx.per_input(cfg.probe_twist, name, "probe_twist")
-    source = OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain)
-    return BuiltController(_dual_controller(ctx, source))
+    return BuiltController(_dual_controller(ctx, _online_source(ctx, "online_learning_dual")))
 
 
 def _pure_physical_dual(ctx: ControllerContext) -> BuiltController:

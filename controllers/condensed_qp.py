@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -66,6 +66,10 @@ class MPCSolution:
     def ok(self) -> bool:
         """True if the twist comes from a (possibly inaccurate) solve rather than the safe fallback."""
         return self.status in (MPCStatus.SOLVED, MPCStatus.SOLVED_INACCURATE)
+
+
+class InvalidInput(ValueError):
+    """A solve input the MPC rejects; its message is the safe fallback's."""
 
 
 class PackedParams:
@@ -258,6 +262,29 @@ class CondensedMPC:
             twist=u, status=status, cost=float("nan"), iterations=iterations, solve_time_s=time.perf_counter() - t0,
             predicted_states=nan_states, controls=np.tile(u, (self.H, 1)), message=message,
         )  # fmt: skip
+
+    def _model_inputs(self, keypoints: Any, target: Any, f0: Any, J: Any, u_ref: Any, u_prev: Any, keypoint_weights: Any,
+                      extra: Callable[[np.ndarray], tuple]) -> tuple[tuple[np.ndarray, ...], tuple]:
+        """(X0, X*, f0, J, u_ref, u_prev, w) as float arrays of the QP's sizes, u_prev clipped to the twist bounds (keeps the
+        rate constraint of u(0) feasible; NaN stays NaN), and ``extra(X0)``: the subclass's own inputs parsed. A wrong
+        shape (TypeError / ValueError in the parsing) or a negative weight raises `InvalidInput`."""
+        N, n_u, n_x = self.N, self.n_u, self.n_x
+        try:
+            X0 = np.asarray(keypoints, dtype=float).reshape(n_x)
+            Xs = np.asarray(target, dtype=float).reshape(n_x)
+            f = np.asarray(f0, dtype=float).reshape(n_x)
+            Jm = np.asarray(J, dtype=float)
+            if Jm.shape != (n_x, n_u):
+                raise ValueError(f"J has shape {Jm.shape}, expected {(n_x, n_u)}")
+            ur = np.asarray(u_ref, dtype=float).reshape(n_u)
+            up = np.asarray(u_prev, dtype=float).reshape(n_u)
+            w = np.full(N, self.config.keypoint_weight) if keypoint_weights is None else np.asarray(keypoint_weights, dtype=float).reshape(N)
+            more = extra(X0)
+        except (TypeError, ValueError) as err:
+            raise InvalidInput(f"bad input shape: {err}") from None
+        if (w < 0).any():
+            raise InvalidInput("negative keypoint weight")
+        return (X0, Xs, f, Jm, ur, np.minimum(np.maximum(up, -self.u_max), self.u_max), w), more
 
     def _pack(self, numbers: PackedParams) -> bool:
         """Write the tick's numbers into the parameter buffer; False if any is not finite."""

@@ -32,18 +32,7 @@ import casadi as ca
 import numpy as np
 
 from coiler.core.errors import ConfigError
-from controllers.condensed_qp import (
-    RELAX_MARGIN_M,
-    RELAX_MARGIN_RAD,
-    CondensedMPC,
-    MPCSolution,
-    MPCStatus,
-    PackedParams,
-    broadcast,
-    highest_rate,
-    lowest_rate,
-    reachable,
-)
+from controllers import condensed_qp as qp
 from controllers.config import DualMPCConfig
 
 N_ARMS = 2
@@ -53,7 +42,7 @@ _PAIRS = ((0, 0), (0, 1), (1, 0), (1, 1))  # (arm, base) of the keep-out rows
 
 
 @dataclass(frozen=True)
-class DualQPParams(PackedParams):
+class DualQPParams(qp.PackedParams):
     """The per-tick numbers of the two-arm QP (same role as `controllers.mpc.QPParams`); positions table frame (m)."""
 
     keypoints: Any  # X0 (n_x,)
@@ -88,7 +77,7 @@ def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     return v / n if n > 1e-9 else fallback
 
 
-class DualArmMPC(CondensedMPC):
+class DualArmMPC(qp.CondensedMPC):
     """The QP of the module docstring for N keypoints (3D) and the 12 controls; `solve` per tick, never raises.
 
     workspace_min_m / workspace_max_m: (2, 3) per-arm TCP boxes (None: the config's). Construction raises `ConfigError`
@@ -142,12 +131,12 @@ class DualArmMPC(CondensedMPC):
         cgrad = [sym.cone_grad[:, a] for a in range(N_ARMS)]
 
         # Rows g(z) per step k (affine in z) and the symbolic relaxed bounds next to them.
-        reach_p = [reachable(p0[a], up[lin[a]], self.u_max[lin[a]], self.du_max[lin[a]], H, dt) for a in range(N_ARMS)]
-        reach_w = [reachable(ca.SX.zeros(3), up[ang[a]], self.u_max[ang[a]], self.du_max[ang[a]], H, dt) for a in range(N_ARMS)]
+        reach_p = [qp.reachable(p0[a], up[lin[a]], self.u_max[lin[a]], self.du_max[lin[a]], H, dt) for a in range(N_ARMS)]
+        reach_w = [qp.reachable(ca.SX.zeros(3), up[ang[a]], self.u_max[ang[a]], self.du_max[ang[a]], H, dt) for a in range(N_ARMS)]
         dist_lo_best = dist_hi_best = ca.dot(n, p0[1] - p0[0])
         cone_best = [ca.SX(0.0), ca.SX(0.0)]
         ko_best = [ca.dot(kdir[i], p0[a] - base[b]) for i, (a, b) in enumerate(_PAIRS)]
-        sep_best = [ca.dot(e, p0[0] - c), ca.dot(e, p0[1] - c)]  # arm 0: smallest reachable, arm 1: largest
+        sep_best = [ca.dot(e, p0[0] - c), ca.dot(e, p0[1] - c)]  # arm 0: smallest qp.reachable, arm 1: largest
         p = list(p0)
         th = [ca.SX.zeros(3), ca.SX.zeros(3)]
         g, lbg, ubg, relaxed = [], [], [], []
@@ -171,45 +160,34 @@ class DualArmMPC(CondensedMPC):
                 th[a] = th[a] + dt * U[ang[a], k]
                 v_lo, v_hi, p_lo, p_hi = rp[a]
                 for i in range(3):
-                    row(p[a][i], ca.fmin(self.ws_lo[a, i], p_hi[i] - RELAX_MARGIN_M), ca.fmax(self.ws_hi[a, i], p_lo[i] + RELAX_MARGIN_M),
+                    row(p[a][i], ca.fmin(self.ws_lo[a, i], p_hi[i] - qp.RELAX_MARGIN_M), ca.fmax(self.ws_hi[a, i], p_lo[i] + qp.RELAX_MARGIN_M),
                         self.ws_lo[a, i], self.ws_hi[a, i])
-                # cone: the largest reachable (z_a0 × s_a)ᵀθ relaxes the lower bound cos α − s_aᵀz_a0
-                cone_best[a] = cone_best[a] + dt * highest_rate(cgrad[a], rw[a][0], rw[a][1])
+                # cone: the largest qp.reachable (z_a0 × s_a)ᵀθ relaxes the lower bound cos α − s_aᵀz_a0
+                cone_best[a] = cone_best[a] + dt * qp.highest_rate(cgrad[a], rw[a][0], rw[a][1])
                 cone_lo = cos_a - sym.cone_dot[a]
-                row(ca.dot(cgrad[a], th[a]), ca.fmin(cone_lo, cone_best[a] - RELAX_MARGIN_RAD), ca.inf)
-                relaxed.append(cone_best[a] - RELAX_MARGIN_RAD < cone_lo)
+                row(ca.dot(cgrad[a], th[a]), ca.fmin(cone_lo, cone_best[a] - qp.RELAX_MARGIN_RAD), ca.inf)
+                relaxed.append(cone_best[a] - qp.RELAX_MARGIN_RAD < cone_lo)
             # distance along the chord: rate of p_1 − p_0 per axis within [v1_lo − v0_hi, v1_hi − v0_lo]
             dv_lo, dv_hi = rp[1][0] - rp[0][1], rp[1][1] - rp[0][0]
-            dist_lo_best = dist_lo_best + dt * lowest_rate(n, dv_lo, dv_hi)
-            dist_hi_best = dist_hi_best + dt * highest_rate(n, dv_lo, dv_hi)
-            row(ca.dot(n, p[1] - p[0]), ca.fmin(d_min, dist_hi_best - RELAX_MARGIN_M), ca.fmax(r_max, dist_lo_best + RELAX_MARGIN_M),
+            dist_lo_best = dist_lo_best + dt * qp.lowest_rate(n, dv_lo, dv_hi)
+            dist_hi_best = dist_hi_best + dt * qp.highest_rate(n, dv_lo, dv_hi)
+            row(ca.dot(n, p[1] - p[0]), ca.fmin(d_min, dist_hi_best - qp.RELAX_MARGIN_M), ca.fmax(r_max, dist_lo_best + qp.RELAX_MARGIN_M),
                 d_min, r_max)
             for i, (a, b) in enumerate(_PAIRS):
-                ko_best[i] = ko_best[i] + dt * highest_rate(kdir[i], rp[a][0], rp[a][1])
-                row(ca.dot(kdir[i], p[a] - base[b]), ca.fmin(r_keep, ko_best[i] - RELAX_MARGIN_M), ca.inf, r_keep)
-            sep_best[0] = sep_best[0] + dt * lowest_rate(e, rp[0][0], rp[0][1])
-            sep_best[1] = sep_best[1] + dt * highest_rate(e, rp[1][0], rp[1][1])
-            row(ca.dot(e, p[0] - c), -ca.inf, ca.fmax(-sep, sep_best[0] + RELAX_MARGIN_M), None, -sep)
-            row(ca.dot(e, p[1] - c), ca.fmin(sep, sep_best[1] - RELAX_MARGIN_M), ca.inf, sep)
+                ko_best[i] = ko_best[i] + dt * qp.highest_rate(kdir[i], rp[a][0], rp[a][1])
+                row(ca.dot(kdir[i], p[a] - base[b]), ca.fmin(r_keep, ko_best[i] - qp.RELAX_MARGIN_M), ca.inf, r_keep)
+            sep_best[0] = sep_best[0] + dt * qp.lowest_rate(e, rp[0][0], rp[0][1])
+            sep_best[1] = sep_best[1] + dt * qp.highest_rate(e, rp[1][0], rp[1][1])
+            row(ca.dot(e, p[0] - c), -ca.inf, ca.fmax(-sep, sep_best[0] + qp.RELAX_MARGIN_M), None, -sep)
+            row(ca.dot(e, p[1] - c), ca.fmin(sep, sep_best[1] - qp.RELAX_MARGIN_M), ca.inf, sep)
         n_relaxed = ca.sum1(ca.vertcat(*relaxed))
         sizes = [int(np.prod(shapes[name])) for name in DualQPParams.names()]
         self._compile(sym, sizes, U, cost, ca.vertcat(*g), ca.vertcat(*lbg), ca.vertcat(*ubg), n_relaxed)
 
     # --- per tick ----------------------------------------------------------------------------------------------
-    def solve(
-        self,
-        keypoints: np.ndarray,
-        target: np.ndarray,
-        f0: np.ndarray,
-        J: np.ndarray,
-        u_ref: np.ndarray,
-        u_prev: np.ndarray,
-        grippers_m: np.ndarray,
-        tool_axes: np.ndarray,
-        start_axes: np.ndarray,
-        base_positions_m: np.ndarray,
-        keypoint_weights: np.ndarray | None = None,
-    ) -> MPCSolution:
+    def solve(self, keypoints: np.ndarray, target: np.ndarray, f0: np.ndarray, J: np.ndarray, u_ref: np.ndarray,
+              u_prev: np.ndarray, grippers_m: np.ndarray, tool_axes: np.ndarray, start_axes: np.ndarray,
+              base_positions_m: np.ndarray, keypoint_weights: np.ndarray | None = None) -> qp.MPCSolution:
         """Plan from the current keypoints; never raises.
 
         keypoints, target: (N, 3) m (or (3N,)), table frame, arm 0's gripper first; f0: (N, 3) or (3N,) m/s; J: (3N, 12);
@@ -219,26 +197,14 @@ class DualArmMPC(CondensedMPC):
         keypoint_weights: (N,) ≥ 0 (default: config.keypoint_weight each).
         """
         t0 = time.perf_counter()
-        N, n_x = self.N, self.n_x
+        def arms(_: np.ndarray) -> tuple[np.ndarray, ...]:
+            return tuple(np.asarray(v, dtype=float).reshape(N_ARMS, 3) for v in (grippers_m, tool_axes, start_axes, base_positions_m))
+
         try:
-            X0 = np.asarray(keypoints, dtype=float).reshape(n_x)
-            Xs = np.asarray(target, dtype=float).reshape(n_x)
-            f = np.asarray(f0, dtype=float).reshape(n_x)
-            Jm = np.asarray(J, dtype=float)
-            if Jm.shape != (n_x, N_U):
-                raise ValueError(f"J has shape {Jm.shape}, expected {(n_x, N_U)}")
-            ur = np.asarray(u_ref, dtype=float).reshape(N_U)
-            up = np.asarray(u_prev, dtype=float).reshape(N_U)
-            w = np.full(N, self.config.keypoint_weight) if keypoint_weights is None else np.asarray(keypoint_weights, dtype=float).reshape(N)
-            P0 = np.asarray(grippers_m, dtype=float).reshape(N_ARMS, 3)
-            Z = np.asarray(tool_axes, dtype=float).reshape(N_ARMS, 3)
-            Zs = np.asarray(start_axes, dtype=float).reshape(N_ARMS, 3)
-            B = np.asarray(base_positions_m, dtype=float).reshape(N_ARMS, 3)
-        except (TypeError, ValueError) as err:
-            return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, f"bad input shape: {err}")
-        if (w < 0).any():
-            return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "negative keypoint weight")
-        up = np.minimum(np.maximum(up, -self.u_max), self.u_max)  # keeps the rate constraint of u(0) feasible (NaN stays NaN)
+            (X0, Xs, f, Jm, ur, up, w), (P0, Z, Zs, B) = self._model_inputs(keypoints, target, f0, J, u_ref, u_prev,
+                                                                             keypoint_weights, arms)
+        except qp.InvalidInput as err:
+            return self._fallback(t0, qp.MPCStatus.INVALID_INPUT, u_prev, str(err))
         ex = np.eye(3)[0]
         Z = np.array([_unit(z, np.array([0.0, 0.0, -1.0])) for z in Z])
         Zs = np.array([_unit(z, np.array([0.0, 0.0, -1.0])) for z in Zs])
@@ -250,7 +216,7 @@ class DualArmMPC(CondensedMPC):
             bases=B.T, keepout_dirs=kdirs, sep_dir=_unit((B[1] - B[0]) * horiz, ex), sep_centre=0.5 * (B[0] + B[1]),
         )  # fmt: skip
         if not self._pack(numbers):
-            return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "non-finite input")
+            return self._fallback(t0, qp.MPCStatus.INVALID_INPUT, u_prev, "non-finite input")
         return self._run(t0, up, X0, f, ur, Jm)
 
 
@@ -258,4 +224,4 @@ def per_arm(values: list[float], name: str) -> np.ndarray:
     """A per-input list of the two-arm config as (12,): 1 value for all, 6 per twist component (both arms), or 12."""
     if len(values) == TWIST:
         return np.tile(np.asarray(values, dtype=float), N_ARMS)
-    return broadcast(values, N_U, name)
+    return qp.broadcast(values, N_U, name)

@@ -51,6 +51,7 @@ from controllers.condensed_qp import (
     RELAX_MARGIN_M,
     RELAX_MARGIN_RAD,
     CondensedMPC,
+    InvalidInput,
     MPCSolution,
     MPCStatus,
     PackedParams,
@@ -213,24 +214,16 @@ class LinearizedMPC(CondensedMPC):
         keepout_radius_m: a disk the gripper must stay out of (the robot base's singular region), else inactive.
         """
         t0 = time.perf_counter()
-        N, d, n_u, n_x = self.N, self.d, self.n_u, self.n_x
-        try:
-            X0 = np.asarray(keypoints, dtype=float).reshape(n_x)
-            Xs = np.asarray(target, dtype=float).reshape(n_x)
-            f = np.asarray(f0, dtype=float).reshape(n_x)
-            Jm = np.asarray(J, dtype=float)
-            if Jm.shape != (n_x, n_u):
-                raise ValueError(f"J has shape {Jm.shape}, expected {(n_x, n_u)}")
-            ur = np.asarray(u_ref, dtype=float).reshape(n_u)
-            up = np.asarray(u_prev, dtype=float).reshape(n_u)
-            w = np.full(N, self.config.keypoint_weight) if keypoint_weights is None else np.asarray(keypoint_weights, dtype=float).reshape(N)
+        N, d, n_u = self.N, self.d, self.n_u
+
+        def ends(X0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             p0 = X0.reshape(N, d)[-1] if gripper_m is None else np.asarray(gripper_m, dtype=float).reshape(d)
-            c = X0.reshape(N, d)[0] if clip_m is None else np.asarray(clip_m, dtype=float).reshape(d)
-        except (TypeError, ValueError) as err:
-            return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, f"bad input shape: {err}")
-        if (w < 0).any():
-            return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, "negative keypoint weight")
-        up = np.minimum(np.maximum(up, -self.u_max), self.u_max)  # keeps the rate constraint of u(0) feasible (NaN stays NaN)
+            return p0, X0.reshape(N, d)[0] if clip_m is None else np.asarray(clip_m, dtype=float).reshape(d)
+
+        try:
+            (X0, Xs, f, Jm, ur, up, w), (p0, c) = self._model_inputs(keypoints, target, f0, J, u_ref, u_prev, keypoint_weights, ends)
+        except InvalidInput as err:
+            return self._fallback(t0, MPCStatus.INVALID_INPUT, u_prev, str(err))
         radial = p0 - c
         dist = math.sqrt(float(radial @ radial)) if np.isfinite(radial).all() else float("nan")
         n = radial / dist if dist > 1e-9 else np.eye(d)[0]

@@ -136,7 +136,7 @@ class DualArmMPC(qp.CondensedMPC):
         dist_lo_best = dist_hi_best = ca.dot(n, p0[1] - p0[0])
         cone_best = [ca.SX(0.0), ca.SX(0.0)]
         ko_best = [ca.dot(kdir[i], p0[a] - base[b]) for i, (a, b) in enumerate(_PAIRS)]
-        sep_best = [ca.dot(e, p0[0] - c), ca.dot(e, p0[1] - c)]  # arm 0: smallest qp.reachable, arm 1: largest
+        sep_best = [ca.dot(e, p0[0] - c), ca.dot(e, p0[1] - c)]  # arm 0: smallest reachable, arm 1: largest
         p = list(p0)
         th = [ca.SX.zeros(3), ca.SX.zeros(3)]
         g, lbg, ubg, relaxed = [], [], [], []
@@ -162,7 +162,7 @@ class DualArmMPC(qp.CondensedMPC):
                 for i in range(3):
                     row(p[a][i], ca.fmin(self.ws_lo[a, i], p_hi[i] - qp.RELAX_MARGIN_M), ca.fmax(self.ws_hi[a, i], p_lo[i] + qp.RELAX_MARGIN_M),
                         self.ws_lo[a, i], self.ws_hi[a, i])
-                # cone: the largest qp.reachable (z_a0 × s_a)ᵀθ relaxes the lower bound cos α − s_aᵀz_a0
+                # cone: the largest reachable (z_a0 × s_a)ᵀθ relaxes the lower bound cos α − s_aᵀz_a0
                 cone_best[a] = cone_best[a] + dt * qp.highest_rate(cgrad[a], rw[a][0], rw[a][1])
                 cone_lo = cos_a - sym.cone_dot[a]
                 row(ca.dot(cgrad[a], th[a]), ca.fmin(cone_lo, cone_best[a] - qp.RELAX_MARGIN_RAD), ca.inf)
@@ -197,6 +197,7 @@ class DualArmMPC(qp.CondensedMPC):
         keypoint_weights: (N,) ≥ 0 (default: config.keypoint_weight each).
         """
         t0 = time.perf_counter()
+
         def arms(_: np.ndarray) -> tuple[np.ndarray, ...]:
             return tuple(np.asarray(v, dtype=float).reshape(N_ARMS, 3) for v in (grippers_m, tool_axes, start_axes, base_positions_m))
 

@@ -75,3 +75,105 @@ def ensure_calibration(rig, cache_root: Path | None = None) -> Path:
                 os.unlink(tmp)
         print(f"  reprojection error {result.reprojection_rms_px:.3f} px over {result.n_corners} corners", file=sys.stderr)
     return path
+
+
+# ------------------------------------------------------------------------------------------- the two-arm cell
+DUAL_CALIBRATION_METHOD = "dual-cleared-cell-posed-boards-1"  # in the cache key, as CALIBRATION_METHOD
+BOARD_GRID = 24  # the tilted board's mesh cells per side (`coiler.sim_board.place_board`)
+
+
+def capture_board_views(rig, calibration) -> list[list[np.ndarray]]:
+    """Per camera of a reset `DualArmRig` (``rig.camera_names`` order), one RGB image per board placement of
+    ``calibration``, taken in the cleared cell (no fiber, arms parked); the rig is left as it was (the board is visual)."""
+    from coiler.sim_board import place_board
+
+    out: list[list[np.ndarray]] = [[] for _ in rig.camera_names]
+    with rig.cleared_table():
+        for placement in calibration.placements:
+            board = place_board(rig.client, calibration.board, placement, grid=BOARD_GRID)
+            try:
+                for v, frame in enumerate(rig.capture_views()):
+                    out[v].append(frame.rgb.copy())
+            finally:
+                board.remove()
+    return out
+
+
+def calibrate_dual_rig(rig, cfg) -> tuple[list[CalibrationResult], list[list[np.ndarray]]]:
+    """Every camera of a reset `DualArmRig` from board images rendered in it (``cfg``: a `MultiViewConfig`).
+
+    Per camera, from one image per (tilted) placement: intrinsics and pose together (`estimate_camera`,
+    ``calibration.intrinsics: estimate``), or the pose alone with the camera config's intrinsics (``config``, PnP as the
+    planar cell). Returns (results, images) in ``rig.camera_names`` order; raises `CalibrationError` naming the camera
+    when one fails (also when an estimated focal length is off the nominal one by more than ``max_focal_error_fraction``).
+    """
+    from perception.calibration import CalibrationError, estimate_camera
+
+    cal = cfg.calibration
+    images = capture_board_views(rig, cal)
+    results = []
+    for name, cam, imgs in zip(rig.camera_names, rig.camera_set.cameras.values(), images):
+        nominal = Intrinsics.from_camera_config(cam, cfg.detection.pixel_offset_px)
+        try:
+            if cal.intrinsics == "estimate":
+                result = estimate_camera(imgs, nominal, cal)
+                k = result.intrinsics
+                worst = max(abs(k.fx_px / nominal.fx_px - 1.0), abs(k.fy_px / nominal.fy_px - 1.0))
+                if worst > cal.max_focal_error_fraction:
+                    raise CalibrationError(f"focal length {k.fx_px:.1f}/{k.fy_px:.1f} px is {100 * worst:.1f} % off the nominal "
+                                           f"{nominal.fx_px:.1f} px (max_focal_error_fraction = {cal.max_focal_error_fraction})")
+            else:
+                result = estimate_camera_pose(imgs, nominal, cal)
+        except CalibrationError as err:
+            raise CalibrationError(f"camera '{name}': {err}") from None
+        results.append(result)
+    return results, images
+
+
+def intrinsics_error(result: CalibrationResult, camera_config) -> dict[str, float]:
+    """Estimated minus configured fx, fy, cx, cy (px) of one camera (simulation check)."""
+    k = result.intrinsics
+    return {"fx_px": k.fx_px - camera_config.fx_px, "fy_px": k.fy_px - camera_config.fy_px,
+            "cx_px": k.cx_px - camera_config.cx_px, "cy_px": k.cy_px - camera_config.cy_px}
+
+
+def dual_calibration_cache_path(camera_config, cfg, cache_root: Path | None = None) -> Path:
+    """Where one camera's calibration in the two-arm cell is cached: keyed by the camera config, the calibration
+    settings (board, placements, intrinsics mode) and the pixel offset (``cfg``: a `MultiViewConfig`)."""
+    key = json.dumps([camera_config.model_dump(mode="json"), cfg.calibration.model_dump(mode="json"),
+                      list(cfg.detection.pixel_offset_px), DUAL_CALIBRATION_METHOD], sort_keys=True)
+    digest = hashlib.sha256(key.encode()).hexdigest()[:12]
+    return Path(cache_root if cache_root is not None else cache_dir()) / "calibration" / f"camera_dual_{digest}.json"
+
+
+def write_calibration_atomic(path: Path, result: CalibrationResult, command: str) -> None:
+    """Write a calibration file so that parallel readers never see a half-written one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
+    os.close(fd)
+    try:
+        save_calibration(tmp, result, command=command)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def ensure_dual_calibration(rig, cfg, cache_root: Path | None = None) -> list[CalibrationResult]:
+    """The calibration of every camera of a `DualArmRig` (``rig.camera_names`` order), from the cache or made now.
+
+    A rig never reset is reset once (seed 0); otherwise its state is left as it was (the board images are visual only).
+    """
+    from perception.calibration import load_calibration
+
+    paths = [dual_calibration_cache_path(cam, cfg, cache_root) for cam in rig.camera_set.cameras.values()]
+    if all(p.is_file() for p in paths):
+        return [load_calibration(p) for p in paths]
+    print(f"calibrating the cell's {len(paths)} cameras from ChArUco board images -> {paths[0].parent}", file=sys.stderr)
+    if rig.fiber is None:
+        rig.reset(0)
+    results, _ = calibrate_dual_rig(rig, cfg)
+    for name, path, result in zip(rig.camera_names, paths, results):
+        write_calibration_atomic(path, result, "coiler (automatic calibration, two-arm cell)")
+        print(f"  {name}: reprojection error {result.reprojection_rms_px:.3f} px over {result.n_corners} corners", file=sys.stderr)
+    return results

@@ -36,8 +36,13 @@ class PlacedBoard:
         self._tmp.cleanup()
 
 
-def place_board(client: int, cfg: BoardConfig, placement: BoardPlacement) -> PlacedBoard:
-    """Add the board `cfg` to pybullet client `client`, face up at `placement` (printed surface at z = origin_m[2])."""
+def place_board(client: int, cfg: BoardConfig, placement: BoardPlacement, grid: int = 1) -> PlacedBoard:
+    """Add the board `cfg` to pybullet client `client`, face up at `placement` (printed surface at z = origin_m[2]).
+
+    grid: the quad is split into grid × grid cells (two triangles each). TinyRenderer maps textures affinely per
+    triangle, which bends the printed lines of a board seen at a slant; small cells keep that error negligible
+    (1 = one quad, enough for a board lying flat under a near-nadir camera).
+    """
     ppsq = cfg.texture_px_per_square
     margin_px = ppsq // 2
     img = board_image(cfg)
@@ -48,17 +53,31 @@ def place_board(client: int, cfg: BoardConfig, placement: BoardPlacement) -> Pla
     margin_m = margin_px * cfg.square_length_m / ppsq
     w = cfg.squares_x * cfg.square_length_m
     h = cfg.squares_y * cfg.square_length_m
-    # quad corners in the board frame (x along the board, y across), margin included; texture (u, v) per corner
-    xb = np.array([[-margin_m, -margin_m], [w + margin_m, -margin_m], [w + margin_m, h + margin_m], [-margin_m, h + margin_m]])
-    uv = np.array([[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]])
     r_tb, t_tb = board_to_table(placement)
-    verts = np.column_stack([xb, np.zeros(4)]) @ r_tb.T + t_tb
+    if grid == 1:
+        # quad corners in the board frame (x along the board, y across), margin included; texture (u, v) per corner
+        xb = np.array([[-margin_m, -margin_m], [w + margin_m, -margin_m], [w + margin_m, h + margin_m], [-margin_m, h + margin_m]])
+        uv = np.array([[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]])
+        indices = [0, 2, 1, 0, 3, 2, 0, 1, 2, 0, 2, 3]
+    else:
+        fu, fv = np.meshgrid(np.linspace(0.0, 1.0, grid + 1), np.linspace(0.0, 1.0, grid + 1), indexing="xy")
+        fu, fv = fu.ravel(), fv.ravel()
+        xb = np.column_stack([-margin_m + fu * (w + 2 * margin_m), -margin_m + fv * (h + 2 * margin_m)])
+        uv = np.column_stack([fu, 1.0 - fv])
+        indices = []
+        for j in range(grid):
+            for i in range(grid):
+                a, b = j * (grid + 1) + i, j * (grid + 1) + i + 1
+                c, d = a + grid + 1, b + grid + 1
+                indices += [a, d, b, a, c, d, a, b, d, a, d, c]  # both windings: seen from either side
+    verts = np.column_stack([xb, np.zeros(len(xb))]) @ r_tb.T + t_tb
+    normal = (r_tb @ np.array([0.0, 0.0, -1.0])).tolist()
     visual = p.createVisualShape(
         p.GEOM_MESH,
         vertices=verts.tolist(),
-        indices=[0, 2, 1, 0, 3, 2, 0, 1, 2, 0, 2, 3],
+        indices=indices,
         uvs=uv.tolist(),
-        normals=[[0.0, 0.0, 1.0]] * 4,
+        normals=[normal] * len(verts),
         physicsClientId=client,
     )
     body = p.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=visual, physicsClientId=client)

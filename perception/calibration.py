@@ -58,14 +58,20 @@ def board_image(cfg: BoardConfig) -> np.ndarray:
 
 
 def board_to_table(placement: BoardPlacement) -> tuple[np.ndarray, np.ndarray]:
-    """(R (3, 3), t (3,)) with p_table = R · p_board + t for a board lying face up at `placement`."""
+    """(R (3, 3), t (3,)) with p_table = R · p_board + t for a board face up at `placement` (tilted: `PosedBoardPlacement`)."""
     c, s = np.cos(placement.yaw_rad), np.sin(placement.yaw_rad)
     rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    roll, pitch = getattr(placement, "roll_rad", 0.0), getattr(placement, "pitch_rad", 0.0)
+    if roll or pitch:
+        cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+        rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+        ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        rz = rz @ ry @ rx
     return rz @ np.diag([1.0, -1.0, -1.0]), np.asarray(placement.origin_m, dtype=np.float64)
 
 
-def detect_board_corners(rgb: np.ndarray, board_cfg: BoardConfig, placement: BoardPlacement) -> tuple[np.ndarray, np.ndarray]:
-    """ChArUco corners of one image (H, W, 3) uint8: table-frame points (K, 3) and measured pixels (K, 2); K may be 0."""
+def _board_corners(rgb: np.ndarray, board_cfg: BoardConfig) -> tuple[np.ndarray, np.ndarray]:
+    """ChArUco corners of one image: board-frame points (K, 3) and measured pixels (K, 2); K may be 0."""
     if not isinstance(rgb, np.ndarray) or rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.size == 0:
         raise CalibrationError(f"calibration image: expected an (H, W, 3) array, got shape {getattr(rgb, 'shape', None)}")
     board = make_board(board_cfg)
@@ -73,9 +79,60 @@ def detect_board_corners(rgb: np.ndarray, board_cfg: BoardConfig, placement: Boa
     corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(gray)
     if ids is None or len(ids) == 0:
         return np.zeros((0, 3)), np.zeros((0, 2))
+    return board.getChessboardCorners()[ids.reshape(-1)].astype(np.float64), corners.reshape(-1, 2).astype(np.float64)
+
+
+def detect_board_corners(rgb: np.ndarray, board_cfg: BoardConfig, placement: BoardPlacement) -> tuple[np.ndarray, np.ndarray]:
+    """ChArUco corners of one image (H, W, 3) uint8: table-frame points (K, 3) and measured pixels (K, 2); K may be 0."""
+    obj, uv = _board_corners(rgb, board_cfg)
+    if len(obj) == 0:
+        return obj, uv
     r_tb, t_tb = board_to_table(placement)
-    obj = board.getChessboardCorners()[ids.reshape(-1)].astype(np.float64) @ r_tb.T + t_tb
-    return obj, corners.reshape(-1, 2).astype(np.float64)
+    return obj @ r_tb.T + t_tb, uv
+
+
+def estimate_camera(images: list[np.ndarray], initial: Intrinsics, cfg: CalibrationConfig) -> CalibrationResult:
+    """Intrinsics (fx, fy, cx, cy) and pose together from one image per placement of boards at known, differently
+    tilted poses (`PosedBoardPlacement`): all their corners form one non-coplanar 3D target in the table frame, solved
+    by `cv2.calibrateCamera` (Levenberg–Marquardt from ``initial``, the lens taken as distortion-free — the simulator's
+    pinhole; a real cell would free k1, k2). ``initial`` also gives the image size and the pixel offset. Raises
+    `CalibrationError` as `estimate_camera_pose`.
+
+    Why jointly: Zhang's method (each view its own board pose) from ~8 tilted views left the oblique camera's focal
+    length 7 px off (the views too alike to separate focal length from distance); with the placements known the target
+    spans the work volume in depth and the focal length is fixed to < 1 px (measured on the two-arm cell).
+    """
+    if len(images) != len(cfg.placements):
+        raise CalibrationError(f"calibration: {len(images)} images for {len(cfg.placements)} board placements")
+    objs, imgs = [], []
+    for i, (rgb, placement) in enumerate(zip(images, cfg.placements)):
+        obj, uv = detect_board_corners(rgb, cfg.board, placement)
+        if len(obj) == 0:
+            raise CalibrationError(f"calibration board not found in image {i} (placement origin_m={list(placement.origin_m)})")
+        objs.append(obj)
+        imgs.append(initial.correct(uv))
+    obj, img = np.vstack(objs), np.vstack(imgs)
+    if len(obj) < max(cfg.min_corners, 12):
+        raise CalibrationError(f"calibration board: only {len(obj)} ChArUco corners found (need >= {max(cfg.min_corners, 12)})")
+    if np.linalg.svd(obj - obj.mean(axis=0), compute_uv=False)[-1] < 1e-3 * np.sqrt(len(obj)):
+        raise CalibrationError("calibration: the board placements are coplanar; estimating the intrinsics needs tilted ones")
+    flags = (cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2
+             | cv2.CALIB_FIX_K3)
+    try:
+        rms, k, _, rvecs, tvecs = cv2.calibrateCamera([obj.astype(np.float32)], [img.astype(np.float32)],
+                                                      (initial.width_px, initial.height_px), initial.matrix.copy(), np.zeros(5), flags=flags)
+    except cv2.error as err:
+        raise CalibrationError(f"calibration: cv2.calibrateCamera failed ({str(err).strip().splitlines()[-1]})") from None
+    if not np.isfinite(rms) or rms > cfg.max_reprojection_error_px or not np.all(np.isfinite(k)):
+        raise CalibrationError(
+            f"calibration: reprojection error {rms:.3f} px over {len(obj)} corners exceeds max_reprojection_error_px = {cfg.max_reprojection_error_px}"
+        )
+    intr = Intrinsics(float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]), initial.width_px, initial.height_px,
+                      tuple(initial.pixel_offset_px))
+    pose = CameraPose(cv2.Rodrigues(rvecs[0])[0], np.asarray(tvecs[0], dtype=np.float64).reshape(3))
+    if pose.centre_m[2] <= 0:
+        raise CalibrationError("calibration: the estimated camera is below the table (board placement upside down?)")
+    return CalibrationResult(pose, intr, float(rms), len(obj))
 
 
 def estimate_camera_pose(images: list[np.ndarray], intrinsics: Intrinsics, cfg: CalibrationConfig) -> CalibrationResult:

@@ -148,6 +148,15 @@ class BoardPlacement(StrictModel):
     yaw_rad: float = Field(default=0.0, description="rotation of the board about table z (rad)")
 
 
+class PosedBoardPlacement(BoardPlacement):
+    """A board held on a stand, tilted and above the table (the two-arm cell's calibration: tilted views fix the
+    intrinsics too). Board → table rotation Rz(yaw)·Ry(pitch)·Rx(roll)·diag(1, −1, −1) about origin_m (zero tilt: a
+    `BoardPlacement`)."""
+
+    roll_rad: float = Field(default=0.0, ge=-1.3, le=1.3, description="tilt about table x, applied before pitch and yaw (rad)")
+    pitch_rad: float = Field(default=0.0, ge=-1.3, le=1.3, description="tilt about table y, applied before yaw (rad)")
+
+
 class CalibrationConfig(StrictModel):
     """The board, where it is placed for the calibration images, and the acceptance rules.
 

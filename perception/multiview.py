@@ -58,6 +58,7 @@ class MultiViewMarkerSensor:
         self.cfg = cfg
         self.n = cfg.tracking.n_markers
         self.spacing_m = float(spacing_m)
+        self.calibrations = list(calibrations)
         self.cams = [PinholeCamera(c.intrinsics, c.pose) for c in calibrations]
         self._shapes = [(c.intrinsics.height_px, c.intrinsics.width_px, 3) for c in calibrations]
         centre = np.asarray(cfg.work_centre_m, dtype=np.float64).reshape(1, 3)
@@ -72,6 +73,8 @@ class MultiViewMarkerSensor:
         self.last_views_seen = np.zeros(self.n, dtype=int)  # per marker: 2 = both views, 1 = one, 0 = none
         self.last_reprojection_px = np.full(self.n, np.nan)
         self.last_detections: list[Detections] = []
+        self.last_view_matches = np.full((len(self.cams), self.n), -1)  # (V, N) detection index per view and marker, or -1
+        self._matches = self.last_view_matches
 
     def reset(self) -> None:
         """Forget the track (a new trial)."""
@@ -302,6 +305,7 @@ class MultiViewMarkerSensor:
                     m = assign[v] >= 0
                     w[m] = np.minimum(w[m], d.weight[assign[v, m]])
                 conf = np.where(views >= 2, w, np.where(views == 1, self.cfg.tracking.single_view_confidence * w, 0.0))
+                self._matches = assign.copy()
                 return pos, views, conf, reproj
             k = broken[0]
             dev = np.linalg.norm(pos[[k, k + 1]] - pred[[k, k + 1]], axis=1) / gates[[k, k + 1]]
@@ -387,6 +391,7 @@ class MultiViewMarkerSensor:
             gap = max(gap, run)
         self.chain.commit(pos, views >= 2, known)
         self.last_views_seen = views.astype(int)
+        self.last_view_matches = self._matches
         self.last_reprojection_px = reproj
         reasons = list(problems)
         if gap > t.max_gap:
@@ -409,6 +414,7 @@ class MultiViewMarkerSensor:
         self.chain.lose()
         pos = self.chain.pos.copy() if self.chain.pos is not None else np.zeros((self.n, 3))
         self.last_views_seen = np.zeros(self.n, dtype=int)
+        self.last_view_matches = np.full((len(self.cams), self.n), -1)
         return self._emit(pos, np.zeros(self.n), SensorStatus.LOST, reason, ts)
 
     def _emit(self, pos, conf, status, reason, ts) -> Keypoints:

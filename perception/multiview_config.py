@@ -1,5 +1,5 @@
-"""Settings of the two-camera (3D) cell's perception: the cameras (configs/cameras_dual.yaml) and the multi-view
-marker sensor (configs/perception_dual.yaml).
+"""Settings of the two-camera (3D) cell's perception (configs/perception_dual.yaml): the multi-view marker sensor and
+the calibration of its cameras (the cameras themselves: configs/cameras_dual.yaml, `sim_rig.camera.CameraSetConfig`).
 
 All lengths in metres, image quantities in pixels. The planar cell's `PerceptionConfig` is untouched; the bead
 detection settings and the ChArUco calibration flow are the same models (`DetectionConfig`, `CalibrationConfig`).
@@ -8,27 +8,27 @@ detection settings and the ChArUco calibration flow are the same models (`Detect
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel, config_root, load
-from coiler.core.schemas import CameraConfig
-from perception.config import CalibrationConfig, DetectionConfig
+from perception.config import CalibrationConfig, DetectionConfig, PosedBoardPlacement
 
 
-class CameraSetConfig(StrictModel):
-    """The cell's calibrated colour cameras (name → intrinsics + the pose the simulator renders from) and the board
-    placements every camera is calibrated from (each camera must see the board at every placement)."""
+class MultiViewCalibrationConfig(CalibrationConfig):
+    """Calibration of every camera of the cell from one image per board placement: each camera's intrinsics by Zhang's
+    method (the placements are tilted differently), then its pose by one PnP over all placements (as the planar cell).
+    Every camera must see the board at every placement."""
 
-    cameras: dict[str, CameraConfig] = Field(min_length=2, description="camera name → CameraConfig; at least two views")
-    calibration: CalibrationConfig
-
-    @model_validator(mode="after")
-    def _names(self) -> CameraSetConfig:
-        for name in self.cameras:
-            if not name or not name.replace("_", "").isalnum():
-                raise ValueError(f"camera name {name!r}: letters, digits and '_' only")
-        return self
+    placements: list[PosedBoardPlacement] = Field(min_length=3, description="board poses (tilted, on a stand), one image each")
+    intrinsics: Literal["estimate", "config"] = Field(
+        default="estimate", description="estimate: fx, fy, cx, cy from the board images; config: taken from the camera config"
+    )
+    max_focal_error_fraction: float = Field(
+        default=0.05, gt=0.0, lt=1.0,
+        description="estimated focal lengths farther than this fraction from the camera config's nominal ones fail the calibration",
+    )
 
 
 class TriangulationConfig(StrictModel):
@@ -75,6 +75,7 @@ class MultiViewConfig(StrictModel):
     """Everything `MultiViewMarkerSensor` needs besides the cameras' calibrations and the fiber."""
 
     detection: DetectionConfig
+    calibration: MultiViewCalibrationConfig
     triangulation: TriangulationConfig = Field(default_factory=TriangulationConfig)
     tracking: MultiViewTrackingConfig = Field(default_factory=MultiViewTrackingConfig)
     work_centre_m: tuple[float, float, float] = Field(
@@ -86,11 +87,6 @@ class MultiViewConfig(StrictModel):
         if self.tracking.gate_max_m < self.tracking.gate_m:
             raise ValueError("tracking.gate_max_m must be >= tracking.gate_m")
         return self
-
-
-def load_camera_set(path: Path | str | None = None) -> CameraSetConfig:
-    """configs/cameras_dual.yaml (or `path`); one-line `ConfigError` on any problem."""
-    return load(CameraSetConfig, config_root() / "cameras_dual.yaml" if path is None else path)
 
 
 def load_multiview_config(path: Path | str | None = None) -> MultiViewConfig:

@@ -1,4 +1,4 @@
-"""The rig's fixed overhead camera: an exact pinhole rendered headless with PyBullet's TinyRenderer.
+"""The rigs' fixed cameras (the planar cell's overhead one, the two-arm cell's set): exact pinholes rendered headless with PyBullet's TinyRenderer.
 
 Intrinsics. Like a Kinect v2 colour camera (1920×1080, fx = fy ≈ 1081.37 px, principal point at the centre),
 scaled to the render size by `kinect_v2_intrinsics`: the centred crop with the render's aspect ratio is
@@ -24,10 +24,14 @@ from __future__ import annotations
 
 import math
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pybullet as p
+from pydantic import Field, model_validator
 
+from coiler.core.config import StrictModel, config_root, load
 from coiler.core.schemas import CameraConfig
 from coiler.core.types import Frame
 
@@ -35,6 +39,30 @@ from coiler.core.types import Frame
 KINECT_V2 = {"width_px": 1920, "height_px": 1080, "fx_px": 1081.37, "fy_px": 1081.37, "cx_px": 959.5, "cy_px": 539.5}
 #: TinyRenderer's sampling offset (du, dv) px relative to the OpenCV convention, measured in tests/test_camera.py.
 RENDERER_OFFSET_PX = (0.0, 1.0)
+
+
+class CameraSetConfig(StrictModel):
+    """A cell's fixed cameras (configs/cameras_dual.yaml): name → `CameraConfig`, in render order.
+
+    The camera named ``overhead`` is the one `capture()` renders (the video); the poses and intrinsics here are what the
+    simulator renders with — perception uses the ones estimated from the calibration board images.
+    """
+
+    cameras: dict[str, CameraConfig] = Field(min_length=1, description="camera name → CameraConfig; one named 'overhead'")
+
+    @model_validator(mode="after")
+    def _names(self) -> CameraSetConfig:
+        for name in self.cameras:
+            if not name or not name.replace("_", "").isalnum():
+                raise ValueError(f"camera name {name!r}: letters, digits and '_' only")
+        if "overhead" not in self.cameras:
+            raise ValueError(f"cameras: one must be named 'overhead' (the video view), got {list(self.cameras)}")
+        return self
+
+
+def load_camera_set(path: Path | str | None = None) -> CameraSetConfig:
+    """configs/cameras_dual.yaml (or ``path``); one-line `ConfigError` on any problem."""
+    return load(CameraSetConfig, config_root() / "cameras_dual.yaml" if path is None else path)
 
 
 def kinect_v2_intrinsics(width_px: int, height_px: int) -> dict[str, float]:

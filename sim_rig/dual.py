@@ -2,7 +2,8 @@
 
 Implements `coiler.core.interfaces.MultiArmRig` (two arms: one joint command and one TCP pose each) and
 `GroundTruth`. Layout and defaults in `sim_rig.dual_config`. Arm 0 holds the fiber's start (marker 0), arm 1 its end
-(the last marker); there is no clip. Both ends are clamped to their TCPs the way the planar cell clamps its driven end:
+(the last marker); there is no clip. The cell's cameras (`sim_rig.camera.CameraSetConfig`, configs/cameras_dual.yaml:
+an overhead and an oblique colour camera) render with `capture_views()`; `capture()` is the overhead view. Both ends are clamped to their TCPs the way the planar cell clamps its driven end:
 a force-limited fixed constraint to a driven clamp body that follows the TCP (`FiberChain.attach_start_world` /
 `attach_end(-1, -1)`), so a fiber pulled beyond its length trails a gripper — it slips, and `truth()` and
 `slipped_arms()` report it. The fiber has self-contact (non-adjacent segments collide).
@@ -14,20 +15,21 @@ are accepted or, if either is refused (the same limits as the planar cell), neit
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 import pybullet as p
 from scipy.optimize import brentq
 
-from coiler.core.config import load, load_named
+from coiler.core.config import load_named
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import CameraConfig, FiberConfig
 from coiler.core.types import Frame, JointCommand, JointState, Pose, Truth
-from sim_rig.camera import SimCamera
+from sim_rig.camera import CameraSetConfig, SimCamera, load_camera_set
 from sim_rig.clock import FixedStepClock
 from sim_rig.contact import self_clearance_m
 from sim_rig.dual_config import DualRigConfig, DualRobotConfig, load_dual_rig_config, load_dual_robot_config
@@ -112,10 +114,15 @@ class DualArmRig(FixedStepClock):
     arm_count = 2
     _log_name = "rig_dual"
 
-    def __init__(self, fiber: FiberConfig, rig_config: DualRigConfig, camera_config: CameraConfig, robots: DualRobotConfig) -> None:
+    def __init__(self, fiber: FiberConfig, rig_config: DualRigConfig, cameras: CameraSetConfig | CameraConfig,
+                 robots: DualRobotConfig) -> None:
         self.fiber_config = fiber
         self.config = rig_config
-        self.camera_config = camera_config
+        #: the cell's cameras in render order (a lone `CameraConfig` is the overhead camera alone)
+        self.camera_set = cameras if isinstance(cameras, CameraSetConfig) else CameraSetConfig(cameras={"overhead": cameras})
+        self.camera_names: tuple[str, ...] = tuple(self.camera_set.cameras)
+        #: the overhead camera's config (what `capture()` renders)
+        self.camera_config = self.camera_set.cameras["overhead"]
         self.robots = robots
         self.dt_s = 1.0 / rig_config.physics_hz
         self.client = p.connect(p.DIRECT)
@@ -123,25 +130,28 @@ class DualArmRig(FixedStepClock):
         self.servos: list[ArmServo] = []
         self.visuals: list[ArmVisual] = []
         self.fiber: FiberChain | None = None
-        self.camera: SimCamera | None = None
+        self.camera: SimCamera | None = None  # the overhead one of `cameras`
+        self.cameras: list[SimCamera] = []
         self.params: FiberParams | None = None
         self.seed: int | None = None
         self.stats: dict[str, int] = {}
         self._warned: set[str] = set()
+        self._table_cleared = False  # inside `cleared_table`: the arms stay parked out of view
 
     @classmethod
     def from_names(cls, fiber: str | FiberConfig = "fiber_0p6", rig_config: str | Path | DualRigConfig | None = None,
-                   camera_config: str | Path | CameraConfig | None = None,
+                   camera_config: str | Path | CameraSetConfig | CameraConfig | None = None,
                    robot_config: str | Path | DualRobotConfig | None = None) -> DualArmRig:
-        """A cell from config names/paths (None = configs/rig_dual.yaml, camera_dual.yaml, robot_dual.yaml)."""
-        from coiler.core.config import config_root
+        """A cell from config names/paths (None = configs/rig_dual.yaml, cameras_dual.yaml, robot_dual.yaml).
 
+        camera_config: a camera-set YAML path or `CameraSetConfig` (or one `CameraConfig`: the overhead camera alone).
+        """
         fib = fiber if isinstance(fiber, FiberConfig) else load_named(FiberConfig, "fibers", fiber)
         rig = rig_config if isinstance(rig_config, DualRigConfig) else load_dual_rig_config(rig_config)
-        if isinstance(camera_config, CameraConfig):
+        if isinstance(camera_config, (CameraSetConfig, CameraConfig)):
             cam = camera_config
         else:
-            cam = load(CameraConfig, config_root() / "camera_dual.yaml" if camera_config is None else camera_config)
+            cam = load_camera_set(camera_config)
         rob = robot_config if isinstance(robot_config, DualRobotConfig) else load_dual_robot_config(robot_config)
         return cls(fib, rig, cam, rob)
 
@@ -221,8 +231,10 @@ class DualArmRig(FixedStepClock):
         self.fiber.attach_start_world()
         self.fiber.attach_end(-1, -1)
         self.visuals = [ArmVisual(c, arm) for arm in self.arms]
-        if self.camera is None:
-            self.camera = SimCamera(c, self.camera_config, background_rgb=_rgb255(cfg.table_rgba), table_extent_m=table_extent_m(cfg))
+        if not self.cameras:
+            self.cameras = [SimCamera(c, cam, background_rgb=_rgb255(cfg.table_rgba), table_extent_m=table_extent_m(cfg))
+                            for cam in self.camera_set.cameras.values()]
+            self.camera = self.cameras[self.camera_names.index("overhead")]
         self.servos = [ArmServo(arm, rob.servo_hz, cfg.command_timeout_s) for arm, rob in zip(self.arms, self.robots.arms)]
         self._requested_s = 0.0
         self._steps = 0
@@ -236,12 +248,43 @@ class DualArmRig(FixedStepClock):
     # ------------------------------------------------------------------------------------------- MultiArmRig
     def capture(self) -> Frame:
         """Render the overhead camera (RGB + metric depth) of the last physics step's state, both arms drawn."""
+        self._sync_visuals()
+        return self.camera.render(self.physics_time_s())
+
+    def capture_views(self) -> tuple[Frame, ...]:
+        """Render every camera of the set (`camera_names` order) at the last physics step's state, both arms drawn."""
+        self._sync_visuals()
+        t = self.physics_time_s()
+        return tuple(cam.render(t) for cam in self.cameras)
+
+    @contextlib.contextmanager
+    def cleared_table(self) -> Iterator[DualArmRig]:
+        """Within: the cameras see the table cleared for calibration — no fiber, no markers, no arms (visual only).
+
+        As the planar cell's `SimRig.cleared_table`: calibration images, and so the cached poses every later trial
+        uses, must not depend on the fiber that happens to be loaded or on where the arms stand.
+        """
         self._require_reset()
+        self.fiber.set_visible(False)
+        self._table_cleared = True
+        try:
+            yield self
+        finally:
+            self._table_cleared = False
+            self.fiber.set_visible(True)
+            for v in self.visuals:
+                v.sync()
+
+    def _sync_visuals(self) -> None:
+        self._require_reset()
+        if self._table_cleared:
+            for v in self.visuals:
+                v.park_out_of_view()
+            return
         if np.isfinite(self.fiber.marker_positions_m()).all():
             self.fiber.sync_visuals()
         for v in self.visuals:
             v.sync()
-        return self.camera.render(self.physics_time_s())
 
     def joint_states(self) -> tuple[JointState, ...]:
         """Each arm's joint positions (rad) and velocities (rad/s) at the rig clock, arm 0 first."""

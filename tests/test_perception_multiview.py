@@ -13,12 +13,14 @@ from coiler.bench.dual_scene import DualScene, fiber_markers
 from coiler.core.errors import ConfigError
 from coiler.core.interfaces import KeypointSensor, MultiViewKeypointSensor
 from coiler.core.types import Frame, SensorStatus
-from perception.calibration import estimate_camera_pose
+from perception.calibration import estimate_camera
 from perception.camera_model import CameraPose, Intrinsics, PinholeCamera, rotation_angle_deg
 from perception.multiview import MultiViewMarkerSensor
-from perception.multiview_config import load_camera_set, load_multiview_config
+from perception.multiview_config import load_multiview_config
+from sim_rig.camera import load_camera_set
 from perception.triangulation import refine, reprojection_errors, triangulate_dlt
 
+CAL = load_multiview_config().calibration
 N = 13
 LENGTH_M = 0.6
 SPACING_M = LENGTH_M / (N - 1)
@@ -32,8 +34,8 @@ def cell():
     cams = load_camera_set()
     scene = DualScene(cams.cameras, N, arms=False)
     calibs = [
-        estimate_camera_pose(images, Intrinsics.from_camera_config(c), cams.calibration)
-        for images, c in zip(scene.board_images(cams.calibration), cams.cameras.values())
+        estimate_camera(images, Intrinsics.from_camera_config(c), CAL)
+        for images, c in zip(scene.board_images(CAL), cams.cameras.values())
     ]
     yield cams, scene, calibs
     scene.close()
@@ -62,7 +64,7 @@ def test_both_cameras_are_calibrated_from_the_board_images(cell):
         truth = CameraPose.from_look_at(cfg.position_m, cfg.look_at_m, cfg.up)
         centre_mm = np.linalg.norm(calib.pose.centre_m - truth.centre_m) * 1e3
         assert centre_mm < 1.5 and rotation_angle_deg(calib.pose.rotation_tc, truth.rotation_tc) < 0.1, (centre_mm,)
-        assert calib.reprojection_rms_px < cams.calibration.max_reprojection_error_px
+        assert calib.reprojection_rms_px < CAL.max_reprojection_error_px
 
 
 @pytest.mark.parametrize("shape", [
@@ -166,11 +168,13 @@ def test_bad_frames_give_lost_never_an_exception(cell):
     assert "gripper 0" in sensor.last_reason
 
 
-def test_camera_set_needs_two_cameras(tmp_path):
+def test_camera_set_needs_an_overhead_camera_and_nothing_else(tmp_path):
     bad = tmp_path / "cams.yaml"
-    one = {"cameras": {"overhead": load_camera_set().cameras["overhead"].model_dump()}, "calibration": {"placements": [{"origin_m": [0, 0, 0]}]}}
-    bad.write_text(json.dumps(one))
-    with pytest.raises(ConfigError, match="cameras"):
+    bad.write_text(json.dumps({"cameras": {"side": load_camera_set().cameras["overhead"].model_dump()}}))
+    with pytest.raises(ConfigError, match="overhead"):
+        load_camera_set(bad)
+    bad.write_text(json.dumps({"cameras": {"overhead": load_camera_set().cameras["overhead"].model_dump()}, "calibration": {}}))
+    with pytest.raises(ConfigError, match="calibration"):
         load_camera_set(bad)
 
 
@@ -184,7 +188,7 @@ def test_protocols():
 def test_bench_dual_prints_its_figures_and_refuses_planar_only_options(capsys):
     from coiler.cli import main
 
-    assert main(["bench", "perception", "--cell", "dual", "--frames", "4", "--json"]) == 0
+    assert main(["bench", "perception", "--cell", "dual", "--scene", "synthetic", "--frames", "4", "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["cell"] == "dual" and out["scene"] == "synthetic" and out["frames"] == 4
     assert out["ordering_errors"] == 0 and out["median_error_mm"] < 1.5

@@ -48,10 +48,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-gripper-hint", action="store_true", help="do not give the sensor the gripper position from kinematics")
     parser.add_argument(
         "--cell", choices=("planar", "dual"), default="planar",
-        help="planar: the one-arm rig and its camera (default); dual: the two-camera 3D sensor on a synthetic rendered "
-        "two-arm scene (coiler/bench/perception_dual.py)",
+        help="planar: the one-arm rig and its camera (default); dual: the two-camera 3D sensor on the two-arm cell "
+        "(coiler/bench/perception_dual.py)",
     )
     parser.add_argument("--cameras", type=in_file, default=None, help="--cell dual: camera set YAML (default configs/cameras_dual.yaml)")
+    parser.add_argument("--scene", choices=("rig", "synthetic"), default="rig",
+                        help="--cell dual: rig = the DualArmRig's physics and truth (default); synthetic = beads on a known curve "
+                        "(coiler/bench/dual_scene.py)")
 
 
 class _WaypointTwist:
@@ -110,7 +113,7 @@ def _percentile(values: list[float] | np.ndarray, q: float) -> float:
 
 def run(args: argparse.Namespace) -> dict:
     if getattr(args, "cell", "planar") == "dual":
-        from coiler.bench.perception_dual import run as run_dual
+        from coiler.bench.perception_dual import run_dual
 
         return run_dual(args)
     from coiler.core.errors import ConfigError

@@ -80,14 +80,15 @@ class _SceneMotion:
         return self.grippers.copy(), shape, np.asarray(hints)
 
 
-def run(args: argparse.Namespace) -> dict:
+def run_synthetic(args: argparse.Namespace) -> dict:
     from coiler.bench.dual_scene import DualScene, fiber_markers
     from coiler.core.config import load_named
     from coiler.core.schemas import FiberConfig
-    from perception.calibration import estimate_camera_pose
+    from perception.calibration import estimate_camera
     from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
     from perception.multiview import MultiViewMarkerSensor
-    from perception.multiview_config import load_camera_set, load_multiview_config
+    from perception.multiview_config import load_multiview_config
+    from sim_rig.camera import load_camera_set
 
     if args.calibration:
         raise UsageError("--calibration: not used with --cell dual (both cameras are calibrated from the board images)")
@@ -100,8 +101,8 @@ def run(args: argparse.Namespace) -> dict:
     scene = DualScene(cams.cameras, fiber.n_markers, bead_diameter_m=fiber.marker_diameter_m)
     try:
         calibs, calib_figures = [], {}
-        for (name, cam), images in zip(cams.cameras.items(), scene.board_images(cams.calibration)):
-            res = estimate_camera_pose(images, Intrinsics.from_camera_config(cam), cams.calibration)
+        for (name, cam), images in zip(cams.cameras.items(), scene.board_images(cfg.calibration)):
+            res = estimate_camera(images, Intrinsics.from_camera_config(cam), cfg.calibration)
             truth = CameraPose.from_look_at(cam.position_m, cam.look_at_m, cam.up)
             calib_figures[f"calibration_{name}_centre_error_mm"] = round(float(np.linalg.norm(res.pose.centre_m - truth.centre_m)) * 1e3, 3)
             calib_figures[f"calibration_{name}_rotation_error_deg"] = round(rotation_angle_deg(res.pose.rotation_tc, truth.rotation_tc), 4)
@@ -172,6 +173,193 @@ def run(args: argparse.Namespace) -> dict:
         "cpu_ms_per_frame_median": _percentile(cpu_ms, 50, 3),
         "cpu_ms_per_frame_p95": _percentile(cpu_ms, 95, 3),
         "render_ms_median": _percentile(render_ms, 50, 2),
+        **calib_figures,
+    })
+    return out
+
+
+# ------------------------------------------------------------------------------------------- on the two-arm rig
+class RigMotion:
+    """Seeded smooth 6-DOF motion of both TCPs about their reset poses (table frame).
+
+    Per arm and axis one sine (period 5–12 s, seeded phase): position offsets up to ``AMPLITUDE_M`` (x along the span,
+    y out of the fiber's plane, z), and a rotation vector up to ``TWIST_RAD`` about the span (the two tools roll
+    independently: the fiber is twisted) and ``TILT_RAD`` about y and z (bends it out of plane), all ramped in over the
+    first second. The gripper-to-gripper distance is kept within [0.35, 0.9] of the fiber length (never overstretched),
+    and each TCP at least ``MIN_HEIGHT_M`` above the table.
+    """
+
+    AMPLITUDE_M = np.array([0.06, 0.10, 0.08])
+    TWIST_RAD = 0.6
+    TILT_RAD = np.array([0.25, 0.3])
+    MIN_HEIGHT_M = 0.12
+
+    def __init__(self, rng: np.random.Generator, starts_m, rotations, length_m: float) -> None:
+        self.starts = [np.asarray(s, float) for s in starts_m]
+        self.rots = [np.asarray(r, float) for r in rotations]
+        self.length = float(length_m)
+        self.periods = rng.uniform(5.0, 12.0, size=(2, 6))
+        self.phases = rng.uniform(0.0, 2 * np.pi, size=(2, 6))
+        self.signs = rng.choice([-1.0, 1.0], size=(2, 6))
+
+    def targets(self, t_s: float) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Both TCP targets (position (3,), rotation (3, 3)) at time t_s."""
+        from scipy.spatial.transform import Rotation
+
+        ramp = min(1.0, t_s) ** 2 * (3.0 - 2.0 * min(1.0, t_s))
+        w = ramp * self.signs * (np.sin(2 * np.pi * t_s / self.periods + self.phases) - np.sin(self.phases))
+        pos = [s + w[i, :3] * self.AMPLITUDE_M for i, s in enumerate(self.starts)]
+        chord = pos[1] - pos[0]
+        dist = float(np.linalg.norm(chord))
+        want = float(np.clip(dist, 0.35 * self.length, 0.9 * self.length))
+        if want != dist:
+            mid, e = 0.5 * (pos[0] + pos[1]), chord / dist
+            pos = [mid - 0.5 * want * e, mid + 0.5 * want * e]
+        out = []
+        for i, p in enumerate(pos):
+            p[2] = max(p[2], self.MIN_HEIGHT_M)
+            rotvec = np.array([self.TWIST_RAD * w[i, 3], self.TILT_RAD[0] * w[i, 4], self.TILT_RAD[1] * w[i, 5]])
+            out.append((p, Rotation.from_rotvec(rotvec).as_matrix() @ self.rots[i]))
+        return out
+
+
+def run_dual(args: argparse.Namespace) -> dict:
+    """`coiler bench perception --cell dual`: on the rig (default) or the synthetic scene (``--scene synthetic``)."""
+    if getattr(args, "scene", "rig") == "synthetic":
+        return run_synthetic(args)
+    return run_rig(args)
+
+
+def run_rig(args: argparse.Namespace) -> dict:
+    """The multi-view sensor on the `DualArmRig`: calibrated in the rig, fed its rendered views, compared with its truth.
+
+    Both arms follow `RigMotion` (seeded) by 500 Hz resolved-rate servo setpoints (`coiler.bench.rig_dual.arm_servo_command`);
+    every 0.1 s all views are rendered (`capture_views`) and `step` is timed with the grippers' kinematic TCP positions.
+    Errors are 3D (mm) against ``truth().keypoints_m``; ``per_marker_*`` and ``marker_views_*`` say which markers were
+    hard and how often each view lost them (the diagnosis when an aim is missed).
+    """
+    from coiler.bench.rig_dual import arm_servo_command
+    from coiler.core.config import load_named
+    from coiler.core.schemas import FiberConfig
+    from coiler.dual_perception import gripper_positions_m, make_dual_sensor
+    from coiler.rig_calibration import pose_error
+    from perception.multiview_config import load_multiview_config
+    from sim_rig.camera import load_camera_set
+
+    if args.calibration:
+        raise UsageError("--calibration: not used with --cell dual (every camera is calibrated from the board images)")
+    if args.no_gripper_hint:
+        raise UsageError("--no-gripper-hint: not supported with --cell dual (the grippers' TCPs order the markers)")
+    fiber = load_named(FiberConfig, "fibers", args.fiber)
+    cams = load_camera_set(getattr(args, "cameras", None))
+    cfg = load_multiview_config(args.perception)
+    from sim_rig.dual import DualArmRig  # after the config checks: importing pybullet prints a banner
+
+    with DualArmRig.from_names(fiber, camera_config=cams) as rig:
+        rig.reset(args.seed)
+        sensor = make_dual_sensor(rig, cfg)
+        calib_figures = {}
+        for name, calib in zip(rig.camera_names, sensor.calibrations):
+            centre_mm, angle_deg = pose_error(calib, cams.cameras[name])
+            calib_figures[f"calibration_{name}_centre_error_mm"] = round(centre_mm, 3)
+            calib_figures[f"calibration_{name}_rotation_error_deg"] = round(angle_deg, 4)
+            calib_figures[f"calibration_{name}_rms_px"] = round(calib.reprojection_rms_px, 3)
+        dt = 1.0 / rig.robots.arms[0].servo_hz
+        tcp = [arm.tcp_transform() for arm in rig.arms]
+        motion = RigMotion(np.random.default_rng(args.seed), [t[:3, 3] for t in tcp], [t[:3, :3] for t in tcp], fiber.length_m)
+        n = fiber.n_markers
+        errs = {"all": [], "interior": [], "two": [], "one": [], "filled": []}
+        per_marker = [[] for _ in range(n)]
+        views_per_marker = np.zeros((n, 3), dtype=int)
+        seen_by_view = np.zeros((len(rig.camera_names), n), dtype=int)
+        step_ms, cpu_ms, render_ms = [], [], []
+        ordering_errors = lost = degraded = 0
+        worst_ordering: list[str] = []
+        per_frame = int(round(0.1 / dt))
+        max_span = max_clamp = 0.0
+        k_servo = 0
+        for k in range(args.frames):
+            for _ in range(per_frame):
+                states = rig.joint_states()
+                cmds = [arm_servo_command(arm, s.positions_rad, tp, tr, dt)
+                        for arm, s, (tp, tr) in zip(rig.arms, states, motion.targets(k_servo * dt))]
+                rig.command_arms(cmds)
+                rig.advance(dt)
+                k_servo += 1
+            r0 = time.perf_counter()
+            frames = rig.capture_views()
+            render_ms.append((time.perf_counter() - r0) * 1e3)
+            grippers = gripper_positions_m(rig)
+            t0, c0 = time.perf_counter(), time.thread_time()
+            kp = sensor.step(frames, grippers)
+            step_ms.append((time.perf_counter() - t0) * 1e3)
+            cpu_ms.append((time.thread_time() - c0) * 1e3)
+            tr = rig.truth()
+            truth = tr.keypoints_m
+            max_span = max(max_span, float(np.linalg.norm(grippers[1] - grippers[0])) / fiber.length_m)
+            max_clamp = max(max_clamp, max(tr.extra["clamp_errors_m"]))
+            if kp.status == SensorStatus.LOST:
+                lost += 1
+                continue
+            degraded += int(kp.status == SensorStatus.DEGRADED)
+            err = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
+            views = sensor.last_views_seen
+            errs["all"].extend(err.tolist())
+            errs["interior"].extend(err[1:-1].tolist())
+            errs["two"].extend(err[views >= 2].tolist())
+            errs["one"].extend(err[views == 1].tolist())
+            errs["filled"].extend(err[1:-1][views[1:-1] == 0].tolist())
+            for m in range(n):
+                per_marker[m].append(float(err[m]))
+            views_per_marker[np.arange(n), np.minimum(views, 2)] += 1
+            seen_by_view += np.asarray(sensor.last_view_matches >= 0, dtype=int)
+            seen = views > 0
+            dist = np.linalg.norm(kp.positions_m[seen, None, :] - truth[None, :, :], axis=2)
+            wrong = (np.argmin(dist, axis=1) != np.nonzero(seen)[0]) & (err[seen] > 0.5e3 * fiber.marker_diameter_m)
+            ordering_errors += int(np.sum(wrong))
+            if wrong.any() and len(worst_ordering) < 5:
+                worst_ordering.append(f"frame {k}: markers {np.nonzero(seen)[0][wrong].tolist()}")
+            if (k + 1) % 50 == 0:
+                print(f"bench perception --cell dual: {k + 1}/{args.frames} frames", file=sys.stderr)
+        refused = rig.stats["refused_commands"]
+        slipped = list(rig.slipped_arms())
+    frames_used = max(args.frames - lost, 1)
+    out = {
+        "cell": "dual",
+        "scene": "rig",
+        "views": list(cams.cameras),
+        "fiber": fiber.name,
+        "seed": args.seed,
+        "seeds": [args.seed],
+        "frames": args.frames,
+        "median_error_mm": _percentile(errs["all"], 50, 3),
+        "p95_error_mm": _percentile(errs["all"], 95, 3),
+    }
+    for key, name in (("interior", "interior"), ("two", "two_view"), ("one", "one_view"), ("filled", "filled")):
+        out[f"{name}_median_error_mm"] = _percentile(errs[key], 50, 3)
+        out[f"{name}_p95_error_mm"] = _percentile(errs[key], 95, 3)
+    out.update({
+        "ordering_errors": ordering_errors,
+        "ordering_error_examples": worst_ordering,
+        "marker_frames_two_views": int(views_per_marker[:, 2].sum()),
+        "marker_frames_one_view": int(views_per_marker[:, 1].sum()),
+        "marker_frames_no_view": int(views_per_marker[:, 0].sum()),
+        "per_marker_median_error_mm": [_percentile(e, 50, 2) for e in per_marker],
+        "per_marker_p95_error_mm": [_percentile(e, 95, 2) for e in per_marker],
+        "per_marker_two_view_fraction": [round(float(c) / frames_used, 3) for c in views_per_marker[:, 2]],
+        **{f"per_marker_seen_fraction_{name}": [round(float(c) / frames_used, 3) for c in seen_by_view[v]]
+           for v, name in enumerate(cams.cameras)},
+        "degraded_frames": degraded,
+        "lost_frames": lost,
+        "ms_per_frame_median": _percentile(step_ms, 50, 3),
+        "ms_per_frame_p95": _percentile(step_ms, 95, 3),
+        "cpu_ms_per_frame_median": _percentile(cpu_ms, 50, 3),
+        "cpu_ms_per_frame_p95": _percentile(cpu_ms, 95, 3),
+        "render_ms_median": _percentile(render_ms, 50, 2),
+        "max_gripper_distance_fraction": round(max_span, 3),
+        "max_clamp_error_mm": round(1e3 * max_clamp, 3),
+        "slipped_arms": slipped,
+        "refused_commands": refused,
         **calib_figures,
     })
     return out

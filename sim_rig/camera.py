@@ -23,7 +23,6 @@ Anything else placed on the table (the calibration board) is rendered normally. 
 from __future__ import annotations
 
 import math
-
 from pathlib import Path
 
 import cv2

@@ -5,8 +5,9 @@ setpoints (resolved rate on each arm's TCP Jacobian): each TCP runs around a 5 c
 the span at ``speed`` (ramped up over 0.1 s; arm 1 a quarter turn ahead, so the span varies between 0.38 and 0.52 m of the
 0.6 m fiber), while its tool rolls ±0.2 rad about the span axis and yaws ±0.2 rad (period 2 s). Figures as for the
 planar bench (`coiler.bench.rig`): ``real_time_factor`` (simulated s per wall s of `command_arms` + `advance`, no
-rendering), its CPU-time form, ``physics_step_ms``, and ``render_ms_median`` / ``_p95`` of `capture()` (one overhead
-camera, 640×480 RGB + depth, both arms drawn) over ``frames`` frames at 10 Hz along the motion; plus the worst
+rendering), its CPU-time form, ``physics_step_ms``, and ``render_ms_median`` / ``_p95`` of `capture()` (the overhead
+camera, 640×480 RGB + depth, both arms drawn) and ``render_views_ms_median`` of `capture_views()` (every camera of
+configs/cameras_dual.yaml, what the 3D sensor reads each tick) over ``frames`` frames at 10 Hz along the motion; plus the worst
 self-clearance and clamp error seen at the frames (a check that the motion held the fiber).
 """
 
@@ -74,7 +75,7 @@ def bench_dual(seconds: float, frames: int, speed: float, fiber: str = "fiber_0p
             wall += time.perf_counter() - w0
             cpu += time.process_time() - c0
         steps = rig.stats["physics_steps"]
-        render, render_cpu, clearance, clamp = [], [], [], []
+        render, render_cpu, render_views, clearance, clamp = [], [], [], [], []
         for k in range(frames):
             per_frame = int(round(0.1 / dt))
             for j in range(per_frame):
@@ -84,6 +85,9 @@ def bench_dual(seconds: float, frames: int, speed: float, fiber: str = "fiber_0p
             rig.capture()
             render.append(time.perf_counter() - w0)
             render_cpu.append(time.process_time() - c0)
+            w0 = time.perf_counter()
+            rig.capture_views()
+            render_views.append(time.perf_counter() - w0)
             truth = rig.truth()
             clearance.append(truth.extra["self_clearance_m"])
             clamp.append(max(truth.extra["clamp_errors_m"]))
@@ -100,6 +104,8 @@ def bench_dual(seconds: float, frames: int, speed: float, fiber: str = "fiber_0p
             "render_ms_median": round(float(np.median(render_ms)), 2),
             "render_ms_p95": round(float(np.percentile(render_ms, 95)), 2),
             "render_ms_cpu_median": round(float(np.median(1e3 * np.array(render_cpu))), 2),
+            "render_views_ms_median": round(float(np.median(1e3 * np.array(render_views))), 2),
+            "views": list(rig.camera_names),
             "resolution_px": [rig.camera_config.width_px, rig.camera_config.height_px],
             "refused_commands": rig.stats["refused_commands"] - refused0,
             "min_self_clearance_mm": round(1e3 * min(clearance), 3),

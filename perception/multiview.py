@@ -17,7 +17,7 @@ Implements `coiler.core.interfaces.MultiViewKeypointSensor`. Per tick:
 
 Start-up (and after a lost track): every pair of detections from views 0 and 1 consistent with the epipolar geometry
 (reprojection error ≤ the limit) is a candidate 3D point, and the chain is grown through them from gripper 0
-(`tracking3d.grow_chain`) — and grown from gripper 1 it must give the same ordering, else the frame is ``lost``
+(`tracking3d.order_between_grippers`) — and grown from gripper 1 it must give the same ordering, else the frame is ``lost``
 (ambiguous) and the next one is tried. Status: ``ok`` — every marker triangulated from two views with full weight (an end hidden
 under its gripper counts as anchored); ``degraded`` — some seen in one view, partly hidden or filled in; ``lost`` —
 fewer than `min_visible` seen, more than `max_gap` consecutive filled in, or no ordering. `step` never raises.
@@ -37,7 +37,7 @@ from perception.calibration import CalibrationResult
 from perception.camera_model import PinholeCamera
 from perception.detection import Detections, MarkerDetector, pixel_box
 from perception.multiview_config import MultiViewConfig
-from perception.tracking3d import ChainState, grow_chain
+from perception.tracking3d import ChainState, order_between_grippers
 from perception.triangulation import closest_on_ray, ray_angle_deg, refine, reprojection_errors, triangulate_dlt
 
 _BIG = 1.0e9
@@ -346,12 +346,12 @@ class MultiViewMarkerSensor:
         def conflicts(q):
             return np.nonzero((ci == ci[q]) | (cj == cj[q]))[0]
 
-        chain = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
+        chain = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
         if chain is None or int((chain >= 0).sum()) < t.min_visible:
             return None
         # grown from gripper 1 the chain must come out the same: where a marker is missing among the two-view points
         # (seen in one view only) a bent fiber can let the chain skip it without a gap, shifting every identity after it
-        back = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
+        back = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
         if back is None or not np.array_equal(chain, back[::-1]):
             return None
         assign = np.full((len(self.cams), self.n), -1)

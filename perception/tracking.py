@@ -51,6 +51,7 @@ from scipy.optimize import linear_sum_assignment
 
 from coiler.core.errors import ConfigError
 from coiler.core.types import SensorStatus
+from perception.chain_growth import grow_chain
 from perception.config import TrackingConfig
 
 _BIG = 1.0e6
@@ -228,45 +229,11 @@ class MarkerTracker:
         return best
 
     def _initialise(self, pts: np.ndarray) -> np.ndarray | None:
-        """Grow the chain from the clip. Returns assign (N,) detection index or −1, or None if it cannot."""
-        assign = np.full(self.n, -1)
-        used = np.zeros(len(pts), dtype=bool)
-        if len(pts) == 0:
+        """Grow the chain from the clip (`chain_growth.grow_chain`). Returns assign (N,) detection index or −1, or None."""
+        grown = grow_chain(pts, self.n, self.spacing_m, self.max_chord_m, self.cfg.max_gap, self.clip_xy_m, self.cfg.clip_tolerance_m)
+        if grown is None:
             return None
-        d0 = np.linalg.norm(pts - self.clip_xy_m, axis=1)
-        j0 = int(np.argmin(d0))
-        if d0[j0] <= self.cfg.clip_tolerance_m:
-            assign[0], used[j0] = j0, True
-            last, last_k = pts[j0], 0
-        else:
-            last, last_k = self.clip_xy_m, 0
-        direction = None
-        k = 1
-        while k < self.n:
-            best, best_cost, best_step = -1, np.inf, 0
-            for step in range(1, self.cfg.max_gap + 2):
-                if k - 1 + step >= self.n:
-                    break
-                reach = self.max_chord_m * (k - 1 + step - last_k)
-                d = np.linalg.norm(pts - last, axis=1)
-                cand = np.nonzero((~used) & (d <= reach) & (d >= 0.3 * self.spacing_m))[0]
-                for j in cand:
-                    expected = self.spacing_m * (k - 1 + step - last_k)
-                    cost = abs(d[j] - expected) / self.spacing_m
-                    if direction is not None:
-                        cost += 0.5 * (1.0 - float(np.dot((pts[j] - last) / d[j], direction)))
-                    cost += 0.5 * (step - 1)
-                    if cost < best_cost:
-                        best, best_cost, best_step = int(j), cost, step
-                if best >= 0:
-                    break
-            if best < 0:
-                break
-            kk = k - 1 + best_step
-            assign[kk], used[best] = best, True
-            direction = (pts[best] - last) / max(np.linalg.norm(pts[best] - last), 1e-9)
-            last, last_k = pts[best], kk
-            k = kk + 1
+        assign = grown[0]
         if int((assign >= 0).sum()) < self.cfg.min_visible:
             return None
         return assign

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from perception.chain_growth import grow_chain
 from perception.multiview_config import MultiViewTrackingConfig
 
 
@@ -34,58 +35,21 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
 
 
-def grow_chain(candidates_m: np.ndarray, n: int, spacing_m: float, slack: float, max_gap: int, start_m: np.ndarray,
-               end_m: np.ndarray | None, start_tolerance_m: float, conflicts=None) -> np.ndarray | None:
-    """Order candidate points (K, 3) from `start_m` (gripper 0): (n,) candidate index per marker or −1; None if it fails.
+def order_between_grippers(candidates_m: np.ndarray, n: int, spacing_m: float, slack: float, max_gap: int, start_m: np.ndarray,
+                           end_m: np.ndarray | None, start_tolerance_m: float, conflicts=None) -> np.ndarray | None:
+    """Order candidate points (K, 3) from `start_m` (gripper 0) by `chain_growth.grow_chain`: (n,) candidate index per
+    marker or −1; None if it fails — also when the chain's last marker cannot reach `end_m` (gripper 1) within the arc
+    length left (a wrong turn or ghost points somewhere) or leaves more than `max_gap` markers at the far end.
 
     conflicts(i) → indices of candidates that cannot be used together with candidate i (they share a detection).
     """
-    assign = np.full(n, -1)
-    usable = np.ones(len(candidates_m), dtype=bool)
-    if len(candidates_m) == 0:
-        return None
-
-    def take(k: int, j: int) -> None:
-        assign[k] = j
-        usable[j] = False
-        if conflicts is not None:
-            usable[conflicts(j)] = False
-
     max_chord = spacing_m * (1.0 + slack)
-    d0 = np.linalg.norm(candidates_m - start_m, axis=1)
-    j0 = int(np.argmin(d0))
-    last, last_k = start_m, 0
-    if d0[j0] <= start_tolerance_m:
-        take(0, j0)
-        last = candidates_m[j0]
-    direction = None
-    k = 1
-    while k < n:
-        best, best_cost, best_step = -1, np.inf, 0
-        d = np.linalg.norm(candidates_m - last, axis=1)
-        for step in range(1, max_gap + 2):
-            kk = k - 1 + step
-            if kk >= n:
-                break
-            expected = spacing_m * (kk - last_k)
-            cand = np.nonzero(usable & (d <= max_chord * (kk - last_k)) & (d >= 0.3 * spacing_m))[0]
-            for j in cand:
-                cost = abs(d[j] - expected) / spacing_m + 0.5 * (step - 1)
-                if direction is not None:
-                    cost += 0.5 * (1.0 - float(np.dot((candidates_m[j] - last) / d[j], direction)))
-                if cost < best_cost:
-                    best, best_cost, best_step = int(j), cost, step
-            if best >= 0:
-                break
-        if best < 0:
-            break
-        kk = k - 1 + best_step
-        direction = (candidates_m[best] - last) / max(float(np.linalg.norm(candidates_m[best] - last)), 1e-9)
-        last, last_k = candidates_m[best], kk
-        take(kk, best)
-        k = kk + 1
+    grown = grow_chain(candidates_m, n, spacing_m, max_chord, max_gap, start_m, start_tolerance_m, conflicts)
+    if grown is None:
+        return None
+    assign, last, last_k = grown
     if end_m is not None and last_k < n - 1 and np.linalg.norm(end_m - last) > max_chord * (n - 1 - last_k):
-        return None  # the chain cannot reach gripper 1: a wrong turn (or ghost points) somewhere
+        return None
     if n - 1 - last_k > max_gap + (0 if end_m is None else 1):
         return None
     return assign

@@ -173,3 +173,56 @@ def test_calibrate_and_bench_commands_on_the_dual_cell(capsys, tmp_path, monkeyp
     assert out["scene"] == "rig" and out["frames"] == 3 and out["ordering_errors"] == 0
     for key in ("median_error_mm", "p95_error_mm", "ms_per_frame_median", "per_marker_median_error_mm"):
         assert key in out
+
+
+def _box_on_ray(rig, camera_index, targets_m, fraction=0.6, half_m=0.03):
+    """A grey visual box on the rays from one camera to the targets (at ``fraction`` of the way): hides them there only."""
+    import pybullet as p
+
+    centre = np.asarray(rig.cameras[camera_index].config.position_m)
+    at = centre + fraction * (np.mean(targets_m, axis=0) - centre)
+    vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[half_m] * 3, rgbaColor=[0.6, 0.62, 0.66, 1.0], physicsClientId=rig.client)
+    return p.createMultiBody(0, -1, vs, list(at), physicsClientId=rig.client)
+
+
+def test_sensor_on_the_rig_tracks_through_occlusion_of_one_and_both_views(rig, tmp_path):
+    """Markers 5-7 hidden from the overhead camera (one view: on the oblique ray, lower confidence), then from both
+    (filled in between their neighbours, confidence 0), while the arms move; then seen again. Ordering always right."""
+    import pybullet as p
+
+    rig.reset(4)
+    sensor = make_dual_sensor(rig, cache_root=tmp_path)
+    tcp = [arm.tcp_transform() for arm in rig.arms]
+    motion = RigMotion(np.random.default_rng(4), [t[:3, 3] for t in tcp], [t[:3, :3] for t in tcp], rig.fiber_config.length_m)
+    t = 0.0
+    for _ in range(5):
+        t = _move(rig, motion, 0.1, t)
+        kp = sensor.step(rig.capture_views(), gripper_positions_m(rig))
+    hidden = [5, 6, 7]
+    boxes = [_box_on_ray(rig, 0, rig.truth().keypoints_m[hidden])]
+    phases = []
+    try:
+        for phase in ("one view", "both views"):
+            if phase == "both views":
+                boxes.append(_box_on_ray(rig, 1, rig.truth().keypoints_m[hidden], fraction=0.5))
+            for _ in range(4):
+                t = _move(rig, motion, 0.05, t)
+                kp = sensor.step(rig.capture_views(), gripper_positions_m(rig))
+                truth = rig.truth().keypoints_m
+                nearest = np.argmin(np.linalg.norm(kp.positions_m[:, None] - truth[None], axis=2), axis=1)
+                assert nearest.tolist() == list(range(13)), (phase, nearest)
+                err = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
+                phases.append((phase, sensor.last_views_seen[hidden].copy(), kp.confidence[hidden].copy(), err[hidden].max()))
+    finally:
+        for b in boxes:
+            p.removeBody(b, physicsClientId=rig.client)
+    one = [x for x in phases if x[0] == "one view"]
+    both = [x for x in phases if x[0] == "both views"]
+    assert any((v == 1).sum() >= 2 for _, v, _, _ in one), one  # the overhead camera did lose them: one view each
+    assert all((c[v == 1] < 1.0).all() for _, v, c, _ in one)  # with a lower confidence
+    assert any((v == 0).sum() >= 2 for _, v, _, _ in both), both  # hidden in every view: filled in
+    assert all((c[v == 0] == 0.0).all() for _, v, c, _ in both)  # with confidence 0
+    assert max(e for *_, e in phases) < 10.0, phases  # filled in / one-view markers stay near the truth
+    t = _move(rig, motion, 0.1, t)
+    kp = sensor.step(rig.capture_views(), gripper_positions_m(rig))
+    assert (sensor.last_views_seen[hidden] == 2).all()  # seen again, by both cameras

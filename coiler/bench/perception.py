@@ -52,6 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(coiler/bench/perception_dual.py)",
     )
     parser.add_argument("--cameras", type=in_file, default=None, help="--cell dual: camera set YAML (default configs/cameras_dual.yaml)")
+    parser.add_argument("--seeds", type=int_range(1, 1000), default=1,
+                        help="--cell dual: run this many seeds (seed, seed + 1, ...), --frames each, figures pooled (default 1)")
     parser.add_argument("--scene", choices=("rig", "synthetic"), default="rig",
                         help="--cell dual: rig = the DualArmRig's physics and truth (default); synthetic = beads on a known curve "
                         "(coiler/bench/dual_scene.py)")

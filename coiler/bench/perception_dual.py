@@ -1,17 +1,24 @@
 """`coiler bench perception --cell dual`: 3D keypoint accuracy, identity and speed of `MultiViewMarkerSensor`.
 
-The two-arm rig is not part of this bench yet: the scene is synthetic (``"scene": "synthetic"`` in the output) —
-`coiler.bench.dual_scene.DualScene`, the fiber's beads on a known 3D curve of the fiber's length between two gripper
-TCPs, rendered by the cell's two cameras (configs/cameras_dual.yaml) with TinyRenderer. Procedure (seeded;
-deterministic apart from the timings): calibrate both cameras from the ChArUco board images as `coiler calibrate`
-does, then for ``--frames`` 10 Hz ticks move the grippers toward seeded random waypoints (≤ ``--speed``), vary the
+Two scenes (``"scene"`` in the output):
+
+- ``rig`` (default, `run_rig`): the `DualArmRig` — its physics, its rendered views (`capture_views`) and its truth.
+  The sensor is `coiler.dual_perception.make_dual_sensor` (every camera calibrated in the rig, cached); both arms
+  follow seeded smooth 6-DOF motions of their TCPs (`RigMotion`: in and out of the fiber's plane, up and down, the
+  tools rolled about the span — twisting the fiber — and tilted), ``--seeds`` seeds of ``--frames`` 10 Hz frames each.
+  Extra figures for the diagnosis: per-marker errors and per-view seen fractions, the largest gripper distance (of
+  the fiber length) and clamp error, refused commands.
+- ``synthetic`` (`run_synthetic`): `coiler.bench.dual_scene.DualScene`, the fiber's beads on a known 3D curve of the
+  fiber's length between two gripper TCPs, rendered by the cell's two cameras (configs/cameras_dual.yaml) with
+  TinyRenderer. Procedure (seeded; deterministic apart from the timings): calibrate both cameras from the ChArUco
+  board images as `coiler calibrate` does, then for ``--frames`` 10 Hz ticks move the grippers toward seeded random waypoints (≤ ``--speed``), vary the
 hanging arc's sideways bend and an out-of-plane coil turn, swing each arm's elbow between "up" (over the fiber in the
 overhead view) and "toward the oblique camera" (in front of the fiber in that view), render both views, time
 `MultiViewMarkerSensor.step` on them and compare with the curve's markers.
 
 Figures (3D errors, mm): ``median_error_mm`` / ``p95_error_mm`` over every marker of every frame that is not
-``lost`` (the two end markers, hidden in their grippers, are placed at the grippers' TCPs, where they are in this
-scene: ``interior_*`` leaves them out); ``two_view_*``, ``one_view_*``, ``filled_*`` split the markers by how many
+``lost`` (the two end markers, often hidden in their grippers, are placed at the grippers' TCPs, where they are:
+``interior_*`` leaves them out); ``two_view_*``, ``one_view_*``, ``filled_*`` split the markers by how many
 views saw them. ``ordering_errors``: (frame, marker) pairs, marker seen, nearer another marker's truth than its own and
 more than a bead radius from its own. ``ms_per_frame_*``: wall time of one `step` (both views: detection,
 assignment, triangulation, fill-in); ``cpu_ms_*``: the thread's CPU time (not inflated by other load);
@@ -81,6 +88,7 @@ class _SceneMotion:
 
 
 def run_synthetic(args: argparse.Namespace) -> dict:
+    """The multi-view sensor on the synthetic scene (see the module docstring)."""
     from coiler.bench.dual_scene import DualScene, fiber_markers
     from coiler.core.config import load_named
     from coiler.core.schemas import FiberConfig
@@ -94,6 +102,8 @@ def run_synthetic(args: argparse.Namespace) -> dict:
         raise UsageError("--calibration: not used with --cell dual (both cameras are calibrated from the board images)")
     if args.no_gripper_hint:
         raise UsageError("--no-gripper-hint: not supported with --cell dual (the grippers' TCPs order the markers)")
+    if getattr(args, "seeds", 1) != 1:
+        raise UsageError("--seeds: only with --scene rig (the synthetic scene runs one seed, --seed)")
     fiber = load_named(FiberConfig, "fibers", args.fiber)
     cams = load_camera_set(getattr(args, "cameras", None))
     cfg = load_multiview_config(args.perception)
@@ -185,7 +195,8 @@ class RigMotion:
     Per arm and axis one sine (period 5–12 s, seeded phase): position offsets up to ``AMPLITUDE_M`` (x along the span,
     y out of the fiber's plane, z), and a rotation vector up to ``TWIST_RAD`` about the span (the two tools roll
     independently: the fiber is twisted) and ``TILT_RAD`` about y and z (bends it out of plane), all ramped in over the
-    first second. The gripper-to-gripper distance is kept within [0.35, 0.9] of the fiber length (never overstretched),
+    first second. The gripper-to-gripper distance is kept within [0.35, 0.85] of the fiber length (never overstretched:
+    at 0.9 the hanging fiber pulled 4 mm out of a clamp, measured),
     and each TCP at least ``MIN_HEIGHT_M`` above the table.
     """
 
@@ -211,7 +222,7 @@ class RigMotion:
         pos = [s + w[i, :3] * self.AMPLITUDE_M for i, s in enumerate(self.starts)]
         chord = pos[1] - pos[0]
         dist = float(np.linalg.norm(chord))
-        want = float(np.clip(dist, 0.35 * self.length, 0.9 * self.length))
+        want = float(np.clip(dist, 0.35 * self.length, 0.85 * self.length))
         if want != dist:
             mid, e = 0.5 * (pos[0] + pos[1]), chord / dist
             pos = [mid - 0.5 * want * e, mid + 0.5 * want * e]
@@ -255,8 +266,9 @@ def run_rig(args: argparse.Namespace) -> dict:
     cfg = load_multiview_config(args.perception)
     from sim_rig.dual import DualArmRig  # after the config checks: importing pybullet prints a banner
 
+    seeds = [args.seed + i for i in range(getattr(args, "seeds", 1) or 1)]
     with DualArmRig.from_names(fiber, camera_config=cams) as rig:
-        rig.reset(args.seed)
+        rig.reset(seeds[0])
         sensor = make_dual_sensor(rig, cfg)
         calib_figures = {}
         for name, calib in zip(rig.camera_names, sensor.calibrations):
@@ -265,73 +277,78 @@ def run_rig(args: argparse.Namespace) -> dict:
             calib_figures[f"calibration_{name}_rotation_error_deg"] = round(angle_deg, 4)
             calib_figures[f"calibration_{name}_rms_px"] = round(calib.reprojection_rms_px, 3)
         dt = 1.0 / rig.robots.arms[0].servo_hz
-        tcp = [arm.tcp_transform() for arm in rig.arms]
-        motion = RigMotion(np.random.default_rng(args.seed), [t[:3, 3] for t in tcp], [t[:3, :3] for t in tcp], fiber.length_m)
         n = fiber.n_markers
         errs = {"all": [], "interior": [], "two": [], "one": [], "filled": []}
         per_marker = [[] for _ in range(n)]
         views_per_marker = np.zeros((n, 3), dtype=int)
         seen_by_view = np.zeros((len(rig.camera_names), n), dtype=int)
         step_ms, cpu_ms, render_ms = [], [], []
-        ordering_errors = lost = degraded = 0
+        ordering_errors = lost = degraded = refused = 0
         worst_ordering: list[str] = []
+        slipped: list[list[int]] = []
         per_frame = int(round(0.1 / dt))
         max_span = max_clamp = 0.0
-        k_servo = 0
-        for k in range(args.frames):
-            for _ in range(per_frame):
-                states = rig.joint_states()
-                cmds = [arm_servo_command(arm, s.positions_rad, tp, tr, dt)
-                        for arm, s, (tp, tr) in zip(rig.arms, states, motion.targets(k_servo * dt))]
-                rig.command_arms(cmds)
-                rig.advance(dt)
-                k_servo += 1
-            r0 = time.perf_counter()
-            frames = rig.capture_views()
-            render_ms.append((time.perf_counter() - r0) * 1e3)
-            grippers = gripper_positions_m(rig)
-            t0, c0 = time.perf_counter(), time.thread_time()
-            kp = sensor.step(frames, grippers)
-            step_ms.append((time.perf_counter() - t0) * 1e3)
-            cpu_ms.append((time.thread_time() - c0) * 1e3)
-            tr = rig.truth()
-            truth = tr.keypoints_m
-            max_span = max(max_span, float(np.linalg.norm(grippers[1] - grippers[0])) / fiber.length_m)
-            max_clamp = max(max_clamp, max(tr.extra["clamp_errors_m"]))
-            if kp.status == SensorStatus.LOST:
-                lost += 1
-                continue
-            degraded += int(kp.status == SensorStatus.DEGRADED)
-            err = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
-            views = sensor.last_views_seen
-            errs["all"].extend(err.tolist())
-            errs["interior"].extend(err[1:-1].tolist())
-            errs["two"].extend(err[views >= 2].tolist())
-            errs["one"].extend(err[views == 1].tolist())
-            errs["filled"].extend(err[1:-1][views[1:-1] == 0].tolist())
-            for m in range(n):
-                per_marker[m].append(float(err[m]))
-            views_per_marker[np.arange(n), np.minimum(views, 2)] += 1
-            seen_by_view += np.asarray(sensor.last_view_matches >= 0, dtype=int)
-            seen = views > 0
-            dist = np.linalg.norm(kp.positions_m[seen, None, :] - truth[None, :, :], axis=2)
-            wrong = (np.argmin(dist, axis=1) != np.nonzero(seen)[0]) & (err[seen] > 0.5e3 * fiber.marker_diameter_m)
-            ordering_errors += int(np.sum(wrong))
-            if wrong.any() and len(worst_ordering) < 5:
-                worst_ordering.append(f"frame {k}: markers {np.nonzero(seen)[0][wrong].tolist()}")
-            if (k + 1) % 50 == 0:
-                print(f"bench perception --cell dual: {k + 1}/{args.frames} frames", file=sys.stderr)
-        refused = rig.stats["refused_commands"]
-        slipped = list(rig.slipped_arms())
-    frames_used = max(args.frames - lost, 1)
+        for seed in seeds:
+            rig.reset(seed)
+            sensor.reset()
+            tcp = [arm.tcp_transform() for arm in rig.arms]
+            motion = RigMotion(np.random.default_rng(seed), [t[:3, 3] for t in tcp], [t[:3, :3] for t in tcp], fiber.length_m)
+            k_servo = 0
+            for k in range(args.frames):
+                for _ in range(per_frame):
+                    states = rig.joint_states()
+                    cmds = [arm_servo_command(arm, s.positions_rad, tp, tr, dt)
+                            for arm, s, (tp, tr) in zip(rig.arms, states, motion.targets(k_servo * dt))]
+                    rig.command_arms(cmds)
+                    rig.advance(dt)
+                    k_servo += 1
+                r0 = time.perf_counter()
+                frames = rig.capture_views()
+                render_ms.append((time.perf_counter() - r0) * 1e3)
+                grippers = gripper_positions_m(rig)
+                t0, c0 = time.perf_counter(), time.thread_time()
+                kp = sensor.step(frames, grippers)
+                step_ms.append((time.perf_counter() - t0) * 1e3)
+                cpu_ms.append((time.thread_time() - c0) * 1e3)
+                tr = rig.truth()
+                truth = tr.keypoints_m
+                max_span = max(max_span, float(np.linalg.norm(grippers[1] - grippers[0])) / fiber.length_m)
+                max_clamp = max(max_clamp, max(tr.extra["clamp_errors_m"]))
+                if kp.status == SensorStatus.LOST:
+                    lost += 1
+                    continue
+                degraded += int(kp.status == SensorStatus.DEGRADED)
+                err = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
+                views = sensor.last_views_seen
+                errs["all"].extend(err.tolist())
+                errs["interior"].extend(err[1:-1].tolist())
+                errs["two"].extend(err[views >= 2].tolist())
+                errs["one"].extend(err[views == 1].tolist())
+                errs["filled"].extend(err[1:-1][views[1:-1] == 0].tolist())
+                for m in range(n):
+                    per_marker[m].append(float(err[m]))
+                views_per_marker[np.arange(n), np.minimum(views, 2)] += 1
+                seen_by_view += np.asarray(sensor.last_view_matches >= 0, dtype=int)
+                seen = views > 0
+                dist = np.linalg.norm(kp.positions_m[seen, None, :] - truth[None, :, :], axis=2)
+                wrong = (np.argmin(dist, axis=1) != np.nonzero(seen)[0]) & (err[seen] > 0.5e3 * fiber.marker_diameter_m)
+                ordering_errors += int(np.sum(wrong))
+                if wrong.any() and len(worst_ordering) < 5:
+                    worst_ordering.append(f"seed {seed} frame {k}: markers {np.nonzero(seen)[0][wrong].tolist()}")
+                if (k + 1) % 50 == 0:
+                    print(f"bench perception --cell dual: seed {seed}: {k + 1}/{args.frames} frames", file=sys.stderr)
+            refused += rig.stats["refused_commands"]
+            slipped.append(list(rig.slipped_arms()))
+    frames_used = max(args.frames * len(seeds) - lost, 1)
     out = {
         "cell": "dual",
         "scene": "rig",
         "views": list(cams.cameras),
         "fiber": fiber.name,
         "seed": args.seed,
-        "seeds": [args.seed],
-        "frames": args.frames,
+        "seeds": seeds,
+        "frames": args.frames * len(seeds),
+        "frames_per_seed": args.frames,
         "median_error_mm": _percentile(errs["all"], 50, 3),
         "p95_error_mm": _percentile(errs["all"], 95, 3),
     }
@@ -358,7 +375,7 @@ def run_rig(args: argparse.Namespace) -> dict:
         "render_ms_median": _percentile(render_ms, 50, 2),
         "max_gripper_distance_fraction": round(max_span, 3),
         "max_clamp_error_mm": round(1e3 * max_clamp, 3),
-        "slipped_arms": slipped,
+        "slipped_arms_per_seed": slipped,
         "refused_commands": refused,
         **calib_figures,
     })

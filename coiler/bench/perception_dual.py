@@ -7,7 +7,8 @@ Two scenes (``"scene"`` in the output):
   follow seeded smooth 6-DOF motions of their TCPs (`RigMotion`: in and out of the fiber's plane, up and down, the
   tools rolled about the span — twisting the fiber — and tilted), ``--seeds`` seeds of ``--frames`` 10 Hz frames each.
   Extra figures for the diagnosis: per-marker errors and per-view seen fractions, the largest gripper distance (of
-  the fiber length) and clamp error, refused commands.
+  the fiber length) and clamp error, how far the markers left the vertical plane through the grippers
+  (``max_out_of_plane_mm``) and the tools turned from their start (``max_tool_rotation_deg``), refused commands.
 - ``synthetic`` (`run_synthetic`): `coiler.bench.dual_scene.DualScene`, the fiber's beads on a known 3D curve of the
   fiber's length between two gripper TCPs, rendered by the cell's two cameras (configs/cameras_dual.yaml) with
   TinyRenderer. Procedure (seeded; deterministic apart from the timings): calibrate both cameras from the ChArUco
@@ -192,12 +193,12 @@ def run_synthetic(args: argparse.Namespace) -> dict:
 class RigMotion:
     """Seeded smooth 6-DOF motion of both TCPs about their reset poses (table frame).
 
-    Per arm and axis one sine (period 5–12 s, seeded phase): position offsets up to ``AMPLITUDE_M`` (x along the span,
-    y out of the fiber's plane, z), and a rotation vector up to ``TWIST_RAD`` about the span (the two tools roll
-    independently: the fiber is twisted) and ``TILT_RAD`` about y and z (bends it out of plane), all ramped in over the
-    first second. The gripper-to-gripper distance is kept within [0.35, 0.85] of the fiber length (never overstretched:
-    at 0.9 the hanging fiber pulled 4 mm out of a clamp, measured),
-    and each TCP at least ``MIN_HEIGHT_M`` above the table.
+    Per arm and axis one term A·(sin(2πt/T + φ) − sin φ) (period T 5–12 s, seeded phase and sign; zero at t = 0, so up to
+    2A): position offsets with A = ``AMPLITUDE_M`` (x along the span, y out of the fiber's plane, z), and a rotation
+    vector with A = ``TWIST_RAD`` about the span (the two tools roll independently: the fiber is twisted) and
+    ``TILT_RAD`` about y and z (bends it out of plane), all ramped in over the first second. The gripper-to-gripper
+    distance is kept within [0.35, 0.85] of the fiber length (never overstretched: at 0.9 the hanging fiber pulled 4 mm
+    out of a clamp, measured), and each TCP at least ``MIN_HEIGHT_M`` above the table.
     """
 
     AMPLITUDE_M = np.array([0.06, 0.10, 0.08])
@@ -287,12 +288,13 @@ def run_rig(args: argparse.Namespace) -> dict:
         worst_ordering: list[str] = []
         slipped: list[list[int]] = []
         per_frame = int(round(0.1 / dt))
-        max_span = max_clamp = 0.0
+        max_span = max_clamp = max_out_of_plane = max_tool_turn = 0.0
         for seed in seeds:
             rig.reset(seed)
             sensor.reset()
             tcp = [arm.tcp_transform() for arm in rig.arms]
             motion = RigMotion(np.random.default_rng(seed), [t[:3, 3] for t in tcp], [t[:3, :3] for t in tcp], fiber.length_m)
+            start_rot = [t[:3, :3].copy() for t in tcp]
             k_servo = 0
             for k in range(args.frames):
                 for _ in range(per_frame):
@@ -314,6 +316,12 @@ def run_rig(args: argparse.Namespace) -> dict:
                 truth = tr.keypoints_m
                 max_span = max(max_span, float(np.linalg.norm(grippers[1] - grippers[0])) / fiber.length_m)
                 max_clamp = max(max_clamp, max(tr.extra["clamp_errors_m"]))
+                normal = np.cross(grippers[1] - grippers[0], [0.0, 0.0, 1.0])
+                normal /= max(np.linalg.norm(normal), 1e-12)  # the fiber's plane at rest: vertical, through both grippers
+                max_out_of_plane = max(max_out_of_plane, float(np.max(np.abs((truth - grippers[0]) @ normal))))
+                for arm, r0 in zip(rig.arms, start_rot):
+                    r_rel = arm.tcp_transform(rig.joint_states()[rig.arms.index(arm)].positions_rad)[:3, :3] @ r0.T
+                    max_tool_turn = max(max_tool_turn, float(np.degrees(np.arccos(np.clip(0.5 * (np.trace(r_rel) - 1.0), -1.0, 1.0)))))
                 if kp.status == SensorStatus.LOST:
                     lost += 1
                     continue
@@ -374,6 +382,8 @@ def run_rig(args: argparse.Namespace) -> dict:
         "cpu_ms_per_frame_p95": _percentile(cpu_ms, 95, 3),
         "render_ms_median": _percentile(render_ms, 50, 2),
         "max_gripper_distance_fraction": round(max_span, 3),
+        "max_out_of_plane_mm": round(1e3 * max_out_of_plane, 1),
+        "max_tool_rotation_deg": round(max_tool_turn, 1),
         "max_clamp_error_mm": round(1e3 * max_clamp, 3),
         "slipped_arms_per_seed": slipped,
         "refused_commands": refused,

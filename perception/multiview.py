@@ -13,7 +13,9 @@ Implements `coiler.core.interfaces.MultiViewKeypointSensor`. Per tick:
    at the point nearest its prediction (the track gives the depth), with `single_view_confidence`;
 4. arc-length check in 3D: neighbours farther apart than s(1 + slack) cannot both be right — the worse match goes;
 5. markers hidden in both views are filled in between their known neighbours (`tracking3d.ChainState.fill`), the
-   ends anchored by the grippers' kinematic TCP positions; they carry confidence 0.
+   ends anchored by the grippers' kinematic TCP positions; they carry confidence 0. With ``tracking.end_markers:
+   gripper`` the two end markers are always placed at the grippers' TCPs (confidence 1): an end bead half inside its
+   gripper gives a biased centroid (measured on the rig: 1.7-1.8 mm median error measured, 0.02-0.05 mm at the TCP).
 
 Start-up (and after a lost track): every pair of detections from views 0 and 1 consistent with the epipolar geometry
 (reprojection error ≤ the limit) is a candidate 3D point, and the chain is grown through them from gripper 0
@@ -383,7 +385,14 @@ class MultiViewMarkerSensor:
         if int(seen.sum()) < t.min_visible:
             return self._lost(f"only {int(seen.sum())} markers seen (< {t.min_visible})", ts)
         pos = np.where(seen[:, None], pos, 0.0)
+        if anchors is not None and t.end_markers == "gripper":  # the grippers hold the ends: their TCPs are the positions
+            pos[0], pos[-1] = anchors[0], anchors[1]
+            seen = seen.copy()
+            conf = conf.copy()
+            conf[0] = conf[-1] = 1.0
         known = self._known(seen, anchors, pos)
+        if anchors is not None and t.end_markers == "gripper":
+            known[0] = known[-1] = True
         pos = self.chain.fill(pos, known)
         gap = run = 0
         for kn in known:
@@ -404,6 +413,8 @@ class MultiViewMarkerSensor:
         if single:
             reasons.append(f"seen in one view {single}")
         anchored_end = known & ~seen  # only the ends can be known without being seen
+        if anchors is not None and t.end_markers == "gripper":
+            anchored_end[[0, -1]] = True
         full = bool(np.all(((views >= 2) & (conf >= 1.0)) | anchored_end))
         status = SensorStatus.OK if full and not problems else SensorStatus.DEGRADED
         if status == SensorStatus.DEGRADED and not reasons:

@@ -68,6 +68,11 @@ class MultiViewTrackingConfig(StrictModel):
         description="if ordering afresh from gripper 0 triangulates this many more markers than the track, the track is "
         "replaced: recovery from a wrong depth or a shifted identity",
     )
+    end_markers: Literal["measured", "gripper"] = Field(
+        default="measured",
+        description="measured: the end markers where the views put them (hidden: at the gripper); gripper: always at the "
+        "grippers' kinematic TCPs (confidence 1) — an end bead half inside its gripper gives a biased centroid",
+    )
     max_lost_frames: int = Field(default=10, ge=1, description="after this many lost frames in a row the track is dropped and re-initialised")
 
 

@@ -226,3 +226,21 @@ def test_sensor_on_the_rig_tracks_through_occlusion_of_one_and_both_views(rig, t
     t = _move(rig, motion, 0.1, t)
     kp = sensor.step(rig.capture_views(), gripper_positions_m(rig))
     assert (sensor.last_views_seen[hidden] == 2).all()  # seen again, by both cameras
+
+
+def test_end_markers_at_the_grippers_when_configured(rig, tmp_path):
+    cfg = load_multiview_config()
+    cfg = cfg.model_copy(update={"tracking": cfg.tracking.model_copy(update={"end_markers": "gripper"})})
+    rig.reset(5)
+    sensor = make_dual_sensor(rig, perception=cfg, cache_root=tmp_path)
+    tcp = [arm.tcp_transform() for arm in rig.arms]
+    motion = RigMotion(np.random.default_rng(5), [t[:3, 3] for t in tcp], [t[:3, :3] for t in tcp], rig.fiber_config.length_m)
+    t = 0.0
+    for _ in range(8):
+        t = _move(rig, motion, 0.1, t)
+        g = gripper_positions_m(rig)
+        kp = sensor.step(rig.capture_views(), g)
+        np.testing.assert_allclose(kp.positions_m[[0, -1]], g)
+        assert kp.confidence[0] == kp.confidence[-1] == 1.0
+        # the rig's clamps hold the end beads at the TCPs: within the clamp error
+        assert np.linalg.norm(kp.positions_m[[0, -1]] - rig.truth().keypoints_m[[0, -1]], axis=1).max() < 2e-3

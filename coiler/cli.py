@@ -42,6 +42,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("rig", "coiler.bench.rig", "rig real-time factor and render time"),
     ("perception", "coiler.bench.perception", "keypoint detection accuracy and speed against ground truth"),
     ("predictor", "coiler.bench.predictor", "TorchScript predictor forward / Jacobian latency"),
+    ("rod3d", "coiler.bench.rod3d", "the two-arm cell's 3D rod predictor: predict / Jacobian latency (and --rig-ticks accuracy)"),
     ("mpc", "coiler.bench.mpc", "MPC solve time"),
     ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
     ("trials", "coiler.bench.trials", "batch wall time with 1 and 2 workers, and a SIGKILL + resume"),

@@ -1,9 +1,10 @@
 """A 3D discrete elastic rod held at both ends by two grippers, and the two-arm cell's physical `Predictor` on it.
 
-`Rod3DSim` — a discrete rod in 3D, batched over B rods, SI, in torch float64 (so it is differentiable in its parameters
-`Rod3DParams`: EI, GJ, EA, ρA, damping, friction — issue 13 identifies them from data; under ``torch.no_grad()`` it is the
-predictor's fast path). It is our own model, written after Bergou et al. "Discrete elastic rods" (2008) for the
-twist; it is a different model from the PyBullet plant (`sim_rig.fiber`, a capsule chain) and reads nothing of it.
+`Rod3DSim` — a discrete rod in 3D, batched over B rods, SI. One implementation, two array backends: torch float64
+(differentiable in its parameters `Rod3DParams`: EI, GJ, EA, ρA, damping, drag, friction — for issue 13's
+identification from data) and numpy (the same arithmetic, agreeing to round-off, 2–3× faster at the predictor's
+small batches). It is our own model, written after Bergou et al. "Discrete elastic rods" (2008) for the twist; it is
+a different model from the PyBullet plant (`sim_rig.fiber`, a capsule chain) and reads nothing of it.
 
 - Nodes: [ghost_0, 0, 1, …, S, ghost_1] (padded, n = S + 3); edge j joins nodes j and j+1; rest lengths l_j of the
   S physical edges are given per rod (non-uniform spacing is first-class). Each ghost edge lies inside a gripper along
@@ -15,7 +16,8 @@ twist; it is a different model from the PyBullet plant (`sim_rig.fiber`, a capsu
   physical half of the Voronoi cell counts (weight 1/l_0 instead of 1/(l_g + l_0)), like `sim_rig.fiber`'s 2 EI/l clip
   joint: the cantilever test checks the resulting O(h²) tip deflection.
 - Stretching: axial springs of the real EA/l_j, with their tangent stiffness (axial + the geometric term of edges in
-  tension) inside the linearly implicit solve: measured strain < 1e-4 (tests/test_rod3d.py).
+  tension) inside the linearly implicit solve (no projection): the strain left is the linearisation's, ~ speed²:
+  < 3e-5 at the MPC's gripper speeds (5 cm/s, 0.5 rad/s), < 5e-4 at 0.2 m/s and 2 rad/s (tests/test_rod3d.py).
 - Twist: isotropic cross-section and quasi-static twist (twist waves are ~1000× faster than a 0.1 s tick), so the twist
   is uniform and the twist energy is E_t = GJ Φ² / (2 L) with Φ the total twist between the clamps' material frames
   (the end frame against the start frame parallel-transported along the centreline, `twist_angle`). Φ is carried
@@ -29,7 +31,8 @@ twist; it is a different model from the PyBullet plant (`sim_rig.fiber`, a capsu
 - Time: one tick in `substeps` linearly implicit Euler steps (M/h² + C/h + K) Δx = f + M v/h with the prescribed
   nodes' displacements moved to the right-hand side. ``inertia=False`` drops M (and the material damping): each
   substep is then a Newton step of the statics with the grippers moved by the substep's share, followed by
-  `final_iterations` Newton steps at the final grip poses — the quasi-static rod, which the predictor uses.
+  `final_iterations` Newton steps at the final grip poses — the quasi-static rod. (Newton steps of a near-mechanism —
+  a chain with EI → 0 — far from equilibrium can diverge; settle such a rod with inertia and drag first.)
 
 `Rod3DPredictor` — a `coiler.core.interfaces.Predictor` for the two-arm cell (d = 3, n_u = 12 = [arm-0 twist,
 arm-1 twist], each (v, ω) of the TCP point in the table frame). See its docstring for the written-down assumptions.
@@ -80,73 +83,210 @@ class Rod3DParams:
         )
 
 
-def _t(v, B: int) -> torch.Tensor:
-    t = torch.as_tensor(v, dtype=torch.float64)
-    return t.expand(B) if t.dim() == 0 else t.reshape(B)
+class _NumpyOps:
+    """The few array operations the rod needs, on numpy (the predictor's path: ~1 µs an operation, no autograd)."""
+
+    lib = np
+
+    @staticmethod
+    def asarray(v):
+        return np.asarray(v, dtype=np.float64)
+
+    @staticmethod
+    def zeros(*shape):
+        return np.zeros(shape)
+
+    @staticmethod
+    def norm(a):
+        return np.sqrt((a * a).sum(-1, keepdims=True))
+
+    @staticmethod
+    def cross(a, b):
+        return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                         a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+
+    @staticmethod
+    def cat(seq, axis):
+        return np.concatenate(seq, axis=axis)
+
+    @staticmethod
+    def stack(seq, axis):
+        return np.stack(seq, axis=axis)
+
+    @staticmethod
+    def pad_nodes(a, before: int, after: int):
+        """Zeros before / after along axis 1 (the node or edge axis)."""
+        out = np.zeros((a.shape[0], a.shape[1] + before + after, *a.shape[2:]))
+        out[:, before:before + a.shape[1]] = a
+        return out
+
+    @staticmethod
+    def clamp_min(a, lo: float):
+        return np.maximum(a, lo)
+
+    @staticmethod
+    def maximum(a, b):
+        return np.maximum(a, b)
+
+    @staticmethod
+    def to_float(mask):
+        return mask.astype(np.float64)
+
+    @staticmethod
+    def repeat3(a):
+        return np.repeat(a, 3, axis=1)
+
+    @staticmethod
+    def solve(A, b):
+        return np.linalg.solve(A, b[..., None])[..., 0]
+
+    @staticmethod
+    def add_diagonal(A, d):
+        A = A.copy()
+        i = np.arange(A.shape[-1])
+        A[:, i, i] += d
+        return A
+
+    @staticmethod
+    def batch(v, B: int):
+        a = np.asarray(v, dtype=np.float64)
+        return np.broadcast_to(a, (B,)).copy() if a.ndim == 0 else a.reshape(B)
 
 
-def rotate(vecs: torch.Tensor, rotvec: torch.Tensor) -> torch.Tensor:
-    """Rodrigues: vecs (B, K, 3) rotated by the rotation vectors rotvec (B, 3)."""
-    ang = torch.linalg.norm(rotvec, dim=-1, keepdim=True)  # (B, 1)
-    k = rotvec / torch.clamp(ang, min=1e-300)
-    c, s = torch.cos(ang)[:, None], torch.sin(ang)[:, None]
-    k = k[:, None, :]
-    kxv = torch.cross(k.expand_as(vecs), vecs, dim=-1)
-    kdv = (k * vecs).sum(-1, keepdim=True)
-    return vecs * c + kxv * s + k * kdv * (1.0 - c)
+class _TorchOps:
+    """The same operations on torch float64 tensors (differentiable in the parameters)."""
+
+    lib = torch
+
+    @staticmethod
+    def asarray(v):
+        return torch.as_tensor(v, dtype=torch.float64)
+
+    @staticmethod
+    def zeros(*shape):
+        return torch.zeros(shape, dtype=torch.float64)
+
+    @staticmethod
+    def norm(a):
+        return torch.linalg.vector_norm(a, dim=-1, keepdim=True)
+
+    @staticmethod
+    def cross(a, b):
+        return torch.linalg.cross(a, b)
+
+    @staticmethod
+    def cat(seq, axis):
+        return torch.cat(seq, dim=axis)
+
+    @staticmethod
+    def stack(seq, axis):
+        return torch.stack(seq, dim=axis)
+
+    @staticmethod
+    def pad_nodes(a, before: int, after: int):
+        return torch.nn.functional.pad(a, (0, 0) * (a.dim() - 2) + (before, after))
+
+    @staticmethod
+    def clamp_min(a, lo: float):
+        return torch.clamp(a, min=lo)
+
+    @staticmethod
+    def maximum(a, b):
+        return torch.maximum(a, b)
+
+    @staticmethod
+    def to_float(mask):
+        return mask.to(torch.float64)
+
+    @staticmethod
+    def repeat3(a):
+        return torch.repeat_interleave(a, 3, dim=1)
+
+    @staticmethod
+    def solve(A, b):
+        return torch.linalg.solve(A, b)
+
+    @staticmethod
+    def add_diagonal(A, d):
+        return A + torch.diag_embed(d)
+
+    @staticmethod
+    def batch(v, B: int):
+        t = torch.as_tensor(v, dtype=torch.float64)
+        return t.expand(B) if t.dim() == 0 else t.reshape(B)
 
 
-def holonomy_gradient(x: torch.Tensor) -> torch.Tensor:
+def _ops(a):
+    return _NumpyOps if isinstance(a, np.ndarray) else _TorchOps
+
+
+def rotate(vecs, rotvec):
+    """Rodrigues: vecs (B, K, 3) rotated by the rotation vectors rotvec (B, 3) or (B, K, 3) (numpy or torch)."""
+    xp = _ops(vecs)
+    k = rotvec if rotvec.ndim == 3 else rotvec[:, None, :]
+    ang = xp.norm(k)
+    k = k / xp.clamp_min(ang, 1e-300)
+    c, s = xp.lib.cos(ang), xp.lib.sin(ang)
+    return vecs * c + xp.cross(k, vecs) * s + k * xp.lib.sum(k * vecs, -1)[..., None] * (1.0 - c)
+
+
+def holonomy_gradient(x):
     """∇Φ (B, n, 3): the gradient of the total twist `twist_angle` w.r.t. the node positions x (B, n, 3), the clamps'
     material vectors held (parallel-transported in time). From the discrete curvature binormals
     κb_i = 2 t_{i−1} × t_i / (1 + t_{i−1}·t_i): each inner node i gives −κb_i/(2|e_{i−1}|) to node i−1, +κb_i/(2|e_i|) to
     node i+1 and minus their sum to node i (Bergou et al. 2008, the holonomy ψ, with Φ = −Σψ; sign checked against
-    finite differences of `twist_angle` in tests/test_rod3d.py)."""
+    finite differences of `twist_angle` in tests/test_rod3d.py). numpy or torch."""
+    xp = _ops(x)
     e = x[:, 1:] - x[:, :-1]
-    ln = torch.linalg.norm(e, dim=-1, keepdim=True)
+    ln = xp.norm(e)
     t = e / ln
     ta, tb = t[:, :-1], t[:, 1:]
-    kb = 2.0 * torch.cross(ta, tb, dim=-1) / (1.0 + (ta * tb).sum(-1, keepdim=True))
+    kb = 2.0 * xp.cross(ta, tb) / (1.0 + xp.lib.sum(ta * tb, -1)[..., None])
     a = -kb / (2.0 * ln[:, :-1])
     c = kb / (2.0 * ln[:, 1:])
-    pad = torch.nn.functional.pad
-    return pad(a, (0, 0, 0, 2)) + pad(c, (0, 0, 2, 0)) - pad(a + c, (0, 0, 1, 1))
-
-
-def _cross(a, b) -> np.ndarray:
-    """Cross product of two 3-vectors (np.cross costs ~20 µs a call)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    return xp.pad_nodes(a, 0, 2) + xp.pad_nodes(c, 2, 0) - xp.pad_nodes(a + c, 1, 1)
 
 
 def twist_angle(nodes_m: np.ndarray, d_start: np.ndarray, d_end: np.ndarray) -> float:
     """Total twist Φ (rad, in (−π, π]) of a polyline (n, 3) between a material vector d_start ⊥ its first edge and
     d_end ⊥ its last edge: d_start parallel-transported edge to edge, then the signed angle to d_end about the last
-    edge's tangent."""
+    edge's tangent. (Plain floats: the transport is sequential, and 3-vectors as numpy arrays cost ~20× more.)"""
     e = np.diff(np.asarray(nodes_m, float), axis=0)
-    t = e / np.linalg.norm(e, axis=1, keepdims=True)
-    u = np.asarray(d_start, float) - t[0] * float(np.dot(d_start, t[0]))
-    u /= np.linalg.norm(u)
+    t = (e / np.linalg.norm(e, axis=1, keepdims=True)).tolist()
+
+    def cross(a, b):
+        return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+    def dot(a, b):
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+    def perp(d, tt):
+        p = dot(d, tt)
+        return (d[0] - p * tt[0], d[1] - p * tt[1], d[2] - p * tt[2])
+
+    u = perp([float(c) for c in d_start], t[0])
     for a, b in zip(t[:-1], t[1:]):
-        axis = _cross(a, b)
-        s, c = math.sqrt(float(axis @ axis)), float(a @ b)
+        axis = cross(a, b)
+        s, c = math.sqrt(dot(axis, axis)), dot(a, b)
         if s > 1e-14:
-            k = axis / s
-            u = u * c + _cross(k, u) * s + k * float(k @ u) * (1.0 - c)
-    tl = t[-1]
-    de = np.asarray(d_end, float) - tl * float(np.dot(d_end, tl))
-    return math.atan2(float(_cross(u, de) @ tl), float(u @ de))
+            k = (axis[0] / s, axis[1] / s, axis[2] / s)
+            kxu, ku = cross(k, u), dot(k, u) * (1.0 - c)
+            u = (u[0] * c + kxu[0] * s + k[0] * ku, u[1] * c + kxu[1] * s + k[1] * ku, u[2] * c + kxu[2] * s + k[2] * ku)
+    de = perp([float(c) for c in d_end], t[-1])
+    return math.atan2(dot(cross(u, de), t[-1]), dot(u, de))
 
 
 @dataclass
 class RodState:
-    """A batch of rods: x, v (B, n, 3) padded nodes (m, m/s); ends: grip positions (B, 2, 3) m and clamp tangents
-    (B, 2, 3) (unit, both along the fiber from start to end); twist_rad (B,) total twist Φ."""
+    """A batch of rods (numpy arrays or torch tensors, as the sim's backend): x, v (B, n, 3) padded nodes (m, m/s);
+    ends: grip positions (B, 2, 3) m and clamp tangents (B, 2, 3) (unit, both along the fiber from start to end);
+    twist_rad (B,) total twist Φ."""
 
-    x: torch.Tensor
-    v: torch.Tensor
-    grip_m: torch.Tensor
-    tangent: torch.Tensor
-    twist_rad: torch.Tensor
+    x: np.ndarray | torch.Tensor
+    v: np.ndarray | torch.Tensor
+    grip_m: np.ndarray | torch.Tensor
+    tangent: np.ndarray | torch.Tensor
+    twist_rad: np.ndarray | torch.Tensor
 
 
 class Rod3DSim:
@@ -154,15 +294,20 @@ class Rod3DSim:
 
     rest_lengths_m: (S,) or (B, S) physical edge rest lengths; params: `Rod3DParams`; table_z_m: the table top
     (None: no table); clamped_end: False frees the last end (cantilever); twist: include the quasi-static twist;
-    contact_stiffness_n_m: the table's penalty; final_iterations: Newton steps after a quasi-static tick.
+    contact_stiffness_n_m: the table's penalty; final_iterations: Newton steps after a quasi-static tick;
+    backend: "torch" (float64 tensors, differentiable in the parameters) or "numpy" (the same arithmetic, ~3× faster
+    for the predictor's small batches; states are numpy arrays then).
     """
 
     def __init__(self, rest_lengths_m, params: Rod3DParams, batch: int, substeps: int = 8, table_z_m: float | None = 0.0,
                  clamped_end: bool = True, twist: bool = True, v_eps_m_s: float = 1e-3, gravity_m_s2: float = G_M_S2,
-                 contact_stiffness_n_m: float = 1e3, final_iterations: int = 1):
+                 contact_stiffness_n_m: float = 1e3, final_iterations: int = 1, backend: str = "torch"):
+        if backend not in ("torch", "numpy"):
+            raise ValueError(f"backend must be 'torch' or 'numpy', got {backend!r}")
+        self.xp = _TorchOps if backend == "torch" else _NumpyOps
         B = int(batch)
-        rest = torch.as_tensor(rest_lengths_m, dtype=torch.float64)
-        rest = rest.expand(B, -1) if rest.dim() == 1 else rest
+        rest = self.xp.asarray(rest_lengths_m)
+        rest = self.xp.lib.broadcast_to(rest, (B, rest.shape[0])) if rest.ndim == 1 else rest
         if rest.shape[0] != B or rest.shape[1] < 2:
             raise ValueError(f"rest_lengths_m must be (S,) or ({B}, S) with S >= 2, got {tuple(rest.shape)}")
         self.B, self.S = B, rest.shape[1]
@@ -176,152 +321,138 @@ class Rod3DSim:
         self.g = gravity_m_s2
         self.k_contact = contact_stiffness_n_m
         self.final_iterations = int(final_iterations)
+        n = self.n
+        # flat indices of the 3×3 blocks (i, i) and (i, i±1) in the (3n × 3n) matrix, for the axial stiffness
+        bi, bj = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+        node = np.arange(n)[:, None, None]
+        self._idx_diag = ((3 * node + bi) * 3 * n + 3 * node + bj).ravel()
+        up = np.arange(n - 1)[:, None, None]
+        self._idx_up = ((3 * up + bi) * 3 * n + 3 * (up + 1) + bj).ravel()
+        self._idx_low = ((3 * (up + 1) + bi) * 3 * n + 3 * up + bj).ravel()
+        if backend == "torch":
+            self._idx_diag, self._idx_up, self._idx_low = (torch.as_tensor(i) for i in (self._idx_diag, self._idx_up, self._idx_low))
         self.set_params(params)
 
     # ------------------------------------------------------------------------------------------------ set-up
     def set_params(self, params: Rod3DParams) -> None:
         """(Re)build the parameter-dependent matrices (cheap; keeps autograd links to tensor parameters)."""
-        B, S, n = self.B, self.S, self.n
+        xp, B, S, n = self.xp, self.B, self.S, self.n
         self.params = params
-        self.EI, self.GJ = _t(params.bending_stiffness_nm2, B), _t(params.torsional_stiffness_nm2, B)
-        self.EA, self.rhoA = _t(params.axial_stiffness_n, B), _t(params.mass_per_length_kg_m, B)
-        self.mu, self.c_k, self.c_m = _t(params.friction, B), _t(params.damping_s, B), _t(params.drag_1_s, B)
+        self.EI, self.GJ = xp.batch(params.bending_stiffness_nm2, B), xp.batch(params.torsional_stiffness_nm2, B)
+        self.EA, self.rhoA = xp.batch(params.axial_stiffness_n, B), xp.batch(params.mass_per_length_kg_m, B)
+        self.mu, self.c_k, self.c_m = xp.batch(params.friction, B), xp.batch(params.damping_s, B), xp.batch(params.drag_1_s, B)
         self.radius = float(params.radius_m)
         l = self.rest  # (B, S)
-        ghost0, ghost1 = l[:, :1], l[:, -1:]
-        lp = torch.cat([ghost0, l, ghost1], 1)  # (B, n-1) padded edge lengths
+        lp = xp.cat([l[:, :1], l, l[:, -1:]], 1)  # (B, n-1) padded edge lengths (ghost edges as their neighbours)
         # bending: w_i = e_i/l_i - e_{i-1}/l_{i-1} at inner nodes i = 1..n-2 (rows), E = EI Σ w_i² c_i
         la, lb = lp[:, :-1], lp[:, 1:]
         wgt = 1.0 / (la + lb)
-        wgt = torch.cat([1.0 / lb[:, :1], wgt[:, 1:-1], 1.0 / la[:, -1:]], 1)  # clamp vertices: physical half-cell only
-        if not self.clamped_end:
-            wgt = torch.cat([wgt[:, :-1], torch.zeros_like(wgt[:, -1:])], 1)
-        r = torch.arange(n - 2)
-        D = torch.zeros(B, n - 2, n, dtype=torch.float64)
+        last = 1.0 / la[:, -1:] if self.clamped_end else 0.0 * la[:, -1:]  # a free end: no bending at its ghost
+        wgt = xp.cat([1.0 / lb[:, :1], wgt[:, 1:-1], last], 1)  # clamp vertices: physical half-cell only
+        r = np.arange(n - 2)
+        D = xp.zeros(B, n - 2, n)
         D[:, r, r] = 1.0 / la
         D[:, r, r + 1] = -(1.0 / la + 1.0 / lb)
         D[:, r, r + 2] = 1.0 / lb
-        K0 = 2.0 * torch.einsum("bri,br,brj->bij", D, wgt, D)  # (B, n, n), × EI
-        eye3 = torch.eye(3, dtype=torch.float64)
-        self.Kb = (self.EI[:, None, None] * K0)  # per coordinate
-        self.Kb3 = torch.einsum("bij,kl->bikjl", self.Kb, eye3).reshape(B, 3 * n, 3 * n)
-        m_nodes = torch.zeros(B, n, dtype=torch.float64)
+        K0 = 2.0 * xp.lib.einsum("bri,br,brj->bij", D, wgt, D)  # (B, n, n), × EI
+        self.Kb = self.EI[:, None, None] * K0  # per coordinate
+        self.Kb3 = xp.lib.einsum("bij,kl->bikjl", self.Kb, xp.asarray(np.eye(3))).reshape(B, 3 * n, 3 * n)
         half = 0.5 * l * self.rhoA[:, None]
-        m_nodes = m_nodes + torch.nn.functional.pad(half, (1, 2)) + torch.nn.functional.pad(half, (2, 1))
-        self.mass = m_nodes  # (B, n), 0 at the ghosts
+        self.mass = xp.pad_nodes(half, 1, 2) + xp.pad_nodes(half, 2, 1)  # (B, n), 0 at the ghosts
         # free nodes: 2..S (clamped end) or 2..S+1 (free end); prescribed: ghost0, node0 (+ node S, ghost1)
         self.free = slice(2, S + 1) if self.clamped_end else slice(2, S + 2)
+        self._prescribed = np.array([0, 1, n - 2, n - 1] if self.clamped_end else [0, 1])
+        zero = 0.0 * self.mass
+        self._gravity = xp.stack([zero, zero, -self.g * self.mass], -1)
 
-    def mass3(self) -> torch.Tensor:
-        return self.mass.repeat_interleave(3, dim=1)
-
-    def boundary(self, grip: torch.Tensor, tangent: torch.Tensor) -> torch.Tensor:
+    def boundary(self, grip, tangent):
         """Positions of ghost_0, node 0, node S, ghost_1 (B, 4, 3) for grip positions and clamp tangents (B, 2, 3)."""
-        lg0, lg1 = self.rest[:, :1, None], self.rest[:, -1:, None]
-        return torch.stack([grip[:, 0] - lg0[:, 0] * tangent[:, 0], grip[:, 0], grip[:, 1],
-                            grip[:, 1] + lg1[:, 0] * tangent[:, 1]], 1)
+        lg0, lg1 = self.rest[:, :1], self.rest[:, -1:]
+        return self.xp.stack([grip[:, 0] - lg0 * tangent[:, 0], grip[:, 0], grip[:, 1], grip[:, 1] + lg1 * tangent[:, 1]], 1)
 
     # ------------------------------------------------------------------------------------------------ forces
-    def _axial(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _axial(self, x):
         """Axial force (B, n, 3) and tangent stiffness (B, 3n, 3n) of the physical edges."""
-        B, n, S = self.B, self.n, self.S
+        xp, B, n, S = self.xp, self.B, self.n, self.S
         d = x[:, 2:S + 2] - x[:, 1:S + 1]
-        ln = torch.linalg.norm(d, dim=-1, keepdim=True)
+        ln = xp.norm(d)
         t = d / ln
         k = (self.EA[:, None] / self.rest)[..., None]  # (B, S, 1)
         tension = k * (ln - self.rest[..., None])  # (B, S, 1), > 0 stretched
         fa = tension * t  # on node a (pulled toward b); -fa on node b
-        pad = torch.nn.functional.pad
-        f = pad(fa, (0, 0, 1, 2)) - pad(fa, (0, 0, 2, 1))
+        f = xp.pad_nodes(fa, 1, 2) - xp.pad_nodes(fa, 2, 1)
         tt = t[..., :, None] * t[..., None, :]
-        eye = torch.eye(3, dtype=torch.float64)
-        blk = k[..., None] * tt + (torch.clamp(tension, min=0.0) / ln)[..., None] * (eye - tt)  # (B, S, 3, 3)
-        # block-tridiagonal assembly through diagonal views of (B, n, n, 3, 3): edge e joins nodes e+1, e+2
-        K = torch.zeros(B, n, n, 3, 3, dtype=torch.float64)
-        diag = pad(blk, (0, 0, 0, 0, 1, 2)) + pad(blk, (0, 0, 0, 0, 2, 1))  # (B, n, 3, 3)
-        torch.diagonal(K, 0, 1, 2).copy_(diag.permute(0, 2, 3, 1))
-        off = pad(-blk, (0, 0, 0, 0, 1, 1))  # (B, n-1, 3, 3): block (i, i+1) for i = 0..n-2
-        torch.diagonal(K, 1, 1, 2).copy_(off.permute(0, 2, 3, 1))
-        torch.diagonal(K, -1, 1, 2).copy_(off.permute(0, 2, 3, 1))
-        return f, K.permute(0, 1, 3, 2, 4).reshape(B, 3 * n, 3 * n)
+        g = (xp.clamp_min(tension, 0.0) / ln)[..., None]  # geometric stiffness of edges in tension
+        blk = (k[..., None] - g) * tt + g * xp.asarray(np.eye(3))  # (B, S, 3, 3); edge e joins nodes e+1, e+2
+        diag = xp.pad_nodes(blk, 1, 2) + xp.pad_nodes(blk, 2, 1)  # (B, n, 3, 3)
+        off = xp.pad_nodes(-blk, 1, 1)  # (B, n-1, 3, 3): block (i, i+1)
+        K = xp.zeros(B, 9 * n * n)
+        K[:, self._idx_diag] = diag.reshape(B, -1)
+        K[:, self._idx_up] = off.reshape(B, -1)
+        K[:, self._idx_low] = off.reshape(B, -1)
+        return f, K.reshape(B, 3 * n, 3 * n)
 
     # ------------------------------------------------------------------------------------------------ stepping
-    def step(self, state: RodState, twist_u: torch.Tensor, dt_s: float, inertia: bool = True) -> RodState:
+    def step(self, state: RodState, twist_u, dt_s: float, inertia: bool = True) -> RodState:
         """Advance the batch by dt_s under constant gripper twists twist_u (B, 12) = [v0, ω0, v1, ω1] (table frame,
         TCP points); returns the new state. inertia=False: quasi-static (Newton steps of the statics, see the module
         docstring)."""
-        B, n = self.B, self.n
+        xp, B, n = self.xp, self.B, self.n
         ht = dt_s / self.substeps
-        u = torch.as_tensor(twist_u, dtype=torch.float64).reshape(B, 12)
-        v_lin = torch.stack([u[:, 0:3], u[:, 6:9]], 1)
-        w0, w1 = u[:, 3:6], u[:, 9:12]
+        u = xp.asarray(twist_u).reshape(B, 2, 6)
+        v_lin, w = u[..., :3], u[..., 3:]
         x, v, grip, phi = state.x, state.v, state.grip_m, state.twist_rad
-        tan = state.tangent.to(torch.float64)
-        F = self.free
-        f0, f1 = 3 * F.start, 3 * F.stop
-        m3 = self.mass3()
+        tan = xp.asarray(state.tangent)
+        f0, f1 = 3 * self.free.start, 3 * self.free.stop
+        P = self._prescribed
+        m3 = xp.repeat3(self.mass)
         ms = 1.0 if inertia else 0.0
-        gravity = torch.zeros(B, n, 3, dtype=torch.float64)
-        gravity[..., 2] = -self.g
-        gravity = gravity * self.mass[..., None]
+        A0 = self.Kb3 * (1.0 + self.c_k / ht)[:, None, None] if inertia else self.Kb3
+        diag0 = ms * m3 / ht**2 + (self.c_m[:, None] * m3 / ht if inertia else 0.0 * m3)
         zc = None if self.table_z is None else self.table_z + self.radius
-        active = None
         if zc is not None:
-            active = x[..., 2] <= zc + 1e-4
-        Lt = self.rest.sum(1)
+            active = xp.to_float(x[..., 2] <= zc + 1e-4)
+            floor = xp.asarray([-math.inf, -math.inf, zc])
+        kt = self.GJ / self.rest.sum(1)
+        sign = xp.asarray([-1.0, 1.0])
         extra = 0 if inertia else self.final_iterations
         for k in range(self.substeps + extra):
             if k == self.substeps:  # quasi-static: Newton iterations with the grippers at their end poses
-                v_lin, w0, w1 = torch.zeros_like(v_lin), torch.zeros_like(w0), torch.zeros_like(w1)
+                v_lin, w = 0.0 * v_lin, 0.0 * w
             grip = grip + ht * v_lin
-            tan = torch.stack([rotate(tan[:, :1], ht * w0)[:, 0], rotate(tan[:, 1:], ht * w1)[:, 0]], 1)
-            xb = self.boundary(grip, tan)
-            dxb = xb - x[:, [0, 1, n - 2, n - 1]]
+            tan = rotate(tan, ht * w)
+            dxP = xp.zeros(B, n, 3)
+            dxP[:, P] = self.boundary(grip, tan)[:, :len(P)] - x[:, P]
+            dxP = dxP.reshape(B, -1)
             f_ax, Ka = self._axial(x)
-            force = -torch.einsum("bij,bjk->bik", self.Kb, x) + f_ax + gravity
-            K = self.Kb3 + Ka
+            force = f_ax + self._gravity - self.Kb @ x
+            A = A0 + Ka
             if self.twist:  # E_t = GJ Φ²/(2L), Φ linearised: Φ + roll + ∇Φ·Δx, implicit (rank-one stiffness)
                 gphi = holonomy_gradient(x)
-                roll = ht * ((w1 * tan[:, 1]).sum(-1) - (w0 * tan[:, 0]).sum(-1))
-                kt = self.GJ / Lt
+                roll = ht * (xp.lib.sum(w * tan, -1) * sign).sum(-1)
                 force = force - (kt * (phi + roll))[:, None, None] * gphi
                 gf = gphi.reshape(B, -1)
-                K = K + kt[:, None, None] * gf[:, :, None] * gf[:, None, :]
-            C = torch.zeros_like(m3)  # diagonal damping (B, 3n)
-            A = K.clone()
-            if inertia:
-                A = A + (self.c_k / ht)[:, None, None] * self.Kb3
-                C = C + self.c_m[:, None] * m3
-            rhs = force.reshape(B, -1)
-            if zc is not None:
-                speed = torch.linalg.norm(v[..., :2], dim=-1)
-                c_f = torch.where(active, self.mu[:, None] * self.g * self.mass / torch.clamp(speed, min=self.v_eps), 0.0)
-                C = C + torch.stack([c_f, c_f, torch.zeros_like(c_f)], -1).reshape(B, -1)
-                kz = torch.where(active, self.k_contact, 0.0)
-                kz3 = torch.stack([torch.zeros_like(kz), torch.zeros_like(kz), kz], -1).reshape(B, -1)
-                rhs = rhs + (kz3 * (zc - x.reshape(B, -1)))  # penalty toward the plane (z rows only)
-                C = C + ht * kz3  # so that A gains kz on those rows (C/ht below)
-            diag = ms * m3 / ht**2 + C / ht
-            rhs = rhs + ms * m3 * v.reshape(B, -1) / ht
-            AFF = A[:, f0:f1, f0:f1] + torch.diag_embed(diag[:, f0:f1])
-            dxP = torch.zeros(B, n, 3, dtype=torch.float64)
-            dxP = torch.cat([dxb[:, :2], dxP[:, 2:n - 2], dxb[:, 2:]], 1).reshape(B, -1)
-            if not self.clamped_end:
-                dxP = dxP.reshape(B, n, 3)
-                dxP = torch.cat([dxP[:, :n - 2], torch.zeros_like(dxP[:, n - 2:])], 1).reshape(B, -1)
-            b = rhs[:, f0:f1] - torch.einsum("bij,bj->bi", A[:, f0:f1], dxP)
-            dxF = torch.linalg.solve(AFF, b)
-            dx = dxP.clone()
-            dx = torch.cat([dx[:, :f0], dxF, dx[:, f1:]], 1).reshape(B, n, 3)
+                A = A + (kt[:, None] * gf)[:, :, None] * gf[:, None, :]
+            rhs = force.reshape(B, -1) + ms * m3 * v.reshape(B, -1) / ht
+            diag = diag0
+            if zc is not None:  # friction (lagged implicit) on x, y and the unilateral penalty on z of pressed nodes
+                speed = xp.norm(v[..., :2])[..., 0]
+                c_f = active * self.mu[:, None] * self.g * self.mass / xp.clamp_min(speed, self.v_eps)
+                kz = active * self.k_contact
+                diag = diag + xp.stack([c_f / ht, c_f / ht, kz], -1).reshape(B, -1)
+                rhs = rhs + xp.stack([0.0 * kz, 0.0 * kz, kz * (zc - x[..., 2])], -1).reshape(B, -1)
+            AF = A[:, f0:f1]
+            AFF = xp.add_diagonal(AF[:, :, f0:f1], diag[:, f0:f1])
+            b = rhs[:, f0:f1] - (AF @ dxP[..., None])[..., 0]
+            dxF = xp.solve(AFF, b)
+            dx = xp.cat([dxP[:, :f0], dxF, dxP[:, f1:]], 1).reshape(B, n, 3)
             x_new = x + dx
             if not self.clamped_end:  # the decoupled ghost follows the free end's last edge
-                x_new = torch.cat([x_new[:, :-1], (2 * x_new[:, -2] - x_new[:, -3])[:, None]], 1)
-                dx = x_new - x
+                x_new = xp.cat([x_new[:, :-1], (2 * x_new[:, -2] - x_new[:, -3])[:, None]], 1)
             if zc is not None:
-                z = x_new[..., 2]
-                active = z <= zc  # pressed onto the plane (or below it): contact next substep; lifted: released
-                x_new = torch.cat([x_new[..., :2], torch.clamp(z, min=zc)[..., None]], -1)
-                dx = x_new - x
+                active = xp.to_float(x_new[..., 2] <= zc)  # pressed onto (or below) the plane; lifted: released
+                x_new = xp.maximum(x_new, floor)
+            dx = x_new - x
             if self.twist:
                 phi = phi + (gphi * dx).sum((1, 2)) + roll
             v = dx / ht
@@ -370,9 +501,12 @@ class Rod3DPredictor:
     `set_grippers` (or the ``gripper_poses`` keyword); nothing of the simulator is read.
 
     Per call the perceived keypoints are rebuilt into a rod (`sub` nodes per marker interval on the cubic through the
-    markers whose end tangents are the clamps'), with the grip points as its ends, and one tick of the quasi-static rod
-    (`Rod3DSim`, ``inertia=False``; ``dynamic=True``: with inertia, from rest) is simulated under the twist, at the
-    fiber file's nominal material. The Jacobian is by forward differences, all 12 + 2 rollouts in one batch.
+    markers whose end tangents are the clamps'), with the grip points as its ends, and one tick of `Rod3DSim` (numpy
+    backend) is simulated under the twist, at the fiber file's nominal material. Modes: quasi-static (default,
+    ``inertia=False``: the equilibrium follows the grippers), ``dynamic=True`` (with inertia, from rest), and
+    ``dynamic=True, velocity_from_history=True`` (m = 1: the rod starts with the keypoints' velocity over the last
+    tick, linear between markers). Against the two-arm rig the last is the most accurate (`coiler bench rod3d
+    --rig-ticks`, docs/notes/rod3d.md). The Jacobian is by forward differences, all 12 + 2 rollouts in one batch.
     Written-down assumptions:
     - grasp: at the first call after `reset()` the fiber's end tangents (second-order estimate from the first/last
       three keypoints) are stored in each tool's frame; afterwards each tool holds its tangent rigidly (the rig clamps
@@ -381,18 +515,19 @@ class Rod3DPredictor:
     - rest lengths are the rebuilt curve's own segment lengths (the rod starts unstretched; irregular marker spacing
       passes through), mass ρA per length.
     - the rebuilt rod is not exactly in equilibrium (the keypoints are noisy and the model is not the plant), so the
-      motion under zero twist is subtracted: the prediction is the motion caused by the twist. Markers 0 and N−1 then
-      move exactly with the TCPs.
+      motion from rest under zero twist is subtracted: the prediction is the motion the twist (and, with
+      velocity_from_history, the fiber's own velocity) causes. Markers 0 and N−1 then move exactly with the TCPs.
     - table contact: the plane z = table_z_m (nodes below it, from noise, are lifted onto it), normal force = weight.
     """
 
-    m = 0
     d = 3
     n_u = 12
 
     def __init__(self, fiber: FiberConfig, dt_s: float = 0.1, sub: int = 2, substeps: int = 6, table_contact: bool = True,
-                 table_z_m: float = 0.0, twist: bool = True, dynamic: bool = False, fd_step: np.ndarray | None = None,
-                 params: Rod3DParams | None = None) -> None:
+                 table_z_m: float = 0.0, twist: bool = True, dynamic: bool = False, velocity_from_history: bool = False,
+                 fd_step: np.ndarray | None = None, params: Rod3DParams | None = None) -> None:
+        if velocity_from_history and not dynamic:
+            raise ValueError("Rod3DPredictor: velocity_from_history needs dynamic=True (the quasi-static rod has no velocity)")
         self.fiber = fiber
         self.params = params or Rod3DParams.from_config(fiber)
         self.dt_s = float(dt_s)
@@ -401,6 +536,8 @@ class Rod3DPredictor:
         self.table_z = float(table_z_m) if table_contact else None
         self.twist = bool(twist)
         self.dynamic = bool(dynamic)
+        self.velocity_from_history = bool(velocity_from_history)
+        self.m = 1 if velocity_from_history else 0
         self.N = fiber.n_markers
         one = np.array([2e-3, 2e-3, 2e-3, 2e-2, 2e-2, 2e-2])
         self.fd_step = np.concatenate([one, one]) if fd_step is None else np.asarray(fd_step, float).reshape(12)
@@ -476,14 +613,21 @@ class Rod3DPredictor:
         x, rest, tan, phi = self.rod_from_keypoints(kp, poses)
         controls = np.vstack([np.zeros(12), controls])
         B = len(controls)
-        with torch.no_grad():
-            sim = Rod3DSim(rest, self.params, B, substeps=self.substeps, table_z_m=self.table_z, twist=self.twist)
-            xt = torch.as_tensor(x, dtype=torch.float64).expand(B, -1, -1).clone()
-            state = RodState(x=xt, v=torch.zeros_like(xt),
-                             grip_m=torch.as_tensor(x[[1, -2]], dtype=torch.float64).expand(B, -1, -1).clone(),
-                             tangent=torch.as_tensor(tan, dtype=torch.float64).expand(B, -1, -1).clone(),
-                             twist_rad=torch.full((B,), phi, dtype=torch.float64))
-            out = sim.step(state, torch.as_tensor(controls), self.dt_s, inertia=self.dynamic)
-            idx = 1 + self.sub * np.arange(self.N)
-            vel = ((out.x[:, idx] - xt[:, idx]) / self.dt_s).numpy()
+        v0 = np.zeros_like(x)
+        if self.velocity_from_history and h.ndim == 3 and len(h) >= 2:
+            # the perceived marker velocities over the last tick, linear between markers; row 0 (the drift) at rest
+            vm = (h[-1] - h[-2]) / self.dt_s
+            frac = np.arange(self.sub) / self.sub
+            vn = np.concatenate([vm[:-1, None] * (1.0 - frac[None, :, None]) + vm[1:, None] * frac[None, :, None]], 0)
+            v0[1:-1] = np.vstack([vn.reshape(-1, 3), vm[-1:]])
+        sim = Rod3DSim(rest, self.params, B, substeps=self.substeps, table_z_m=self.table_z, twist=self.twist,
+                       backend="numpy")
+        xb = np.broadcast_to(x, (B, *x.shape)).copy()
+        vb = np.broadcast_to(v0, (B, *x.shape)).copy()
+        vb[0] = 0.0
+        state = RodState(x=xb, v=vb, grip_m=np.broadcast_to(x[[1, -2]], (B, 2, 3)).copy(),
+                         tangent=np.broadcast_to(tan, (B, 2, 3)).copy(), twist_rad=np.full(B, phi))
+        out = sim.step(state, controls, self.dt_s, inertia=self.dynamic)
+        idx = 1 + self.sub * np.arange(self.N)
+        vel = (out.x[:, idx] - xb[:, idx]) / self.dt_s
         return vel[1:] - vel[0]

@@ -270,3 +270,42 @@ def test_predictor_grasp_is_calibrated_once_per_trial():
     p.reset()
     np.testing.assert_allclose(p.predict(kp[None], u, gripper_poses=turned), base, atol=1e-9)
     assert math.isfinite(float(np.abs(base).sum()))
+
+
+def test_dynamic_predictor_with_history_velocity_translates_a_moving_fiber():
+    """dynamic + velocity_from_history (m = 1): a fiber that moved by v dt over the last tick, grippers still at v, keeps
+    moving at v (no air drag: Galilean invariance); from rest (m = 0) the middle lags in its pendulum swing across the span."""
+    kp, poses = _hanging_keypoints(1e-3)
+    v = np.array([0.02, -0.01, 0.015])
+    params = replace(Rod3DParams.from_config(FIBER), drag_1_s=0.0)
+    p = Rod3DPredictor(FIBER, dynamic=True, velocity_from_history=True, params=params)
+    assert p.m == 1
+    u = np.r_[v, 0, 0, 0, v, 0, 0, 0]
+    out = p.predict(np.stack([kp - 0.1 * v, kp]), u, gripper_poses=poses)
+    np.testing.assert_allclose(out, np.tile(v, (13, 1)), atol=2e-4)
+    rest = Rod3DPredictor(FIBER, dynamic=True, params=params).predict(kp[None], u, gripper_poses=poses)
+    assert abs(rest[6, 1]) < 0.95 * abs(v[1])  # the swing across the span (y) is the free, lagging mode
+    with pytest.raises(ValueError, match="dynamic"):
+        Rod3DPredictor(FIBER, velocity_from_history=True)
+
+
+@pytest.mark.parametrize("clamped_end", [True, False])
+def test_numpy_and_torch_backends_agree(clamped_end):
+    """The predictor's numpy path and the differentiable torch path are the same arithmetic: a dynamic and a quasi-static
+    tick of a 1.0 m fiber partly on the table (contact, friction, twist) agree to round-off."""
+    start, end = np.array([-0.2, 0.0, 0.4]), np.array([0.2, 0.0, 0.4])
+    nodes = _resample(touching_catenary_points(start, end, 1.0, 0.5 * FIBER.diameter_m, 6000), 25)
+    st = _state(nodes, _unit(nodes[1] - nodes[0]), _unit(nodes[-1] - nodes[-2]), B=2)
+    rest = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    u = np.array([[0.02, 0.01, -0.01, 0.2, -0.1, 0.3, -0.02, 0.0, 0.01, 0.0, 0.4, -0.2], [0.0] * 6 + [0.03, -0.02, 0.0, 0.1, 0.0, 0.0]])
+    for inertia in (True, False):
+        out = []
+        for backend in ("torch", "numpy"):
+            sim = Rod3DSim(rest, Rod3DParams.from_config(FIBER), 2, substeps=5, clamped_end=clamped_end, backend=backend)
+            conv = (lambda a: a) if backend == "torch" else (lambda a: a.numpy().copy())
+            s = RodState(*(conv(a) for a in (st.x, st.v, st.grip_m, st.tangent, st.twist_rad)))
+            r = sim.step(s, torch.tensor(u) if backend == "torch" else u, 0.1, inertia=inertia)
+            out.append((np.asarray(r.x), np.asarray(r.twist_rad)))
+        np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-12)
+        np.testing.assert_allclose(out[0][1], out[1][1], atol=1e-12)
+        assert np.abs(out[1][0] - st.x.numpy()).max() > 1e-3  # it did move

@@ -309,3 +309,36 @@ def test_numpy_and_torch_backends_agree(clamped_end):
         np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-12)
         np.testing.assert_allclose(out[0][1], out[1][1], atol=1e-12)
         assert np.abs(out[1][0] - st.x.numpy()).max() > 1e-3  # it did move
+
+
+def test_gradients_reach_every_material_parameter():
+    """A dynamic tick of a fiber partly on the table under a twist: the final positions depend (finite, non-zero
+    autograd gradients) on EI, GJ, ρA, the damping, the drag and the friction — what issue 13 identifies."""
+    nodes = _resample(touching_catenary_points(np.array([-0.2, 0, 0.4]), np.array([0.2, 0, 0.4]), 1.0, 5e-4, 6000), 25)
+    rest = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    names = ("bending_stiffness_nm2", "torsional_stiffness_nm2", "mass_per_length_kg_m", "damping_s", "drag_1_s", "friction")
+    base = Rod3DParams.from_config(FIBER)
+    leaves = {k: torch.tensor(float(getattr(base, k)), dtype=torch.float64, requires_grad=True) for k in names}
+    sim = Rod3DSim(rest, replace(base, **leaves), 1, substeps=5)
+    st = _state(nodes, _unit(nodes[1] - nodes[0]), _unit(nodes[-1] - nodes[-2]))
+    out = sim.step(st, torch.tensor([[0.05, 0.03, 0.0, 0.5, 0.0, 0.5, -0.03, 0.02, 0.02, 1.0, 0.0, 0.0]]), 0.1)
+    grads = torch.autograd.grad(out.x.square().sum(), list(leaves.values()))
+    for name, g in zip(names, grads):
+        assert torch.isfinite(g) and g.abs().item() > 0.0, name
+
+
+def test_predictor_on_a_fiber_lying_partly_on_the_table():
+    """The 1.0 m fiber between the reset grip points touches the table: predictions keep the lying markers on it."""
+    fiber = load_named(FiberConfig, "fibers", "fiber_1p0")
+    r = 0.5 * fiber.diameter_m
+    kp = _resample(touching_catenary_points(np.array([-0.2, 0.3, 0.4]), np.array([0.2, 0.3, 0.4]), 1.0, r, 6000), 13)
+    _, poses = _hanging_keypoints()
+    poses = (Pose(kp[0], poses[0].quaternion_xyzw), Pose(kp[-1], poses[1].quaternion_xyzw))
+    lying = kp[:, 2] < r + 1e-6
+    assert lying.sum() >= 1
+    for dynamic in (False, True):
+        p = Rod3DPredictor(fiber, dynamic=dynamic)
+        u = np.r_[0.02, 0.01, -0.02, 0.0, 0.2, 0.0, -0.02, 0.0, -0.02, 0.0, 0.0, 0.2]
+        f0, J = p.jacobian(kp[None], u, gripper_poses=poses)
+        assert np.isfinite(J).all() and np.isfinite(f0).all()
+        assert np.all(kp[lying, 2] + 0.1 * f0[lying, 2] >= r - 1e-6)  # pushed down: the table holds them

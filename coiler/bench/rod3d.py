@@ -37,6 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="AR(1) correlation of the rig comparison's twists from tick to tick, [0, 0.99] (0: white)")
     parser.add_argument("--keypoint-noise-mm", type=float_range(0.0, 20.0), default=0.0,
                         help="Gaussian noise (mm, per coordinate) on the keypoints fed to the predictor in the rig comparison")
+    parser.add_argument("--rig-settle-ticks", type=int_range(0, 100), default=0,
+                        help="rig comparison: hold the tools still this many ticks after each predicted tick (0: none)")
     parser.add_argument("--twist-scale", type=float_range(0.0, 10.0), default=1.0,
                         help="scale of the rig comparison's random twists (1: 3 cm/s, 0.3 rad/s per axis, std)")
 
@@ -104,7 +106,7 @@ def run(args: argparse.Namespace) -> dict:
         from coiler.bench.rod3d_rig import compare_with_rig
 
         out.update(compare_with_rig(pred, fiber, args.rig_ticks, args.seed, args.twist_scale, args.twist_correlation,
-                                    1e-3 * args.keypoint_noise_mm))
+                                    1e-3 * args.keypoint_noise_mm, args.rig_settle_ticks))
     out.update(fiber=args.fiber, sub=args.sub, substeps=args.substeps, dynamic=bool(args.dynamic), velocity_from_history=bool(args.velocity_from_history), m=pred.m,
                rod_nodes=(fiber.n_markers - 1) * args.sub + 1, threads=torch.get_num_threads(),
                iterations=args.iterations, load_average_1min=round(os.getloadavg()[0], 2), cpu_count=os.cpu_count())

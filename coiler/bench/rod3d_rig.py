@@ -5,6 +5,8 @@ axis × ``scale``, AR(1) over ticks with ``correlation`` (0: white; 0.8: a smoot
 drives both TCPs along it with 500 Hz servo setpoints, and compares the predicted marker displacement over the tick
 (predictor fed the rig's true keypoints — plus Gaussian noise of ``noise_m`` per coordinate, a stand-in for
 perception — and TCP poses at the tick's start) with the true one.
+With ``settle_ticks`` > 0 the tools are then held still for that many ticks before the next one, so each prediction
+starts from a settled fiber (this separates the model's error from the rig fiber's slow creep after a motion).
 Figures (mm, over inner markers and ticks): the predictor's mean / median error, and two references: predicting no
 motion, and the ends' displacements interpolated linearly along the fiber (a kinematic guess).
 """
@@ -15,7 +17,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 
-def compare_with_rig(pred, fiber, ticks: int, seed: int, scale: float, correlation: float = 0.0, noise_m: float = 0.0) -> dict:
+def compare_with_rig(pred, fiber, ticks: int, seed: int, scale: float, correlation: float = 0.0, noise_m: float = 0.0,
+                     settle_ticks: int = 0) -> dict:
     from coiler.bench.rig_dual import arm_servo_command
     from sim_rig.dual import DualArmRig
 
@@ -62,11 +65,20 @@ def compare_with_rig(pred, fiber, ticks: int, seed: int, scale: float, correlati
             errs.append(np.linalg.norm(pred_d - true_d, axis=1)[inner])
             zero.append(np.linalg.norm(true_d, axis=1)[inner])
             lin.append(np.linalg.norm(lin_d - true_d, axis=1)[inner])
+            for _ in range(settle_ticks):  # both tools held still: the fiber settles before the next prediction
+                held = [arm.tcp_transform() for arm in rig.arms]
+                for _ in range(per_tick):
+                    cmds = [arm_servo_command(arm, s.positions_rad, h[:3, 3], h[:3, :3], dt_servo)
+                            for arm, s, h in zip(rig.arms, rig.joint_states(), held)]
+                    refused += 0 if rig.command_arms(cmds) else 1
+                    rig.advance(dt_servo)
+                x_prev = rig.truth().keypoints_m + noise_m * noise_rng.normal(size=(fiber.n_markers, 3))
     e, z, li = (1e3 * np.concatenate(a) for a in (errs, zero, lin))
     return {
         "rig_ticks": ticks,
         "rig_twist_correlation": correlation,
         "rig_keypoint_noise_mm": 1e3 * noise_m,
+        "rig_settle_ticks": settle_ticks,
         "rig_error_mm_mean": round(float(e.mean()), 3),
         "rig_error_mm_median": round(float(np.median(e)), 3),
         "rig_error_mm_p95": round(float(np.percentile(e, 95)), 3),

@@ -342,3 +342,18 @@ def test_predictor_on_a_fiber_lying_partly_on_the_table():
         f0, J = p.jacobian(kp[None], u, gripper_poses=poses)
         assert np.isfinite(J).all() and np.isfinite(f0).all()
         assert np.all(kp[lying, 2] + 0.1 * f0[lying, 2] >= r - 1e-6)  # pushed down: the table holds them
+
+
+def test_bench_rod3d_prints_its_figures_and_refuses_bad_input(capsys):
+    import json
+
+    from coiler.cli import main
+
+    assert main(["bench", "rod3d", "--iterations", "1", "--warmup", "0", "--sub", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("predict_ms_median", "predict_cpu_ms_median", "jacobian_ms_median", "jacobian_ms_p95", "load_average_1min"):
+        assert out[key] > 0.0 or key == "load_average_1min"
+    assert out["rod_nodes"] == 13 and out["m"] == 0
+    assert main(["bench", "rod3d", "--velocity-from-history"]) == 2
+    assert "needs --dynamic" in capsys.readouterr().err
+    assert main(["bench", "rod3d", "--fiber", "nope"]) == 2

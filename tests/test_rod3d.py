@@ -357,3 +357,35 @@ def test_bench_rod3d_prints_its_figures_and_refuses_bad_input(capsys):
     assert main(["bench", "rod3d", "--velocity-from-history"]) == 2
     assert "needs --dynamic" in capsys.readouterr().err
     assert main(["bench", "rod3d", "--fiber", "nope"]) == 2
+
+
+def test_material_is_identifiable_from_a_trajectory():
+    """Issue 13's use: EI and the drag of a rod are recovered by L-BFGS through the differentiable step from three ticks
+    of a trajectory simulated with other values (1.6 EI, 3 /s), starting from the fiber file's."""
+    cat = _resample(catenary_points(np.array([-0.2, 0, 0.4]), np.array([0.2, 0, 0.4]), 0.6, 6000), 13)
+    rest = np.linalg.norm(np.diff(cat, axis=0), axis=1)
+    base = Rod3DParams.from_config(FIBER)
+    u = torch.tensor([[0.05, 0.03, 0.0, 0.5, 0.0, 0.5, -0.03, 0.02, 0.02, 1.0, 0.0, 0.0]])
+
+    def trajectory(ei, drag):
+        sim = Rod3DSim(rest, replace(base, bending_stiffness_nm2=ei, drag_1_s=drag), 1, substeps=5)
+        st, xs = _state(cat, _unit(cat[1] - cat[0]), _unit(cat[-1] - cat[-2])), []
+        for _ in range(3):
+            st = sim.step(st, u, 0.1)
+            xs.append(st.x)
+        return torch.stack(xs)
+
+    with torch.no_grad():
+        observed = trajectory(torch.tensor(1.6 * EI), torch.tensor(3.0))
+    theta = torch.zeros(2, dtype=torch.float64, requires_grad=True)  # log-scales of EI and the drag
+    opt = torch.optim.LBFGS([theta], max_iter=30, line_search_fn="strong_wolfe")
+
+    def loss():
+        opt.zero_grad()
+        value = 1e6 * (trajectory(EI * torch.exp(theta[0]), base.drag_1_s * torch.exp(theta[1])) - observed).square().sum()
+        value.backward()
+        return value
+
+    opt.step(loss)
+    assert torch.exp(theta[0]).item() == pytest.approx(1.6, rel=1e-3)
+    assert base.drag_1_s * torch.exp(theta[1]).item() == pytest.approx(3.0, rel=1e-2)

@@ -538,6 +538,7 @@ class Rod3DPredictor:
         self.dynamic = bool(dynamic)
         self.velocity_from_history = bool(velocity_from_history)
         self.m = 1 if velocity_from_history else 0
+        self.max_history_speed_m_s = 1.0  # keypoint speeds above this (re-acquired markers, jumps) are scaled down to it
         self.N = fiber.n_markers
         one = np.array([2e-3, 2e-3, 2e-3, 2e-2, 2e-2, 2e-2])
         self.fd_step = np.concatenate([one, one]) if fd_step is None else np.asarray(fd_step, float).reshape(12)
@@ -617,6 +618,8 @@ class Rod3DPredictor:
         if self.velocity_from_history and h.ndim == 3 and len(h) >= 2:
             # the perceived marker velocities over the last tick, linear between markers; row 0 (the drift) at rest
             vm = (h[-1] - h[-2]) / self.dt_s
+            speed = np.linalg.norm(vm, axis=1, keepdims=True)
+            vm = vm * np.minimum(1.0, self.max_history_speed_m_s / np.maximum(speed, 1e-12))  # a perception jump is no motion
             frac = np.arange(self.sub) / self.sub
             vn = np.concatenate([vm[:-1, None] * (1.0 - frac[None, :, None]) + vm[1:, None] * frac[None, :, None]], 0)
             v0[1:-1] = np.vstack([vn.reshape(-1, 3), vm[-1:]])

@@ -32,8 +32,8 @@ from coiler.clock import LockstepClock, TickClock
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
 from coiler.core.types import ControlDecision, ControlTarget, Frame, Keypoints, Observation, SensorStatus, n_controls
 from coiler.metrics import e_p_m2, shape_error_m
-from coiler.safety import Phase, SafetyConfig, SafetyRule, TickContext, default_rules
-from coiler.servo import stream_twist
+from coiler.safety import Phase, SafetyConfig, SafetyRule, TickContext, default_rules, dual_rules
+from coiler.servo import ServoTick, stream_twist
 
 
 class LoopConfig(SafetyConfig):
@@ -98,6 +98,38 @@ class LoopResult:
 GripperPose = Callable[[np.ndarray], tuple[np.ndarray, float]]
 
 
+@dataclass(frozen=True)
+class GripperState:
+    """A tick's gripper pose(s) from the joint state(s) through the arms' kinematics (never the simulator's state).
+
+    One-arm cell: position_m (3,) and yaw_rad about table z. Two-arm cell: position_m (2, 3) both TCPs, arm 0 first,
+    rotation (2, 3, 3) both tools' orientations (table frame), yaw_rad arm 0's.
+    """
+
+    position_m: np.ndarray
+    yaw_rad: float
+    rotation: np.ndarray | None = None
+
+    @property
+    def positions_m(self) -> np.ndarray | None:
+        """(n_arms, 3) for the two-arm cell, None for the one-arm cell (the rules then read ``first_position_m``)."""
+        p = np.asarray(self.position_m, float)
+        return p if p.ndim == 2 else None
+
+    @property
+    def first_position_m(self) -> np.ndarray:
+        """(3,) the (first) arm's TCP."""
+        p = np.asarray(self.position_m, float)
+        return p[0] if p.ndim == 2 else p
+
+
+def _stacked(cmd, attr: str) -> np.ndarray:
+    """A command's joint ``attr`` (6,), or (n_arms, 6) for one command per arm."""
+    if isinstance(cmd, (tuple, list)):
+        return np.stack([np.asarray(getattr(c, attr), float) for c in cmd])
+    return np.asarray(getattr(cmd, attr), float).copy()
+
+
 class CoilingLoop:
     """One trial's loop. Build with the components, then `run`."""
 
@@ -128,16 +160,58 @@ class CoilingLoop:
             raise ValueError(f"servo rate {servo_hz} Hz is not a whole multiple of the tick rate {config.tick_hz} Hz")
         self.servo_dt_s = 1.0 / servo_hz
         self.clock = clock or LockstepClock(self.period_s)
-        self.rules = rules if rules is not None else default_rules(config, target, getattr(self.clock, "realtime", False))
-        self.n_u = n_controls(target.target_m.shape[1])  # planar: vx, vy, wz
+        self.rules = rules if rules is not None else self._default_rules(getattr(self.clock, "realtime", False))
+        self.n_u = self._n_controls()
 
-    def _sense(self, frame, g_xy: np.ndarray) -> Keypoints:
+    # -------------------------------------------------------------------------------- the cell's side (hooks)
+    # The one-arm cell here; `DualCoilingLoop` overrides them for the two-arm cell. The tick itself (`_run`) is shared.
+    def _default_rules(self, realtime: bool) -> list[SafetyRule]:
+        return default_rules(self.config, self.target, realtime)
+
+    def _n_controls(self) -> int:
+        return n_controls(self.target.target_m.shape[1])  # planar: vx, vy, wz
+
+    def _reset_cell(self) -> None:
+        """Sensor, controller and motion generator reset for a trial (after the rig settled)."""
+        self.sensor.reset()
+        self.controller.reset(self.target)
+        self.motion.reset(self.rig.joint_state())
+
+    def _grippers(self) -> GripperState:
+        """This tick's gripper pose(s) from the joint state through the arms' kinematics."""
+        g_pos, g_yaw = self.gripper_pose(self.rig.joint_state().positions_rad)
+        return GripperState(g_pos, g_yaw)
+
+    def _capture(self):
+        """This tick's camera frame(s)."""
+        return self.rig.capture()
+
+    def _sensor_step(self, frames, grippers: GripperState) -> Keypoints:
+        return self.sensor.step(frames, grippers.position_m[:2])
+
+    def _observation(self, kp: Keypoints, history: np.ndarray, grippers: GripperState, twist_prev: np.ndarray, t: float) -> Observation:
+        return Observation(kp, history, grippers.position_m, grippers.yaw_rad, twist_prev, t)
+
+    def _stream(self, twist: np.ndarray) -> ServoTick:
+        return stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s)
+
+    def _joint_speeds(self, last=None) -> np.ndarray:
+        """Every joint's speed (rad/s): of the last streamed command(s), or (None) the rig's joint state."""
+        if last is None:
+            return np.asarray(self.rig.joint_state().velocities_rad_s, float)
+        return np.asarray(last.velocities_rad_s, float)
+
+    def _frame_time_s(self, frames) -> float:
+        return frames.timestamp_s
+
+    # -------------------------------------------------------------------------------- the shared tick
+    def _sense(self, frames, grippers: GripperState) -> Keypoints:
         """The sensor's keypoints; a sensor that raises (against its contract) counts as lost for this tick."""
         try:
-            return self.sensor.step(frame, g_xy)
+            return self._sensor_step(frames, grippers)
         except Exception:  # noqa: BLE001 - the loop must go on to a safe stop
             n, d = self.target.target_m.shape
-            return Keypoints(np.full((n, d), np.nan), np.zeros(n), SensorStatus.LOST, frame.timestamp_s)
+            return Keypoints(np.full((n, d), np.nan), np.zeros(n), SensorStatus.LOST, self._frame_time_s(frames))
 
     def _decide(self, obs: Observation) -> ControlDecision:
         """The controller's decision; a controller that raises (against its contract) gives no twist and a status."""
@@ -166,15 +240,15 @@ class CoilingLoop:
         """
         zero = np.zeros(self.n_u)
         streamed, refused = 0.0, 0
-        qd = np.asarray(self.rig.joint_state().velocities_rad_s, float)
+        qd = self._joint_speeds()
         while float(np.max(np.abs(qd))) >= self.config.rest_speed_rad_s:
             if streamed >= self.config.brake_timeout_s - 1e-9:
                 return streamed, False, refused
-            tick = stream_twist(self.rig, self.motion, zero, self.servo_steps, self.servo_dt_s)
+            tick = self._stream(zero)
             streamed += self.period_s
             refused += tick.refused
             self.clock.wait_next(tick.motion_ms / 1e3)
-            qd = np.asarray(tick.last.velocities_rad_s if tick.last is not None else np.zeros(6), float)
+            qd = self._joint_speeds(tick.last) if tick.last is not None else np.zeros(6)
         return streamed, True, refused
 
     def _brake_quietly(self) -> None:
@@ -194,9 +268,7 @@ class CoilingLoop:
         """
         if self.config.settle_s > 0:
             self.rig.advance(self.config.settle_s)
-        self.sensor.reset()
-        self.controller.reset(self.target)
-        self.motion.reset(self.rig.joint_state())
+        self._reset_cell()
         for rule in self.rules:
             rule.reset()
         self._ticks: list[TickRecord] = []
@@ -219,13 +291,12 @@ class CoilingLoop:
         for k in range(n_ticks):
             events: list[str] = []
             t = round(k * self.period_s, 9)  # the fixed tick grid (drift-free; the rig clock agrees to float round-off)
-            js = self.rig.joint_state()
-            g_pos, g_yaw = self.gripper_pose(js.positions_rad)
+            grippers = self._grippers()
             c0 = time.perf_counter()
-            frame = self.rig.capture()
+            frame = self._capture()
             c1 = time.perf_counter()
             truth = self.truth.truth() if self.truth is not None else None  # same instant as the frame; evaluation only
-            kp = self._sense(frame, g_pos[:2])
+            kp = self._sense(frame, grippers)
             c2 = time.perf_counter()
             positions = kp.positions_m[:, : self.target.target_m.shape[1]]
             lost = kp.status == SensorStatus.LOST or not np.all(np.isfinite(positions))
@@ -240,7 +311,7 @@ class CoilingLoop:
                     history.append(positions.copy())
             else:
                 history.append(positions.copy())
-            obs = Observation(kp, np.stack(history), g_pos, g_yaw, twist_prev.copy(), t)
+            obs = self._observation(kp, np.stack(history), grippers, twist_prev.copy(), t)
             decision = self._decide(obs)
             c3 = time.perf_counter()
             twist = np.asarray(decision.twist, dtype=float)
@@ -248,11 +319,12 @@ class CoilingLoop:
             if bad_output:
                 events.append("controller_bad_output")
                 twist = np.zeros_like(twist_prev)
-            ctx = TickContext(k, g_pos, kp, positions, lost, str(decision.status), bad_output)
+            ctx = TickContext(k, grippers.first_position_m, kp, positions, lost, str(decision.status), bad_output,
+                              gripper_positions_m=grippers.positions_m)
             tripped = self._ask(Phase.PLAN, ctx, events, None)
             if lost or tripped is not None:
                 twist = np.zeros_like(twist)
-            servo = stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s)
+            servo = self._stream(twist)
             assert servo.last is not None
             m_status, motion_ms, rig_ms = servo.status, servo.motion_ms, servo.rig_ms
             ctx.refused_commands, ctx.motion_errors = servo.refused, servo.errors
@@ -263,9 +335,9 @@ class CoilingLoop:
             rec = TickRecord(
                 k=k, time_s=t, keypoints_m=positions.copy(), confidence=np.asarray(kp.confidence, float).copy(),
                 sensor_status=kp.status.value, twist=twist.copy(), controller_status=decision.status,
-                joint_positions_rad=np.asarray(servo.last.positions_rad, float).copy(),
-                joint_velocities_rad_s=np.asarray(servo.last.velocities_rad_s, float).copy(),
-                gripper_position_m=np.asarray(g_pos, float).copy(),
+                joint_positions_rad=_stacked(servo.last, "positions_rad"),
+                joint_velocities_rad_s=_stacked(servo.last, "velocities_rad_s"),
+                gripper_position_m=np.asarray(grippers.position_m, float).copy(),
                 timings_ms={"render": (c1 - c0) * 1e3, "perceive": (c2 - c1) * 1e3, "control": (c3 - c2) * 1e3,
                             "motion": motion_ms, "physics": rig_ms, **{f"ctrl_{k_}": v for k_, v in decision.info.items() if k_.endswith("_ms")}},
                 compute_ms=compute_ms, missed_deadlines=0, events=events,
@@ -304,3 +376,78 @@ class CoilingLoop:
         wall = time.perf_counter() - getattr(self, "_wall0", time.perf_counter())
         return LoopResult(ticks, False, "", getattr(self, "_overruns", 0), wall,
                           self.rig.time_s() - getattr(self, "_t_start", self.rig.time_s()))
+
+
+TcpPose = Callable[[np.ndarray], np.ndarray]  # joint positions (6,) -> (4, 4) TCP pose in the table frame
+
+
+class DualCoilingLoop(CoilingLoop):
+    """The two-arm cell's loop: the same tick, safety and records as `CoilingLoop`, on a `MultiArmRig`.
+
+    Per tick: every camera's frame (``rig.capture_views()``) → the `MultiViewKeypointSensor` (anchored by both TCP positions
+    from the arms' kinematics) → the controller (12-D control: arm 0's twist then arm 1's, table frame) → the dual
+    motion generator (``reset(states)``, ``step(u) -> one JointCommand per arm``) → ``rig.command_arms`` at servo rate.
+    Rules: `coiler.safety.dual_rules` (table floor, gripper-to-gripper overstretch, slip at either gripper, and the
+    shared ones). ``tcp_poses``: one TCP kinematics per arm (joint positions → 4×4 pose), arm 0 first.
+    """
+
+    def __init__(
+        self,
+        rig,
+        sensor,
+        controller: Controller,
+        motion,
+        tcp_poses: tuple[TcpPose, ...],
+        target: ControlTarget,
+        history_len: int,
+        servo_hz: float,
+        config: LoopConfig,
+        truth: GroundTruth | None = None,
+        clock: TickClock | None = None,
+        rules: list[SafetyRule] | None = None,
+        n_u: int = 12,
+    ) -> None:
+        self.tcp_poses = tuple(tcp_poses)
+        self._n_u = n_u
+        super().__init__(rig, sensor, controller, motion, None, target, history_len, servo_hz, config, truth, clock, rules)
+
+    def _default_rules(self, realtime: bool) -> list[SafetyRule]:
+        return dual_rules(self.config, self.target.target_m.shape[0], self.target.fiber_length_m, realtime)
+
+    def _n_controls(self) -> int:
+        return self._n_u
+
+    def _reset_cell(self) -> None:
+        self.sensor.reset()
+        self.controller.reset(self.target)
+        self.motion.reset(self.rig.joint_states())
+
+    def _grippers(self) -> GripperState:
+        poses = [f(js.positions_rad) for f, js in zip(self.tcp_poses, self.rig.joint_states())]
+        positions = np.stack([T[:3, 3] for T in poses])
+        rotations = np.stack([T[:3, :3] for T in poses])
+        return GripperState(positions, float(np.arctan2(rotations[0, 1, 0], rotations[0, 0, 0])), rotations)
+
+    def _capture(self):
+        return tuple(self.rig.capture_views())
+
+    def _sensor_step(self, frames, grippers: GripperState) -> Keypoints:
+        return self.sensor.step(frames, grippers.position_m)
+
+    def _observation(self, kp: Keypoints, history: np.ndarray, grippers: GripperState, twist_prev: np.ndarray, t: float) -> Observation:
+        return dual_observation(kp, history, grippers, twist_prev, t)
+
+    def _stream(self, twist: np.ndarray) -> ServoTick:
+        return stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s, send=self.rig.command_arms)
+
+    def _joint_speeds(self, last=None) -> np.ndarray:
+        cmds = self.rig.joint_states() if last is None else last
+        return np.concatenate([np.asarray(c.velocities_rad_s, float) for c in cmds])
+
+    def _frame_time_s(self, frames) -> float:
+        return frames[0].timestamp_s if frames else float("nan")
+
+
+def dual_observation(kp: Keypoints, history: np.ndarray, grippers: GripperState, twist_prev: np.ndarray, t: float) -> Observation:
+    """The two-arm cell's `Observation`: arm 0's TCP as ``gripper_position_m`` / ``gripper_yaw_rad``."""
+    return Observation(kp, history, np.asarray(grippers.position_m)[0], grippers.yaw_rad, twist_prev, t)

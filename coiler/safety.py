@@ -9,14 +9,18 @@ the tick's servo commands were streamed, ``pace`` rules after the clock's deadli
 | rule | trips when | stop |
 |---|---|---|
 | `TcpHeightRule` | planar tasks: the TCP (kinematics) more than ``height_stop_m`` above its start height, or below its start by as much or below the table top + ``table_clearance_m``, whichever comes first (one-sided: it never lets the TCP under the table) | protective |
-| `OverstretchRule` | gripper-to-clip distance above ``overstretch_stop_fraction`` of the fiber length | protective |
-| `GripperSlipRule` | the seen marker next to the held one farther from the TCP than the marker spacing + ``slip_margin_m`` (an inextensible fiber's chord never exceeds its arc) for ``slip_ticks`` consecutive ticks | protective |
+| `TableClearanceRule` | the two-arm cell: a TCP (kinematics) below the table top + ``table_clearance_m`` | protective |
+| `OverstretchRule` | gripper-to-clip distance (two-arm cell: gripper-to-gripper, 3D) above ``overstretch_stop_fraction`` of the fiber length | protective |
+| `GripperSlipRule` | the seen marker next to a held one farther from its TCP than the marker spacing + ``slip_margin_m`` (an inextensible fiber's chord never exceeds its arc) for ``slip_ticks`` consecutive ticks (two-arm cell: either gripper, 3D) | protective |
 | `SensorLostRule` | the sensor lost for ``lost_ticks_abort`` consecutive ticks | fault |
 | `IntermittentSensorRule` | the sensor lost in more than ``lost_window_fraction`` of the last ``lost_window_ticks`` ticks | fault |
 | `ModelFaultRule` | the controller reported a model fault (NaN, exception) or gave an invalid twist for ``model_fault_ticks`` consecutive ticks | fault |
 | `CommandRefusedRule` | the rig refused a joint command (outside its limits) | protective |
 | `MotionErrorRule` | the motion generator reported an error on any servo cycle of the tick | protective |
 | `OverrunRule` | wall-clock pacing only (``--realtime``): ``overrun_stop_ticks`` consecutive ticks over their deadline | protective |
+
+The planar cell asks `default_rules`, the two-arm cell `dual_rules` — the same rule classes; the two-arm cell has no
+height band (its tools move in 3D) but keeps the table floor.
 
 A stop of either kind ends the trial: the tick's twist is zero (plan-phase trips), and the loop then streams zero twist
 through the jerk-limited motion generator until the arm is at rest (``brake_timeout_s`` at most). A protective stop is
@@ -80,7 +84,9 @@ class Verdict:
 class TickContext:
     """What one tick perceived, decided and did, as the rules see it (SI units; kinematics and perception only).
 
-    Filled as the tick goes: the act fields after streaming, ``missed_deadlines`` after the clock.
+    gripper_position_m: (3,) the (first) arm's TCP; gripper_positions_m: (n_arms, 3) every arm's TCP, arm 0 first (the
+    one-arm cell: None, meaning ``gripper_position_m`` alone). Filled as the tick goes: the act fields after streaming,
+    ``missed_deadlines`` after the clock.
     """
 
     k: int
@@ -93,6 +99,14 @@ class TickContext:
     refused_commands: int = 0
     motion_errors: int = 0
     missed_deadlines: int = 0
+    gripper_positions_m: np.ndarray | None = None
+
+    @property
+    def tcps_m(self) -> np.ndarray:
+        """(n_arms, 3) every arm's TCP position (kinematics), arm 0 first."""
+        if self.gripper_positions_m is not None:
+            return np.asarray(self.gripper_positions_m, float).reshape(-1, 3)
+        return np.asarray(self.gripper_position_m, float).reshape(1, 3)
 
 
 @runtime_checkable
@@ -132,32 +146,65 @@ class TcpHeightRule:
         return None
 
 
-class OverstretchRule:
-    """The gripper (kinematics) never farther from the clip than a fraction of the fiber length."""
+class TableClearanceRule:
+    """The two-arm cell: no TCP (kinematics) below the table top + ``table_clearance_m`` (the tools move in 3D, so there
+    is no height band as in the planar cell, but the table stays a floor)."""
 
-    name, phase = "overstretch", Phase.PLAN
+    name, phase = "table_clearance", Phase.PLAN
 
-    def __init__(self, clip_m: np.ndarray, fiber_length_m: float, fraction: float) -> None:
-        self.clip_m, self.limit_m, self.fraction = np.asarray(clip_m, float), fraction * fiber_length_m, fraction
+    def __init__(self, table_clearance_m: float) -> None:
+        self.clearance_m = table_clearance_m
 
     def reset(self) -> None:
         pass
 
     def check(self, ctx: TickContext) -> Verdict | None:
-        reach = float(np.linalg.norm(ctx.gripper_position_m[: self.clip_m.shape[0]] - self.clip_m))
+        z = ctx.tcps_m[:, 2]
+        i = int(np.argmin(z))
+        if z[i] < self.clearance_m:
+            where = f"{-z[i] * 1e3:.2f} mm below" if z[i] < 0.0 else f"{z[i] * 1e3:.2f} mm above"
+            return Verdict("height_stop", StopKind.PROTECTIVE,
+                           f"TCP of arm {i} {where} the table top (limit {self.clearance_m * 1e3:.1f} mm above it)")
+        return None
+
+
+class OverstretchRule:
+    """The gripper (kinematics) never farther from the clip than a fraction of the fiber length; with ``clip_m`` None
+    (the two-arm cell) the two grippers never farther apart than that (3D)."""
+
+    name, phase = "overstretch", Phase.PLAN
+
+    def __init__(self, clip_m: np.ndarray | None, fiber_length_m: float, fraction: float) -> None:
+        self.clip_m = None if clip_m is None else np.asarray(clip_m, float)
+        self.limit_m, self.fraction = fraction * fiber_length_m, fraction
+
+    def reset(self) -> None:
+        pass
+
+    def check(self, ctx: TickContext) -> Verdict | None:
+        if self.clip_m is None:
+            tcps = ctx.tcps_m
+            reach, what = float(np.linalg.norm(tcps[1] - tcps[0])), "grippers {:.3f} m apart"
+        else:
+            reach, what = float(np.linalg.norm(ctx.gripper_position_m[: self.clip_m.shape[0]] - self.clip_m)), "gripper {:.3f} m from the clip"
         if reach > self.limit_m:
             return Verdict("overstretch_stop", StopKind.PROTECTIVE,
-                           f"overstretch: gripper {reach:.3f} m from the clip (limit {self.fraction:.2f} L)")
+                           f"overstretch: {what.format(reach)} (limit {self.fraction:.2f} L)")
         return None
 
 
 class GripperSlipRule:
-    """The fiber slipping out of the gripper: the seen marker next to the held one too far from the TCP, several ticks."""
+    """The fiber slipping out of a gripper: the seen marker next to a held one too far from its TCP, several ticks.
+
+    held: the grippers as (neighbour marker index, arm index) — planar: the marker before the last, arm 0 (the default);
+    the two-arm cell: marker 1 at arm 0 and marker N−2 at arm 1. Distances in the keypoints' dimension (2D / 3D); a tick
+    counts when any gripper is over the margin.
+    """
 
     name, phase = "gripper_slip", Phase.PLAN
 
-    def __init__(self, spacing_m: float, margin_m: float, ticks: int) -> None:
-        self.spacing_m, self.margin_m, self.ticks = spacing_m, margin_m, ticks
+    def __init__(self, spacing_m: float, margin_m: float, ticks: int, held: tuple[tuple[int, int], ...] = ((-2, 0),)) -> None:
+        self.spacing_m, self.margin_m, self.ticks, self.held = spacing_m, margin_m, ticks, held
         self._run = 0
 
     def reset(self) -> None:
@@ -165,15 +212,21 @@ class GripperSlipRule:
 
     def check(self, ctx: TickContext) -> Verdict | None:
         pos = ctx.positions_m
-        if ctx.keypoints.status == SensorStatus.LOST or len(pos) < 2 or not float(ctx.keypoints.confidence[-2]) > 0.0:
+        if ctx.keypoints.status == SensorStatus.LOST or len(pos) < 2:
+            return None
+        d = pos.shape[1]
+        tcps = ctx.tcps_m
+        gaps = [(float(np.linalg.norm(pos[m, :d] - tcps[arm, :d])) - self.spacing_m, m % len(pos))
+                for m, arm in self.held if float(ctx.keypoints.confidence[m]) > 0.0]
+        if not gaps:
             return None  # nothing seen to judge by: the run is kept (as the marker may be hidden for a tick)
-        gap = float(np.linalg.norm(pos[-2, :2] - np.asarray(ctx.gripper_position_m[:2], float))) - self.spacing_m
+        gap, marker = max(gaps)
         self._run = self._run + 1 if gap > self.margin_m else 0
         if not self._run:
             return None
         if self._run >= self.ticks:
             return Verdict("gripper_slip", StopKind.PROTECTIVE,
-                           f"fiber slipped in the gripper: marker {len(pos) - 2} is {gap * 1e3:.0f} mm farther from the TCP than the marker spacing")
+                           f"fiber slipped in the gripper: marker {marker} is {gap * 1e3:.0f} mm farther from the TCP than the marker spacing")
         return Verdict("gripper_slip")
 
 
@@ -302,6 +355,24 @@ def default_rules(config: SafetyConfig, target: ControlTarget, realtime: bool) -
     rules += [
         OverstretchRule(target.clip_m, target.fiber_length_m, config.overstretch_stop_fraction),
         GripperSlipRule(target.fiber_length_m / max(n - 1, 1), config.slip_margin_m, config.slip_ticks),
+    ]
+    return rules + _common_rules(config, realtime)
+
+
+def dual_rules(config: SafetyConfig, n_markers: int, fiber_length_m: float, realtime: bool) -> list[SafetyRule]:
+    """The policy's rules for the two-arm cell (both ends held): the table floor for both TCPs, gripper-to-gripper
+    overstretch, slip at either gripper, then the rules every cell shares (sensor, model, commands, motion, pacing)."""
+    return [
+        TableClearanceRule(config.table_clearance_m),
+        OverstretchRule(None, fiber_length_m, config.overstretch_stop_fraction),
+        GripperSlipRule(fiber_length_m / max(n_markers - 1, 1), config.slip_margin_m, config.slip_ticks,
+                        held=((1, 0), (n_markers - 2, 1))),
+    ] + _common_rules(config, realtime)
+
+
+def _common_rules(config: SafetyConfig, realtime: bool) -> list[SafetyRule]:
+    """The rules of every cell: sensor loss, model faults, refused commands, motion errors, (wall clock) overruns."""
+    rules: list[SafetyRule] = [
         SensorLostRule(config.lost_ticks_abort),
         IntermittentSensorRule(config.lost_window_ticks, config.lost_window_fraction),
         ModelFaultRule(config.model_fault_ticks),

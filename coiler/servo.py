@@ -7,11 +7,12 @@ what a refused command or a motion fault means to them — that is the caller's 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from coiler.core.interfaces import MotionGenerator, Rig
+from coiler.core.interfaces import MotionGenerator, MultiArmRig, Rig
 from coiler.core.types import JointCommand, MotionStatus
 
 FAULT_STATUSES = (MotionStatus.ERROR.value, MotionStatus.STOPPED.value)
@@ -20,7 +21,7 @@ FAULT_STATUSES = (MotionStatus.ERROR.value, MotionStatus.STOPPED.value)
 @dataclass(frozen=True)
 class ServoTick:
     """What streaming one tick did: commands sent, how many the rig refused, the motion generator's last status,
-    CPU time in the motion generator and in the rig (ms), the last command (None if none was sent), and on how many
+    CPU time in the motion generator and in the rig (ms), the last command (one per arm in the two-arm cell; None if none was sent), and on how many
     servo cycles the motion generator reported an error (a mid-tick error would otherwise hide behind the last status)."""
 
     steps: int
@@ -28,7 +29,7 @@ class ServoTick:
     status: str
     motion_ms: float
     rig_ms: float
-    last: JointCommand | None
+    last: JointCommand | tuple[JointCommand, ...] | None
     errors: int = 0
 
     @property
@@ -36,13 +37,16 @@ class ServoTick:
         return self.refused > 0 or self.status in FAULT_STATUSES
 
 
-def stream_twist(rig: Rig, motion: MotionGenerator, twist: np.ndarray, steps: int, servo_dt_s: float,
-                 stop_on_fault: bool = False) -> ServoTick:
+def stream_twist(rig: Rig | MultiArmRig, motion: MotionGenerator, twist: np.ndarray, steps: int, servo_dt_s: float,
+                 stop_on_fault: bool = False, send: Callable[[object], bool] | None = None) -> ServoTick:
     """Send ``steps`` servo commands toward ``twist``, advancing the rig one servo period after each.
 
     stop_on_fault: stop at the first refused command or faulted motion status (the rig is not advanced past it);
     otherwise every step is streamed and refusals are counted (the loop reacts once per tick).
+    send: how a command reaches the rig (default ``rig.command``; the two-arm cell passes ``rig.command_arms``, its
+    motion generator giving one command per arm).
     """
+    send = rig.command if send is None else send
     motion_s = rig_s = 0.0
     status, refused, done, errors = "ok", 0, 0, 0
     cmd = None
@@ -55,7 +59,7 @@ def stream_twist(rig: Rig, motion: MotionGenerator, twist: np.ndarray, steps: in
         motion_s += t1 - t0
         if stop_on_fault and status in FAULT_STATUSES:
             break
-        if not rig.command(cmd):
+        if not send(cmd):
             refused += 1
             if stop_on_fault:
                 break

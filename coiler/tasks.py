@@ -1,16 +1,25 @@
-"""Coiling tasks: a fiber, its initial layout on the table, a target shape of the keypoints, and success rules.
+"""Coiling tasks: a fiber, its initial layout, a target shape of the keypoints, and success rules.
 
 A task file (``configs/tasks/<name>.yaml`` or any path) is validated strictly. Targets are *feasible*: each was made by
 driving the rig along the recorded gripper path stored in the file (``coiler make-task``), so a perfect controller can reach
-it. Coordinates are in the table frame (m): the clip at the origin, the fiber initially leaving it along +x.
+it. Two cells (``cell``):
+
+- ``planar`` (``dimension: 2``): one UR5, the fiber on the table; the clip at the origin, the fiber initially leaving it
+  along +x as an arc (`InitialLayout`); waypoints (x, y, yaw) of the one gripper; target (N, 2).
+- ``dual`` (``dimension: 3``): two UR5s hold the fiber's ends in the air (arm 0 marker 0, arm 1 the last marker); it
+  starts hanging between them (`HangingArc`: the rig's reset geometry with seeded jitter of the grip points and tool
+  orientations); waypoints are both grippers' 6-DOF poses (`DualWaypoint`); target (N, 3) from arm 0's gripper to arm 1's.
+
+Coordinates are in the table frame (m, z up, origin on the table top).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
 
 from coiler.core.config import StrictModel, load_named, resolve_named
 from coiler.core.errors import ConfigError
@@ -27,6 +36,57 @@ class Waypoint(StrictModel):
     yaw_rad: float = 0.0
 
 
+class GripperPose(StrictModel):
+    """A gripper (TCP) pose of the two-arm cell: position (m, table frame) and orientation as a rotation vector (rad, table
+    frame) applied to the tool's orientation at reset (tool down, x along the span): [0, 0, 0] is the start orientation;
+    a rotation about the fiber axis (x at reset) twists the fiber."""
+
+    position_m: tuple[float, float, float]
+    rotation_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @field_validator("rotation_rad")
+    @classmethod
+    def _angle(cls, r: tuple[float, float, float]) -> tuple[float, float, float]:
+        if not float(np.linalg.norm(r)) <= math.pi:
+            raise ValueError(f"rotation angle {float(np.linalg.norm(r)):.3f} rad must be <= pi (a rotation vector)")
+        return r
+
+
+class DualWaypoint(StrictModel):
+    """One waypoint of the two-arm cell: both grippers' poses, arm 0 first (they are reached together)."""
+
+    arms: tuple[GripperPose, GripperPose]
+
+
+class HangingArc(StrictModel):
+    """The two-arm cell's start: both tools down at ``hold_height_m``, ``span_m`` apart along x about ``span_center_m``,
+    the fiber hanging between them (the rig's reset geometry, configs/rig_dual.yaml), then per seed each grip point
+    moved by up to ``position_jitter_m`` along each axis and each tool turned by up to ``orientation_jitter_rad``
+    about a random axis (uniform draws) before the trial starts."""
+
+    span_m: float = Field(default=0.40, gt=0.05, le=1.2, description="gripper-to-gripper distance along x at reset (m)")
+    hold_height_m: float = Field(default=0.40, gt=0.05, le=0.9, description="height of both grip points at reset (m)")
+    span_center_m: tuple[float, float] = Field(default=(0.0, 0.3), description="midpoint between the grip points (x, y m)")
+    position_jitter_m: float = Field(default=0.01, ge=0.0, le=0.05, description="seeded grip-point offset per axis, at most (m)")
+    orientation_jitter_rad: float = Field(default=0.05, ge=0.0, le=0.5, description="seeded tool rotation, at most (rad)")
+
+
+CELL_DIMENSION = {"planar": 2, "dual": 3}  # a cell's keypoint dimension
+CELL_CONTROLS = {"planar": 3, "dual": 12}  # n_u: planar (vx, vy, wz); dual two 6-D twists (arm 0 first)
+DUAL_WORKSPACE_M = ((-0.45, -0.10, 0.03), (0.45, 0.70, 0.70))  # default gripper box of the two-arm cell (m)
+
+
+def _by_fields(dual: type, planar: type):
+    """A discriminator: the dual model for its instances or a mapping with one of its keys, else the planar one (so a
+    bad entry's error names the fields of the model it was meant for)."""
+    def tag(v) -> str:
+        if isinstance(v, dual) or (isinstance(v, dict) and any(k in dual.model_fields for k in v)):
+            return "dual"
+        return "planar"
+
+    return Discriminator(tag)
+
+
 class InitialLayout(StrictModel):
     """The fiber at the start of a trial: an arc of constant curvature leaving the clip along +x (gripper at its end)."""
 
@@ -40,17 +100,24 @@ class TaskConfig(StrictModel):
     name: str
     description: str = ""
     fiber: str = Field(description="fiber config name (configs/fibers) or path")
-    dimension: int = Field(default=2, ge=2, le=3, description="2: planar task on the table")
-    initial: InitialLayout = Field(default_factory=InitialLayout)
-    target_m: list[list[float]] = Field(description="target keypoints (n_markers, dimension), clip first (m)")
+    cell: Literal["planar", "dual"] | None = Field(default=None, description="planar: one arm, fiber on the table; dual: "
+                                                       "two arms, fiber in the air (default: from dimension)")
+    dimension: int = Field(default=2, ge=2, le=3, description="2: planar task on the table; 3: the two-arm cell")
+    initial: Annotated[Annotated[InitialLayout, Tag("planar")] | Annotated[HangingArc, Tag("dual")],
+                       _by_fields(HangingArc, InitialLayout)] = Field(default_factory=InitialLayout,
+                                                description="planar: InitialLayout (arc); dual: HangingArc")
+    target_m: list[list[float]] = Field(description="target keypoints (n_markers, dimension), clip (planar) or arm 0's gripper (dual) first (m)")
     keypoint_weights: list[float] | None = Field(default=None, description="per-keypoint cost weights (n_markers); default all 1")
     tolerance_m: float = Field(default=0.01, gt=0.0, le=0.2, description="success: shape error <= tolerance ...")
     hold_s: float = Field(default=1.0, ge=0.0, le=10.0, description="... held for this long")
     time_limit_s: float = Field(default=30.0, gt=0.0, le=600.0, description="... before this time (s)")
-    workspace_min_m: tuple[float, float] = Field(default=(-0.60, -0.05), description="gripper box, lower corner (x, y m, table frame)")
-    workspace_max_m: tuple[float, float] = Field(default=(0.80, 0.80), description="gripper box, upper corner (x, y m)")
+    workspace_min_m: tuple[float, ...] = Field(default=(-0.60, -0.05), description="gripper box, lower corner (planar x, y; "
+                                               "dual x, y, z for both grippers; m, table frame)")
+    workspace_max_m: tuple[float, ...] = Field(default=(0.80, 0.80), description="gripper box, upper corner (m)")
     randomize_fiber: bool = Field(default=True, description="draw friction/stiffness/damping from the fiber's ranges by seed")
-    recorded_path: list[Waypoint] = Field(default_factory=list, description="gripper path that produced the target")
+    recorded_path: list[Annotated[Annotated[Waypoint, Tag("planar")] | Annotated[DualWaypoint, Tag("dual")],
+                                  _by_fields(DualWaypoint, Waypoint)]] = Field(default_factory=list, description="gripper path that produced "
+                                                                "the target (planar: Waypoint; dual: DualWaypoint)")
     made_by: str = Field(default="", description="command that produced the target")
 
     @field_validator("target_m")
@@ -77,12 +144,49 @@ class TaskConfig(StrictModel):
                 raise ValueError("at least one weight must be > 0")
         return w
 
+    @model_validator(mode="before")
+    @classmethod
+    def _cell_defaults(cls, data):
+        """The dual cell's defaults where the planar ones would not fit: its start layout and its 3D gripper box."""
+        if isinstance(data, dict) and (data.get("cell") == "dual" or (data.get("cell") is None and data.get("dimension") == 3)):
+            data = dict(data)
+            data.setdefault("dimension", 3)
+            if not data.get("initial"):
+                data["initial"] = HangingArc()
+            data.setdefault("workspace_min_m", DUAL_WORKSPACE_M[0])
+            data.setdefault("workspace_max_m", DUAL_WORKSPACE_M[1])
+        return data
+
+    @model_validator(mode="after")
+    def _cell(self) -> TaskConfig:
+        cell = self.cell or ("dual" if self.dimension == 3 else "planar")
+        if CELL_DIMENSION[cell] != self.dimension:
+            raise ValueError(f"cell '{cell}' takes dimension {CELL_DIMENSION[cell]} keypoints, got dimension {self.dimension} "
+                             f"(a {'planar' if self.dimension == 2 else '3D'} task cannot run on the {cell} cell)")
+        want = HangingArc if cell == "dual" else InitialLayout
+        if not isinstance(self.initial, want):
+            raise ValueError(f"field 'initial': the {cell} cell starts from a {want.__name__} "
+                             f"({', '.join(want.model_fields)}), got {type(self.initial).__name__} fields")
+        step = DualWaypoint if cell == "dual" else Waypoint
+        if any(not isinstance(w, step) for w in self.recorded_path):
+            raise ValueError(f"field 'recorded_path': the {cell} cell's waypoints are {step.__name__}s")
+        object.__setattr__(self, "cell", cell)  # resolved once (the model is frozen)
+        return self
+
     @model_validator(mode="after")
     def _workspace(self) -> TaskConfig:
-        for axis, lo, hi in zip("xy", self.workspace_min_m, self.workspace_max_m):
+        for name in ("workspace_min_m", "workspace_max_m"):
+            if len(getattr(self, name)) != self.dimension:
+                raise ValueError(f"field '{name}': expected {self.dimension} values (one per axis), got {len(getattr(self, name))}")
+        for axis, lo, hi in zip("xyz", self.workspace_min_m, self.workspace_max_m):
             if not hi > lo:
                 raise ValueError(f"workspace_max_m.{axis} ({hi}) must be > workspace_min_m.{axis} ({lo})")
         return self
+
+    @property
+    def n_u(self) -> int:
+        """Control inputs of the task's cell: planar 3 (vx, vy, wz), dual 12 (two 6-D twists, arm 0 first)."""
+        return CELL_CONTROLS[self.cell]
 
     @property
     def target(self) -> np.ndarray:
@@ -122,6 +226,16 @@ class Task:
     @property
     def name(self) -> str:
         return self.config.name
+
+    @property
+    def cell(self) -> str:
+        """The cell the task runs on: "planar" or "dual"."""
+        return self.config.cell
+
+    @property
+    def n_u(self) -> int:
+        """Control inputs of the task's cell (planar 3, dual 12)."""
+        return self.config.n_u
 
 
 def load_task(name_or_path: str) -> Task:

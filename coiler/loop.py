@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,7 +30,20 @@ from pydantic import Field
 
 from coiler.clock import LockstepClock, TickClock
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
-from coiler.core.types import ControlDecision, ControlTarget, Frame, Keypoints, Observation, SensorStatus, n_controls
+from coiler.core.types import (
+    DUAL_N_U,
+    ControlDecision,
+    ControlTarget,
+    DualControlTarget,
+    DualObservation,
+    Frame,
+    JointState,
+    Keypoints,
+    Observation,
+    Pose,
+    SensorStatus,
+    n_controls,
+)
 from coiler.metrics import e_p_m2, shape_error_m
 from coiler.safety import Phase, SafetyConfig, SafetyRule, TickContext, default_rules, dual_rules
 from coiler.servo import ServoTick, stream_twist
@@ -103,12 +116,12 @@ class GripperState:
     """A tick's gripper pose(s) from the joint state(s) through the arms' kinematics (never the simulator's state).
 
     One-arm cell: position_m (3,) and yaw_rad about table z. Two-arm cell: position_m (2, 3) both TCPs, arm 0 first,
-    rotation (2, 3, 3) both tools' orientations (table frame), yaw_rad arm 0's.
+    poses both TCP poses (table frame), yaw_rad arm 0's.
     """
 
     position_m: np.ndarray
     yaw_rad: float
-    rotation: np.ndarray | None = None
+    poses: tuple[Pose, ...] = ()
 
     @property
     def positions_m(self) -> np.ndarray | None:
@@ -378,17 +391,18 @@ class CoilingLoop:
                           self.rig.time_s() - getattr(self, "_t_start", self.rig.time_s()))
 
 
-TcpPose = Callable[[np.ndarray], np.ndarray]  # joint positions (6,) -> (4, 4) TCP pose in the table frame
+TcpPoses = Callable[[Sequence[JointState]], tuple[Pose, ...]]  # joint states -> every TCP pose (table frame), kinematics
 
 
 class DualCoilingLoop(CoilingLoop):
     """The two-arm cell's loop: the same tick, safety and records as `CoilingLoop`, on a `MultiArmRig`.
 
     Per tick: every camera's frame (``rig.capture_views()``) → the `MultiViewKeypointSensor` (anchored by both TCP positions
-    from the arms' kinematics) → the controller (12-D control: arm 0's twist then arm 1's, table frame) → the dual
-    motion generator (``reset(states)``, ``step(u) -> one JointCommand per arm``) → ``rig.command_arms`` at servo rate.
-    Rules: `coiler.safety.dual_rules` (table floor, gripper-to-gripper overstretch, slip at either gripper, and the
-    shared ones). ``tcp_poses``: one TCP kinematics per arm (joint positions → 4×4 pose), arm 0 first.
+    from the arms' kinematics) → the controller (a `DualObservation`; 12-D control: arm 0's twist then arm 1's, table
+    frame) → the dual motion generator (``reset(states)``, ``step(u) -> one JointCommand per arm``) →
+    ``rig.command_arms`` at servo rate. Rules: `coiler.safety.dual_rules` (table floor, gripper-to-gripper overstretch,
+    slip at either gripper, and the shared ones). ``tcp_poses``: joint states → both TCP poses through the arms'
+    kinematics (e.g. `controllers.dual_motion.DualTwistMotion.tcp_poses`). ``target``: a `DualControlTarget`.
     """
 
     def __init__(
@@ -397,25 +411,23 @@ class DualCoilingLoop(CoilingLoop):
         sensor,
         controller: Controller,
         motion,
-        tcp_poses: tuple[TcpPose, ...],
-        target: ControlTarget,
+        tcp_poses: TcpPoses,
+        target: DualControlTarget,
         history_len: int,
         servo_hz: float,
         config: LoopConfig,
         truth: GroundTruth | None = None,
         clock: TickClock | None = None,
         rules: list[SafetyRule] | None = None,
-        n_u: int = 12,
     ) -> None:
-        self.tcp_poses = tuple(tcp_poses)
-        self._n_u = n_u
+        self.tcp_poses = tcp_poses
         super().__init__(rig, sensor, controller, motion, None, target, history_len, servo_hz, config, truth, clock, rules)
 
     def _default_rules(self, realtime: bool) -> list[SafetyRule]:
         return dual_rules(self.config, self.target.target_m.shape[0], self.target.fiber_length_m, realtime)
 
     def _n_controls(self) -> int:
-        return self._n_u
+        return DUAL_N_U
 
     def _reset_cell(self) -> None:
         self.sensor.reset()
@@ -423,10 +435,10 @@ class DualCoilingLoop(CoilingLoop):
         self.motion.reset(self.rig.joint_states())
 
     def _grippers(self) -> GripperState:
-        poses = [f(js.positions_rad) for f, js in zip(self.tcp_poses, self.rig.joint_states())]
-        positions = np.stack([T[:3, 3] for T in poses])
-        rotations = np.stack([T[:3, :3] for T in poses])
-        return GripperState(positions, float(np.arctan2(rotations[0, 1, 0], rotations[0, 0, 0])), rotations)
+        poses = tuple(self.tcp_poses(self.rig.joint_states()))
+        q = poses[0].quaternion_xyzw  # arm 0's yaw about table z (of the tool x axis), for the record
+        yaw = float(np.arctan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)))
+        return GripperState(np.stack([np.asarray(p.position_m, float) for p in poses]), yaw, poses)
 
     def _capture(self):
         return tuple(self.rig.capture_views())
@@ -434,8 +446,8 @@ class DualCoilingLoop(CoilingLoop):
     def _sensor_step(self, frames, grippers: GripperState) -> Keypoints:
         return self.sensor.step(frames, grippers.position_m)
 
-    def _observation(self, kp: Keypoints, history: np.ndarray, grippers: GripperState, twist_prev: np.ndarray, t: float) -> Observation:
-        return dual_observation(kp, history, grippers, twist_prev, t)
+    def _observation(self, kp: Keypoints, history: np.ndarray, grippers: GripperState, twist_prev: np.ndarray, t: float):
+        return DualObservation(kp, history, grippers.poses, twist_prev, t)
 
     def _stream(self, twist: np.ndarray) -> ServoTick:
         return stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s, send=self.rig.command_arms)
@@ -446,8 +458,3 @@ class DualCoilingLoop(CoilingLoop):
 
     def _frame_time_s(self, frames) -> float:
         return frames[0].timestamp_s if frames else float("nan")
-
-
-def dual_observation(kp: Keypoints, history: np.ndarray, grippers: GripperState, twist_prev: np.ndarray, t: float) -> Observation:
-    """The two-arm cell's `Observation`: arm 0's TCP as ``gripper_position_m`` / ``gripper_yaw_rad``."""
-    return Observation(kp, history, np.asarray(grippers.position_m)[0], grippers.yaw_rad, twist_prev, t)

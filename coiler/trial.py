@@ -23,7 +23,7 @@ from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.interfaces import Controller
 from coiler.core.schemas import RobotConfig
-from coiler.core.types import ControlTarget, Frame, n_controls
+from coiler.core.types import ControlTarget, n_controls
 from coiler.interrupts import interrupt_exit_code
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
@@ -88,28 +88,61 @@ def _percentiles(values: list[float]) -> dict:
     return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
+@dataclass
+class CellSetup:
+    """What a cell's set-up hands the shared trial run: the rig (closed at the end), the loop, the camera projection for
+    the video ((N, 3) table points → (N, 2) pixels), how to get the video image from the frame(s) a tick perceived, the
+    plots, and what the summary records about the start (``drawn``: the seed's draws; ``extra``: more summary keys)."""
+
+    rig: object
+    loop: CoilingLoop
+    project: Callable[[np.ndarray], np.ndarray]
+    video_rgb: Callable[[object], np.ndarray]
+    plots: Callable[[Path, list], None]
+    drawn: dict
+    extra: dict
+    rerun: Callable[[Path, str], object] | None = None
+
+
 def run_trial(task: Task, opts: TrialOptions) -> dict:
     """Run one trial and write its run folder; returns the summary (also in summary.json).
 
     The folder is always true: ticks.jsonl grows a line per tick; summary.json is written atomically at the end, and also
     when the run ends by an exception or interrupt (reason "interrupted" or "error: ..."), before the exception goes on.
+    The task's cell picks the set-up: `_planar_setup` (one arm) or `coiler.dual_trial.dual_setup` (two arms).
     """
     import torch
 
+    # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (measured here: 670 ms
+    # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
+    torch.set_num_threads(1)
+    if opts.rerun and task.cell != "planar":
+        raise ConfigError(f"--rerun: recording run.rrd is not available on the {task.cell} cell yet (planar tasks only)")
+    if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing
+        from coiler.rerun_log import import_rerun
+        import_rerun()
+    loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
+    mpc_cfg = load_mpc_config(opts.realtime)
+    if task.cell == "dual":
+        from coiler.dual_trial import dual_setup
+
+        setup, ctrl_info = dual_setup(task, opts, loop_cfg, mpc_cfg)
+    else:
+        setup, ctrl_info = _planar_setup(task, opts, loop_cfg, mpc_cfg)
+    try:
+        return _execute(task, opts, setup, loop_cfg, ctrl_info)
+    finally:
+        setup.rig.close()
+
+
+def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MPCConfig) -> tuple[CellSetup, dict]:
+    """The one-arm cell: controller, rig (seeded curvature jitter), marker sensor, motion, loop."""
     from coiler.core.ur5 import UR5Kinematics
     from controllers.config import MotionConfig
     from controllers.motion import TwistMotion
     from perception.sensor import MarkerSensor
 
-    # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (measured here: 670 ms
-    # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
-    torch.set_num_threads(1)
-    if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing
-        from coiler.rerun_log import import_rerun
-        import_rerun()
     cfg = task.config
-    loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
-    mpc_cfg = load_mpc_config(opts.realtime)
     check_rates(loop_cfg, mpc_cfg, load(RobotConfig, config_root() / "robot.yaml").servo_hz, config_root())
     check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, cfg.dimension, config_root())
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_controls(cfg.dimension),
@@ -150,60 +183,77 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, gripper_pose, target,
                            history_len=controller.history_len, servo_hz=rig.robot_config.servo_hz, config=loop_cfg,
                            truth=rig, clock=clock)
-        run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
-        tick_log = TickLog(run_dir / "ticks.jsonl")
-        video = None
-        rerun_log = None  # --rerun (coiler.rerun_log)
-        try:
-            if opts.video:
-                video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, sensor.camera.project)
-            if opts.rerun:
-                from coiler.rerun_log import RRD_NAME, RerunTickLogger
-                rerun_log = RerunTickLogger(run_dir / RRD_NAME, cfg.target, sensor.camera.project, gripper_pose, recording_name=run_dir.name)
-            hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
-            tol = cfg.tolerance_m
-
-            def stop_when(ticks: list[TickRecord]) -> bool:
-                """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
-                tail = ticks[-hold_ticks - 1:]
-                if len(tail) <= hold_ticks or not all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail):
-                    return False
-                return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
-
-            def on_tick(rec: TickRecord, frame: Frame) -> None:
-                tick_log.write(rec)
-                if video is not None:  # the frame the tick perceived: its keypoints are drawn on the image they came from
-                    video.add(frame.rgb, rec.keypoints_m, rec.confidence, cfg.target,
-                              f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
-                if rerun_log is not None:  # --rerun
-                    rerun_log(rec, frame.rgb)
-                if opts.progress is not None:
-                    opts.progress(rec)
-
-            duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
-            result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
-            tick_log.close()
-            if video is not None:
-                video.close()
-            summary = _summarise(task, opts, result, run_dir, ctrl_info, rig, curvature)
-            if rerun_log is not None:  # --rerun
-                summary["rerun_path"] = str(rerun_log.close())
-            write_summary(run_dir / "summary.json", summary)
-        except BaseException as err:
-            # An exception or interrupt: the loop has braked the arm; the folder still gets the ticks so far and a
-            # summary that says why the run ended (then the exception goes on to the caller / the CLI's exit code).
-            tick_log.close()
-            _close_quietly(video)
-            _close_quietly(rerun_log)
-            ended = "interrupted" if interrupt_exit_code(err) is not None else f"error: {type(err).__name__}: {err}"
-            summary = _summarise(task, opts, loop.partial_result(), run_dir, ctrl_info, rig, curvature, ended=ended)
-            write_summary(run_dir / "summary.json", summary)
-            raise
-        if result.ticks:
-            write_plots(run_dir, result.ticks, cfg.target, tol, clip)
-        return summary
-    finally:
+    except BaseException:
         rig.close()
+        raise
+
+    def rerun(run_dir: Path, name: str):
+        from coiler.rerun_log import RRD_NAME, RerunTickLogger
+        return RerunTickLogger(run_dir / RRD_NAME, cfg.target, sensor.camera.project, gripper_pose, recording_name=name)
+
+    def plots(run_dir: Path, ticks: list) -> None:
+        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, clip)
+
+    setup = CellSetup(rig, loop, sensor.camera.project, lambda frame: frame.rgb, plots,
+                      drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature}, rerun)
+    return setup, ctrl_info
+
+
+def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopConfig, ctrl_info: dict) -> dict:
+    """The shared part of a trial: run folder, tick log, video, early stop on success, summary, plots."""
+    cfg = task.config
+    loop = setup.loop
+    run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
+    tick_log = TickLog(run_dir / "ticks.jsonl")
+    video = None
+    rerun_log = None  # --rerun (coiler.rerun_log)
+    try:
+        if opts.video:
+            video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, setup.project)
+        if opts.rerun:
+            rerun_log = setup.rerun(run_dir, run_dir.name)
+        hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
+        tol = cfg.tolerance_m
+
+        def stop_when(ticks: list[TickRecord]) -> bool:
+            """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
+            tail = ticks[-hold_ticks - 1:]
+            if len(tail) <= hold_ticks or not all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail):
+                return False
+            return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
+
+        def on_tick(rec: TickRecord, frame) -> None:
+            tick_log.write(rec)
+            if video is not None:  # the frame the tick perceived: its keypoints are drawn on the image they came from
+                video.add(setup.video_rgb(frame), rec.keypoints_m, rec.confidence, cfg.target,
+                          f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
+            if rerun_log is not None:  # --rerun
+                rerun_log(rec, frame.rgb)
+            if opts.progress is not None:
+                opts.progress(rec)
+
+        duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
+        result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
+        tick_log.close()
+        if video is not None:
+            video.close()
+        summary = _summarise(task, opts, result, run_dir, ctrl_info, setup)
+        if rerun_log is not None:  # --rerun
+            summary["rerun_path"] = str(rerun_log.close())
+        write_summary(run_dir / "summary.json", summary)
+    except BaseException as err:
+        # An exception or interrupt: the loop has braked the arm; the folder still gets the ticks so far and a
+        # summary that says why the run ended (then the exception goes on to the caller / the CLI's exit code).
+        tick_log.close()
+        _close_quietly(video)
+        _close_quietly(rerun_log)
+        ended = "interrupted" if interrupt_exit_code(err) is not None else f"error: {type(err).__name__}: {err}"
+        summary = _summarise(task, opts, loop.partial_result(), run_dir, ctrl_info, setup, ended=ended)
+        write_summary(run_dir / "summary.json", summary)
+        raise
+    if result.ticks:
+        setup.plots(run_dir, result.ticks)
+    return summary
 
 
 def _close_quietly(video) -> None:
@@ -253,7 +303,7 @@ def drawn_values(task: Task, params, curvature: float) -> dict:
     return out
 
 
-def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, rig, curvature: float,
+def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path, ctrl_info: dict, setup: CellSetup,
                ended: str | None = None) -> dict:
     """The run's summary. ``ended``: why a run ended early by an exception or interrupt ("interrupted", "error: ...").
 
@@ -262,6 +312,7 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
     """
     ticks = result.ticks
     cfg = task.config
+    rig = setup.rig
     times = np.array([r.time_s for r in ticks])
     errors = np.array([np.nan if r.shape_error_m is None else r.shape_error_m for r in ticks])
     faulted, fault_reason = (True, ended) if ended is not None else (result.faulted, result.fault_reason)
@@ -283,6 +334,9 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
     last = ticks[-1] if ticks else None
     return {
         "task": task.name,
+        "cell": task.cell,
+        "dimension": cfg.dimension,
+        "n_u": task.n_u,
         "controller": opts.controller,
         "seed": opts.seed,
         "success": outcome.success,
@@ -304,8 +358,8 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "fiber": task.fiber.name,
         **fiber_file_info(task),
         "fiber_params": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in vars(rig.params).items()} if rig.params is not None else None,
-        "drawn": drawn_values(task, rig.params, curvature),
-        "initial_curvature_1_m": curvature,
+        "drawn": setup.drawn,
+        **setup.extra,
         "realtime": opts.realtime,
         "run_dir": str(run_dir),
         "command": opts.command,

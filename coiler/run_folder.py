@@ -7,9 +7,9 @@ Layout::
                          also for a run ended by an exception or an interrupt (reason "interrupted")
         ticks.jsonl      per tick: time, keypoints + confidence, truth, errors, twist, joint command, timings, statuses, events;
                          a line per tick, written and flushed as the run goes
-        shape.png        target vs achieved shape (truth) and the initial shape
+        shape.png        target vs achieved shape (truth) and the initial shape (two-arm cell: top x-y and side x-z views)
         error.png        shape error vs time with the tolerance
-        twist.png        commanded twist vs time
+        twist.png        commanded twist vs time (two-arm cell: one panel per arm)
         video.mp4        (--video) the camera with detected keypoints (green, confidence-shaded) and the target (red)
 """
 
@@ -138,18 +138,7 @@ def write_plots(run_dir: Path, ticks: list[TickRecord], target_m: np.ndarray, to
     fig.savefig(run_dir / "shape.png", dpi=110)
     plt.close(fig)
 
-    err = np.array([np.nan if r.shape_error_m is None else r.shape_error_m for r in ticks])
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(t, err * 100, color="tab:blue", label="shape error (truth)")
-    ax.axhline(tolerance_m * 100, color="tab:red", ls="--", label="tolerance")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("mean keypoint error (cm)")
-    ax.set_yscale("log")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(run_dir / "error.png", dpi=110)
-    plt.close(fig)
+    write_error_plot(run_dir, ticks, tolerance_m)
 
     tw = np.stack([r.twist for r in ticks])
     fig, ax = plt.subplots(figsize=(6, 3.5))
@@ -162,6 +151,28 @@ def write_plots(run_dir: Path, ticks: list[TickRecord], target_m: np.ndarray, to
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(run_dir / "twist.png", dpi=110)
+    plt.close(fig)
+
+
+def write_error_plot(run_dir: Path, ticks: list[TickRecord], tolerance_m: float) -> None:
+    """error.png: the shape error (truth) vs time with the tolerance (both cells)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array([r.time_s for r in ticks])
+    err = np.array([np.nan if r.shape_error_m is None else r.shape_error_m for r in ticks])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(t, err * 100, color="tab:blue", label="shape error (truth)")
+    ax.axhline(tolerance_m * 100, color="tab:red", ls="--", label="tolerance")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("mean keypoint error (cm)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(run_dir / "error.png", dpi=110)
     plt.close(fig)
 
 

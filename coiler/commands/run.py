@@ -1,4 +1,8 @@
-"""`coiler run --task case1`: one headless coiling trial; prints progress and the result, writes a run folder."""
+"""`coiler run --task case1`: one headless coiling trial; prints progress and the result, writes a run folder.
+
+The task's cell (planar: one arm; dual: two arms, 3D) picks the rig, sensor, motion and loop; ``--cell`` asserts it
+(a task of the other cell is a one-line error, exit 2). The JSON says ``cell``, ``dimension`` and ``n_u``.
+"""
 
 from __future__ import annotations
 
@@ -8,12 +12,15 @@ import sys
 
 from coiler.controller_registry import names_help, resolve
 from coiler.core.checks import float_range, in_dir, in_file, out_dir, seed
+from coiler.core.errors import ConfigError
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, help="task name (configs/tasks) or path to a task YAML")
+    parser.add_argument("--cell", choices=("planar", "dual"), default=None,
+                        help="the cell the task must be for (default: the task's own): planar (one arm) or dual (two arms, 3D)")
     parser.add_argument("--controller", default="pignn", help=f"one of: {names_help()}")
     parser.add_argument("--seed", type=seed, default=0, help="trial seed (fiber parameters, initial layout jitter)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks by the wall clock (as on a real cell)")
@@ -56,6 +63,9 @@ def run(args: argparse.Namespace) -> dict:
     """One trial; exits 1 when it did not succeed (the CLI reads ``_fail_on_unsuccessful``), 2 on bad input."""
     resolve(args.controller)  # a bad name fails before the task and the rig are loaded
     task = load_task(args.task)
+    if args.cell is not None and task.cell != args.cell:
+        raise ConfigError(f"{task.source}: task '{task.name}' is for the {task.cell} cell (dimension {task.config.dimension}), "
+                          f"not the {args.cell} cell (--cell {args.cell})")
     opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
                         runs_root=args.runs, duration_s=args.duration, model_path=args.model, models_dir=args.models,
                         calibration_path=args.calibration, command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
@@ -66,7 +76,7 @@ def run(args: argparse.Namespace) -> dict:
     print(f"result: {'SUCCESS' if s['success'] else 'FAILURE'} ({s['reason']}); task error {s['task_error_cm']:.2f} cm; "
           f"task time {t}; run folder {s['run_dir']}", file=sys.stderr)
     keys = ("success", "task_error_cm", "task_time_s", "tick_compute_ms_p50", "tick_compute_ms_p99", "overruns", "run_dir")
-    out = {k: s[k] for k in keys}
+    out = {"cell": task.cell, "dimension": task.config.dimension, "n_u": task.n_u, **{k: s[k] for k in keys}}
     out.update({"reason": s["reason"], "final_shape_error_cm": s["final_shape_error_cm"], "wall_time_s": s["wall_time_s"],
                 "sim_time_s": s["sim_time_s"]})
     if "rerun_path" in s:  # --rerun

@@ -1,8 +1,8 @@
-# table1_c: out-of-plane loop: grippers brought together, offset in y, tools pitched 1 rad: a 3D coil turn
+# table1_c: out-of-plane loop: grippers brought together and offset in y, tools pitched 0.7 rad: a 3D coil turn
 # Target made by driving both grippers of the two-arm cell along recorded_path (see made_by); do not edit target_m by hand.
 name: table1_c
-description: 'out-of-plane loop: grippers brought together, offset in y, tools pitched
-  1 rad: a 3D coil turn'
+description: 'out-of-plane loop: grippers brought together and offset in y, tools
+  pitched 0.7 rad: a 3D coil turn'
 fiber: fiber_untrained_3d
 cell: dual
 dimension: 3
@@ -13,19 +13,19 @@ initial:
   position_jitter_m: 0.01
   orientation_jitter_rad: 0.05
 target_m:
-- [-0.02094, 0.24002, 0.4499]
-- [0.02632, 0.24027, 0.43503]
-- [0.06042, 0.24258, 0.39904]
-- [0.07514, 0.24948, 0.35209]
-- [0.06867, 0.26344, 0.30487]
-- [0.04263, 0.28522, 0.26871]
-- [0.00353, 0.31205, 0.2544]
-- [-0.03681, 0.33767, 0.26731]
-- [-0.06552, 0.35581, 0.30339]
-- [-0.07418, 0.36398, 0.35155]
-- [-0.06038, 0.36415, 0.39924]
-- [-0.02637, 0.36094, 0.43523]
-- [0.02091, 0.35977, 0.45]
+- [-0.04097, 0.24004, 0.44991]
+- [0.00017, 0.23811, 0.42229]
+- [0.02593, 0.23184, 0.38015]
+- [0.03714, 0.2289, 0.33166]
+- [0.0359, 0.23758, 0.28269]
+- [0.02336, 0.26418, 0.24283]
+- [0.00245, 0.30588, 0.22678]
+- [-0.01931, 0.34706, 0.24298]
+- [-0.03366, 0.37197, 0.28329]
+- [-0.03642, 0.37784, 0.33259]
+- [-0.02595, 0.37156, 0.3809]
+- [-0.00028, 0.36241, 0.42255]
+- [0.04091, 0.3597, 0.44999]
 tolerance_m: 0.01
 hold_s: 1.0
 time_limit_s: 30.0
@@ -33,15 +33,15 @@ randomize_fiber: true
 recorded_path:
 - arms:
   - position_m: [-0.1, 0.26, 0.45]
-    rotation_rad: [0.0, -0.6, 0.0]
+    rotation_rad: [0.0, -0.5, 0.0]
   - position_m: [0.1, 0.34, 0.45]
-    rotation_rad: [0.0, 0.6, 0.0]
+    rotation_rad: [0.0, 0.5, 0.0]
 - arms:
-  - position_m: [-0.02, 0.24, 0.45]
-    rotation_rad: [0.0, -1.0, 0.0]
-  - position_m: [0.02, 0.36, 0.45]
-    rotation_rad: [0.0, 1.0, 0.0]
+  - position_m: [-0.04, 0.24, 0.45]
+    rotation_rad: [0.0, -0.7, 0.0]
+  - position_m: [0.04, 0.36, 0.45]
+    rotation_rad: [0.0, 0.7, 0.0]
 made_by: 'coiler make-task --cell dual --fiber fiber_untrained_3d --name table1_c
-  --path ''-0.10 0.26 0.45 0 -0.6 0 | 0.10 0.34 0.45 0 0.6 0; -0.02 0.24 0.45 0 -1.0
-  0 | 0.02 0.36 0.45 0 1.0 0'' --description ''out-of-plane loop: grippers brought
-  together, offset in y, tools pitched 1 rad: a 3D coil turn'' --json'
+  --path ''-0.10 0.26 0.45 0 -0.5 0 | 0.10 0.34 0.45 0 0.5 0; -0.04 0.24 0.45 0 -0.7
+  0 | 0.04 0.36 0.45 0 0.7 0'' --description ''out-of-plane loop: grippers brought
+  together and offset in y, tools pitched 0.7 rad: a 3D coil turn'' --json'

@@ -1,8 +1,8 @@
-# table1_e: sideways U: both tools rolled 1 rad about the fiber axis, grippers brought in: the arc swings out of its plane
+# table1_e: sideways U: both tools rolled 0.7 rad about the fiber axis, grippers brought in: the arc swings out of its plane
 # Target made by driving both grippers of the two-arm cell along recorded_path (see made_by); do not edit target_m by hand.
 name: table1_e
-description: 'sideways U: both tools rolled 1 rad about the fiber axis, grippers brought
-  in: the arc swings out of its plane'
+description: 'sideways U: both tools rolled 0.7 rad about the fiber axis, grippers
+  brought in: the arc swings out of its plane'
 fiber: fiber_untrained_3d
 cell: dual
 dimension: 3
@@ -13,19 +13,19 @@ initial:
   position_jitter_m: 0.01
   orientation_jitter_rad: 0.05
 target_m:
-- [-0.12103, 0.30003, 0.41977]
-- [-0.10507, 0.33918, 0.39338]
-- [-0.09954, 0.37933, 0.36413]
-- [-0.09434, 0.41896, 0.33412]
-- [-0.07935, 0.45663, 0.3051]
-- [-0.04718, 0.4865, 0.28197]
-- [-0.0001, 0.49838, 0.27277]
-- [0.04697, 0.4865, 0.28201]
-- [0.07912, 0.45662, 0.30516]
-- [0.0941, 0.41894, 0.33418]
-- [0.09928, 0.37931, 0.36419]
-- [0.10481, 0.33915, 0.39343]
-- [0.12076, 0.3, 0.41981]
+- [-0.12112, 0.30003, 0.41973]
+- [-0.10516, 0.32989, 0.38315]
+- [-0.0996, 0.36046, 0.34401]
+- [-0.09437, 0.39073, 0.30457]
+- [-0.07935, 0.41961, 0.26681]
+- [-0.04717, 0.44256, 0.23681]
+- [-9.0e-05, 0.4517, 0.22489]
+- [0.04698, 0.44256, 0.23685]
+- [0.07914, 0.4196, 0.26687]
+- [0.09413, 0.39072, 0.30464]
+- [0.09935, 0.36044, 0.34407]
+- [0.1049, 0.32986, 0.38321]
+- [0.12085, 0.3, 0.41979]
 tolerance_m: 0.01
 hold_s: 1.0
 time_limit_s: 30.0
@@ -33,10 +33,10 @@ randomize_fiber: true
 recorded_path:
 - arms:
   - position_m: [-0.12, 0.3, 0.42]
-    rotation_rad: [1.0, 0.0, 0.0]
+    rotation_rad: [0.7, 0.0, 0.0]
   - position_m: [0.12, 0.3, 0.42]
-    rotation_rad: [1.0, 0.0, 0.0]
+    rotation_rad: [0.7, 0.0, 0.0]
 made_by: 'coiler make-task --cell dual --fiber fiber_untrained_3d --name table1_e
-  --path ''-0.12 0.30 0.42 1.0 0 0 | 0.12 0.30 0.42 1.0 0 0'' --description ''sideways
-  U: both tools rolled 1 rad about the fiber axis, grippers brought in: the arc swings
-  out of its plane'' --json'
+  --path ''-0.12 0.30 0.42 0.7 0 0 | 0.12 0.30 0.42 0.7 0 0'' --description ''sideways
+  U: both tools rolled 0.7 rad about the fiber axis, grippers brought in: the arc
+  swings out of its plane'' --json'

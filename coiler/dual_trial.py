@@ -1,0 +1,107 @@
+"""The two-arm cell's trial set-up: rig, seeded start, multi-view sensor, dual motion, controller and `DualCoilingLoop`.
+
+Wiring only (`coiler.trial.run_trial` runs it and writes the run folder as for the planar cell). The seed fixes the
+trial: the fiber parameters (drawn from the fiber's ranges when the task randomises them) and the start jitter of
+`coiler.tasks.HangingArc` — after the rig's reset (both tools down, the fiber hanging between them), both grippers are
+driven in lockstep (`coiler.dual_path.DualPathDriver`) to grip points moved by up to ``position_jitter_m`` per axis
+and tools turned by up to ``orientation_jitter_rad`` about a random axis, then held for the rig's ``settle_s`` so the
+fiber comes to rest before the first tick.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from coiler.clock import LockstepClock, WallClock
+from coiler.core.config import config_root, load
+from coiler.core.errors import ConfigError
+from coiler.core.types import DualControlTarget
+from coiler.loop import DualCoilingLoop, LoopConfig
+from coiler.settings_check import check_rates
+from coiler.tasks import Task
+
+#: seed stream of the start jitter (its own, so the fiber draws of a seed are those of the rig's reset)
+JITTER_STREAM = 1
+
+
+def start_jitter(seed: int, position_jitter_m: float, orientation_jitter_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """The seed's start jitter: per arm a grip-point offset (2, 3) (uniform in ± ``position_jitter_m`` per axis) and a
+    tool rotation vector (2, 3) (uniform random axis, angle uniform in [0, ``orientation_jitter_rad``])."""
+    rng = np.random.default_rng([seed, JITTER_STREAM])
+    offsets = rng.uniform(-1.0, 1.0, (2, 3)) * position_jitter_m
+    axes = rng.normal(size=(2, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = rng.uniform(0.0, 1.0, 2) * orientation_jitter_rad
+    return offsets, axes * angles[:, None]
+
+
+def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
+    """(`coiler.trial.CellSetup`, controller info) for a dual-cell task."""
+    from coiler.dual_path import DualPathDriver, rotvec_matrix
+    from coiler.plots_dual import write_plots_dual
+    from coiler.trial import CellSetup, build_controller, drawn_values
+    from controllers.config import MotionConfig
+    from controllers.dual_motion import DualTwistMotion
+    from sim_rig.dual_config import load_dual_robot_config
+
+    cfg = task.config
+    if opts.calibration_path is not None:
+        raise ConfigError("--calibration: not used on the dual cell (its cameras are calibrated from board images rendered in the rig)")
+    robots = load_dual_robot_config(None)
+    check_rates(loop_cfg, mpc_cfg, robots.arms[0].servo_hz, config_root())
+    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, task.n_u, mpc_config=mpc_cfg,
+                                             models_dir=opts.models_dir)
+    from coiler.dual_perception import make_dual_sensor  # after the model checks: importing pybullet prints a banner
+    from sim_rig.dual import DualArmRig
+    from sim_rig.dual_config import load_dual_rig_config
+
+    init = cfg.initial
+    base = load_dual_rig_config(None)
+    rig_cfg = base.model_copy(update={"randomize": cfg.randomize_fiber, "span_m": init.span_m,
+                                      "hold_height_m": init.hold_height_m, "span_center_m": tuple(init.span_center_m)})
+    rig = DualArmRig.from_names(fiber=task.fiber, rig_config=rig_cfg, robot_config=robots)
+    try:
+        sensor = make_dual_sensor(rig)  # may reset the rig once to render the calibration boards: reset after it
+        rig.reset(opts.seed)
+        motion = DualTwistMotion(robots.arms, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
+        motion.reset(rig.joint_states())
+        offsets, rotvecs = start_jitter(opts.seed, init.position_jitter_m, init.orientation_jitter_rad)
+        if np.any(offsets) or np.any(rotvecs):
+            driver = DualPathDriver(rig, motion, motion.kinematics, robots.arms[0].servo_hz, loop_cfg.tick_hz, task.fiber.length_m)
+            poses = driver.poses()
+            driver.go_to([(T[:3, 3] + o, rotvec_matrix(r) @ T[:3, :3]) for T, o, r in zip(poses, offsets, rotvecs)],
+                         where=f"task {task.name}: start jitter of seed {opts.seed}")
+            driver.hold(rig_cfg.settle_s, where=f"task {task.name}: settling after the start jitter")
+        start = motion.tcp_poses(rig.joint_states())
+        target = DualControlTarget(
+            cfg.target, cfg.weights, task.fiber.length_m, start_grippers=start,
+            base_positions_m=np.array([a.base_position_m for a in robots.arms], float),
+            workspace_min_m=np.tile(np.asarray(cfg.workspace_min_m, float), (2, 1)),
+            workspace_max_m=np.tile(np.asarray(cfg.workspace_max_m, float), (2, 1)),
+        )
+        clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
+        loop_rig, loop_sensor, loop_controller = rig, sensor, controller
+        if opts.wrap is not None:
+            loop_rig, loop_sensor, loop_controller = opts.wrap(rig, sensor, controller, opts.seed)
+        loop = DualCoilingLoop(loop_rig, loop_sensor, loop_controller, motion, motion.tcp_poses, target,
+                               history_len=controller.history_len, servo_hz=robots.arms[0].servo_hz, config=loop_cfg,
+                               truth=rig, clock=clock)
+    except BaseException:
+        rig.close()
+        raise
+    overhead = sensor.cams[0]  # the cameras' first view (overhead): the video's image and projection
+
+    def plots(run_dir: Path, ticks: list) -> None:
+        write_plots_dual(run_dir, ticks, cfg.target, cfg.tolerance_m)
+
+    drawn = drawn_values(task, rig.params, float("nan"))
+    for key in ("initial_curvature_1_m", "initial_curvature_offset_1_m"):
+        drawn.pop(key, None)
+    drawn.update({"grip_offsets_m": offsets.tolist(), "tool_rotations_rad": rotvecs.tolist(),
+                  "tool_rotation_angles_rad": [float(np.linalg.norm(r)) for r in rotvecs]})
+    extra = {"initial_grippers_m": [np.asarray(p.position_m, float).tolist() for p in start],
+             "initial_gripper_distance_m": float(math.dist(start[0].position_m, start[1].position_m))}
+    return CellSetup(rig, loop, overhead.project, lambda frames: frames[0].rgb, plots, drawn, extra), ctrl_info

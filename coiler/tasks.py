@@ -120,6 +120,15 @@ class TaskConfig(StrictModel):
                                                                 "the target (planar: Waypoint; dual: DualWaypoint)")
     made_by: str = Field(default="", description="command that produced the target")
 
+    @field_validator("dimension")
+    @classmethod
+    def _cell_dimension(cls, dim: int, info: ValidationInfo) -> int:
+        cell = info.data.get("cell")
+        if cell is not None and CELL_DIMENSION[cell] != dim:
+            raise ValueError(f"cell '{cell}' takes dimension {CELL_DIMENSION[cell]} keypoints, got {dim} "
+                             f"(a {'planar' if dim == 2 else '3D'} task cannot run on the {cell} cell)")
+        return dim
+
     @field_validator("target_m")
     @classmethod
     def _target_shape(cls, rows: list[list[float]], info: ValidationInfo) -> list[list[float]]:
@@ -160,9 +169,6 @@ class TaskConfig(StrictModel):
     @model_validator(mode="after")
     def _cell(self) -> TaskConfig:
         cell = self.cell or ("dual" if self.dimension == 3 else "planar")
-        if CELL_DIMENSION[cell] != self.dimension:
-            raise ValueError(f"cell '{cell}' takes dimension {CELL_DIMENSION[cell]} keypoints, got dimension {self.dimension} "
-                             f"(a {'planar' if self.dimension == 2 else '3D'} task cannot run on the {cell} cell)")
         want = HangingArc if cell == "dual" else InitialLayout
         if not isinstance(self.initial, want):
             raise ValueError(f"field 'initial': the {cell} cell starts from a {want.__name__} "

@@ -108,7 +108,8 @@ def test_table1_has_an_out_of_plane_loop_and_a_twisted_s():
     s = load_task("table1_d").config.target
     # a twisted S: seen from above the fiber swings to both sides of the chord between the grippers
     chord = s[-1, :2] - s[0, :2]
-    side = np.cross(chord, s[1:-1, :2] - s[0, :2])
+    rel = s[1:-1, :2] - s[0, :2]
+    side = chord[0] * rel[:, 1] - chord[1] * rel[:, 0]
     assert side.max() > 0.02 * np.linalg.norm(chord) and side.min() < -0.02 * np.linalg.norm(chord)
     d = load_task("table1_d").config.recorded_path[-1].arms
     assert d[0].rotation_rad[0] * d[1].rotation_rad[0] < 0  # rolled about the fiber axis in opposite senses
@@ -129,7 +130,7 @@ def test_shipped_target_is_what_its_command_makes(tmp_path, capsys):
     ("-0.1 0.3 0.4 0 0 0 | 0.1 0.3 -0.1 0 0 0", [], "outside the cell's gripper box"),
     ("-0.1 0.3 0.4 0 0 0", [], "expected 'x y z rx ry rz | x y z rx ry rz'"),
     ("0.1 0.3 0.4 0 0 0 | -0.1 0.3 0.4 0 0 0", [], "the arms would collide"),
-    ("-0.1 0.65 0.05 0 0 0 | 0.1 0.65 0.05 0 0 0", [], "cannot reach"),
+    ("0.40 0.65 0.60 0 0 0 | 0.45 0.30 0.40 0 0 0", [], "arm 0 cannot reach"),
     ("-0.1 0.3 0.4 0 0 0 | 0.1 0.3 0.4 0 0 0", ["--cell", "planar"], "add --cell dual"),
 ])
 def test_make_task_dual_bad_paths(tmp_path, capsys, path, extra, fragment):
@@ -138,6 +139,6 @@ def test_make_task_dual_bad_paths(tmp_path, capsys, path, extra, fragment):
     if extra:
         argv = [a for a in argv if a not in ("--cell", "dual")] + extra
     assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and fragment in err[0], err
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("make-task: waypoint")]
+    assert len(err) == 1 and fragment in err[0], err  # one line (besides the progress of the waypoints driven)
     assert not out.exists()

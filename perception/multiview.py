@@ -17,7 +17,7 @@ Implements `coiler.core.interfaces.MultiViewKeypointSensor`. Per tick:
 
 Start-up (and after a lost track): every pair of detections from views 0 and 1 consistent with the epipolar geometry
 (reprojection error ≤ the limit) is a candidate 3D point, and the chain is grown through them from gripper 0
-(`tracking3d.grow_chain`) — and grown from gripper 1 it must give the same ordering, else the frame is ``lost``
+(`tracking3d.order_between_grippers`) — and grown from gripper 1 it must give the same ordering, else the frame is ``lost``
 (ambiguous) and the next one is tried. Status: ``ok`` — every marker triangulated from two views with full weight (an end hidden
 under its gripper counts as anchored); ``degraded`` — some seen in one view, partly hidden or filled in; ``lost`` —
 fewer than `min_visible` seen, more than `max_gap` consecutive filled in, or no ordering. `step` never raises.
@@ -37,7 +37,7 @@ from perception.calibration import CalibrationResult
 from perception.camera_model import PinholeCamera
 from perception.detection import Detections, MarkerDetector, pixel_box
 from perception.multiview_config import MultiViewConfig
-from perception.tracking3d import ChainState, grow_chain
+from perception.tracking3d import ChainState, order_between_grippers
 from perception.triangulation import closest_on_ray, ray_angle_deg, refine, reprojection_errors, triangulate_dlt
 
 _BIG = 1.0e9
@@ -58,6 +58,7 @@ class MultiViewMarkerSensor:
         self.cfg = cfg
         self.n = cfg.tracking.n_markers
         self.spacing_m = float(spacing_m)
+        self.calibrations = list(calibrations)
         self.cams = [PinholeCamera(c.intrinsics, c.pose) for c in calibrations]
         self._shapes = [(c.intrinsics.height_px, c.intrinsics.width_px, 3) for c in calibrations]
         centre = np.asarray(cfg.work_centre_m, dtype=np.float64).reshape(1, 3)
@@ -72,6 +73,8 @@ class MultiViewMarkerSensor:
         self.last_views_seen = np.zeros(self.n, dtype=int)  # per marker: 2 = both views, 1 = one, 0 = none
         self.last_reprojection_px = np.full(self.n, np.nan)
         self.last_detections: list[Detections] = []
+        self.last_view_matches = np.full((len(self.cams), self.n), -1)  # (V, N) detection index per view and marker, or -1
+        self._matches = self.last_view_matches
 
     def reset(self) -> None:
         """Forget the track (a new trial)."""
@@ -302,6 +305,7 @@ class MultiViewMarkerSensor:
                     m = assign[v] >= 0
                     w[m] = np.minimum(w[m], d.weight[assign[v, m]])
                 conf = np.where(views >= 2, w, np.where(views == 1, self.cfg.tracking.single_view_confidence * w, 0.0))
+                self._matches = assign.copy()
                 return pos, views, conf, reproj
             k = broken[0]
             dev = np.linalg.norm(pos[[k, k + 1]] - pred[[k, k + 1]], axis=1) / gates[[k, k + 1]]
@@ -342,12 +346,12 @@ class MultiViewMarkerSensor:
         def conflicts(q):
             return np.nonzero((ci == ci[q]) | (cj == cj[q]))[0]
 
-        chain = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
+        chain = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
         if chain is None or int((chain >= 0).sum()) < t.min_visible:
             return None
         # grown from gripper 1 the chain must come out the same: where a marker is missing among the two-view points
         # (seen in one view only) a bent fiber can let the chain skip it without a gap, shifting every identity after it
-        back = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
+        back = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
         if back is None or not np.array_equal(chain, back[::-1]):
             return None
         assign = np.full((len(self.cams), self.n), -1)
@@ -387,6 +391,7 @@ class MultiViewMarkerSensor:
             gap = max(gap, run)
         self.chain.commit(pos, views >= 2, known)
         self.last_views_seen = views.astype(int)
+        self.last_view_matches = self._matches
         self.last_reprojection_px = reproj
         reasons = list(problems)
         if gap > t.max_gap:
@@ -409,6 +414,7 @@ class MultiViewMarkerSensor:
         self.chain.lose()
         pos = self.chain.pos.copy() if self.chain.pos is not None else np.zeros((self.n, 3))
         self.last_views_seen = np.zeros(self.n, dtype=int)
+        self.last_view_matches = np.full((len(self.cams), self.n), -1)
         return self._emit(pos, np.zeros(self.n), SensorStatus.LOST, reason, ts)
 
     def _emit(self, pos, conf, status, reason, ts) -> Keypoints:

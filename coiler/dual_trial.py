@@ -97,9 +97,7 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     def plots(run_dir: Path, ticks: list) -> None:
         write_plots_dual(run_dir, ticks, cfg.target, cfg.tolerance_m)
 
-    drawn = drawn_values(task, rig.params, float("nan"))
-    for key in ("initial_curvature_1_m", "initial_curvature_offset_1_m"):
-        drawn.pop(key, None)
+    drawn = drawn_values(task, rig.params, None)
     drawn.update({"grip_offsets_m": offsets.tolist(), "tool_rotations_rad": rotvecs.tolist(),
                   "tool_rotation_angles_rad": [float(np.linalg.norm(r)) for r in rotvecs]})
     extra = {"initial_grippers_m": [np.asarray(p.position_m, float).tolist() for p in start],

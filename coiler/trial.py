@@ -286,13 +286,15 @@ def fiber_file_info(task: Task) -> dict:
     return {"fiber_file": str(path), "fiber_file_sha256": sha256_file(Path(path))}
 
 
-def drawn_values(task: Task, params, curvature: float) -> dict:
+def drawn_values(task: Task, params, curvature: float | None) -> dict:
     """Every value the seed drew for the trial, beside the nominal it was drawn around: friction (and its scale of the
     fiber's μ), stiffness and damping scales, each inner marker's arc-length offset from equal spacing, the initial
     curvature (and its offset from the task's). ``randomized``: whether the fiber's values were drawn at all."""
     cfg = task.config
-    out = {"randomized": bool(cfg.randomize_fiber), "initial_curvature_1_m": float(curvature),
-           "initial_curvature_offset_1_m": float(curvature - cfg.initial.curvature_1_m)}
+    out: dict = {"randomized": bool(cfg.randomize_fiber)}
+    if curvature is not None:  # the planar cell's initial arc (None: the two-arm cell, whose draws its set-up adds)
+        out.update({"initial_curvature_1_m": float(curvature),
+                    "initial_curvature_offset_1_m": float(curvature - cfg.initial.curvature_1_m)})
     if params is None:
         return out
     nominal = np.linspace(0.0, task.fiber.length_m, task.fiber.n_markers)

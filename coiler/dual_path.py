@@ -18,6 +18,7 @@ import numpy as np
 
 from coiler.core.errors import ConfigError
 from coiler.core.ur5 import UR5Kinematics, rotation_error
+from coiler.path_driver import PathDriver
 from coiler.servo import stream_twist
 
 LINK_RADIUS_M = 0.045  # a UR5 link (wrist 75 mm across) with margin, for the arm-arm clearance check
@@ -66,25 +67,20 @@ def arm_clearance_m(kins: Sequence[UR5Kinematics], qs: Sequence[np.ndarray]) -> 
                for a0, a1 in zip(chains[0][:-1], chains[0][1:]) for b0, b1 in zip(chains[1][:-1], chains[1][1:]))
 
 
-class DualPathDriver:
+class DualPathDriver(PathDriver):
     """Both grippers toward 6-DOF waypoints at ``tick_hz`` through ``motion`` (reset by the caller), checked every tick.
 
     rig: a `MultiArmRig`; motion: the dual motion generator (12-D twist → one command per arm); kins: each arm's
-    kinematics; fiber_length_m: for the stretch check.
+    kinematics; fiber_length_m: for the stretch check. Rates, caps and gain as `coiler.path_driver.PathDriver`.
     """
 
     def __init__(self, rig, motion, kins: Sequence[UR5Kinematics], servo_hz: float, tick_hz: float, fiber_length_m: float,
                  speed_m_s: float = 0.05, rate_rad_s: float = 0.4, gain_1_s: float = 1.5, stretch_fraction: float = 0.97,
                  link_radius_m: float = LINK_RADIUS_M) -> None:
-        self.rig, self.motion, self.kins = rig, motion, list(kins)
-        steps = servo_hz / tick_hz
-        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
-            raise ConfigError(f"path driver: tick rate {tick_hz:g} Hz does not divide the servo rate {servo_hz:g} Hz")
-        self.servo_steps, self.servo_dt, self.tick_dt = int(round(steps)), 1.0 / servo_hz, 1.0 / tick_hz
-        self.speed, self.rate, self.gain = speed_m_s, rate_rad_s, gain_1_s
+        super().__init__(rig, motion, None, servo_hz, tick_hz, speed_m_s, rate_rad_s, gain_1_s)
+        self.kins = list(kins)
         self.max_distance_m = stretch_fraction * fiber_length_m
         self.link_radius_m = link_radius_m
-        self.min_tcp_distance_m = 0.0  # updated by the caller if wanted
 
     def poses(self) -> list[np.ndarray]:
         """Both TCP poses (4, 4) from the joint states through the kinematics, arm 0 first."""
@@ -106,7 +102,8 @@ class DualPathDriver:
             raise ConfigError(f"{where}: the arms would collide (links {clearance * 1e3:.0f} mm apart, "
                               f"need {2e3 * self.link_radius_m:.0f} mm)")
 
-    def tick(self, u: np.ndarray, where: str) -> None:
+    def tick(self, u: np.ndarray, where: str = "path") -> None:
+        """Stream one tick of the 12-D twist to both arms; a refusal, a motion fault or an unsafe state: `ConfigError`."""
         tick = stream_twist(self.rig, self.motion, u, self.servo_steps, self.servo_dt, stop_on_fault=True,
                             send=self.rig.command_arms)
         if tick.refused:
@@ -115,8 +112,8 @@ class DualPathDriver:
             raise ConfigError(f"{where}: the arms cannot follow it (the motion generator reported '{tick.status}')")
         self.check(where)
 
-    def go_to(self, targets: Sequence[tuple[np.ndarray, np.ndarray]], where: str, tol_m: float = 1e-3, tol_rad: float = 0.01,
-              timeout_s: float = 60.0, on_tick: Callable[[], None] | None = None) -> None:
+    def go_to(self, targets: Sequence[tuple[np.ndarray, np.ndarray]], where: str, tol_m: float = 1e-3,  # type: ignore[override]
+              tol_rad: float = 0.01, timeout_s: float = 60.0, on_tick: Callable[[], None] | None = None) -> None:
         """Move both TCPs to ``targets`` ((position (3,), rotation (3, 3)) per arm); unreached by ``timeout_s``: error."""
         for _ in range(int(timeout_s / self.tick_dt)):
             errs = [(np.asarray(p, float) - T[:3, 3], rotation_error(T[:3, :3], np.asarray(R, float)))

@@ -38,12 +38,30 @@ def start_jitter(seed: int, position_jitter_m: float, orientation_jitter_rad: fl
     return offsets, axes * angles[:, None]
 
 
+def check_dual_stretch(loop: LoopConfig, mpc, fiber_length_m: float) -> None:
+    """The loop's overstretch stop lies beyond what the two-arm MPC's distance bound lets the grippers reach in a tick.
+
+    The MPC bounds the gripper distance by ``overstretch_fraction · L`` through the half-plane along the current chord;
+    in one tick both grippers can slide sideways at the linear bound, s = 2·|v_max|·dt, which puts them √(r² + s²) apart
+    (the planar cell's `coiler.settings_check.check_stretch` with two moving ends). A one-line `ConfigError` if not.
+    """
+    lin = list(mpc.twist_max) * 3 if len(mpc.twist_max) == 1 else list(mpc.twist_max[:3])
+    reach = math.hypot(mpc.overstretch_fraction * fiber_length_m, 2.0 * math.hypot(*lin) * mpc.dt_s)
+    stop = loop.overstretch_stop_fraction * fiber_length_m
+    if not reach < stop:
+        raise ConfigError(
+            f"{config_root() / 'controllers' / 'mpc_dual.yaml'}: field 'overstretch_fraction': expected a margin below the "
+            f"loop's protective stop ({config_root() / 'loop.yaml'}: overstretch_stop_fraction {loop.overstretch_stop_fraction:g}): "
+            f"one tick of both grippers' sideways motion at the MPC's limit {mpc.overstretch_fraction:g} L reaches "
+            f"{reach / fiber_length_m:.4f} L on the {fiber_length_m:g} m fiber")
+
+
 def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     """(`coiler.trial.CellSetup`, controller info) for a dual-cell task."""
     from coiler.dual_path import DualPathDriver, rotvec_matrix
     from coiler.plots_dual import write_plots_dual
     from coiler.trial import CellSetup, build_controller, drawn_values
-    from controllers.config import MotionConfig
+    from controllers.config import MotionConfig, load_dual_mpc_config
     from controllers.dual_motion import DualTwistMotion
     from sim_rig.dual_config import load_dual_robot_config
 
@@ -52,6 +70,7 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
         raise ConfigError("--calibration: not used on the dual cell (its cameras are calibrated from board images rendered in the rig)")
     robots = load_dual_robot_config(None)
     check_rates(loop_cfg, mpc_cfg, robots.arms[0].servo_hz, config_root())
+    check_dual_stretch(loop_cfg, load_dual_mpc_config(config_root(), opts.realtime), task.fiber.length_m)
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, task.n_u, mpc_config=mpc_cfg,
                                              models_dir=opts.models_dir)
     from coiler.dual_perception import make_dual_sensor  # after the model checks: importing pybullet prints a banner

@@ -205,10 +205,10 @@ class GripperSlipRule:
 
     def __init__(self, spacing_m: float, margin_m: float, ticks: int, held: tuple[tuple[int, int], ...] = ((-2, 0),)) -> None:
         self.spacing_m, self.margin_m, self.ticks, self.held = spacing_m, margin_m, ticks, held
-        self._run = 0
+        self._runs = [0] * len(held)
 
     def reset(self) -> None:
-        self._run = 0
+        self._runs = [0] * len(self.held)
 
     def check(self, ctx: TickContext) -> Verdict | None:
         pos = ctx.positions_m
@@ -216,15 +216,18 @@ class GripperSlipRule:
             return None
         d = pos.shape[1]
         tcps = ctx.tcps_m
-        gaps = [(float(np.linalg.norm(pos[m, :d] - tcps[arm, :d])) - self.spacing_m, m % len(pos))
-                for m, arm in self.held if float(ctx.keypoints.confidence[m]) > 0.0]
-        if not gaps:
-            return None  # nothing seen to judge by: the run is kept (as the marker may be hidden for a tick)
-        gap, marker = max(gaps)
-        self._run = self._run + 1 if gap > self.margin_m else 0
-        if not self._run:
+        worst = None  # (run, gap, marker) of the gripper furthest into a slip
+        for i, (m, arm) in enumerate(self.held):
+            if not float(ctx.keypoints.confidence[m]) > 0.0:
+                continue  # nothing seen to judge by: this gripper's run is kept (the marker may be hidden for a tick)
+            gap = float(np.linalg.norm(pos[m, :d] - tcps[arm, :d])) - self.spacing_m
+            self._runs[i] = self._runs[i] + 1 if gap > self.margin_m else 0
+            if self._runs[i] and (worst is None or self._runs[i] > worst[0]):
+                worst = (self._runs[i], gap, m % len(pos))
+        if worst is None:
             return None
-        if self._run >= self.ticks:
+        run, gap, marker = worst
+        if run >= self.ticks:
             return Verdict("gripper_slip", StopKind.PROTECTIVE,
                            f"fiber slipped in the gripper: marker {marker} is {gap * 1e3:.0f} mm farther from the TCP than the marker spacing")
         return Verdict("gripper_slip")

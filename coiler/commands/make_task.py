@@ -30,23 +30,29 @@ from coiler.core.errors import ConfigError
 from coiler.core.schemas import FiberConfig
 
 
+def _numbers(chunk: str, count: int, expected: str) -> list[float]:
+    """One waypoint's ``count`` finite numbers (``|`` and ``,`` separate like spaces); else a one-line `ConfigError`."""
+    parts = [p for p in chunk.replace("|", " ").replace(",", " ").split() if p]
+    if len(parts) != count:
+        raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected {expected}")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected numbers") from None
+    if not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected finite numbers (no NaN/inf)")
+    return values
+
+
+def _chunks(text: str, example: str) -> list[str]:
+    chunks = [c for c in text.split(";") if c.replace(",", " ").split()]
+    if not chunks:
+        raise ConfigError(f"--path: expected at least one waypoint '{example}; ...'")
+    return chunks
+
+
 def _waypoints(text: str) -> list[tuple[float, float, float]]:
-    out = []
-    for chunk in text.split(";"):
-        parts = [p for p in chunk.replace(",", " ").split() if p]
-        if not parts:
-            continue
-        if len(parts) != 3:
-            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected 'x y yaw' (m, m, rad)")
-        try:
-            out.append(tuple(float(v) for v in parts))
-        except ValueError:
-            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected numbers") from None
-        if not all(math.isfinite(v) for v in out[-1]):
-            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected finite numbers (no NaN/inf)")
-    if not out:
-        raise ConfigError("--path: expected at least one waypoint 'x y yaw; x y yaw; ...'")
-    return out
+    return [tuple(_numbers(c, 3, "'x y yaw' (m, m, rad)")) for c in _chunks(text, "x y yaw; x y yaw")]
 
 
 Pose6 = tuple[tuple[float, float, float], tuple[float, float, float]]
@@ -54,24 +60,13 @@ Pose6 = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 def _dual_waypoints(text: str) -> list[tuple[Pose6, Pose6]]:
     """``x y z rx ry rz | x y z rx ry rz; ...`` (arm 0 | arm 1) → per waypoint both (position m, rotation vector rad)."""
+    expected = "'x y z rx ry rz | x y z rx ry rz' (arm 0 | arm 1: m, rad, table frame)"
     out = []
-    for chunk in text.split(";"):
-        if not chunk.strip():
-            continue
-        arms = chunk.split("|")
-        nums = [p for p in chunk.replace("|", " ").replace(",", " ").split() if p]
-        if len(arms) != 2 or len(nums) != 12:
-            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected 'x y z rx ry rz | x y z rx ry rz' "
-                              "(arm 0 | arm 1: m, rad, table frame)")
-        try:
-            v = [float(x) for x in nums]
-        except ValueError:
-            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected numbers") from None
-        if not all(math.isfinite(x) for x in v):
-            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected finite numbers (no NaN/inf)")
+    for chunk in _chunks(text, "x y z rx ry rz | x y z rx ry rz"):
+        if chunk.count("|") != 1:
+            raise ConfigError(f"--path: waypoint '{chunk.strip()}': expected {expected}")
+        v = _numbers(chunk, 12, expected)
         out.append(((tuple(v[0:3]), tuple(v[3:6])), (tuple(v[6:9]), tuple(v[9:12]))))
-    if not out:
-        raise ConfigError("--path: expected at least one waypoint 'x y z rx ry rz | x y z rx ry rz; ...'")
     return out
 
 

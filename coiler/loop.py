@@ -1,5 +1,10 @@
 """The fixed-rate coiling loop: sense → predict/plan → act, one tick every 1/tick_hz seconds.
 
+Two cells share one tick (`CoilingLoop._run`): the planar one-arm cell (`CoilingLoop`) and the two-arm 3D cell
+(`DualCoilingLoop`: every camera's frame → a multi-view sensor anchored by both TCPs → a 12-D control → the dual motion
+generator → both arms' commands together). What differs is a handful of hooks (capture, sense, observation, streaming,
+joint speeds) and the rule set (`coiler.safety.default_rules` / `dual_rules`); records, faults and braking are the same.
+
 The loop sees only the interfaces of `coiler.core.interfaces`: a `Rig` (simulated or a real UR5 driver), a `KeypointSensor`, a
 `Controller` (which owns its predictor) and a `MotionGenerator`; the gripper pose comes from the joint state through the arm's
 own kinematics. Ground truth, when the rig offers it, is read at the frame's instant and only logged (evaluation); nothing

@@ -1,6 +1,7 @@
 """Trial metrics (documented in the README).
 
-- shape error: mean Euclidean keypoint distance to the target (m; reported in cm).
+- shape error: mean Euclidean keypoint distance to the target (m; reported in cm), in the task's dimension (2D on the
+  planar cell, 3D on the two-arm cell), on the rig's truth.
 - E_p (paper eq 17): the sum over keypoints of the squared distance to the target (m²; reported in cm²). The paper calls
   it an "average error" but writes a sum of squares; we report it as written, beside the mean distance.
 - success: shape error <= tolerance held continuously for ``hold_s`` before the time limit, with no overstretch and no

@@ -78,3 +78,32 @@ def write_plots_dual(run_dir: Path, ticks: list[TickRecord], target_m: np.ndarra
     fig.tight_layout()
     fig.savefig(run_dir / "twist.png", dpi=110)
     plt.close(fig)
+
+
+def picture_from_run(run_dir: Path, out: Path, dpi: int = 80) -> Path:
+    """A small PNG of a finished two-arm run: its task's target beside the achieved shape (truth at the last tick) and
+    the initial shape, top and side views (the README picture: ``python -m coiler.plots_dual RUN_DIR OUT.png``)."""
+    import json
+
+    import matplotlib.pyplot as plt
+
+    summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    lines = (Path(run_dir) / "ticks.jsonl").read_text().splitlines()
+    first, last = json.loads(lines[0]), json.loads(lines[-1])
+    from coiler.tasks import load_task
+
+    target = load_task(summary["task"]).config.target
+    err = summary["final_shape_error_cm"]
+    fig = shape_figure(target, np.asarray(last["truth_keypoints_m"]), np.asarray(first["truth_keypoints_m"]),
+                       grippers_m=np.asarray(last["gripper_position_m"]),
+                       title=f"{summary['task']} ({summary['controller']}, seed {summary['seed']}): "
+                             f"error {err:.2f} cm at t = {last['time_s']:.1f} s")
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return Path(out)
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(picture_from_run(Path(sys.argv[1]), Path(sys.argv[2])))

@@ -71,7 +71,9 @@ def test_run_exit_code_follows_the_trial(monkeypatch, capsys, success, code):
                "overruns": 0, "run_dir": "runs/x", "final_shape_error_cm": 0.3, "wall_time_s": 1.0, "sim_time_s": 3.0}
     monkeypatch.setattr(run_cmd, "run_trial", lambda task, opts: summary)
     assert main(["run", "--task", "case1", "--json"]) == code
-    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["success"] is success
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["success"] is success
+    assert (out["cell"], out["dimension"], out["n_u"]) == ("planar", 2, 3)  # the planar cell says so too
 
 
 def test_task_with_wrong_target_shape_exits_2(tmp_path, capsys):

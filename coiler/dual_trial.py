@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from coiler.clock import LockstepClock, WallClock
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.types import DualControlTarget
@@ -60,7 +59,7 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     """(`coiler.trial.CellSetup`, controller info) for a dual-cell task."""
     from coiler.dual_path import DualPathDriver, rotvec_matrix
     from coiler.plots_dual import write_plots_dual
-    from coiler.trial import CellSetup, build_controller, drawn_values
+    from coiler.trial import CellSetup, build_controller, drawn_values, loop_parts
     from controllers.config import MotionConfig, load_dual_mpc_config
     from controllers.dual_motion import DualTwistMotion
     from sim_rig.dual_config import load_dual_robot_config
@@ -101,10 +100,7 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
             workspace_min_m=np.tile(np.asarray(cfg.workspace_min_m, float), (2, 1)),
             workspace_max_m=np.tile(np.asarray(cfg.workspace_max_m, float), (2, 1)),
         )
-        clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
-        loop_rig, loop_sensor, loop_controller = rig, sensor, controller
-        if opts.wrap is not None:
-            loop_rig, loop_sensor, loop_controller = opts.wrap(rig, sensor, controller, opts.seed)
+        clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
         loop = DualCoilingLoop(loop_rig, loop_sensor, loop_controller, motion, motion.tcp_poses, target,
                                history_len=controller.history_len, servo_hz=robots.arms[0].servo_hz, config=loop_cfg,
                                truth=rig, clock=clock)

@@ -176,10 +176,7 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
         target = ControlTarget(cfg.target, cfg.weights, clip, task.fiber.length_m,
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
                                keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
-        clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
-        loop_rig, loop_sensor, loop_controller = rig, sensor, controller
-        if opts.wrap is not None:
-            loop_rig, loop_sensor, loop_controller = opts.wrap(rig, sensor, controller, opts.seed)
+        clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
         loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, gripper_pose, target,
                            history_len=controller.history_len, servo_hz=rig.robot_config.servo_hz, config=loop_cfg,
                            truth=rig, clock=clock)
@@ -197,6 +194,14 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
     setup = CellSetup(rig, loop, sensor.camera.project, lambda frame: frame.rgb, plots,
                       drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature}, rerun)
     return setup, ctrl_info
+
+
+def loop_parts(opts: TrialOptions, loop_cfg: LoopConfig, rig, sensor, controller):
+    """The loop's clock (wall clock with --realtime, else lockstep) and the (rig, sensor, controller) it runs on (the
+    ``wrap`` hook's, when set)."""
+    clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
+    parts = (rig, sensor, controller) if opts.wrap is None else opts.wrap(rig, sensor, controller, opts.seed)
+    return clock, parts
 
 
 def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopConfig, ctrl_info: dict) -> dict:

@@ -107,10 +107,7 @@ def run(args: argparse.Namespace) -> dict:
     from controllers.motion import TwistMotion
 
     path = _waypoints(args.path)
-    if not re.fullmatch(r"[A-Za-z0-9_.-]+", args.name):
-        raise ConfigError(f"--name: expected letters, digits, '_', '-', '.' (it names the file), got {args.name!r}")
-    fiber = load_named(FiberConfig, "fibers", args.fiber)
-    out = args.out or check_writable_file(config_root() / "tasks" / f"{args.name}.yaml", "task file")
+    fiber, out = _fiber_and_out(args)
     # Every task field is checked before the rig moves (a placeholder target of the fiber's marker count).
     validate(TaskConfig, _body(args, path, np.zeros((fiber.n_markers, 2))), "make-task arguments")
     from sim_rig.rig import SimRig, load_rig_config  # after the checks: importing pybullet prints a banner
@@ -137,47 +134,53 @@ def run(args: argparse.Namespace) -> dict:
     target = np.round(truth.keypoints_m[:, :2], 5)
     body = _body(args, path, target)
     validate(TaskConfig, body, str(out))
-    header = f"# {args.name}: {args.description}\n# Target made by driving the rig along recorded_path (see made_by); do not edit target_m by hand.\n"
-    out.write_text(header + yaml.safe_dump(body, sort_keys=False, default_flow_style=None))
+    _write_task(out, body, f"# {args.name}: {args.description}\n# Target made by driving the rig along recorded_path (see made_by); "
+                "do not edit target_m by hand.\n")
     return {"task_file": str(out), "target_span_m": float(np.ptp(target, axis=0).max()), "max_joint_gap_mm": gap * 1e3}
 
 
-def _body(args: argparse.Namespace, path: list[tuple[float, float, float]], target: np.ndarray) -> dict:
-    """The task file's fields (see `coiler.tasks.TaskConfig`)."""
+def _fiber_and_out(args: argparse.Namespace):
+    """The task name checked (it names the file), the fiber loaded and the output file checked writable."""
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", args.name):
+        raise ConfigError(f"--name: expected letters, digits, '_', '-', '.' (it names the file), got {args.name!r}")
+    fiber = load_named(FiberConfig, "fibers", args.fiber)
+    return fiber, args.out or check_writable_file(config_root() / "tasks" / f"{args.name}.yaml", "task file")
+
+
+def _fields(args: argparse.Namespace, cell: dict, initial: dict, target: np.ndarray, recorded_path: list) -> dict:
+    """A task file's fields (see `coiler.tasks.TaskConfig`); ``cell``: its cell/dimension keys."""
     return {
         "name": args.name,
         "description": args.description,
         "fiber": args.fiber,
-        "dimension": 2,
-        "initial": {"curvature_1_m": args.curvature, "curvature_jitter_1_m": args.jitter},
+        **cell,
+        "initial": initial,
         "target_m": target.tolist(),
         "tolerance_m": args.tolerance,
         "hold_s": 1.0,
         "time_limit_s": args.time_limit,
         "randomize_fiber": True,
-        "recorded_path": [{"x_m": x, "y_m": y, "yaw_rad": yaw} for x, y, yaw in path],
+        "recorded_path": recorded_path,
         "made_by": "coiler make-task " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
     }
+
+
+def _write_task(out, body: dict, header: str) -> None:
+    out.write_text(header + yaml.safe_dump(body, sort_keys=False, default_flow_style=None))
+
+
+def _body(args: argparse.Namespace, path: list[tuple[float, float, float]], target: np.ndarray) -> dict:
+    """The planar task file's fields."""
+    return _fields(args, {"dimension": 2}, {"curvature_1_m": args.curvature, "curvature_jitter_1_m": args.jitter}, target,
+                   [{"x_m": x, "y_m": y, "yaw_rad": yaw} for x, y, yaw in path])
 
 
 def _dual_body(args: argparse.Namespace, path: list[tuple[Pose6, Pose6]], target: np.ndarray) -> dict:
-    """The two-arm task file's fields (see `coiler.tasks.TaskConfig`)."""
-    return {
-        "name": args.name,
-        "description": args.description,
-        "fiber": args.fiber,
-        "cell": "dual",
-        "dimension": 3,
-        "initial": {"span_m": args.span, "hold_height_m": args.hold_height, "span_center_m": list(args.span_center),
-                    "position_jitter_m": args.position_jitter, "orientation_jitter_rad": args.orientation_jitter},
-        "target_m": target.tolist(),
-        "tolerance_m": args.tolerance,
-        "hold_s": 1.0,
-        "time_limit_s": args.time_limit,
-        "randomize_fiber": True,
-        "recorded_path": [{"arms": [{"position_m": list(p), "rotation_rad": list(r)} for p, r in wp]} for wp in path],
-        "made_by": "coiler make-task " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
-    }
+    """The two-arm task file's fields."""
+    initial = {"span_m": args.span, "hold_height_m": args.hold_height, "span_center_m": list(args.span_center),
+               "position_jitter_m": args.position_jitter, "orientation_jitter_rad": args.orientation_jitter}
+    return _fields(args, {"cell": "dual", "dimension": 3}, initial, target,
+                   [{"arms": [{"position_m": list(p), "rotation_rad": list(r)} for p, r in wp]} for wp in path])
 
 
 def _run_dual(args: argparse.Namespace) -> dict:
@@ -189,10 +192,7 @@ def _run_dual(args: argparse.Namespace) -> dict:
     from controllers.dual_motion import DualTwistMotion, quaternion_xyzw
 
     path = _dual_waypoints(args.path)
-    if not re.fullmatch(r"[A-Za-z0-9_.-]+", args.name):
-        raise ConfigError(f"--name: expected letters, digits, '_', '-', '.' (it names the file), got {args.name!r}")
-    fiber = load_named(FiberConfig, "fibers", args.fiber)
-    out = args.out or check_writable_file(config_root() / "tasks" / f"{args.name}.yaml", "task file")
+    fiber, out = _fiber_and_out(args)
     placeholder = validate(TaskConfig, _dual_body(args, path, np.zeros((fiber.n_markers, 3))), "make-task arguments")
     lo, hi = np.asarray(placeholder.workspace_min_m), np.asarray(placeholder.workspace_max_m)
     reach = 0.97 * fiber.length_m
@@ -243,9 +243,8 @@ def _run_dual(args: argparse.Namespace) -> dict:
     target = np.round(truth.keypoints_m, 5)
     body = _dual_body(args, path, target)
     validate(TaskConfig, body, str(out))
-    header = (f"# {args.name}: {args.description}\n# Target made by driving both grippers of the two-arm cell along "
-              "recorded_path (see made_by); do not edit target_m by hand.\n")
-    out.write_text(header + yaml.safe_dump(body, sort_keys=False, default_flow_style=None))
+    _write_task(out, body, f"# {args.name}: {args.description}\n# Target made by driving both grippers of the two-arm cell "
+                "along recorded_path (see made_by); do not edit target_m by hand.\n")
     return {"task_file": str(out), "cell": "dual", "target_span_m": float(np.ptp(target, axis=0).max()),
             "target_height_range_m": float(np.ptp(target[:, 2])), "max_joint_gap_mm": gap * 1e3,
             "self_clearance_mm": float(truth.extra.get("self_clearance_m", float("nan"))) * 1e3}

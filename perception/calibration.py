@@ -91,6 +91,21 @@ def detect_board_corners(rgb: np.ndarray, board_cfg: BoardConfig, placement: Boa
     return obj @ r_tb.T + t_tb, uv
 
 
+def _board_correspondences(images, cfg, intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """The ChArUco corners of every placement's image: table-frame points (M, 3) and their pixels (M, 2), corrected by
+    ``intrinsics`` (one image per placement, the board found in each, else a one-line `CalibrationError`)."""
+    if len(images) != len(cfg.placements):
+        raise CalibrationError(f"calibration: {len(images)} images for {len(cfg.placements)} board placements")
+    objs, imgs = [], []
+    for i, (rgb, placement) in enumerate(zip(images, cfg.placements)):
+        obj, uv = detect_board_corners(rgb, cfg.board, placement)
+        if len(obj) == 0:
+            raise CalibrationError(f"calibration board not found in image {i} (placement origin_m={list(placement.origin_m)})")
+        objs.append(obj)
+        imgs.append(intrinsics.correct(uv))
+    return np.vstack(objs), np.vstack(imgs)
+
+
 def estimate_camera(images: list[np.ndarray], initial: Intrinsics, cfg: CalibrationConfig) -> CalibrationResult:
     """Intrinsics (fx, fy, cx, cy) and pose together from one image per placement of boards at known, differently
     tilted poses (`PosedBoardPlacement`): all their corners form one non-coplanar 3D target in the table frame, solved
@@ -102,16 +117,7 @@ def estimate_camera(images: list[np.ndarray], initial: Intrinsics, cfg: Calibrat
     length 7 px off (the views too alike to separate focal length from distance); with the placements known the target
     spans the work volume in depth and the focal length is fixed to < 1 px (measured on the two-arm cell).
     """
-    if len(images) != len(cfg.placements):
-        raise CalibrationError(f"calibration: {len(images)} images for {len(cfg.placements)} board placements")
-    objs, imgs = [], []
-    for i, (rgb, placement) in enumerate(zip(images, cfg.placements)):
-        obj, uv = detect_board_corners(rgb, cfg.board, placement)
-        if len(obj) == 0:
-            raise CalibrationError(f"calibration board not found in image {i} (placement origin_m={list(placement.origin_m)})")
-        objs.append(obj)
-        imgs.append(initial.correct(uv))
-    obj, img = np.vstack(objs), np.vstack(imgs)
+    obj, img = _board_correspondences(images, cfg, initial)
     if len(obj) < max(cfg.min_corners, 12):
         raise CalibrationError(f"calibration board: only {len(obj)} ChArUco corners found (need >= {max(cfg.min_corners, 12)})")
     if np.linalg.svd(obj - obj.mean(axis=0), compute_uv=False)[-1] < 1e-3 * np.sqrt(len(obj)):
@@ -140,16 +146,7 @@ def estimate_camera_pose(images: list[np.ndarray], intrinsics: Intrinsics, cfg: 
 
     All corners of all images are solved together (IPPE start when coplanar, else SQPnP; then LM refinement).
     """
-    if len(images) != len(cfg.placements):
-        raise CalibrationError(f"calibration: {len(images)} images for {len(cfg.placements)} board placements")
-    objs, imgs = [], []
-    for i, (rgb, placement) in enumerate(zip(images, cfg.placements)):
-        obj, uv = detect_board_corners(rgb, cfg.board, placement)
-        if len(obj) == 0:
-            raise CalibrationError(f"calibration board not found in image {i} (placement origin_m={list(placement.origin_m)})")
-        objs.append(obj)
-        imgs.append(intrinsics.correct(uv))
-    obj, img = np.vstack(objs), np.vstack(imgs)
+    obj, img = _board_correspondences(images, cfg, intrinsics)
     n = len(obj)
     if n < cfg.min_corners:
         raise CalibrationError(f"calibration board: only {n} ChArUco corners found (need >= {cfg.min_corners})")

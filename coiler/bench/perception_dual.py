@@ -45,6 +45,16 @@ def _percentile(values, q: float, digits: int = 3) -> float | None:
     return round(float(np.percentile(a, q)), digits) if a.size else None
 
 
+def _add_errors(errs: dict[str, list], err_mm: np.ndarray, views: np.ndarray) -> None:
+    """Append one frame's per-marker errors (mm) to the groups: all, interior (ends excluded), seen in two views, in
+    one view, and interior markers filled in (seen in none)."""
+    errs["all"].extend(err_mm.tolist())
+    errs["interior"].extend(err_mm[1:-1].tolist())
+    errs["two"].extend(err_mm[views >= 2].tolist())
+    errs["one"].extend(err_mm[views == 1].tolist())
+    errs["filled"].extend(err_mm[1:-1][views[1:-1] == 0].tolist())
+
+
 class _SceneMotion:
     """Seeded motion of the synthetic cell: gripper waypoints, arc bend, coil turn, elbow swing (all smooth)."""
 
@@ -145,11 +155,7 @@ def run_synthetic(args: argparse.Namespace) -> dict:
             degraded += int(kp.status == SensorStatus.DEGRADED)
             err = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
             views = sensor.last_views_seen
-            errs["all"].extend(err.tolist())
-            errs["interior"].extend(err[1:-1].tolist())
-            errs["two"].extend(err[views >= 2].tolist())
-            errs["one"].extend(err[views == 1].tolist())
-            errs["filled"].extend(err[1:-1][views[1:-1] == 0].tolist())
+            _add_errors(errs, err, views)
             view_counts += np.bincount(np.minimum(views, 2), minlength=3)
             seen = views > 0
             dist = np.linalg.norm(kp.positions_m[seen, None, :] - truth[None, :, :], axis=2)
@@ -328,11 +334,7 @@ def run_rig(args: argparse.Namespace) -> dict:
                 degraded += int(kp.status == SensorStatus.DEGRADED)
                 err = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
                 views = sensor.last_views_seen
-                errs["all"].extend(err.tolist())
-                errs["interior"].extend(err[1:-1].tolist())
-                errs["two"].extend(err[views >= 2].tolist())
-                errs["one"].extend(err[views == 1].tolist())
-                errs["filled"].extend(err[1:-1][views[1:-1] == 0].tolist())
+                _add_errors(errs, err, views)
                 for m in range(n):
                     per_marker[m].append(float(err[m]))
                 views_per_marker[np.arange(n), np.minimum(views, 2)] += 1

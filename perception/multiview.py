@@ -13,11 +13,13 @@ Implements `coiler.core.interfaces.MultiViewKeypointSensor`. Per tick:
    at the point nearest its prediction (the track gives the depth), with `single_view_confidence`;
 4. arc-length check in 3D: neighbours farther apart than s(1 + slack) cannot both be right — the worse match goes;
 5. markers hidden in both views are filled in between their known neighbours (`tracking3d.ChainState.fill`), the
-   ends anchored by the grippers' kinematic TCP positions; they carry confidence 0.
+   ends anchored by the grippers' kinematic TCP positions; they carry confidence 0. With ``tracking.end_markers:
+   gripper`` the two end markers are always placed at the grippers' TCPs (confidence 1): an end bead half inside its
+   gripper gives a biased centroid (measured on the rig: 1.7-1.8 mm median error measured, 0.02-0.05 mm at the TCP).
 
 Start-up (and after a lost track): every pair of detections from views 0 and 1 consistent with the epipolar geometry
 (reprojection error ≤ the limit) is a candidate 3D point, and the chain is grown through them from gripper 0
-(`tracking3d.grow_chain`) — and grown from gripper 1 it must give the same ordering, else the frame is ``lost``
+(`tracking3d.order_between_grippers`) — and grown from gripper 1 it must give the same ordering, else the frame is ``lost``
 (ambiguous) and the next one is tried. Status: ``ok`` — every marker triangulated from two views with full weight (an end hidden
 under its gripper counts as anchored); ``degraded`` — some seen in one view, partly hidden or filled in; ``lost`` —
 fewer than `min_visible` seen, more than `max_gap` consecutive filled in, or no ordering. `step` never raises.
@@ -37,7 +39,7 @@ from perception.calibration import CalibrationResult
 from perception.camera_model import PinholeCamera
 from perception.detection import Detections, MarkerDetector, pixel_box
 from perception.multiview_config import MultiViewConfig
-from perception.tracking3d import ChainState, grow_chain
+from perception.tracking3d import ChainState, order_between_grippers
 from perception.triangulation import closest_on_ray, ray_angle_deg, refine, reprojection_errors, triangulate_dlt
 
 _BIG = 1.0e9
@@ -58,6 +60,7 @@ class MultiViewMarkerSensor:
         self.cfg = cfg
         self.n = cfg.tracking.n_markers
         self.spacing_m = float(spacing_m)
+        self.calibrations = list(calibrations)
         self.cams = [PinholeCamera(c.intrinsics, c.pose) for c in calibrations]
         self._shapes = [(c.intrinsics.height_px, c.intrinsics.width_px, 3) for c in calibrations]
         centre = np.asarray(cfg.work_centre_m, dtype=np.float64).reshape(1, 3)
@@ -72,6 +75,8 @@ class MultiViewMarkerSensor:
         self.last_views_seen = np.zeros(self.n, dtype=int)  # per marker: 2 = both views, 1 = one, 0 = none
         self.last_reprojection_px = np.full(self.n, np.nan)
         self.last_detections: list[Detections] = []
+        self.last_view_matches = np.full((len(self.cams), self.n), -1)  # (V, N) detection index per view and marker, or -1
+        self._matches = self.last_view_matches
 
     def reset(self) -> None:
         """Forget the track (a new trial)."""
@@ -302,6 +307,7 @@ class MultiViewMarkerSensor:
                     m = assign[v] >= 0
                     w[m] = np.minimum(w[m], d.weight[assign[v, m]])
                 conf = np.where(views >= 2, w, np.where(views == 1, self.cfg.tracking.single_view_confidence * w, 0.0))
+                self._matches = assign.copy()
                 return pos, views, conf, reproj
             k = broken[0]
             dev = np.linalg.norm(pos[[k, k + 1]] - pred[[k, k + 1]], axis=1) / gates[[k, k + 1]]
@@ -342,12 +348,12 @@ class MultiViewMarkerSensor:
         def conflicts(q):
             return np.nonzero((ci == ci[q]) | (cj == cj[q]))[0]
 
-        chain = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
+        chain = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
         if chain is None or int((chain >= 0).sum()) < t.min_visible:
             return None
         # grown from gripper 1 the chain must come out the same: where a marker is missing among the two-view points
         # (seen in one view only) a bent fiber can let the chain skip it without a gap, shifting every identity after it
-        back = grow_chain(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
+        back = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
         if back is None or not np.array_equal(chain, back[::-1]):
             return None
         assign = np.full((len(self.cams), self.n), -1)
@@ -379,7 +385,14 @@ class MultiViewMarkerSensor:
         if int(seen.sum()) < t.min_visible:
             return self._lost(f"only {int(seen.sum())} markers seen (< {t.min_visible})", ts)
         pos = np.where(seen[:, None], pos, 0.0)
+        if anchors is not None and t.end_markers == "gripper":  # the grippers hold the ends: their TCPs are the positions
+            pos[0], pos[-1] = anchors[0], anchors[1]
+            seen = seen.copy()
+            conf = conf.copy()
+            conf[0] = conf[-1] = 1.0
         known = self._known(seen, anchors, pos)
+        if anchors is not None and t.end_markers == "gripper":
+            known[0] = known[-1] = True
         pos = self.chain.fill(pos, known)
         gap = run = 0
         for kn in known:
@@ -387,6 +400,7 @@ class MultiViewMarkerSensor:
             gap = max(gap, run)
         self.chain.commit(pos, views >= 2, known)
         self.last_views_seen = views.astype(int)
+        self.last_view_matches = self._matches
         self.last_reprojection_px = reproj
         reasons = list(problems)
         if gap > t.max_gap:
@@ -399,6 +413,8 @@ class MultiViewMarkerSensor:
         if single:
             reasons.append(f"seen in one view {single}")
         anchored_end = known & ~seen  # only the ends can be known without being seen
+        if anchors is not None and t.end_markers == "gripper":
+            anchored_end[[0, -1]] = True
         full = bool(np.all(((views >= 2) & (conf >= 1.0)) | anchored_end))
         status = SensorStatus.OK if full and not problems else SensorStatus.DEGRADED
         if status == SensorStatus.DEGRADED and not reasons:
@@ -409,6 +425,7 @@ class MultiViewMarkerSensor:
         self.chain.lose()
         pos = self.chain.pos.copy() if self.chain.pos is not None else np.zeros((self.n, 3))
         self.last_views_seen = np.zeros(self.n, dtype=int)
+        self.last_view_matches = np.full((len(self.cams), self.n), -1)
         return self._emit(pos, np.zeros(self.n), SensorStatus.LOST, reason, ts)
 
     def _emit(self, pos, conf, status, reason, ts) -> Keypoints:

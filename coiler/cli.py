@@ -31,6 +31,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("calibrate", "coiler.commands.calibrate", "estimate the camera pose from a calibration board image"),
     ("make-task", "coiler.commands.make_task", "make a feasible task by driving the rig along a gripper path"),
     ("collect", "coiler.commands.collect", "collect a training dataset from the rig"),
+    ("import", "coiler.commands.import_data", "import real marker recordings (.npz) as a dataset"),
     ("train", "coiler.commands.train", "train the PIGNN predictor"),
     ("eval-model", "coiler.commands.eval_model", "evaluate predictors on a dataset's test split"),
     ("fit-fkm", "coiler.commands.fit_fkm", "fit the FKM + MPC baseline's constant Jacobian to a dataset"),

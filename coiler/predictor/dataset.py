@@ -26,6 +26,20 @@ trajectories of one rollout in the same part).
 The optional fields were added without a version bump: files without them read as before, and a reader that
 does not know them ignores them.
 
+Optional fields for real recordings (`coiler import`, `coiler.predictor.recordings`; still format_version 1):
+    root attribute rest_lengths_m: (N−1,) float — rest length of each segment i..i+1 (irregular marker spacing is
+        first-class: the physics residual and the model use these instead of assuming equal spacing); validated:
+        positive, finite, N−1 of them, total length 1 cm .. 20 m (a polyline of 1 000 m is millimetres given as metres).
+    root attribute gravity_m_s2: (d,) float — gravity in the data frame (e.g. [0, 0, −9.81] for z up); absent = the
+        planar table cell (gravity normal to the plane, taken by the table).
+    control_layout kind "marker_velocity": the group's inputs ARE the driven marker's velocity (d values, m/s, the
+        forward difference of its recorded positions at dt_s), so X_node(t+1) = X_node(t) + dt_s·u exactly.
+    fiber: {"physical": "unknown", ...} when no fiber file was given: the physics loss then refuses to run
+        (`coiler.predictor.physics_loss.RodParams.from_fiber`), nothing is silently defaulted.
+    trajectory attributes file_id (str, the recording's name at the source), driven_nodes (JSON int list: the layout's
+        nodes that were actively driven in this recording; the others were held still, verified at import),
+        rest_lengths_m (JSON (N−1,) list: this recording's own median segment lengths), resampled_from_hz (float).
+
 Every violation is raised as a one-line `DataError` naming the file, the element and the rule.
 """
 
@@ -45,6 +59,7 @@ FORMAT = "coiler-fiber-dataset"
 FORMAT_VERSION = 1
 PLANAR_TWIST = [{"node": 12, "inputs": [0, 1, 2], "kind": "planar_twist"}]
 PLANAR_CONTROL_NAMES = ["vx_m_s", "vy_m_s", "wz_rad_s"]
+MARKER_VELOCITY = "marker_velocity"  # control_layout kind: the inputs are the driven marker's own velocity (m/s)
 
 
 @dataclass(frozen=True)
@@ -64,6 +79,8 @@ class DatasetMeta:
     command: str = ""
     source: str = "numpy"
     perception: str = "unknown"
+    rest_lengths_m: tuple[float, ...] = ()  # () = not given (equal spacing assumed by older consumers)
+    gravity_m_s2: tuple[float, ...] = ()  # () = planar table cell
 
     @property
     def driven_nodes(self) -> tuple[int, ...]:
@@ -81,6 +98,10 @@ class Trajectory:
     fiber: dict = field(default_factory=dict)
     keypoint_confidence: np.ndarray | None = None
     rollout: str = ""
+    file_id: str = ""
+    driven_nodes: tuple[int, ...] | None = None  # None: every node of the layout was driven
+    rest_lengths_m: tuple[float, ...] | None = None
+    resampled_from_hz: float | None = None
 
     def confidence(self) -> np.ndarray:
         """(T, N) per-marker confidence (all 1 when the recording has none)."""
@@ -133,6 +154,28 @@ def _check_meta(meta: DatasetMeta, where: str) -> None:
         raise DataError(f"{where}: control_layout inputs {sorted(used)} must cover 0..{meta.n_u - 1} exactly once")
     if len(meta.control_names) != meta.n_u:
         raise DataError(f"{where}: control_names has {len(meta.control_names)} names, expected n_u = {meta.n_u}")
+    if meta.rest_lengths_m:
+        check_rest_lengths(np.asarray(meta.rest_lengths_m, dtype=np.float64), meta.N, f"{where}: rest_lengths_m")
+    if meta.gravity_m_s2 and (len(meta.gravity_m_s2) != meta.d or not all(math.isfinite(g) for g in meta.gravity_m_s2)):
+        raise DataError(f"{where}: gravity_m_s2 must hold d = {meta.d} finite numbers, got {list(meta.gravity_m_s2)}")
+    for g in meta.control_layout:
+        if g.get("kind") == MARKER_VELOCITY and len(g["inputs"]) != meta.d:
+            raise DataError(f"{where}: control_layout entry {g}: kind '{MARKER_VELOCITY}' needs d = {meta.d} inputs")
+
+
+MIN_LENGTH_M, MAX_LENGTH_M = 0.01, 20.0  # plausible polyline lengths of a fiber / cable, metres
+
+
+def check_rest_lengths(rest: np.ndarray, N: int, where: str) -> None:
+    """(N−1,) positive finite segment lengths whose sum is a plausible cable length (refuses mm given as m)."""
+    if rest.shape != (N - 1,):
+        raise DataError(f"{where}: expected {N - 1} segment lengths (N − 1), got shape {rest.shape}")
+    if not np.all(np.isfinite(rest)) or np.any(rest <= 0):
+        raise DataError(f"{where}: segment lengths must be positive and finite, got {rest.tolist()}")
+    total = float(rest.sum())
+    if not MIN_LENGTH_M <= total <= MAX_LENGTH_M:
+        hint = " (millimetres given as metres?)" if total > MAX_LENGTH_M else " (metres given as kilometres?)"
+        raise DataError(f"{where}: polyline length {total:.4g} m outside the plausible {MIN_LENGTH_M}..{MAX_LENGTH_M} m{hint}")
 
 
 def _check_traj(meta: DatasetMeta, name: str, tr: Trajectory, where: str) -> None:
@@ -159,6 +202,10 @@ def _check_traj(meta: DatasetMeta, name: str, tr: Trajectory, where: str) -> Non
             raise DataError(f"{where}: trajectory '{name}': 'keypoint_confidence' has shape {c.shape}, expected {(T, N)}")
         if not np.all((c >= 0.0) & (c <= 1.0)):
             raise DataError(f"{where}: trajectory '{name}': 'keypoint_confidence' must lie in [0, 1] (NaN or out of range)")
+    if tr.driven_nodes is not None and not set(tr.driven_nodes) <= set(meta.driven_nodes):
+        raise DataError(f"{where}: trajectory '{name}': driven_nodes {list(tr.driven_nodes)} not all in the layout's {list(meta.driven_nodes)}")
+    if tr.rest_lengths_m is not None:
+        check_rest_lengths(np.asarray(tr.rest_lengths_m, dtype=np.float64), N, f"{where}: trajectory '{name}': rest_lengths_m")
 
 
 def split_names(names: list[str], seed: int, fractions: tuple[float, float, float] = (0.70, 0.15, 0.15),
@@ -216,6 +263,10 @@ def write_dataset(path: Path | str, meta: DatasetMeta, trajectories: dict[str, T
         a["command"] = meta.command
         a["source"] = meta.source
         a["perception"] = meta.perception
+        if meta.rest_lengths_m:
+            a["rest_lengths_m"] = np.asarray(meta.rest_lengths_m, dtype=np.float64)
+        if meta.gravity_m_s2:
+            a["gravity_m_s2"] = np.asarray(meta.gravity_m_s2, dtype=np.float64)
         grp = h5.create_group("trajectories")
         for name, tr in trajectories.items():
             g = grp.create_group(name)
@@ -228,6 +279,14 @@ def write_dataset(path: Path | str, meta: DatasetMeta, trajectories: dict[str, T
             g.attrs["fiber"] = json.dumps(tr.fiber)
             if tr.rollout:
                 g.attrs["rollout"] = tr.rollout
+            if tr.file_id:
+                g.attrs["file_id"] = tr.file_id
+            if tr.driven_nodes is not None:
+                g.attrs["driven_nodes"] = json.dumps([int(i) for i in tr.driven_nodes])
+            if tr.rest_lengths_m is not None:
+                g.attrs["rest_lengths_m"] = json.dumps([float(v) for v in tr.rest_lengths_m])
+            if tr.resampled_from_hz is not None:
+                g.attrs["resampled_from_hz"] = float(tr.resampled_from_hz)
         sp = h5.create_group("split")
         for part in ("train", "val", "test"):
             sp.create_dataset(part, data=np.array(split.get(part, []), dtype=h5py.string_dtype()))
@@ -288,6 +347,8 @@ def _read_dataset(path: Path | str) -> FiberDataset:
                 control_frame=str(a.get("control_frame", "table")),
                 fiber=json.loads(a.get("fiber", "{}")), seed=int(a.get("seed", 0)), command=str(a.get("command", "")),
                 source=str(a.get("source", "")), perception=str(a.get("perception", "")),
+                rest_lengths_m=tuple(float(v) for v in np.atleast_1d(a["rest_lengths_m"])) if "rest_lengths_m" in a else (),
+                gravity_m_s2=tuple(float(v) for v in np.atleast_1d(a["gravity_m_s2"])) if "gravity_m_s2" in a else (),
             )
         except (ValueError, TypeError) as err:
             raise DataError(f"{where}: malformed root attribute ({err})") from None
@@ -303,8 +364,16 @@ def _read_dataset(path: Path | str) -> FiberDataset:
                 arrays[key] = np.asarray(g[key][()], dtype=np.float64)
             conf = np.asarray(g["keypoint_confidence"][()], dtype=np.float64) if "keypoint_confidence" in g else None
             rollout = g.attrs.get("rollout", "")
+            file_id = g.attrs.get("file_id", "")
+            driven = g.attrs.get("driven_nodes")
+            rest = g.attrs.get("rest_lengths_m")
+            resampled = g.attrs.get("resampled_from_hz")
             tr = Trajectory(**arrays, fiber=json.loads(g.attrs.get("fiber", "{}")), keypoint_confidence=conf,
-                            rollout=rollout.decode() if isinstance(rollout, bytes) else str(rollout))
+                            rollout=rollout.decode() if isinstance(rollout, bytes) else str(rollout),
+                            file_id=file_id.decode() if isinstance(file_id, bytes) else str(file_id),
+                            driven_nodes=None if driven is None else tuple(int(i) for i in json.loads(driven)),
+                            rest_lengths_m=None if rest is None else tuple(float(v) for v in json.loads(rest)),
+                            resampled_from_hz=None if resampled is None else float(resampled))
             _check_traj(meta, name, tr, where)
             trajs[name] = tr
         split: dict[str, list[str]] = {}

@@ -34,8 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     from coiler.predictor.dataset import write_dataset
-    from coiler.predictor.recordings import (DEFAULT_RATE_HZ, DEFAULT_STILL_TOL_M, convert, load_fiber, load_per_recording,
-                                             load_positions, parse_nodes)
+    from coiler.predictor.recordings import DEFAULT_RATE_HZ, DEFAULT_STILL_TOL_M, convert, load_fiber, load_per_recording, load_positions, parse_nodes
 
     x, rate, ids = load_positions(args.positions)
     N = x.shape[2]

@@ -19,7 +19,10 @@ Graph (dense, masked — N is small, so an N'×N' adjacency is cheaper than inde
 - encode (MLPs) → K message-passing steps with residual updates (eq 4):
   e_ij ← e_ij + φ_e(e_ij, v_i, v_j); v_i ← v_i + φ_v(v_i, Σ_j e_ij) → optional self-attention step
   over all nodes (residual) → decode per keypoint: f_i ∈ R^d and G_i ∈ R^{d×n_u}.
-- Ẋ_i = σ_v (f_i + G_i (u / σ_u)); fixed keypoints are zeroed exactly. σ_v, σ_u, σ_x: normalisation
+- Ẋ_i = σ_v (f_i + G_i (u / σ_u)); fixed keypoints are zeroed exactly. A *kinematic* driven keypoint (control group
+  kind ``marker_velocity``: the inputs are that marker's own velocity, as in real recordings) moves exactly with its
+  control, Ẋ_i = u_group, J rows = identity — the recording prescribes it, nothing is learnt for it.
+- arc-length feature: ``arc_fraction`` (from the data's rest lengths, irregular spacing) or, if not given, i/(N−1). σ_v, σ_u, σ_x: normalisation
   statistics, registered buffers (they travel inside the file).
 Integration (eq 1): X(t+1) = X(t) + Δt·Ẋ(t).
 """
@@ -107,7 +110,8 @@ class PIGNN(nn.Module):
     """
 
     def __init__(self, N: int, d: int, n_u: int, m: int, dt_s: float, fixed_nodes: list[int], driven_nodes: list[int],
-                 hidden: int = 48, message_steps: int = 3, attention: bool = True, radius_spacings: float = 2.5):
+                 hidden: int = 48, message_steps: int = 3, attention: bool = True, radius_spacings: float = 2.5,
+                 kinematic_inputs: list[list[int]] | None = None, arc_fraction: list[float] | None = None):
         super().__init__()
         self.N, self.d, self.n_u, self.m = N, d, n_u, m
         self.G = len(driven_nodes)
@@ -124,7 +128,12 @@ class PIGNN(nn.Module):
         types[N:] = 3
         onehot = torch.nn.functional.one_hot(types, N_TYPES).float()
         arc = torch.zeros(M, 1)
-        arc[:N, 0] = torch.arange(N, dtype=torch.float32) / max(N - 1, 1)
+        if arc_fraction is not None:
+            if len(arc_fraction) != N:
+                raise ValueError("arc_fraction needs N values")
+            arc[:N, 0] = torch.tensor([float(a) for a in arc_fraction], dtype=torch.float32)
+        else:
+            arc[:N, 0] = torch.arange(N, dtype=torch.float32) / max(N - 1, 1)
         for g, i in enumerate(driven_nodes):
             arc[N + g, 0] = arc[i, 0]
         self.register_buffer("node_static", torch.cat([onehot, arc], dim=1))  # (M, 5)
@@ -148,6 +157,23 @@ class PIGNN(nn.Module):
         for i in fixed_nodes:
             free[i, 0] = 0.0
         self.register_buffer("free_mask", free)
+        # kinematic driven keypoints: velocity = their control group (non-persistent: derived from the layout, so
+        # checkpoints of models without them load unchanged)
+        kin = torch.zeros(N, 1)
+        select = torch.zeros(N * d, n_u)
+        kinematic_inputs = kinematic_inputs or [[] for _ in driven_nodes]
+        if len(kinematic_inputs) != len(driven_nodes):
+            raise ValueError("kinematic_inputs needs one entry (possibly empty) per driven node")
+        for node, inputs in zip(driven_nodes, kinematic_inputs):
+            if inputs:
+                if len(inputs) != d:
+                    raise ValueError("a kinematic driven node needs d control inputs (its velocity)")
+                kin[node, 0] = 1.0
+                for a, k in enumerate(inputs):
+                    select[node * d + a, int(k)] = 1.0
+        self.has_kinematic = bool(kin.sum() > 0)
+        self.register_buffer("kin_keep", 1.0 - kin, persistent=False)
+        self.register_buffer("kin_select", select, persistent=False)
         # normalisation statistics (set by `set_normalisation` from the training split)
         self.register_buffer("vel_std", torch.ones(1))
         self.register_buffer("spacing_m", torch.ones(1))
@@ -203,6 +229,11 @@ class PIGNN(nn.Module):
         scale = self.out_std * self.free_mask.view(1, N, 1)
         velocity = scale * (f + torch.matmul(g, u.view(B, 1, self.n_u, 1)).squeeze(-1))
         jac = (scale.unsqueeze(-1) * g / self.u_std.view(1, 1, 1, self.n_u)).reshape(B, N * d, self.n_u)
+        if self.has_kinematic:
+            prescribed = torch.matmul(control, self.kin_select.t()).reshape(B, N, d)
+            velocity = velocity * self.kin_keep.view(1, N, 1) + prescribed
+            keep_rows = self.kin_keep.expand(N, d).reshape(1, N * d, 1)
+            jac = jac * keep_rows + self.kin_select.unsqueeze(0)
         return velocity, jac
 
     def _check(self, history: Tensor, control: Tensor) -> None:

@@ -31,6 +31,17 @@ Discretisation (keypoints at equal arc length; h = mean keypoint spacing observe
   ρA·g, the axial residual is the strain change divided by ``strain_ref`` (1 %, the keypoint-noise level).
 Loss_p = mean(‖R/(ρAg)‖²) + w_axial·mean((Δε/ε_ref)²)  (eq 12 with the above residual).
 
+Irregular spacing and two driven ends (real recordings, `coiler import`): with ``rest_lengths_m`` h_j (segment j
+between nodes j and j+1, measured from the data) the operators are the non-uniform ones —
+D2(y)_i = ((y_{i+1} − y_i)/h_i − (y_i − y_{i−1})/h_{i−1}) / ℓ_i with ℓ_i = (h_{i−1} + h_i)/2, r_ssss = D2(D2(x)) on
+nodes 2..N−3, and (T r_s)_s at node i = (T_i·Δx_i/h_i − T_{i−1}·Δx_{i−1}/h_{i−1}) / ℓ_i — which reduce exactly to
+the equal-spacing formulas above when every h_j is the same (without rest lengths the old, equal-spacing code runs,
+so planar training is unchanged). ``gravity_m_s2`` (3D recordings, z up: (0, 0, −g)) adds the weight −ρA·g to the
+absolute balance; it is constant, so it cancels in the incremental and rollout forms. Driven nodes (any number, at
+either end or inside) carry no residual row: rows 0, 1, N−2, N−1 are outside the stencil, and an interior driven
+node gets weight 0 (`coiler.predictor.train.transverse_node_weight`). Parameters never default: a fiber marked
+``"physical": "unknown"`` (or lacking EI/ρA and E/ρ/diameter) is refused by `RodParams.from_fiber`.
+
 Three forms (config ``training.physics.residual``):
 - ``absolute`` (`rod_residual`): the balance at t+1, as the paper writes it.
 - ``incremental`` (`rod_residual_incremental`): its change from t to t+1.
@@ -62,6 +73,7 @@ import torch
 from torch import Tensor
 
 from coiler.core.constants import G_M_S2
+from coiler.core.errors import DataError
 
 
 @dataclass(frozen=True)
@@ -78,16 +90,31 @@ class RodParams:
     tension_reg: float = 1e-6  # Tikhonov weight of the tension solve (relative)
     transverse_weight: float = 1.0
     tolerance_rho_a_g: float = 0.0  # extra dead-zone radius of the transverse residual (model-error allowance), × ρAg
+    rest_lengths_m: tuple[float, ...] = ()  # (N−1,) segment rest lengths; () = equal spacing (observed mean)
+    gravity_m_s2: tuple[float, ...] = ()  # (d,) gravity vector in the data frame; () = none in the plane (table)
 
     @staticmethod
-    def from_fiber(fiber: dict, **overrides) -> RodParams:
-        """From a dataset's fiber dict: either FiberConfig fields (E, ρ, diameter) or EI / ρA directly."""
-        if "bending_stiffness_nm2" in fiber:
+    def from_fiber(fiber: dict, where: str = "fiber", **overrides) -> RodParams:
+        """From a dataset's fiber dict: either EI / ρA directly or FiberConfig fields (E, ρ, diameter).
+
+        Refuses (one-line `DataError`) a fiber whose parameters are unknown or incomplete: the residual never
+        falls back to some other fiber's values.
+        """
+        if fiber.get("physical") == "unknown":
+            raise DataError(f"{where}: the physical parameters are unknown ('physical': 'unknown'); the physics loss needs "
+                            "them: import the recordings with --fiber FILE (bending_stiffness_nm2, mass_per_length_kg_m), "
+                            "or train the no_physics variant")
+        if "bending_stiffness_nm2" in fiber and "mass_per_length_kg_m" in fiber:
             ei, rho_a = float(fiber["bending_stiffness_nm2"]), float(fiber["mass_per_length_kg_m"])
+        elif all(k in fiber for k in ("youngs_modulus_pa", "density_kg_m3", "diameter_m")):
+            dia = float(fiber["diameter_m"])
+            ei = float(fiber["youngs_modulus_pa"]) * math.pi * dia**4 / 64.0
+            rho_a = float(fiber["density_kg_m3"]) * math.pi * dia**2 / 4.0
         else:
-            dia = float(fiber.get("diameter_m", 1e-3))
-            ei = float(fiber.get("youngs_modulus_pa", 2.5e9)) * math.pi * dia**4 / 64.0
-            rho_a = float(fiber.get("density_kg_m3", 1200.0)) * math.pi * dia**2 / 4.0
+            raise DataError(f"{where}: the physics loss needs bending_stiffness_nm2 and mass_per_length_kg_m, or "
+                            f"youngs_modulus_pa, density_kg_m3 and diameter_m (have {', '.join(sorted(fiber)) or 'none'})")
+        if not (ei > 0 and rho_a > 0 and math.isfinite(ei) and math.isfinite(rho_a)):
+            raise DataError(f"{where}: bending stiffness and mass per length must be positive, got EI = {ei}, ρA = {rho_a}")
         kw = dict(bending_stiffness_nm2=ei, mass_per_length_kg_m=rho_a, friction=float(fiber.get("friction", 0.0)))
         kw.update(overrides)
         return RodParams(**kw)
@@ -107,9 +134,37 @@ def _seg_len(x: Tensor) -> Tensor:
     return torch.sqrt((d * d).sum(-1) + 1e-18)
 
 
+def _spacing(x_now: Tensor, p: RodParams) -> Tensor:
+    """Arc-length steps: (1, N−1, 1) rest lengths if the data gives them, else (B, 1, 1) the observed mean spacing."""
+    if p.rest_lengths_m:
+        if len(p.rest_lengths_m) != x_now.shape[1] - 1:
+            raise ValueError("rest_lengths_m needs N - 1 values")
+        return torch.tensor(p.rest_lengths_m, dtype=x_now.dtype, device=x_now.device).view(1, -1, 1)
+    return _seg_len(x_now).mean(dim=1).view(x_now.shape[0], 1, 1)
+
+
+def _d2_nonuniform(y: Tensor, h: Tensor) -> Tensor:
+    """Second arc-length derivative at nodes 1..n−2 of y (B, n, d) on segments h (·, n−1, 1): (B, n−2, d)."""
+    slope = (y[:, 1:] - y[:, :-1]) / h
+    return (slope[:, 1:] - slope[:, :-1]) / (0.5 * (h[:, 1:] + h[:, :-1]))
+
+
 def _tension_matrix(xs: Tensor, h: Tensor) -> Tensor:
-    """A with (A T)_node = (T r_s)_s at nodes 2..N−3, T on segments 1..N−3: (B, (N−4)·d, N−3)."""
+    """A with (A T)_node = (T r_s)_s at nodes 2..N−3, T on segments 1..N−3: (B, (N−4)·d, N−3).
+
+    h: (B, 1, 1) equal spacing or (·, N−1, 1) per-segment rest lengths (non-uniform form, module docstring).
+    """
     B, N, d = xs.shape
+    if h.shape[1] > 1:
+        node_len = 0.5 * (h[:, 1:] + h[:, :-1])  # ℓ_i at nodes 1..N−2, (·, N−2, 1)
+        tangent = (xs[:, 1:] - xs[:, :-1]) / h  # Δx_j / h_j, (B, N−1, d)
+        n_nodes, n_t = N - 4, N - 3
+        A = torch.zeros(B, n_nodes, n_t, d, dtype=xs.dtype, device=xs.device)
+        rows = torch.arange(n_nodes, device=xs.device)
+        ell = node_len[:, 1:N - 3]  # nodes 2..N−3
+        A[:, rows, rows + 1] = tangent[:, 2:N - 2] / ell
+        A[:, rows, rows] = -tangent[:, 1:N - 3] / ell
+        return A.permute(0, 1, 3, 2).reshape(B, n_nodes * d, n_t)
     seg = (xs[:, 1:] - xs[:, :-1]) / (h * h)  # Δx / h², (B, N-1, d)
     n_nodes, n_t = N - 4, N - 3
     A = torch.zeros(B, n_nodes, n_t, d, dtype=xs.dtype, device=xs.device)
@@ -141,6 +196,9 @@ def _dead_zone(z: Tensor, radius: Tensor) -> Tensor:
 
 
 def _d4(x: Tensor, h: Tensor) -> Tensor:
+    """r_ssss at nodes 2..N−3: the equal-spacing stencil for h (B, 1, 1), D2(D2(x)) for per-segment h (·, N−1, 1)."""
+    if h.shape[1] > 1:
+        return _d2_nonuniform(_d2_nonuniform(x, h), h[:, 1:-1])
     return (x[:, :-4] - 4 * x[:, 1:-3] + 6 * x[:, 2:-2] - 4 * x[:, 3:-1] + x[:, 4:]) / h**4
 
 
@@ -161,11 +219,13 @@ def rod_residual(x_prev: Tensor, x_now: Tensor, x_next: Tensor, dt_s: float, p: 
     B, N, d = x_next.shape
     if N < 5:
         raise ValueError("the rod residual needs N >= 5 keypoints")
-    h = _seg_len(x_now).mean(dim=1).view(B, 1, 1)  # arc-length step from the observed keypoints
+    h = _spacing(x_now, p)  # arc-length steps: the data's rest lengths, else the observed mean spacing
     r_t = (x_next - x_now) / dt_s
     r_tt = (x_next - 2.0 * x_now + x_prev) / (dt_s * dt_s)
     core = slice(2, N - 2)
     F = p.mass_per_length_kg_m * r_tt[:, core] + p.bending_stiffness_nm2 * _d4(x_next, h) + p.damping_n_s_m2 * r_t[:, core]
+    if p.gravity_m_s2:  # ρA r_tt = … + ρA g  →  the weight moves to the left-hand side
+        F = F - p.mass_per_length_kg_m * torch.tensor(p.gravity_m_s2, dtype=F.dtype, device=F.device).view(1, 1, d)
     f_kin, stick = _friction(r_t[:, core], p)
     z, T = _eliminate_tension(F - f_kin, _tension_matrix(x_next, h), p.tension_reg, solve_tension)
     l_now = _seg_len(x_now)
@@ -189,7 +249,7 @@ def rod_residual_incremental(x_tm2: Tensor, x_tm1: Tensor, x_now: Tensor, x_next
     B, N, d = x_next.shape
     if N < 5:
         raise ValueError("the rod residual needs N >= 5 keypoints")
-    h = _seg_len(x_now).mean(dim=1).view(B, 1, 1)
+    h = _spacing(x_now, p)
     core = slice(2, N - 2)
     rho_a, ei, c = p.mass_per_length_kg_m, p.bending_stiffness_nm2, p.damping_n_s_m2
     v1 = (x_next - x_now) / dt_s

@@ -40,7 +40,7 @@ from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel, read_yaml, validate
 from coiler.core.errors import ConfigError, DataError
-from coiler.predictor.dataset import (MARKER_VELOCITY, DatasetMeta, Trajectory, check_rest_lengths, split_names)
+from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, Trajectory, check_rest_lengths, split_names
 
 DEFAULT_RATE_HZ = 10.0  # the loop's control rate (configs/controllers/mpc.yaml dt_s = 0.1)
 DEFAULT_STILL_TOL_M = 0.02  # an end held still moves less than this (DEFORM DLO1: ≤ 16 mm at the inner end marker)

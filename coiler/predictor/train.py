@@ -33,7 +33,7 @@ import torch
 
 from coiler.core.errors import DataError
 from coiler.predictor.config import PredictorConfig, epoch_schedule
-from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
+from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
 from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
@@ -61,17 +61,25 @@ class TrainResult:
 def build_model(meta: DatasetMeta, cfg: PredictorConfig) -> PIGNN:
     """A fresh PIGNN for the dataset's layout."""
     mc = cfg.model
+    kinematic = [list(g["inputs"]) if g.get("kind") == MARKER_VELOCITY else [] for g in meta.control_layout]
+    arc = None
+    if meta.rest_lengths_m:  # irregular spacing: the arc-length feature from the measured rest lengths
+        cum = np.concatenate([[0.0], np.cumsum(meta.rest_lengths_m)])
+        arc = (cum / cum[-1]).tolist()
     return PIGNN(N=meta.N, d=meta.d, n_u=meta.n_u, m=mc.history, dt_s=meta.dt_s, fixed_nodes=list(meta.fixed_nodes),
                  driven_nodes=list(meta.driven_nodes), hidden=mc.hidden, message_steps=mc.message_steps,
-                 attention=mc.attention, radius_spacings=mc.radius_spacings)
+                 attention=mc.attention, radius_spacings=mc.radius_spacings,
+                 kinematic_inputs=kinematic if any(kinematic) else None, arc_fraction=arc)
 
 
 def rod_params(meta: DatasetMeta, cfg: PredictorConfig) -> RodParams:
     """Residual parameters from the dataset's nominal fiber and the physics config."""
     pc = cfg.training.physics
-    return RodParams.from_fiber(meta.fiber, damping_n_s_m2=pc.damping_n_s_m2, v_eps_m_s=pc.v_eps_m_s,
+    return RodParams.from_fiber(meta.fiber, where=f"dataset fiber '{meta.fiber.get('name', '?')}'",
+                                damping_n_s_m2=pc.damping_n_s_m2, v_eps_m_s=pc.v_eps_m_s,
                                 strain_ref=pc.strain_ref, axial_weight=pc.axial_weight, transverse_weight=pc.transverse_weight,
-                                tolerance_rho_a_g=pc.tolerance_rho_a_g)
+                                tolerance_rho_a_g=pc.tolerance_rho_a_g, rest_lengths_m=tuple(meta.rest_lengths_m),
+                                gravity_m_s2=tuple(meta.gravity_m_s2))
 
 
 def transverse_node_weight(meta: DatasetMeta, margin: int) -> torch.Tensor:
@@ -202,7 +210,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
             raise DataError(f"{ds.path}: no training windows (trajectories shorter than m+2 = {m + 2} samples)")
         model = build_model(meta, cfg)
         set_normalisation(model, win, meta)
-        rod = rod_params(meta, cfg)
+        rod = rod_params(meta, cfg) if tc.physics.enabled else None  # no_physics needs no (possibly unknown) parameters
         node_weight = transverse_node_weight(meta, ph.end_margin_nodes)
         hist_all = torch.as_tensor(win.history, dtype=torch.float32)
         ctrl_seq = torch.as_tensor(win.controls, dtype=torch.float32)
@@ -295,7 +303,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         info = {"command": command, "dataset_sha256": ds.sha256, "dataset_path": str(ds.path), "train_trajectories": names,
                 "n_train_samples": S, "best_epoch": best[1], "best_val_cm": best[0], "epochs_run": epochs_run,
                 "schedule": {"epochs": n_epochs, "warmup_epochs": warmup, "patience": patience},
-                "seconds": seconds, "log": log, "rod": asdict(rod), "n_parameters": count_parameters(model)}
+                "seconds": seconds, "log": log, "rod": asdict(rod) if rod is not None else None, "n_parameters": count_parameters(model)}
         ckpt = out_dir / f"{name}.ckpt"
         save_checkpoint(ckpt, model, meta, cfg, info)
         (out_dir / f"{name}.log.json").write_text(json.dumps(info, indent=1))

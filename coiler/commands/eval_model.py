@@ -5,6 +5,12 @@ dataset's fiber), and the trivial ``stay`` and ``constant_velocity``. Optional: 
 ``pignn_f<frac>`` / ``no_physics_f<frac>`` from ``coiler train --fractions``) and ``--untrained-data`` (a
 dataset of another fiber: other stiffness, friction, length). Errors in cm (mean keypoint distance) and
 E_p in cm² (sum of squared keypoint distances, eq 17), against the ground-truth keypoints.
+
+``--protocol deform --model M.pt`` evaluates like the source of the real recordings (DEFORM, Chen et al. 2024): each
+whole test recording is rolled out from its first m+1 states at the model's (the dataset's) rate with the driven
+markers set from the recording at every step, and ``deform_l1_cm`` is the mean absolute error per coordinate over all
+markers and all predicted steps (`coiler.predictor.evaluate.deform_errors`); ``err1_cm`` and ``err<H>_cm`` are the
+window figures as above, ``stay_deform_l1_cm`` the same protocol for a model that predicts no motion.
 """
 
 from __future__ import annotations
@@ -26,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fractions-dir", type=Path, default=None, help="folder with <variant>_f<fraction>.pt/.ckpt")
     parser.add_argument("--untrained-data", type=in_file, default=None, help="dataset of an untrained fiber (test split used)")
     parser.add_argument("--horizon", type=int_range(1, 1000), default=10, help="rollout steps (paper: 10)")
+    parser.add_argument("--protocol", choices=["windows", "deform"], default="windows",
+                        help="windows: pignn / no_physics / baselines on H-step windows; deform: --model on whole test recordings")
+    parser.add_argument("--model", type=in_file, default=None, help="--protocol deform: the model (.pt or .ckpt)")
 
 
 def load_any(path: Path):
@@ -34,11 +43,13 @@ def load_any(path: Path):
         from coiler.predictor.train import load_checkpoint
 
         model, meta, _, _ = load_checkpoint(path)
-        return model, {"N": meta.N, "d": meta.d, "dt_s": meta.dt_s, "m": model.m, "fiber": dict(meta.fiber)}
+        return model, {"N": meta.N, "d": meta.d, "dt_s": meta.dt_s, "m": model.m, "n_u": meta.n_u, "fiber": dict(meta.fiber),
+                       "physics_loss": None}
     from coiler.predictor.export import load_predictor
 
     p = load_predictor(path)
-    return p, {"N": p.N, "d": p.d, "dt_s": p.dt_s, "m": p.m, "fiber": dict(p.metadata.get("fiber") or {})}
+    return p, {"N": p.N, "d": p.d, "dt_s": p.dt_s, "m": p.m, "n_u": int(p.metadata.get("n_u", -1)),
+               "fiber": dict(p.metadata.get("fiber") or {}), "physics_loss": p.metadata.get("physics_loss")}
 
 
 def _check_fits(path: Path, md: dict, ds, check_length: bool = True) -> None:
@@ -81,10 +92,38 @@ def evaluate_all(ds, models: dict, H: int, baselines: bool = True) -> dict:
     return out
 
 
+def run_deform(args: argparse.Namespace) -> dict:
+    """--protocol deform (see the module docstring)."""
+    from coiler.predictor.baselines import Stay
+    from coiler.predictor.dataset import read_dataset
+    from coiler.predictor.evaluate import deform_errors
+
+    if args.model is None:
+        raise DataError("--protocol deform needs --model M.pt (or .ckpt)")
+    ds = read_dataset(args.data)
+    names = ds.names("test")
+    if not names:
+        raise DataError(f"{ds.path}: the test split is empty (import the held-out recordings with --split test)")
+    model, md = load_any(Path(args.model))
+    _check_fits(Path(args.model), md, ds)
+    if md["n_u"] not in (-1, ds.meta.n_u):
+        raise DataError(f"{args.model}: model has n_u = {md['n_u']} but dataset {ds.path} has n_u = {ds.meta.n_u}")
+    H = args.horizon
+    fig = deform_errors(model, ds, names, md["m"])
+    stay = deform_errors(Stay(ds.meta.N, ds.meta.d, ds.meta.n_u), ds, names, md["m"])
+    win = evaluate_all(ds, {"model": (model, md)}, H, baselines=False)["model"]
+    return {"data": str(ds.path), "dataset_sha256": ds.sha256, "model": str(args.model), "protocol": "deform",
+            "physics_loss": md["physics_loss"], "dt_s": ds.meta.dt_s, "n_recordings": fig["n_recordings"],
+            "deform_l1_cm": round(fig["deform_l1_cm"], 4), "err1_cm": win["err1_cm"], f"err{H}_cm": win[f"err{H}_cm"],
+            "stay_deform_l1_cm": round(stay["deform_l1_cm"], 4), "per_recording_deform_l1_cm": fig["per_recording_cm"]}
+
+
 def run(args: argparse.Namespace) -> dict:
     from coiler.predictor.dataset import read_dataset
     from coiler.predictor.export import default_model_path
 
+    if args.protocol == "deform":
+        return run_deform(args)
     H = args.horizon
     if args.fractions_dir is not None and not args.fractions_dir.is_dir():
         raise DataError(f"--fractions-dir {args.fractions_dir}: not a folder")

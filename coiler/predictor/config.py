@@ -51,6 +51,8 @@ class TrainConfig(StrictModel):
     scale_epochs: bool = Field(default=True, description="count epochs, warm-up and patience in passes over the FULL training split: with data_fraction f each is multiplied by 1/f (capped by max_epochs), so a run on less data takes as many gradient steps")
     max_epochs: int = Field(default=200, ge=1, le=100000, description="cap of the scaled epoch count")
     threads: int = Field(default=1, ge=1, le=8, description="torch intra-op threads while training")
+    data_rollout_steps: int = Field(default=1, ge=1, le=100, description="Loss_d over the network's own K-step rollout under the recorded controls (1: the one-step loss of the paper, eq 11); long recorded rollouts (the deform protocol) need K > 1")
+    val_metric: Literal["rollout", "deform"] = Field(default="rollout", description="early stopping on the val split's mean 1..val_horizon-step rollout error, or on deform_l1_cm over its whole recordings (coiler.predictor.evaluate.deform_errors)")
     physics: PhysicsConfig = Field(default_factory=PhysicsConfig)
 
 

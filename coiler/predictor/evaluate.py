@@ -59,3 +59,50 @@ def rollout_errors(model: Batched, win: Windows, dt_s: float, m: int | None = No
     H = err.shape[1]
     return {"err1_cm": float(per_step_cm[0]), f"err{H}_cm": float(per_step_cm[-1]), "Ep1_cm2": float(ep_cm2[0]),
             f"Ep{H}_cm2": float(ep_cm2[-1]), "per_step_cm": [round(float(e), 4) for e in per_step_cm], "n_windows": int(err.shape[0])}
+
+
+@torch.no_grad()
+def deform_rollout(model: Batched, keypoints: np.ndarray, controls: np.ndarray, driven: list[int], m: int, dt_s: float) -> np.ndarray:
+    """The source's protocol on whole recordings (DEFORM, Chen et al. 2024): (B, T, N, d) recorded states and (B, T, n_u)
+    controls → (B, T, N, d) predicted states. The first m+1 states are given; from then on every prediction is fed back,
+    and the driven markers are set from the recording at every step (open loop otherwise)."""
+    rec = torch.as_tensor(keypoints, dtype=torch.float32)
+    u = torch.as_tensor(controls, dtype=torch.float32)
+    T = rec.shape[1]
+    hist = rec[:, :m + 1]
+    out = [rec[:, k] for k in range(m + 1)]
+    idx = torch.as_tensor(list(driven), dtype=torch.long)
+    for t in range(m, T - 1):
+        vel, _ = model.batched(hist, u[:, t])
+        nxt = hist[:, -1] + dt_s * vel.to(hist.dtype)
+        nxt[:, idx] = rec[:, t + 1, idx]
+        out.append(nxt)
+        hist = torch.cat([hist[:, 1:], nxt.unsqueeze(1)], dim=1)
+    return torch.stack(out, dim=1).double().numpy()
+
+
+def deform_errors(model: Batched, ds, names: list[str], m: int) -> dict:
+    """``deform_l1_cm``: the mean absolute error per coordinate over all markers (driven ones included, as the source
+    scores them) and all predicted steps (m+1 .. T−1) of each whole recording ``names``, at the dataset's (the model's)
+    rate, pooled over the recordings; plus the same per recording."""
+    meta = ds.meta
+    by_len: dict[int, list[str]] = {}
+    for n in names:
+        by_len.setdefault(ds.trajectories[n].keypoints_m.shape[0], []).append(n)
+    per: dict[str, float] = {}
+    total, count = 0.0, 0
+    for T, group in by_len.items():
+        if T < m + 2:
+            continue
+        kp = np.stack([ds.trajectories[n].keypoints_m for n in group])
+        truth = np.stack([ds.trajectories[n].keypoints_true_m for n in group])
+        u = np.stack([ds.trajectories[n].controls for n in group])
+        pred = deform_rollout(model, kp, u, list(meta.driven_nodes), m, meta.dt_s)
+        err = np.abs(pred[:, m + 1:] - truth[:, m + 1:])  # (B, T−m−1, N, d)
+        for n, e in zip(group, err):
+            per[n] = round(100.0 * float(e.mean()), 4)
+        total += float(err.sum())
+        count += err.size
+    if count == 0:
+        raise ValueError("no recording long enough for the deform protocol")
+    return {"deform_l1_cm": 100.0 * total / count, "per_recording_cm": per, "n_recordings": len(per)}

@@ -72,7 +72,9 @@ def cell_name(d: int | None, n_u: int | None, control_layout: list | None = None
     """The robot cell a model (or task) is for, from its keypoint dimension, control inputs and control layout.
 
     "planar_one_arm": d = 2, one gripper driving the last keypoint with a planar twist (vx, vy, ωz);
-    "spatial_one_arm": d = 3, one gripper with the full twist (v, ω). Anything else gets a descriptive name
+    "spatial_one_arm": d = 3, one gripper with the full twist (v, ω); "recorded_two_ends": every control group is a
+    recorded marker's velocity (`coiler import`) and markers at both ends are driven (``recorded_markers`` if not);
+    no task of the loop has these cells, so `coiler run` never selects such a model. Anything else gets a descriptive name
     (``d<d>_u<n_u>_<groups>arm``) so it never matches a cell it is not. None if d or n_u is unknown.
     A layout of None (an .npz of fit-fkm, which records no layout) means one gripper at the driven end.
     """
@@ -80,6 +82,9 @@ def cell_name(d: int | None, n_u: int | None, control_layout: list | None = None
         return None
     if control_layout is not None:
         groups = list(control_layout)
+        if groups and all(g.get("kind") == "marker_velocity" for g in groups):  # real recordings (coiler import)
+            nodes = {int(g.get("node", -1)) for g in groups}
+            return "recorded_two_ends" if N is not None and {0, N - 1} <= nodes else "recorded_markers"
         one_arm = (len(groups) == 1 and (N is None or int(groups[0].get("node", -1)) == N - 1)
                    and sorted(groups[0].get("inputs", [])) == list(range(n_u)))
         if not one_arm:

@@ -34,7 +34,7 @@ import torch
 from coiler.core.errors import DataError
 from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset, Windows, windows
-from coiler.predictor.evaluate import predict_rollout, rollout_errors
+from coiler.predictor.evaluate import deform_errors, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
 from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
 
@@ -202,7 +202,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         names = select_train_names(ds, tc.data_fraction, tc.seed)
         # The 'rollout' residual needs the recorded controls of R steps; both variants then train on the same windows.
         ph = tc.physics
-        horizon = ph.rollout_steps if ph.residual == "rollout" else 1
+        horizon = max(ph.rollout_steps if ph.residual == "rollout" else 1, tc.data_rollout_steps)
         win = windows(ds, names, m, horizon=horizon)
         val_names = ds.names("val") or names
         val = windows(ds, val_names, m, horizon=tc.val_horizon, stride=2)
@@ -215,9 +215,12 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         hist_all = torch.as_tensor(win.history, dtype=torch.float32)
         ctrl_seq = torch.as_tensor(win.controls, dtype=torch.float32)
         ctrl_all = ctrl_seq[:, 0]
+        K = tc.data_rollout_steps
         target_all = torch.as_tensor(win.future[:, 0], dtype=torch.float32)
+        target_seq = torch.as_tensor(win.future[:, :K], dtype=torch.float32)
         # Loss_d counts free keypoints the sensor saw: a hidden marker's fill-in (confidence 0) is not a label.
         seen_all = torch.as_tensor(win.future_confidence[:, 0] > 0.0, dtype=torch.float32).unsqueeze(-1)
+        seen_seq = torch.as_tensor(win.future_confidence[:, :K] > 0.0, dtype=torch.float32).unsqueeze(-1)
         free = model.free_mask.view(1, meta.N, 1)
         scale = meta.dt_s * float(model.out_std)
         params = [p for p in model.parameters() if p.requires_grad]
@@ -245,13 +248,19 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                 hist = _noisy(hist_all[idx], tc.noise_std_m, gen)
                 vel, _ = model.batched(hist, ctrl_all[idx])
                 pred = hist[:, -1] + meta.dt_s * vel
-                err = (pred - target_all[idx]) / scale
-                w = free * seen_all[idx]
+                if K == 1:
+                    err = (pred - target_all[idx]) / scale
+                    w = free * seen_all[idx]
+                else:  # the network's own K-step rollout, every step against the recording
+                    h1 = torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
+                    rest = predict_rollout(model, h1, ctrl_seq[idx, 1:K], meta.dt_s)
+                    err = (torch.cat([pred.unsqueeze(1), rest], dim=1) - target_seq[idx]) / scale
+                    w = free.unsqueeze(1) * seen_seq[idx]
                 loss_d = ((err * err).sum(-1, keepdim=True) * w).sum() / w.sum().clamp(min=1.0)
                 if use_phys:
                     if ph.residual == "rollout":  # x̂(t+1) = pred, then the network's own steps to t+R
                         h1 = torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
-                        states = torch.cat([pred.unsqueeze(1), predict_rollout(model, h1, ctrl_seq[idx, 1:], meta.dt_s)], dim=1)
+                        states = torch.cat([pred.unsqueeze(1), predict_rollout(model, h1, ctrl_seq[idx, 1:ph.rollout_steps], meta.dt_s)], dim=1)
                         loss_p = physics_loss_rollout(hist.double(), states.double(), meta.dt_s, rod, node_weight=node_weight).float()
                     else:
                         loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=ph.residual).float()
@@ -279,6 +288,8 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
             model.eval()
             figures = rollout_errors(model, val, meta.dt_s)
             val_cm = float(np.mean(figures["per_step_cm"]))
+            if tc.val_metric == "deform":
+                val_cm = deform_errors(model, ds, val_names, m)["deform_l1_cm"]
             entry = {"epoch": epoch + 1, "val_mean_cm": round(val_cm, 4), "val_err1_cm": round(figures["err1_cm"], 4),
                      "loss_d": sums["loss_d"] / n_batches, "physics": use_phys}
             if use_phys:

@@ -33,8 +33,8 @@ import torch
 
 from coiler.core.errors import DataError
 from coiler.predictor.config import PredictorConfig, epoch_schedule
-from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
-from coiler.predictor.evaluate import predict_rollout, rollout_errors
+from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset, Windows, windows
+from coiler.predictor.evaluate import deform_errors, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
 from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
 
@@ -61,17 +61,25 @@ class TrainResult:
 def build_model(meta: DatasetMeta, cfg: PredictorConfig) -> PIGNN:
     """A fresh PIGNN for the dataset's layout."""
     mc = cfg.model
+    kinematic = [list(g["inputs"]) if g.get("kind") == MARKER_VELOCITY else [] for g in meta.control_layout]
+    arc = None
+    if meta.rest_lengths_m:  # irregular spacing: the arc-length feature from the measured rest lengths
+        cum = np.concatenate([[0.0], np.cumsum(meta.rest_lengths_m)])
+        arc = (cum / cum[-1]).tolist()
     return PIGNN(N=meta.N, d=meta.d, n_u=meta.n_u, m=mc.history, dt_s=meta.dt_s, fixed_nodes=list(meta.fixed_nodes),
                  driven_nodes=list(meta.driven_nodes), hidden=mc.hidden, message_steps=mc.message_steps,
-                 attention=mc.attention, radius_spacings=mc.radius_spacings)
+                 attention=mc.attention, radius_spacings=mc.radius_spacings,
+                 kinematic_inputs=kinematic if any(kinematic) else None, arc_fraction=arc)
 
 
 def rod_params(meta: DatasetMeta, cfg: PredictorConfig) -> RodParams:
     """Residual parameters from the dataset's nominal fiber and the physics config."""
     pc = cfg.training.physics
-    return RodParams.from_fiber(meta.fiber, damping_n_s_m2=pc.damping_n_s_m2, v_eps_m_s=pc.v_eps_m_s,
+    return RodParams.from_fiber(meta.fiber, where=f"dataset fiber '{meta.fiber.get('name', '?')}'",
+                                damping_n_s_m2=pc.damping_n_s_m2, v_eps_m_s=pc.v_eps_m_s,
                                 strain_ref=pc.strain_ref, axial_weight=pc.axial_weight, transverse_weight=pc.transverse_weight,
-                                tolerance_rho_a_g=pc.tolerance_rho_a_g)
+                                tolerance_rho_a_g=pc.tolerance_rho_a_g, rest_lengths_m=tuple(meta.rest_lengths_m),
+                                gravity_m_s2=tuple(meta.gravity_m_s2))
 
 
 def transverse_node_weight(meta: DatasetMeta, margin: int) -> torch.Tensor:
@@ -194,7 +202,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         names = select_train_names(ds, tc.data_fraction, tc.seed)
         # The 'rollout' residual needs the recorded controls of R steps; both variants then train on the same windows.
         ph = tc.physics
-        horizon = ph.rollout_steps if ph.residual == "rollout" else 1
+        horizon = max(ph.rollout_steps if ph.residual == "rollout" else 1, tc.data_rollout_steps)
         win = windows(ds, names, m, horizon=horizon)
         val_names = ds.names("val") or names
         val = windows(ds, val_names, m, horizon=tc.val_horizon, stride=2)
@@ -202,14 +210,17 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
             raise DataError(f"{ds.path}: no training windows (trajectories shorter than m+2 = {m + 2} samples)")
         model = build_model(meta, cfg)
         set_normalisation(model, win, meta)
-        rod = rod_params(meta, cfg)
+        rod = rod_params(meta, cfg) if tc.physics.enabled else None  # no_physics needs no (possibly unknown) parameters
         node_weight = transverse_node_weight(meta, ph.end_margin_nodes)
         hist_all = torch.as_tensor(win.history, dtype=torch.float32)
         ctrl_seq = torch.as_tensor(win.controls, dtype=torch.float32)
         ctrl_all = ctrl_seq[:, 0]
+        K = tc.data_rollout_steps
         target_all = torch.as_tensor(win.future[:, 0], dtype=torch.float32)
+        target_seq = torch.as_tensor(win.future[:, :K], dtype=torch.float32)
         # Loss_d counts free keypoints the sensor saw: a hidden marker's fill-in (confidence 0) is not a label.
         seen_all = torch.as_tensor(win.future_confidence[:, 0] > 0.0, dtype=torch.float32).unsqueeze(-1)
+        seen_seq = torch.as_tensor(win.future_confidence[:, :K] > 0.0, dtype=torch.float32).unsqueeze(-1)
         free = model.free_mask.view(1, meta.N, 1)
         scale = meta.dt_s * float(model.out_std)
         params = [p for p in model.parameters() if p.requires_grad]
@@ -237,13 +248,19 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                 hist = _noisy(hist_all[idx], tc.noise_std_m, gen)
                 vel, _ = model.batched(hist, ctrl_all[idx])
                 pred = hist[:, -1] + meta.dt_s * vel
-                err = (pred - target_all[idx]) / scale
-                w = free * seen_all[idx]
+                if K == 1:
+                    err = (pred - target_all[idx]) / scale
+                    w = free * seen_all[idx]
+                else:  # the network's own K-step rollout, every step against the recording
+                    h1 = torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
+                    rest = predict_rollout(model, h1, ctrl_seq[idx, 1:K], meta.dt_s)
+                    err = (torch.cat([pred.unsqueeze(1), rest], dim=1) - target_seq[idx]) / scale
+                    w = free.unsqueeze(1) * seen_seq[idx]
                 loss_d = ((err * err).sum(-1, keepdim=True) * w).sum() / w.sum().clamp(min=1.0)
                 if use_phys:
                     if ph.residual == "rollout":  # x̂(t+1) = pred, then the network's own steps to t+R
                         h1 = torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
-                        states = torch.cat([pred.unsqueeze(1), predict_rollout(model, h1, ctrl_seq[idx, 1:], meta.dt_s)], dim=1)
+                        states = torch.cat([pred.unsqueeze(1), predict_rollout(model, h1, ctrl_seq[idx, 1:ph.rollout_steps], meta.dt_s)], dim=1)
                         loss_p = physics_loss_rollout(hist.double(), states.double(), meta.dt_s, rod, node_weight=node_weight).float()
                     else:
                         loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=ph.residual).float()
@@ -271,6 +288,8 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
             model.eval()
             figures = rollout_errors(model, val, meta.dt_s)
             val_cm = float(np.mean(figures["per_step_cm"]))
+            if tc.val_metric == "deform":
+                val_cm = deform_errors(model, ds, val_names, m)["deform_l1_cm"]
             entry = {"epoch": epoch + 1, "val_mean_cm": round(val_cm, 4), "val_err1_cm": round(figures["err1_cm"], 4),
                      "loss_d": sums["loss_d"] / n_batches, "physics": use_phys}
             if use_phys:
@@ -295,7 +314,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         info = {"command": command, "dataset_sha256": ds.sha256, "dataset_path": str(ds.path), "train_trajectories": names,
                 "n_train_samples": S, "best_epoch": best[1], "best_val_cm": best[0], "epochs_run": epochs_run,
                 "schedule": {"epochs": n_epochs, "warmup_epochs": warmup, "patience": patience},
-                "seconds": seconds, "log": log, "rod": asdict(rod), "n_parameters": count_parameters(model)}
+                "seconds": seconds, "log": log, "rod": asdict(rod) if rod is not None else None, "n_parameters": count_parameters(model)}
         ckpt = out_dir / f"{name}.ckpt"
         save_checkpoint(ckpt, model, meta, cfg, info)
         (out_dir / f"{name}.log.json").write_text(json.dumps(info, indent=1))

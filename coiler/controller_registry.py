@@ -100,10 +100,16 @@ class BuiltController:
 Factory = Callable[[ControllerContext], "BuiltController | Controller"]
 
 
+DUAL_CELL = "dual_two_arm"  # `coiler.predictor.manifest.cell_name` of the two-arm layout (d = 3, n_u = 12, both ends)
+
+
 def task_cell(task: Task) -> str:
-    """The cell a task runs in: its dimension, with one gripper driving the last keypoint by the dimension's twist."""
+    """The cell a task runs in: the two-arm cell (`DUAL_CELL`) for a dual task, else its dimension with one gripper
+    driving the last keypoint by the dimension's twist."""
     from coiler.predictor.manifest import cell_name
 
+    if getattr(task, "cell", "planar") == "dual":
+        return DUAL_CELL
     d = task.config.dimension
     return cell_name(d, n_controls(d))
 
@@ -189,14 +195,14 @@ def _mpc_controller(ctx: ControllerContext, source) -> Controller:
     return MpcShapeController(source, ctx.mpc, ctx.task.fiber.n_markers, ctx.task.config.dimension, ctx.n_u)
 
 
-def _learned(ctx: ControllerContext, kind: str, controller: str):
+def _learned(ctx: ControllerContext, kind: str, controller: str, dt_s: float | None = None):
     """The TorchScript predictor of variant ``kind`` for the task (given, or the one of the models folder that fits),
-    checked (shapes, rate, cell, fiber length, variant) and warmed up."""
+    checked (shapes, rate ``dt_s`` — default the MPC's —, cell, fiber length, variant) and warmed up."""
     from coiler.predictor import load_predictor
 
     path = ctx.model_path or _shipped_model(kind)(ctx.task, ctx.models_dir)
     predictor = load_predictor(path, expect_N=ctx.task.fiber.n_markers, expect_d=ctx.task.config.dimension,
-                               expect_dt_s=ctx.mpc.dt_s, expect_n_u=ctx.n_u)
+                               expect_dt_s=ctx.mpc.dt_s if dt_s is None else dt_s, expect_n_u=ctx.n_u)
     check_model_cell(path, predictor.metadata, ctx.task)
     check_model_fiber(path, predictor.metadata.get("fiber", {}), ctx.task)
     check_model_variant(path, predictor.metadata, kind, controller)
@@ -214,16 +220,21 @@ def _predictor_mpc(kind: str) -> Factory:
     return build
 
 
-def _residual(ctx: ControllerContext) -> BuiltController:
+def _residual_source(ctx: ControllerContext, settings: str, dt_s: float):
+    """(the no-physics predictor + bounded Broyden correction with ``configs/controllers/<settings>.yaml``, info)."""
     from controllers.config import ResidualConfig
     from controllers.jacobian_sources import ResidualSource
 
-    name = "gnn_online_residual"
-    cfg = ctx.settings(ResidualConfig, name)
-    scale = ctx.per_input(cfg.twist_scale, name, "twist_scale")
-    predictor, info = _learned(ctx, "no_physics", name)
-    source = ResidualSource(predictor, ctx.n_out, ctx.n_u, ctx.mpc.dt_s, scale, gain=cfg.gain,
+    cfg = ctx.settings(ResidualConfig, settings)
+    scale = ctx.per_input(cfg.twist_scale, settings, "twist_scale")
+    predictor, info = _learned(ctx, "no_physics", "gnn_online_residual", dt_s=dt_s)
+    source = ResidualSource(predictor, ctx.n_out, ctx.n_u, dt_s, scale, gain=cfg.gain,
                             min_scaled_twist=cfg.min_scaled_twist, max_ratio=cfg.max_ratio)
+    return source, info
+
+
+def _residual(ctx: ControllerContext) -> BuiltController:
+    source, info = _residual_source(ctx, "gnn_online_residual", ctx.mpc.dt_s)
     return BuiltController(_mpc_controller(ctx, source), info)
 
 
@@ -241,7 +252,8 @@ def _online_learning(ctx: ControllerContext) -> BuiltController:
     return BuiltController(_mpc_controller(ctx, _online_source(ctx, "online_learning")))
 
 
-def _fkm(ctx: ControllerContext) -> BuiltController:
+def _fkm_source(ctx: ControllerContext):
+    """(the fit-fkm constant Jacobian that fits the task, checked, as a model source; info)."""
     from coiler.predictor.fkm import load_fkm
     from controllers.jacobian_sources import ConstantJacobianSource
 
@@ -252,7 +264,12 @@ def _fkm(ctx: ControllerContext) -> BuiltController:
         check_model_cell(path, meta, ctx.task)
     if isinstance(meta.get("fiber"), dict) and "length_m" in meta["fiber"]:
         check_model_fiber(path, meta["fiber"], ctx.task)
-    return BuiltController(_mpc_controller(ctx, ConstantJacobianSource(J)), {"model": str(path)})
+    return ConstantJacobianSource(J), {"model": str(path)}
+
+
+def _fkm(ctx: ControllerContext) -> BuiltController:
+    source, info = _fkm_source(ctx)
+    return BuiltController(_mpc_controller(ctx, source), info)
 
 
 def _pure_physical(ctx: ControllerContext) -> BuiltController:
@@ -266,6 +283,29 @@ def _dual_controller(ctx: ControllerContext, source) -> Controller:
     from controllers.dual_shape_controller import DualShapeController
 
     return DualShapeController(source, ctx.dual_mpc(), ctx.task.fiber.n_markers)
+
+
+def _predictor_dual(kind: str) -> Factory:
+    """The two-arm version of a learned-predictor controller: the 3D predictor of variant ``kind`` + the dual MPC."""
+    def build(ctx: ControllerContext) -> BuiltController:
+        from controllers.jacobian_sources import PredictorSource
+
+        predictor, info = _learned(ctx, kind, kind, dt_s=ctx.dual_mpc().dt_s)
+        return BuiltController(_dual_controller(ctx, PredictorSource(predictor)), info)
+
+    return build
+
+
+def _residual_dual(ctx: ControllerContext) -> BuiltController:
+    """GNN + Online Residual in the two-arm cell (configs/controllers/gnn_online_residual_dual.yaml) + the dual MPC."""
+    source, info = _residual_source(ctx, "gnn_online_residual_dual", ctx.dual_mpc().dt_s)
+    return BuiltController(_dual_controller(ctx, source), info)
+
+
+def _fkm_dual(ctx: ControllerContext) -> BuiltController:
+    """FKM + MPC in the two-arm cell: the constant (N·3, 12) Jacobian fitted on the 3D data (`coiler fit-fkm`)."""
+    source, info = _fkm_source(ctx)
+    return BuiltController(_dual_controller(ctx, source), info)
 
 
 def _online_learning_dual(ctx: ControllerContext) -> BuiltController:
@@ -285,14 +325,16 @@ def _pure_physical_dual(ctx: ControllerContext) -> BuiltController:
 
 
 CONTROLLERS: dict[str, ControllerEntry] = {
-    "pignn": ControllerEntry("Ours: PIGNN predictor + MPC", _predictor_mpc("pignn"), _shipped_model("pignn")),
+    "pignn": ControllerEntry("Ours: PIGNN predictor + MPC", _predictor_mpc("pignn"), _shipped_model("pignn"),
+                             dual=_predictor_dual("pignn")),
     "no_physics": ControllerEntry("Ours (w/o physical): the same network trained without the physics loss + MPC",
-                                  _predictor_mpc("no_physics"), _shipped_model("no_physics")),
+                                  _predictor_mpc("no_physics"), _shipped_model("no_physics"), dual=_predictor_dual("no_physics")),
     "gnn_online_residual": ControllerEntry("GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
-                                           _residual, _shipped_model("no_physics")),
+                                           _residual, _shipped_model("no_physics"), dual=_residual_dual),
     "online_learning": ControllerEntry("Online learning: probed + Broyden-updated quasi-static Jacobian + MPC", _online_learning,
                                        dual=_online_learning_dual),
-    "fkm": ControllerEntry("FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online", _fkm, _shipped_fkm),
+    "fkm": ControllerEntry("FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online", _fkm, _shipped_fkm,
+                           dual=_fkm_dual),
     "pure_physical": ControllerEntry("Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
                                      _pure_physical, dual=_pure_physical_dual),
 }

@@ -7,6 +7,9 @@ Sources:
   (``--perception camera``, the default) or the rig's truth + Gaussian noise (``--perception noise``, faster).
 - ``--from-npz FILE`` — convert your own recordings (see `coiler.predictor.dataset.from_arrays` for the keys).
 
+``--cell dual`` records on the two-arm cell instead (`coiler.predictor.dual_collect`; implies ``--source rig``): random
+12-D twists of both tools, 3D keypoints from the calibrated two-view sensor (``--perception camera``) or the truth + noise.
+
 The paper's 10 000 samples per fiber is the default size (``--samples``), split 70/15/15 by trajectory.
 """
 
@@ -24,6 +27,8 @@ from coiler.core.errors import ConfigError, DataError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--source", choices=["synthetic", "rig"], default="synthetic", help="where the data comes from")
+    parser.add_argument("--cell", choices=["planar", "dual"], default="planar",
+                        help="planar: the one-arm cell; dual: the two-arm 3D cell (rig only, d = 3, n_u = 12)")
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or path (configs/fibers)")
     parser.add_argument("--samples", type=int_range(1, 10_000_000), default=10000, help="total transitions (paper: 10 000)")
     parser.add_argument("--traj-len", type=int_range(3, 1_000_000), default=100, help="transitions per trajectory (10 Hz)")
@@ -119,6 +124,12 @@ def run(args: argparse.Namespace) -> dict:
     t0 = time.perf_counter()
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers: expected a positive number of workers, got {args.workers}")
+    if args.cell == "dual":
+        if args.from_npz is not None:
+            raise ConfigError("--cell dual: records on the two-arm rig; --from-npz converts recordings (use one or the other)")
+        if args.calibration is not None:
+            raise ConfigError("--calibration: not used with --cell dual (its cameras are calibrated from board images rendered in the rig)")
+        args.source = "rig"
     if args.workers not in (None, 1) and (args.source != "rig" or args.from_npz is not None):
         raise ConfigError("--workers: only --source rig collects in parallel (the synthetic source is batched in one process)")
     if args.from_npz is not None:
@@ -133,6 +144,13 @@ def run(args: argparse.Namespace) -> dict:
             meta, trajs = make_dataset(fiber, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
                                        randomize=not args.no_randomize, stiffness_scale=args.stiffness_scale,
                                        friction=args.friction, length_m=args.length_m, command=_command())
+        elif args.cell == "dual":
+            from coiler.parallel import default_workers
+            from coiler.predictor.dual_collect import collect_dual
+
+            meta, trajs = collect_dual(overridden, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
+                                       randomize=not args.no_randomize, command=_command(), perception=args.perception,
+                                       workers=default_workers() if args.workers is None else args.workers)
         else:
             from coiler.parallel import default_workers
             from coiler.predictor.rig_collect import collect_rig
@@ -143,7 +161,7 @@ def run(args: argparse.Namespace) -> dict:
                                       workers=default_workers() if args.workers is None else args.workers)
     path = write_dataset(args.out, meta, trajs)
     ds = read_dataset(path)
-    return {"path": str(path), "source": meta.source, "trajectories": len(ds.trajectories),
+    return {"path": str(path), "cell": args.cell, "source": meta.source, "trajectories": len(ds.trajectories),
             "samples": ds.n_samples(), "train_samples": ds.n_samples("train"), "val_samples": ds.n_samples("val"),
             "test_samples": ds.n_samples("test"), "N": meta.N, "d": meta.d, "n_u": meta.n_u, "dt_s": meta.dt_s,
             "seconds": round(time.perf_counter() - t0, 2), "sha256": ds.sha256}

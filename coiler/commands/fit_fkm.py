@@ -21,6 +21,7 @@ def run(args: argparse.Namespace) -> dict:
     ds = read_dataset(args.data)
     J, n, resid = fit_fkm(ds)
     meta = {"N": ds.meta.N, "d": ds.meta.d, "n_u": ds.meta.n_u, "dt_s": ds.meta.dt_s, "fiber": ds.meta.fiber,
+            "control_layout": list(ds.meta.control_layout),
             "data_sha256": ds.sha256, "samples": n, "command": "coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:])}
     save_fkm(args.out, J, meta)
     return {"out": str(args.out), "samples": n, "relative_residual": resid}

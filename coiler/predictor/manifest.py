@@ -72,6 +72,8 @@ def cell_name(d: int | None, n_u: int | None, control_layout: list | None = None
     """The robot cell a model (or task) is for, from its keypoint dimension, control inputs and control layout.
 
     "planar_one_arm": d = 2, one gripper driving the last keypoint with a planar twist (vx, vy, ωz);
+    "dual_two_arm": d = 3, n_u = 12, the two-arm cell (arm 0's spatial twist, inputs 0..5, on keypoint 0; arm 1's,
+    inputs 6..11, on keypoint N−1; kind ``spatial_twist``);
     "spatial_one_arm": d = 3, one gripper with the full twist (v, ω); "recorded_two_ends": every control group is a
     recorded marker's velocity (`coiler import`) and markers at both ends are driven (``recorded_markers`` if not);
     no task of the loop has these cells, so `coiler run` never selects such a model. Anything else gets a descriptive name
@@ -85,6 +87,10 @@ def cell_name(d: int | None, n_u: int | None, control_layout: list | None = None
         if groups and all(g.get("kind") == "marker_velocity" for g in groups):  # real recordings (coiler import)
             nodes = {int(g.get("node", -1)) for g in groups}
             return "recorded_two_ends" if N is not None and {0, N - 1} <= nodes else "recorded_markers"
+        if (d, n_u, len(groups)) == (3, 12, 2) and all(g.get("kind") == "spatial_twist" for g in groups) and (
+                N is None or [int(g.get("node", -1)) for g in groups] == [0, N - 1]) and [
+                sorted(g.get("inputs", [])) for g in groups] == [list(range(6)), list(range(6, 12))]:
+            return "dual_two_arm"  # the two-arm cell: arm 0's spatial twist drives marker 0, arm 1's the last marker
         one_arm = (len(groups) == 1 and (N is None or int(groups[0].get("node", -1)) == N - 1)
                    and sorted(groups[0].get("inputs", [])) == list(range(n_u)))
         if not one_arm:

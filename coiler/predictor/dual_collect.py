@@ -1,0 +1,399 @@
+"""Training data from the two-arm PyBullet cell: random smooth 12-D twists through the same motion stack as the loop.
+
+Per trajectory i (rig seed seed·100003 + i; random stream from (seed, i) alone, so a trajectory does not depend on the
+others or on how `coiler collect --cell dual --workers N` shares them out): the `sim_rig.dual.DualArmRig` resets (the
+fiber hanging between both tools, its parameters drawn from the fiber's ranges when ``randomize``), then at 10 Hz
+`DualTwistProcess` draws u = [arm 0 twist, arm 1 twist] (smooth AR(1) noise + a pull toward random goal poses of both
+tools + holds) and `dual_guard` steers it away from the cell's limits: gripper-to-gripper distance within
+[dist_min_frac, dist_max_frac]·L (never overstretched, tools apart), both TCPs above ``z_min_m`` and inside the box,
+each on its own side of the mid-plane, clear of both bases, each tool axis within ``cone_rad`` of its start direction.
+The twist goes to `controllers.dual_motion.DualTwistMotion` at the servo rate, ``rig.command_arms`` in lockstep.
+
+Recorded per tick t (before applying u(t)): the true markers (N, 3) from `Truth` (evaluation only), the perceived ones,
+u(t) and both TCP poses from the joint states + forward kinematics (what a real cell records). Perception:
+- ``"camera"`` (default): every camera of the cell rendered (``capture_views``) and the calibrated two-view sensor of
+  `coiler.dual_perception.make_dual_sensor`, exactly as in the loop, anchored at both kinematic TCP positions; per-marker
+  confidences stored (0 = hidden in both views, the tracker's fill-in). A ``lost`` tick cuts the recording: the pieces
+  become separate trajectories of one ``rollout`` (same split), each kept if it has >= ``min_ticks`` ticks.
+- ``"noise"``: truth + N(0, noise_m²) per coordinate (no rendering).
+A trajectory is cut short (kept if >= ``min_ticks`` ticks) when the rig refuses a command, the motion faults or a
+gripper slips. Dataset layout: d = 3, n_u = 12, no fixed node, control groups node 0 <- inputs 0..5 and node N−1 <-
+inputs 6..11 (kind ``spatial_twist``), gravity (0, 0, −g) in the table frame (z up).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from coiler.core.constants import G_M_S2
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import FiberConfig
+from coiler.predictor.rig_collect import _segments, _trajectory_rng
+
+SPATIAL_TWIST_KIND = "spatial_twist"
+
+
+def dual_control_layout(N: int) -> tuple[dict, dict]:
+    """The two-arm layout: node 0 <- inputs 0..5 (arm 0's twist), node N−1 <- inputs 6..11 (arm 1's)."""
+    return ({"node": 0, "inputs": list(range(6)), "kind": SPATIAL_TWIST_KIND},
+            {"node": N - 1, "inputs": list(range(6, 12)), "kind": SPATIAL_TWIST_KIND})
+
+
+@dataclass(frozen=True)
+class DualLimits:
+    """The random twist process's limits and the guard's workspace (table frame, m, rad, s)."""
+
+    speed_max_m_s: float = 0.08
+    rate_max_rad_s: float = 0.6
+    sigma_v_m_s: float = 0.035
+    sigma_w_rad_s: float = 0.2
+    correlation: float = 0.85
+    hold_probability: float = 0.04
+    goal_gain_1_s: float = 0.6
+    goal_ticks: tuple[int, int] = (15, 40)
+    dist_min_frac: float = 0.3
+    dist_max_frac: float = 0.88
+    z_min_m: float = 0.10
+    box_min_m: tuple[float, float, float] = (-0.45, 0.0, 0.10)
+    box_max_m: tuple[float, float, float] = (0.45, 0.60, 0.60)
+    separation_m: float = 0.04  # each TCP at least this far on its own side of x = mid-plane
+    mid_plane_x_m: float = 0.0
+    base_xy_m: tuple[tuple[float, float], ...] = ((-0.6, 0.3), (0.6, 0.3))
+    base_keepout_m: float = 0.33
+    cone_rad: float = 0.7  # tool rotation away from its start orientation
+    goal_cone_rad: float = 0.5
+
+
+def _rotvec(R: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_rotvec()
+
+
+def _quat_matrix(q_xyzw: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_quat(np.asarray(q_xyzw, float)).as_matrix()
+
+
+def dual_guard(u: np.ndarray, pos_m: np.ndarray, rot_err: np.ndarray, L: float, lim: DualLimits, dt_s: float) -> np.ndarray:
+    """The twist u (12,) steered away from the limits for TCP positions pos_m (2, 3) and tool rotations rot_err (2, 3)
+    (rotation vectors from each start orientation, table frame): velocity components that would leave a limit within one
+    tick are removed (the motion toward the limit, never the motion back), then speeds are clipped."""
+    u = np.array(u, float).reshape(2, 6)
+    v, w = u[:, :3], u[:, 3:]
+    for a in range(2):
+        n = np.linalg.norm(v[a])
+        if n > lim.speed_max_m_s:
+            v[a] *= lim.speed_max_m_s / n
+        n = np.linalg.norm(w[a])
+        if n > lim.rate_max_rad_s:
+            w[a] *= lim.rate_max_rad_s / n
+    # gripper-to-gripper distance: remove the relative motion along the chord that crosses a bound
+    chord = pos_m[1] - pos_m[0]
+    dist = float(np.linalg.norm(chord))
+    e = chord / max(dist, 1e-9)
+    rate = float(e @ (v[1] - v[0]))
+    nxt = dist + rate * dt_s
+    if (nxt > lim.dist_max_frac * L and rate > 0) or (nxt < lim.dist_min_frac * L and rate < 0):
+        v[0] += 0.5 * rate * e
+        v[1] -= 0.5 * rate * e
+    lo, hi = np.asarray(lim.box_min_m, float), np.asarray(lim.box_max_m, float)
+    lo = lo.copy()
+    lo[2] = max(lo[2], lim.z_min_m)
+    for a in range(2):
+        p = pos_m[a] + v[a] * dt_s
+        for k in range(3):
+            if (p[k] < lo[k] and v[a, k] < 0) or (p[k] > hi[k] and v[a, k] > 0):
+                v[a, k] = 0.0
+        side = -1.0 if a == 0 else 1.0  # arm 0 on x < mid, arm 1 on x > mid
+        p = pos_m[a] + v[a] * dt_s
+        if side * (p[0] - lim.mid_plane_x_m) < lim.separation_m and side * v[a, 0] < 0:
+            v[a, 0] = 0.0
+        for bx, by in lim.base_xy_m:
+            d = pos_m[a, :2] - np.array([bx, by])
+            r = float(np.linalg.norm(d))
+            p = pos_m[a, :2] + v[a, :2] * dt_s
+            if np.linalg.norm(p - np.array([bx, by])) < lim.base_keepout_m and r > 1e-9:
+                radial = float(v[a, :2] @ d) / r
+                if radial < 0:
+                    v[a, :2] -= radial * d / r
+        th = float(np.linalg.norm(rot_err[a]))
+        if th > 1e-9:
+            axis = rot_err[a] / th
+            grow = float(w[a] @ axis)
+            if th + grow * dt_s > lim.cone_rad and grow > 0:
+                w[a] -= grow * axis
+    return u.reshape(12)
+
+
+class DualTwistProcess:
+    """The random 12-D twist of the two-arm collector.
+
+    Per arm: u ← a·u + √(1−a²)·σ·ξ (smooth AR(1) noise), plus a proportional pull toward a goal pose — both grip points
+    drawn about a random chord centre (distance [0.35, 0.8]·L, chord within ±0.6 rad of the x axis in azimuth and
+    ±0.5 rad in elevation) and each tool rotated by up to ``goal_cone_rad`` from its start — re-drawn every 15–40 ticks,
+    so the samples spread over stretched, slack, tilted and twisted shapes; random holds (zero twist, 3–10 ticks) give
+    rest samples; `dual_guard` enforces the limits last.
+    """
+
+    def __init__(self, L: float, lim: DualLimits, rng: np.random.Generator, start_rot: np.ndarray, dt_s: float = 0.1):
+        self.L, self.lim, self.rng, self.dt = L, lim, rng, dt_s
+        self.start_rot = np.asarray(start_rot, float)  # (2, 3, 3)
+        self.scale = np.array([lim.sigma_v_m_s] * 3 + [lim.sigma_w_rad_s] * 3)
+        self.u = rng.normal(0.0, 1.0, (2, 6)) * self.scale
+        self.hold = 0
+        self.goal_pos = np.zeros((2, 3))
+        self.goal_rot = np.tile(np.eye(3), (2, 1, 1))
+        self.goal_left = 0
+
+    def _draw_goal(self) -> None:
+        from scipy.spatial.transform import Rotation
+
+        lim, rng = self.lim, self.rng
+        for _ in range(100):
+            r = rng.uniform(0.35, 0.8) * self.L
+            az, el = rng.uniform(-0.6, 0.6), rng.uniform(-0.5, 0.5)
+            chord = r * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+            centre = np.array([rng.uniform(-0.1, 0.1), rng.uniform(0.15, 0.45), rng.uniform(0.22, 0.5)])
+            p = np.stack([centre - 0.5 * chord, centre + 0.5 * chord])
+            ok = all(p[a, 2] >= lim.z_min_m + 0.02 and (-1 if a == 0 else 1) * (p[a, 0] - lim.mid_plane_x_m) >= lim.separation_m + 0.02
+                     and min(math.dist(p[a, :2], b) for b in lim.base_xy_m) >= lim.base_keepout_m + 0.02 for a in range(2))
+            if ok:
+                break
+        self.goal_pos = p
+        for a in range(2):
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            self.goal_rot[a] = Rotation.from_rotvec(axis * rng.uniform(0.0, lim.goal_cone_rad)).as_matrix() @ self.start_rot[a]
+        self.goal_left = int(rng.integers(lim.goal_ticks[0], lim.goal_ticks[1] + 1))
+
+    def step(self, pos_m: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Next twist (12,) for TCP positions (2, 3) and tool rotation matrices (2, 3, 3)."""
+        lim, a = self.lim, self.lim.correlation
+        if self.goal_left <= 0:
+            self._draw_goal()
+        self.goal_left -= 1
+        self.u = a * self.u + math.sqrt(1 - a * a) * self.rng.normal(0.0, 1.0, (2, 6)) * self.scale
+        pull = np.zeros((2, 6))
+        pull[:, :3] = lim.goal_gain_1_s * (self.goal_pos - pos_m)
+        for k in range(2):
+            pull[k, 3:] = lim.goal_gain_1_s * _rotvec(self.goal_rot[k] @ rot[k].T)  # world-frame rotation to the goal
+        if self.hold == 0 and self.rng.random() < lim.hold_probability:
+            self.hold = int(self.rng.integers(3, 11))
+        cmd = np.zeros((2, 6)) if self.hold > 0 else pull + self.u
+        self.hold = max(self.hold - 1, 0)
+        err = np.stack([_rotvec(rot[k] @ self.start_rot[k].T) for k in range(2)])
+        return dual_guard(cmd.reshape(12), pos_m, err, self.L, lim, self.dt)
+
+
+@dataclass(frozen=True)
+class _Spec:
+    """What a collection worker needs (picklable): everything but the trajectory indices."""
+
+    fiber: FiberConfig
+    n_ticks: int
+    seed: int
+    noise_m: float
+    randomize: bool
+    perception: str
+    min_ticks: int
+
+
+class _Collector:
+    """One two-arm rig (+ sensor) that records trajectories by index; `close` releases the rig."""
+
+    def __init__(self, spec: _Spec) -> None:
+        from coiler.core.config import config_root, load
+        from controllers.config import MotionConfig
+        from sim_rig.dual import DualArmRig
+        from sim_rig.dual_config import load_dual_rig_config, load_dual_robot_config
+
+        self.spec = spec
+        self.robots = load_dual_robot_config(None)
+        base = load_dual_rig_config(None)
+        self.rig = DualArmRig.from_names(fiber=spec.fiber, rig_config=base.model_copy(update={"randomize": spec.randomize}),
+                                         robot_config=self.robots)
+        try:
+            self.motion_cfg = load(MotionConfig, config_root() / "controllers" / "motion.yaml")
+            self.sensor = None
+            if spec.perception == "camera":
+                from coiler.dual_perception import make_dual_sensor
+
+                self.sensor = make_dual_sensor(self.rig)
+        except BaseException:
+            self.rig.close()
+            raise
+
+    def close(self) -> None:
+        self.rig.close()
+
+    def trajectory(self, i: int) -> tuple[dict, dict]:
+        """Record trajectory i: ({name: Trajectory} (several if lost ticks cut it), stats)."""
+        from coiler.predictor.dataset import Trajectory
+        from coiler.servo import stream_twist
+        from controllers.dual_motion import DualTwistMotion
+
+        spec, rig, sensor = self.spec, self.rig, self.sensor
+        servo_hz = self.robots.arms[0].servo_hz
+        servo_steps = int(round(servo_hz * 0.1))
+        servo_dt = 1.0 / servo_hz
+        N = spec.fiber.n_markers
+        rng = _trajectory_rng(spec.seed, i)
+        stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0, "guarded_ticks": 0}
+        trajs: dict = {}
+        traj_seed = spec.seed * 100003 + i
+        try:
+            rig.reset(traj_seed)
+        except CoilerError:
+            return trajs, stats
+        motion = DualTwistMotion(self.robots.arms, self.motion_cfg)
+        motion.reset(rig.joint_states())
+        if sensor is not None:
+            sensor.reset()
+        poses0 = motion.tcp_poses(rig.joint_states())
+        start_rot = np.stack([_quat_matrix(p.quaternion_xyzw) for p in poses0])
+        process = DualTwistProcess(spec.fiber.length_m, DualLimits(), rng, start_rot)
+        kp, kp_true, conf, lost, ctrl, grip = [], [], [], [], [], []
+        ok = True
+        for t in range(spec.n_ticks + 1):
+            truth = rig.truth()
+            x_true = np.asarray(truth.keypoints_m, float)[:, :3].copy()
+            poses = motion.tcp_poses(rig.joint_states())
+            pos = np.stack([np.asarray(p.position_m, float) for p in poses])
+            if sensor is not None:
+                obs = sensor.step(rig.capture_views(), pos.copy())
+                kp.append(np.asarray(obs.positions_m, float)[:, :3].copy())
+                conf.append(np.asarray(obs.confidence, float).copy())
+                lost.append(obs.status.value == "lost" or not np.all(np.isfinite(kp[-1])))
+                if lost[-1]:
+                    kp[-1] = np.zeros_like(kp[-1])  # never stored: a lost tick splits the recording
+            else:
+                kp.append(x_true + rng.normal(0.0, spec.noise_m, x_true.shape))
+                conf.append(np.ones(N))
+                lost.append(False)
+            kp_true.append(x_true)
+            grip.append(np.stack([np.concatenate([p.position_m, p.quaternion_xyzw]) for p in poses]))
+            if t == spec.n_ticks:
+                ctrl.append(np.zeros(12))
+                break
+            rot = np.stack([_quat_matrix(p.quaternion_xyzw) for p in poses])
+            cmd = process.step(pos, rot)
+            ctrl.append(cmd)
+            tick = stream_twist(rig, motion, cmd, servo_steps, servo_dt, stop_on_fault=True, send=rig.command_arms)
+            if tick.faulted or rig.slipped_arms():
+                ok = False
+                ctrl[-1] = np.zeros(12)
+                break
+        T = len(kp)
+        if not ok:
+            stats["cut_short"] += 1
+            T = len(ctrl)  # the last tick's command did not complete: drop the state after it
+        stats["lost_ticks"] += int(sum(lost[:T]))
+        params = {k: float(v) for k, v in rig.truth().extra.items() if k in ("friction", "stiffness_scale", "damping_scale")}
+        for k, (a, b) in enumerate(_segments(lost[:T], spec.min_ticks)):
+            c = np.asarray(ctrl[a:b])
+            c[-1] = 0.0  # the command after the last kept state is not part of this trajectory
+            cf = np.asarray(conf[a:b])
+            stats["hidden_markers"] += int((cf[:-1] <= 0.0).sum())
+            name = f"traj_{i:05d}" if k == 0 else f"traj_{i:05d}_{k}"
+            trajs[name] = Trajectory(keypoints_m=np.asarray(kp[a:b]), keypoints_true_m=np.asarray(kp_true[a:b]),
+                                     controls=c, gripper_pose=np.asarray(grip[a:b]), keypoint_confidence=cf,
+                                     rollout=f"traj_{i:05d}", fiber={"seed": traj_seed, "first_tick": a, **params})
+            stats["ticks"] += b - a - 1
+        return trajs, stats
+
+
+def _collect_chunk(job: tuple[_Spec, list[int]]) -> list[tuple[int, dict, dict]]:
+    """A worker's share: one rig records the listed trajectories; [(index, trajectories, stats)]."""
+    spec, indices = job
+    collector = _Collector(spec)
+    try:
+        return [(i, *collector.trajectory(i)) for i in indices]
+    finally:
+        collector.close()
+
+
+def _warm_calibration(fiber: FiberConfig) -> None:
+    """Calibrate the cell's cameras once in this process (cached), so parallel workers only read the cache."""
+    from coiler.dual_perception import make_dual_sensor
+    from sim_rig.dual import DualArmRig
+
+    rig = DualArmRig.from_names(fiber=fiber)
+    try:
+        make_dual_sensor(rig)
+    finally:
+        rig.close()
+
+
+def collect_dual(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int, noise_m: float = 5e-4,
+                 randomize: bool = True, command: str = "", progress: bool = True, perception: str = "camera",
+                 min_ticks: int = 10, workers: int = 1):
+    """Run the two-arm rig; returns (DatasetMeta, {name: Trajectory}) in the dataset format (d = 3, n_u = 12).
+
+    perception: "camera" (both views + the calibrated two-view sensor) or "noise" (truth + N(0, noise_m²)).
+    workers > 1: trajectories recorded in that many local processes (one rig each); each trajectory depends only on
+    (seed, index), so the dataset is the same whatever the number of workers.
+    """
+    from coiler.core.types import DUAL_TWIST
+    from coiler.parallel import Runner
+    from coiler.predictor.dataset import DatasetMeta
+
+    if perception not in ("camera", "noise"):
+        raise CoilerError(f"collect dual: perception must be 'camera' or 'noise', got '{perception}'")
+    spec = _Spec(fiber, n_ticks, seed, noise_m, randomize, perception, min_ticks)
+    parts: dict[int, tuple[dict, dict]] = {}
+    t_start = time.perf_counter()
+
+    def report(done: int) -> None:
+        if progress:
+            el = time.perf_counter() - t_start
+            ticks = sum(st["ticks"] for _, st in parts.values())
+            lost = sum(st["lost_ticks"] for _, st in parts.values())
+            print(f"collect dual: trajectory {done}/{n_trajectories}, {ticks} samples, {el:.0f} s "
+                  f"({1e3 * el / max(ticks, 1):.1f} ms/sample), lost ticks {lost}", file=sys.stderr)
+
+    if workers <= 1:
+        collector = _Collector(spec)
+        try:
+            for i in range(n_trajectories):
+                parts[i] = collector.trajectory(i)
+                report(len(parts))
+        finally:
+            collector.close()
+    else:
+        if perception == "camera":
+            _warm_calibration(fiber)
+        n_chunks = min(n_trajectories, 4 * workers)
+        bounds = np.linspace(0, n_trajectories, n_chunks + 1).round().astype(int)
+        jobs = [(spec, list(range(a, b))) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        with Runner(workers) as runner:
+            for _, results in runner.run(_collect_chunk, jobs):
+                for i, trajs_i, stats_i in results:
+                    parts[i] = (trajs_i, stats_i)
+                report(len(parts))
+    trajs: dict = {}
+    stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0}
+    for i in sorted(parts):
+        trajs.update(parts[i][0])
+        for k in stats:
+            stats[k] += parts[i][1][k]
+    if not trajs:
+        raise CoilerError("collect dual: no usable trajectory (every reset or motion failed)")
+    if perception == "camera":
+        how = (f"perception.multiview.MultiViewMarkerSensor on the two-arm cell's rendered cameras (calibrated in the rig); "
+               f"{stats['lost_ticks']} lost ticks cut out, {stats['hidden_markers']} hidden-marker fill-ins (confidence 0), "
+               f"{stats['cut_short']} trajectories cut short")
+    else:
+        how = f"rig truth + N(0, {noise_m} m) per coordinate (cameras not rendered); {stats['cut_short']} trajectories cut short"
+    N = fiber.n_markers
+    meta = DatasetMeta(N=N, d=3, n_u=12, dt_s=0.1, fixed_nodes=(), control_layout=dual_control_layout(N),
+                       control_names=tuple(DUAL_TWIST), control_frame="table", fiber=dict(fiber.model_dump(mode="json")),
+                       seed=seed, command=command, source="sim_rig_dual", perception=how,
+                       gravity_m_s2=(0.0, 0.0, -G_M_S2))
+    return meta, trajs

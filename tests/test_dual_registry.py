@@ -82,13 +82,14 @@ def test_a_given_dual_mpc_config_is_used_and_the_step_must_match_the_loop(dual_t
         reg.build("online_learning", _ctx(dual_task, configs=configs, mpc=mine))
 
 
-@pytest.mark.parametrize("name", [n for n in reg.CONTROLLERS if n not in ("online_learning", "pure_physical")])
-def test_a_planar_only_controller_for_a_two_arm_task_is_a_one_line_error(dual_task, name):
+def test_a_planar_only_controller_for_a_two_arm_task_is_a_one_line_error(dual_task, monkeypatch):
+    name = "planar_only_unit"  # every shipped method has a two-arm version now: register one that has none
+    monkeypatch.setitem(reg.CONTROLLERS, name, reg.ControllerEntry("planar only", reg.CONTROLLERS["online_learning"].build))
     with pytest.raises(ConfigError) as info:
         reg.build(name, _ctx(dual_task))
     msg = str(info.value)
     assert f"controller '{name}' is planar only" in msg and "\n" not in msg
-    assert msg.endswith("online_learning, pure_physical")
+    assert msg.endswith(", ".join(reg.dual_names())) and "pignn" in msg and "pure_physical" in msg
 
 
 def test_pure_physical_plans_with_the_3d_rod_towards_a_shifted_target(dual_task):

@@ -28,7 +28,9 @@ def test_shipped_manifest_is_up_to_date_and_complete():
         assert e["sha256"] == file_sha256(export.MODELS_DIR / e["name"])
         assert e["kind"] == {".pt": "torchscript", ".pt2": "pt2", ".npz": "fkm"}[e["name"][e["name"].rindex("."):]]
         assert e["name"].startswith(e["variant"] + "_" + e["fiber"])
-        assert (e["N"], e["d"], e["n_u"], e["dt_s"]) == (13, 2, 3, 0.1)
+        layout = {"planar_one_arm": (13, 2, 3, 0.1), "dual_two_arm": (13, 3, 12, 0.1)}[e["cell"]]
+        assert (e["N"], e["d"], e["n_u"], e["dt_s"]) == layout
+        assert (e["cell"] == "dual_two_arm") == e["name"].endswith(("_dual.pt", "_dual.npz"))
         assert e["length_m"] == {"fiber_0p6": 0.6, "fiber_1p0": 1.0}[e["fiber"]]
 
 

@@ -118,9 +118,21 @@ def run_deform(args: argparse.Namespace) -> dict:
             "stay_deform_l1_cm": round(stay["deform_l1_cm"], 4), "per_recording_deform_l1_cm": fig["per_recording_cm"]}
 
 
+def _default_model(ds, fiber_name: str, variant: str) -> Path:
+    """The shipped model for the dataset: the two-arm cell's from the models manifest (by cell and fiber length), else
+    coiler/models/<variant>_<fiber>.pt."""
+    from coiler.predictor.export import MODELS_DIR, default_model_path
+    from coiler.predictor.manifest import cell_name, select
+
+    meta = ds.meta
+    if cell_name(meta.d, meta.n_u, list(meta.control_layout), meta.N) == "dual_two_arm" and "length_m" in meta.fiber:
+        return select(MODELS_DIR, "dual_two_arm", float(meta.fiber["length_m"]), variant, ("torchscript",),
+                      wanted_for=f"dataset {ds.path}")
+    return default_model_path(fiber_name, variant)
+
+
 def run(args: argparse.Namespace) -> dict:
     from coiler.predictor.dataset import read_dataset
-    from coiler.predictor.export import default_model_path
 
     if args.protocol == "deform":
         return run_deform(args)
@@ -129,8 +141,8 @@ def run(args: argparse.Namespace) -> dict:
         raise DataError(f"--fractions-dir {args.fractions_dir}: not a folder")
     ds = read_dataset(args.data)
     fiber_name = str(ds.meta.fiber.get("name", "fiber_0p6"))
-    paths = {"pignn": args.pignn or default_model_path(fiber_name, "pignn"),
-             "no_physics": args.no_physics or default_model_path(fiber_name, "no_physics")}
+    default = lambda variant: _default_model(ds, fiber_name, variant)  # noqa: E731
+    paths = {"pignn": args.pignn or default("pignn"), "no_physics": args.no_physics or default("no_physics")}
     models = {}
     for name, path in paths.items():
         model, md = load_any(Path(path))

@@ -1,0 +1,37 @@
+# The two-arm cell's 3D PIGNN (d = 3, n_u = 12: both arms' spatial twists on the end markers; coiler/models/MODELS.md).
+# The network and physics of configs/predictor/default.yaml; the residual is the 3D rod with gravity along -z (the
+# dataset's gravity_m_s2) and the tension eliminated — the hanging fiber carries its weight by tension and bending.
+# More epochs than the planar default: the two-arm dataset is smaller (4 000 samples, collection costs ~0.2 s per
+# sample with both cameras rendered), so a pass over it is fewer gradient steps.
+model:
+  history: 2
+  hidden: 32
+  message_steps: 3
+  attention: true
+  radius_spacings: 2.5
+training:
+  seed: 0
+  epochs: 30
+  scale_epochs: true
+  max_epochs: 120
+  batch_size: 64
+  lr: 1.0e-3
+  lr_final: 1.0e-4
+  patience: 8
+  noise_std_m: 3.0e-4
+  val_horizon: 10
+  data_fraction: 1.0
+  threads: 1
+  physics:
+    enabled: true
+    residual: rollout
+    rollout_steps: 3
+    tolerance_rho_a_g: 3.0
+    transverse_weight: 1.0
+    end_margin_nodes: 0
+    warmup_epochs: 20
+    damping_n_s_m2: 0.0
+    v_eps_m_s: 2.0e-3
+    strain_ref: 0.01
+    axial_weight: 1.0
+    eps: 1.0e-8

@@ -1,0 +1,90 @@
+"""The learned methods in the two-arm cell: pignn, no_physics, gnn_online_residual and fkm build their two-arm versions on
+the shipped 3D models (chosen from the manifest by cell dual_two_arm and fiber length), their models are the two-arm
+cell's (d = 3, n_u = 12) and plan a 12-D twist; a planar model given for a dual task is a one-line error."""
+
+import numpy as np
+import pytest
+
+from coiler import controller_registry as reg
+from coiler.core.errors import DataError
+from coiler.core.types import DUAL_N_U, DualControlTarget, DualObservation, Keypoints, Pose, SensorStatus
+from coiler.predictor.export import MODELS_DIR
+from coiler.tasks import load_task
+from coiler.trial import load_mpc_config
+from controllers.dual_shape_controller import DualShapeController
+
+BASES = np.array([[-0.60, 0.30, 0.0], [0.60, 0.30, 0.0]])
+DOWN_Q = np.array([1.0, 0.0, 0.0, 0.0])  # tool z down
+
+
+@pytest.fixture(scope="module")
+def task():
+    return load_task("table1_a")  # the suite's untrained 0.6 m fiber: the nominal fiber_0p6 models fit its length
+
+
+def _hanging(task):
+    """(13, 3) a fiber hanging between grippers 0.4 m apart at 0.4 m (the tasks' start)."""
+    s = np.linspace(0.0, 1.0, task.fiber.n_markers)
+    return np.c_[0.4 * (s - 0.5), np.full_like(s, 0.3), 0.4 - 0.2 * np.sin(np.pi * s)]
+
+
+def _ctx(task, **kw):
+    return reg.ControllerContext(task, DUAL_N_U, load_mpc_config(realtime=False), **kw)
+
+
+@pytest.mark.parametrize("name, variant", [("pignn", "pignn"), ("no_physics", "no_physics"),
+                                           ("gnn_online_residual", "no_physics")])
+def test_learned_controllers_build_on_the_shipped_3d_models_and_plan_twelve_inputs(task, name, variant):
+    built = reg.build(name, _ctx(task))
+    ctrl = built.controller
+    assert isinstance(ctrl, DualShapeController)
+    source = ctrl.source
+    predictor = (source.base if name == "gnn_online_residual" else source).predictor
+    if name == "gnn_online_residual":
+        np.testing.assert_array_equal(source.scale, np.tile([0.02, 0.02, 0.02, 0.2, 0.2, 0.2], 2))
+    assert (predictor.N, predictor.d, predictor.n_u) == (13, 3, 12)
+    assert predictor.metadata["physics_loss"] is (variant == "pignn")
+    assert built.info["model"] == str(reg.model_file(name, task))
+    assert reg.task_cell(task) == "dual_two_arm"
+    X = _hanging(task)
+    # the learned Jacobian: each end marker is held by its gripper, so it moves along that arm's linear twist, by the
+    # fraction of the command the jerk-limited motion reaches in the first tick from rest (~0.25-0.35 in the data)
+    f0, J = predictor.jacobian(np.repeat(X[None], predictor.m + 1, axis=0), np.zeros(12))
+    assert f0.shape == (13, 3) and J.shape == (39, 12)
+    for marker, arm in ((0, 0), (12, 1)):
+        block = J[3 * marker:3 * marker + 3, 6 * arm:6 * arm + 3]
+        diag = np.diag(block)
+        assert np.all(diag > 0.15) and np.all(diag < 1.2)
+        assert np.abs(block - np.diag(diag)).max() < 0.5 * diag.min()
+        # the other arm moves this end less than its own arm does (exactly 0 physically; the learned models leak up to
+        # ~0.6 of the own gain along x: the data's guard moves both arms together along the chord at the distance bounds)
+        other = J[3 * marker:3 * marker + 3, 6 * (1 - arm):6 * (1 - arm) + 3]
+        assert np.all(np.abs(np.diag(other)) < diag)
+    target = X + np.array([0.0, 0.02, 0.0])
+    ctrl.reset(DualControlTarget(target, np.ones(13), task.fiber.length_m,
+                                 tuple(Pose(g, DOWN_Q) for g in X[[0, -1]]), BASES))
+    obs = DualObservation(Keypoints(X, np.ones(13), SensorStatus.OK, 0.0), np.repeat(X[None], ctrl.history_len, axis=0),
+                          tuple(Pose(g, DOWN_Q) for g in X[[0, -1]]), np.zeros(12), 0.0)
+    dec = ctrl.step(obs)
+    assert dec.status == "ok" and dec.twist.shape == (12,) and np.all(np.isfinite(dec.twist))
+    assert np.all(dec.twist.reshape(2, 6)[:, 1] > 0.005)  # a target 2 cm further along +y: both grippers go +y
+
+
+def test_fkm_builds_on_the_3d_fit_when_shipped(task):
+    if not any(p.name.startswith("fkm_") and p.stem.endswith("_dual") for p in MODELS_DIR.glob("*.npz")):
+        pytest.skip("no two-arm fit-fkm model shipped")
+    built = reg.build("fkm", _ctx(task))
+    assert isinstance(built.controller, DualShapeController)
+    assert built.controller.source.J.shape == (39, 12)
+
+
+def test_a_planar_model_for_a_dual_task_is_a_one_line_error(task):
+    with pytest.raises(DataError) as info:
+        reg.build("pignn", _ctx(task, model_path=MODELS_DIR / "pignn_fiber_0p6.pt"))
+    assert "\n" not in str(info.value)
+
+
+def test_planar_tasks_still_select_the_planar_models():
+    planar = load_task("case1")
+    assert reg.task_cell(planar) == "planar_one_arm"
+    assert reg.model_file("pignn", planar).name == "pignn_fiber_0p6.pt"

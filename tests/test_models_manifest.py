@@ -34,7 +34,8 @@ def test_shipped_manifest_v2_entries_come_from_each_files_metadata():
     for e in doc["models"]:
         meta = _zip_metadata(export.MODELS_DIR / e["name"])
         assert NEW_FIELDS <= set(e), e["name"]
-        assert e["cell"] == "planar_one_arm"
+        assert e["cell"] == ("dual_two_arm" if Path(e["name"]).stem.endswith("_dual") else "planar_one_arm")
+        assert e["cell"] == cell_name(meta["d"], meta["n_u"], meta.get("control_layout"), meta["N"])
         assert e["fiber_family"] == "fiber"
         assert e["length_m"] == meta["fiber"]["length_m"]
         assert e["material"] == {"youngs_modulus_pa": meta["fiber"]["youngs_modulus_pa"],

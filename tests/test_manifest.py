@@ -28,6 +28,9 @@ def test_shipped_manifest_is_up_to_date_and_complete():
         assert e["sha256"] == file_sha256(export.MODELS_DIR / e["name"])
         assert e["kind"] == {".pt": "torchscript", ".pt2": "pt2", ".npz": "fkm"}[e["name"][e["name"].rindex("."):]]
         assert e["name"].startswith(e["variant"] + "_" + e["fiber"])
+        if e["cell"] == "recorded_two_ends":  # DEFORM DLO models (MODELS.md): 13 markers in 3D, 4 driven, 10 Hz
+            assert (e["N"], e["d"], e["n_u"], e["dt_s"]) == (13, 3, 12, 0.1) and e["fiber"].startswith("deform_dlo")
+            continue
         assert (e["N"], e["d"], e["n_u"], e["dt_s"]) == (13, 2, 3, 0.1)
         assert e["length_m"] == {"fiber_0p6": 0.6, "fiber_1p0": 1.0}[e["fiber"]]
 

@@ -34,6 +34,10 @@ def test_shipped_manifest_v2_entries_come_from_each_files_metadata():
     for e in doc["models"]:
         meta = _zip_metadata(export.MODELS_DIR / e["name"])
         assert NEW_FIELDS <= set(e), e["name"]
+        if e["cell"] == "recorded_two_ends":  # the real-recording models (coiler import): another cell, never planar
+            assert (e["d"], e["n_u"]) == (3, 12) and e["length_m"] == meta["fiber"]["length_m"]
+            assert e["variant"] == ("pignn" if meta["physics_loss"] else "no_physics")
+            continue
         assert e["cell"] == "planar_one_arm"
         assert e["fiber_family"] == "fiber"
         assert e["length_m"] == meta["fiber"]["length_m"]

@@ -14,7 +14,10 @@ from coiler.predictor.export import read_metadata
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "predictor.md"
-MODELS = sorted((ROOT / "coiler" / "models").glob("*.pt"))
+ALL_MODELS = sorted((ROOT / "coiler" / "models").glob("*.pt"))
+# the doc's example drives the planar cell (a 2D history, a planar twist): run it on the planar models; the models of
+# recorded cables (*_deform_*.pt, cell recorded_two_ends, MODELS.md) carry the same metadata keys
+MODELS = [p for p in ALL_MODELS if "_deform_" not in p.name]
 
 
 def _blocks(lang: str) -> list[str]:
@@ -45,7 +48,7 @@ def test_python_example_runs_on_shipped_model(model, monkeypatch, capsys):
 def test_metadata_table_lists_every_key_of_the_shipped_files():
     rows = [line for line in _section("Metadata").splitlines() if line.startswith("| `")]
     documented = {key for row in rows for key in re.findall(r"`([a-z_A-Z0-9]+)`", row.split("|")[1])}
-    for model in MODELS:
+    for model in ALL_MODELS:
         assert documented == set(read_metadata(model)), model.name
 
 

@@ -17,6 +17,7 @@ class ModelConfig(StrictModel):
     message_steps: int = Field(default=3, ge=1, le=10, description="K message-passing steps (residual, eq 4)")
     attention: bool = Field(default=True, description="one self-attention step over the node latents after message passing")
     radius_spacings: float = Field(default=2.5, gt=0.0, le=50.0, description="connection radius in units of the current mean keypoint spacing")
+    control_edges_all: bool = Field(default=False, description="join every control node to every keypoint (not only to its driven keypoint)")
 
 
 class PhysicsConfig(StrictModel):

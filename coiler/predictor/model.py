@@ -11,7 +11,8 @@ Graph (dense, masked — N is small, so an N'×N' adjacency is cheaper than inde
 - nodes: the N keypoints + G control nodes (N' = N + G). Node features: the last m velocities
   (X(t−k+1) − X(t−k))/Δt normalised by a training-set scale, a node-type one-hot (free, fixed, driven,
   control) and the arc-length index i/(N−1). No absolute positions: translation invariant.
-- edges i←j: chain neighbours always, control node ↔ its driven keypoint always, and keypoint pairs
+- edges i←j: chain neighbours always, control node ↔ its driven keypoint always (↔ every keypoint with
+  ``control_edges_all``: for cables held at both ends, whose shape follows the ends' poses), and keypoint pairs
   closer than ``radius_spacings`` × the current mean marker spacing (the paper's "connection radius",
   expressed relative to the spacing so it transfers to fibers of another length). Edge features: the
   relative displacement x_j − x_i and distance (normalised by the training mean spacing), a chain flag and
@@ -111,7 +112,8 @@ class PIGNN(nn.Module):
 
     def __init__(self, N: int, d: int, n_u: int, m: int, dt_s: float, fixed_nodes: list[int], driven_nodes: list[int],
                  hidden: int = 48, message_steps: int = 3, attention: bool = True, radius_spacings: float = 2.5,
-                 kinematic_inputs: list[list[int]] | None = None, arc_fraction: list[float] | None = None):
+                 kinematic_inputs: list[list[int]] | None = None, arc_fraction: list[float] | None = None,
+                 control_edges_all: bool = False):
         super().__init__()
         self.N, self.d, self.n_u, self.m = N, d, n_u, m
         self.G = len(driven_nodes)
@@ -145,6 +147,9 @@ class PIGNN(nn.Module):
         for g, i in enumerate(driven_nodes):
             base[N + g, i] = 1.0
             base[i, N + g] = 1.0
+            if control_edges_all:  # every keypoint sees every driven marker (its displacement from each end)
+                base[N + g, :N] = 1.0
+                base[:N, N + g] = 1.0
         self.register_buffer("base_adj", base)
         idx = torch.cat([torch.arange(N, dtype=torch.float32), torch.tensor([float(i) for i in driven_nodes])])
         index_diff = (idx.view(1, M) - idx.view(M, 1)) / max(N - 1, 1)

@@ -69,7 +69,8 @@ def build_model(meta: DatasetMeta, cfg: PredictorConfig) -> PIGNN:
     return PIGNN(N=meta.N, d=meta.d, n_u=meta.n_u, m=mc.history, dt_s=meta.dt_s, fixed_nodes=list(meta.fixed_nodes),
                  driven_nodes=list(meta.driven_nodes), hidden=mc.hidden, message_steps=mc.message_steps,
                  attention=mc.attention, radius_spacings=mc.radius_spacings,
-                 kinematic_inputs=kinematic if any(kinematic) else None, arc_fraction=arc)
+                 kinematic_inputs=kinematic if any(kinematic) else None, arc_fraction=arc,
+                 control_edges_all=mc.control_edges_all)
 
 
 def rod_params(meta: DatasetMeta, cfg: PredictorConfig) -> RodParams:

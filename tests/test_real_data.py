@@ -272,3 +272,20 @@ def test_deform_dlo1_imports(tmp_path):
     assert rest[0] < 0.03 and rest[1] > 0.09  # the end pairs ~2 cm apart, the others ~10 cm: not uniform
     still = [t for t in ds.trajectories.values() if len(t.driven_nodes) == 2]
     assert len(still) >= 10  # "in some DLO1 recordings one end stays still"
+
+
+def test_ridge_baseline_recovers_a_linear_motion(dataset):
+    from coiler.predictor.baselines import Ridge
+    from coiler.predictor.dataset import windows
+
+    names = ["rec_7", "rec_10"]  # rigid translations: every marker moves with the driven ones, linear in u
+    w = windows(dataset, names, 2, horizon=1)
+    model = Ridge.fit(w.history, w.controls[:, 0], w.future[:, 0], 0, dataset.meta.dt_s, reg=1e-9)
+    assert deform_errors(model, dataset, names, 2)["deform_l1_cm"] < 1e-3
+    h = torch.as_tensor(w.history[:4], dtype=torch.float64)
+    u = torch.as_tensor(w.controls[:4, 0], dtype=torch.float64)
+    v, J = model.batched(h, u)
+    du = torch.zeros_like(u)
+    du[:, 5] = 0.01
+    v2, _ = model.batched(h, u + du)
+    torch.testing.assert_close((v2 - v).reshape(4, -1), (J @ du.unsqueeze(-1)).squeeze(-1), rtol=1e-6, atol=1e-9)

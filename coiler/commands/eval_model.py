@@ -10,7 +10,8 @@ E_p in cm² (sum of squared keypoint distances, eq 17), against the ground-truth
 whole test recording is rolled out from its first m+1 states at the model's (the dataset's) rate with the driven
 markers set from the recording at every step, and ``deform_l1_cm`` is the mean absolute error per coordinate over all
 markers and all predicted steps (`coiler.predictor.evaluate.deform_errors`); ``err1_cm`` and ``err<H>_cm`` are the
-window figures as above, ``stay_deform_l1_cm`` the same protocol for a model that predicts no motion.
+window figures as above, ``stay_deform_l1_cm`` the same protocol for a model that predicts no motion and
+``ridge_deform_l1_cm`` for a linear one-step model fitted on the train split (`coiler.predictor.baselines.Ridge`).
 """
 
 from __future__ import annotations
@@ -111,11 +112,18 @@ def run_deform(args: argparse.Namespace) -> dict:
     H = args.horizon
     fig = deform_errors(model, ds, names, md["m"])
     stay = deform_errors(Stay(ds.meta.N, ds.meta.d, ds.meta.n_u), ds, names, md["m"])
+    from coiler.predictor.baselines import Ridge
+    from coiler.predictor.dataset import windows
+
+    tw = windows(ds, ds.names("train"), 2, horizon=1)
+    ridge = deform_errors(Ridge.fit(tw.history, tw.controls[:, 0], tw.future[:, 0], ds.meta.driven_nodes[0], ds.meta.dt_s),
+                          ds, names, 2)["deform_l1_cm"] if len(tw) else None
     win = evaluate_all(ds, {"model": (model, md)}, H, baselines=False)["model"]
     return {"data": str(ds.path), "dataset_sha256": ds.sha256, "model": str(args.model), "protocol": "deform",
             "physics_loss": md["physics_loss"], "dt_s": ds.meta.dt_s, "n_recordings": fig["n_recordings"],
             "deform_l1_cm": round(fig["deform_l1_cm"], 4), "err1_cm": win["err1_cm"], f"err{H}_cm": win[f"err{H}_cm"],
-            "stay_deform_l1_cm": round(stay["deform_l1_cm"], 4), "per_recording_deform_l1_cm": fig["per_recording_cm"]}
+            "stay_deform_l1_cm": round(stay["deform_l1_cm"], 4),
+            "ridge_deform_l1_cm": None if ridge is None else round(ridge, 4), "per_recording_deform_l1_cm": fig["per_recording_cm"]}
 
 
 def run(args: argparse.Namespace) -> dict:

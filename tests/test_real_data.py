@@ -289,3 +289,32 @@ def test_ridge_baseline_recovers_a_linear_motion(dataset):
     du[:, 5] = 0.01
     v2, _ = model.batched(h, u + du)
     torch.testing.assert_close((v2 - v).reshape(4, -1), (J @ du.unsqueeze(-1)).squeeze(-1), rtol=1e-6, atol=1e-9)
+
+
+def test_linear_prior_is_the_ridge_model_plus_the_network(dataset):
+    from coiler.predictor.baselines import Ridge
+    from coiler.predictor.dataset import windows
+    from coiler.predictor.train import set_normalisation
+
+    cfg = PredictorConfig.model_validate({"model": {"linear_prior": True, "control_edges_all": True}})
+    model = build_model(dataset.meta, cfg)
+    w = windows(dataset, dataset.names("train"), 2, horizon=1)
+    set_normalisation(model, w, dataset.meta)
+    ridge = Ridge.fit(w.history, w.controls[:, 0], w.future[:, 0], 0, dataset.meta.dt_s)
+    torch.nn.init.zeros_(model.decoder.net[-1].weight)
+    torch.nn.init.zeros_(model.decoder.net[-1].bias)
+    model.eval()
+    h = torch.as_tensor(w.history[:5], dtype=torch.float32)
+    u = torch.as_tensor(w.controls[:5, 0], dtype=torch.float32)
+    v, J = model.batched(h, u)
+    vr, _ = ridge.batched(h.double(), u.double())
+    free = [2, 3, 4, 5]
+    torch.testing.assert_close(v[:, free].double(), vr[:, free], rtol=1e-4, atol=1e-5)
+    torch.nn.init.normal_(model.decoder.net[-1].weight, std=0.1)  # with a network: the Jacobian is still exact
+    v, J = model.batched(h, u)
+    du = torch.zeros_like(u)
+    du[:, 4] = 0.05
+    v2, _ = model.batched(h, u + du)
+    torch.testing.assert_close((v2 - v).reshape(5, -1), (J @ du.unsqueeze(-1)).squeeze(-1), rtol=1e-3, atol=1e-5)
+    scripted = torch.jit.script(model)
+    torch.testing.assert_close(scripted.batched(h, u)[0], model.batched(h, u)[0])

@@ -18,6 +18,7 @@ class ModelConfig(StrictModel):
     attention: bool = Field(default=True, description="one self-attention step over the node latents after message passing")
     radius_spacings: float = Field(default=2.5, gt=0.0, le=50.0, description="connection radius in units of the current mean keypoint spacing")
     control_edges_all: bool = Field(default=False, description="join every control node to every keypoint (not only to its driven keypoint)")
+    linear_prior: bool = Field(default=False, description="add a linear one-step model fitted by ridge regression on the training split; the network learns the rest (needs history >= 2)")
 
 
 class PhysicsConfig(StrictModel):

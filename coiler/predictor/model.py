@@ -23,6 +23,8 @@ Graph (dense, masked — N is small, so an N'×N' adjacency is cheaper than inde
 - Ẋ_i = σ_v (f_i + G_i (u / σ_u)); fixed keypoints are zeroed exactly. A *kinematic* driven keypoint (control group
   kind ``marker_velocity``: the inputs are that marker's own velocity, as in real recordings) moves exactly with its
   control, Ẋ_i = u_group, J rows = identity — the recording prescribes it, nothing is learnt for it.
+- ``linear_prior``: Ẋ also gets a fixed linear one-step model fitted by ridge regression on the training split
+  (`coiler.predictor.baselines.Ridge`), so the network learns what least squares leaves (still control-affine).
 - arc-length feature: ``arc_fraction`` (from the data's rest lengths, irregular spacing) or, if not given, i/(N−1). σ_v, σ_u, σ_x: normalisation
   statistics, registered buffers (they travel inside the file).
 Integration (eq 1): X(t+1) = X(t) + Δt·Ẋ(t).
@@ -113,7 +115,7 @@ class PIGNN(nn.Module):
     def __init__(self, N: int, d: int, n_u: int, m: int, dt_s: float, fixed_nodes: list[int], driven_nodes: list[int],
                  hidden: int = 48, message_steps: int = 3, attention: bool = True, radius_spacings: float = 2.5,
                  kinematic_inputs: list[list[int]] | None = None, arc_fraction: list[float] | None = None,
-                 control_edges_all: bool = False):
+                 control_edges_all: bool = False, linear_prior: bool = False):
         super().__init__()
         self.N, self.d, self.n_u, self.m = N, d, n_u, m
         self.G = len(driven_nodes)
@@ -184,6 +186,11 @@ class PIGNN(nn.Module):
         self.register_buffer("spacing_m", torch.ones(1))
         self.register_buffer("u_std", torch.ones(n_u))
         self.register_buffer("out_std", torch.ones(1))
+        # optional linear prior (set by `set_linear_prior`, fitted on the training split): the network learns the rest
+        self.use_linear_prior = bool(linear_prior)
+        n_feat = n_u + 3 * N * d + 1
+        self.register_buffer("prior_W", torch.zeros(n_feat if linear_prior else 0, N * d))
+        self.prior_anchor = int(driven_nodes[0]) if driven_nodes else 0
 
         H = hidden
         self.node_encoder = MLP(m * d + N_TYPES + 1, H, H)
@@ -199,6 +206,10 @@ class PIGNN(nn.Module):
         self.spacing_m.fill_(max(float(spacing_m), 1e-6))
         self.u_std.copy_(torch.clamp(u_std.to(self.u_std), min=1e-6))
         self.out_std.fill_(max(float(out_std), 1e-6))
+
+    def set_linear_prior(self, weights: Tensor) -> None:
+        """Store the fitted prior (n_u + 3·N·d + 1, N·d) (`coiler.predictor.baselines.Ridge` features, history m >= 2)."""
+        self.prior_W.copy_(weights.to(self.prior_W))
 
     def batched(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
         """history (B, m+1, N, d) m, control (B, n_u) → velocities (B, N, d) m/s, Jacobian (B, N*d, n_u)."""
@@ -234,6 +245,13 @@ class PIGNN(nn.Module):
         scale = self.out_std * self.free_mask.view(1, N, 1)
         velocity = scale * (f + torch.matmul(g, u.view(B, 1, self.n_u, 1)).squeeze(-1))
         jac = (scale.unsqueeze(-1) * g / self.u_std.view(1, 1, 1, self.n_u)).reshape(B, N * d, self.n_u)
+        if self.use_linear_prior:  # Ẋ += [Δt·u, Δx(t), Δx(t−1), x − x_anchor, 1]·W / Δt (linear in u: J += W_u^T)
+            a = self.prior_anchor
+            feat = torch.cat([self.dt_s * control, (x - history[:, -2]).reshape(B, N * d),
+                              (history[:, -2] - history[:, -3]).reshape(B, N * d),
+                              (x - x[:, a:a + 1]).reshape(B, N * d), torch.ones(B, 1, dtype=x.dtype)], dim=1)
+            velocity = velocity + torch.matmul(feat, self.prior_W).reshape(B, N, d) / self.dt_s
+            jac = jac + self.prior_W[:self.n_u].t().unsqueeze(0)
         if self.has_kinematic:
             prescribed = torch.matmul(control, self.kin_select.t()).reshape(B, N, d)
             velocity = velocity * self.kin_keep.view(1, N, 1) + prescribed

@@ -70,7 +70,7 @@ def build_model(meta: DatasetMeta, cfg: PredictorConfig) -> PIGNN:
                  driven_nodes=list(meta.driven_nodes), hidden=mc.hidden, message_steps=mc.message_steps,
                  attention=mc.attention, radius_spacings=mc.radius_spacings,
                  kinematic_inputs=kinematic if any(kinematic) else None, arc_fraction=arc,
-                 control_edges_all=mc.control_edges_all)
+                 control_edges_all=mc.control_edges_all, linear_prior=mc.linear_prior)
 
 
 def rod_params(meta: DatasetMeta, cfg: PredictorConfig) -> RodParams:
@@ -103,11 +103,23 @@ def select_train_names(ds: FiberDataset, fraction: float, seed: int) -> list[str
 
 
 def set_normalisation(model: PIGNN, win: Windows, meta: DatasetMeta) -> None:
-    """σ_v, mean spacing, σ_u, σ_out from training windows (free keypoints only)."""
+    """σ_v, mean spacing, σ_u, σ_out from training windows (free keypoints only); with a linear prior, fit it first
+    (ridge regression on the same windows) and take σ_out of what it leaves."""
     free = [i for i in range(meta.N) if i not in meta.fixed_nodes]
     h = win.history
     vel = np.diff(h, axis=1)[:, :, free] / meta.dt_s
-    target = (win.future[:, 0] - h[:, -1])[:, free] / meta.dt_s
+    step = win.future[:, 0] - h[:, -1]
+    if model.use_linear_prior:
+        from coiler.predictor.baselines import Ridge
+
+        if h.shape[1] < 3:
+            raise DataError("model.linear_prior needs model.history >= 2")
+        ridge = Ridge.fit(h[:, -3:], win.controls[:, 0], win.future[:, 0], model.prior_anchor, meta.dt_s)
+        model.set_linear_prior(ridge.W.float())
+        with torch.no_grad():
+            prior, _ = ridge.batched(torch.as_tensor(h[:, -3:]), torch.as_tensor(win.controls[:, 0]))
+        step = step - meta.dt_s * prior.numpy()
+    target = step[:, free] / meta.dt_s
     if win.future_confidence is not None:
         target = target[win.future_confidence[:, 0][:, free] > 0.0]  # a hidden marker's fill-in is not a label
     spacing = np.linalg.norm(np.diff(h[:, -1], axis=1), axis=-1).mean()

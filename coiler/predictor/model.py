@@ -189,7 +189,8 @@ class PIGNN(nn.Module):
         # optional linear prior (set by `set_linear_prior`, fitted on the training split): the network learns the rest
         self.use_linear_prior = bool(linear_prior)
         n_feat = n_u + 3 * N * d + 1
-        self.register_buffer("prior_W", torch.zeros(n_feat if linear_prior else 0, N * d))
+        # persistent only when used, so checkpoints of models without a prior load unchanged
+        self.register_buffer("prior_W", torch.zeros(n_feat if linear_prior else 0, N * d), persistent=bool(linear_prior))
         self.prior_anchor = int(driven_nodes[0]) if driven_nodes else 0
 
         H = hidden

@@ -4,6 +4,8 @@ Everything here is wiring; behaviour lives in the components. The controller is 
 `coiler.controller_registry` (the PIGNN-MPC "pignn" and the paper's baselines, all the same MPC with a different model
 source) or given as ``package.module:Factory``. The trial's seed fixes
 the rig (fiber parameters drawn from the fiber's ranges when the task randomises them; initial curvature jitter).
+The task's cell picks the set-up — `_planar_setup` here, `coiler.dual_trial.dual_setup` for the two-arm cell (seeded
+grip-point / tool jitter of the hanging start) — and both share the run (`_execute`: run folder, video, summary).
 """
 
 from __future__ import annotations
@@ -176,10 +178,7 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
         target = ControlTarget(cfg.target, cfg.weights, clip, task.fiber.length_m,
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
                                keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
-        clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
-        loop_rig, loop_sensor, loop_controller = rig, sensor, controller
-        if opts.wrap is not None:
-            loop_rig, loop_sensor, loop_controller = opts.wrap(rig, sensor, controller, opts.seed)
+        clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
         loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, gripper_pose, target,
                            history_len=controller.history_len, servo_hz=rig.robot_config.servo_hz, config=loop_cfg,
                            truth=rig, clock=clock)
@@ -197,6 +196,14 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
     setup = CellSetup(rig, loop, sensor.camera.project, lambda frame: frame.rgb, plots,
                       drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature}, rerun)
     return setup, ctrl_info
+
+
+def loop_parts(opts: TrialOptions, loop_cfg: LoopConfig, rig, sensor, controller):
+    """The loop's clock (wall clock with --realtime, else lockstep) and the (rig, sensor, controller) it runs on (the
+    ``wrap`` hook's, when set)."""
+    clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
+    parts = (rig, sensor, controller) if opts.wrap is None else opts.wrap(rig, sensor, controller, opts.seed)
+    return clock, parts
 
 
 def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopConfig, ctrl_info: dict) -> dict:

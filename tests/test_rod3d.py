@@ -270,3 +270,122 @@ def test_predictor_grasp_is_calibrated_once_per_trial():
     p.reset()
     np.testing.assert_allclose(p.predict(kp[None], u, gripper_poses=turned), base, atol=1e-9)
     assert math.isfinite(float(np.abs(base).sum()))
+
+
+def test_dynamic_predictor_with_history_velocity_translates_a_moving_fiber():
+    """dynamic + velocity_from_history (m = 1): a fiber that moved by v dt over the last tick, grippers still at v, keeps
+    moving at v (no air drag: Galilean invariance); from rest (m = 0) the middle lags in its pendulum swing across the span."""
+    kp, poses = _hanging_keypoints(1e-3)
+    v = np.array([0.02, -0.01, 0.015])
+    params = replace(Rod3DParams.from_config(FIBER), drag_1_s=0.0)
+    p = Rod3DPredictor(FIBER, dynamic=True, velocity_from_history=True, params=params)
+    assert p.m == 1
+    u = np.r_[v, 0, 0, 0, v, 0, 0, 0]
+    out = p.predict(np.stack([kp - 0.1 * v, kp]), u, gripper_poses=poses)
+    np.testing.assert_allclose(out, np.tile(v, (13, 1)), atol=2e-4)
+    rest = Rod3DPredictor(FIBER, dynamic=True, params=params).predict(kp[None], u, gripper_poses=poses)
+    assert abs(rest[6, 1]) < 0.95 * abs(v[1])  # the swing across the span (y) is the free, lagging mode
+    with pytest.raises(ValueError, match="dynamic"):
+        Rod3DPredictor(FIBER, velocity_from_history=True)
+
+
+@pytest.mark.parametrize("clamped_end", [True, False])
+def test_numpy_and_torch_backends_agree(clamped_end):
+    """The predictor's numpy path and the differentiable torch path are the same arithmetic: a dynamic and a quasi-static
+    tick of a 1.0 m fiber partly on the table (contact, friction, twist) agree to round-off."""
+    start, end = np.array([-0.2, 0.0, 0.4]), np.array([0.2, 0.0, 0.4])
+    nodes = _resample(touching_catenary_points(start, end, 1.0, 0.5 * FIBER.diameter_m, 6000), 25)
+    st = _state(nodes, _unit(nodes[1] - nodes[0]), _unit(nodes[-1] - nodes[-2]), B=2)
+    rest = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    u = np.array([[0.02, 0.01, -0.01, 0.2, -0.1, 0.3, -0.02, 0.0, 0.01, 0.0, 0.4, -0.2], [0.0] * 6 + [0.03, -0.02, 0.0, 0.1, 0.0, 0.0]])
+    for inertia in (True, False):
+        out = []
+        for backend in ("torch", "numpy"):
+            sim = Rod3DSim(rest, Rod3DParams.from_config(FIBER), 2, substeps=5, clamped_end=clamped_end, backend=backend)
+            conv = (lambda a: a) if backend == "torch" else (lambda a: a.numpy().copy())
+            s = RodState(*(conv(a) for a in (st.x, st.v, st.grip_m, st.tangent, st.twist_rad)))
+            r = sim.step(s, torch.tensor(u) if backend == "torch" else u, 0.1, inertia=inertia)
+            out.append((np.asarray(r.x), np.asarray(r.twist_rad)))
+        np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-12)
+        np.testing.assert_allclose(out[0][1], out[1][1], atol=1e-12)
+        assert np.abs(out[1][0] - st.x.numpy()).max() > 1e-3  # it did move
+
+
+def test_gradients_reach_every_material_parameter():
+    """A dynamic tick of a fiber partly on the table under a twist: the final positions depend (finite, non-zero
+    autograd gradients) on EI, GJ, ρA, the damping, the drag and the friction — what issue 13 identifies."""
+    nodes = _resample(touching_catenary_points(np.array([-0.2, 0, 0.4]), np.array([0.2, 0, 0.4]), 1.0, 5e-4, 6000), 25)
+    rest = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    names = ("bending_stiffness_nm2", "torsional_stiffness_nm2", "mass_per_length_kg_m", "damping_s", "drag_1_s", "friction")
+    base = Rod3DParams.from_config(FIBER)
+    leaves = {k: torch.tensor(float(getattr(base, k)), dtype=torch.float64, requires_grad=True) for k in names}
+    sim = Rod3DSim(rest, replace(base, **leaves), 1, substeps=5)
+    st = _state(nodes, _unit(nodes[1] - nodes[0]), _unit(nodes[-1] - nodes[-2]))
+    out = sim.step(st, torch.tensor([[0.05, 0.03, 0.0, 0.5, 0.0, 0.5, -0.03, 0.02, 0.02, 1.0, 0.0, 0.0]]), 0.1)
+    grads = torch.autograd.grad(out.x.square().sum(), list(leaves.values()))
+    for name, g in zip(names, grads):
+        assert torch.isfinite(g) and g.abs().item() > 0.0, name
+
+
+def test_predictor_on_a_fiber_lying_partly_on_the_table():
+    """The 1.0 m fiber between the reset grip points touches the table: predictions keep the lying markers on it."""
+    fiber = load_named(FiberConfig, "fibers", "fiber_1p0")
+    r = 0.5 * fiber.diameter_m
+    kp = _resample(touching_catenary_points(np.array([-0.2, 0.3, 0.4]), np.array([0.2, 0.3, 0.4]), 1.0, r, 6000), 13)
+    _, poses = _hanging_keypoints()
+    poses = (Pose(kp[0], poses[0].quaternion_xyzw), Pose(kp[-1], poses[1].quaternion_xyzw))
+    lying = kp[:, 2] < r + 1e-6
+    assert lying.sum() >= 1
+    for dynamic in (False, True):
+        p = Rod3DPredictor(fiber, dynamic=dynamic)
+        u = np.r_[0.02, 0.01, -0.02, 0.0, 0.2, 0.0, -0.02, 0.0, -0.02, 0.0, 0.0, 0.2]
+        f0, J = p.jacobian(kp[None], u, gripper_poses=poses)
+        assert np.isfinite(J).all() and np.isfinite(f0).all()
+        assert np.all(kp[lying, 2] + 0.1 * f0[lying, 2] >= r - 1e-6)  # pushed down: the table holds them
+
+
+def test_bench_rod3d_prints_its_figures_and_refuses_bad_input(capsys):
+    import json
+
+    from coiler.cli import main
+
+    assert main(["bench", "rod3d", "--iterations", "1", "--warmup", "0", "--sub", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("predict_ms_median", "predict_cpu_ms_median", "jacobian_ms_median", "jacobian_ms_p95", "load_average_1min"):
+        assert out[key] > 0.0 or key == "load_average_1min"
+    assert out["rod_nodes"] == 13 and out["m"] == 0
+    assert main(["bench", "rod3d", "--velocity-from-history"]) == 2
+    assert "needs --dynamic" in capsys.readouterr().err
+    assert main(["bench", "rod3d", "--fiber", "nope"]) == 2
+
+
+def test_material_is_identifiable_from_a_trajectory():
+    """Issue 13's use: EI and the drag of a rod are recovered by L-BFGS through the differentiable step from three ticks
+    of a trajectory simulated with other values (1.6 EI, 3 /s), starting from the fiber file's."""
+    cat = _resample(catenary_points(np.array([-0.2, 0, 0.4]), np.array([0.2, 0, 0.4]), 0.6, 6000), 13)
+    rest = np.linalg.norm(np.diff(cat, axis=0), axis=1)
+    base = Rod3DParams.from_config(FIBER)
+    u = torch.tensor([[0.05, 0.03, 0.0, 0.5, 0.0, 0.5, -0.03, 0.02, 0.02, 1.0, 0.0, 0.0]])
+
+    def trajectory(ei, drag):
+        sim = Rod3DSim(rest, replace(base, bending_stiffness_nm2=ei, drag_1_s=drag), 1, substeps=5)
+        st, xs = _state(cat, _unit(cat[1] - cat[0]), _unit(cat[-1] - cat[-2])), []
+        for _ in range(3):
+            st = sim.step(st, u, 0.1)
+            xs.append(st.x)
+        return torch.stack(xs)
+
+    with torch.no_grad():
+        observed = trajectory(torch.tensor(1.6 * EI), torch.tensor(3.0))
+    theta = torch.zeros(2, dtype=torch.float64, requires_grad=True)  # log-scales of EI and the drag
+    opt = torch.optim.LBFGS([theta], max_iter=30, line_search_fn="strong_wolfe")
+
+    def loss():
+        opt.zero_grad()
+        value = 1e6 * (trajectory(EI * torch.exp(theta[0]), base.drag_1_s * torch.exp(theta[1])) - observed).square().sum()
+        value.backward()
+        return value
+
+    opt.step(loss)
+    assert torch.exp(theta[0]).item() == pytest.approx(1.6, rel=1e-3)
+    assert base.drag_1_s * torch.exp(theta[1]).item() == pytest.approx(3.0, rel=1e-2)

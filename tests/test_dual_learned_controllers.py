@@ -88,3 +88,34 @@ def test_planar_tasks_still_select_the_planar_models():
     planar = load_task("case1")
     assert reg.task_cell(planar) == "planar_one_arm"
     assert reg.model_file("pignn", planar).name == "pignn_fiber_0p6.pt"
+
+
+def test_bench_predictor_for_the_dual_cell_times_the_shipped_3d_model(capsys):
+    import json
+
+    from coiler.cli import main
+
+    assert main(["bench", "predictor", "--cell", "dual", "--iterations", "3", "--warmup", "0", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (out["cell"], out["d"], out["n_u"], out["jacobian_target_ms"]) == ("dual", 3, 12, 2.0)
+    assert out["model"].endswith("pignn_fiber_0p6_dual.pt") and out["forward_ms_median"] > 0
+
+
+def test_eval_model_defaults_to_the_dual_models_for_a_two_arm_dataset():
+    from types import SimpleNamespace
+
+    from coiler.commands.eval_model import _default_model
+    from coiler.core.types import DUAL_TWIST
+    from coiler.predictor.dataset import DatasetMeta
+    from coiler.predictor.dual_collect import dual_control_layout
+
+    meta = DatasetMeta(N=13, d=3, n_u=12, dt_s=0.1, fixed_nodes=(), control_layout=dual_control_layout(13),
+                       control_names=DUAL_TWIST, fiber={"name": "fiber_0p6", "length_m": 0.6})
+    ds = SimpleNamespace(meta=meta, path="unit.h5")
+    assert _default_model(ds, "fiber_0p6", "pignn").name == "pignn_fiber_0p6_dual.pt"
+    assert _default_model(ds, "fiber_0p6", "no_physics").name == "no_physics_fiber_0p6_dual.pt"
+    planar = SimpleNamespace(meta=DatasetMeta(N=13, d=2, n_u=3, dt_s=0.1, fixed_nodes=(0,),
+                                              control_layout=({"node": 12, "inputs": [0, 1, 2], "kind": "planar_twist"},),
+                                              control_names=("vx_m_s", "vy_m_s", "wz_rad_s"), fiber={"name": "fiber_0p6"}),
+                             path="p.h5")
+    assert _default_model(planar, "fiber_0p6", "pignn").name == "pignn_fiber_0p6.pt"

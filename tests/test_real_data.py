@@ -1,7 +1,9 @@
 """Real recordings in (`coiler import`), the deform protocol (`coiler eval-model --protocol deform`) and the model's
-kinematic driven markers; the DEFORM data itself is read from /work/shared/data/deform when present (else skipped)."""
+kinematic driven markers; the DEFORM recordings themselves are read, when present, from $COILER_DEFORM_DIR or else the
+data folder beside the checkout (shared/data/deform next to the repository); absent, that test is skipped."""
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +18,7 @@ from coiler.predictor.evaluate import deform_errors, deform_rollout
 from coiler.predictor.recordings import RecordedFiber, convert, end_groups, parse_nodes, resample
 from coiler.predictor.train import build_model
 
-DEFORM = Path("/work/shared/data/deform")
+DEFORM = Path(os.environ.get("COILER_DEFORM_DIR") or Path(__file__).resolve().parents[2] / "shared" / "data" / "deform")
 REST = np.array([0.02, 0.10, 0.09, 0.11, 0.10, 0.08, 0.02])  # irregular spacing, N = 8, 0.52 m
 
 

@@ -179,6 +179,8 @@ def load_checkpoint(path: Path | str) -> tuple[PIGNN, DatasetMeta, PredictorConf
         m = dict(m)
         for key in ("fixed_nodes", "control_layout", "control_names"):
             m[key] = tuple(m[key])
+        for key in ("rest_lengths_m", "gravity_m_s2"):  # optional (checkpoints of older code lack them)
+            m[key] = tuple(m.get(key, ()))
         meta = DatasetMeta(**m)
     except DataError:
         raise

@@ -11,7 +11,8 @@ Graph (dense, masked — N is small, so an N'×N' adjacency is cheaper than inde
 - nodes: the N keypoints + G control nodes (N' = N + G). Node features: the last m velocities
   (X(t−k+1) − X(t−k))/Δt normalised by a training-set scale, a node-type one-hot (free, fixed, driven,
   control) and the arc-length index i/(N−1). No absolute positions: translation invariant.
-- edges i←j: chain neighbours always, control node ↔ its driven keypoint always, and keypoint pairs
+- edges i←j: chain neighbours always, control node ↔ its driven keypoint always (↔ every keypoint with
+  ``control_edges_all``: for cables held at both ends, whose shape follows the ends' poses), and keypoint pairs
   closer than ``radius_spacings`` × the current mean marker spacing (the paper's "connection radius",
   expressed relative to the spacing so it transfers to fibers of another length). Edge features: the
   relative displacement x_j − x_i and distance (normalised by the training mean spacing), a chain flag and
@@ -19,7 +20,12 @@ Graph (dense, masked — N is small, so an N'×N' adjacency is cheaper than inde
 - encode (MLPs) → K message-passing steps with residual updates (eq 4):
   e_ij ← e_ij + φ_e(e_ij, v_i, v_j); v_i ← v_i + φ_v(v_i, Σ_j e_ij) → optional self-attention step
   over all nodes (residual) → decode per keypoint: f_i ∈ R^d and G_i ∈ R^{d×n_u}.
-- Ẋ_i = σ_v (f_i + G_i (u / σ_u)); fixed keypoints are zeroed exactly. σ_v, σ_u, σ_x: normalisation
+- Ẋ_i = σ_v (f_i + G_i (u / σ_u)); fixed keypoints are zeroed exactly. A *kinematic* driven keypoint (control group
+  kind ``marker_velocity``: the inputs are that marker's own velocity, as in real recordings) moves exactly with its
+  control, Ẋ_i = u_group, J rows = identity — the recording prescribes it, nothing is learnt for it.
+- ``linear_prior``: Ẋ also gets a fixed linear one-step model fitted by ridge regression on the training split
+  (`coiler.predictor.baselines.Ridge`), so the network learns what least squares leaves (still control-affine).
+- arc-length feature: ``arc_fraction`` (from the data's rest lengths, irregular spacing) or, if not given, i/(N−1). σ_v, σ_u, σ_x: normalisation
   statistics, registered buffers (they travel inside the file).
 Integration (eq 1): X(t+1) = X(t) + Δt·Ẋ(t).
 """
@@ -107,7 +113,9 @@ class PIGNN(nn.Module):
     """
 
     def __init__(self, N: int, d: int, n_u: int, m: int, dt_s: float, fixed_nodes: list[int], driven_nodes: list[int],
-                 hidden: int = 48, message_steps: int = 3, attention: bool = True, radius_spacings: float = 2.5):
+                 hidden: int = 48, message_steps: int = 3, attention: bool = True, radius_spacings: float = 2.5,
+                 kinematic_inputs: list[list[int]] | None = None, arc_fraction: list[float] | None = None,
+                 control_edges_all: bool = False, linear_prior: bool = False):
         super().__init__()
         self.N, self.d, self.n_u, self.m = N, d, n_u, m
         self.G = len(driven_nodes)
@@ -124,7 +132,12 @@ class PIGNN(nn.Module):
         types[N:] = 3
         onehot = torch.nn.functional.one_hot(types, N_TYPES).float()
         arc = torch.zeros(M, 1)
-        arc[:N, 0] = torch.arange(N, dtype=torch.float32) / max(N - 1, 1)
+        if arc_fraction is not None:
+            if len(arc_fraction) != N:
+                raise ValueError("arc_fraction needs N values")
+            arc[:N, 0] = torch.tensor([float(a) for a in arc_fraction], dtype=torch.float32)
+        else:
+            arc[:N, 0] = torch.arange(N, dtype=torch.float32) / max(N - 1, 1)
         for g, i in enumerate(driven_nodes):
             arc[N + g, 0] = arc[i, 0]
         self.register_buffer("node_static", torch.cat([onehot, arc], dim=1))  # (M, 5)
@@ -136,6 +149,9 @@ class PIGNN(nn.Module):
         for g, i in enumerate(driven_nodes):
             base[N + g, i] = 1.0
             base[i, N + g] = 1.0
+            if control_edges_all:  # every keypoint sees every driven marker (its displacement from each end)
+                base[N + g, :N] = 1.0
+                base[:N, N + g] = 1.0
         self.register_buffer("base_adj", base)
         idx = torch.cat([torch.arange(N, dtype=torch.float32), torch.tensor([float(i) for i in driven_nodes])])
         index_diff = (idx.view(1, M) - idx.view(M, 1)) / max(N - 1, 1)
@@ -148,11 +164,34 @@ class PIGNN(nn.Module):
         for i in fixed_nodes:
             free[i, 0] = 0.0
         self.register_buffer("free_mask", free)
+        # kinematic driven keypoints: velocity = their control group (non-persistent: derived from the layout, so
+        # checkpoints of models without them load unchanged)
+        kin = torch.zeros(N, 1)
+        select = torch.zeros(N * d, n_u)
+        kinematic_inputs = kinematic_inputs or [[] for _ in driven_nodes]
+        if len(kinematic_inputs) != len(driven_nodes):
+            raise ValueError("kinematic_inputs needs one entry (possibly empty) per driven node")
+        for node, inputs in zip(driven_nodes, kinematic_inputs):
+            if inputs:
+                if len(inputs) != d:
+                    raise ValueError("a kinematic driven node needs d control inputs (its velocity)")
+                kin[node, 0] = 1.0
+                for a, k in enumerate(inputs):
+                    select[node * d + a, int(k)] = 1.0
+        self.has_kinematic = bool(kin.sum() > 0)
+        self.register_buffer("kin_keep", 1.0 - kin, persistent=False)
+        self.register_buffer("kin_select", select, persistent=False)
         # normalisation statistics (set by `set_normalisation` from the training split)
         self.register_buffer("vel_std", torch.ones(1))
         self.register_buffer("spacing_m", torch.ones(1))
         self.register_buffer("u_std", torch.ones(n_u))
         self.register_buffer("out_std", torch.ones(1))
+        # optional linear prior (set by `set_linear_prior`, fitted on the training split): the network learns the rest
+        self.use_linear_prior = bool(linear_prior)
+        n_feat = n_u + 3 * N * d + 1
+        # persistent only when used, so checkpoints of models without a prior load unchanged
+        self.register_buffer("prior_W", torch.zeros(n_feat if linear_prior else 0, N * d), persistent=bool(linear_prior))
+        self.prior_anchor = int(driven_nodes[0]) if driven_nodes else 0
 
         H = hidden
         self.node_encoder = MLP(m * d + N_TYPES + 1, H, H)
@@ -168,6 +207,10 @@ class PIGNN(nn.Module):
         self.spacing_m.fill_(max(float(spacing_m), 1e-6))
         self.u_std.copy_(torch.clamp(u_std.to(self.u_std), min=1e-6))
         self.out_std.fill_(max(float(out_std), 1e-6))
+
+    def set_linear_prior(self, weights: Tensor) -> None:
+        """Store the fitted prior (n_u + 3·N·d + 1, N·d) (`coiler.predictor.baselines.Ridge` features, history m >= 2)."""
+        self.prior_W.copy_(weights.to(self.prior_W))
 
     def batched(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
         """history (B, m+1, N, d) m, control (B, n_u) → velocities (B, N, d) m/s, Jacobian (B, N*d, n_u)."""
@@ -203,6 +246,18 @@ class PIGNN(nn.Module):
         scale = self.out_std * self.free_mask.view(1, N, 1)
         velocity = scale * (f + torch.matmul(g, u.view(B, 1, self.n_u, 1)).squeeze(-1))
         jac = (scale.unsqueeze(-1) * g / self.u_std.view(1, 1, 1, self.n_u)).reshape(B, N * d, self.n_u)
+        if self.use_linear_prior:  # Ẋ += [Δt·u, Δx(t), Δx(t−1), x − x_anchor, 1]·W / Δt (linear in u: J += W_u^T)
+            a = self.prior_anchor
+            feat = torch.cat([self.dt_s * control, (x - history[:, -2]).reshape(B, N * d),
+                              (history[:, -2] - history[:, -3]).reshape(B, N * d),
+                              (x - x[:, a:a + 1]).reshape(B, N * d), torch.ones(B, 1, dtype=x.dtype)], dim=1)
+            velocity = velocity + torch.matmul(feat, self.prior_W).reshape(B, N, d) / self.dt_s
+            jac = jac + self.prior_W[:self.n_u].t().unsqueeze(0)
+        if self.has_kinematic:
+            prescribed = torch.matmul(control, self.kin_select.t()).reshape(B, N, d)
+            velocity = velocity * self.kin_keep.view(1, N, 1) + prescribed
+            keep_rows = self.kin_keep.expand(N, d).reshape(1, N * d, 1)
+            jac = jac * keep_rows + self.kin_select.unsqueeze(0)
         return velocity, jac
 
     def _check(self, history: Tensor, control: Tensor) -> None:

@@ -15,13 +15,17 @@ import sys
 from coiler.batch import format_table, run_batch
 from coiler.controller_registry import CONTROLLERS, names_help, resolve
 from coiler.core.checks import float_range, in_dir, int_range, names, out_dir
+from coiler.core.errors import UsageError
 from coiler.parallel import BACKENDS, default_workers
+from coiler.suites import load_suite, pooled_table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--tasks", type=names, default="case1,case4", help="comma-separated task names or paths (Table 2: case1,case4)")
+    parser.add_argument("--tasks", type=names, default=None, help="comma-separated task names or paths (default: Table 2's case1,case4)")
+    parser.add_argument("--suite", default=None,
+                        help="a trial suite (configs/suites: table1 = the five 3D targets x 20 seeds); the JSON's table is then per controller over all its trials")
     parser.add_argument("--controllers", type=names, default="all", help=f"comma-separated, or 'all' ({names_help()})")
-    parser.add_argument("--seeds", type=int_range(1, 10000), default=10, help="seeds 0..N-1 per (task, controller) (the paper: 10)")
+    parser.add_argument("--seeds", type=int_range(1, 10000), default=None, help="seeds 0..N-1 per (task, controller) (default: the suite's, else 10 as the paper's Table 2)")
     parser.add_argument("--duration", type=float_range(0.0, 3600.0, lo_open=True, unit="s"), default=None,
                         help="simulated seconds per trial, in (0, 3600] (default: the task's time limit)")
     parser.add_argument("--out", type=out_dir, default=None,
@@ -37,6 +41,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
+    suite = None
+    if args.suite is not None:
+        if args.tasks is not None:
+            raise UsageError("--suite and --tasks: give one (a suite names its own tasks)")
+        suite = load_suite(args.suite)
+    tasks = suite.tasks if suite else (args.tasks or ["case1", "case4"])
+    seeds = args.seeds if args.seeds is not None else (suite.seeds if suite else 10)
     controllers = list(CONTROLLERS) if args.controllers == ["all"] else args.controllers
     for name in controllers:
         resolve(name)  # every name checked before any trial runs
@@ -44,10 +55,14 @@ def run(args: argparse.Namespace) -> dict:
     out = args.out
     if out is None:
         out = args.runs / f"trials_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
-    result = run_batch(args.tasks, controllers, list(range(args.seeds)), out, workers=workers, backend=args.backend,
+    result = run_batch(tasks, controllers, list(range(seeds)), out, workers=workers, backend=args.backend,
                        address=args.address, duration_s=args.duration, progress=not args.no_progress, models_dir=args.models,
                        command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
     print(format_table(result["table"]), file=sys.stderr)
-    return {"table": result["table"], "batch_dir": str(out), "trials_run": result["trials_run"],
+    extra = {}
+    if suite is not None:
+        extra = {"suite": suite.name, "seeds": seeds, "tasks": tasks, "table_by_task": result["table"]}
+        result["table"] = pooled_table(result["trials"])
+    return {"table": result["table"], **extra, "batch_dir": str(out), "trials_run": result["trials_run"],
             "trials_reused": result["trials_reused"], "trials_finished": result["trials_finished"],
             "trials_planned": result["trials_planned"], "workers": workers, "backend": args.backend}

@@ -1,0 +1,54 @@
+"""Trial suites: a named set of tasks and a seed count that together reproduce one of the paper's tables.
+
+A suite file (``configs/suites/<name>.yaml`` or any path) lists task names and how many seeds (0..seeds-1) each runs;
+`coiler trials --suite NAME` runs every listed controller on all of them and pools the trials per controller
+(`pooled_table`), the paper's layout for Table 1 (100 trials per method over five targets).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from coiler.batch import aggregate
+from coiler.core.config import StrictModel, load_named
+
+
+class SuiteConfig(StrictModel):
+    """One suite: the tasks (names or paths) and the number of seeds per task."""
+
+    name: str
+    description: str = ""
+    tasks: list[str] = Field(min_length=1, description="task names (configs/tasks) or paths")
+    seeds: int = Field(ge=1, le=10000, description="seeds 0..seeds-1 per (task, controller)")
+
+    @field_validator("tasks")
+    @classmethod
+    def _distinct(cls, v: list[str]) -> list[str]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"tasks must be distinct, got {v}")
+        return v
+
+
+def load_suite(name_or_path: str) -> SuiteConfig:
+    """The suite ``configs/suites/<name>.yaml`` (or a YAML path); unknown names or bad fields are a one-line error."""
+    return load_named(SuiteConfig, "suites", name_or_path)
+
+
+def pooled_table(trials: list[dict]) -> dict:
+    """Per controller, the row over all its trials of every task (the Table 1 layout).
+
+    Keys as `coiler.batch.aggregate` plus ``tick_compute_ms_p99``: the 99th percentile over the trials' own tick p99s
+    (each trial records only its percentiles, not every tick).
+    """
+    by_ctrl: dict[str, list[dict]] = {}
+    for t in trials:
+        by_ctrl.setdefault(t["controller"], []).append(t)
+    out = {}
+    for ctrl, ss in by_ctrl.items():
+        row = aggregate(ss)
+        p99s = [s["tick_compute_ms_p99"] for s in ss if s.get("tick_compute_ms_p99") is not None]
+        row["tick_compute_ms_p99"] = float(np.percentile(p99s, 99)) if p99s else None
+        row["tasks"] = sorted({s["task"] for s in ss})
+        out[ctrl] = row
+    return out

@@ -4,6 +4,7 @@ model-free controllers, the run folder, determinism, the seeded start, faults, i
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,8 @@ import pytest
 
 from coiler.cli import main
 from coiler.core.types import Keypoints, SensorStatus
+from coiler.predictor.export import MODELS_DIR
+from coiler.predictor.manifest import write_manifest
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
 
@@ -153,12 +156,18 @@ def test_interrupt_brakes_and_writes_the_summary(tmp_path):
 
 
 @pytest.mark.parametrize("argv, fragment", [
-    (["run", "--task", "table1_a", "--controller", "pignn"], "table1_a"),
+    (["run", "--task", "table1_a", "--controller", "pignn", "--models", "{planar_only}"], "dual_two_arm"),
     (["run", "--task", "table1_a", "--rerun"], "--rerun"),
     (["run", "--task", "case1", "--cell", "dual"], "for the planar cell"),
 ])
 def test_bad_input_on_the_dual_cell_is_one_line(tmp_path, capsys, argv, fragment):
-    assert main(argv + ["--runs", str(tmp_path), "--json"]) == 2
+    planar_only = tmp_path / "planar_models"  # a models folder with a planar model only: nothing fits a dual task
+    planar_only.mkdir()
+    shutil.copy(MODELS_DIR / "pignn_fiber_0p6.pt", planar_only / "pignn_0p6.pt")
+    write_manifest(planar_only)
+    runs = tmp_path / "runs"
+    argv = [a.format(planar_only=planar_only) for a in argv]
+    assert main(argv + ["--runs", str(runs), "--json"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment in err[0], err
-    assert not any(tmp_path.iterdir())
+    assert not runs.exists() or not any(runs.iterdir())

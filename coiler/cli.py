@@ -43,6 +43,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("perception", "coiler.bench.perception", "keypoint detection accuracy and speed against ground truth"),
     ("predictor", "coiler.bench.predictor", "TorchScript predictor forward / Jacobian latency"),
     ("rod3d", "coiler.bench.rod3d", "the two-arm cell's 3D rod predictor: predict / Jacobian latency (and --rig-ticks accuracy)"),
+    ("planar-physical", "coiler.bench.planar_physical", "the planar cell's physical predictors against the planar rig, one tick at a time"),
     ("mpc", "coiler.bench.mpc", "MPC solve time"),
     ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
     ("trials", "coiler.bench.trials", "batch wall time with 1 and 2 workers, and a SIGKILL + resume"),

@@ -256,6 +256,13 @@ def _fkm(ctx: ControllerContext) -> BuiltController:
 
 
 def _pure_physical(ctx: ControllerContext) -> BuiltController:
+    from controllers.planar_physical import GripperYawSource, PlanarPhysicalConfig
+
+    predictor = ctx.settings(PlanarPhysicalConfig, "pure_physical").build(ctx.task.fiber, ctx.mpc.dt_s)
+    return BuiltController(_mpc_controller(ctx, GripperYawSource(predictor)))
+
+
+def _rod_physical(ctx: ControllerContext) -> BuiltController:
     from controllers.jacobian_sources import PredictorSource
     from controllers.rod_model import PhysicalRodPredictor
 
@@ -293,8 +300,10 @@ CONTROLLERS: dict[str, ControllerEntry] = {
     "online_learning": ControllerEntry("Online learning: probed + Broyden-updated quasi-static Jacobian + MPC", _online_learning,
                                        dual=_online_learning_dual),
     "fkm": ControllerEntry("FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online", _fkm, _shipped_fkm),
-    "pure_physical": ControllerEntry("Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
-                                     _pure_physical, dual=_pure_physical_dual),
+    "pure_physical": ControllerEntry("Pure physical: the 3D discrete elastic rod on the table at nominal material, simulated from "
+                                     "the keypoints (finite-difference Jacobian) + MPC", _pure_physical, dual=_pure_physical_dual),
+    "rod_physical": ControllerEntry("Fast planar rod: the planar discrete rod simulated from the keypoints (finite-difference "
+                                    "Jacobian) + MPC", _rod_physical),
 }
 
 

@@ -234,7 +234,11 @@ def _online_source(ctx: ControllerContext, name: str):
 
     cfg = ctx.settings(OnlineLearningConfig, name)
     probe = ctx.per_input(cfg.probe_twist, name, "probe_twist")
-    return OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain)
+    if cfg.probe_order is not None and len(cfg.probe_order) != ctx.n_u:
+        raise ConfigError(f"{ctx.configs / 'controllers' / (name + '.yaml')}: field 'probe_order': expected a permutation of "
+                          f"0..{ctx.n_u - 1}, got {cfg.probe_order}")
+    return OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain,
+                                probe_order=cfg.probe_order)
 
 
 def _online_learning(ctx: ControllerContext) -> BuiltController:

@@ -145,10 +145,14 @@ class OnlineLearningConfig(StrictModel):
     probe_twist: list[float] = Field(default=[0.02, 0.02, 0.2], description="probe amplitude per twist component (m/s, rad/s; one value for all or n_u values); also the Broyden scale that makes them commensurate")
     probe_ticks: int = Field(default=2, ge=1, le=50, description="ticks per probe direction and sign")
     gain: float = Field(default=0.3, gt=0.0, le=1.0, description="Broyden update step after probing")
+    probe_order: list[int] | None = Field(default=None, description="the order the twist components are probed in (a "
+                                          "permutation of 0..n_u-1, in the twist's layout); null: 0, 1, ...")
 
     @model_validator(mode="after")
     def _check(self) -> OnlineLearningConfig:
         _positive("probe_twist", self.probe_twist)
+        if self.probe_order is not None and sorted(self.probe_order) != list(range(len(self.probe_order))):
+            raise ValueError(f"probe_order: expected a permutation of 0..n-1, got {self.probe_order}")
         return self
 
 

@@ -100,15 +100,20 @@ class BroydenJacobian:
 
 
 class OnlineJacobianSource:
-    """Probe-then-Broyden quasi-static Jacobian; f0 = 0. Probing costs ``2·n_u·probe_ticks`` ticks at the start."""
+    """Probe-then-Broyden quasi-static Jacobian; f0 = 0. Probing costs ``2·n_u·probe_ticks`` ticks at the start, the
+    components in ``probe_order`` (default 0, 1, …)."""
 
     history_len = 2
 
-    def __init__(self, n_out: int, n_u: int, dt_s: float, probe_twist: np.ndarray, probe_ticks: int = 2, gain: float = 0.3) -> None:
+    def __init__(self, n_out: int, n_u: int, dt_s: float, probe_twist: np.ndarray, probe_ticks: int = 2, gain: float = 0.3,
+                 probe_order: list[int] | None = None) -> None:
         self.n_out, self.n_u, self.dt_s = n_out, n_u, dt_s
         self.probe_twist = np.asarray(probe_twist, float)
         self.probe_ticks = probe_ticks
         self.gain = gain
+        self.probe_order = list(range(n_u)) if probe_order is None else [int(i) for i in probe_order]
+        if sorted(self.probe_order) != list(range(n_u)):
+            raise ValueError(f"probe_order must be a permutation of 0..{n_u - 1}, got {self.probe_order}")
         self.reset()
 
     def reset(self) -> None:
@@ -120,7 +125,8 @@ class OnlineJacobianSource:
         total = 2 * self.n_u * self.probe_ticks
         if k >= total:
             return None
-        axis, rest = divmod(k, 2 * self.probe_ticks)
+        slot, rest = divmod(k, 2 * self.probe_ticks)
+        axis = self.probe_order[slot]
         u = np.zeros(self.n_u)
         u[axis] = self.probe_twist[axis] * (1.0 if rest < self.probe_ticks else -1.0)
         return u

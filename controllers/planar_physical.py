@@ -29,9 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-
 from pydantic import Field
+from scipy.interpolate import CubicSpline
 
 from coiler.core.config import StrictModel
 from coiler.core.schemas import FiberConfig

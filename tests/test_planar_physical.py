@@ -107,6 +107,19 @@ def test_bad_input_is_refused(fiber):
         p.predict(bad[None], np.zeros(3), gripper_yaw_rad=0.0)
     with pytest.raises(ValueError, match="velocity_from_history needs dynamic"):
         PlanarPhysicalPredictor(fiber, velocity_from_history=True)
+    with pytest.raises(ValueError, match="lookahead_s must be >= dt_s"):
+        PlanarPhysicalPredictor(fiber, lookahead_s=0.05)
+
+
+def test_lookahead_rollout_is_the_mean_rate_over_its_span(fiber):
+    """A 1 s rollout of a straight fiber pulled along its axis gives the same (uniform-stretch) rate as one tick: the
+    taut response is linear in time."""
+    one = PlanarPhysicalPredictor(fiber)
+    long = PlanarPhysicalPredictor(fiber, lookahead_s=1.0)
+    pull = np.array([0.002, 0.0, 0.0])
+    np.testing.assert_allclose(long.predict(_straight()[None], pull, gripper_yaw_rad=0.0),
+                               one.predict(_straight()[None], pull, gripper_yaw_rad=0.0), atol=0.02 * pull[0])
+
 
 
 def _ctx(task, **kw):

@@ -173,3 +173,16 @@ def test_probe_order_sets_the_sequence_and_is_validated(tmp_path):
     (configs / "controllers" / "online_learning.yaml").write_text("probe_twist: [0.02, 0.02, 0.2]\nprobe_order: [0, 1]\n")
     with pytest.raises(ConfigError, match=r"online_learning.yaml: field 'probe_order'"):
         reg.build("online_learning", _ctx(load_task("case1"), configs=configs))
+
+
+@pytest.mark.parametrize("args, fragment", [(["--trajectories", "0"], "--trajectories"), (["--ticks", "1"], "--ticks"),
+                                            (["--fiber", "nope"], "nope")])
+def test_bench_planar_physical_bad_input_is_one_line_exit_2(args, fragment):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "coiler.cli", "bench", "planar-physical", *args, "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-500:]
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0]

@@ -25,8 +25,8 @@ Written-down assumptions (the keypoints do not carry them):
 - ``lookahead_s``: a rollout may span more than one tick (the twist held constant), the model's velocity then being
   the mean displacement rate over it. The MPC holds its linear model over a 1 s horizon; a one-tick model of a fiber
   under friction sees almost no effect of a rotation (the bent zone grows over many ticks), so the MPC spent ωz as if
-  free and folded the 1.0 m fiber (docs/notes/baselines.md); the shipped setting is the 1 s rollout with secant
-  finite-difference steps of a typical twist.
+  free and folded the 1.0 m fiber (docs/notes/baselines.md); the shipped setting is a 2 s rollout with secant
+  finite-difference steps of a typical twist (chosen on a tuning task: 0.5 s 0/4, 1 s 2/4, 2 s 4/4).
 """
 
 from __future__ import annotations
@@ -52,8 +52,9 @@ class PlanarPhysicalConfig(StrictModel):
     substeps: int = Field(default=6, ge=1, le=100, description="linearly implicit substeps per 0.1 s tick, [1, 100]")
     dynamic: bool = Field(default=True, description="the rod with inertia (true) or quasi-static (false)")
     velocity_from_history: bool = Field(default=True, description="with dynamic: start from the keypoints' last-tick velocity")
-    lookahead_s: float = Field(default=1.0, ge=0.1, le=2.0, description="simulated span of a rollout (s), [0.1, 2]; "
-                               "the model's velocity is the mean displacement rate over it (1: the MPC's horizon)")
+    lookahead_s: float = Field(default=2.0, ge=0.1, le=2.0, description="simulated span of a rollout (s), [0.1, 2]; "
+                               "the model's velocity is the mean displacement rate over it (the MPC holds the model "
+                               "for its 1 s horizon)")
     fd_step: list[float] = Field(default=[0.02, 0.02, 0.2], min_length=3, max_length=3,
                                  description="forward-difference steps (vx, vy m/s, wz rad/s), each > 0: secant steps of a "
                                  "typical twist (the friction response is not smooth, an infinitesimal step sees sticking)")

@@ -9,8 +9,10 @@ against the recorded one (mean over the 11 inner markers and all ticks, mm), bes
 motion, and the gripper's displacement fading linearly to zero at the clip (a kinematic guess). Also per predictor the
 wall time of one ``jacobian`` call (median, ms; on a loaded machine these are loaded figures).
 
-Predictors: ``rod_physical`` (`controllers.rod_model.PhysicalRodPredictor`, the fast planar rod) and the modes of
-``pure_physical`` (`controllers.planar_physical.PlanarPhysicalPredictor`: quasi-static, dynamic, dynamic + history).
+Predictors: ``rod_physical`` (`controllers.rod_model.PhysicalRodPredictor`, the fast planar rod), the one-tick modes of
+``pure_physical``'s rod (`controllers.planar_physical.PlanarPhysicalPredictor`: quasi-static, dynamic, dynamic +
+history) and ``pure_physical_shipped``, the predictor as configs/controllers/pure_physical.yaml sets it (its velocity
+is the mean rate of a rollout that may be longer than the tick, so its one-tick error is not what it is chosen for).
 """
 
 from __future__ import annotations
@@ -46,12 +48,22 @@ def predictors(fiber, sub: int, substeps: int) -> dict:
     qs = PlanarPhysicalPredictor(fiber, sub=sub, substeps=substeps)
     dyn = PlanarPhysicalPredictor(fiber, sub=sub, substeps=substeps, dynamic=True)
     hist = PlanarPhysicalPredictor(fiber, sub=sub, substeps=substeps, dynamic=True, velocity_from_history=True)
+    shipped = _shipped(fiber)
     return {
+        "pure_physical_shipped": (shipped, lambda h, u, yaw: shipped.jacobian(h, u, gripper_yaw_rad=yaw)),
         "rod_physical": (rod, lambda h, u, yaw: rod.jacobian(h, u)),
         "pure_physical_quasi_static": (qs, lambda h, u, yaw: qs.jacobian(h, u, gripper_yaw_rad=yaw)),
         "pure_physical_dynamic": (dyn, lambda h, u, yaw: dyn.jacobian(h, u, gripper_yaw_rad=yaw)),
         "pure_physical_dynamic_history": (hist, lambda h, u, yaw: hist.jacobian(h, u, gripper_yaw_rad=yaw)),
     }
+
+
+def _shipped(fiber):
+    """The predictor as configs/controllers/pure_physical.yaml sets it (its rollout may span more than the tick)."""
+    from coiler.core.config import config_root, load
+    from controllers.planar_physical import PlanarPhysicalConfig
+
+    return load(PlanarPhysicalConfig, config_root() / "controllers" / "pure_physical.yaml").build(fiber, 0.1)
 
 
 def compare(trajectories: dict, fiber, noise_m: float, seed: int, sub: int, substeps: int) -> dict:

@@ -245,7 +245,11 @@ def _online_source(ctx: ControllerContext, name: str):
 
     cfg = ctx.settings(OnlineLearningConfig, name)
     probe = ctx.per_input(cfg.probe_twist, name, "probe_twist")
-    return OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain)
+    if cfg.probe_order is not None and len(cfg.probe_order) != ctx.n_u:
+        raise ConfigError(f"{ctx.configs / 'controllers' / (name + '.yaml')}: field 'probe_order': expected a permutation of "
+                          f"0..{ctx.n_u - 1}, got {cfg.probe_order}")
+    return OnlineJacobianSource(ctx.n_out, ctx.n_u, ctx.mpc.dt_s, probe_twist=probe, probe_ticks=cfg.probe_ticks, gain=cfg.gain,
+                                probe_order=cfg.probe_order)
 
 
 def _online_learning(ctx: ControllerContext) -> BuiltController:
@@ -273,6 +277,13 @@ def _fkm(ctx: ControllerContext) -> BuiltController:
 
 
 def _pure_physical(ctx: ControllerContext) -> BuiltController:
+    from controllers.planar_physical import GripperYawSource, PlanarPhysicalConfig
+
+    predictor = ctx.settings(PlanarPhysicalConfig, "pure_physical").build(ctx.task.fiber, ctx.mpc.dt_s)
+    return BuiltController(_mpc_controller(ctx, GripperYawSource(predictor)))
+
+
+def _rod_physical(ctx: ControllerContext) -> BuiltController:
     from controllers.jacobian_sources import PredictorSource
     from controllers.rod_model import PhysicalRodPredictor
 
@@ -335,8 +346,10 @@ CONTROLLERS: dict[str, ControllerEntry] = {
                                        dual=_online_learning_dual),
     "fkm": ControllerEntry("FKM + MPC: a quasi-static Jacobian fitted offline to the training data, not updated online", _fkm, _shipped_fkm,
                            dual=_fkm_dual),
-    "pure_physical": ControllerEntry("Pure physical: a discrete elastic rod simulated from the keypoints (finite-difference Jacobian) + MPC",
-                                     _pure_physical, dual=_pure_physical_dual),
+    "pure_physical": ControllerEntry("Pure physical: the 3D discrete elastic rod at nominal material, simulated from "
+                                     "the keypoints (finite-difference Jacobian) + MPC", _pure_physical, dual=_pure_physical_dual),
+    "rod_physical": ControllerEntry("Fast planar rod: the planar discrete rod simulated from the keypoints (finite-difference "
+                                    "Jacobian) + MPC", _rod_physical),
 }
 
 

@@ -15,9 +15,10 @@ from coiler.predictor.export import read_metadata
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "predictor.md"
 ALL_MODELS = sorted((ROOT / "coiler" / "models").glob("*.pt"))
-# the doc's example drives the planar cell (a 2D history, a planar twist): run it on the planar models; the models of
-# recorded cables (*_deform_*.pt, cell recorded_two_ends, MODELS.md) carry the same metadata keys
-MODELS = [p for p in ALL_MODELS if "_deform_" not in p.name]
+# the doc's example drives the planar cell (a 2D history, a planar twist): run it on the planar models (manifest cell
+# planar_one_arm); the two-arm cell's and the recorded cables' models carry the same metadata keys
+_CELLS = {e["name"]: e.get("cell") for e in json.loads((ROOT / "coiler" / "models" / "manifest.json").read_text())["models"]}
+MODELS = [p for p in ALL_MODELS if _CELLS.get(p.name) == "planar_one_arm"]
 
 
 def _blocks(lang: str) -> list[str]:

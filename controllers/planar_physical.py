@@ -21,11 +21,11 @@ Written-down assumptions (the keypoints do not carry them):
 - modes as `controllers.rod3d.Rod3DPredictor`: quasi-static (default; Newton steps of the statics with friction
   resisting each substep's motion), ``dynamic`` (with inertia, from rest), ``dynamic`` + ``velocity_from_history``
   (m = 1: the rod starts with the keypoints' velocity over the last tick). Which is most accurate against the planar
-  rig is measured by `coiler bench planar-physical` (docs/notes/baselines.md);
+  rig is measured by `coiler bench planar-physical` (docs/baselines.md);
 - ``lookahead_s``: a rollout may span more than one tick (the twist held constant), the model's velocity then being
   the mean displacement rate over it. The MPC holds its linear model over a 1 s horizon; a one-tick model of a fiber
   under friction sees almost no effect of a rotation (the bent zone grows over many ticks), so the MPC spent ωz as if
-  free and folded the 1.0 m fiber (docs/notes/baselines.md); the shipped setting is a 2 s rollout with secant
+  free and folded the 1.0 m fiber (docs/baselines.md); the shipped setting is a 2 s rollout with secant
   finite-difference steps of a typical twist (chosen on a tuning task: 0.5 s 0/4, 1 s 2/4, 2 s 4/4).
 """
 

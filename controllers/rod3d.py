@@ -506,7 +506,7 @@ class Rod3DPredictor:
     ``inertia=False``: the equilibrium follows the grippers), ``dynamic=True`` (with inertia, from rest), and
     ``dynamic=True, velocity_from_history=True`` (m = 1: the rod starts with the keypoints' velocity over the last
     tick, linear between markers). Against the two-arm rig the last is the most accurate (`coiler bench rod3d
-    --rig-ticks`, docs/notes/rod3d.md). The Jacobian is by forward differences, all 12 + 2 rollouts in one batch.
+    --rig-ticks`). The Jacobian is by forward differences, all 12 + 2 rollouts in one batch.
     Written-down assumptions:
     - grasp: at the first call after `reset()` the fiber's end tangents (second-order estimate from the first/last
       three keypoints) are stored in each tool's frame; afterwards each tool holds its tangent rigidly (the rig clamps

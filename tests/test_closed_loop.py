@@ -2,9 +2,10 @@
 
 Three checks, each true where it is asserted:
 - Same seed, same result: two runs in one process agree exactly (one machine repeats itself bit for bit).
-- With OpenBLAS pinned to its Haswell kernels (``OPENBLAS_CORETYPE=Haswell``, any x86-64 with AVX2), the trace matches
-  the stored one to 1e-9: the stored trace was recorded on a machine whose OpenBLAS picked those kernels, and forcing
-  them on an AVX-512 machine reproduced it exactly. This is the strict regression check.
+- With the kernels pinned to their AVX2 code paths (`PINNED_ENV`: OpenBLAS ``Haswell``, torch ``avx2``, numpy without
+  AVX-512; any x86-64 with AVX2), the trace matches the stored one to 1e-9: the stored trace is recorded with them (on an
+  AVX2-only AMD EPYC, 2026-12-17; on the AVX-512 machine before it, OpenBLAS Haswell alone reproduced its recording
+  exactly). This is the strict regression check.
 - With whatever kernels this machine picks, the trace matches the stored one within a tolerance set from a measured
   cross-machine spread, and the discrete outcome (the controller status of every tick) exactly. Floating-point results
   differ between processors (OpenBLAS picks its kernels by CPU), and a closed loop amplifies the difference.
@@ -15,8 +16,10 @@ Three checks, each true where it is asserted:
   probing phase); every variant gave the same controller statuses. The tolerances below are about 2.5x those figures:
   loose for the angular rate, which is why the pinned check above is the strict one.
 
-The trace (tests/data/closed_loop_trace.json) was written by ``python tests/test_closed_loop.py --record`` (record with
-``OPENBLAS_CORETYPE=Haswell`` so the strict check stays valid); the failure message prints the largest difference.
+The trace (tests/data/closed_loop_trace.json) is written by ``python tests/test_closed_loop.py --record`` (it records with
+`PINNED_ENV`, so the strict check stays valid; re-record only for an intended change of the traced controller);
+the failure message prints the largest difference. Kernel variants this CPU lacks (OpenBLAS SkylakeX without AVX-512)
+are skipped by ``--spread``.
 """
 
 import itertools
@@ -36,7 +39,9 @@ from coiler.trial import TrialOptions, run_trial
 
 TRACE = Path(__file__).parent / "data" / "closed_loop_trace.json"
 CASES = [("case1", "online_learning", 3, 2.0)]
-PINNED_ENV = {"OPENBLAS_CORETYPE": "Haswell"}
+# OpenBLAS, torch and numpy held to their AVX2 code paths: the same kernels on AVX2-only (e.g. AMD EPYC) and AVX-512 CPUs
+PINNED_ENV = {"OPENBLAS_CORETYPE": "Haswell", "ATEN_CPU_CAPABILITY": "avx2",
+              "NPY_DISABLE_CPU_FEATURES": "AVX512F,AVX512CD,AVX512_SKX,AVX512_CLX,AVX512_CNL,AVX512_ICL,AVX512_SPR"}
 CROSS_MACHINE_TOL = {"truth_keypoints_m": 1e-2, "twist_linear_m_s": 0.025, "twist_angular_rad_s": 0.45}
 SPREAD_VARIANTS = {
     "default": {},
@@ -65,11 +70,19 @@ def _all_traces(runs: Path) -> dict:
             for task, controller, seed, duration in CASES}
 
 
-def _traces_in_subprocess(env_extra: dict, tmp: Path) -> dict:
-    """The traces computed in a fresh interpreter with ``env_extra`` set before numpy/torch load their kernels."""
+SIGILL = 4
+
+
+def _traces_in_subprocess(env_extra: dict, tmp: Path, allow_missing_kernels: bool = False) -> dict | None:
+    """The traces computed in a fresh interpreter with ``env_extra`` set before numpy/torch load their kernels.
+
+    allow_missing_kernels: None instead of a failure when the interpreter dies of an illegal instruction (a kernel
+    variant this CPU does not have, e.g. OpenBLAS SkylakeX without AVX-512)."""
     out = tmp / "trace.json"
     env = {**os.environ, **env_extra}
-    proc = subprocess.run([sys.executable, __file__, "--trace-out", str(out)], env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, __file__, "--trace-out", str(out)], env=env, capture_output=True, text=True, timeout=600)
+    if allow_missing_kernels and proc.returncode in (-SIGILL, 128 + SIGILL):
+        return None
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(out.read_text())
 
@@ -131,7 +144,11 @@ def _measure_spread() -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for name, env in SPREAD_VARIANTS.items():
             print(f"trace under {name} ...", file=sys.stderr)
-            traces[name] = _traces_in_subprocess(env, Path(tmp))
+            got = _traces_in_subprocess(env, Path(tmp), allow_missing_kernels=True)
+            if got is None:
+                print(f"  {name}: this CPU lacks those kernels (illegal instruction), skipped", file=sys.stderr)
+                continue
+            traces[name] = got
     traces["stored"] = json.loads(TRACE.read_text())
     worst: dict = {}
     same_status = True
@@ -147,7 +164,7 @@ def _measure_spread() -> dict:
 if __name__ == "__main__":
     if "--record" in sys.argv:
         with tempfile.TemporaryDirectory() as tmp:
-            TRACE.write_text(json.dumps(_all_traces(Path(tmp))))
+            TRACE.write_text(json.dumps(_traces_in_subprocess(PINNED_ENV, Path(tmp))))  # always with the pinned kernels
         print(f"wrote {TRACE}")
     elif "--trace-out" in sys.argv:
         with tempfile.TemporaryDirectory() as tmp:

@@ -1,6 +1,6 @@
 # The planar "Pure physical" predictor (controllers.planar_physical.PlanarPhysicalConfig): the 3D discrete rod on the
 # table at the fiber file's nominal material, rebuilt from the keypoints each tick, Jacobian by forward differences.
-# Chosen on the tuning task tune_1p0_loop (not on case1..case5): docs/notes/baselines.md.
+# Chosen on the tuning task tune_1p0_loop (not on case1..case5): docs/baselines.md.
 sub: 2                       # rod nodes per marker interval
 substeps: 6                  # per 0.1 s tick
 dynamic: true                # with inertia

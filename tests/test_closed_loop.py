@@ -14,7 +14,9 @@ Three checks, each true where it is asserted:
   AVX-512 dispatch, and prints the largest pairwise difference. Measured on 2026-12-15 with the Cartesian motion shaping
   (8 variants + the stored trace): truth keypoints 3.9 mm, twist 0.010 m/s (linear) and 0.178 rad/s (ωz, during the
   probing phase); every variant gave the same controller statuses. The tolerances below are about 2.5x those figures:
-  loose for the angular rate, which is why the pinned check above is the strict one.
+  loose for the angular rate, which is why the pinned check above is the strict one. Re-measured on 2026-12-17 on an
+  AVX2-only AMD EPYC for the re-recorded trace (the tuned probe order; 7 variants, SkylakeX skipped): 0.08 mm,
+  0.0086 m/s, 0.013 rad/s, the same statuses — within the AVX-512 machine's spread, so the tolerances stay.
 
 The trace (tests/data/closed_loop_trace.json) is written by ``python tests/test_closed_loop.py --record`` (it records with
 `PINNED_ENV`, so the strict check stays valid; re-record only for an intended change of the traced controller);

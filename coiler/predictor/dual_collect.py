@@ -24,8 +24,6 @@ inputs 6..11 (kind ``spatial_twist``), gravity (0, 0, −g) in the table frame (
 from __future__ import annotations
 
 import math
-import sys
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +31,7 @@ import numpy as np
 from coiler.core.constants import G_M_S2
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import FiberConfig
-from coiler.predictor.rig_collect import _segments, _trajectory_rng
+from coiler.predictor.rig_collect import _segments, _trajectory_rng, gather_trajectories
 
 SPATIAL_TWIST_KIND = "spatial_twist"
 
@@ -341,48 +339,14 @@ def collect_dual(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: in
     (seed, index), so the dataset is the same whatever the number of workers.
     """
     from coiler.core.types import DUAL_TWIST
-    from coiler.parallel import Runner
     from coiler.predictor.dataset import DatasetMeta
 
     if perception not in ("camera", "noise"):
         raise CoilerError(f"collect dual: perception must be 'camera' or 'noise', got '{perception}'")
     spec = _Spec(fiber, n_ticks, seed, noise_m, randomize, perception, min_ticks)
-    parts: dict[int, tuple[dict, dict]] = {}
-    t_start = time.perf_counter()
-
-    def report(done: int) -> None:
-        if progress:
-            el = time.perf_counter() - t_start
-            ticks = sum(st["ticks"] for _, st in parts.values())
-            lost = sum(st["lost_ticks"] for _, st in parts.values())
-            print(f"collect dual: trajectory {done}/{n_trajectories}, {ticks} samples, {el:.0f} s "
-                  f"({1e3 * el / max(ticks, 1):.1f} ms/sample), lost ticks {lost}", file=sys.stderr)
-
-    if workers <= 1:
-        collector = _Collector(spec)
-        try:
-            for i in range(n_trajectories):
-                parts[i] = collector.trajectory(i)
-                report(len(parts))
-        finally:
-            collector.close()
-    else:
-        if perception == "camera":
-            _warm_calibration(fiber)
-        n_chunks = min(n_trajectories, 4 * workers)
-        bounds = np.linspace(0, n_trajectories, n_chunks + 1).round().astype(int)
-        jobs = [(spec, list(range(a, b))) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        with Runner(workers) as runner:
-            for _, results in runner.run(_collect_chunk, jobs):
-                for i, trajs_i, stats_i in results:
-                    parts[i] = (trajs_i, stats_i)
-                report(len(parts))
-    trajs: dict = {}
-    stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0}
-    for i in sorted(parts):
-        trajs.update(parts[i][0])
-        for k in stats:
-            stats[k] += parts[i][1][k]
+    warm = (lambda: _warm_calibration(fiber)) if perception == "camera" else None
+    trajs, stats = gather_trajectories(_Collector, _collect_chunk, spec, n_trajectories, workers, "collect dual", progress,
+                                       before_parallel=warm)
     if not trajs:
         raise CoilerError("collect dual: no usable trajectory (every reset or motion failed)")
     if perception == "camera":

@@ -189,6 +189,53 @@ def _collect_chunk(job: tuple[_Spec, list[int]]) -> list[tuple[int, dict, dict]]
         collector.close()
 
 
+def gather_trajectories(collector_cls, chunk_fn, spec, n_trajectories: int, workers: int, label: str, progress: bool,
+                        before_parallel=None) -> tuple[dict, dict]:
+    """Trajectories 0..n_trajectories-1 recorded by ``collector_cls(spec).trajectory(i)`` in this process (workers <= 1)
+    or by ``chunk_fn((spec, indices))`` on ``workers`` local processes (several chunks per worker, so the slow ones do
+    not leave a core idle); returns (trajectories by name, summed stats) in index order, so the result is the same for
+    any number of workers. ``before_parallel``: called once before the processes start (e.g. to warm a cache)."""
+    from coiler.parallel import Runner
+
+    parts: dict[int, tuple[dict, dict]] = {}
+    t_start = time.perf_counter()
+
+    def report(done: int) -> None:
+        if progress:
+            el = time.perf_counter() - t_start
+            ticks = sum(st["ticks"] for _, st in parts.values())
+            lost = sum(st["lost_ticks"] for _, st in parts.values())
+            print(f"{label}: trajectory {done}/{n_trajectories}, {ticks} samples, {el:.0f} s "
+                  f"({1e3 * el / max(ticks, 1):.1f} ms/sample), lost ticks {lost}", file=sys.stderr)
+
+    if workers <= 1:
+        collector = collector_cls(spec)
+        try:
+            for i in range(n_trajectories):
+                parts[i] = collector.trajectory(i)
+                report(len(parts))
+        finally:
+            collector.close()
+    else:
+        if before_parallel is not None:
+            before_parallel()
+        n_chunks = min(n_trajectories, 4 * workers)
+        bounds = np.linspace(0, n_trajectories, n_chunks + 1).round().astype(int)
+        jobs = [(spec, list(range(a, b))) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        with Runner(workers) as runner:
+            for _, results in runner.run(chunk_fn, jobs):
+                for i, trajs_i, stats_i in results:
+                    parts[i] = (trajs_i, stats_i)
+                report(len(parts))
+    trajs: dict = {}
+    stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0}
+    for i in sorted(parts):
+        trajs.update(parts[i][0])
+        for k in stats:
+            stats[k] += parts[i][1].get(k, 0)
+    return trajs, stats
+
+
 def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int, noise_m: float = 5e-4,
                 randomize: bool = True, command: str = "", curvature_range: tuple[float, float] = (1.5, 5.0),
                 progress: bool = True, perception: str = "camera", calibration_path: Path | None = None,
@@ -200,47 +247,13 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
     workers > 1: trajectories are recorded in that many local processes (chunks of consecutive trajectories, one rig
     each); each trajectory depends only on (seed, index), so the dataset is the same whatever the number of workers.
     """
-    from coiler.parallel import Runner
     from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta
 
     if perception not in ("camera", "noise"):
         raise CoilerError(f"collect rig: perception must be 'camera' or 'noise', got '{perception}'")
     spec = _Spec(fiber, n_ticks, seed, noise_m, randomize, tuple(curvature_range), perception, calibration_path, min_ticks)
     N = fiber.n_markers
-    parts: dict[int, tuple[dict, dict]] = {}
-    t_start = time.perf_counter()
-
-    def report(done: int) -> None:
-        if progress:
-            el = time.perf_counter() - t_start
-            ticks = sum(st["ticks"] for _, st in parts.values())
-            lost = sum(st["lost_ticks"] for _, st in parts.values())
-            print(f"collect rig: trajectory {done}/{n_trajectories}, {ticks} samples, {el:.0f} s "
-                  f"({1e3 * el / max(ticks, 1):.1f} ms/sample), lost ticks {lost}", file=sys.stderr)
-
-    if workers <= 1:
-        collector = _Collector(spec)
-        try:
-            for i in range(n_trajectories):
-                parts[i] = collector.trajectory(i)
-                report(len(parts))
-        finally:
-            collector.close()
-    else:
-        n_chunks = min(n_trajectories, 4 * workers)  # several chunks per worker: the slow ones do not leave a core idle
-        bounds = np.linspace(0, n_trajectories, n_chunks + 1).round().astype(int)
-        jobs = [(spec, list(range(a, b))) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-        with Runner(workers) as runner:
-            for _, results in runner.run(_collect_chunk, jobs):
-                for i, trajs_i, stats_i in results:
-                    parts[i] = (trajs_i, stats_i)
-                report(len(parts))
-    trajs: dict = {}
-    stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0}
-    for i in sorted(parts):
-        trajs.update(parts[i][0])
-        for k in stats:
-            stats[k] += parts[i][1][k]
+    trajs, stats = gather_trajectories(_Collector, _collect_chunk, spec, n_trajectories, workers, "collect rig", progress)
     if not trajs:
         raise CoilerError("collect rig: no usable trajectory (every reset or motion failed)")
     fiber_meta = dict(fiber.model_dump(mode="json"))

@@ -31,7 +31,7 @@ import numpy as np
 from coiler.core.constants import G_M_S2
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import FiberConfig
-from coiler.predictor.rig_collect import _segments, _trajectory_rng, gather_trajectories
+from coiler.predictor.rig_collect import _trajectory_rng, drawn_fiber_params, gather_trajectories, split_recording
 
 SPATIAL_TWIST_KIND = "spatial_twist"
 
@@ -233,7 +233,6 @@ class _Collector:
 
     def trajectory(self, i: int) -> tuple[dict, dict]:
         """Record trajectory i: ({name: Trajectory} (several if lost ticks cut it), stats)."""
-        from coiler.predictor.dataset import Trajectory
         from coiler.servo import stream_twist
         from controllers.dual_motion import DualTwistMotion
 
@@ -244,12 +243,11 @@ class _Collector:
         N = spec.fiber.n_markers
         rng = _trajectory_rng(spec.seed, i)
         stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0, "guarded_ticks": 0}
-        trajs: dict = {}
         traj_seed = spec.seed * 100003 + i
         try:
             rig.reset(traj_seed)
         except CoilerError:
-            return trajs, stats
+            return {}, stats
         motion = DualTwistMotion(self.robots.arms, self.motion_cfg)
         motion.reset(rig.joint_states())
         if sensor is not None:
@@ -288,22 +286,8 @@ class _Collector:
                 ok = False
                 ctrl[-1] = np.zeros(12)
                 break
-        T = len(kp)
-        if not ok:
-            stats["cut_short"] += 1
-            T = len(ctrl)  # the last tick's command did not complete: drop the state after it
-        stats["lost_ticks"] += int(sum(lost[:T]))
-        params = {k: float(v) for k, v in rig.truth().extra.items() if k in ("friction", "stiffness_scale", "damping_scale")}
-        for k, (a, b) in enumerate(_segments(lost[:T], spec.min_ticks)):
-            c = np.asarray(ctrl[a:b])
-            c[-1] = 0.0  # the command after the last kept state is not part of this trajectory
-            cf = np.asarray(conf[a:b])
-            stats["hidden_markers"] += int((cf[:-1] <= 0.0).sum())
-            name = f"traj_{i:05d}" if k == 0 else f"traj_{i:05d}_{k}"
-            trajs[name] = Trajectory(keypoints_m=np.asarray(kp[a:b]), keypoints_true_m=np.asarray(kp_true[a:b]),
-                                     controls=c, gripper_pose=np.asarray(grip[a:b]), keypoint_confidence=cf,
-                                     rollout=f"traj_{i:05d}", fiber={"seed": traj_seed, "first_tick": a, **params})
-            stats["ticks"] += b - a - 1
+        trajs = split_recording(i, kp, kp_true, ctrl, conf, np.asarray(grip), lost, ok, spec.min_ticks,
+                                {"seed": traj_seed}, drawn_fiber_params(rig), stats)
         return trajs, stats
 
 

@@ -67,6 +67,39 @@ class _Spec:
     min_ticks: int
 
 
+def drawn_fiber_params(rig) -> dict:
+    """The fiber values a seeded rig reset drew (friction, stiffness and damping scales), from its truth extras."""
+    return {k: float(v) for k, v in rig.truth().extra.items() if k in ("friction", "stiffness_scale", "damping_scale")}
+
+
+def split_recording(i: int, kp: list, kp_true: list, ctrl: list, conf: list, gripper_pose: np.ndarray, lost: list[bool],
+                    completed: bool, min_ticks: int, fiber_attrs: dict, drawn: dict, stats: dict) -> dict:
+    """Recording i (per tick: perceived and true keypoints, the command, confidences, the tools' poses (T, G, 7), lost
+    flags) as dataset trajectories: cut at lost ticks into parts of at least ``min_ticks``, each part's last command
+    zeroed (it belongs to no kept transition); a recording cut short by a fault (``completed`` False) drops the state
+    after its last command. Each part's ``fiber`` attribute: ``fiber_attrs``, its first tick, then the ``drawn`` values.
+    Adds to ``stats`` (cut_short, lost_ticks, hidden_markers, ticks)."""
+    from coiler.predictor.dataset import Trajectory
+
+    T = len(kp)
+    if not completed:
+        stats["cut_short"] += 1
+        T = len(ctrl)  # the last tick's command did not complete: drop the state after it
+    stats["lost_ticks"] += int(sum(lost[:T]))
+    trajs = {}
+    for k, (a, b) in enumerate(_segments(lost[:T], min_ticks)):
+        c = np.asarray(ctrl[a:b])
+        c[-1] = 0.0  # the command after the last kept state is not part of this trajectory
+        cf = np.asarray(conf[a:b])
+        stats["hidden_markers"] += int((cf[:-1] <= 0.0).sum())
+        name = f"traj_{i:05d}" if k == 0 else f"traj_{i:05d}_{k}"
+        trajs[name] = Trajectory(keypoints_m=np.asarray(kp[a:b]), keypoints_true_m=np.asarray(kp_true[a:b]),
+                                 controls=c, gripper_pose=np.asarray(gripper_pose[a:b]), keypoint_confidence=cf,
+                                 rollout=f"traj_{i:05d}", fiber={**fiber_attrs, "first_tick": a, **drawn})
+        stats["ticks"] += b - a - 1
+    return trajs
+
+
 def _trajectory_rng(seed: int, i: int) -> np.random.Generator:
     """Trajectory i's random stream: a function of (seed, i) only, so a trajectory does not depend on the others."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(i)]))
@@ -104,7 +137,6 @@ class _Collector:
 
     def trajectory(self, i: int) -> tuple[dict, dict]:
         """Record trajectory i: ({name: Trajectory} (none if its draw was unreachable, several if lost ticks cut it), stats)."""
-        from coiler.predictor.dataset import Trajectory
         from coiler.predictor.synthetic import MotionLimits, TwistProcess
         from coiler.servo import stream_twist
         from controllers.motion import TwistMotion
@@ -118,13 +150,12 @@ class _Collector:
         lim = MotionLimits(yaw_dev_max_rad=1.8, y_min_m=0.03)
         rng = _trajectory_rng(spec.seed, i)
         stats = {"cut_short": 0, "ticks": 0, "lost_ticks": 0, "hidden_markers": 0}
-        trajs: dict = {}
         traj_seed = spec.seed * 100003 + i
         kappa = float(rng.uniform(*spec.curvature_range))
         try:
             rig.reset(traj_seed, layout_m=arc_points(L, kappa, n_points=200))
         except CoilerError:
-            return trajs, stats  # an unreachable initial end: skip this draw
+            return {}, stats  # an unreachable initial end: skip this draw
         motion = TwistMotion(rig.robot_config, self.motion_cfg)
         motion.reset(rig.joint_state())
         if sensor is not None:
@@ -159,23 +190,8 @@ class _Collector:
                 ok = False
                 ctrl[-1] = np.zeros(3)
                 break
-        T = len(kp)
-        if not ok:
-            stats["cut_short"] += 1
-            T = len(ctrl)  # the last tick's command did not complete: drop the state after it
-        stats["lost_ticks"] += int(sum(lost[:T]))
-        params = {k: float(v) for k, v in rig.truth().extra.items() if k in ("friction", "stiffness_scale", "damping_scale")}
-        for k, (a, b) in enumerate(_segments(lost[:T], spec.min_ticks)):
-            c = np.asarray(ctrl[a:b])
-            c[-1] = 0.0  # the command after the last kept state is not part of this trajectory
-            cf = np.asarray(conf[a:b])
-            stats["hidden_markers"] += int((cf[:-1] <= 0.0).sum())
-            name = f"traj_{i:05d}" if k == 0 else f"traj_{i:05d}_{k}"
-            trajs[name] = Trajectory(keypoints_m=np.asarray(kp[a:b]), keypoints_true_m=np.asarray(kp_true[a:b]),
-                                     controls=c, gripper_pose=np.asarray(poses[a:b])[:, None, :],
-                                     keypoint_confidence=cf, rollout=f"traj_{i:05d}",
-                                     fiber={"seed": traj_seed, "initial_curvature_1_m": kappa, "first_tick": a, **params})
-            stats["ticks"] += b - a - 1
+        trajs = split_recording(i, kp, kp_true, ctrl, conf, np.asarray(poses)[:, None, :], lost, ok, spec.min_ticks,
+                                {"seed": traj_seed, "initial_curvature_1_m": kappa}, drawn_fiber_params(rig), stats)
         return trajs, stats
 
 

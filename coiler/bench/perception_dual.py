@@ -55,6 +55,26 @@ def _add_errors(errs: dict[str, list], err_mm: np.ndarray, views: np.ndarray) ->
     errs["filled"].extend(err_mm[1:-1][views[1:-1] == 0].tolist())
 
 
+def _error_figures(errs: dict[str, list]) -> dict:
+    """Median and p95 (mm) of every error group of `_add_errors`."""
+    out = {"median_error_mm": _percentile(errs["all"], 50, 3), "p95_error_mm": _percentile(errs["all"], 95, 3)}
+    for key, name in (("interior", "interior"), ("two", "two_view"), ("one", "one_view"), ("filled", "filled")):
+        out[f"{name}_median_error_mm"] = _percentile(errs[key], 50, 3)
+        out[f"{name}_p95_error_mm"] = _percentile(errs[key], 95, 3)
+    return out
+
+
+def _timing_figures(step_ms: list, cpu_ms: list, render_ms: list) -> dict:
+    """The sensor's wall and CPU time per tick (all views) and the render time, ms."""
+    return {
+        "ms_per_frame_median": _percentile(step_ms, 50, 3),
+        "ms_per_frame_p95": _percentile(step_ms, 95, 3),
+        "cpu_ms_per_frame_median": _percentile(cpu_ms, 50, 3),
+        "cpu_ms_per_frame_p95": _percentile(cpu_ms, 95, 3),
+        "render_ms_median": _percentile(render_ms, 50, 2),
+    }
+
+
 class _SceneMotion:
     """Seeded motion of the synthetic cell: gripper waypoints, arc bend, coil turn, elbow swing (all smooth)."""
 
@@ -172,26 +192,16 @@ def run_synthetic(args: argparse.Namespace) -> dict:
         "fiber": fiber.name,
         "seed": args.seed,
         "frames": args.frames,
-        "median_error_mm": _percentile(errs["all"], 50, 3),
-        "p95_error_mm": _percentile(errs["all"], 95, 3),
-    }
-    for key, name in (("interior", "interior"), ("two", "two_view"), ("one", "one_view"), ("filled", "filled")):
-        out[f"{name}_median_error_mm"] = _percentile(errs[key], 50, 3)
-        out[f"{name}_p95_error_mm"] = _percentile(errs[key], 95, 3)
-    out.update({
+        **_error_figures(errs),
         "ordering_errors": ordering_errors,
         "marker_frames_two_views": int(view_counts[2]),
         "marker_frames_one_view": int(view_counts[1]),
         "marker_frames_no_view": int(view_counts[0]),
         "degraded_frames": degraded,
         "lost_frames": lost,
-        "ms_per_frame_median": _percentile(step_ms, 50, 3),
-        "ms_per_frame_p95": _percentile(step_ms, 95, 3),
-        "cpu_ms_per_frame_median": _percentile(cpu_ms, 50, 3),
-        "cpu_ms_per_frame_p95": _percentile(cpu_ms, 95, 3),
-        "render_ms_median": _percentile(render_ms, 50, 2),
+        **_timing_figures(step_ms, cpu_ms, render_ms),
         **calib_figures,
-    })
+    }
     return out
 
 
@@ -359,13 +369,7 @@ def run_rig(args: argparse.Namespace) -> dict:
         "seeds": seeds,
         "frames": args.frames * len(seeds),
         "frames_per_seed": args.frames,
-        "median_error_mm": _percentile(errs["all"], 50, 3),
-        "p95_error_mm": _percentile(errs["all"], 95, 3),
-    }
-    for key, name in (("interior", "interior"), ("two", "two_view"), ("one", "one_view"), ("filled", "filled")):
-        out[f"{name}_median_error_mm"] = _percentile(errs[key], 50, 3)
-        out[f"{name}_p95_error_mm"] = _percentile(errs[key], 95, 3)
-    out.update({
+        **_error_figures(errs),
         "ordering_errors": ordering_errors,
         "ordering_error_examples": worst_ordering,
         "marker_frames_two_views": int(views_per_marker[:, 2].sum()),
@@ -378,11 +382,7 @@ def run_rig(args: argparse.Namespace) -> dict:
            for v, name in enumerate(cams.cameras)},
         "degraded_frames": degraded,
         "lost_frames": lost,
-        "ms_per_frame_median": _percentile(step_ms, 50, 3),
-        "ms_per_frame_p95": _percentile(step_ms, 95, 3),
-        "cpu_ms_per_frame_median": _percentile(cpu_ms, 50, 3),
-        "cpu_ms_per_frame_p95": _percentile(cpu_ms, 95, 3),
-        "render_ms_median": _percentile(render_ms, 50, 2),
+        **_timing_figures(step_ms, cpu_ms, render_ms),
         "max_gripper_distance_fraction": round(max_span, 3),
         "max_out_of_plane_mm": round(1e3 * max_out_of_plane, 1),
         "max_tool_rotation_deg": round(max_tool_turn, 1),
@@ -390,5 +390,5 @@ def run_rig(args: argparse.Namespace) -> dict:
         "slipped_arms_per_seed": slipped,
         "refused_commands": refused,
         **calib_figures,
-    })
+    }
     return out

@@ -195,14 +195,15 @@ def _mpc_controller(ctx: ControllerContext, source) -> Controller:
     return MpcShapeController(source, ctx.mpc, ctx.task.fiber.n_markers, ctx.task.config.dimension, ctx.n_u)
 
 
-def _learned(ctx: ControllerContext, kind: str, controller: str, dt_s: float | None = None):
+def _learned(ctx: ControllerContext, kind: str, controller: str):
     """The TorchScript predictor of variant ``kind`` for the task (given, or the one of the models folder that fits),
-    checked (shapes, rate ``dt_s`` — default the MPC's —, cell, fiber length, variant) and warmed up."""
+    checked (shapes, rate = the MPC's step, which is the loop period in both cells, cell, fiber length, variant) and
+    warmed up."""
     from coiler.predictor import load_predictor
 
     path = ctx.model_path or _shipped_model(kind)(ctx.task, ctx.models_dir)
     predictor = load_predictor(path, expect_N=ctx.task.fiber.n_markers, expect_d=ctx.task.config.dimension,
-                               expect_dt_s=ctx.mpc.dt_s if dt_s is None else dt_s, expect_n_u=ctx.n_u)
+                               expect_dt_s=ctx.mpc.dt_s, expect_n_u=ctx.n_u)
     check_model_cell(path, predictor.metadata, ctx.task)
     check_model_fiber(path, predictor.metadata.get("fiber", {}), ctx.task)
     check_model_variant(path, predictor.metadata, kind, controller)
@@ -220,21 +221,21 @@ def _predictor_mpc(kind: str) -> Factory:
     return build
 
 
-def _residual_source(ctx: ControllerContext, settings: str, dt_s: float):
+def _residual_source(ctx: ControllerContext, settings: str):
     """(the no-physics predictor + bounded Broyden correction with ``configs/controllers/<settings>.yaml``, info)."""
     from controllers.config import ResidualConfig
     from controllers.jacobian_sources import ResidualSource
 
     cfg = ctx.settings(ResidualConfig, settings)
     scale = ctx.per_input(cfg.twist_scale, settings, "twist_scale")
-    predictor, info = _learned(ctx, "no_physics", "gnn_online_residual", dt_s=dt_s)
-    source = ResidualSource(predictor, ctx.n_out, ctx.n_u, dt_s, scale, gain=cfg.gain,
+    predictor, info = _learned(ctx, "no_physics", "gnn_online_residual")
+    source = ResidualSource(predictor, ctx.n_out, ctx.n_u, ctx.mpc.dt_s, scale, gain=cfg.gain,
                             min_scaled_twist=cfg.min_scaled_twist, max_ratio=cfg.max_ratio)
     return source, info
 
 
 def _residual(ctx: ControllerContext) -> BuiltController:
-    source, info = _residual_source(ctx, "gnn_online_residual", ctx.mpc.dt_s)
+    source, info = _residual_source(ctx, "gnn_online_residual")
     return BuiltController(_mpc_controller(ctx, source), info)
 
 
@@ -301,7 +302,7 @@ def _predictor_dual(kind: str) -> Factory:
     def build(ctx: ControllerContext) -> BuiltController:
         from controllers.jacobian_sources import PredictorSource
 
-        predictor, info = _learned(ctx, kind, kind, dt_s=ctx.dual_mpc().dt_s)
+        predictor, info = _learned(ctx, kind, kind)
         return BuiltController(_dual_controller(ctx, PredictorSource(predictor)), info)
 
     return build
@@ -309,7 +310,7 @@ def _predictor_dual(kind: str) -> Factory:
 
 def _residual_dual(ctx: ControllerContext) -> BuiltController:
     """GNN + Online Residual in the two-arm cell (configs/controllers/gnn_online_residual_dual.yaml) + the dual MPC."""
-    source, info = _residual_source(ctx, "gnn_online_residual_dual", ctx.dual_mpc().dt_s)
+    source, info = _residual_source(ctx, "gnn_online_residual_dual")
     return BuiltController(_dual_controller(ctx, source), info)
 
 

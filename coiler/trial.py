@@ -51,13 +51,18 @@ class TrialOptions:
     command: str = ""
     progress: Callable[[TickRecord], None] | None = None
     rerun: bool = False  # --rerun: record run.rrd (coiler.rerun_log, extra coiler[viz])
+    adapt: str | None = None  # --adapt online: update the learned predictor during the trial (coiler.online_adapt)
 
     def __post_init__(self) -> None:
-        """Refuse a bad seed or duration before anything is built (one-line `ConfigError`)."""
+        """Refuse a bad seed, duration or --adapt request before anything is built (one-line `ConfigError`)."""
         if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or not 0 <= self.seed < 2**32:
             raise ConfigError(f"trial seed: expected an integer in [0, 2^32), got {self.seed!r}")
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"trial duration_s: expected a finite number > 0 (s), got {self.duration_s!r}")
+        if self.adapt is not None:
+            from coiler.online_adapt import check_request
+
+            check_request(self.adapt, self.controller)
     # Test/bench hook: (rig, sensor, controller, seed) -> the (rig, sensor, controller) the loop uses, e.g. fault-injecting
     # or monitoring wrappers (coiler.bench.faults); production code never sets it.
     wrap: Callable[..., tuple] | None = None
@@ -104,6 +109,7 @@ class CellSetup:
     drawn: dict
     extra: dict
     rerun: Callable[[Path, str], object] | None = None
+    final: Callable[[], dict] | None = None  # more summary keys known only after the run (e.g. --adapt online's totals)
 
 
 def run_trial(task: Task, opts: TrialOptions) -> dict:
@@ -118,6 +124,10 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (measured here: 670 ms
     # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
     torch.set_num_threads(1)
+    if opts.adapt is not None:
+        from coiler.online_adapt import check_request
+
+        check_request(opts.adapt, opts.controller, task.cell)
     if opts.rerun and task.cell != "planar":
         raise ConfigError(f"--rerun: recording run.rrd is not available on the {task.cell} cell yet (planar tasks only)")
     if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing
@@ -149,6 +159,11 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
     check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, cfg.dimension, config_root())
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_controls(cfg.dimension),
                                              mpc_config=mpc_cfg, models_dir=opts.models_dir)
+    adapter = None
+    if opts.adapt is not None:  # --adapt online: the predictor source becomes the adapting one
+        from coiler.online_adapt import attach_online
+
+        adapter = attach_online(controller, opts.controller, task, opts.seed)
     from sim_rig.rig import SimRig, load_rig_config  # after the model checks: importing pybullet prints a banner
 
     rng = np.random.default_rng(opts.seed)
@@ -194,7 +209,8 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
         write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, clip)
 
     setup = CellSetup(rig, loop, sensor.camera.project, lambda frame: frame.rgb, plots,
-                      drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature}, rerun)
+                      drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature}, rerun,
+                      final=None if adapter is None else (lambda: {"adapt": adapter.summary()}))
     return setup, ctrl_info
 
 
@@ -373,4 +389,5 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "run_dir": str(run_dir),
         "command": opts.command,
         **ctrl_info,
+        **(setup.final() if setup.final is not None else {}),
     }

@@ -76,9 +76,10 @@ class MpcShapeController:
         except Exception as err:  # noqa: BLE001 - e.g. a TorchScript runtime error on odd input
             return ControlDecision(mpc.safe_twist(u_prev), f"model_error: {type(err).__name__}", {})
         t1 = time.perf_counter()
+        more = {k: v for k, v in info.items() if k != "predict_ms"}  # a source's own records (e.g. online adaptation)
         if not (np.all(np.isfinite(f0)) and np.all(np.isfinite(J))):
-            return ControlDecision(mpc.safe_twist(u_prev), "model_nan", {"predict_ms": (t1 - t0) * 1e3})
+            return ControlDecision(mpc.safe_twist(u_prev), "model_nan", {"predict_ms": (t1 - t0) * 1e3, **more})
         sol = self._plan(obs, keypoints, f0, J, u_prev)
         out = {"predict_ms": info.get("predict_ms", (t1 - t0) * 1e3), "plan_ms": sol.solve_time_s * 1e3,
-               "mpc_status": sol.status.value, "iterations": sol.iterations, "cost": sol.cost}
+               "mpc_status": sol.status.value, "iterations": sol.iterations, "cost": sol.cost, **more}
         return ControlDecision(sol.twist, "ok" if sol.ok else f"mpc_{sol.status.value}", out)

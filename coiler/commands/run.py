@@ -34,14 +34,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", type=in_file, default=None, help="camera calibration file (default: calibrate and cache)")
     parser.add_argument("--runs", type=out_dir, default="runs", help="folder for run folders")
     parser.add_argument("--rerun", action="store_true", help="record run.rrd for the Rerun viewer (extra coiler[viz]; open with coiler view)")
+    parser.add_argument("--adapt", choices=("online",), default=None,
+                        help="online: update the pignn / no_physics predictor during the trial from its own perceived "
+                             "transitions (+ the physics residual with the fiber file's values), configs/controllers/online_adapt.yaml")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
     parser.set_defaults(_fail_on_unsuccessful=True)  # exit code 1 when the trial did not succeed
 
 
 def _progress(rec) -> None:
-    if rec.k % 10 == 0 or rec.events:
+    adapt = rec.controller_info.get("adapt") or []  # --adapt online: a job started, swapped in or rejected
+    if rec.k % 10 == 0 or rec.events or adapt:
         err = "   n/a" if rec.shape_error_m is None else f"{rec.shape_error_m * 100:6.2f}"
-        ev = f" [{', '.join(rec.events)}]" if rec.events else ""
+        events = [*rec.events, *(f"adapt {e['event']} job {e.get('job')}" for e in adapt)]
+        ev = f" [{', '.join(events)}]" if events else ""
         print(f"t={rec.time_s:5.1f}s  error={err} cm  sensor={rec.sensor_status:8s} controller={rec.controller_status}{ev}",
               file=sys.stderr, flush=True)
 
@@ -62,6 +67,10 @@ def _with_header(header: str):
 def run(args: argparse.Namespace) -> dict:
     """One trial; exits 1 when it did not succeed (the CLI reads ``_fail_on_unsuccessful``), 2 on bad input."""
     resolve(args.controller)  # a bad name fails before the task and the rig are loaded
+    if args.adapt is not None:
+        from coiler.online_adapt import check_request
+
+        check_request(args.adapt, args.controller)
     task = load_task(args.task)
     if args.cell is not None and task.cell != args.cell:
         raise ConfigError(f"{task.source}: task '{task.name}' is for the {task.cell} cell (dimension {task.config.dimension}), "
@@ -70,7 +79,7 @@ def run(args: argparse.Namespace) -> dict:
                         runs_root=args.runs, duration_s=args.duration, model_path=args.model, models_dir=args.models,
                         calibration_path=args.calibration, command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
                         progress=_with_header(f"task {task.name} ({task.fiber.name}), controller {args.controller}, seed {args.seed}"),
-                        rerun=args.rerun)
+                        rerun=args.rerun, adapt=args.adapt)
     s = run_trial(task, opts)
     t = "never" if s["task_time_s"] is None else f"{s['task_time_s']:.1f} s"
     print(f"result: {'SUCCESS' if s['success'] else 'FAILURE'} ({s['reason']}); task error {s['task_error_cm']:.2f} cm; "
@@ -79,6 +88,10 @@ def run(args: argparse.Namespace) -> dict:
     out = {"cell": task.cell, "dimension": task.config.dimension, "n_u": task.n_u, **{k: s[k] for k in keys}}
     out.update({"reason": s["reason"], "final_shape_error_cm": s["final_shape_error_cm"], "wall_time_s": s["wall_time_s"],
                 "sim_time_s": s["sim_time_s"]})
+    if "adapt" in s:  # --adapt online
+        a = s["adapt"]
+        out["adapt"] = {k: a[k] for k in ("mode", "physics", "jobs_started", "updates", "rejected", "steps", "transitions",
+                                          "holdout_loss_first_before", "holdout_loss_last_after", "job_ms_max", "join_wait_ms_max")}
     if "rerun_path" in s:  # --rerun
         out["rerun_path"] = s["rerun_path"]
     return out

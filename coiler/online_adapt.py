@@ -1,0 +1,483 @@
+"""Online adaptation of a learned predictor during a trial (`coiler run --adapt online`).
+
+The pignn / no_physics predictor is fine-tuned from the trial's *own* observed transitions — perceived keypoint
+histories and the twists the loop commanded → the next perceived keypoints — plus (pignn) the physics residual of the
+rollout form (`coiler.predictor.physics_loss.physics_loss_rollout`) with the task's fiber-file datasheet values (E, ρ,
+diameter, μ). Nothing here reads the simulator: the transitions come from the `Observation`s the controller is given.
+
+Schedule (a seed fixes a trial): counting ticks k on the loop's fixed grid, an update job starts at k = first_tick,
+first_tick + every_ticks, … on a snapshot of the transitions up to k, runs on a worker thread while the ticks go on,
+and is joined at tick k + lag_ticks, where its weights are swapped in (or rejected). A job's work is fixed (``steps``
+gradient steps of ``batch`` windows drawn by a generator seeded from the trial seed and the job's index), so its result
+does not depend on thread timing; a job still running at its swap tick is waited for (the wait counts in that tick's
+compute time, ``ctrl_adapt_ms``). torch runs one intra-op thread.
+
+Safety: the newest ``holdout`` one-step windows of a snapshot are not trained on; the job's weights are rejected —
+and the previous ones kept — when they hold NaN/inf or fit the held-out windows worse than the weights before the job
+(one-step loss, ``reject_margin``). Each start / swap / rejection is in that tick's ``controller_info["adapt"]``; the run
+summary's ``adapt`` totals them.
+
+The update step has the signature of the `adapt` branch's ``coiler.predictor.adapt.adapt_step(model, optimizer, batch,
+rod_params, cfg)``; `adapt_step` here is this module's own until that one is merged. The tick predicts with a frozen
+TorchScript module; a job trains a second, unfrozen copy of the same file and freezes an accepted result on its thread,
+so the swap on the tick is a reference assignment.
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from coiler.core.config import StrictModel, config_root, load
+from coiler.core.errors import ConfigError
+from coiler.core.types import Observation, SensorStatus
+
+ADAPT_MODES = ("online",)
+ADAPTABLE_CONTROLLERS = ("pignn", "no_physics")  # learned-predictor controllers whose network is updated online
+
+
+class OnlineAdaptConfig(StrictModel):
+    """configs/controllers/online_adapt.yaml: when update jobs run, how much work each does, and the safety check."""
+
+    first_tick: int = Field(default=20, ge=1, description="tick of the first job start (needs transitions to learn from)")
+    every_ticks: int = Field(default=20, ge=1, description="ticks between job starts")
+    lag_ticks: int = Field(default=20, ge=1, description="a job started at tick k is joined and swapped in at tick k + lag_ticks")
+    steps: int = Field(default=6, ge=1, le=1000, description="gradient steps per job (fixed work: a seed fixes the result)")
+    batch: int = Field(default=16, ge=1, le=4096, description="windows per gradient step")
+    lr: float = Field(default=3e-4, gt=0.0, le=1.0, description="Adam learning rate")
+    grad_clip: float = Field(default=10.0, gt=0.0, description="gradient norm clip")
+    holdout: int = Field(default=6, ge=1, description="newest one-step windows held out of training for the accept check")
+    min_windows: int = Field(default=8, ge=1, description="training windows a job needs (else it is not started this tick)")
+    window_ticks: int = Field(default=400, ge=10, description="newest ticks of transitions a job may learn from")
+    reject_margin: float = Field(default=0.0, ge=0.0, description="reject when held-out loss after > before × (1 + margin)")
+    physics: bool | None = Field(default=None, description="physics residual in the update; None: as the model's variant "
+                                 "(pignn yes, no_physics no)")
+
+    @model_validator(mode="after")
+    def _one_job_at_a_time(self) -> OnlineAdaptConfig:
+        if self.lag_ticks > self.every_ticks:
+            raise ValueError(f"lag_ticks ({self.lag_ticks}) must be <= every_ticks ({self.every_ticks}): one job at a time")
+        return self
+
+
+def load_config(path: Path | None = None) -> OnlineAdaptConfig:
+    return load(OnlineAdaptConfig, path or config_root() / "controllers" / "online_adapt.yaml")
+
+
+def check_request(mode: str | None, controller: str, cell: str | None = None) -> None:
+    """A one-line `ConfigError` for an --adapt request that cannot be served (unknown mode, wrong controller or cell)."""
+    if mode is None:
+        return
+    if mode not in ADAPT_MODES:
+        raise ConfigError(f"--adapt: expected one of {', '.join(ADAPT_MODES)}, got '{mode}'")
+    if controller not in ADAPTABLE_CONTROLLERS:
+        raise ConfigError(f"--adapt {mode}: controller '{controller}' has no learned predictor to adapt; "
+                          f"use one of {', '.join(ADAPTABLE_CONTROLLERS)}")
+    if cell is not None and cell != "planar":
+        raise ConfigError(f"--adapt {mode}: the {cell} cell is not supported yet (planar tasks only)")
+
+
+# ------------------------------------------------------------------------------------------------ transitions
+class TransitionBuffer:
+    """Perceived keypoints X[k] (N, d), their confidences, the twist applied over (k−1, k] U[k], and whether tick k's
+    keypoints were seen (not lost, finite). Index = tick on the loop's grid; a missed tick is marked unseen."""
+
+    def __init__(self, N: int, d: int, n_u: int, capacity: int = 10000) -> None:
+        self.X = np.zeros((capacity, N, d))
+        self.C = np.zeros((capacity, N))
+        self.U = np.zeros((capacity, n_u))
+        self.ok = np.zeros(capacity, bool)
+        self.n = 0
+
+    def add(self, k: int, positions: np.ndarray, confidence: np.ndarray, seen: bool, twist_prev: np.ndarray) -> None:
+        if k < self.n or k >= self.X.shape[0]:
+            return  # a repeated tick, or past capacity: nothing more is learnt from it
+        self.n = k + 1
+        self.X[k], self.C[k], self.U[k] = positions, confidence, twist_prev
+        self.ok[k] = bool(seen and np.all(np.isfinite(positions)))
+
+    def snapshot(self, last_k: int, keep: int) -> Snapshot:
+        a = max(0, last_k + 1 - keep)
+        b = min(self.n, last_k + 1)
+        return Snapshot(self.X[a:b].copy(), self.C[a:b].copy(), self.U[a:b].copy(), self.ok[a:b].copy(), a)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The transitions a job learns from (copies): ticks first_k .. first_k + len − 1."""
+
+    X: np.ndarray
+    C: np.ndarray
+    U: np.ndarray
+    ok: np.ndarray
+    first_k: int
+
+    def windows(self, m: int, horizon: int) -> np.ndarray:
+        """Start indices i of windows with seen states i .. i+m+horizon (history i..i+m, targets/controls after)."""
+        span = m + 1 + horizon
+        if len(self.ok) < span:
+            return np.zeros(0, int)
+        run = np.convolve(self.ok.astype(int), np.ones(span, int), mode="valid")
+        return np.flatnonzero(run == span)
+
+    def batch(self, idx: np.ndarray, m: int, horizon: int):
+        """(history (B, m+1, N, d), controls (B, horizon, n_u), targets (B, horizon, N, d), seen (B, horizon, N)) as
+        float32 tensors; controls[:, j] is the twist applied from the history's last state on, step j."""
+        import torch
+
+        hist = np.stack([self.X[i:i + m + 1] for i in idx])
+        ctrl = np.stack([self.U[i + m + 1:i + m + 1 + horizon] for i in idx])
+        tgt = np.stack([self.X[i + m + 1:i + m + 1 + horizon] for i in idx])
+        seen = np.stack([self.C[i + m + 1:i + m + 1 + horizon] > 0.0 for i in idx])
+        return tuple(torch.as_tensor(a, dtype=torch.float32) for a in (hist, ctrl, tgt, seen))
+
+
+# ------------------------------------------------------------------------------------------------ the update step
+@dataclass(frozen=True)
+class StepConfig:
+    """What `adapt_step` needs besides the batch: Δt, whether to add the physics term, the transverse node weights
+    (N−4,), the gradient clip."""
+
+    dt_s: float
+    physics: bool
+    node_weight: object
+    grad_clip: float
+
+
+def one_step_loss(model, hist, ctrl, target, seen, dt_s: float):
+    """Mean over free, seen keypoints of ‖X̂(t+1) − X(t+1)‖² / (Δt·σ_out)² (the training data loss, dimensionless)."""
+    import torch
+
+    vel, _ = model.batched(hist, ctrl)
+    pred = hist[:, -1] + dt_s * vel
+    err = (pred - target) / (dt_s * model.out_std)
+    w = model.free_mask.view(1, -1, 1) * seen.unsqueeze(-1).to(err.dtype)
+    return ((err * err).sum(-1, keepdim=True) * w).sum() / torch.clamp(w.sum(), min=1.0)
+
+
+def adapt_step(model, optimizer, batch, rod_params, cfg: StepConfig) -> dict:
+    """One gradient step of the data loss plus (cfg.physics) the rollout physics residual, balanced by gradient norms
+    as in training (eqs 13–15); batch = (history (B, m+1, N, d) m, controls (B, R, n_u), next states (B, R, N, d) m,
+    seen (B, R, N)), R ≥ 1 steps (the physics term needs R ≥ 2: it rolls the model out under the recorded controls)."""
+    import torch
+
+    from coiler.predictor.evaluate import predict_rollout
+    from coiler.predictor.physics_loss import balance_weights, physics_loss_rollout
+
+    hist, ctrl, target, seen = batch
+    params = [p for p in model.parameters() if p.requires_grad]
+    loss_d = one_step_loss(model, hist, ctrl[:, 0], target[:, 0], seen[:, 0], cfg.dt_s)
+    out = {"loss_d": float(loss_d.detach())}
+    if cfg.physics and ctrl.shape[1] >= 2:
+        states = predict_rollout(model, hist, ctrl, cfg.dt_s)
+        loss_p = physics_loss_rollout(hist.double(), states.double(), cfg.dt_s, rod_params, node_weight=cfg.node_weight).float()
+        g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
+        g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
+        g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]
+        g_p = [torch.zeros_like(p) if g is None else g for g, p in zip(g_p, params)]
+        alpha, beta = balance_weights(float(torch.sqrt(sum((g * g).sum() for g in g_d))),
+                                      float(torch.sqrt(sum((g * g).sum() for g in g_p))))
+        for p, gd, gp in zip(params, g_d, g_p):
+            p.grad = alpha * gd + beta * gp
+        out.update(loss_p=float(loss_p.detach()), alpha=alpha, beta=beta)
+    else:
+        optimizer.zero_grad(set_to_none=True)
+        loss_d.backward()
+    torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+    optimizer.step()
+    optimizer.zero_grad(set_to_none=True)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ jobs
+def _warm_up(module, history: np.ndarray, control: np.ndarray, calls: int = 3) -> None:
+    """A few predictions on the job's thread: TorchScript optimises a new module on its first calls (measured: the
+    first ticks after a swap took 18–32 ms to predict against ~1.5 ms), which must not happen on the tick."""
+    import torch
+
+    h = torch.as_tensor(history, dtype=torch.float32)
+    u = torch.as_tensor(control, dtype=torch.float32)
+    with torch.no_grad():
+        for _ in range(calls):
+            module.predict_with_jacobian(h, u)
+            module(h, u)
+
+
+
+@dataclass
+class JobResult:
+    """What a job did: its record for the log and, if accepted, the frozen module to predict with."""
+
+    record: dict
+    module: object | None
+
+
+class _Trainer:
+    """The trainable copy of the model, its optimizer and the physics parameters; `run` is one job (worker thread)."""
+
+    def __init__(self, path: Path, metadata: dict, rod_params, cfg: OnlineAdaptConfig, physics: bool, seed: int, step_fn) -> None:
+        import torch
+
+        from coiler.predictor.export import quiet_jit
+
+        with quiet_jit():
+            self.model = torch.jit.load(str(path), map_location="cpu")
+        self.model.train()
+        self.metadata = metadata
+        self.m, self.N, self.dt_s = int(metadata["m"]), int(metadata["N"]), float(metadata["dt_s"])
+        self.rod = rod_params
+        self.cfg = cfg
+        self.physics = physics
+        self.seed = seed
+        self.step_fn = step_fn
+        self.horizon = int(metadata.get("config", {}).get("training", {}).get("physics", {}).get("rollout_steps", 3)) if physics else 1
+        driven = [int(g["node"]) for g in metadata.get("control_layout", []) if "node" in g]
+        margin = int(metadata.get("config", {}).get("training", {}).get("physics", {}).get("end_margin_nodes", 0))
+        nodes = torch.arange(2, self.N - 2, dtype=torch.float64)
+        w = torch.ones(self.N - 4, dtype=torch.float64)
+        for j in driven:
+            w[(nodes - j).abs() <= margin] = 0.0
+        self.node_weight = w
+        self._new_optimizer()
+
+    def _new_optimizer(self) -> None:
+        import torch
+
+        self.optimizer = torch.optim.Adam([p for p in self.model.parameters() if p.requires_grad], lr=self.cfg.lr)
+
+    def split(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray]:
+        """(training window starts, held-out one-step window starts): the newest ``holdout`` one-step windows are held
+        out, and no training window has a target at or after the first of them."""
+        held = snap.windows(self.m, 1)[-self.cfg.holdout:]
+        cut = held[0] if len(held) else len(snap.ok)
+        train = snap.windows(self.m, self.horizon)
+        return train[train + self.horizon < cut + 1], held
+
+    def _holdout_loss(self, snap: Snapshot, idx: np.ndarray) -> float:
+        import torch
+
+        hist, ctrl, tgt, seen = snap.batch(idx, self.m, 1)
+        with torch.no_grad():
+            return float(one_step_loss(self.model, hist, ctrl[:, 0], tgt[:, 0], seen[:, 0], self.dt_s))
+
+    def run(self, job: int, start_tick: int, snap: Snapshot) -> JobResult:
+        """Train ``steps`` steps on the snapshot minus its newest ``holdout`` one-step windows; accept or reject."""
+        import torch
+
+        from coiler.predictor.export import quiet_jit
+
+        t0 = time.perf_counter()
+        torch.set_num_threads(1)
+        cfg = self.cfg
+        train, held = self.split(snap)
+        rec = {"job": job, "start_tick": start_tick, "transitions": int(snap.ok.sum()), "train_windows": int(len(train)),
+               "holdout_windows": int(len(held)), "steps": cfg.steps, "batch": cfg.batch}
+        before_state = {k: v.detach().clone() for k, v in self.model.state_dict().items()}
+        before = self._holdout_loss(snap, held)
+        rng = np.random.default_rng([self.seed, job])
+        stats: list[dict] = []
+        try:
+            step_cfg = StepConfig(self.dt_s, self.physics, self.node_weight, cfg.grad_clip)
+            for _ in range(cfg.steps):
+                idx = rng.choice(train, size=min(cfg.batch, len(train)), replace=False)
+                stats.append(self.step_fn(self.model, self.optimizer, snap.batch(idx, self.m, self.horizon), self.rod, step_cfg))
+            finite = all(bool(torch.isfinite(p).all()) for p in self.model.parameters())
+            after = self._holdout_loss(snap, held) if finite else float("nan")
+            error = None
+        except Exception as err:  # noqa: BLE001 - a failing update is rejected, the loop keeps the previous weights
+            finite, after, error = False, float("nan"), f"{type(err).__name__}: {err}"
+        rec.update(loss_d_first=stats[0]["loss_d"] if stats else None, loss_d_last=stats[-1]["loss_d"] if stats else None,
+                   holdout_loss_before=before, holdout_loss_after=after if np.isfinite(after) else None)
+        if stats and "loss_p" in stats[-1]:
+            rec.update(loss_p_first=stats[0]["loss_p"], loss_p_last=stats[-1]["loss_p"])
+        reason = None
+        if error is not None:
+            reason = f"update failed ({error})"
+        elif not finite or not np.isfinite(after):
+            reason = "non-finite weights or loss"
+        elif after > before * (1.0 + cfg.reject_margin):
+            reason = f"held-out loss {after:.4g} > {before:.4g} before"
+        module = None
+        if reason is None:
+            with quiet_jit():
+                module = torch.jit.freeze(copy.deepcopy(self.model).eval(), preserved_attrs=["predict_with_jacobian", "batched"])
+            _warm_up(module, snap.X[-(self.m + 1):], snap.U[-1])
+            self.model.train()
+        else:
+            with torch.no_grad():
+                self.model.load_state_dict(before_state)
+            self._new_optimizer()
+            rec["reason"] = reason
+        rec["accepted"] = reason is None
+        rec["job_ms"] = (time.perf_counter() - t0) * 1e3
+        return JobResult(rec, module)
+
+
+# ------------------------------------------------------------------------------------------------ the model source
+class OnlineAdaptingSource:
+    """A `controllers.jacobian_sources.JacobianSource`: the learned predictor's linearisation (as `PredictorSource`), with
+    the update jobs of the module docstring run on the side. ``predictor`` is the frozen `TorchScriptPredictor` the
+    controller was built with; its module is replaced by each accepted job's."""
+
+    def __init__(self, predictor, trainer: _Trainer, cfg: OnlineAdaptConfig, n_u: int) -> None:
+        self.predictor = predictor
+        self.trainer = trainer
+        self.cfg = cfg
+        self.history_len = max(2, int(predictor.m) + 1)
+        self.n_u = n_u
+        self._initial_module = predictor.module
+        self._initial_state = {k: v.detach().clone() for k, v in trainer.model.state_dict().items()}
+        self.records: list[dict] = []
+        self._thread: threading.Thread | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """A trial's start: the shipped weights again, no transitions, no job."""
+        import torch
+
+        self.close()
+        self.predictor.module = self._initial_module
+        with torch.no_grad():
+            self.trainer.model.load_state_dict(self._initial_state)
+        self.trainer._new_optimizer()
+        self.buffer = TransitionBuffer(self.predictor.N, self.predictor.d, self.n_u)
+        self.records = []
+        self._job = 0
+        self._next_start = self.cfg.first_tick
+        self._swap_tick: int | None = None
+        self._result: JobResult | None = None
+        self._waits_ms: list[float] = []
+
+    def probe(self, obs: Observation) -> np.ndarray | None:
+        return None
+
+    def _tick(self, obs: Observation) -> int:
+        return int(round(obs.time_s / self.trainer.dt_s))
+
+    def _worker(self, job: int, k: int, snap: Snapshot) -> None:
+        try:
+            self._result = self.trainer.run(job, k, snap)
+        except BaseException as err:  # noqa: BLE001 - reported as a rejection at the swap tick
+            self._result = JobResult({"job": job, "start_tick": k, "accepted": False,
+                                      "reason": f"job failed ({type(err).__name__}: {err})"}, None)
+
+    def _join(self, k: int, events: list[dict]) -> None:
+        t0 = time.perf_counter()
+        self._thread.join()
+        wait_ms = (time.perf_counter() - t0) * 1e3
+        self._waits_ms.append(wait_ms)
+        self._thread, self._swap_tick = None, None
+        res = self._result
+        rec = dict(res.record, swap_tick=k, join_wait_ms=wait_ms)
+        self.records.append(rec)
+        if res.module is not None:
+            self.predictor.module = res.module
+            events.append({"event": "swapped", **{key: rec[key] for key in ("job", "holdout_loss_before", "holdout_loss_after",
+                                                                             "loss_d_last") if key in rec}})
+        else:
+            events.append({"event": "rejected", "job": rec.get("job"), "reason": rec.get("reason")})
+
+    def _maybe_start(self, k: int, events: list[dict]) -> None:
+        if self._thread is not None or k < self._next_start:
+            return
+        snap = self.buffer.snapshot(k, self.cfg.window_ticks)
+        train, held = self.trainer.split(snap)
+        if len(train) < self.cfg.min_windows or len(held) < self.cfg.holdout:
+            return
+        self._thread = threading.Thread(target=self._worker, args=(self._job, k, snap), daemon=True,
+                                        name=f"coiler-adapt-{self._job}")
+        self._swap_tick = k + self.cfg.lag_ticks
+        self._next_start = k + self.cfg.every_ticks
+        events.append({"event": "started", "job": self._job, "transitions": int(snap.ok.sum())})
+        self._job += 1
+        self._thread.start()
+
+    def linearize(self, obs: Observation, u_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+        t0 = time.perf_counter()
+        k = self._tick(obs)
+        kp = obs.keypoints
+        d = self.predictor.d
+        self.buffer.add(k, np.asarray(obs.history_m[-1], float)[:, :d], np.asarray(kp.confidence, float),
+                        kp.status != SensorStatus.LOST, np.asarray(obs.previous_twist, float))
+        events: list[dict] = []
+        if self._thread is not None and self._swap_tick is not None and k >= self._swap_tick:
+            self._join(k, events)
+        self._maybe_start(k, events)
+        adapt_ms = (time.perf_counter() - t0) * 1e3
+        t1 = time.perf_counter()
+        f0, jac = self.predictor.jacobian(obs.history_m, u_ref)
+        info: dict = {"predict_ms": (time.perf_counter() - t1) * 1e3, "adapt_ms": adapt_ms}
+        if events:
+            info["adapt"] = events
+        return np.asarray(f0, float).reshape(-1), np.asarray(jac, float), info
+
+    def close(self) -> None:
+        """Wait for a job still running (end of a trial); its result is not swapped in."""
+        thread = getattr(self, "_thread", None)
+        if thread is not None:
+            thread.join()
+            self._thread = None
+
+    def summary(self) -> dict:
+        """The run summary's ``adapt`` entry (joins a job still running at the end)."""
+        running = self._thread is not None
+        self.close()
+        recs = self.records
+        accepted = [r for r in recs if r.get("accepted")]
+        jobs_ms = [r["job_ms"] for r in recs if "job_ms" in r]
+        return {
+            "mode": "online",
+            "model": str(self.predictor.path),
+            "physics": self.trainer.physics,
+            "rod_params": {"bending_stiffness_nm2": self.trainer.rod.bending_stiffness_nm2,
+                           "mass_per_length_kg_m": self.trainer.rod.mass_per_length_kg_m,
+                           "friction": self.trainer.rod.friction} if self.trainer.rod is not None else None,
+            "jobs_started": self._job,
+            "updates": len(accepted),
+            "rejected": len(recs) - len(accepted),
+            "unfinished_at_end": int(running),
+            "steps": sum(int(r.get("steps", 0)) for r in accepted),
+            "transitions": int(self.buffer.ok[: self.buffer.n].sum()),
+            "holdout_loss_first_before": recs[0].get("holdout_loss_before") if recs else None,
+            "holdout_loss_last_after": accepted[-1].get("holdout_loss_after") if accepted else None,
+            "job_ms_max": max(jobs_ms) if jobs_ms else None,
+            "join_wait_ms_max": max(self._waits_ms) if self._waits_ms else None,
+            "config": self.cfg.model_dump(),
+            "jobs": recs,
+        }
+
+
+def rod_params_for(fiber, metadata: dict, where: str):
+    """The physics residual's parameters from the task's fiber file (datasheet E, ρ, diameter, μ) and the model's
+    physics settings (tolerance, strain reference, weights)."""
+    from coiler.predictor.physics_loss import RodParams
+
+    pc = metadata.get("config", {}).get("training", {}).get("physics", {})
+    keys = ("damping_n_s_m2", "v_eps_m_s", "strain_ref", "axial_weight", "transverse_weight", "tolerance_rho_a_g")
+    return RodParams.from_fiber(fiber.model_dump(), where=where, **{k: float(pc[k]) for k in keys if k in pc})
+
+
+def attach_online(controller, controller_name: str, task, seed: int, cfg: OnlineAdaptConfig | None = None,
+                  step_fn=adapt_step) -> OnlineAdaptingSource:
+    """Replace the learned-predictor source of a built pignn / no_physics controller by an `OnlineAdaptingSource`;
+    returns it (its `summary` goes into the run summary)."""
+    from controllers.jacobian_sources import PredictorSource
+
+    check_request("online", controller_name, task.cell)
+    source = getattr(controller, "source", None)
+    if not isinstance(source, PredictorSource) or not hasattr(source.predictor, "module"):
+        raise ConfigError(f"--adapt online: controller '{controller_name}' has no TorchScript predictor source to adapt")
+    predictor = source.predictor
+    cfg = cfg or load_config()
+    physics = bool(predictor.metadata.get("physics_loss")) if cfg.physics is None else cfg.physics
+    rod = rod_params_for(task.fiber, predictor.metadata, where=f"{task.fiber_source or task.fiber.name}") if physics else None
+    trainer = _Trainer(Path(predictor.path), predictor.metadata, rod, cfg, physics, seed, step_fn)
+    adapting = OnlineAdaptingSource(predictor, trainer, cfg, int(predictor.n_u))
+    controller.source = adapting
+    return adapting

@@ -1,0 +1,14 @@
+# `coiler run --adapt online` (coiler.online_adapt.OnlineAdaptConfig): update jobs of the pignn / no_physics predictor
+# from the trial's own perceived transitions (+ the physics residual for pignn) on a worker thread.
+first_tick: 10      # first job start (1 s at 10 Hz): needs a few transitions
+every_ticks: 25     # a job starts every 2.5 s ...
+lag_ticks: 25       # ... and its weights are swapped in 25 ticks after its start (joined there; one job at a time)
+steps: 5            # gradient steps per job: fixed work, so a seed fixes the trial
+batch: 16           # windows per step
+lr: 3.0e-4          # Adam
+grad_clip: 10.0
+holdout: 6          # newest one-step windows held out: a job that fits them worse (or gives NaN) is rejected
+min_windows: 8      # training windows a job needs to start
+window_ticks: 400   # newest ticks a job learns from
+reject_margin: 0.0
+physics: null       # null: as the model's variant (pignn: data + physics residual; no_physics: data only)

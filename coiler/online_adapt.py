@@ -45,17 +45,19 @@ ADAPTABLE_CONTROLLERS = ("pignn", "no_physics")  # learned-predictor controllers
 class OnlineAdaptConfig(StrictModel):
     """configs/controllers/online_adapt.yaml: when update jobs run, how much work each does, and the safety check."""
 
-    first_tick: int = Field(default=20, ge=1, description="tick of the first job start (needs transitions to learn from)")
-    every_ticks: int = Field(default=20, ge=1, description="ticks between job starts")
-    lag_ticks: int = Field(default=20, ge=1, description="a job started at tick k is joined and swapped in at tick k + lag_ticks")
-    steps: int = Field(default=6, ge=1, le=1000, description="gradient steps per job (fixed work: a seed fixes the result)")
+    first_tick: int = Field(default=10, ge=1, description="tick of the first job start (needs transitions to learn from)")
+    every_ticks: int = Field(default=25, ge=1, description="ticks between job starts")
+    lag_ticks: int = Field(default=25, ge=1, description="a job started at tick k is joined and swapped in at tick k + lag_ticks")
+    steps: int = Field(default=5, ge=1, le=1000, description="gradient steps per job (fixed work: a seed fixes the result)")
     batch: int = Field(default=16, ge=1, le=4096, description="windows per gradient step")
-    lr: float = Field(default=3e-4, gt=0.0, le=1.0, description="Adam learning rate")
+    lr: float = Field(default=1e-3, gt=0.0, le=1.0, description="Adam learning rate")
     grad_clip: float = Field(default=10.0, gt=0.0, description="gradient norm clip")
     holdout: int = Field(default=6, ge=1, description="newest one-step windows held out of training for the accept check")
     min_windows: int = Field(default=8, ge=1, description="training windows a job needs (else it is not started this tick)")
     window_ticks: int = Field(default=400, ge=10, description="newest ticks of transitions a job may learn from")
     reject_margin: float = Field(default=0.0, ge=0.0, description="reject when held-out loss after > before × (1 + margin)")
+    trainable: list[str] = Field(default=["decoder."], min_length=1, description="name prefixes of the parameters a job "
+                                 "updates ('' = all); the rest stay as shipped")
     physics: bool | None = Field(default=None, description="physics residual in the update; None: as the model's variant "
                                  "(pignn yes, no_physics no)")
 
@@ -229,6 +231,11 @@ class _Trainer:
         with quiet_jit():
             self.model = torch.jit.load(str(path), map_location="cpu")
         self.model.train()
+        names = [n for n, _ in self.model.named_parameters()]
+        if not any(n.startswith(pre) for n in names for pre in cfg.trainable):
+            raise ConfigError(f"online_adapt.yaml: field 'trainable': no parameter of {path} starts with any of {cfg.trainable}")
+        for n, p in self.model.named_parameters():
+            p.requires_grad_(any(n.startswith(pre) for pre in cfg.trainable))
         self.metadata = metadata
         self.m, self.N, self.dt_s = int(metadata["m"]), int(metadata["N"]), float(metadata["dt_s"])
         self.rod = rod_params
@@ -473,11 +480,17 @@ def attach_online(controller, controller_name: str, task, seed: int, cfg: Online
     source = getattr(controller, "source", None)
     if not isinstance(source, PredictorSource) or not hasattr(source.predictor, "module"):
         raise ConfigError(f"--adapt online: controller '{controller_name}' has no TorchScript predictor source to adapt")
-    predictor = source.predictor
-    cfg = cfg or load_config()
-    physics = bool(predictor.metadata.get("physics_loss")) if cfg.physics is None else cfg.physics
-    rod = rod_params_for(task.fiber, predictor.metadata, where=f"{task.fiber_source or task.fiber.name}") if physics else None
-    trainer = _Trainer(Path(predictor.path), predictor.metadata, rod, cfg, physics, seed, step_fn)
-    adapting = OnlineAdaptingSource(predictor, trainer, cfg, int(predictor.n_u))
+    adapting = build_source(source.predictor, task.fiber, seed, cfg, step_fn, where=str(task.fiber_source or task.fiber.name))
     controller.source = adapting
     return adapting
+
+
+def build_source(predictor, fiber, seed: int, cfg: OnlineAdaptConfig | None = None, step_fn=adapt_step,
+                 where: str = "fiber") -> OnlineAdaptingSource:
+    """An `OnlineAdaptingSource` around a loaded `TorchScriptPredictor` for a fiber (`FiberConfig`: the physics term's
+    datasheet values); ``seed`` seeds the jobs' batch draws; ``step_fn`` the update step (default `adapt_step`)."""
+    cfg = cfg or load_config()
+    physics = bool(predictor.metadata.get("physics_loss")) if cfg.physics is None else cfg.physics
+    rod = rod_params_for(fiber, predictor.metadata, where=where) if physics else None
+    trainer = _Trainer(Path(predictor.path), predictor.metadata, rod, cfg, physics, seed, step_fn)
+    return OnlineAdaptingSource(predictor, trainer, cfg, int(predictor.n_u))

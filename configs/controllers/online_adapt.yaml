@@ -5,10 +5,12 @@ every_ticks: 25     # a job starts every 2.5 s ...
 lag_ticks: 25       # ... and its weights are swapped in 25 ticks after its start (joined there; one job at a time)
 steps: 5            # gradient steps per job: fixed work, so a seed fixes the trial
 batch: 16           # windows per step
-lr: 3.0e-4          # Adam
+lr: 1.0e-3          # Adam (on the decoder only: a fresh Adam moves every parameter by ~lr per step)
 grad_clip: 10.0
 holdout: 6          # newest one-step windows held out: a job that fits them worse (or gives NaN) is rejected
 min_windows: 8      # training windows a job needs to start
 window_ticks: 400   # newest ticks a job learns from
 reject_margin: 0.0
+trainable: [decoder.]   # parameter name prefixes a job updates: the decoder (last MLP) only; all of them
+                        # generalised worse to other trajectories in a first look (synthetic and rig transitions)
 physics: null       # null: as the model's variant (pignn: data + physics residual; no_physics: data only)

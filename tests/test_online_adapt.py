@@ -1,0 +1,191 @@
+"""`coiler run --adapt online` (coiler.online_adapt): the update jobs learn, a seed fixes them, bad updates are rejected,
+bad requests are one-line errors.
+
+Transitions of "another fiber" come from the synthetic planar rod (`coiler.predictor.synthetic`, E × 2, μ 0.5 — also
+another simulator than the rig the shipped model was trained on), fed to the adapting source as the loop would: one
+`Observation` per tick, the twist of the previous tick as ``previous_twist``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from coiler.cli import main
+from coiler.core.config import config_root, load_named
+from coiler.core.errors import ConfigError
+from coiler.core.schemas import FiberConfig
+from coiler.core.types import Keypoints, Observation, SensorStatus
+from coiler.online_adapt import OnlineAdaptConfig, build_source, load_config
+from coiler.predictor import load_predictor
+
+MODEL = config_root().parent / "coiler" / "models" / "pignn_fiber_0p6.pt"
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """As in a trial (`coiler.trial.run_trial`): one intra-op thread (two spin against each other on a busy machine)."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+def _other_fiber() -> FiberConfig:
+    return load_named(FiberConfig, "fibers", "fiber_0p6").model_copy(
+        update={"name": "stiff_0p6", "youngs_modulus_pa": 5.0e9, "friction": 0.5})
+
+
+@pytest.fixture(scope="module")
+def stream():
+    """One 150-tick trajectory of the other fiber: keypoints (T+1, N, 2) perceived (0.1 mm noise), controls (T+1, 3)."""
+    from coiler.predictor.synthetic import simulate
+    from controllers.rod_model import RodFiber
+
+    tr = simulate([RodFiber.from_config(_other_fiber())], 150, seed=3, noise_m=1e-4)
+    return tr.keypoints_m[0], tr.controls[0]
+
+
+def _observations(X: np.ndarray, U: np.ndarray, m: int):
+    for t in range(len(X)):
+        hist = np.stack([X[max(0, t - i)] for i in range(m, -1, -1)])
+        prev = U[t - 1] if t else np.zeros(3)
+        yield Observation(Keypoints(X[t], np.ones(len(X[t])), SensorStatus.OK, 0.1 * t), hist, np.zeros(3), 0.0, prev,
+                          round(0.1 * t, 9))
+
+
+def _one_step_error_cm(predictor, X: np.ndarray, U: np.ndarray) -> float:
+    m = predictor.m
+    errs = [np.linalg.norm(X[t] + predictor.dt_s * predictor.predict(X[t - m:t + 1], U[t]) - X[t + 1], axis=1)[1:].mean()
+            for t in range(m, len(X) - 1)]
+    return 100.0 * float(np.mean(errs))
+
+
+def _drive(source, X, U) -> list[tuple[int, dict]]:
+    events = []
+    for obs in _observations(X, U, source.predictor.m):
+        _, _, info = source.linearize(obs, np.zeros(3))
+        events += [(int(round(obs.time_s * 10)), e) for e in info.get("adapt", [])]
+    source.close()
+    return events
+
+
+FAST = OnlineAdaptConfig(first_tick=15, every_ticks=15, lag_ticks=15, steps=5, batch=16, lr=1e-3, holdout=6, min_windows=8)
+
+
+def test_one_step_error_on_another_fiber_decreases_over_updates(stream):
+    X, U = stream
+    predictor = load_predictor(MODEL)
+    shipped = _one_step_error_cm(predictor, X, U)
+    source = build_source(predictor, _other_fiber(), seed=0, cfg=FAST)
+    errors = []
+    for obs in _observations(X, U, predictor.m):
+        _, _, info = source.linearize(obs, np.zeros(3))
+        if any(e["event"] == "swapped" for e in info.get("adapt", [])):
+            errors.append(_one_step_error_cm(predictor, X, U))
+    source.close()
+    assert len(errors) >= 3, source.records
+    assert errors[-1] < errors[0] and errors[-1] < 0.95 * shipped, (shipped, errors)
+    assert source.summary()["physics"] is True  # pignn: data + physics residual with the fiber file's values
+
+
+def test_same_seed_same_adapt_log(stream):
+    X, U = stream
+    X, U = X[:70], U[:70]
+
+    def run() -> tuple[list, np.ndarray]:
+        predictor = load_predictor(MODEL)
+        source = build_source(predictor, _other_fiber(), seed=7, cfg=FAST)
+        events = _drive(source, X, U)
+        timing = ("job_ms", "join_wait_ms")
+        records = [{k: v for k, v in r.items() if k not in timing} for r in source.records]
+        return events, records, predictor.predict(X[:3], U[2])
+
+    a, b = run(), run()
+    assert a[0] == b[0] and a[1] == b[1]
+    assert [e for _, e in a[0] if e["event"] == "swapped"], a[0]  # something was swapped in
+    np.testing.assert_array_equal(a[2], b[2])
+
+
+def test_same_seed_same_trial(tmp_path):
+    """Two closed-loop trials with --adapt online, same seed, one process: the same adapt log and the same twists."""
+    from coiler.tasks import load_task
+    from coiler.trial import TrialOptions, run_trial
+
+    fiber = tmp_path / "stiff_0p6.yaml"
+    fiber.write_text(yaml.safe_dump(_other_fiber().model_dump(mode="json")))
+    task = yaml.safe_load((config_root() / "tasks" / "case1.yaml").read_text())
+    task.update(name="case1_stiff", fiber=str(fiber))
+    (tmp_path / "task.yaml").write_text(yaml.safe_dump(task))
+    runs = []
+    for i in range(2):
+        opts = TrialOptions(controller="pignn", seed=1, runs_root=tmp_path / f"runs{i}", duration_s=4.0, adapt="online")
+        s = run_trial(load_task(str(tmp_path / "task.yaml")), opts)
+        ticks = [json.loads(line) for line in Path(s["run_dir"], "ticks.jsonl").read_text().splitlines()]
+        runs.append((s, [t["controller_info"].get("adapt") for t in ticks], [t["twist"] for t in ticks]))
+    (s0, ev0, tw0), (s1, ev1, tw1) = runs
+    assert ev0 == ev1 and tw0 == tw1
+    assert any(ev0) and s0["adapt"]["jobs_started"] >= 1 and s0["adapt"]["mode"] == "online"
+    for key in ("updates", "rejected", "steps", "transitions", "holdout_loss_first_before"):
+        assert s0["adapt"][key] == s1["adapt"][key]
+
+
+def _nan_step(model, optimizer, batch, rod_params, cfg) -> dict:
+    with torch.no_grad():
+        for p in model.parameters():
+            if p.requires_grad:
+                p.fill_(float("nan"))
+    return {"loss_d": float("nan")}
+
+
+def _wild_step(model, optimizer, batch, rod_params, cfg) -> dict:
+    gen = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for p in model.parameters():
+            if p.requires_grad:
+                p.add_(torch.randn(p.shape, generator=gen))
+    return {"loss_d": 0.0}
+
+
+@pytest.mark.parametrize("step, reason", [(_nan_step, "non-finite"), (_wild_step, "held-out loss")])
+def test_bad_update_is_rejected_and_previous_weights_kept(stream, step, reason):
+    X, U = stream
+    X, U = X[:60], U[:60]
+    predictor = load_predictor(MODEL)
+    shipped = load_predictor(MODEL)
+    source = build_source(predictor, _other_fiber(), seed=0, cfg=FAST, step_fn=step)
+    first = predictor.module
+    events = _drive(source, X, U)
+    assert [e["event"] for _, e in events if e["event"] != "started"] == ["rejected"] * len(source.records)
+    assert source.records and all(reason in r["reason"] for r in source.records), source.records
+    assert predictor.module is first
+    np.testing.assert_array_equal(predictor.predict(X[10:13], U[12]), shipped.predict(X[10:13], U[12]))
+    assert all(bool(torch.isfinite(p).all()) for p in source.trainer.model.parameters())  # restored for the next job
+    assert source.summary()["updates"] == 0 and source.summary()["rejected"] == len(source.records)
+
+
+def test_default_config_loads_and_one_job_at_a_time(tmp_path):
+    load_config()
+    bad = tmp_path / "online_adapt.yaml"
+    bad.write_text("every_ticks: 10\nlag_ticks: 20\n")
+    with pytest.raises(ConfigError, match="lag_ticks"):
+        load_config(bad)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["run", "--task", "case1", "--controller", "fkm", "--adapt", "online"], "--adapt online: controller 'fkm'"),
+    (["run", "--task", "case1", "--controller", "gnn_online_residual", "--adapt", "online"], "no learned predictor"),
+    (["run", "--task", "case1", "--adapt", "offline"], "--adapt"),
+    (["run", "--task", "table1_a", "--controller", "pignn", "--adapt", "online"], "planar tasks only"),
+])
+def test_bad_adapt_request_is_one_line_exit_2(capsys, argv, needle):
+    rc = main(argv)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert rc == 2, err
+    assert len(lines) == 1 and "Traceback" not in err and needle in lines[0], err

@@ -1,0 +1,306 @@
+"""Fine-tuning a shipped predictor to a new fiber from a short recording (issue 15, `coiler adapt`).
+
+The step is the training step of `coiler.predictor.train` on a small batch: the data loss (eq 11) on the recorded next
+states plus the physics loss (eq 12) evaluated with the NEW fiber's datasheet values (E, d, ρ, L →
+`RodParams.from_fiber`), balanced by gradient norms (α, β of eqs 13–15). What differs from training:
+- the start is a trained network (`load_trainable`: the weights and normalisation of a TorchScript file), or a fresh
+  one of the same network config (``from_scratch``), whose normalisation is then set from the recording;
+- a fixed budget of gradient steps (not epochs: a 10 s recording holds ~20 windows), a constant learning rate, and
+  early stopping on the recording's validation part, scored every ``eval_every`` steps by the mean 1..H-step rollout
+  error; the best weights are kept (the start itself competes: adaptation never returns a model worse on the
+  validation part than the one it started from);
+- ``physics_only``: label-free adaptation, the physics loss alone on the recording's states and the network's own
+  rollouts under the recorded controls (no next-state labels used).
+
+`adapt_step` is shared with online adaptation (`coiler run --adapt online`); its names are a contract (see the
+``adapt``/``online-adapt`` contract of issue 15): ``load_trainable(path)`` and ``adapt_step(model, optimizer, batch,
+rod_params, cfg)``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from coiler.core.config import validate
+from coiler.core.errors import DataError
+from coiler.predictor.config import PredictorConfig
+from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
+from coiler.predictor.evaluate import predict_rollout, rollout_errors
+from coiler.predictor.model import PIGNN
+from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
+
+VAL_HORIZON = 10  # validation / held-out figures: the 10-step rollout error (the issue's err10_cm)
+
+
+# ------------------------------------------------------------------------------------------ loading
+def meta_from_metadata(metadata: dict) -> DatasetMeta:
+    """The dataset layout a model file was trained on, rebuilt from its metadata (N, d, n_u, dt, layout, fiber)."""
+    try:
+        return DatasetMeta(N=int(metadata["N"]), d=int(metadata["d"]), n_u=int(metadata["n_u"]), dt_s=float(metadata["dt_s"]),
+                           fixed_nodes=tuple(int(i) for i in metadata["fixed_nodes"]),
+                           control_layout=tuple(dict(g) for g in metadata["control_layout"]),
+                           control_names=tuple(str(n) for n in metadata["control_names"]),
+                           fiber=dict(metadata.get("fiber") or {}), source=str(metadata.get("dataset_source", "")),
+                           perception=str(metadata.get("dataset_perception", "")))
+    except (KeyError, TypeError, ValueError) as err:
+        raise DataError(f"model metadata lacks the layout to rebuild the network ({type(err).__name__}: {err})") from None
+
+
+def config_from_metadata(metadata: dict, where: str = "model metadata") -> PredictorConfig:
+    """The predictor config a model file was trained with (defaults fill fields older files lack)."""
+    return validate(PredictorConfig, dict(metadata.get("config") or {}), f"{where} (config)")
+
+
+def load_trainable(path: str | Path) -> tuple[PIGNN, dict]:
+    """An eager `PIGNN` carrying the weights and normalisation of a TorchScript predictor file, plus its metadata.
+
+    The file is loaded through the export path (manifest sha256 check, format check); the network is rebuilt from
+    the metadata's layout and config and takes the file's state dict exactly (strict), so its predictions equal the
+    TorchScript file's. One-line `DataError` for a file whose weights do not fit its own metadata.
+    """
+    from coiler.predictor.export import _load, quiet_jit
+    from coiler.predictor.train import build_model
+
+    path = Path(path)
+    module, metadata = _load(path)
+    meta = meta_from_metadata(metadata)
+    cfg = config_from_metadata(metadata, str(path))
+    with quiet_jit():
+        state = {k: v.detach().clone() for k, v in module.state_dict().items()}
+    try:
+        model = build_model(meta, cfg)
+        model.load_state_dict(state)
+    except (RuntimeError, ValueError, TypeError, KeyError, IndexError) as err:
+        raise DataError(f"{path}: weights do not fit the network its metadata describes ({type(err).__name__})") from None
+    model.eval()
+    return model, dict(metadata)
+
+
+def rod_params_for(fiber: dict, cfg: PredictorConfig, meta: DatasetMeta, where: str = "fiber") -> RodParams:
+    """Residual parameters of ``fiber`` (a fiber file's fields: E, ρ, diameter, friction) with the physics config's
+    allowances — the new fiber's datasheet values, never the start model's training fiber."""
+    pc = cfg.training.physics
+    return RodParams.from_fiber(fiber, where=where, damping_n_s_m2=pc.damping_n_s_m2, v_eps_m_s=pc.v_eps_m_s,
+                                strain_ref=pc.strain_ref, axial_weight=pc.axial_weight, transverse_weight=pc.transverse_weight,
+                                tolerance_rho_a_g=pc.tolerance_rho_a_g, rest_lengths_m=tuple(meta.rest_lengths_m),
+                                gravity_m_s2=tuple(meta.gravity_m_s2))
+
+
+# ------------------------------------------------------------------------------------------ one step
+def _split_batch(batch) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+    if not isinstance(batch, (tuple, list)) or len(batch) not in (3, 4):
+        raise ValueError("batch must be (history, controls, next_states[, seen])")
+    history, controls, nxt = (torch.as_tensor(b, dtype=torch.float32) for b in batch[:3])
+    seen = None if len(batch) == 3 or batch[3] is None else torch.as_tensor(batch[3], dtype=torch.float32)
+    if controls.dim() == 2:
+        controls = controls.unsqueeze(1)
+    if nxt.dim() == 3:
+        nxt = nxt.unsqueeze(1)
+    if seen is not None and seen.dim() == 2:
+        seen = seen.unsqueeze(1)
+    return history, controls, nxt, seen
+
+
+def adapt_step(model: PIGNN, optimizer: torch.optim.Optimizer, batch, rod_params: RodParams | None, cfg: PredictorConfig,
+               mode: str = "both", generator: torch.Generator | None = None) -> dict:
+    """One gradient step of data + physics loss; returns the loss figures.
+
+    batch = (history, controls, next_states[, seen]):
+    - history (B, m+1, N, d) m: observed keypoints X(t−m..t), oldest first;
+    - controls (B, n_u) u(t), or (B, R, n_u) u(t..t+R−1) (the recorded controls of the next R steps);
+    - next_states (B, N, d) m: the OBSERVED next keypoints X(t+1) (states, not velocities), or (B, R', N, d) with the
+      first one X(t+1) (only it is used by the data loss);
+    - seen (optional, (B, N) or (B, R', N)): the sensor's confidence in X(t+1) > 0; a hidden marker is not a label.
+    rod_params: the residual parameters (`rod_params_for` with the NEW fiber); None = data loss only.
+    cfg: a `PredictorConfig` (the start model's, `config_from_metadata`): its ``training.noise_std_m`` (random-walk input
+    noise, 0 = none), ``training.physics`` (residual form, rollout steps, ε of eq 14).
+    mode: "both" (α·L_d + β·L_p, gradient-norm balanced, eqs 13–15), "data" (L_d only) or "physics" (L_p only,
+    label-free: next_states are not used).
+    Physics residual: ``residual: rollout`` with R ≥ 2 controls → the rollout residual on the network's own R-step
+    rollout (as in training); with a single control (online use) the one-step incremental form (m ≥ 2) or the absolute
+    form (m = 1).
+    Returns {"loss_d", "loss_p" (None without physics), "alpha", "beta" (None unless mode "both"), "grad_norm"}.
+    """
+    if mode not in ("both", "data", "physics"):
+        raise ValueError(f"mode must be 'both', 'data' or 'physics', got {mode!r}")
+    if mode != "data" and rod_params is None:
+        raise ValueError(f"mode {mode!r} needs rod_params (the physics loss)")
+    history, controls, nxt, seen = _split_batch(batch)
+    tc, ph = cfg.training, cfg.training.physics
+    dt = model.dt_s
+    model.train()
+    hist = history
+    if tc.noise_std_m > 0:
+        steps = hist.shape[1]
+        inc = torch.randn(hist.shape, generator=generator) * (tc.noise_std_m / math.sqrt(steps))
+        hist = hist + torch.cumsum(inc, dim=1)
+    vel, _ = model.batched(hist, controls[:, 0])
+    pred = hist[:, -1] + dt * vel
+    params = [p for p in model.parameters() if p.requires_grad]
+    loss_d = loss_p = None
+    if mode != "physics":
+        scale = dt * float(model.out_std)
+        w = model.free_mask.view(1, model.N, 1).expand(pred.shape[0], model.N, 1)
+        if seen is not None:
+            w = w * (seen[:, 0] > 0).to(pred.dtype).unsqueeze(-1)
+        err = (pred - nxt[:, 0]) / scale
+        loss_d = ((err * err).sum(-1, keepdim=True) * w).sum() / w.sum().clamp(min=1.0)
+    if mode != "data":
+        R = min(ph.rollout_steps, controls.shape[1])
+        if ph.residual == "rollout" and R >= 2:
+            h1 = torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
+            states = torch.cat([pred.unsqueeze(1), predict_rollout(model, h1, controls[:, 1:R], dt)], dim=1)
+            loss_p = physics_loss_rollout(hist.double(), states.double(), dt, rod_params).float()
+        else:
+            form = "incremental" if hist.shape[1] >= 3 else "absolute"
+            loss_p = physics_loss(hist.double(), pred.double(), dt, rod_params, form=form).float()
+    alpha = beta = None
+    optimizer.zero_grad(set_to_none=True)
+    if mode == "both":
+        g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
+        g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
+        g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]
+        g_p = [torch.zeros_like(p) if g is None else g for g, p in zip(g_p, params)]
+        nd = float(torch.sqrt(sum((g * g).sum() for g in g_d)))
+        npn = float(torch.sqrt(sum((g * g).sum() for g in g_p)))
+        alpha, beta = balance_weights(nd, npn, ph.eps)
+        for p, gd, gp in zip(params, g_d, g_p):
+            p.grad = alpha * gd + beta * gp
+    else:
+        (loss_d if mode == "data" else loss_p).backward()
+    grad_norm = float(torch.nn.utils.clip_grad_norm_(params, 10.0))
+    optimizer.step()
+    optimizer.zero_grad(set_to_none=True)
+    model.eval()
+    return {"loss_d": None if loss_d is None else float(loss_d.detach()),
+            "loss_p": None if loss_p is None else float(loss_p.detach()),
+            "alpha": alpha, "beta": beta, "grad_norm": grad_norm}
+
+
+# ------------------------------------------------------------------------------------------ the run
+@dataclass
+class AdaptSettings:
+    """How one adaptation runs (defaults: the `coiler adapt` command's)."""
+
+    steps: int = 300  # maximum gradient steps
+    batch_size: int = 32
+    lr: float = 3e-4  # constant (Adam); fine-tuning a trained network, 1/3 of training's start rate
+    lr_scratch: float = 1e-3  # from scratch: training's start rate
+    eval_every: int = 20  # validation (mean 1..10-step rollout error) every this many steps
+    patience: int = 5  # stop after this many evaluations without improvement
+    seed: int = 0
+    mode: str = "both"  # "both", "data" (no_physics starts), "physics" (label-free)
+    threads: int = 1
+
+
+@dataclass
+class AdaptResult:
+    model: PIGNN
+    steps_run: int
+    best_step: int
+    best_val_cm: float
+    start_val_cm: float
+    wall_s: float
+    log: list[dict] = field(default_factory=list)
+
+
+def min_recording_message(ds: FiberDataset, m: int) -> str | None:
+    """Why ``ds`` is too short to adapt from, or None. The minimum: a training part with at least one window
+    (m+1 history states and the next state) and a validation part with at least one 10-step window (m+11 states),
+    i.e. >= 3 trajectories of >= m+11 states each — at 10 Hz about 4 s (`coiler collect --seconds 4`)."""
+    train = windows(ds, ds.names("train"), m, horizon=1)
+    val = windows(ds, ds.names("val"), m, horizon=VAL_HORIZON)
+    if len(train) and len(val):
+        return None
+    lengths = [tr.keypoints_m.shape[0] for tr in ds.trajectories.values()]
+    return (f"{ds.path}: recording too short to adapt from ({sum(lengths) - len(lengths)} samples in {len(lengths)} "
+            f"trajectories, {len(train)} training / {len(val)} validation windows): adapting needs >= 3 trajectories of "
+            f">= {m + 1 + VAL_HORIZON} states (a training window and a {VAL_HORIZON}-step validation window), about 4 s at "
+            f"10 Hz: coiler collect --seconds 4 or more")
+
+
+def fresh_like(model: PIGNN, metadata: dict, win: Windows, meta: DatasetMeta) -> PIGNN:
+    """A freshly initialised network of the same config as ``model``'s file, normalised on ``win`` (from scratch)."""
+    from coiler.predictor.train import build_model, set_normalisation
+
+    net = build_model(meta, config_from_metadata(metadata))
+    set_normalisation(net, win, meta)
+    return net
+
+
+def adapt(model: PIGNN, cfg: PredictorConfig, train_win: Windows, val_win: Windows, rod: RodParams | None,
+          settings: AdaptSettings, from_scratch: bool = False) -> AdaptResult:
+    """Fine-tune ``model`` (in place copy) on ``train_win`` (horizon >= rollout_steps), early-stopping on ``val_win``
+    (horizon 10); returns the best weights (the start included)."""
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(settings.threads)
+    t0 = time.perf_counter()
+    try:
+        torch.manual_seed(settings.seed)
+        gen = torch.Generator().manual_seed(settings.seed)
+        rng = np.random.default_rng(settings.seed)
+        net = copy.deepcopy(model)
+        net.eval()
+        dt = net.dt_s
+        S = len(train_win)
+        if S == 0 or len(val_win) == 0:
+            raise DataError("adaptation needs training and validation windows")
+        hist_all = torch.as_tensor(train_win.history, dtype=torch.float32)
+        ctrl_all = torch.as_tensor(train_win.controls, dtype=torch.float32)
+        next_all = torch.as_tensor(train_win.future, dtype=torch.float32)
+        seen_all = (torch.as_tensor(train_win.future_confidence, dtype=torch.float32)
+                    if train_win.future_confidence is not None else torch.ones(next_all.shape[:3]))
+
+        def val_cm() -> float:
+            return float(np.mean(rollout_errors(net, val_win, dt)["per_step_cm"]))
+
+        start = val_cm()
+        best = (start, 0, copy.deepcopy(net.state_dict()))
+        params = [p for p in net.parameters() if p.requires_grad]
+        opt = torch.optim.Adam(params, lr=settings.lr_scratch if from_scratch else settings.lr)
+        log: list[dict] = [{"step": 0, "val_mean_cm": round(start, 4)}]
+        order = rng.permutation(S)
+        pos, stale, step = 0, 0, 0
+        sums: dict[str, float] = {}
+        for step in range(1, settings.steps + 1):
+            if pos + settings.batch_size > S and pos > 0:
+                order, pos = rng.permutation(S), 0
+            idx = torch.as_tensor(order[pos:pos + settings.batch_size])
+            pos += settings.batch_size
+            fig = adapt_step(net, opt, (hist_all[idx], ctrl_all[idx], next_all[idx], seen_all[idx]), rod, cfg,
+                             mode=settings.mode, generator=gen)
+            for k, v in fig.items():
+                if v is not None:
+                    sums[k] = sums.get(k, 0.0) + v
+            if step % settings.eval_every == 0 or step == settings.steps:
+                v = val_cm()
+                entry = {"step": step, "val_mean_cm": round(v, 4)}
+                entry.update({k: s / settings.eval_every for k, s in sums.items()})
+                sums = {}
+                log.append(entry)
+                if v < best[0] - 1e-6:
+                    best, stale = (v, step, copy.deepcopy(net.state_dict())), 0
+                else:
+                    stale += 1
+                    if stale >= settings.patience:
+                        break
+        net.load_state_dict(best[2])
+        net.eval()
+        return AdaptResult(model=net, steps_run=step, best_step=best[1], best_val_cm=best[0], start_val_cm=start,
+                           wall_s=time.perf_counter() - t0, log=log)
+    finally:
+        torch.set_num_threads(old_threads)
+
+
+def held_out_figures(model, win: Windows, dt_s: float) -> dict:
+    """err1_cm / err10_cm of ``model`` on held-out windows (horizon 10), rounded."""
+    fig = rollout_errors(model, win, dt_s)
+    return {"err1_cm": round(fig["err1_cm"], 4), "err10_cm": round(fig[f"err{VAL_HORIZON}_cm"], 4), "n_windows": fig["n_windows"]}

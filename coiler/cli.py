@@ -35,6 +35,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("train", "coiler.commands.train", "train the PIGNN predictor"),
     ("eval-model", "coiler.commands.eval_model", "evaluate predictors on a dataset's test split"),
     ("fit-fkm", "coiler.commands.fit_fkm", "fit the FKM + MPC baseline's constant Jacobian to a dataset"),
+    ("adapt", "coiler.commands.adapt", "fine-tune a predictor to a new fiber from a short recording (data + physics loss)"),
     ("export", "coiler.commands.export", "export a trained predictor to TorchScript and torch.export"),
     ("models", "coiler.commands.models", "list the model files a models folder offers and what each fits"),
     ("view", "coiler.commands.view", "open a run's Rerun recording (run.rrd from coiler run --rerun)"),
@@ -48,6 +49,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("mpc", "coiler.bench.mpc", "MPC solve time"),
     ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
     ("trials", "coiler.bench.trials", "batch wall time with 1 and 2 workers, and a SIGKILL + resume"),
+    ("adapt", "coiler.bench.adapt", "10-step error after adapting to untrained fibers with 0/10/30/100 s of data, per start"),
     ("faults", "coiler.bench.faults", "closed-loop trials clean and under a standard fault mix: successes kept, limit exceedances, crashes"),
 ]
 

@@ -11,6 +11,10 @@ Sources:
 12-D twists of both tools, 3D keypoints from the calibrated two-view sensor (``--perception camera``) or the truth + noise.
 
 The paper's 10 000 samples per fiber is the default size (``--samples``), split 70/15/15 by trajectory.
+``--seconds S`` (instead of ``--samples``) records S seconds at 10 Hz — a short recording of a new fiber for
+`coiler adapt`: S*10 transitions in n = max(3, ⌈S*10 / min(traj-len, 50)⌉) trajectories of ⌊S*10 / n⌋ transitions each,
+so even a 10 s recording splits by trajectory into train / val / test (3 trajectories of 33: one each; 30 s: 6 of 50,
+split 4 / 1 / 1; 100 s: 20 of 50, 14 / 3 / 3).
 """
 
 from __future__ import annotations
@@ -30,7 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cell", choices=["planar", "dual"], default="planar",
                         help="planar: the one-arm cell; dual: the two-arm 3D cell (rig only, d = 3, n_u = 12)")
     parser.add_argument("--fiber", default="fiber_0p6", help="fiber config name or path (configs/fibers)")
-    parser.add_argument("--samples", type=int_range(1, 10_000_000), default=10000, help="total transitions (paper: 10 000)")
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--samples", type=int_range(1, 10_000_000), default=10000, help="total transitions (paper: 10 000)")
+    size.add_argument("--seconds", type=float_range(0.0, 1_000_000.0, lo_open=True, unit="s"), default=None,
+                      help="a short recording of S seconds at the 10 Hz sample rate (S*10 transitions, for `coiler adapt`) in "
+                           "trajectories of <= 5 s, >= 3 of them (train/val/test by trajectory)")
     parser.add_argument("--traj-len", type=int_range(3, 1_000_000), default=100, help="transitions per trajectory (10 Hz)")
     parser.add_argument("--seed", type=seed, default=0, help="seed of the fiber draws, motions and split")
     parser.add_argument("--perception", choices=["camera", "noise"], default="camera",
@@ -86,11 +94,12 @@ def _check_overrides(fiber, args):
     """--length-m/--friction/--stiffness-scale must give a fiber inside FiberConfig's physical ranges; returns that
     fiber (the randomisation scales then apply around its values, on either source)."""
     from coiler.core.config import validate
-    from coiler.core.schemas import FiberConfig
+    from coiler.core.schemas import FiberConfig, retag_length
 
     updates = {}
-    if args.length_m is not None:
+    if args.length_m is not None:  # the derived fiber's name says its new length (the name-length rule of FiberConfig)
         updates["length_m"] = args.length_m
+        updates["name"] = retag_length(fiber.name, args.length_m)
     if args.friction is not None:
         updates["friction"] = args.friction
     if args.stiffness_scale != 1.0:
@@ -101,6 +110,24 @@ def _check_overrides(fiber, args):
         return validate(FiberConfig, {**fiber.model_dump(), **updates}, "command line (--length-m/--friction/--stiffness-scale)")
     except ConfigError as err:
         raise ConfigError(str(err).replace("youngs_modulus_pa", "youngs_modulus_pa (fiber E × --stiffness-scale)")) from None
+
+
+SAMPLE_HZ = 10.0  # the collectors' sample rate (dt_s = 0.1 on both sources)
+SHORT_TRAJ_LEN = 50  # --seconds: trajectories of at most 5 s, so a 30 s recording splits 4 / 1 / 1 by trajectory
+
+
+def _layout(args) -> tuple[int, int]:
+    """(trajectories, transitions per trajectory) of the recording: ``--samples`` in trajectories of ``--traj-len``, or
+    ``--seconds`` S: S*10 transitions in >= 3 trajectories (shortened below --traj-len when needed)."""
+    if args.seconds is None:
+        return max(3, math.ceil(args.samples / args.traj_len)), args.traj_len
+    total = int(round(args.seconds * SAMPLE_HZ))
+    n_traj = max(3, math.ceil(total / min(args.traj_len, SHORT_TRAJ_LEN)))
+    traj_len = total // n_traj
+    if traj_len < 3:
+        raise ConfigError(f"--seconds: {args.seconds:g} s is {total} transitions at {SAMPLE_HZ:g} Hz; a recording needs "
+                          f">= 3 trajectories of >= 3 transitions (--seconds 0.9 or more; `coiler adapt` needs about 4 s)")
+    return n_traj, traj_len
 
 
 def _command() -> str:
@@ -137,11 +164,13 @@ def run(args: argparse.Namespace) -> dict:
     else:
         fiber = load_named(FiberConfig, "fibers", args.fiber)
         overridden = _check_overrides(fiber, args)
-        n_traj = max(3, math.ceil(args.samples / args.traj_len))
+        n_traj, traj_len = _layout(args)
+        args.traj_len = traj_len
         if args.source == "synthetic":
             from coiler.predictor.synthetic import make_dataset
 
-            meta, trajs = make_dataset(fiber, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
+            named = fiber.model_copy(update={"name": overridden.name})  # the overrides themselves are make_dataset's
+            meta, trajs = make_dataset(named, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
                                        randomize=not args.no_randomize, stiffness_scale=args.stiffness_scale,
                                        friction=args.friction, length_m=args.length_m, command=_command())
         elif args.cell == "dual":
@@ -164,4 +193,5 @@ def run(args: argparse.Namespace) -> dict:
     return {"path": str(path), "cell": args.cell, "source": meta.source, "trajectories": len(ds.trajectories),
             "samples": ds.n_samples(), "train_samples": ds.n_samples("train"), "val_samples": ds.n_samples("val"),
             "test_samples": ds.n_samples("test"), "N": meta.N, "d": meta.d, "n_u": meta.n_u, "dt_s": meta.dt_s,
-            "seconds": round(time.perf_counter() - t0, 2), "sha256": ds.sha256}
+            "recorded_s": round(ds.n_samples() * meta.dt_s, 3), "seconds": round(time.perf_counter() - t0, 2),
+            "fiber": meta.fiber.get("name", ""), "sha256": ds.sha256}

@@ -36,8 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _fiber(args: argparse.Namespace) -> FiberConfig:
     fiber = load_named(FiberConfig, "fibers", args.fiber)
     updates = {}
-    if args.length is not None:
+    if args.length is not None:  # the derived fiber's name says its new length (the name-length rule of FiberConfig)
+        from coiler.core.schemas import retag_length
+
         updates["length_m"] = args.length
+        updates["name"] = retag_length(fiber.name, args.length)
     if args.friction is not None:
         updates["friction"] = args.friction
     if updates:

@@ -6,6 +6,7 @@ Rig-only settings live in `sim_rig.config`; task settings in `coiler.tasks`. All
 from __future__ import annotations
 
 import math
+import re
 
 from pydantic import Field, model_validator
 
@@ -56,6 +57,28 @@ class FiberRandomization(StrictModel):
         return self
 
 
+LENGTH_TAG = re.compile(r"(?:^|_)(\d+)p(\d+)(?=_|$)")  # "fiber_0p6", "fiber_0p8_stiff": a length in metres
+NAME_LENGTH_REL_TOL = 0.05  # a fiber's length_m must be within 5 % of the length its name says
+
+
+def name_length_m(name: str) -> float | None:
+    """The length a fiber's name says (its first ``_<d>p<d>`` token, in m: "fiber_0p8_soft" → 0.8), or None."""
+    tag = LENGTH_TAG.search(name)
+    return float(f"{tag.group(1)}.{tag.group(2)}") if tag else None
+
+
+def retag_length(name: str, length_m: float) -> str:
+    """``name`` with its length token set to ``length_m`` ("fiber_0p6", 0.8 → "fiber_0p8"; no token: unchanged), for a
+    fiber derived from a file with another length (command-line overrides), so the derived fiber's name still holds."""
+    tag = LENGTH_TAG.search(name)
+    if tag is None:
+        return name
+    text = f"{length_m:.3f}".rstrip("0").rstrip(".")
+    whole, _, frac = text.partition(".")
+    start = tag.start(1)
+    return name[:start] + f"{whole}p{frac or '0'}" + name[tag.end(2):]
+
+
 class FiberConfig(StrictModel):
     """An optical fiber (paper §4.2): a 1 mm coated fiber, E = 2.5 GPa, ρ = 1.2 g/cm³, ν = 0.38.
 
@@ -75,6 +98,16 @@ class FiberConfig(StrictModel):
     n_markers: int = Field(default=13, ge=2, le=64, description="markers at equal arc length, first at the clip, last at the gripper")
     marker_diameter_m: float = Field(default=0.008, ge=1.0e-3, le=0.05, description="visual marker bead diameter (m), [0.001, 0.05]")
     randomization: FiberRandomization = Field(default_factory=FiberRandomization)
+
+    @model_validator(mode="after")
+    def _name_matches_length(self) -> FiberConfig:
+        """A ``_<d>p<d>`` token in the name is a length in m and must match ``length_m`` within 5 % (a file named
+        fiber_0p8_x with length_m 0.6 is refused wherever it is loaded: models are chosen by length, people by name)."""
+        said = name_length_m(self.name)
+        if said is not None and abs(self.length_m - said) > NAME_LENGTH_REL_TOL * said:
+            raise ValueError(f"name '{self.name}' says {said:g} m (its _<d>p<d> length token) but length_m is "
+                             f"{self.length_m:g}: expected {said:g} m within {NAME_LENGTH_REL_TOL:.0%}, or rename the fiber")
+        return self
 
     def friction_range(self, nominal: float | None = None, where: str = "") -> tuple[float, float]:
         """The interval randomised frictions are drawn from: μ × randomization.friction_scale (μ: ``nominal``, default

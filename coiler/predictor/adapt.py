@@ -304,3 +304,180 @@ def held_out_figures(model, win: Windows, dt_s: float) -> dict:
     """err1_cm / err10_cm of ``model`` on held-out windows (horizon 10), rounded."""
     fig = rollout_errors(model, win, dt_s)
     return {"err1_cm": round(fig["err1_cm"], 4), "err10_cm": round(fig[f"err{VAL_HORIZON}_cm"], 4), "n_windows": fig["n_windows"]}
+
+
+# ------------------------------------------------------------------------------------------ recordings and checks
+def first_seconds(ds: FiberDataset, seconds: float, seed: int | None = None) -> FiberDataset:
+    """The first ``seconds`` of a recording (trajectories in name order, the last one cut; pieces shorter than 3 states
+    dropped), split again by trajectory (`split_names`, the recording's seed) — "S seconds of data" for adaptation."""
+    from coiler.predictor.dataset import Trajectory, split_names
+
+    budget = int(round(seconds / ds.meta.dt_s))
+    kept: dict[str, Trajectory] = {}
+    for name in sorted(ds.trajectories):
+        if budget <= 0:
+            break
+        tr = ds.trajectories[name]
+        T = min(tr.keypoints_m.shape[0], budget + 1)
+        if T >= 3:
+            cut = slice(0, T)
+            kept[name] = Trajectory(keypoints_m=tr.keypoints_m[cut], keypoints_true_m=tr.keypoints_true_m[cut],
+                                    controls=tr.controls[cut], gripper_pose=tr.gripper_pose[cut], fiber=tr.fiber,
+                                    keypoint_confidence=None if tr.keypoint_confidence is None else tr.keypoint_confidence[cut],
+                                    rollout=tr.rollout, file_id=tr.file_id, driven_nodes=tr.driven_nodes,
+                                    rest_lengths_m=tr.rest_lengths_m, resampled_from_hz=tr.resampled_from_hz)
+        budget -= T - 1
+    groups = {n: tr.rollout for n, tr in kept.items() if tr.rollout}
+    split = split_names(list(kept), ds.meta.seed if seed is None else seed, groups=groups)
+    return FiberDataset(meta=ds.meta, trajectories=kept, split=split, path=ds.path, sha256=ds.sha256)
+
+
+def data_windows(ds: FiberDataset, m: int, rollout_steps: int, train_parts=("train",), val_parts=("val",)) -> tuple[Windows, Windows]:
+    """(training windows with ``rollout_steps`` recorded controls, validation windows of the 10-step rollout)."""
+    train_names = [n for p in train_parts for n in ds.names(p)]
+    val_names = [n for p in val_parts for n in ds.names(p)]
+    return windows(ds, train_names, m, horizon=max(1, rollout_steps)), windows(ds, val_names, m, horizon=VAL_HORIZON)
+
+
+def length_mismatch(model_fiber: dict, fiber_length_m: float, tol: float) -> str | None:
+    """Why a model trained on ``model_fiber`` does not fit a fiber of ``fiber_length_m`` (None if it does)."""
+    length = model_fiber.get("length_m")
+    if not isinstance(length, (int, float)):
+        return "its metadata names no training fiber length"
+    if abs(float(length) - fiber_length_m) > tol * fiber_length_m:
+        return f"it is trained on a {float(length):g} m fiber ('{model_fiber.get('name', '?')}'), the fiber is {fiber_length_m:g} m (±{tol:.0%})"
+    return None
+
+
+# ------------------------------------------------------------------------------------------ export
+def adapted_metadata(model: PIGNN, base_metadata: dict, data_meta: DatasetMeta, fiber: dict, physics_used: bool,
+                     provenance: dict, val_cm: float) -> dict:
+    """The model file's metadata (`coiler.predictor.export.make_metadata`) for the NEW fiber, with ``adapt`` provenance."""
+    from dataclasses import replace
+
+    from coiler.predictor.export import make_metadata
+
+    config = copy.deepcopy(dict(base_metadata.get("config") or {}))
+    config.setdefault("training", {}).setdefault("physics", {})["enabled"] = bool(physics_used)
+    meta = replace(data_meta, fiber=dict(fiber))
+    info = {"command": provenance.get("command", ""), "dataset_sha256": provenance.get("data_sha256", ""), "best_val_cm": val_cm}
+    md = make_metadata(model, meta, config, info)
+    md["adapt"] = dict(provenance)
+    return md
+
+
+def write_manifest_entry(path: Path) -> dict:
+    """Add (or replace) ``path``'s entry in its folder's manifest.json (created if absent); other entries are kept as
+    they are (not re-hashed), so `--models DIR` offers the adapted model next to the ones already there."""
+    import json
+
+    from coiler.predictor.manifest import MANIFEST_FORMAT, MANIFEST_NAME, MANIFEST_VERSION, describe, read_manifest
+
+    path = Path(path)
+    entries = read_manifest(path.parent) or {}
+    entry = describe(path)
+    entries[entry["name"]] = entry
+    doc = {"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION, "models": [entries[k] for k in sorted(entries)]}
+    (path.parent / MANIFEST_NAME).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    return entry
+
+
+# ------------------------------------------------------------------------------------------ one adaptation, end to end
+def _cell(meta_like) -> str | None:
+    from coiler.predictor.manifest import cell_name
+
+    return cell_name(meta_like.d, meta_like.n_u, list(meta_like.control_layout), meta_like.N)
+
+
+def check_fit(base_meta: DatasetMeta, data_meta: DatasetMeta, fiber, model_path: Path, data_path, fiber_path,
+              other_length: bool) -> None:
+    """One-line `DataError` if the start model, the recording and the fiber file do not belong together: the model's
+    cell (and N, d, n_u, dt) must be the recording's, the recording must be of the fiber's length, and the model must
+    be trained on that length (within 5 %) unless ``other_length``."""
+    from coiler.predictor.manifest import LENGTH_REL_TOL
+
+    if _cell(base_meta) != _cell(data_meta):
+        raise DataError(f"{model_path}: a model for cell {_cell(base_meta)}, the recording {data_path} is of cell "
+                        f"{_cell(data_meta)}: expected a start model of the recording's cell")
+    for key in ("N", "d", "n_u"):
+        if getattr(base_meta, key) != getattr(data_meta, key):
+            raise DataError(f"{model_path}: model is built for {key} = {getattr(base_meta, key)}, the recording {data_path} "
+                            f"has {key} = {getattr(data_meta, key)}")
+    if abs(base_meta.dt_s - data_meta.dt_s) > 1e-9:
+        raise DataError(f"{model_path}: model is built for dt_s = {base_meta.dt_s} s, the recording {data_path} has {data_meta.dt_s} s")
+    why = length_mismatch(data_meta.fiber, fiber.length_m, LENGTH_REL_TOL)
+    if why is not None:
+        raise DataError(f"{data_path}: the recording does not fit the fiber {fiber_path}: {why.replace('it is trained on', 'it is of')}")
+    why = length_mismatch(base_meta.fiber, fiber.length_m, LENGTH_REL_TOL)
+    if why is not None and not other_length:
+        raise DataError(f"{model_path}: a model for another length than the fiber {fiber_path}: {why}; start from a "
+                        f"model of that length, or pass --other-length to adapt it to the new length on purpose")
+
+
+def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, settings: AdaptSettings, *,
+                from_scratch: bool = False, physics_only: bool = False, other_length: bool = False,
+                seconds_used: float | None = None, holdout: Windows | None = None, train_parts=("train",),
+                val_parts=("val",), out: Path | None = None, command: str = "", manifest: bool = True) -> tuple[dict, PIGNN]:
+    """Adapt the start model (or a fresh network of its config) to ``fiber`` (a `FiberConfig`) from the recording ``ds``.
+
+    Loss: the start's variant decides — a physics-informed start (and from scratch with its config) takes data +
+    physics with the NEW fiber's RodParams; a no_physics start the data loss only; ``physics_only`` the physics loss
+    alone (label-free). Figures before/after on ``holdout`` (default: the recording's test split, 10-step windows).
+    With ``out`` the model is exported (TorchScript + provenance) and entered into ``out``'s folder manifest.
+    Returns (figures, adapted model).
+    """
+    from coiler.predictor.manifest import file_sha256
+
+    t0 = time.perf_counter()
+    base, base_md = load_trainable(start_path)
+    base_meta = meta_from_metadata(base_md)
+    cfg = config_from_metadata(base_md, str(start_path))
+    check_fit(base_meta, ds.meta, fiber, start_path, ds.path, fiber_path, other_length)
+    if physics_only and from_scratch:
+        raise DataError("--physics-only adapts a trained start without labels; from scratch there is nothing to start "
+                        "from (drop --physics-only or --from-scratch)")
+    used = first_seconds(ds, seconds_used) if seconds_used is not None else ds
+    m = base.m
+    short = min_recording_message(used, m)
+    if short is not None:
+        raise DataError(short + (f" (after --seconds-used {seconds_used:g})" if seconds_used is not None else ""))
+    train_win, val_win = data_windows(used, m, cfg.training.physics.rollout_steps, train_parts, val_parts)
+    if holdout is None:
+        holdout = windows(used, used.names("test"), m, horizon=VAL_HORIZON)
+    physics_start = bool(base_md.get("physics_loss", cfg.training.physics.enabled))
+    mode = "physics" if physics_only else ("both" if physics_start else "data")
+    settings = copy.copy(settings)
+    settings.mode = mode
+    rod = rod_params_for(fiber.model_dump(mode="json"), cfg, ds.meta, where=f"fiber {fiber_path}") if mode != "data" else None
+    start = fresh_like(base, base_md, train_win, ds.meta) if from_scratch else base
+    before = held_out_figures(start, holdout, ds.meta.dt_s) if len(holdout) else None
+    res = adapt(start, cfg, train_win, val_win, rod, settings, from_scratch=from_scratch)
+    after = held_out_figures(res.model, holdout, ds.meta.dt_s) if len(holdout) else None
+    fig = {"start": "scratch" if from_scratch else ("pignn" if physics_start else "no_physics"), "mode": mode,
+           "base_model": str(start_path), "fiber": fiber.name, "fiber_file": str(fiber_path),
+           "seconds_used_s": round(used.n_samples() * ds.meta.dt_s, 3), "train_windows": len(train_win),
+           "val_windows": len(val_win), "holdout_windows": len(holdout),
+           "before": before, "after": after, "steps": res.steps_run, "best_step": res.best_step,
+           "val_mean_cm_start": round(res.start_val_cm, 4), "val_mean_cm_best": round(res.best_val_cm, 4),
+           "adapt_wall_s": round(res.wall_s, 2)}
+    if before is not None:
+        fig.update(err1_cm_before=before["err1_cm"], err10_cm_before=before["err10_cm"],
+                   err1_cm_after=after["err1_cm"], err10_cm_after=after["err10_cm"])
+    if out is not None:
+        from coiler.predictor.export import export_torchscript, load_predictor
+
+        provenance = {"base_model": Path(start_path).name, "base_model_sha256": file_sha256(start_path),
+                      "from_scratch": bool(from_scratch), "mode": mode, "fiber_file": str(fiber_path),
+                      "fiber_sha256": file_sha256(fiber_path) if Path(fiber_path).is_file() else "",
+                      "data": str(ds.path), "data_sha256": ds.sha256, "seconds_used_s": fig["seconds_used_s"],
+                      "command": command, "seed": settings.seed, "steps": res.steps_run, "best_step": res.best_step,
+                      "lr": settings.lr_scratch if from_scratch else settings.lr, "batch_size": settings.batch_size,
+                      "val_mean_cm": round(res.best_val_cm, 4), "heldout": {"before": before, "after": after}}
+        md = adapted_metadata(res.model, base_md, ds.meta, fiber.model_dump(mode="json"), mode != "data", provenance,
+                              res.best_val_cm)
+        path = export_torchscript(res.model, md, out)
+        entry = write_manifest_entry(path) if manifest else None
+        load_predictor(path, expect_N=md["N"], expect_d=md["d"], expect_dt_s=md["dt_s"])  # read-back (manifest sha256 too)
+        fig.update(out=str(path), manifest_entry=entry)
+    fig["wall_s"] = round(time.perf_counter() - t0, 2)
+    return fig, res.model

@@ -1,0 +1,21 @@
+# An untrained fiber for `coiler adapt` / `coiler bench adapt` (issue 15): fiber_0p6 made softer, on a smoother table.
+# Against the training randomisation of the shipped planar models (fiber_0p6: E x 0.8-1.25 = 2.0-3.125 GPa,
+# friction x 2/3-5/3 = 0.2-0.5, damping ratio x 0.7-1.4):
+# - OUTSIDE: Young's modulus 1.5 GPa (E x 0.6; trials draw 1.35-1.65 GPa), below the training range's 2.0 GPa;
+# - friction 0.2 is the bottom of the training range; trials draw 0.18-0.22, so about half of them lie below it;
+# - length 0.6 m, diameter, density, markers and damping ratio (0.9-1.1) are inside.
+name: fiber_0p6_soft
+length_m: 0.6
+diameter_m: 0.001
+youngs_modulus_pa: 1.5e9
+density_kg_m3: 1200.0
+poisson_ratio: 0.38
+friction: 0.2
+damping_ratio: 1.0
+n_markers: 13
+marker_diameter_m: 0.008
+randomization:
+  friction_scale: {low: 0.9, high: 1.1}
+  stiffness_scale: {low: 0.9, high: 1.1}
+  damping_scale: {low: 0.9, high: 1.1}
+  marker_jitter_m: 0.002

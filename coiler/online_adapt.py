@@ -17,10 +17,11 @@ and the previous ones kept — when they hold NaN/inf or fit the held-out window
 (one-step loss, ``reject_margin``). Each start / swap / rejection is in that tick's ``controller_info["adapt"]``; the run
 summary's ``adapt`` totals them.
 
-The update step has the signature of the `adapt` branch's ``coiler.predictor.adapt.adapt_step(model, optimizer, batch,
-rod_params, cfg)``; `adapt_step` here is this module's own until that one is merged. The tick predicts with a frozen
-TorchScript module; a job trains a second, unfrozen copy of the same file and freezes an accepted result on its thread,
-so the swap on the tick is a reference assignment.
+The update step is the offline fine-tuning step `coiler.predictor.adapt.adapt_step` (data loss + the rollout physics
+residual with the new fiber's `RodParams`, gradient-norm balanced; training's input noise from a seeded generator),
+applied to the parameters named in ``trainable`` (default the decoder). The tick predicts with a frozen TorchScript
+module; a job trains a second, unfrozen TorchScript copy of the same file (it has the network's attributes
+`adapt_step` uses) and freezes an accepted result on its thread, so the swap on the tick is a reference assignment.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from pydantic import Field, model_validator
 from coiler.core.config import StrictModel, config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.types import Observation, SensorStatus
+from coiler.predictor.adapt import adapt_step, config_from_metadata
 
 ADAPT_MODES = ("online",)
 ADAPTABLE_CONTROLLERS = ("pignn", "no_physics")  # learned-predictor controllers whose network is updated online
@@ -51,7 +53,6 @@ class OnlineAdaptConfig(StrictModel):
     steps: int = Field(default=5, ge=1, le=1000, description="gradient steps per job (fixed work: a seed fixes the result)")
     batch: int = Field(default=16, ge=1, le=4096, description="windows per gradient step")
     lr: float = Field(default=1e-3, gt=0.0, le=1.0, description="Adam learning rate")
-    grad_clip: float = Field(default=10.0, gt=0.0, description="gradient norm clip")
     holdout: int = Field(default=6, ge=1, description="newest one-step windows held out of training for the accept check")
     min_windows: int = Field(default=8, ge=1, description="training windows a job needs (else it is not started this tick)")
     window_ticks: int = Field(default=400, ge=10, description="newest ticks of transitions a job may learn from")
@@ -141,17 +142,6 @@ class Snapshot:
 
 
 # ------------------------------------------------------------------------------------------------ the update step
-@dataclass(frozen=True)
-class StepConfig:
-    """What `adapt_step` needs besides the batch: Δt, whether to add the physics term, the transverse node weights
-    (N−4,), the gradient clip."""
-
-    dt_s: float
-    physics: bool
-    node_weight: object
-    grad_clip: float
-
-
 def one_step_loss(model, hist, ctrl, target, seen, dt_s: float):
     """Mean over free, seen keypoints of ‖X̂(t+1) − X(t+1)‖² / (Δt·σ_out)² (the training data loss, dimensionless)."""
     import torch
@@ -161,40 +151,6 @@ def one_step_loss(model, hist, ctrl, target, seen, dt_s: float):
     err = (pred - target) / (dt_s * model.out_std)
     w = model.free_mask.view(1, -1, 1) * seen.unsqueeze(-1).to(err.dtype)
     return ((err * err).sum(-1, keepdim=True) * w).sum() / torch.clamp(w.sum(), min=1.0)
-
-
-def adapt_step(model, optimizer, batch, rod_params, cfg: StepConfig) -> dict:
-    """One gradient step of the data loss plus (cfg.physics) the rollout physics residual, balanced by gradient norms
-    as in training (eqs 13–15); batch = (history (B, m+1, N, d) m, controls (B, R, n_u), next states (B, R, N, d) m,
-    seen (B, R, N)), R ≥ 1 steps (the physics term needs R ≥ 2: it rolls the model out under the recorded controls)."""
-    import torch
-
-    from coiler.predictor.evaluate import predict_rollout
-    from coiler.predictor.physics_loss import balance_weights, physics_loss_rollout
-
-    hist, ctrl, target, seen = batch
-    params = [p for p in model.parameters() if p.requires_grad]
-    loss_d = one_step_loss(model, hist, ctrl[:, 0], target[:, 0], seen[:, 0], cfg.dt_s)
-    out = {"loss_d": float(loss_d.detach())}
-    if cfg.physics and ctrl.shape[1] >= 2:
-        states = predict_rollout(model, hist, ctrl, cfg.dt_s)
-        loss_p = physics_loss_rollout(hist.double(), states.double(), cfg.dt_s, rod_params, node_weight=cfg.node_weight).float()
-        g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
-        g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
-        g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]
-        g_p = [torch.zeros_like(p) if g is None else g for g, p in zip(g_p, params)]
-        alpha, beta = balance_weights(float(torch.sqrt(sum((g * g).sum() for g in g_d))),
-                                      float(torch.sqrt(sum((g * g).sum() for g in g_p))))
-        for p, gd, gp in zip(params, g_d, g_p):
-            p.grad = alpha * gd + beta * gp
-        out.update(loss_p=float(loss_p.detach()), alpha=alpha, beta=beta)
-    else:
-        optimizer.zero_grad(set_to_none=True)
-        loss_d.backward()
-    torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
-    optimizer.step()
-    optimizer.zero_grad(set_to_none=True)
-    return out
 
 
 # ------------------------------------------------------------------------------------------------ jobs
@@ -243,14 +199,10 @@ class _Trainer:
         self.physics = physics
         self.seed = seed
         self.step_fn = step_fn
-        self.horizon = int(metadata.get("config", {}).get("training", {}).get("physics", {}).get("rollout_steps", 3)) if physics else 1
-        driven = [int(g["node"]) for g in metadata.get("control_layout", []) if "node" in g]
-        margin = int(metadata.get("config", {}).get("training", {}).get("physics", {}).get("end_margin_nodes", 0))
-        nodes = torch.arange(2, self.N - 2, dtype=torch.float64)
-        w = torch.ones(self.N - 4, dtype=torch.float64)
-        for j in driven:
-            w[(nodes - j).abs() <= margin] = 0.0
-        self.node_weight = w
+        self.predictor_cfg = config_from_metadata(metadata, str(path))
+        ph = self.predictor_cfg.training.physics
+        self.horizon = ph.rollout_steps if physics and ph.residual == "rollout" else 1
+        self.mode = "both" if physics else "data"
         self._new_optimizer()
 
     def _new_optimizer(self) -> None:
@@ -289,11 +241,12 @@ class _Trainer:
         before = self._holdout_loss(snap, held)
         rng = np.random.default_rng([self.seed, job])
         stats: list[dict] = []
+        noise = torch.Generator().manual_seed(int(rng.integers(2**63)))  # the step's input noise (training's random walk)
         try:
-            step_cfg = StepConfig(self.dt_s, self.physics, self.node_weight, cfg.grad_clip)
             for _ in range(cfg.steps):
                 idx = rng.choice(train, size=min(cfg.batch, len(train)), replace=False)
-                stats.append(self.step_fn(self.model, self.optimizer, snap.batch(idx, self.m, self.horizon), self.rod, step_cfg))
+                stats.append(self.step_fn(self.model, self.optimizer, snap.batch(idx, self.m, self.horizon), self.rod,
+                                          self.predictor_cfg, mode=self.mode, generator=noise))
             finite = all(bool(torch.isfinite(p).all()) for p in self.model.parameters())
             after = self._holdout_loss(snap, held) if finite else float("nan")
             error = None
@@ -301,7 +254,7 @@ class _Trainer:
             finite, after, error = False, float("nan"), f"{type(err).__name__}: {err}"
         rec.update(loss_d_first=stats[0]["loss_d"] if stats else None, loss_d_last=stats[-1]["loss_d"] if stats else None,
                    holdout_loss_before=before, holdout_loss_after=after if np.isfinite(after) else None)
-        if stats and "loss_p" in stats[-1]:
+        if stats and stats[-1].get("loss_p") is not None:
             rec.update(loss_p_first=stats[0]["loss_p"], loss_p_last=stats[-1]["loss_p"])
         reason = None
         if error is not None:
@@ -462,12 +415,11 @@ class OnlineAdaptingSource:
 
 def rod_params_for(fiber, metadata: dict, where: str):
     """The physics residual's parameters from the task's fiber file (datasheet E, ρ, diameter, μ) and the model's
-    physics settings (tolerance, strain reference, weights)."""
-    from coiler.predictor.physics_loss import RodParams
+    physics settings (tolerance, strain reference, weights): `coiler.predictor.adapt.rod_params_for`."""
+    from coiler.predictor.adapt import meta_from_metadata
+    from coiler.predictor.adapt import rod_params_for as _rod_params_for
 
-    pc = metadata.get("config", {}).get("training", {}).get("physics", {})
-    keys = ("damping_n_s_m2", "v_eps_m_s", "strain_ref", "axial_weight", "transverse_weight", "tolerance_rho_a_g")
-    return RodParams.from_fiber(fiber.model_dump(), where=where, **{k: float(pc[k]) for k in keys if k in pc})
+    return _rod_params_for(fiber.model_dump(), config_from_metadata(metadata, where), meta_from_metadata(metadata), where)
 
 
 def attach_online(controller, controller_name: str, task, seed: int, cfg: OnlineAdaptConfig | None = None,

@@ -1,9 +1,9 @@
 """`coiler run --adapt online` (coiler.online_adapt): the update jobs learn, a seed fixes them, bad updates are rejected,
 bad requests are one-line errors.
 
-Transitions of "another fiber" come from the synthetic planar rod (`coiler.predictor.synthetic`, E × 2, μ 0.5 — also
-another simulator than the rig the shipped model was trained on), fed to the adapting source as the loop would: one
-`Observation` per tick, the twist of the previous tick as ``previous_twist``.
+Transitions of "another fiber" come from the synthetic planar rod (`coiler.predictor.synthetic`) with the values of
+configs/fibers/fiber_0p6_stiff.yaml (E × 2, μ 0.5; and another simulator than the rig the shipped model was trained on),
+fed to the adapting source as the loop would: one `Observation` per tick, the previous tick's twist as ``previous_twist``.
 """
 
 from __future__ import annotations
@@ -37,8 +37,7 @@ def _one_torch_thread():
 
 
 def _other_fiber() -> FiberConfig:
-    return load_named(FiberConfig, "fibers", "fiber_0p6").model_copy(
-        update={"name": "stiff_0p6", "youngs_modulus_pa": 5.0e9, "friction": 0.5})
+    return load_named(FiberConfig, "fibers", "fiber_0p6_stiff")  # E 5 GPa (× 2), μ 0.5 (training 0.2–0.5 around 0.3)
 
 
 @pytest.fixture(scope="module")
@@ -117,10 +116,8 @@ def test_same_seed_same_trial(tmp_path):
     from coiler.tasks import load_task
     from coiler.trial import TrialOptions, run_trial
 
-    fiber = tmp_path / "stiff_0p6.yaml"
-    fiber.write_text(yaml.safe_dump(_other_fiber().model_dump(mode="json")))
     task = yaml.safe_load((config_root() / "tasks" / "case1.yaml").read_text())
-    task.update(name="case1_stiff", fiber=str(fiber))
+    task.update(name="case1_stiff", fiber="fiber_0p6_stiff")
     (tmp_path / "task.yaml").write_text(yaml.safe_dump(task))
     runs = []
     for i in range(2):
@@ -135,7 +132,7 @@ def test_same_seed_same_trial(tmp_path):
         assert s0["adapt"][key] == s1["adapt"][key]
 
 
-def _nan_step(model, optimizer, batch, rod_params, cfg) -> dict:
+def _nan_step(model, optimizer, batch, rod_params, cfg, **kw) -> dict:
     with torch.no_grad():
         for p in model.parameters():
             if p.requires_grad:
@@ -143,7 +140,7 @@ def _nan_step(model, optimizer, batch, rod_params, cfg) -> dict:
     return {"loss_d": float("nan")}
 
 
-def _wild_step(model, optimizer, batch, rod_params, cfg) -> dict:
+def _wild_step(model, optimizer, batch, rod_params, cfg, **kw) -> dict:
     gen = torch.Generator().manual_seed(0)
     with torch.no_grad():
         for p in model.parameters():

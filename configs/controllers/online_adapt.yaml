@@ -6,7 +6,6 @@ lag_ticks: 25       # ... and its weights are swapped in 25 ticks after its star
 steps: 5            # gradient steps per job: fixed work, so a seed fixes the trial
 batch: 16           # windows per step
 lr: 1.0e-3          # Adam (on the decoder only: a fresh Adam moves every parameter by ~lr per step)
-grad_clip: 10.0
 holdout: 6          # newest one-step windows held out: a job that fits them worse (or gives NaN) is rejected
 min_windows: 8      # training windows a job needs to start
 window_ticks: 400   # newest ticks a job learns from

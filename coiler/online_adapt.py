@@ -5,9 +5,10 @@ histories and the twists the loop commanded → the next perceived keypoints —
 rollout form (`coiler.predictor.physics_loss.physics_loss_rollout`) with the task's fiber-file datasheet values (E, ρ,
 diameter, μ). Nothing here reads the simulator: the transitions come from the `Observation`s the controller is given.
 
-Schedule (a seed fixes a trial): counting ticks k on the loop's fixed grid, an update job starts at k = first_tick,
-first_tick + every_ticks, … on a snapshot of the transitions up to k, runs on a worker thread while the ticks go on,
-and is joined at tick k + lag_ticks, where its weights are swapped in (or rejected). A job's work is fixed (``steps``
+Schedule (a seed fixes a trial): counting ticks k on the loop's fixed grid, an update job starts at the first tick
+k ≥ first_tick with enough windows (``min_windows`` to train on, ``holdout`` to check; tick 18 with the defaults), then
+at k + every_ticks, …, each on a snapshot of the transitions up to its k; it runs on a worker thread while the ticks go
+on and is joined at tick k + lag_ticks, where its weights are swapped in (or rejected). A job's work is fixed (``steps``
 gradient steps of ``batch`` windows drawn by a generator seeded from the trial seed and the job's index), so its result
 does not depend on thread timing; a job still running at its swap tick is waited for (the wait counts in that tick's
 compute time, ``ctrl_adapt_ms``). torch runs one intra-op thread.
@@ -47,7 +48,8 @@ ADAPTABLE_CONTROLLERS = ("pignn", "no_physics")  # learned-predictor controllers
 class OnlineAdaptConfig(StrictModel):
     """configs/controllers/online_adapt.yaml: when update jobs run, how much work each does, and the safety check."""
 
-    first_tick: int = Field(default=10, ge=1, description="tick of the first job start (needs transitions to learn from)")
+    first_tick: int = Field(default=10, ge=1, description="earliest tick of the first job start (it starts at the first tick "
+                            "from then on with min_windows training and holdout held-out windows)")
     every_ticks: int = Field(default=25, ge=1, description="ticks between job starts")
     lag_ticks: int = Field(default=25, ge=1, description="a job started at tick k is joined and swapped in at tick k + lag_ticks")
     steps: int = Field(default=5, ge=1, le=1000, description="gradient steps per job (fixed work: a seed fixes the result)")

@@ -1,6 +1,6 @@
 # `coiler run --adapt online` (coiler.online_adapt.OnlineAdaptConfig): update jobs of the pignn / no_physics predictor
 # from the trial's own perceived transitions (+ the physics residual for pignn) on a worker thread.
-first_tick: 10      # first job start (1 s at 10 Hz): needs a few transitions
+first_tick: 10      # earliest first job start (1 s at 10 Hz); it waits for min_windows + holdout windows (tick 18)
 every_ticks: 25     # a job starts every 2.5 s ...
 lag_ticks: 25       # ... and its weights are swapped in 25 ticks after its start (joined there; one job at a time)
 steps: 5            # gradient steps per job: fixed work, so a seed fixes the trial

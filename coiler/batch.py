@@ -71,10 +71,16 @@ class TrialJob:
 
 
 def run_trial_job(job: TrialJob) -> dict:
-    """Run one batch trial (in whatever process the backend chose); returns its summary."""
-    return run_trial(job.task, TrialOptions(controller=job.controller, seed=job.seed, runs_root=job.runs_root,
-                                            duration_s=job.duration_s, models_dir=job.models_dir,
-                                            command=f"batch {job.task.name} {job.controller} seed {job.seed} (key {job.key})"))
+    """Run one batch trial (in whatever process the backend chose); returns its summary. A controller label
+    "NAME+online" (`coiler.online_adapt.trial_label`) runs NAME with --adapt online; the summary names the label."""
+    from coiler.online_adapt import split_label
+
+    name, adapt = split_label(job.controller)
+    s = run_trial(job.task, TrialOptions(controller=name, seed=job.seed, runs_root=job.runs_root, adapt=adapt,
+                                         duration_s=job.duration_s, models_dir=job.models_dir,
+                                         command=f"batch {job.task.name} {job.controller} seed {job.seed} (key {job.key})"))
+    s["controller"] = job.controller
+    return s
 
 
 def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], duration_s: float | None = None,

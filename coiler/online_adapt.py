@@ -39,10 +39,20 @@ from pydantic import Field, model_validator
 from coiler.core.config import StrictModel, config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.types import Observation, SensorStatus
-from coiler.predictor.adapt import adapt_step, config_from_metadata
 
 ADAPT_MODES = ("online",)
 ADAPTABLE_CONTROLLERS = ("pignn", "no_physics")  # learned-predictor controllers whose network is updated online
+
+
+def trial_label(controller: str, mode: str | None) -> str:
+    """A batch's name for a controller run with ``--adapt mode`` ("pignn+online"; the plain name without)."""
+    return controller if mode is None else f"{controller}+{mode}"
+
+
+def split_label(label: str) -> tuple[str, str | None]:
+    """(controller, adapt mode or None) of a `trial_label`."""
+    name, plus, mode = label.rpartition("+")
+    return (name, mode) if plus and mode in ADAPT_MODES else (label, None)
 
 
 class OnlineAdaptConfig(StrictModel):
@@ -200,6 +210,8 @@ class _Trainer:
         self.cfg = cfg
         self.physics = physics
         self.seed = seed
+        from coiler.predictor.adapt import config_from_metadata
+
         self.step_fn = step_fn
         self.predictor_cfg = config_from_metadata(metadata, str(path))
         ph = self.predictor_cfg.training.physics
@@ -418,14 +430,14 @@ class OnlineAdaptingSource:
 def rod_params_for(fiber, metadata: dict, where: str):
     """The physics residual's parameters from the task's fiber file (datasheet E, ρ, diameter, μ) and the model's
     physics settings (tolerance, strain reference, weights): `coiler.predictor.adapt.rod_params_for`."""
-    from coiler.predictor.adapt import meta_from_metadata
+    from coiler.predictor.adapt import config_from_metadata, meta_from_metadata
     from coiler.predictor.adapt import rod_params_for as _rod_params_for
 
     return _rod_params_for(fiber.model_dump(), config_from_metadata(metadata, where), meta_from_metadata(metadata), where)
 
 
 def attach_online(controller, controller_name: str, task, seed: int, cfg: OnlineAdaptConfig | None = None,
-                  step_fn=adapt_step) -> OnlineAdaptingSource:
+                  step_fn=None) -> OnlineAdaptingSource:
     """Replace the learned-predictor source of a built pignn / no_physics controller by an `OnlineAdaptingSource`;
     returns it (its `summary` goes into the run summary)."""
     from controllers.jacobian_sources import PredictorSource
@@ -439,11 +451,15 @@ def attach_online(controller, controller_name: str, task, seed: int, cfg: Online
     return adapting
 
 
-def build_source(predictor, fiber, seed: int, cfg: OnlineAdaptConfig | None = None, step_fn=adapt_step,
+def build_source(predictor, fiber, seed: int, cfg: OnlineAdaptConfig | None = None, step_fn=None,
                  where: str = "fiber") -> OnlineAdaptingSource:
     """An `OnlineAdaptingSource` around a loaded `TorchScriptPredictor` for a fiber (`FiberConfig`: the physics term's
-    datasheet values); ``seed`` seeds the jobs' batch draws; ``step_fn`` the update step (default `adapt_step`)."""
+    datasheet values); ``seed`` seeds the jobs' batch draws; ``step_fn`` the update step (default
+    `coiler.predictor.adapt.adapt_step`)."""
+    from coiler.predictor.adapt import adapt_step
+
     cfg = cfg or load_config()
+    step_fn = step_fn or adapt_step
     physics = bool(predictor.metadata.get("physics_loss")) if cfg.physics is None else cfg.physics
     rod = rod_params_for(fiber, predictor.metadata, where=where) if physics else None
     trainer = _Trainer(Path(predictor.path), predictor.metadata, rod, cfg, physics, seed, step_fn)

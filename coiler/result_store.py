@@ -109,7 +109,9 @@ class KeyMaker:
         self.models_dir = models_dir
 
     def __call__(self, task: Task, controller: str, seed: int, duration_s: float | None = None) -> TrialKey:
-        path = controller_registry.model_file(controller, task, models_dir=self.models_dir)
+        from coiler.online_adapt import split_label
+
+        path = controller_registry.model_file(split_label(controller)[0], task, models_dir=self.models_dir)
         digest = None
         if path is not None:
             if path not in self._model:

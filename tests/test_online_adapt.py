@@ -179,6 +179,7 @@ def test_default_config_loads_and_one_job_at_a_time(tmp_path):
     (["run", "--task", "case1", "--controller", "gnn_online_residual", "--adapt", "online"], "no learned predictor"),
     (["run", "--task", "case1", "--adapt", "offline"], "--adapt"),
     (["run", "--task", "table1_a", "--controller", "pignn", "--adapt", "online"], "planar tasks only"),
+    (["trials", "--tasks", "case1", "--controllers", "fkm,online_learning", "--adapt", "online"], "none of the controllers"),
 ])
 def test_bad_adapt_request_is_one_line_exit_2(capsys, argv, needle):
     rc = main(argv)
@@ -186,3 +187,16 @@ def test_bad_adapt_request_is_one_line_exit_2(capsys, argv, needle):
     lines = [line for line in err.splitlines() if line.strip()]
     assert rc == 2, err
     assert len(lines) == 1 and "Traceback" not in err and needle in lines[0], err
+
+
+def test_trials_run_adapted_rows_beside_plain_ones(tmp_path, capsys):
+    """`coiler trials --adapt online`: pignn and pignn+online rows (the adapted one's records carry the adapt summary)."""
+    out = tmp_path / "batch"
+    rc = main(["trials", "--tasks", "case1", "--controllers", "pignn,fkm", "--adapt", "online", "--seeds", "1",
+               "--duration", "2.5", "--workers", "1", "--out", str(out), "--no-progress", "--json"])
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rc == 0 and list(doc["table"]["case1"]) == ["pignn", "pignn+online", "fkm"]
+    records = [json.loads(p.read_text())["summary"] for p in (out / "records").glob("*.json")]
+    by = {r["controller"]: r for r in records}
+    assert "adapt" in by["pignn+online"] and by["pignn+online"]["adapt"]["jobs_started"] >= 1
+    assert "adapt" not in by["pignn"] and "adapt" not in by["fkm"]

@@ -39,11 +39,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
 
-def _spec(text: str) -> tuple[str, str | None]:
-    name, plus, mode = text.partition("+")
-    return name, (mode or None) if plus else None
-
-
 def _task_file(folder: Path, task: str, fiber: str) -> Path:
     """The task with its fiber replaced (a copy in the bench folder)."""
     from coiler.core.config import resolve_named
@@ -77,11 +72,11 @@ def _row(summaries: list[dict]) -> dict:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.online_adapt import check_request
+    from coiler.online_adapt import check_request, split_label, trial_label
     from coiler.tasks import load_task
     from coiler.trial import TrialOptions, run_trial
 
-    specs = [_spec(c) for c in args.controllers]
+    specs = [split_label(c) for c in args.controllers]
     for name, mode in specs:
         check_request(mode, name)
     root = args.runs / f"bench_adapt_online_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
@@ -94,7 +89,7 @@ def run(args: argparse.Namespace) -> dict:
             task = load_task(str(_task_file(root / "tasks", task_name, fiber)))
             rows: dict = {}
             for name, mode in specs:
-                label = name if mode is None else f"{name}+{mode}"
+                label = trial_label(name, mode)
                 summaries = []
                 try:
                     for seed in range(args.seeds):

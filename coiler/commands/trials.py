@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--address", default=None, help="with --backend ray: the cluster to join (default: start a local one)")
     parser.add_argument("--models", type=in_dir, default=None,
                         help="a models folder with its own manifest.json to choose each controller's model from (default: the shipped coiler/models)")
+    parser.add_argument("--adapt", choices=("online",), default=None,
+                        help="online: the pignn / no_physics controllers of the list also run with --adapt online "
+                             "(table rows NAME+online beside NAME)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
@@ -51,6 +54,14 @@ def run(args: argparse.Namespace) -> dict:
     controllers = list(CONTROLLERS) if args.controllers == ["all"] else args.controllers
     for name in controllers:
         resolve(name)  # every name checked before any trial runs
+    if args.adapt is not None:
+        from coiler.online_adapt import ADAPTABLE_CONTROLLERS, trial_label
+
+        adaptable = [c for c in controllers if c in ADAPTABLE_CONTROLLERS]
+        if not adaptable:
+            raise UsageError(f"--adapt {args.adapt}: none of the controllers ({', '.join(controllers)}) has a learned "
+                             f"predictor to adapt; add one of {', '.join(ADAPTABLE_CONTROLLERS)}")
+        controllers = [x for c in controllers for x in ([c, trial_label(c, args.adapt)] if c in adaptable else [c])]
     workers = default_workers() if args.workers is None else args.workers
     out = args.out
     if out is None:

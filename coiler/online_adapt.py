@@ -217,9 +217,9 @@ class _Trainer:
         ph = self.predictor_cfg.training.physics
         self.horizon = ph.rollout_steps if physics and ph.residual == "rollout" else 1
         self.mode = "both" if physics else "data"
-        self._new_optimizer()
+        self.new_optimizer()
 
-    def _new_optimizer(self) -> None:
+    def new_optimizer(self) -> None:
         import torch
 
         self.optimizer = torch.optim.Adam([p for p in self.model.parameters() if p.requires_grad], lr=self.cfg.lr)
@@ -286,7 +286,7 @@ class _Trainer:
         else:
             with torch.no_grad():
                 self.model.load_state_dict(before_state)
-            self._new_optimizer()
+            self.new_optimizer()
             rec["reason"] = reason
         rec["accepted"] = reason is None
         rec["job_ms"] = (time.perf_counter() - t0) * 1e3
@@ -319,7 +319,7 @@ class OnlineAdaptingSource:
         self.predictor.module = self._initial_module
         with torch.no_grad():
             self.trainer.model.load_state_dict(self._initial_state)
-        self.trainer._new_optimizer()
+        self.trainer.new_optimizer()
         self.buffer = TransitionBuffer(self.predictor.N, self.predictor.d, self.n_u)
         self.records = []
         self._job = 0

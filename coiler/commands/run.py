@@ -13,6 +13,7 @@ import sys
 from coiler.controller_registry import names_help, resolve
 from coiler.core.checks import float_range, in_dir, in_file, out_dir, seed
 from coiler.core.errors import ConfigError
+from coiler.online_adapt import ADAPT_MODES
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
 
@@ -34,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", type=in_file, default=None, help="camera calibration file (default: calibrate and cache)")
     parser.add_argument("--runs", type=out_dir, default="runs", help="folder for run folders")
     parser.add_argument("--rerun", action="store_true", help="record run.rrd for the Rerun viewer (extra coiler[viz]; open with coiler view)")
-    parser.add_argument("--adapt", choices=("online",), default=None,
+    parser.add_argument("--adapt", choices=ADAPT_MODES, default=None,
                         help="online: update the pignn / no_physics predictor during the trial from its own perceived "
                              "transitions (+ the physics residual with the fiber file's values), configs/controllers/online_adapt.yaml")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")

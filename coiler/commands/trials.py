@@ -16,6 +16,7 @@ from coiler.batch import format_table, run_batch
 from coiler.controller_registry import CONTROLLERS, names_help, resolve
 from coiler.core.checks import float_range, in_dir, int_range, names, out_dir
 from coiler.core.errors import UsageError
+from coiler.online_adapt import ADAPT_MODES
 from coiler.parallel import BACKENDS, default_workers
 from coiler.suites import load_suite, pooled_table
 
@@ -36,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--address", default=None, help="with --backend ray: the cluster to join (default: start a local one)")
     parser.add_argument("--models", type=in_dir, default=None,
                         help="a models folder with its own manifest.json to choose each controller's model from (default: the shipped coiler/models)")
-    parser.add_argument("--adapt", choices=("online",), default=None,
+    parser.add_argument("--adapt", choices=ADAPT_MODES, default=None,
                         help="online: the pignn / no_physics controllers of the list also run with --adapt online "
                              "(table rows NAME+online beside NAME)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

@@ -90,6 +90,11 @@ def fx(tmp_path_factory) -> dict:
     fx["evil"] = str(d / "evil.ckpt")
     assert main(["collect", "--samples", "120", "--traj-len", "20", "--out", str(d / "ds.h5")]) == 0
     fx["ds"] = str(d / "ds.h5")
+    # issue 15: a fiber whose name says another length than its length_m; a recording too short to adapt from
+    fx["name_length_fiber"] = write("fiber_0p8_x.yaml", {**fiber, "name": "fiber_0p8_x", "length_m": 0.6})
+    fx["name_length_task"] = write("name_length_task.yaml", {**task, "fiber": fx["name_length_fiber"]})
+    assert main(["collect", "--seconds", "2", "--out", str(d / "short.h5")]) == 0
+    fx["short"] = str(d / "short.h5")
     return fx
 
 
@@ -102,6 +107,7 @@ def P(name):  # a path in the fixture folder
 
 
 RUNS = ["--runs", P("runs")]
+ADAPT_06 = ["--model", str(ROOT / "coiler/models/pignn_fiber_0p6.pt")]
 CASES = [
     # (id, argv, text the one line must contain)
     ("task-not-utf8", ["run", "--task", F("latin1")], "not UTF-8"),
@@ -169,6 +175,29 @@ CASES = [
     ("crafted-checkpoint-export", ["export", "--checkpoint", F("evil"), "--out", P("e.pt")], "evil.ckpt"),
     ("crafted-checkpoint-eval-model", ["eval-model", "--data", F("ds"), "--pignn", F("evil")], "evil.ckpt"),
     ("missing-required-argument", ["run"], "--task"),
+    # issue 15: fiber files that mean what they say, adaptation inputs
+    ("fiber-name-contradicts-length-run", ["run", "--task", F("name_length_task"), *RUNS], "says 0.8 m"),
+    ("fiber-name-contradicts-length-collect", ["collect", "--fiber", F("name_length_fiber"), "--samples", "30",
+                                               "--traj-len", "10", "--out", P("o.h5")], "says 0.8 m"),
+    ("fiber-name-contradicts-length-adapt", ["adapt", *ADAPT_06, "--fiber", F("name_length_fiber"), "--data", F("ds"),
+                                             "--out", P("a.pt")], "says 0.8 m"),
+    ("adapt-model-other-cell", ["adapt", "--model", str(ROOT / "coiler/models/pignn_fiber_0p6_dual.pt"), "--fiber", "fiber_0p6",
+                                "--data", F("ds"), "--out", P("a.pt")], "cell dual_two_arm"),
+    ("adapt-model-other-length", ["adapt", "--model", str(ROOT / "coiler/models/pignn_fiber_1p0.pt"), "--fiber", "fiber_0p6",
+                                  "--data", F("ds"), "--out", P("a.pt")], "another length"),
+    ("adapt-recording-of-other-fiber", ["adapt", *ADAPT_06, "--fiber", "fiber_1p0", "--data", F("ds"), "--out", P("a.pt")],
+     "does not fit the fiber"),
+    ("adapt-recording-too-short", ["adapt", *ADAPT_06, "--fiber", "fiber_0p6", "--data", F("short"), "--out", P("a.pt")],
+     "too short to adapt from"),
+    ("adapt-physics-only-from-scratch", ["adapt", *ADAPT_06, "--fiber", "fiber_0p6", "--data", F("ds"), "--out", P("a.pt"),
+                                         "--physics-only", "--from-scratch"], "--physics-only"),
+    ("adapt-seconds-used-too-short", ["adapt", *ADAPT_06, "--fiber", "fiber_0p6", "--data", F("ds"), "--out", P("a.pt"),
+                                      "--seconds-used", "1"], "too short to adapt from"),
+    ("run-model-other-length", ["run", "--task", "case1", "--model", str(ROOT / "coiler/models/pignn_fiber_1p0.pt"), *RUNS],
+     "1.00 m fiber"),
+    ("collect-seconds-and-samples", ["collect", "--seconds", "10", "--samples", "100", "--out", P("o.h5")], "--seconds"),
+    ("collect-seconds-too-short", ["collect", "--seconds", "0.5", "--out", P("o.h5")], "--seconds"),
+    ("bench-adapt-unknown-start", ["bench", "adapt", "--starts", "magic", "--out", P("ba")], "magic"),
 ]
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import sys
 
 from coiler.core.checks import float_range, in_file, int_range, out_file, seed
 
@@ -33,7 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="maximum passes over the training windows (converted to steps at the batch size)")
     parser.add_argument("--batch-size", type=int_range(1, 4096), default=32, help="windows per step (default 32)")
     parser.add_argument("--lr", type=float_range(0.0, 1.0, lo_open=True), default=None,
-                        help="Adam learning rate (default 3e-4; 1e-3 with --from-scratch)")
+                        help="Adam learning rate (default 1e-3)")
+    parser.add_argument("--eval-every", type=int_range(1, 100_000), default=20, help="validate every N steps (default 20)")
+    parser.add_argument("--warmup-steps", type=int_range(0, 100_000), default=20,
+                        help="linear learning-rate warm-up over the first N steps (default 20)")
+    parser.add_argument("--all-weights", action="store_true",
+                        help="fine-tune every weight (default: only the decoder; from scratch trains all)")
     parser.add_argument("--seed", type=seed, default=0, help="fixes batch order, input noise and (--from-scratch) the initial weights")
     parser.add_argument("--from-scratch", action="store_true", help="train a fresh network of the start model's config instead")
     parser.add_argument("--physics-only", action="store_true", help="label-free: the physics loss only, on the recording's states and rollouts")
@@ -42,8 +46,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-manifest", action="store_true", help="do not write the entry into the output folder's manifest.json")
 
 
-def _command() -> str:
-    return "coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+def _command(args: argparse.Namespace) -> str:
+    """The command as recorded in the model's provenance, rebuilt from the parsed options (also in-process calls)."""
+    parts = ["coiler", "adapt"]
+    for key in ("model", "fiber", "data", "out", "seconds_used", "steps", "epochs", "batch_size", "lr", "eval_every",
+                "warmup_steps", "seed"):
+        value = getattr(args, key)
+        if value is not None:
+            parts += ["--" + key.replace("_", "-"), str(value)]
+    for key in ("from_scratch", "physics_only", "other_length", "all_weights", "no_manifest"):
+        if getattr(args, key):
+            parts.append("--" + key.replace("_", "-"))
+    return " ".join(shlex.quote(p) for p in parts)
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -57,7 +71,8 @@ def run(args: argparse.Namespace) -> dict:
     fiber_path = resolve_named("fibers", args.fiber)
     fiber = load_named(FiberConfig, "fibers", str(fiber_path))
     ds = read_dataset(args.data)
-    settings = AdaptSettings(seed=args.seed, batch_size=args.batch_size)
+    settings = AdaptSettings(seed=args.seed, batch_size=args.batch_size, eval_every=args.eval_every,
+                             warmup_steps=args.warmup_steps, trainable="all" if args.all_weights else "decoder")
     if args.lr is not None:
         settings.lr = settings.lr_scratch = args.lr
     if args.steps is not None:
@@ -66,5 +81,5 @@ def run(args: argparse.Namespace) -> dict:
         settings.steps = args.epochs * max(1, math.ceil(ds.n_samples("train") / args.batch_size))
     fig, _ = adapt_model(args.model, fiber, fiber_path, ds, settings, from_scratch=args.from_scratch,
                          physics_only=args.physics_only, other_length=args.other_length, seconds_used=args.seconds_used,
-                         out=args.out, command=_command(), manifest=not args.no_manifest)
+                         out=args.out, command=_command(args), manifest=not args.no_manifest)
     return fig

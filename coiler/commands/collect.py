@@ -112,22 +112,14 @@ def _check_overrides(fiber, args):
         raise ConfigError(str(err).replace("youngs_modulus_pa", "youngs_modulus_pa (fiber E × --stiffness-scale)")) from None
 
 
-SAMPLE_HZ = 10.0  # the collectors' sample rate (dt_s = 0.1 on both sources)
-SHORT_TRAJ_LEN = 50  # --seconds: trajectories of at most 5 s, so a 30 s recording splits 4 / 1 / 1 by trajectory
-
-
 def _layout(args) -> tuple[int, int]:
     """(trajectories, transitions per trajectory) of the recording: ``--samples`` in trajectories of ``--traj-len``, or
-    ``--seconds`` S: S*10 transitions in >= 3 trajectories (shortened below --traj-len when needed)."""
+    ``--seconds`` S (`coiler.predictor.adapt.short_recording_layout`)."""
     if args.seconds is None:
         return max(3, math.ceil(args.samples / args.traj_len)), args.traj_len
-    total = int(round(args.seconds * SAMPLE_HZ))
-    n_traj = max(3, math.ceil(total / min(args.traj_len, SHORT_TRAJ_LEN)))
-    traj_len = total // n_traj
-    if traj_len < 3:
-        raise ConfigError(f"--seconds: {args.seconds:g} s is {total} transitions at {SAMPLE_HZ:g} Hz; a recording needs "
-                          f">= 3 trajectories of >= 3 transitions (--seconds 0.9 or more; `coiler adapt` needs about 4 s)")
-    return n_traj, traj_len
+    from coiler.predictor.adapt import short_recording_layout
+
+    return short_recording_layout(args.seconds, args.traj_len)
 
 
 def _command() -> str:

@@ -30,7 +30,7 @@ import torch
 from torch import Tensor
 
 from coiler.core.config import validate
-from coiler.core.errors import DataError
+from coiler.core.errors import ConfigError, DataError
 from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import predict_rollout, rollout_errors
@@ -77,6 +77,11 @@ def load_trainable(path: str | Path) -> tuple[PIGNN, dict]:
         state = {k: v.detach().clone() for k, v in module.state_dict().items()}
     try:
         model = build_model(meta, cfg)
+        # files exported before kin_keep / kin_select became non-persistent carry them; they derive from the layout
+        derived = {k for k, _ in model.named_buffers()} - set(model.state_dict())
+        for key in derived & set(state):
+            if not torch.equal(state.pop(key), dict(model.named_buffers())[key]):
+                raise ValueError(f"buffer {key} differs from the one its control layout gives")
         model.load_state_dict(state)
     except (RuntimeError, ValueError, TypeError, KeyError, IndexError) as err:
         raise DataError(f"{path}: weights do not fit the network its metadata describes ({type(err).__name__})") from None
@@ -110,7 +115,8 @@ def _split_batch(batch) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
 
 
 def adapt_step(model: PIGNN, optimizer: torch.optim.Optimizer, batch, rod_params: RodParams | None, cfg: PredictorConfig,
-               mode: str = "both", generator: torch.Generator | None = None) -> dict:
+               mode: str = "both", generator: torch.Generator | None = None, data_steps: int = 1,
+               anchor: dict[str, Tensor] | None = None, anchor_weight: float = 0.0) -> dict:
     """One gradient step of data + physics loss; returns the loss figures.
 
     batch = (history, controls, next_states[, seen]):
@@ -127,6 +133,11 @@ def adapt_step(model: PIGNN, optimizer: torch.optim.Optimizer, batch, rod_params
     Physics residual: ``residual: rollout`` with R ≥ 2 controls → the rollout residual on the network's own R-step
     rollout (as in training); with a single control (online use) the one-step incremental form (m ≥ 2) or the absolute
     form (m = 1).
+    data_steps: K > 1 takes L_d over the network's own K-step rollout under the recorded controls (needs K controls and
+    K next states; capped by what the batch holds) — the 10-step figure is a rollout error, one-step labels alone let a
+    few fine-tuning steps trade it away.
+    anchor / anchor_weight: L2-SP regularisation toward the start's parameters, anchor_weight · Σ‖θ − θ₀‖² / n_params,
+    added to the (balanced) gradient; keeps a fine-tuned network near what 10 000 samples taught it.
     Returns {"loss_d", "loss_p" (None without physics), "alpha", "beta" (None unless mode "both"), "grad_norm"}.
     """
     if mode not in ("both", "data", "physics"):
@@ -151,7 +162,17 @@ def adapt_step(model: PIGNN, optimizer: torch.optim.Optimizer, batch, rod_params
         w = model.free_mask.view(1, model.N, 1).expand(pred.shape[0], model.N, 1)
         if seen is not None:
             w = w * (seen[:, 0] > 0).to(pred.dtype).unsqueeze(-1)
-        err = (pred - nxt[:, 0]) / scale
+        K = max(1, min(int(data_steps), controls.shape[1], nxt.shape[1]))
+        if K == 1:
+            err = ((pred - nxt[:, 0]) / scale).unsqueeze(1)
+            w = w.unsqueeze(1)
+        else:
+            h1 = torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
+            seq = torch.cat([pred.unsqueeze(1), predict_rollout(model, h1, controls[:, 1:K], dt)], dim=1)
+            err = (seq - nxt[:, :K]) / scale
+            w = model.free_mask.view(1, 1, model.N, 1).expand(pred.shape[0], K, model.N, 1)
+            if seen is not None:
+                w = w * (seen[:, :K] > 0).to(pred.dtype).unsqueeze(-1)
         loss_d = ((err * err).sum(-1, keepdim=True) * w).sum() / w.sum().clamp(min=1.0)
     if mode != "data":
         R = min(ph.rollout_steps, controls.shape[1])
@@ -176,6 +197,12 @@ def adapt_step(model: PIGNN, optimizer: torch.optim.Optimizer, batch, rod_params
             p.grad = alpha * gd + beta * gp
     else:
         (loss_d if mode == "data" else loss_p).backward()
+    if anchor is not None and anchor_weight > 0:
+        n_par = sum(p.numel() for p in params)
+        for name, p in model.named_parameters():
+            if p.requires_grad and name in anchor:
+                g = 2.0 * anchor_weight / n_par * (p.detach() - anchor[name])
+                p.grad = g if p.grad is None else p.grad + g
     grad_norm = float(torch.nn.utils.clip_grad_norm_(params, 10.0))
     optimizer.step()
     optimizer.zero_grad(set_to_none=True)
@@ -192,12 +219,18 @@ class AdaptSettings:
 
     steps: int = 300  # maximum gradient steps
     batch_size: int = 32
-    lr: float = 3e-4  # constant (Adam); fine-tuning a trained network, 1/3 of training's start rate
+    lr: float = 1e-3  # constant (Adam); training's start rate (only the decoder moves by default)
     lr_scratch: float = 1e-3  # from scratch: training's start rate
+    warmup_steps: int = 20  # learning rate ramps linearly from 0 over these steps: Adam's first steps move every weight by
+    # ~lr whatever its gradient (bias correction), which undid a trained network's rollouts before the fit could help
     eval_every: int = 20  # validation (mean 1..10-step rollout error) every this many steps
-    patience: int = 5  # stop after this many evaluations without improvement
+    patience_steps: int = 100  # stop after this many steps without a validation improvement (the validation error
+    # typically rises for the first ~15 steps, then falls below the start's)
     seed: int = 0
     mode: str = "both"  # "both", "data" (no_physics starts), "physics" (label-free)
+    data_steps: int = 10  # K of the data loss's rollout (adapt_step): the 10-step figure is what adaptation is for
+    trainable: str = "decoder"  # fine-tune only the decoder ("all": every weight); from scratch always trains all
+    anchor_weight: float = 0.0  # L2-SP toward the start's weights (0 = off; never for from-scratch)
     threads: int = 1
 
 
@@ -264,19 +297,28 @@ def adapt(model: PIGNN, cfg: PredictorConfig, train_win: Windows, val_win: Windo
 
         start = val_cm()
         best = (start, 0, copy.deepcopy(net.state_dict()))
+        if settings.trainable not in ("decoder", "all"):
+            raise ValueError(f"trainable must be 'decoder' or 'all', got {settings.trainable!r}")
+        for name, p in net.named_parameters():
+            p.requires_grad_(from_scratch or settings.trainable == "all" or name.startswith("decoder."))
         params = [p for p in net.parameters() if p.requires_grad]
-        opt = torch.optim.Adam(params, lr=settings.lr_scratch if from_scratch else settings.lr)
+        anchor = {k: p.detach().clone() for k, p in net.named_parameters()}
+        lr = settings.lr_scratch if from_scratch else settings.lr
+        opt = torch.optim.Adam(params, lr=lr)
         log: list[dict] = [{"step": 0, "val_mean_cm": round(start, 4)}]
         order = rng.permutation(S)
-        pos, stale, step = 0, 0, 0
+        pos, step = 0, 0
         sums: dict[str, float] = {}
         for step in range(1, settings.steps + 1):
             if pos + settings.batch_size > S and pos > 0:
                 order, pos = rng.permutation(S), 0
+            for group in opt.param_groups:
+                group["lr"] = lr * min(1.0, step / max(1, settings.warmup_steps))
             idx = torch.as_tensor(order[pos:pos + settings.batch_size])
             pos += settings.batch_size
             fig = adapt_step(net, opt, (hist_all[idx], ctrl_all[idx], next_all[idx], seen_all[idx]), rod, cfg,
-                             mode=settings.mode, generator=gen)
+                             mode=settings.mode, generator=gen, data_steps=settings.data_steps, anchor=anchor,
+                             anchor_weight=0.0 if from_scratch else settings.anchor_weight)
             for k, v in fig.items():
                 if v is not None:
                     sums[k] = sums.get(k, 0.0) + v
@@ -287,12 +329,12 @@ def adapt(model: PIGNN, cfg: PredictorConfig, train_win: Windows, val_win: Windo
                 sums = {}
                 log.append(entry)
                 if v < best[0] - 1e-6:
-                    best, stale = (v, step, copy.deepcopy(net.state_dict())), 0
-                else:
-                    stale += 1
-                    if stale >= settings.patience:
-                        break
+                    best = (v, step, copy.deepcopy(net.state_dict()))
+                elif step - best[1] >= settings.patience_steps:
+                    break
         net.load_state_dict(best[2])
+        for p in net.parameters():
+            p.requires_grad_(True)
         net.eval()
         return AdaptResult(model=net, steps_run=step, best_step=best[1], best_val_cm=best[0], start_val_cm=start,
                            wall_s=time.perf_counter() - t0, log=log)
@@ -441,7 +483,7 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
     short = min_recording_message(used, m)
     if short is not None:
         raise DataError(short + (f" (after --seconds-used {seconds_used:g})" if seconds_used is not None else ""))
-    train_win, val_win = data_windows(used, m, cfg.training.physics.rollout_steps, train_parts, val_parts)
+    train_win, val_win = data_windows(used, m, max(cfg.training.physics.rollout_steps, settings.data_steps), train_parts, val_parts)
     if holdout is None:
         holdout = windows(used, used.names("test"), m, horizon=VAL_HORIZON)
     physics_start = bool(base_md.get("physics_loss", cfg.training.physics.enabled))
@@ -481,3 +523,20 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
         fig.update(out=str(path), manifest_entry=entry)
     fig["wall_s"] = round(time.perf_counter() - t0, 2)
     return fig, res.model
+
+
+SAMPLE_HZ = 10.0  # the collectors' sample rate (dt_s = 0.1 on the planar and two-arm rigs and the synthetic source)
+SHORT_TRAJ_LEN = 50  # short recordings: trajectories of at most 5 s, so a 30 s recording splits 4 / 1 / 1 by trajectory
+
+
+def short_recording_layout(seconds: float, traj_len: int = 100) -> tuple[int, int]:
+    """(trajectories, transitions each) of an S-second recording at 10 Hz (`coiler collect --seconds`): S*10 transitions
+    in n = max(3, ⌈S*10 / min(traj_len, 50)⌉) trajectories of ⌊S*10 / n⌋, so that it splits by trajectory into train /
+    val / test (10 s: 3 × 33, one each; 30 s: 6 × 50, 4 / 1 / 1; 100 s: 20 × 50, 14 / 3 / 3)."""
+    total = int(round(seconds * SAMPLE_HZ))
+    n_traj = max(3, math.ceil(total / min(traj_len, SHORT_TRAJ_LEN)))
+    per = total // n_traj
+    if per < 3:
+        raise ConfigError(f"--seconds: {seconds:g} s is {total} transitions at {SAMPLE_HZ:g} Hz; a recording needs >= 3 "
+                          f"trajectories of >= 3 transitions (--seconds 0.9 or more; `coiler adapt` needs about 4 s)")
+    return n_traj, per

@@ -130,19 +130,20 @@ def test_physics_only_adapts_without_labels(adapted, capsys):
     assert {"err1_cm_before", "err10_cm_before", "err1_cm_after", "err10_cm_after", "wall_s"} <= set(got)
 
 
-def test_first_seconds_cuts_and_resplits():
-    from coiler.predictor.adapt import first_seconds, short_recording_layout
+def test_first_seconds_cuts_and_resplits(tmp_path):
+    from coiler.predictor.adapt import first_seconds, min_recording_message, short_recording_layout
     from coiler.predictor.dataset import read_dataset
 
     assert short_recording_layout(10) == (3, 33) and short_recording_layout(100) == (20, 50)
     with pytest.raises(ConfigError):
         short_recording_layout(0.5)
-    path = ROOT / "tests/data"
-    if not any(path.glob("*.h5")):
-        pytest.skip("no small recording under tests/data")
-    ds = read_dataset(sorted(path.glob("*.h5"))[0])
-    cut = first_seconds(ds, 3.0)
-    assert cut.n_samples() <= round(3.0 / ds.meta.dt_s)
+    assert main(["collect", "--seconds", "30", "--out", str(tmp_path / "r.h5")]) == 0
+    ds = read_dataset(tmp_path / "r.h5")
+    cut = first_seconds(ds, 17.0)
+    assert cut.n_samples() == 170 and len(cut.trajectories) == 4  # 50 + 50 + 50 + 20 transitions, in name order
+    assert sorted(n for p in ("train", "val", "test") for n in cut.names(p)) == sorted(cut.trajectories)
+    assert all(cut.names(p) for p in ("train", "val", "test")) and min_recording_message(cut, 2) is None
+    assert "too short to adapt from" in min_recording_message(first_seconds(ds, 3.0), 2)
 
 
 def test_fiber_name_must_match_its_length(tmp_path):

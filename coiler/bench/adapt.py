@@ -7,7 +7,8 @@ Per fiber (default the three untrained planar fibers of configs/fibers: fiber_0p
   1000·S + k, the fiber as it is: no randomisation, through perception), then `coiler.predictor.adapt.adapt_model` from
   each start: ``pignn`` / ``no_physics`` (the shipped model of the cell whose length is nearest; a start of another
   length is adapted with ``other_length``, e.g. 0.8 m from the 1.0 m models), ``scratch`` (a fresh network of the pignn
-  config). The recording's train and test splits train, its val split early-stops (the held-out recording is the test);
+  config), ``pignn_physics_only`` (the pignn adapted label-free, `adapt_model(physics_only=True)`; not in the default
+  grid). The recording's train and test splits train, its val split early-stops (the held-out recording is the test);
   the seed also fixes batch order and noise. S = 0 is the start model unadapted (no row for scratch);
 - the reference: a pignn trained on ``--reference-samples`` (10 000: the paper's size) of that fiber
   (``--reference build``, cached), or a given file (``--reference PATH``, one fiber), or none; ``ratio_to_reference``
@@ -31,7 +32,8 @@ from coiler.core.checks import float_range, int_range, seed
 from coiler.core.errors import ConfigError, DataError
 
 DEFAULT_FIBERS = "fiber_0p6_stiff,fiber_0p6_soft,fiber_0p8"
-STARTS = ("pignn", "no_physics", "scratch")
+STARTS = ("pignn", "no_physics", "scratch", "pignn_physics_only")  # the last: label-free (not in the default grid)
+DEFAULT_STARTS = "pignn,no_physics,scratch"
 CLOSED_LOOP_SECONDS = 30.0
 
 
@@ -48,7 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fibers", type=_csv(str), default=DEFAULT_FIBERS.split(","), help=f"fiber names or paths (default {DEFAULT_FIBERS})")
     parser.add_argument("--seconds", type=_csv(float), default=[0.0, 10.0, 30.0, 100.0], help="seconds of data (default 0,10,30,100)")
     parser.add_argument("--seeds", type=int_range(1, 1000), default=5, help="seeds per cell of the grid (0..K-1, default 5)")
-    parser.add_argument("--starts", type=_csv(str), default=list(STARTS), help="starts (default pignn,no_physics,scratch)")
+    parser.add_argument("--starts", type=_csv(str), default=DEFAULT_STARTS.split(","),
+                        help=f"starts (default {DEFAULT_STARTS}; also pignn_physics_only: the pignn adapted label-free)")
     parser.add_argument("--workers", type=int_range(1, 64), default=1, help="processes for the recordings and the adaptations")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_adapt"), help="cache folder (recordings, results, reference)")
     parser.add_argument("--steps", type=int_range(1, 100_000), default=300, help="maximum adaptation steps (default 300)")
@@ -101,7 +104,8 @@ def _adapt_job(job: dict) -> dict:
     hw = windows(ho, ho.names("all"), model.m, horizon=VAL_HORIZON)
     settings = AdaptSettings(steps=job["steps"], seed=job["seed"])
     fig, _ = adapt_model(Path(job["start_model"]), fiber, Path(job["fiber_path"]), ds, settings,
-                         from_scratch=job["start"] == "scratch", other_length=True, holdout=hw,
+                         from_scratch=job["start"] == "scratch", physics_only=job["start"] == "pignn_physics_only",
+                         other_length=True, holdout=hw,
                          train_parts=("train", "test"), val_parts=("val",),
                          out=Path(job["export"]) if job.get("export") else None, command=job["command"], manifest=False)
     return {"err1_cm": fig["err1_cm_after"], "err10_cm": fig["err10_cm_after"], "n_windows": fig["holdout_windows"],
@@ -128,6 +132,10 @@ def _reference_job(job: dict) -> dict:
     fig = held_out_figures(model, windows(ho, ho.names("all"), model.m, horizon=VAL_HORIZON), ho.meta.dt_s)
     return {"path": str(out / "pignn.pt"), "err1_cm": fig["err1_cm"], "err10_cm": fig["err10_cm"],
             "train_samples": res.n_train_samples, "train_s": round(res.seconds, 1), "best_epoch": res.best_epoch}
+
+
+def _dispatch(job: dict) -> dict:
+    return _reference_job(job) if job.get("kind") == "reference" else _adapt_job(job)
 
 
 # ------------------------------------------------------------------------------------------ helpers
@@ -235,7 +243,7 @@ def run(args: argparse.Namespace) -> dict:
                 for k in (seeds if s > 0 else [0]):
                     cache = out / "results" / fiber.name / start / f"s{_tag(s)}_k{k}.json"
                     export = None
-                    if s == CLOSED_LOOP_SECONDS and k == 0 and start != "scratch":
+                    if s == CLOSED_LOOP_SECONDS and k == 0 and start in ("pignn", "no_physics"):
                         export = str(out / "models" / fiber.name / f"{variant}_{fiber.name}.pt")
                         if not Path(export).is_file():
                             cache.unlink(missing_ok=True)
@@ -243,10 +251,9 @@ def run(args: argparse.Namespace) -> dict:
                                  "seed": k, "data": str(paths[(name, f"s{_tag(s)}_k{k}")]) if s > 0 else None,
                                  "holdout": str(ho), "steps": args.steps, "cache": str(cache), "export": export,
                                  "command": f"{command} --steps {args.steps} (fiber {fiber.name}, start {start}, {s:g} s, seed {k})"})
-    todo_refs = [j for j in refs if not Path(j["cache"]).is_file()]
-    todo = [j for j in jobs if not Path(j["cache"]).is_file()]
-    _run_jobs(_reference_job, todo_refs, args.workers)
-    _run_jobs(_adapt_job, todo, args.workers)
+    todo_refs = [dict(j, kind="reference") for j in refs if not Path(j["cache"]).is_file()]
+    todo = [dict(j, kind="adapt") for j in jobs if not Path(j["cache"]).is_file()]
+    _run_jobs(_dispatch, todo_refs + todo, args.workers)  # the long reference trainings first, beside the grid
     for j in jobs:  # manifests of the closed-loop models folders, written here (not by parallel workers)
         if j.get("export") and Path(j["export"]).is_file():
             write_manifest_entry(Path(j["export"]))

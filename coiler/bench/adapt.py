@@ -154,6 +154,24 @@ def _start_model(folder: Path, variant: str, length_m: float) -> Path:
     return folder / min(fits)[1]
 
 
+def _fit_fkm_beside(folder: Path, data: Path) -> None:
+    """The FKM baseline's constant Jacobian fitted to the same 30 s recording, next to the adapted models (so every
+    controller of `coiler trials --models DIR` finds a model of the fiber's length)."""
+    from coiler.predictor.adapt import write_manifest_entry
+    from coiler.predictor.dataset import read_dataset
+    from coiler.predictor.fkm import fit_fkm, save_fkm
+
+    ds = read_dataset(data)
+    name = f"fkm_{ds.meta.fiber.get('name', 'fiber')}.npz"
+    if (folder / name).is_file():
+        return
+    J, n, _ = fit_fkm(ds)
+    meta = {"N": ds.meta.N, "d": ds.meta.d, "n_u": ds.meta.n_u, "dt_s": ds.meta.dt_s, "fiber": ds.meta.fiber,
+            "control_layout": list(ds.meta.control_layout), "data_sha256": ds.sha256, "samples": n,
+            "command": f"coiler bench adapt (fkm fitted to {data.name})"}
+    write_manifest_entry(save_fkm(folder / name, J, meta))
+
+
 def _run_jobs(fn, jobs: list[dict], workers: int) -> list:
     from coiler.parallel import Runner
 
@@ -257,6 +275,7 @@ def run(args: argparse.Namespace) -> dict:
     for j in jobs:  # manifests of the closed-loop models folders, written here (not by parallel workers)
         if j.get("export") and Path(j["export"]).is_file():
             write_manifest_entry(Path(j["export"]))
+            _fit_fkm_beside(Path(j["export"]).parent, paths[(j["fiber"], f"s{_tag(CLOSED_LOOP_SECONDS)}_k0")])
 
     # 4. figures
     result: dict = {"fibers": {}}

@@ -5,10 +5,13 @@ states plus the physics loss (eq 12) evaluated with the NEW fiber's datasheet va
 `RodParams.from_fiber`), balanced by gradient norms (α, β of eqs 13–15). What differs from training:
 - the start is a trained network (`load_trainable`: the weights and normalisation of a TorchScript file), or a fresh
   one of the same network config (``from_scratch``), whose normalisation is then set from the recording;
-- a fixed budget of gradient steps (not epochs: a 10 s recording holds ~20 windows), a constant learning rate, and
-  early stopping on the recording's validation part, scored every ``eval_every`` steps by the mean 1..H-step rollout
-  error; the best weights are kept (the start itself competes: adaptation never returns a model worse on the
-  validation part than the one it started from);
+- only the decoder moves (``trainable``; from scratch: every weight), and the data loss is over the network's own
+  10-step rollout under the recorded controls (``data_steps``): with 100–200 windows, moving all weights on one-step
+  labels fitted them while the 10-step error rose (measured, docs/notes/adapt.md);
+- a budget of gradient steps (not epochs: a 10 s recording holds ~20 windows), a linear learning-rate warm-up then a
+  constant rate, and early stopping on the recording's validation part, scored every ``eval_every`` steps by the mean
+  1..10-step rollout error; the best weights are kept (the start itself competes: adaptation never returns a model
+  worse on the validation part than the one it started from);
 - ``physics_only``: label-free adaptation, the physics loss alone on the recording's states and the network's own
   rollouts under the recorded controls (no next-state labels used).
 

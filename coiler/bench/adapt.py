@@ -15,8 +15,8 @@ Per fiber (default the three untrained planar fibers of configs/fibers: fiber_0p
   = adapted err10 mean / the reference's at 30 s (the aim: pignn ≤ 1.2).
 Figures: ``fibers.<name>.<start>.<seconds>.err10_cm_mean`` / ``_std`` (population std over seeds), ``err1_cm_mean``,
 ``n_seeds``; ``fibers.<name>.reference``; ``fibers.<name>.ratio_to_reference.<start>``.
-Everything collected or computed goes under ``--out`` (recordings, results per job as JSON, reference), so a re-run
-with more seeds or starts only computes what is missing. ``--out``/models/<fiber>/ gets the seed-0 models adapted with
+Everything collected or computed goes under ``--out`` (recordings, results per job as JSON under results/steps<N>/, the
+reference), so a re-run with more seeds or starts only computes what is missing. ``--out``/models/<fiber>/ gets the seed-0 models adapted with
 30 s (pignn, no_physics) and a manifest, for ``coiler trials --tasks adapt_<fiber> --models DIR`` (closed loop).
 """
 
@@ -259,7 +259,7 @@ def run(args: argparse.Namespace) -> dict:
                 if s == 0 and start == "scratch":
                     continue
                 for k in (seeds if s > 0 else [0]):
-                    cache = out / "results" / fiber.name / start / f"s{_tag(s)}_k{k}.json"
+                    cache = out / "results" / f"steps{args.steps}" / fiber.name / start / f"s{_tag(s)}_k{k}.json"
                     export = None
                     if s == CLOSED_LOOP_SECONDS and k == 0 and start in ("pignn", "no_physics"):
                         export = str(out / "models" / fiber.name / f"{variant}_{fiber.name}.pt")

@@ -122,12 +122,28 @@ def test_adapted_model_carries_provenance_and_is_selectable(adapted):
     assert select(out.parent, "planar_one_arm", 0.6, "pignn", ("torchscript",)) == out
 
 
-def test_physics_only_adapts_without_labels(adapted, capsys):
-    d, out, fiber, _ = adapted
-    got = _cli(capsys, "adapt", "--model", str(SHIPPED), "--fiber", fiber, "--data", str(d / "rec.h5"), "--out",
-               str(d / "po" / "p.pt"), "--steps", "4", "--physics-only", "--no-manifest", "--json")
-    assert got["mode"] == "physics" and got["steps"] >= 1 and not (d / "po" / "manifest.json").exists()
-    assert {"err1_cm_before", "err10_cm_before", "err1_cm_after", "err10_cm_after", "wall_s"} <= set(got)
+def test_physics_only_step_uses_no_labels():
+    """mode 'physics' (label-free, measured in bench adapt as pignn_physics_only): the step is the same whatever the
+    next states say; mode 'both' is not."""
+    from coiler.predictor.adapt import adapt_step, config_from_metadata, load_trainable, meta_from_metadata, rod_params_for
+
+    def run(mode: str, nxt_offset: float) -> list[torch.Tensor]:
+        model, md = load_trainable(SHIPPED)
+        cfg = config_from_metadata(md)
+        rod = rod_params_for(md["fiber"], cfg, meta_from_metadata(md))
+        gen = torch.Generator().manual_seed(2)
+        line = torch.linspace(0.0, 0.6, 13).view(1, 1, 13, 1) * torch.tensor([1.0, 0.0])
+        hist = line + 0.002 * torch.randn(4, 3, 13, 2, generator=gen)
+        controls = 0.05 * torch.randn(4, 3, 3, generator=gen)
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+        adapt_step(model, opt, (hist, controls, hist[:, -1] + nxt_offset), rod, cfg, mode=mode,
+                   generator=torch.Generator().manual_seed(0))
+        return [p.detach().clone() for p in model.parameters()]
+
+    a, b = run("physics", 0.0), run("physics", 0.05)
+    assert all(torch.equal(x, y) for x, y in zip(a, b))
+    c, d = run("both", 0.0), run("both", 0.05)
+    assert not all(torch.equal(x, y) for x, y in zip(c, d))
 
 
 def test_first_seconds_cuts_and_resplits(tmp_path):

@@ -189,8 +189,6 @@ CASES = [
      "does not fit the fiber"),
     ("adapt-recording-too-short", ["adapt", *ADAPT_06, "--fiber", "fiber_0p6", "--data", F("short"), "--out", P("a.pt")],
      "too short to adapt from"),
-    ("adapt-physics-only-from-scratch", ["adapt", *ADAPT_06, "--fiber", "fiber_0p6", "--data", F("ds"), "--out", P("a.pt"),
-                                         "--physics-only", "--from-scratch"], "--physics-only"),
     ("adapt-seconds-used-too-short", ["adapt", *ADAPT_06, "--fiber", "fiber_0p6", "--data", F("ds"), "--out", P("a.pt"),
                                       "--seconds-used", "1"], "too short to adapt from"),
     ("run-model-other-length", ["run", "--task", "case1", "--model", str(ROOT / "coiler/models/pignn_fiber_1p0.pt"), *RUNS],

@@ -5,7 +5,10 @@
     coiler trials --tasks my_task --models mymodels
 
 Loss: data + physics with the NEW fiber's datasheet values (E, d, ρ from the fiber file) for a physics-informed start
-(and ``--from-scratch``), data only for a no_physics start, physics only with ``--physics-only`` (label-free). The
+(and ``--from-scratch``), data only for a no_physics start. The label-free variant (physics loss only) was measured
+and did not help — no validation improvement in 100 steps on 2 of 2 seeds of a 30 s recording, so the start came back
+unchanged (docs/notes/adapt.md) — so it is not offered here (`coiler bench adapt --starts pignn_physics_only` measures
+it). The
 recording's train split trains, its val split early-stops, its test split is the held-out part of the before/after
 figures. The output is a TorchScript file with provenance (``metadata["adapt"]``: base model and sha256, fiber file and
 sha256, data sha256, command, seed, steps) and an entry in its folder's manifest.json, so ``--models DIR`` picks it.
@@ -40,7 +43,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fine-tune every weight (default: only the decoder; from scratch trains all)")
     parser.add_argument("--seed", type=seed, default=0, help="fixes batch order, input noise and (--from-scratch) the initial weights")
     parser.add_argument("--from-scratch", action="store_true", help="train a fresh network of the start model's config instead")
-    parser.add_argument("--physics-only", action="store_true", help="label-free: the physics loss only, on the recording's states and rollouts")
     parser.add_argument("--other-length", action="store_true",
                         help="allow a start model trained on another fiber length (refused otherwise)")
     parser.add_argument("--no-manifest", action="store_true", help="do not write the entry into the output folder's manifest.json")
@@ -54,7 +56,7 @@ def _command(args: argparse.Namespace) -> str:
         value = getattr(args, key)
         if value is not None:
             parts += ["--" + key.replace("_", "-"), str(value)]
-    for key in ("from_scratch", "physics_only", "other_length", "all_weights", "no_manifest"):
+    for key in ("from_scratch", "other_length", "all_weights", "no_manifest"):
         if getattr(args, key):
             parts.append("--" + key.replace("_", "-"))
     return " ".join(shlex.quote(p) for p in parts)
@@ -80,6 +82,6 @@ def run(args: argparse.Namespace) -> dict:
     elif args.epochs is not None:  # passes over the training windows of the (possibly cut) recording
         settings.steps = args.epochs * max(1, math.ceil(ds.n_samples("train") / args.batch_size))
     fig, _ = adapt_model(args.model, fiber, fiber_path, ds, settings, from_scratch=args.from_scratch,
-                         physics_only=args.physics_only, other_length=args.other_length, seconds_used=args.seconds_used,
+                         other_length=args.other_length, seconds_used=args.seconds_used,
                          out=args.out, command=_command(args), manifest=not args.no_manifest)
     return fig

@@ -52,9 +52,9 @@ class DualLimits:
     sigma_w_rad_s: float = 0.2
     correlation: float = 0.85
     hold_probability: float = 0.04
-    goal_gain_1_s: float = 0.6
-    goal_ticks: tuple[int, int] = (15, 40)
-    dist_min_frac: float = 0.3
+    goal_gain_1_s: float = 1.0
+    goal_ticks: tuple[int, int] = (20, 50)
+    dist_min_frac: float = 0.15  # table1_c ends at 0.24 L; the MPC's own floor is 0.10 m (0.17 L of 0.6 m)
     dist_max_frac: float = 0.88
     z_min_m: float = 0.10
     box_min_m: tuple[float, float, float] = (-0.45, 0.0, 0.10)
@@ -65,6 +65,10 @@ class DualLimits:
     base_keepout_m: float = 0.33
     cone_rad: float = 0.7  # tool rotation away from its start orientation
     goal_cone_rad: float = 0.5
+    goal_dist_frac: tuple[float, float] = (0.2, 0.8)
+    goal_dist_skew: float = 1.3  # r = lo + (hi − lo)·U^skew: more short chords (the pull rarely reaches a goal fully)
+    goal_azimuth_rad: float = 1.0  # chord direction about the x axis; short chords need a large azimuth (table1_c: 0.98)
+    one_arm_goal_probability: float = 0.4  # a new goal moves one arm only (the other holds its pose): decorrelates the arms
 
 
 def _rotvec(R: np.ndarray) -> np.ndarray:
@@ -134,10 +138,15 @@ class DualTwistProcess:
     """The random 12-D twist of the two-arm collector.
 
     Per arm: u ← a·u + √(1−a²)·σ·ξ (smooth AR(1) noise), plus a proportional pull toward a goal pose — both grip points
-    drawn about a random chord centre (distance [0.35, 0.8]·L, chord within ±0.6 rad of the x axis in azimuth and
-    ±0.5 rad in elevation) and each tool rotated by up to ``goal_cone_rad`` from its start — re-drawn every 15–40 ticks,
+    drawn about a random chord centre (distance in ``goal_dist_frac``·L, skewed short by ``goal_dist_skew``, chord within ``goal_azimuth_rad`` of the x axis in azimuth and
+    ±0.5 rad in elevation) and each tool rotated by up to ``goal_cone_rad`` from its start — re-drawn every 20–50 ticks,
     so the samples spread over stretched, slack, tilted and twisted shapes; random holds (zero twist, 3–10 ticks) give
     rest samples; `dual_guard` enforces the limits last.
+
+    With probability ``one_arm_goal_probability`` a new goal moves one arm only (the other arm's goal is its current
+    pose, its own AR noise goes on): a shared chord centre makes both arms' pulls equal and opposite or equal, and a
+    model fitted to such data cannot tell which arm moved the fiber (the first two-arm dataset, with both arms always
+    pulled, leaked arm 1's x twist into arm 0's end by up to 0.6 in its fitted constant Jacobian).
     """
 
     def __init__(self, L: float, lim: DualLimits, rng: np.random.Generator, start_rot: np.ndarray, dt_s: float = 0.1):
@@ -155,12 +164,13 @@ class DualTwistProcess:
 
         lim, rng = self.lim, self.rng
         for _ in range(100):
-            r = rng.uniform(0.35, 0.8) * self.L
-            az, el = rng.uniform(-0.6, 0.6), rng.uniform(-0.5, 0.5)
+            lo, hi = lim.goal_dist_frac
+            r = (lo + (hi - lo) * rng.uniform() ** lim.goal_dist_skew) * self.L
+            az, el = rng.uniform(-lim.goal_azimuth_rad, lim.goal_azimuth_rad), rng.uniform(-0.5, 0.5)
             chord = r * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
             centre = np.array([rng.uniform(-0.1, 0.1), rng.uniform(0.15, 0.45), rng.uniform(0.22, 0.5)])
             p = np.stack([centre - 0.5 * chord, centre + 0.5 * chord])
-            ok = all(p[a, 2] >= lim.z_min_m + 0.02 and (-1 if a == 0 else 1) * (p[a, 0] - lim.mid_plane_x_m) >= lim.separation_m + 0.02
+            ok = all(p[a, 2] >= lim.z_min_m + 0.02 and (-1 if a == 0 else 1) * (p[a, 0] - lim.mid_plane_x_m) >= lim.separation_m + 0.005
                      and min(math.dist(p[a, :2], b) for b in lim.base_xy_m) >= lim.base_keepout_m + 0.02 for a in range(2))
             if ok:
                 break
@@ -171,11 +181,19 @@ class DualTwistProcess:
             self.goal_rot[a] = Rotation.from_rotvec(axis * rng.uniform(0.0, lim.goal_cone_rad)).as_matrix() @ self.start_rot[a]
         self.goal_left = int(rng.integers(lim.goal_ticks[0], lim.goal_ticks[1] + 1))
 
+    def _keep_one_arm(self, pos_m: np.ndarray, rot: np.ndarray) -> None:
+        """With ``one_arm_goal_probability``: one arm (drawn) keeps its current pose as its goal."""
+        if self.rng.random() < self.lim.one_arm_goal_probability:
+            k = int(self.rng.integers(0, 2))
+            self.goal_pos[k] = pos_m[k]
+            self.goal_rot[k] = rot[k]
+
     def step(self, pos_m: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Next twist (12,) for TCP positions (2, 3) and tool rotation matrices (2, 3, 3)."""
         lim, a = self.lim, self.lim.correlation
         if self.goal_left <= 0:
             self._draw_goal()
+            self._keep_one_arm(pos_m, rot)
         self.goal_left -= 1
         self.u = a * self.u + math.sqrt(1 - a * a) * self.rng.normal(0.0, 1.0, (2, 6)) * self.scale
         pull = np.zeros((2, 6))

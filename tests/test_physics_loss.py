@@ -100,6 +100,15 @@ def test_balance_weights_eq14():
     assert a * 5.0 == pytest.approx(b * 0.2)
 
 
+def test_balance_weights_physics_share():
+    for gd, gp in ((5.0, 0.2), (0.3, 4.0)):
+        for share in (0.1, 0.25, 0.5):
+            a, b = balance_weights(gd, gp, share=share)
+            assert b * gp / (a * gd + b * gp) == pytest.approx(share)
+    with pytest.raises(ValueError):
+        balance_weights(1.0, 1.0, share=0.6)
+
+
 def test_incremental_residual_vanishes_on_exact_solutions_and_cancels_static_noise():
     xs = states(EXACT, steps=(-2, -1, 0, 1))
     inertia = RHO_A * (xs[3] - 2 * xs[2] + xs[1]) / DT**2

@@ -312,7 +312,14 @@ def physics_loss(history: Tensor, x_next: Tensor, dt_s: float, p: RodParams, for
     return transverse + p.axial_weight * axial
 
 
-def balance_weights(grad_d_norm: float, grad_p_norm: float, eps: float = 1e-8) -> tuple[float, float]:
-    """α, β of eq 14: α = ‖∇L_p‖/(‖∇L_d‖+‖∇L_p‖+ε), β = ‖∇L_d‖/(same); Loss = α·L_d + β·L_p (eq 13)."""
+def balance_weights(grad_d_norm: float, grad_p_norm: float, eps: float = 1e-8, share: float = 0.5) -> tuple[float, float]:
+    """α, β of eq 14: α = ‖∇L_p‖/(‖∇L_d‖+‖∇L_p‖+ε), β = ‖∇L_d‖/(same); Loss = α·L_d + β·L_p (eq 13).
+
+    With these the weighted gradients α∇L_d and β∇L_p are equally long, whatever the losses' sizes: a physics term that
+    is nearly satisfied (zero inside its dead zone for most samples) still steers half of every step. ``share`` < 0.5
+    scales β by share/(1 − share), so β‖∇L_p‖ / (α‖∇L_d‖ + β‖∇L_p‖) = share (0.5 = the paper).
+    """
+    if not 0.0 < share <= 0.5:
+        raise ValueError(f"physics share must be in (0, 0.5], got {share}")
     total = grad_d_norm + grad_p_norm + eps
-    return grad_p_norm / total, grad_d_norm / total
+    return grad_p_norm / total, grad_d_norm / total * (share / (1.0 - share))

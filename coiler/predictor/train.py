@@ -285,7 +285,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                     g_p = [torch.zeros_like(p) if g is None else g for g, p in zip(g_p, params)]
                     nd = float(torch.sqrt(sum((g * g).sum() for g in g_d)))
                     npn = float(torch.sqrt(sum((g * g).sum() for g in g_p)))
-                    alpha, beta = balance_weights(nd, npn, tc.physics.eps)
+                    alpha, beta = balance_weights(nd, npn, tc.physics.eps, tc.physics.physics_share)
                     for p, gd, gp in zip(params, g_d, g_p):
                         p.grad = alpha * gd + beta * gp
                     sums["loss_p"] += float(loss_p.detach())

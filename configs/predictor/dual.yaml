@@ -35,3 +35,4 @@ training:
     strain_ref: 0.01
     axial_weight: 1.0
     eps: 1.0e-8
+    physics_share: 0.15

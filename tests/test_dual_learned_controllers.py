@@ -56,10 +56,10 @@ def test_learned_controllers_build_on_the_shipped_3d_models_and_plan_twelve_inpu
         diag = np.diag(block)
         assert np.all(diag > 0.15) and np.all(diag < 1.2)
         assert np.abs(block - np.diag(diag)).max() < 0.5 * diag.min()
-        # the other arm moves this end less than its own arm does (exactly 0 physically; the learned models leak up to
-        # ~0.6 of the own gain along x: the data's guard moves both arms together along the chord at the distance bounds)
+        # the other arm barely moves this end (exactly 0 physically; the shipped models leak at most 0.14 of the own
+        # gain; the first ones, on data where both arms always moved together, up to 0.61)
         other = J[3 * marker:3 * marker + 3, 6 * (1 - arm):6 * (1 - arm) + 3]
-        assert np.all(np.abs(np.diag(other)) < diag)
+        assert np.all(np.abs(np.diag(other)) < 0.3 * diag)
     target = X + np.array([0.0, 0.02, 0.0])
     ctrl.reset(DualControlTarget(target, np.ones(13), task.fiber.length_m,
                                  tuple(Pose(g, DOWN_Q) for g in X[[0, -1]]), BASES))

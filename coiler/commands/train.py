@@ -1,7 +1,8 @@
 """`coiler train`: train the PIGNN on a dataset (progress on stderr, checkpoints under runs/, early stopping).
 
 ``--variants pignn,no_physics`` trains the physics-informed model and the same network without the
-physics term ("w/o physical": same data, seed and schedule); ``--fractions 0.1,0.3,1.0`` repeats that on
+physics term ("w/o physical": same data, seed and schedule); ``structured`` the physics-structured model (a rod step
+with identified parameters + the same network as a residual, `coiler.predictor.structured`, no physics loss); ``--fractions 0.1,0.3,1.0`` repeats that on
 those fractions of the training trajectories (the data-fraction study of `coiler eval-model`).
 Each run leaves ``<out>/<variant>_f<fraction>.ckpt`` (+ ``.log.json``) and, with ``--export``, a
 TorchScript ``.pt`` beside it.
@@ -16,6 +17,8 @@ import sys
 from coiler.core.checks import in_file, int_range, out_dir, seed
 from coiler.core.errors import ConfigError
 
+VARIANTS = ("pignn", "no_physics", "structured")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=in_file, required=True, help="dataset .h5 (from `coiler collect`)")
@@ -23,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=out_dir, default="runs/train", help="folder for checkpoints (git-ignored runs/)")
     parser.add_argument("--seed", type=seed, default=None, help="override the config's seed")
     parser.add_argument("--epochs", type=int_range(1, 1_000_000), default=None, help="override the config's epochs")
-    parser.add_argument("--variants", default="pignn", help="comma list of pignn, no_physics")
+    parser.add_argument("--variants", default="pignn", help="comma list of pignn, no_physics, structured")
     parser.add_argument("--fractions", default=None, help="comma list of training-data fractions (default: the config's)")
     parser.add_argument("--export", action="store_true", help="also write <out>/<variant>_f<fraction>.pt (TorchScript)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar / epoch lines")
@@ -43,8 +46,8 @@ def run(args: argparse.Namespace) -> dict:
         tc_over["epochs"] = args.epochs
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     for v in variants:
-        if v not in ("pignn", "no_physics"):
-            raise ConfigError(f"--variants: unknown variant '{v}' (expected pignn or no_physics)")
+        if v not in VARIANTS:
+            raise ConfigError(f"--variants: unknown variant '{v}' (expected {', '.join(VARIANTS)})")
     try:
         fractions = [float(f) for f in args.fractions.split(",")] if args.fractions else [cfg.training.data_fraction]
     except ValueError:
@@ -58,7 +61,8 @@ def run(args: argparse.Namespace) -> dict:
         for variant in variants:
             phys = cfg.training.physics.model_copy(update={"enabled": variant == "pignn"})
             tc = cfg.training.model_copy(update=dict(tc_over, data_fraction=frac, physics=phys))
-            run_cfg = cfg.model_copy(update={"training": tc})
+            structure = cfg.model.structure.model_copy(update={"enabled": variant == "structured"})
+            run_cfg = cfg.model_copy(update={"training": tc, "model": cfg.model.model_copy(update={"structure": structure})})
             name = f"{variant}_f{frac:g}"
             res = train(ds, run_cfg, args.out, command=command, progress=not args.quiet, name=name)
             entry = {"checkpoint": str(res.checkpoint), "best_val_cm": round(res.best_val_cm, 4), "best_epoch": res.best_epoch,

@@ -9,6 +9,24 @@ from pydantic import Field, model_validator
 from coiler.core.config import StrictModel
 
 
+class StructureConfig(StrictModel):
+    """The physics-structured variant (`coiler.predictor.structured`): a rod step with identified θ + the network as a
+    residual. Initial θ are per unit mass per length ρA; unset: from the dataset's fiber if it gives EI and ρA (E/ρ for
+    stretch), else the generic guesses below — then identified from the training data."""
+
+    enabled: bool = Field(default=False, description="build the structured model (set by `coiler train --variants structured`)")
+    fit: Literal["fit_then_joint", "joint", "fit_frozen"] = Field(default="fit_then_joint", description="identify θ on the rod alone first, then train θ with the residual; or train both jointly from the initial θ; or fit θ and keep it fixed")
+    fit_iterations: int = Field(default=150, ge=0, le=100000, description="Adam iterations of the θ fit (rod alone)")
+    fit_rollout_steps: int = Field(default=3, ge=1, le=20, description="steps of the rod's own rollout in the θ fit")
+    fit_lr: float = Field(default=0.05, gt=0.0, description="Adam learning rate of log θ in the fit")
+    theta_lr: float = Field(default=1e-2, ge=0.0, description="Adam learning rate of log θ while training jointly with the residual")
+    bending_m4_s2: float | None = Field(default=None, gt=0.0, description="initial EI/ρA (m⁴/s²); unset: fiber, else 1e-3")
+    stretch_m2_s2: float = Field(default=1e4, gt=0.0, description="initial EA/ρA (m²/s²): 1e4 keeps strains < 0.1 % under 10 m²/s² loads")
+    damping_1_s: float = Field(default=0.5, gt=0.0, description="initial viscous damping per unit mass (1/s)")
+    friction: float | None = Field(default=None, gt=0.0, description="initial table friction μ (planar cell only); unset: fiber's, else 0.3")
+    v_eps_m_s: float = Field(default=5e-3, gt=0.0, description="Coulomb regularisation of the table friction (m/s)")
+
+
 class ModelConfig(StrictModel):
     """Shape of the PIGNN (see `coiler.predictor.model`). N, d, n_u and the node layout come from the data."""
 
@@ -19,6 +37,7 @@ class ModelConfig(StrictModel):
     radius_spacings: float = Field(default=2.5, gt=0.0, le=50.0, description="connection radius in units of the current mean keypoint spacing")
     control_edges_all: bool = Field(default=False, description="join every control node to every keypoint (not only to its driven keypoint)")
     linear_prior: bool = Field(default=False, description="add a linear one-step model fitted by ridge regression on the training split; the network learns the rest (needs history >= 2)")
+    structure: StructureConfig = Field(default_factory=StructureConfig, description="physics-structured variant: rod step + residual network")
 
 
 class PhysicsConfig(StrictModel):

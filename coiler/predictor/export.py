@@ -70,8 +70,20 @@ def make_metadata(model: PIGNN, meta: DatasetMeta, config: dict, info: dict) -> 
         "n_parameters": count_parameters(model),
         "best_val_cm": info.get("best_val_cm"),
         "physics_loss": bool(config.get("training", {}).get("physics", {}).get("enabled", True)),
+        **_structure_metadata(model),
         "torch_version": torch.__version__,
     }
+
+
+def _structure_metadata(model) -> dict:
+    """A structured model's file says so (``variant``) and carries its identified rod parameters; a PIGNN's file is
+    unchanged (its variant follows from ``physics_loss``)."""
+    from coiler.predictor.structured import StructuredModel
+
+    if not isinstance(model, StructuredModel):
+        return {}
+    return {"variant": "structured", "rod_theta": model.rod.theta_dict(), "rod_surface": model.rod.surface,
+            "jacobian": "exact: rod step (linearly implicit, affine in u given the history) + control-affine residual head"}
 
 
 def export_torchscript(model: PIGNN, metadata: dict, path: Path | str) -> Path:

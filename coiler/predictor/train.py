@@ -37,6 +37,7 @@ from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset,
 from coiler.predictor.evaluate import deform_errors, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
 from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
+from coiler.predictor.structured import StructuredModel
 
 CHECKPOINT_FORMAT = "coiler-pignn-checkpoint"
 CHECKPOINT_VERSION = 2  # 2: plain data only (metadata as JSON strings), read with weights_only=True
@@ -58,9 +59,15 @@ class TrainResult:
     log: list[dict] = field(default_factory=list)
 
 
-def build_model(meta: DatasetMeta, cfg: PredictorConfig) -> PIGNN:
-    """A fresh PIGNN for the dataset's layout."""
+def build_model(meta: DatasetMeta, cfg: PredictorConfig, rest_lengths_m: list[float] | None = None) -> PIGNN | StructuredModel:
+    """A fresh PIGNN for the dataset's layout; with ``model.structure.enabled`` the structured model around it (its rod
+    on ``rest_lengths_m``, default `coiler.predictor.structured_fit.data_rest_lengths` without windows)."""
     mc = cfg.model
+    if mc.structure.enabled:
+        from coiler.predictor.structured_fit import build_structured, data_rest_lengths
+
+        gnn = build_model(meta, cfg.model_copy(update={"model": mc.model_copy(update={"structure": type(mc.structure)()})}))
+        return build_structured(meta, cfg, gnn, rest_lengths_m or data_rest_lengths(meta, None))
     kinematic = [list(g["inputs"]) if g.get("kind") == MARKER_VELOCITY else [] for g in meta.control_layout]
     arc = None
     if meta.rest_lengths_m:  # irregular spacing: the arc-length feature from the measured rest lengths
@@ -102,13 +109,19 @@ def select_train_names(ds: FiberDataset, fraction: float, seed: int) -> list[str
     return sorted(names[i] for i in order[:k])
 
 
-def set_normalisation(model: PIGNN, win: Windows, meta: DatasetMeta) -> None:
+def set_normalisation(model: PIGNN | StructuredModel, win: Windows, meta: DatasetMeta) -> None:
     """σ_v, mean spacing, σ_u, σ_out from training windows (free keypoints only); with a linear prior, fit it first
-    (ridge regression on the same windows) and take σ_out of what it leaves."""
+    (ridge regression on the same windows) and take σ_out of what it leaves; a structured model's residual network
+    takes σ_out of what its rod step leaves."""
     free = [i for i in range(meta.N) if i not in meta.fixed_nodes]
     h = win.history
     vel = np.diff(h, axis=1)[:, :, free] / meta.dt_s
     step = win.future[:, 0] - h[:, -1]
+    if isinstance(model, StructuredModel):
+        from coiler.predictor.structured_fit import residual_targets
+
+        step = meta.dt_s * residual_targets(model, win)
+        model = model.gnn
     if model.use_linear_prior:
         from coiler.predictor.baselines import Ridge
 
@@ -190,7 +203,8 @@ def load_checkpoint(path: Path | str) -> tuple[PIGNN, DatasetMeta, PredictorConf
     if not all(bool(torch.isfinite(v).all()) for v in state.values() if v.is_floating_point()):
         raise DataError(f"{path}: checkpoint weights hold NaN/inf")
     try:
-        model = build_model(meta, cfg)
+        rest = state["rod.rest"].tolist() if cfg.model.structure.enabled and "rod.rest" in state else None
+        model = build_model(meta, cfg, rest)
         model.load_state_dict(state)
     except (RuntimeError, ValueError, TypeError, KeyError, IndexError) as err:
         raise DataError(f"{path}: checkpoint weights do not fit its model config ({type(err).__name__})") from None
@@ -218,12 +232,22 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         # The 'rollout' residual needs the recorded controls of R steps; both variants then train on the same windows.
         ph = tc.physics
         horizon = max(ph.rollout_steps if ph.residual == "rollout" else 1, tc.data_rollout_steps)
+        sc = cfg.model.structure
+        if sc.enabled:
+            horizon = max(horizon, sc.fit_rollout_steps)
         win = windows(ds, names, m, horizon=horizon)
         val_names = ds.names("val") or names
         val = windows(ds, val_names, m, horizon=tc.val_horizon, stride=2)
         if len(win) == 0:
             raise DataError(f"{ds.path}: no training windows (trajectories shorter than m+2 = {m + 2} samples)")
-        model = build_model(meta, cfg)
+        structure = None
+        if sc.enabled:  # the rod on the data's rest lengths, θ identified first (per model.structure.fit)
+            from coiler.predictor.structured_fit import data_rest_lengths, fit_theta
+
+            model = build_model(meta, cfg, data_rest_lengths(meta, win))
+            structure = fit_theta(model, win, cfg, tc.seed)
+        else:
+            model = build_model(meta, cfg)
         set_normalisation(model, win, meta)
         rod = rod_params(meta, cfg) if tc.physics.enabled else None  # no_physics needs no (possibly unknown) parameters
         node_weight = transverse_node_weight(meta, ph.end_margin_nodes)
@@ -239,7 +263,13 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         free = model.free_mask.view(1, meta.N, 1)
         scale = meta.dt_s * float(model.out_std)
         params = [p for p in model.parameters() if p.requires_grad]
-        opt = torch.optim.Adam(params, lr=tc.lr)
+        if sc.enabled:
+            from coiler.predictor.structured_fit import param_groups
+
+            opt = torch.optim.Adam(param_groups(model, cfg, tc.lr), lr=tc.lr)
+            params = [p for p in model.parameters() if p.requires_grad]
+        else:
+            opt = torch.optim.Adam(params, lr=tc.lr)
         n_epochs, warmup, patience = epoch_schedule(tc)
         gamma = (tc.lr_final / tc.lr) ** (1.0 / max(n_epochs - 1, 1))
         sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
@@ -330,6 +360,8 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                 "n_train_samples": S, "best_epoch": best[1], "best_val_cm": best[0], "epochs_run": epochs_run,
                 "schedule": {"epochs": n_epochs, "warmup_epochs": warmup, "patience": patience},
                 "seconds": seconds, "log": log, "rod": asdict(rod) if rod is not None else None, "n_parameters": count_parameters(model)}
+        if structure is not None:
+            info["structure"] = dict(structure, theta_final=model.rod.theta_dict())
         ckpt = out_dir / f"{name}.ckpt"
         save_checkpoint(ckpt, model, meta, cfg, info)
         (out_dir / f"{name}.log.json").write_text(json.dumps(info, indent=1))

@@ -1,0 +1,211 @@
+"""A differentiable discrete-rod step over the N markers, with identifiable parameters θ (TorchScript-ready).
+
+Why: the structured predictor (`coiler.predictor.structured`) adds a learned residual to a physical step, so the
+network learns what the rod model misses instead of the whole dynamics. The step must be cheap (the MPC calls it
+every tick), stable at the model's rate (10 Hz against stiff stretch and bending) and give the Jacobian w.r.t. the
+control exactly. One **linearly implicit (backward) Euler step** (one Newton iteration of backward Euler, as in
+Baraff & Witkin's cloth step) does all three: stable for any step size, one (N·d)² solve, and — the matrices being
+taken at the current state — exactly affine in the control, so J comes out of the same solve.
+
+Model, per unit mass per length ρA (so mass never needs to be known; θ are ratios to ρA):
+- markers at the data's positions, lumped mass ℓ_i = half the adjacent rest lengths h (irregular spacing first-class);
+- stretch: springs on the segments, energy ½·k_s·h_j·(l_j/h_j − 1)²; k_s = EA/ρA (m²/s²);
+- bending: the quadratic (isometric) discrete bending energy ½·k_b·Σ ℓ_i |κ_i|², κ_i the non-uniform second
+  difference of the positions; k_b = EI/ρA (m⁴/s²); linear in x, rotation invariant;
+- gravity where the data has it (``gravity_m_s2``), viscous damping c (1/s, mass proportional);
+- a surface (the planar table cell): regularised Coulomb friction −μ·g·v/√(|v|² + v_ε²), linearised implicitly;
+- fixed markers stay still; driven markers follow their control (the linear velocity of their control group:
+  a marker's own velocity, or the linear part of a gripper twist; the twist's rotation only acts through the
+  learned residual: the history gives no gripper angle).
+
+Step (h = Δt, v = (x(t) − x(t−1))/Δt, K the stiffness matrix, D the damping + friction matrices, all at x(t), v):
+    (M + h·D + h²·K)·Δv = h·(F(x) + f_damp(v) + f_fric(v) − h·K·v),   Δv_c = P·u − v_c on the constrained rows,
+    v(t+1) = v + Δv,   x(t+1) = x(t) + Δt·v(t+1).
+The constrained rows are replaced by identity rows, so one solve with 1 + n_u right-hand sides gives v(t+1) and
+J = ∂v(t+1)/∂u. Double precision inside (stiff matrices), float32 out.
+
+`identify` fits θ to recorded windows (rod alone, a short rollout under the recorded controls).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+# bounds of θ (per unit ρA): keep the implicit matrix well conditioned in double precision and the search finite
+BOUNDS = {"bending_m4_s2": (1e-9, 1e3), "stretch_m2_s2": (1.0, 1e6), "damping_1_s": (1e-6, 1e5), "friction": (1e-6, 5.0)}
+G_TABLE_M_S2 = 9.81  # the normal load of a fiber lying on a horizontal table (planar cell)
+
+
+def bending_matrix(rest_m: np.ndarray) -> np.ndarray:
+    """(N, N) LᵀWL of the discrete bending energy ½ Σ_i ℓ_i |κ_i|², κ = L x on the interior nodes (non-uniform)."""
+    h = np.asarray(rest_m, float)
+    N = len(h) + 1
+    L = np.zeros((N - 2, N))
+    w = np.zeros(N - 2)
+    for r, i in enumerate(range(1, N - 1)):
+        ell = 0.5 * (h[i - 1] + h[i])
+        L[r, i - 1] = 1.0 / (h[i - 1] * ell)
+        L[r, i] = -(1.0 / h[i - 1] + 1.0 / h[i]) / ell
+        L[r, i + 1] = 1.0 / (h[i] * ell)
+        w[r] = ell
+    return L.T @ (w[:, None] * L)
+
+
+def lumped_mass(rest_m: np.ndarray) -> np.ndarray:
+    """(N,) length carried by each marker (m): half of each adjacent segment."""
+    h = np.asarray(rest_m, float)
+    return np.concatenate([[0.0], 0.5 * h]) + np.concatenate([0.5 * h, [0.0]])
+
+
+class RodStep(nn.Module):
+    """v(t+1) (B, N, d) m/s and J = ∂v/∂u (B, N·d, n_u) from history (B, ≥2, N, d) m and control (B, n_u).
+
+    driven: per control group (driven node, the d input indices giving its linear velocity); fixed_nodes stay still.
+    θ are stored as logs (``log_theta``: bending, stretch, damping, friction) so they stay positive while fitted.
+    """
+
+    def __init__(self, N: int, d: int, n_u: int, dt_s: float, rest_lengths_m: list[float], fixed_nodes: list[int],
+                 driven: list[tuple[int, list[int]]], gravity_m_s2: list[float], surface: bool,
+                 bending_m4_s2: float = 1e-3, stretch_m2_s2: float = 1e4, damping_1_s: float = 0.1,
+                 friction: float = 0.3, v_eps_m_s: float = 5e-3):
+        super().__init__()
+        if len(rest_lengths_m) != N - 1:
+            raise ValueError("rest_lengths_m needs N - 1 values")
+        self.N, self.d, self.n_u, self.dt_s = N, d, n_u, float(dt_s)
+        self.surface = bool(surface)
+        self.v_eps_m_s = float(v_eps_m_s)
+        self.g_normal = G_TABLE_M_S2
+        Nd = N * d
+        rest = np.asarray(rest_lengths_m, float)
+        self.register_buffer("rest", torch.tensor(rest, dtype=torch.float64))
+        self.register_buffer("mass", torch.tensor(lumped_mass(rest), dtype=torch.float64))
+        self.register_buffer("bendK", torch.tensor(np.kron(bending_matrix(rest), np.eye(d)), dtype=torch.float64))
+        grav = list(gravity_m_s2) if gravity_m_s2 else [0.0] * d
+        if len(grav) != d:
+            raise ValueError("gravity_m_s2 needs d values (or none)")
+        self.register_buffer("grav", torch.tensor(grav, dtype=torch.float64))
+        free = np.ones(Nd)
+        P = np.zeros((Nd, n_u))
+        for i in fixed_nodes:
+            free[i * d:(i + 1) * d] = 0.0
+        for node, inputs in driven:
+            if len(inputs) != d:
+                raise ValueError("a driven node needs d control inputs (its linear velocity)")
+            free[node * d:(node + 1) * d] = 0.0
+            for a, k in enumerate(inputs):
+                P[node * d + a, int(k)] = 1.0
+        self.register_buffer("free_dof", torch.tensor(free, dtype=torch.float64))
+        self.register_buffer("P", torch.tensor(P, dtype=torch.float64))
+        # edge incidence pattern: K_stretch = Σ_k E[k] ⊗ H_k (E[k] the 2×2 Laplacian of segment k)
+        E = np.zeros((N - 1, N, N))
+        for k in range(N - 1):
+            E[k, k, k] = E[k, k + 1, k + 1] = 1.0
+            E[k, k, k + 1] = E[k, k + 1, k] = -1.0
+        self.register_buffer("edge_pattern", torch.tensor(E, dtype=torch.float64))
+        self.register_buffer("node_pattern", torch.tensor(np.einsum("ni,nj->nij", np.eye(N), np.eye(N)), dtype=torch.float64))
+        self.register_buffer("eye_d", torch.eye(d, dtype=torch.float64))
+        self.log_theta = nn.Parameter(torch.tensor([math.log(bending_m4_s2), math.log(stretch_m2_s2),
+                                                    math.log(damping_1_s), math.log(friction)], dtype=torch.float64))
+        lo = [math.log(BOUNDS[k][0]) for k in BOUNDS]
+        hi = [math.log(BOUNDS[k][1]) for k in BOUNDS]
+        self.register_buffer("log_lo", torch.tensor(lo, dtype=torch.float64))
+        self.register_buffer("log_hi", torch.tensor(hi, dtype=torch.float64))
+
+    def theta(self) -> Tensor:
+        """(4,) bending k_b m⁴/s², stretch k_s m²/s², damping c 1/s, friction μ (per unit ρA), inside BOUNDS."""
+        return torch.exp(torch.maximum(torch.minimum(self.log_theta, self.log_hi), self.log_lo))
+
+    @torch.jit.export
+    def theta_dict(self) -> dict[str, float]:
+        t = self.theta().detach()
+        return {"bending_m4_s2": float(t[0]), "stretch_m2_s2": float(t[1]), "damping_1_s": float(t[2]),
+                "friction": float(t[3]) if self.surface else 0.0}
+
+    def forward(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
+        N, d = self.N, self.d
+        Nd = N * d
+        x = history[:, -1].to(torch.float64)
+        B = x.shape[0]
+        v = (x - history[:, -2].to(torch.float64)) / self.dt_s
+        u = control.to(torch.float64)
+        th = self.theta()
+        kb, ks, c, mu = th[0], th[1], th[2], th[3]
+        h = self.dt_s
+        mass = self.mass.view(1, N, 1)
+        # stretch forces and their stiffness blocks
+        e = x[:, 1:] - x[:, :-1]
+        ln = torch.sqrt((e * e).sum(-1) + 1e-18)  # (B, N−1)
+        eh = e / ln.unsqueeze(-1)
+        f = (ks * (ln / self.rest - 1.0)).unsqueeze(-1) * eh  # on node j, towards j+1
+        zero = torch.zeros(B, 1, d, dtype=x.dtype)
+        F = torch.cat([f, zero], dim=1) - torch.cat([zero, f], dim=1)
+        outer = eh.unsqueeze(-1) * eh.unsqueeze(-2)  # (B, N−1, d, d)
+        slack = torch.clamp(1.0 - self.rest / ln, min=0.0).view(B, N - 1, 1, 1)
+        Hs = (ks / self.rest).view(1, N - 1, 1, 1) * (outer + slack * (self.eye_d - outer))
+        K = torch.einsum("kij,bkac->biajc", self.edge_pattern, Hs).reshape(B, Nd, Nd) + kb * self.bendK
+        # bending, gravity, damping
+        xf = x.reshape(B, Nd)
+        vf = v.reshape(B, Nd)
+        F = F.reshape(B, Nd) - kb * torch.matmul(xf, self.bendK) + (mass * self.grav.view(1, 1, d)).expand(B, N, d).reshape(B, Nd)
+        mflat = self.mass.repeat_interleave(d)  # (Nd,)
+        F = F - c * mflat * vf
+        A = torch.diag(mflat * (1.0 + h * c)).unsqueeze(0) + (h * h) * K
+        if self.surface:  # regularised Coulomb friction, linearised implicitly (stable at rest and at 10 Hz)
+            s = (v * v).sum(-1, keepdim=True) + self.v_eps_m_s ** 2  # (B, N, 1)
+            coef = mu * self.g_normal * mass / torch.sqrt(s)  # (B, N, 1)
+            F = F - (coef * v).reshape(B, Nd)
+            Df = coef.unsqueeze(-1) * (self.eye_d - v.unsqueeze(-1) * v.unsqueeze(-2) / s.unsqueeze(-1))  # (B, N, d, d)
+            A = A + h * torch.einsum("nij,bnac->biajc", self.node_pattern, Df).reshape(B, Nd, Nd)
+        b = h * (F - h * torch.matmul(K, vf.unsqueeze(-1)).squeeze(-1))
+        S = self.free_dof
+        C = 1.0 - S
+        Pc = self.P  # zero on the free rows by construction
+        dvc = C * (torch.matmul(u, Pc.t()) - vf)  # (B, Nd): prescribed change on the constrained rows
+        Ar = A * S.view(1, Nd, 1) * S.view(1, 1, Nd) + torch.diag(C).unsqueeze(0)
+        rhs = S * (b - torch.matmul(A, dvc.unsqueeze(-1)).squeeze(-1)) + dvc
+        rhs_j = S.view(1, Nd, 1) * (-torch.matmul(A, Pc)) + Pc.unsqueeze(0)
+        sol = torch.linalg.solve(Ar, torch.cat([rhs.unsqueeze(-1), rhs_j], dim=-1))
+        vel = (vf + sol[..., 0]).reshape(B, N, d)
+        return vel.to(torch.float32), sol[..., 1:].to(torch.float32)
+
+
+def rollout_rod(rod: RodStep, history: Tensor, controls: Tensor) -> Tensor:
+    """history (B, m+1, N, d), controls (B, H, n_u) → the rod's own H-step rollout (B, H, N, d) (differentiable)."""
+    hist = history.to(torch.float64)
+    out = []
+    for k in range(controls.shape[1]):
+        vel, _ = rod(hist, controls[:, k])
+        nxt = hist[:, -1] + rod.dt_s * vel.to(torch.float64)
+        out.append(nxt)
+        hist = torch.cat([hist[:, 1:], nxt.unsqueeze(1)], dim=1)
+    return torch.stack(out, dim=1)
+
+
+def identify(rod: RodStep, history: Tensor, controls: Tensor, future: Tensor, weight: Tensor, iterations: int = 150,
+             lr: float = 0.05, batch: int = 256, seed: int = 0) -> list[float]:
+    """Fit θ (in place) to recorded windows: mean squared error of the rod's own H-step rollout (H = controls' steps).
+
+    history (S, m+1, N, d), controls (S, H, n_u), future (S, H, N, d) m, weight (S, H, N, 1) (1: a labelled free marker).
+    Adam on log θ; returns the loss (m², mean over weighted markers) every iteration. Only θ moves.
+    """
+    gen = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam([rod.log_theta], lr=lr)
+    S = history.shape[0]
+    losses = []
+    for _ in range(iterations):
+        idx = torch.randint(0, S, (min(batch, S),), generator=gen)
+        pred = rollout_rod(rod, history[idx], controls[idx])
+        w = weight[idx].to(torch.float64)
+        err = ((pred - future[idx].to(torch.float64)) ** 2).sum(-1, keepdim=True)
+        loss = (err * w).sum() / w.sum().clamp(min=1.0)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        with torch.no_grad():
+            rod.log_theta.copy_(torch.maximum(torch.minimum(rod.log_theta, rod.log_hi), rod.log_lo))
+        losses.append(float(loss.detach()))
+    return losses

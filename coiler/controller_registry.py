@@ -179,14 +179,17 @@ def check_model_cell(path: Path, metadata: dict, task: Task) -> None:
 
 def check_model_variant(path: Path, metadata: dict, variant: str, controller: str) -> None:
     """Weights of the wrong variant (pignn weights under a no_physics controller, or the reverse) are a one-line
-    `DataError`: the model's metadata ``physics_loss`` says whether it was trained with the physics term."""
-    if "physics_loss" not in metadata:
+    `DataError`: the model's metadata ``variant`` (structured models) or else ``physics_loss`` (whether it was trained
+    with the physics term) says what it is (`coiler.predictor.manifest.metadata_variant`)."""
+    from coiler.predictor.manifest import metadata_variant
+
+    got = metadata_variant(metadata)
+    if got is None:
         raise DataError(f"{path}: model metadata has no 'physics_loss': cannot tell whether it is a pignn or a no_physics "
                         f"model (controller '{controller}' needs {variant})")
-    got = "pignn" if metadata["physics_loss"] else "no_physics"
     if got != variant:
-        raise DataError(f"{path}: a {got} model (physics_loss: {str(bool(metadata['physics_loss'])).lower()}) cannot run "
-                        f"as controller '{controller}', which needs a {variant} model")
+        why = "variant: structured" if got == "structured" else f"physics_loss: {str(bool(metadata['physics_loss'])).lower()}"
+        raise DataError(f"{path}: a {got} model ({why}) cannot run as controller '{controller}', which needs a {variant} model")
 
 
 def _mpc_controller(ctx: ControllerContext, source) -> Controller:
@@ -341,6 +344,8 @@ CONTROLLERS: dict[str, ControllerEntry] = {
                              dual=_predictor_dual("pignn")),
     "no_physics": ControllerEntry("Ours (w/o physical): the same network trained without the physics loss + MPC",
                                   _predictor_mpc("no_physics"), _shipped_model("no_physics"), dual=_predictor_dual("no_physics")),
+    "structured": ControllerEntry("Physics-structured predictor (rod step with identified parameters + learned residual) + MPC",
+                                  _predictor_mpc("structured"), _shipped_model("structured"), dual=_predictor_dual("structured")),
     "gnn_online_residual": ControllerEntry("GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
                                            _residual, _shipped_model("no_physics"), dual=_residual_dual),
     "online_learning": ControllerEntry("Online learning: probed + Broyden-updated quasi-static Jacobian + MPC", _online_learning,

@@ -16,9 +16,9 @@ class StructureConfig(StrictModel):
 
     enabled: bool = Field(default=False, description="build the structured model (set by `coiler train --variants structured`)")
     fit: Literal["fit_then_joint", "joint", "fit_frozen"] = Field(default="fit_then_joint", description="identify θ on the rod alone first, then train θ with the residual; or train both jointly from the initial θ; or fit θ and keep it fixed")
-    fit_iterations: int = Field(default=150, ge=0, le=100000, description="Adam iterations of the θ fit (rod alone)")
+    fit_iterations: int = Field(default=60, ge=0, le=100000, description="L-BFGS function evaluations of the θ fit (rod alone)")
+    fit_windows: int = Field(default=512, ge=1, le=100000, description="training windows (seeded subsample) the θ fit uses")
     fit_rollout_steps: int = Field(default=3, ge=1, le=20, description="steps of the rod's own rollout in the θ fit")
-    fit_lr: float = Field(default=0.05, gt=0.0, description="Adam learning rate of log θ in the fit")
     theta_lr: float = Field(default=1e-2, ge=0.0, description="Adam learning rate of log θ while training jointly with the residual")
     bending_m4_s2: float | None = Field(default=None, gt=0.0, description="initial EI/ρA (m⁴/s²); unset: fiber, else 1e-3")
     stretch_m2_s2: float = Field(default=1e4, gt=0.0, description="initial EA/ρA (m²/s²): 1e4 keeps strains < 0.1 % under 10 m²/s² loads")

@@ -13,7 +13,7 @@ models as it is, and ``--models DIR`` (a folder with its own manifest) offers on
 Format (JSON, ``format`` = "coiler-model-manifest", ``format_version`` = 2)::
 
     {"format": ..., "format_version": 2, "models": [
-        {"name": "pignn_fiber_0p6.pt", "kind": "torchscript" | "pt2" | "fkm", "variant": "pignn" | "no_physics" | "fkm",
+        {"name": "pignn_fiber_0p6.pt", "kind": "torchscript" | "pt2" | "fkm", "variant": "pignn" | "no_physics" | "structured" | "fkm",
          "cell": "planar_one_arm", "fiber": "fiber_0p6" (the training fiber's name), "fiber_family": "fiber" (that
          name without its length tag), "length_m": 0.6,
          "material": {"youngs_modulus_pa": 2.5e9, "density_kg_m3": 1200.0, "diameter_m": 0.001},
@@ -45,7 +45,7 @@ MANIFEST_VERSION = 2
 READ_VERSIONS = (1, 2)
 LENGTH_REL_TOL = 0.05  # a model fits a fiber whose length is within 5 % of its training fiber's
 KINDS = {".pt": "torchscript", ".pt2": "pt2", ".npz": "fkm"}
-VARIANTS = ("no_physics", "pignn", "fkm")  # file names are <variant>_<fiber>.<ext>
+VARIANTS = ("no_physics", "pignn", "structured", "fkm")  # file names are <variant>_<fiber>.<ext>
 
 
 def file_sha256(path: Path) -> str:
@@ -112,6 +112,16 @@ def entry_cell(entry: dict) -> str | None:
     return entry.get("cell") or cell_name(entry.get("d"), entry.get("n_u"))
 
 
+def metadata_variant(meta: dict) -> str | None:
+    """A model file's variant from its metadata: ``variant`` if given (structured models), else pignn / no_physics from
+    ``physics_loss``; None if neither is there."""
+    if meta.get("variant"):
+        return str(meta["variant"])
+    if "physics_loss" in meta:
+        return "pignn" if meta["physics_loss"] else "no_physics"
+    return None
+
+
 def describe(path: Path) -> dict:
     """The manifest entry of one model file."""
     path = Path(path)
@@ -121,8 +131,8 @@ def describe(path: Path) -> dict:
     except Exception:  # noqa: BLE001 — an unreadable archive still gets its sha256 entry, with unknown fields
         meta = {}
     variant = next((v for v in VARIANTS if path.stem.startswith(v + "_")), "")
-    if kind != "fkm" and "physics_loss" in meta:  # the weights say what they are, whatever the file is called
-        variant = "pignn" if meta["physics_loss"] else "no_physics"
+    if kind != "fkm" and metadata_variant(meta) is not None:  # the weights say what they are, whatever the file is called
+        variant = metadata_variant(meta)
     fiber = meta.get("fiber") or {}
     fiber_name = fiber.get("name", path.stem[len(variant) + 1:])
     return {"name": path.name, "kind": kind, "variant": variant,

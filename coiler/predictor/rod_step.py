@@ -185,27 +185,40 @@ def rollout_rod(rod: RodStep, history: Tensor, controls: Tensor) -> Tensor:
     return torch.stack(out, dim=1)
 
 
-def identify(rod: RodStep, history: Tensor, controls: Tensor, future: Tensor, weight: Tensor, iterations: int = 150,
-             lr: float = 0.05, batch: int = 256, seed: int = 0) -> list[float]:
+def identify(rod: RodStep, history: Tensor, controls: Tensor, future: Tensor, weight: Tensor, iterations: int = 60,
+             batch: int = 512, seed: int = 0) -> list[float]:
     """Fit θ (in place) to recorded windows: mean squared error of the rod's own H-step rollout (H = controls' steps).
 
     history (S, m+1, N, d), controls (S, H, n_u), future (S, H, N, d) m, weight (S, H, N, 1) (1: a labelled free marker).
-    Adam on log θ; returns the loss (m², mean over weighted markers) every iteration. Only θ moves.
+    L-BFGS (strong Wolfe line search) on log θ over a seeded subsample of ``batch`` windows, at most ``iterations``
+    function evaluations: four smooth parameters, so a quasi-Newton method converges where Adam crawls along the
+    damping–friction valley. Returns the loss (m², mean over weighted markers) at each evaluation. Only θ moves.
     """
     gen = torch.Generator().manual_seed(seed)
-    opt = torch.optim.Adam([rod.log_theta], lr=lr)
     S = history.shape[0]
-    losses = []
-    for _ in range(iterations):
-        idx = torch.randint(0, S, (min(batch, S),), generator=gen)
-        pred = rollout_rod(rod, history[idx], controls[idx])
-        w = weight[idx].to(torch.float64)
-        err = ((pred - future[idx].to(torch.float64)) ** 2).sum(-1, keepdim=True)
-        loss = (err * w).sum() / w.sum().clamp(min=1.0)
+    idx = torch.randperm(S, generator=gen)[:min(batch, S)]
+    hist, ctrl, fut = history[idx].to(torch.float64), controls[idx].to(torch.float64), future[idx].to(torch.float64)
+    w = weight[idx].to(torch.float64)
+    wsum = w.sum().clamp(min=1.0)
+    losses: list[float] = []
+
+    def loss_fn() -> Tensor:
+        pred = rollout_rod(rod, hist, ctrl)
+        return (((pred - fut) ** 2).sum(-1, keepdim=True) * w).sum() / wsum
+
+    with torch.no_grad():
+        scale = 1.0 / max(float(loss_fn()), 1e-30)  # L-BFGS tolerances are absolute: work on a loss of order 1
+    opt = torch.optim.LBFGS([rod.log_theta], lr=1.0, max_iter=iterations, max_eval=iterations, line_search_fn="strong_wolfe",
+                            tolerance_grad=1e-9, tolerance_change=1e-12)
+
+    def closure() -> Tensor:
         opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        with torch.no_grad():
-            rod.log_theta.copy_(torch.maximum(torch.minimum(rod.log_theta, rod.log_hi), rod.log_lo))
+        loss = loss_fn()
         losses.append(float(loss.detach()))
+        (loss * scale).backward()
+        return loss * scale
+
+    opt.step(closure)
+    with torch.no_grad():
+        rod.log_theta.copy_(torch.maximum(torch.minimum(rod.log_theta, rod.log_hi), rod.log_lo))
     return losses

@@ -98,9 +98,9 @@ def fit_theta(model: StructuredModel, win: Windows, cfg: PredictorConfig, seed: 
     fut = torch.as_tensor(win.future[:, :H], dtype=torch.float64)
     seen = torch.as_tensor(win.future_confidence[:, :H] > 0.0, dtype=torch.float64).unsqueeze(-1)
     w = seen * model.rod.free_dof.view(model.N, model.d)[:, :1].view(1, 1, model.N, 1)
-    losses = identify(model.rod, hist, ctrl, fut, w, iterations=sc.fit_iterations, lr=sc.fit_lr, seed=seed)
+    losses = identify(model.rod, hist, ctrl, fut, w, iterations=sc.fit_iterations, batch=sc.fit_windows, seed=seed)
     record.update(theta_fitted=model.rod.theta_dict(), fit_rmse_cm_first=100.0 * math.sqrt(losses[0]),
-                  fit_rmse_cm_last=100.0 * math.sqrt(float(np.mean(losses[-10:]))), horizon_steps=H)
+                  fit_rmse_cm_last=100.0 * math.sqrt(min(losses)), horizon_steps=H)
     return record
 
 

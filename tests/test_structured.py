@@ -1,0 +1,210 @@
+"""The physics-structured predictor: the rod step against analytic references, θ identification on data from the rod
+itself, the exact Jacobian, TorchScript export round-trip, training and the registry's variant check."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from coiler.core.errors import DataError
+from coiler.predictor.config import PredictorConfig
+from coiler.predictor.dataset import DatasetMeta
+from coiler.predictor.rod_step import RodStep, bending_matrix, identify, rollout_rod
+
+THETA = dict(bending_m4_s2=0.02, stretch_m2_s2=3e3, damping_1_s=2.0, friction=0.4)
+
+
+def _rod(N=7, d=2, surface=True, gravity=(), fixed=(0,), driven=None, dt=0.1, **theta):
+    driven = [(N - 1, list(range(d)))] if driven is None else driven
+    n_u = sum(len(i) for _, i in driven)
+    return RodStep(N, d, n_u, dt, [0.08] * (N - 1), list(fixed), driven, list(gravity), surface, **(theta or THETA))
+
+
+def _straight(N, d, h=0.08):
+    x = torch.zeros(N, d, dtype=torch.float64)
+    x[:, 0] = torch.arange(N, dtype=torch.float64) * h
+    return x
+
+
+def _settle(rod, x, steps, dt):
+    hist = torch.stack([x, x])[None]
+    with torch.no_grad():
+        for _ in range(steps):
+            v, _ = rod(hist, torch.zeros(1, rod.n_u))
+            hist = torch.cat([hist[:, 1:], (hist[:, -1] + dt * v.double()).unsqueeze(1)], dim=1)
+    return hist[0, -1], v[0]
+
+
+def test_bending_matrix_vanishes_on_straight_lines_and_is_symmetric_psd():
+    rest = np.array([0.02, 0.1, 0.07, 0.1, 0.03])
+    Kb = bending_matrix(rest)
+    s = np.concatenate([[0.0], np.cumsum(rest)])
+    assert np.allclose(Kb, Kb.T) and np.linalg.eigvalsh(Kb).min() > -1e-9
+    assert np.allclose(Kb @ np.ones(6), 0.0, atol=1e-9) and np.allclose(Kb @ s, 0.0, atol=1e-6)  # translation, straight
+    # a circle of radius R sampled at these arc lengths: energy ½ xᵀKx ≈ ½ L / R² (curvature² · length, interior nodes)
+    R = 2.0
+    pts = np.c_[R * np.sin(s / R), R * (1 - np.cos(s / R))]
+    energy = 0.5 * sum(pts[:, a] @ Kb @ pts[:, a] for a in range(2))
+    interior = 0.5 * (rest[:-1] + rest[1:]).sum()
+    assert energy == pytest.approx(0.5 * interior / R**2, rel=1e-3)
+
+
+@pytest.mark.parametrize("d, surface", [(2, True), (3, False)])
+def test_a_straight_rod_at_rest_stays_at_rest(d, surface):
+    rod = _rod(N=7, d=d, surface=surface)
+    x = _straight(7, d)
+    with torch.no_grad():
+        v, _ = rod(torch.stack([x, x])[None], torch.zeros(1, rod.n_u))
+    assert float(v.abs().max()) < 1e-7
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_the_driven_marker_moves_exactly_with_its_control(d):
+    rod = _rod(N=7, d=d, surface=d == 2, gravity=(0.0, 0.0, -9.81) if d == 3 else ())
+    x = _straight(7, d)
+    u = torch.tensor([[0.05, -0.03, 0.02][:d]], dtype=torch.float32)
+    v, J = rod(torch.stack([x, x])[None], u)
+    assert torch.allclose(v[0, -1], u[0], atol=1e-6)
+    assert torch.equal(v[0, 0], torch.zeros(d))  # the fixed marker stays
+    assert torch.allclose(J[0, -d:], torch.eye(d), atol=1e-6)
+    assert float(v[0, 1:-1].abs().max()) > 1e-5  # and the free markers respond to it
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_a_clamped_cantilever_under_gravity_matches_euler_bernoulli(d):
+    """Tip deflection g·L⁴/(8·k_b) (small deflection, per unit ρA); the clamp is the fixed first segment, whose midpoint
+    is the clamp of the discrete second difference (so L is measured from there)."""
+    N, L = 31, 0.6
+    h = L / (N - 1.5)
+    deflection = 0.01 * L
+    kb = 9.81 * L**4 / (8.0 * deflection)
+    grav = (0.0, -9.81) if d == 2 else (0.0, 0.0, -9.81)
+    rod = RodStep(N, d, 0, 1.0, [h] * (N - 1), [0, 1], [], list(grav), False, bending_m4_s2=kb, stretch_m2_s2=1e5, damping_1_s=1.0)
+    x = _straight(N, d, h) - torch.tensor([h] + [0.0] * (d - 1), dtype=torch.float64)
+    xs, v = _settle(rod, x, 60, 1.0)
+    assert float(v.abs().max()) < 1e-9  # at equilibrium
+    assert float(-xs[-1, -1]) == pytest.approx(deflection, rel=0.02)
+
+
+def test_jacobian_is_exact_against_finite_differences():
+    rod = _rod(N=9, d=3, surface=False, gravity=(0.0, 0.0, -9.81), fixed=(),
+               driven=[(0, [0, 1, 2]), (1, [3, 4, 5]), (7, [6, 7, 8]), (8, [9, 10, 11])])
+    g = torch.Generator().manual_seed(3)
+    x = _straight(9, 3) + 0.01 * torch.randn(9, 3, generator=g, dtype=torch.float64)
+    hist = torch.stack([x - 0.003 * torch.randn(9, 3, generator=g, dtype=torch.float64), x])[None]
+    u = 0.1 * torch.randn(1, 12, generator=g)
+    _, J = rod(hist, u)
+    eps = 1e-2
+    fd = torch.stack([(rod(hist, u + eps * torch.eye(12)[k:k + 1])[0] - rod(hist, u - eps * torch.eye(12)[k:k + 1])[0]).reshape(-1)
+                      / (2 * eps) for k in range(12)], dim=1)
+    assert torch.allclose(J[0], fd, atol=2e-5 * float(fd.abs().max()) + 1e-6)
+
+
+def _rod_data(rod, S=8, T=30, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    N, d = rod.N, rod.d
+    x0 = _straight(N, d)
+    hist = x0.expand(S, 2, N, d).clone()
+    ctrl = (torch.rand(S, T, rod.n_u, generator=g, dtype=torch.float64) - 0.5) * 0.4
+    with torch.no_grad():
+        full = torch.cat([hist, rollout_rod(rod, hist, ctrl)], dim=1)
+    H = 3
+    hs = torch.cat([full[:, t - 1:t + 1] for t in range(1, T - H + 1)])
+    us = torch.cat([ctrl[:, t - 1:t - 1 + H] for t in range(1, T - H + 1)])
+    fs = torch.cat([full[:, t + 1:t + 1 + H] for t in range(1, T - H + 1)])
+    return hs, us, fs
+
+
+@pytest.mark.parametrize("d, surface", [(2, True), (3, False)])
+def test_identification_recovers_the_parameters_of_data_from_the_rod_itself(d, surface):
+    gravity = (0.0, 0.0, -9.81) if d == 3 else ()
+    truth = _rod(d=d, surface=surface, gravity=gravity)
+    hs, us, fs = _rod_data(truth)
+    rod = _rod(d=d, surface=surface, gravity=gravity, bending_m4_s2=0.06, stretch_m2_s2=1e4, damping_1_s=0.5, friction=0.8)
+    losses = identify(rod, hs, us, fs, torch.ones(fs.shape[:3] + (1,), dtype=torch.float64), iterations=40, batch=96)
+    got, want = rod.theta_dict(), truth.theta_dict()
+    assert min(losses) < 1e-4 * losses[0]
+    for key in ("bending_m4_s2", "damping_1_s") + (("friction",) if surface else ()):
+        assert got[key] == pytest.approx(want[key], rel=0.05), key
+
+
+# ------------------------------------------------------------------------------------------ the model as a product
+def _meta(d=3):
+    if d == 3:
+        layout = tuple({"node": n, "inputs": list(range(3 * k, 3 * k + 3)), "kind": "marker_velocity"} for k, n in enumerate((0, 1, 5, 6)))
+        return DatasetMeta(N=7, d=3, n_u=12, dt_s=0.1, fixed_nodes=(), control_layout=layout,
+                           control_names=tuple(f"u{k}" for k in range(12)), fiber={"name": "cable", "length_m": 0.5},
+                           rest_lengths_m=(0.02, 0.12, 0.11, 0.12, 0.11, 0.02), gravity_m_s2=(0.0, 0.0, -9.81))
+    return DatasetMeta(N=7, d=2, n_u=3, dt_s=0.1, fixed_nodes=(0,), control_layout=({"node": 6, "inputs": [0, 1, 2], "kind": "planar_twist"},),
+                       control_names=("vx_m_s", "vy_m_s", "wz_rad_s"), fiber={"name": "fiber_0p6", "length_m": 0.48, "friction": 0.3})
+
+
+def _cfg():
+    return PredictorConfig.model_validate({"model": {"hidden": 16, "message_steps": 1, "structure": {"enabled": True}}})
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_torchscript_export_round_trip_same_outputs_and_exact_jacobian(tmp_path, d):
+    from coiler.predictor import load_predictor
+    from coiler.predictor.export import export_torchscript, make_metadata
+    from coiler.predictor.train import build_model
+
+    torch.manual_seed(0)
+    meta = _meta(d)
+    model = build_model(meta, _cfg()).eval()
+    with torch.no_grad():
+        model.gnn.decoder.net[-1].weight.mul_(10.0)  # a residual that matters
+    path = export_torchscript(model, make_metadata(model, meta, _cfg().model_dump(), {}), tmp_path / "structured.pt")
+    pred = load_predictor(path, expect_N=7, expect_d=d)
+    assert pred.metadata["variant"] == "structured" and set(pred.metadata["rod_theta"]) >= {"bending_m4_s2", "friction"}
+    g = np.random.default_rng(1)
+    x = np.zeros((7, d))
+    x[:, 0] = np.linspace(0, 0.48, 7)
+    hist = np.stack([x, x + 0.002 * g.standard_normal((7, d)), x + 0.004 * g.standard_normal((7, d))])
+    u = 0.05 * g.standard_normal(meta.n_u)
+    with torch.no_grad():
+        v_eager, J_eager = model.predict_with_jacobian(torch.tensor(hist, dtype=torch.float32), torch.tensor(u, dtype=torch.float32))
+    v, J = pred.jacobian(hist, u)
+    assert np.allclose(v, v_eager.numpy(), atol=1e-6) and np.allclose(J, J_eager.numpy(), atol=1e-6)
+    assert np.allclose(pred.predict(hist, u), v, atol=1e-7)
+    eps = 1e-2
+    fd = np.stack([(pred.predict(hist, u + eps * e) - pred.predict(hist, u - eps * e)).reshape(-1) / (2 * eps)
+                   for e in np.eye(meta.n_u)], axis=1)
+    assert np.allclose(J, fd, atol=1e-4 * np.abs(fd).max() + 1e-6)
+    if d == 3:  # kinematic driven markers: exactly the control
+        assert np.allclose(v[[0, 1, 5, 6]], u.reshape(4, 3), atol=1e-6)
+
+
+def test_variant_check_tells_structured_from_pignn_and_no_physics(tmp_path):
+    from coiler.controller_registry import check_model_variant
+    from coiler.predictor.manifest import metadata_variant
+
+    md = {"physics_loss": False, "variant": "structured"}
+    assert metadata_variant(md) == "structured" and metadata_variant({"physics_loss": True}) == "pignn"
+    check_model_variant(tmp_path / "s.pt", md, "structured", "structured")
+    for other in ("pignn", "no_physics"):
+        with pytest.raises(DataError, match="a structured model"):
+            check_model_variant(tmp_path / "s.pt", md, other, other)
+    with pytest.raises(DataError, match="a no_physics model"):
+        check_model_variant(tmp_path / "n.pt", {"physics_loss": False}, "structured", "structured")
+
+
+def test_training_fits_theta_first_and_the_checkpoint_reloads(tmp_path):
+    from coiler.core.schemas import FiberConfig
+    from coiler.predictor.dataset import read_dataset, write_dataset
+    from coiler.predictor.synthetic import make_dataset
+    from coiler.predictor.train import load_checkpoint, train
+
+    fiber = FiberConfig.model_validate({"name": "f", "length_m": 0.48, "n_markers": 7})
+    ds = read_dataset(write_dataset(tmp_path / "d.h5", *make_dataset(fiber, 7, 20, seed=0)))
+    cfg = PredictorConfig.model_validate({"model": {"hidden": 16, "message_steps": 1, "structure": {"enabled": True, "fit_iterations": 10}},
+                                          "training": {"epochs": 1, "physics": {"enabled": False}, "val_horizon": 3}})
+    res = train(ds, cfg, tmp_path, progress=False, name="s")
+    info = json.loads((tmp_path / "s.log.json").read_text())["structure"]
+    assert info["fit"] == "fit_then_joint" and info["theta_fitted"] != info["theta_initial"]
+    assert info["fit_rmse_cm_last"] < info["fit_rmse_cm_first"]
+    model, meta, c, _ = load_checkpoint(res.checkpoint)
+    assert c.model.structure.enabled and model.rod.theta_dict() == pytest.approx(info["theta_final"])
+    seg = np.linalg.norm(np.diff(np.stack([t.keypoints_m[0] for t in ds.trajectories.values()]), axis=1), axis=-1)
+    assert np.allclose(model.rod.rest.numpy(), np.median(seg, axis=0), rtol=0.1)  # rest lengths from the data

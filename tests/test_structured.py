@@ -59,16 +59,17 @@ def test_a_straight_rod_at_rest_stays_at_rest(d, surface):
     assert float(v.abs().max()) < 1e-7
 
 
-@pytest.mark.parametrize("d", [2, 3])
-def test_the_driven_marker_moves_exactly_with_its_control(d):
-    rod = _rod(N=7, d=d, surface=d == 2, gravity=(0.0, 0.0, -9.81) if d == 3 else ())
+@pytest.mark.parametrize("d, alpha", [(2, 1.0), (3, 1.0), (3, 0.5)])
+def test_the_driven_marker_moves_exactly_with_its_control(d, alpha):
+    rod = RodStep(7, d, d, 0.1, [0.08] * 6, [0], [(6, list(range(d)))], [0.0, 0.0, -9.81] if d == 3 else [], d == 2,
+                  implicitness=alpha, **THETA)
     x = _straight(7, d)
     u = torch.tensor([[0.05, -0.03, 0.02][:d]], dtype=torch.float32)
     v, J = rod(torch.stack([x, x])[None], u)
     assert torch.allclose(v[0, -1], u[0], atol=1e-6)
     assert torch.equal(v[0, 0], torch.zeros(d))  # the fixed marker stays
     assert torch.allclose(J[0, -d:], torch.eye(d), atol=1e-6)
-    assert float(v[0, 1:-1].abs().max()) > 1e-5  # and the free markers respond to it
+    assert float(v[0, 1:-1].detach().abs().max()) > 1e-5  # and the free markers respond to it
 
 
 @pytest.mark.parametrize("d", [2, 3])
@@ -87,9 +88,10 @@ def test_a_clamped_cantilever_under_gravity_matches_euler_bernoulli(d):
     assert float(-xs[-1, -1]) == pytest.approx(deflection, rel=0.02)
 
 
-def test_jacobian_is_exact_against_finite_differences():
-    rod = _rod(N=9, d=3, surface=False, gravity=(0.0, 0.0, -9.81), fixed=(),
-               driven=[(0, [0, 1, 2]), (1, [3, 4, 5]), (7, [6, 7, 8]), (8, [9, 10, 11])])
+@pytest.mark.parametrize("alpha", [1.0, 0.5])
+def test_jacobian_is_exact_against_finite_differences(alpha):
+    rod = RodStep(9, 3, 12, 0.1, [0.08] * 8, [], [(0, [0, 1, 2]), (1, [3, 4, 5]), (7, [6, 7, 8]), (8, [9, 10, 11])],
+                  [0.0, 0.0, -9.81], False, implicitness=alpha, **THETA)
     g = torch.Generator().manual_seed(3)
     x = _straight(9, 3) + 0.01 * torch.randn(9, 3, generator=g, dtype=torch.float64)
     hist = torch.stack([x - 0.003 * torch.randn(9, 3, generator=g, dtype=torch.float64), x])[None]

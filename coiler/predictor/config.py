@@ -25,6 +25,7 @@ class StructureConfig(StrictModel):
     damping_1_s: float = Field(default=0.5, gt=0.0, description="initial viscous damping per unit mass (1/s)")
     friction: float | None = Field(default=None, gt=0.0, description="initial table friction μ (planar cell only); unset: fiber's, else 0.3")
     v_eps_m_s: float = Field(default=5e-3, gt=0.0, description="Coulomb regularisation of the table friction (m/s)")
+    implicitness: float = Field(default=1.0, ge=0.5, le=1.0, description="α of the linearly implicit rod step: 1 backward Euler, 0.5 implicit midpoint (coiler.predictor.rod_step)")
 
 
 class ModelConfig(StrictModel):

@@ -18,9 +18,11 @@ Model, per unit mass per length ρA (so mass never needs to be known; θ are rat
   a marker's own velocity, or the linear part of a gripper twist; the twist's rotation only acts through the
   learned residual: the history gives no gripper angle).
 
-Step (h = Δt, v = (x(t) − x(t−1))/Δt, K the stiffness matrix, D the damping + friction matrices, all at x(t), v):
-    (M + h·D + h²·K)·Δv = h·(F(x) + f_damp(v) + f_fric(v) − h·K·v),   Δv_c = P·u − v_c on the constrained rows,
-    v(t+1) = v + Δv,   x(t+1) = x(t) + Δt·v(t+1).
+Step (h = Δt, v = (x(t) − x(t−1))/Δt, K the stiffness matrix, D the damping + friction matrices, all at x(t), v;
+α = ``implicitness``: 1 backward Euler (numerically dissipative, the most robust), ½ the implicit midpoint rule
+(forces at the step's midpoint: no numerical damping of a linear rod)):
+    (M + α·h·D + α²·h²·K)·Δv = h·(F(x) + f_damp(v) + f_fric(v) − α·h·K·v),
+    x(t+1) = x(t) + Δt·(v + α·Δv),   with v + α·Δv = P·u on the constrained rows.
 The constrained rows are replaced by identity rows, so one solve with 1 + n_u right-hand sides gives v(t+1) and
 J = ∂v(t+1)/∂u. Double precision inside (stiff matrices), float32 out.
 
@@ -71,13 +73,16 @@ class RodStep(nn.Module):
     def __init__(self, N: int, d: int, n_u: int, dt_s: float, rest_lengths_m: list[float], fixed_nodes: list[int],
                  driven: list[tuple[int, list[int]]], gravity_m_s2: list[float], surface: bool,
                  bending_m4_s2: float = 1e-3, stretch_m2_s2: float = 1e4, damping_1_s: float = 0.1,
-                 friction: float = 0.3, v_eps_m_s: float = 5e-3):
+                 friction: float = 0.3, v_eps_m_s: float = 5e-3, implicitness: float = 1.0):
         super().__init__()
         if len(rest_lengths_m) != N - 1:
             raise ValueError("rest_lengths_m needs N - 1 values")
         self.N, self.d, self.n_u, self.dt_s = N, d, n_u, float(dt_s)
         self.surface = bool(surface)
         self.v_eps_m_s = float(v_eps_m_s)
+        if not 0.5 <= implicitness <= 1.0:
+            raise ValueError("implicitness must be in [0.5, 1] (0.5: implicit midpoint, 1: backward Euler)")
+        self.alpha = float(implicitness)
         self.g_normal = G_TABLE_M_S2
         Nd = N * d
         rest = np.asarray(rest_lengths_m, float)
@@ -135,6 +140,7 @@ class RodStep(nn.Module):
         th = self.theta()
         kb, ks, c, mu = th[0], th[1], th[2], th[3]
         h = self.dt_s
+        al = self.alpha
         mass = self.mass.view(1, N, 1)
         # stretch forces and their stiffness blocks
         e = x[:, 1:] - x[:, :-1]
@@ -153,24 +159,25 @@ class RodStep(nn.Module):
         F = F.reshape(B, Nd) - kb * torch.matmul(xf, self.bendK) + (mass * self.grav.view(1, 1, d)).expand(B, N, d).reshape(B, Nd)
         mflat = self.mass.repeat_interleave(d)  # (Nd,)
         F = F - c * mflat * vf
-        A = torch.diag(mflat * (1.0 + h * c)).unsqueeze(0) + (h * h) * K
+        A = torch.diag(mflat * (1.0 + al * h * c)).unsqueeze(0) + (al * al * h * h) * K
         if self.surface:  # regularised Coulomb friction, linearised implicitly (stable at rest and at 10 Hz)
             s = (v * v).sum(-1, keepdim=True) + self.v_eps_m_s ** 2  # (B, N, 1)
             coef = mu * self.g_normal * mass / torch.sqrt(s)  # (B, N, 1)
             F = F - (coef * v).reshape(B, Nd)
             Df = coef.unsqueeze(-1) * (self.eye_d - v.unsqueeze(-1) * v.unsqueeze(-2) / s.unsqueeze(-1))  # (B, N, d, d)
-            A = A + h * torch.einsum("nij,bnac->biajc", self.node_pattern, Df).reshape(B, Nd, Nd)
-        b = h * (F - h * torch.matmul(K, vf.unsqueeze(-1)).squeeze(-1))
+            A = A + (al * h) * torch.einsum("nij,bnac->biajc", self.node_pattern, Df).reshape(B, Nd, Nd)
+        b = h * (F - (al * h) * torch.matmul(K, vf.unsqueeze(-1)).squeeze(-1))
         S = self.free_dof
         C = 1.0 - S
         Pc = self.P  # zero on the free rows by construction
-        dvc = C * (torch.matmul(u, Pc.t()) - vf)  # (B, Nd): prescribed change on the constrained rows
+        # constrained rows: the step's velocity v + α·Δv must equal the prescribed one, so Δv_c = (P·u − v_c)/α
+        dvc = C * (torch.matmul(u, Pc.t()) - vf) / al  # (B, Nd)
         Ar = A * S.view(1, Nd, 1) * S.view(1, 1, Nd) + torch.diag(C).unsqueeze(0)
         rhs = S * (b - torch.matmul(A, dvc.unsqueeze(-1)).squeeze(-1)) + dvc
-        rhs_j = S.view(1, Nd, 1) * (-torch.matmul(A, Pc)) + Pc.unsqueeze(0)
+        rhs_j = (S.view(1, Nd, 1) * (-torch.matmul(A, Pc)) + Pc.unsqueeze(0)) / al
         sol = torch.linalg.solve(Ar, torch.cat([rhs.unsqueeze(-1), rhs_j], dim=-1))
-        vel = (vf + sol[..., 0]).reshape(B, N, d)
-        return vel.to(torch.float32), sol[..., 1:].to(torch.float32)
+        vel = (vf + al * sol[..., 0]).reshape(B, N, d)
+        return vel.to(torch.float32), (al * sol[..., 1:]).to(torch.float32)
 
 
 def rollout_rod(rod: RodStep, history: Tensor, controls: Tensor) -> Tensor:

@@ -81,7 +81,8 @@ def build_structured(meta: DatasetMeta, cfg: PredictorConfig, gnn: PIGNN, rest_l
     rod = RodStep(N=meta.N, d=meta.d, n_u=meta.n_u, dt_s=meta.dt_s, rest_lengths_m=rest_lengths_m,
                   fixed_nodes=list(meta.fixed_nodes), driven=driven_inputs(meta), gravity_m_s2=list(meta.gravity_m_s2),
                   surface=has_surface(meta), bending_m4_s2=th["bending_m4_s2"], stretch_m2_s2=th["stretch_m2_s2"],
-                  damping_1_s=th["damping_1_s"], friction=th["friction"], v_eps_m_s=cfg.model.structure.v_eps_m_s)
+                  damping_1_s=th["damping_1_s"], friction=th["friction"], v_eps_m_s=cfg.model.structure.v_eps_m_s,
+                  implicitness=cfg.model.structure.implicitness)
     return StructuredModel(rod, gnn)
 
 

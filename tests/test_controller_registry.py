@@ -37,9 +37,25 @@ def _observation(task, history_len: int) -> Observation:
                        np.zeros(3), 0.0)
 
 
+def _structured_model_file(folder):
+    """An (untrained) structured model for the shipped planar models' layout: no structured file is shipped yet."""
+    from coiler.predictor.config import PredictorConfig
+    from coiler.predictor.dataset import DatasetMeta
+    from coiler.predictor.export import MODELS_DIR, export_torchscript, make_metadata, read_metadata
+    from coiler.predictor.train import build_model
+
+    md = read_metadata(MODELS_DIR / "pignn_fiber_0p6.pt")
+    meta = DatasetMeta(N=md["N"], d=md["d"], n_u=md["n_u"], dt_s=md["dt_s"], fixed_nodes=tuple(md["fixed_nodes"]),
+                       control_layout=tuple(md["control_layout"]), control_names=tuple(md["control_names"]), fiber=md["fiber"])
+    cfg = PredictorConfig.model_validate({"model": {"hidden": 16, "message_steps": 1, "structure": {"enabled": True}}})
+    model = build_model(meta, cfg)
+    return export_torchscript(model, make_metadata(model, meta, cfg.model_dump(), {}), folder / "structured_fiber_0p6.pt")
+
+
 @pytest.mark.parametrize("name", list(reg.CONTROLLERS))
-def test_every_registered_controller_conforms_to_the_protocol(task, name):
-    built = reg.build(name, _ctx(task))
+def test_every_registered_controller_conforms_to_the_protocol(task, name, tmp_path):
+    shipped = name != "structured" or any(e.get("variant") == "structured" for e in _manifest_entries())
+    built = reg.build(name, _ctx(task) if shipped else _ctx(task, model_path=_structured_model_file(tmp_path)))
     ctrl = built.controller
     assert isinstance(ctrl, Controller)
     assert isinstance(ctrl.history_len, int) and ctrl.history_len >= 2
@@ -47,8 +63,16 @@ def test_every_registered_controller_conforms_to_the_protocol(task, name):
     decision = ctrl.step(_observation(task, ctrl.history_len))
     assert isinstance(decision, ControlDecision) and isinstance(decision.status, str)
     assert decision.twist.shape == (3,) and np.all(np.isfinite(decision.twist))
-    if name in ("pignn", "no_physics", "gnn_online_residual", "fkm"):
+    if name in ("pignn", "no_physics", "structured", "gnn_online_residual", "fkm"):
         assert built.info["model"].endswith((".pt", ".npz"))
+
+
+def _manifest_entries() -> list[dict]:
+    import json
+
+    from coiler.predictor.export import MODELS_DIR
+
+    return json.loads((MODELS_DIR / "manifest.json").read_text())["models"]
 
 
 def test_unknown_name_is_one_line_listing_every_choice():

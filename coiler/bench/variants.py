@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -110,16 +111,19 @@ def run(args: argparse.Namespace) -> dict:
         folder = Path(args.out) / case["name"]
         per: dict = {}
         seconds: dict = {}
-        for variant in variants:
-            for seed in seeds:
+        for seed in seeds:  # seed-major: an interrupted run still has every variant for its first seeds
+            for variant in variants:
                 ckpt = folder / f"{variant}_s{seed}.ckpt"
                 if not (args.reuse and ckpt.is_file()):
                     train(ds, _variant_config(cfg, variant, seed, case["fraction"], args.epochs), folder,
                           command="coiler bench variants", progress=False, name=f"{variant}_s{seed}")
                 model, meta, run_cfg, info = load_checkpoint(ckpt)
                 seconds.setdefault(variant, []).append(float(info.get("seconds", math.nan)))
-                for key, value in _score(model, meta, run_cfg, ds_eval, H).items():
+                figs = _score(model, meta, run_cfg, ds_eval, H)
+                for key, value in figs.items():
                     per.setdefault(variant, {}).setdefault(key, []).append(value)
+                print(f"{case['name']} {variant} seed {seed}: " + ", ".join(f"{k} {v:.4f}" for k, v in figs.items())
+                      + f" ({info.get('seconds', math.nan):.0f} s)", file=sys.stderr, flush=True)
         table = {}
         for variant, figs in per.items():
             row = {}

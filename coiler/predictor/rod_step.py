@@ -86,13 +86,9 @@ class RodStep(nn.Module):
         self.g_normal = G_TABLE_M_S2
         Nd = N * d
         rest = np.asarray(rest_lengths_m, float)
-        self.register_buffer("rest", torch.tensor(rest, dtype=torch.float64))
-        self.register_buffer("mass", torch.tensor(lumped_mass(rest), dtype=torch.float64))
-        self.register_buffer("bendK", torch.tensor(np.kron(bending_matrix(rest), np.eye(d)), dtype=torch.float64))
         grav = list(gravity_m_s2) if gravity_m_s2 else [0.0] * d
         if len(grav) != d:
             raise ValueError("gravity_m_s2 needs d values (or none)")
-        self.register_buffer("grav", torch.tensor(grav, dtype=torch.float64))
         free = np.ones(Nd)
         P = np.zeros((Nd, n_u))
         for i in fixed_nodes:
@@ -103,22 +99,41 @@ class RodStep(nn.Module):
             free[node * d:(node + 1) * d] = 0.0
             for a, k in enumerate(inputs):
                 P[node * d + a, int(k)] = 1.0
-        self.register_buffer("free_dof", torch.tensor(free, dtype=torch.float64))
-        self.register_buffer("P", torch.tensor(P, dtype=torch.float64))
-        # edge incidence pattern: K_stretch = Σ_k E[k] ⊗ H_k (E[k] the 2×2 Laplacian of segment k)
-        E = np.zeros((N - 1, N, N))
+        mass = lumped_mass(rest)
+        mflat = np.repeat(mass, d)
+        # segment k's stiffness block H_k (d×d) lands in K at (k, k), (k+1, k+1) with +, (k, k+1), (k+1, k) with −:
+        # K_flat = index_add(q_dst, vec(H)[q_src]·q_sign); per-node blocks go on the block diagonal at qn_dst
+        src, dst, sign, ndst = [], [], [], []
         for k in range(N - 1):
-            E[k, k, k] = E[k, k + 1, k + 1] = 1.0
-            E[k, k, k + 1] = E[k, k + 1, k] = -1.0
-        self.register_buffer("edge_pattern", torch.tensor(E, dtype=torch.float64))
-        self.register_buffer("node_pattern", torch.tensor(np.einsum("ni,nj->nij", np.eye(N), np.eye(N)), dtype=torch.float64))
-        self.register_buffer("eye_d", torch.eye(d, dtype=torch.float64))
+            for a in range(d):
+                for c in range(d):
+                    for i, j, sg in ((k, k, 1.0), (k + 1, k + 1, 1.0), (k, k + 1, -1.0), (k + 1, k, -1.0)):
+                        src.append((k * d + a) * d + c)
+                        dst.append((i * d + a) * Nd + j * d + c)
+                        sign.append(sg)
+        for n in range(N):
+            for a in range(d):
+                for c in range(d):
+                    ndst.append((n * d + a) * Nd + n * d + c)
+        G = np.zeros((N - 1, N))  # segment force f_k acts + on node k, − on node k+1
+        for k in range(N - 1):
+            G[k, k], G[k, k + 1] = 1.0, -1.0
+        f64 = torch.float64
+        self.register_buffer("rest", torch.tensor(rest, dtype=f64))  # the only layout state a checkpoint must carry
+        derived = {"mass": mass, "mflat": mflat, "mass_diag": np.diag(mflat), "bendK": np.kron(bending_matrix(rest), np.eye(d)),
+                   "grav_force": (mass[:, None] * np.asarray(grav, float)[None, :]).reshape(-1), "free_dof": free, "P": P,
+                   "free_outer": np.outer(free, free), "fixed_diag": np.diag(1.0 - free), "q_sign": np.asarray(sign),
+                   "Gd": np.kron(G, np.eye(d)), "eye_d": np.eye(d)}
+        for name, value in derived.items():  # derived from the layout and rest lengths: not stored in checkpoints
+            self.register_buffer(name, torch.tensor(value, dtype=f64), persistent=False)
+        for name, value in (("q_src", src), ("q_dst", dst), ("qn_dst", ndst)):
+            self.register_buffer(name, torch.tensor(value, dtype=torch.long), persistent=False)
         self.log_theta = nn.Parameter(torch.tensor([math.log(bending_m4_s2), math.log(stretch_m2_s2),
-                                                    math.log(damping_1_s), math.log(friction)], dtype=torch.float64))
+                                                    math.log(damping_1_s), math.log(friction)], dtype=f64))
         lo = [math.log(BOUNDS[k][0]) for k in BOUNDS]
         hi = [math.log(BOUNDS[k][1]) for k in BOUNDS]
-        self.register_buffer("log_lo", torch.tensor(lo, dtype=torch.float64))
-        self.register_buffer("log_hi", torch.tensor(hi, dtype=torch.float64))
+        self.register_buffer("log_lo", torch.tensor(lo, dtype=f64), persistent=False)
+        self.register_buffer("log_hi", torch.tensor(hi, dtype=f64), persistent=False)
 
     def theta(self) -> Tensor:
         """(4,) bending k_b m⁴/s², stretch k_s m²/s², damping c 1/s, friction μ (per unit ρA), inside BOUNDS."""
@@ -135,49 +150,41 @@ class RodStep(nn.Module):
         Nd = N * d
         x = history[:, -1].to(torch.float64)
         B = x.shape[0]
-        v = (x - history[:, -2].to(torch.float64)) / self.dt_s
-        u = control.to(torch.float64)
+        vf = (x - history[:, -2].to(torch.float64)).reshape(B, Nd) / self.dt_s
         th = self.theta()
         kb, ks, c, mu = th[0], th[1], th[2], th[3]
-        h = self.dt_s
-        al = self.alpha
-        mass = self.mass.view(1, N, 1)
-        # stretch forces and their stiffness blocks
+        h, al = self.dt_s, self.alpha
+        # stretch: segment forces and stiffness blocks (tangent stiffness, compression's geometric part dropped)
         e = x[:, 1:] - x[:, :-1]
         ln = torch.sqrt((e * e).sum(-1) + 1e-18)  # (B, N−1)
         eh = e / ln.unsqueeze(-1)
-        f = (ks * (ln / self.rest - 1.0)).unsqueeze(-1) * eh  # on node j, towards j+1
-        zero = torch.zeros(B, 1, d, dtype=x.dtype)
-        F = torch.cat([f, zero], dim=1) - torch.cat([zero, f], dim=1)
-        outer = eh.unsqueeze(-1) * eh.unsqueeze(-2)  # (B, N−1, d, d)
+        f = (ks * (ln / self.rest - 1.0)).unsqueeze(-1) * eh  # (B, N−1, d), on node k towards k+1
+        outer = eh.unsqueeze(-1) * eh.unsqueeze(-2)
         slack = torch.clamp(1.0 - self.rest / ln, min=0.0).view(B, N - 1, 1, 1)
-        Hs = (ks / self.rest).view(1, N - 1, 1, 1) * (outer + slack * (self.eye_d - outer))
-        K = torch.einsum("kij,bkac->biajc", self.edge_pattern, Hs).reshape(B, Nd, Nd) + kb * self.bendK
-        # bending, gravity, damping
-        xf = x.reshape(B, Nd)
-        vf = v.reshape(B, Nd)
-        F = F.reshape(B, Nd) - kb * torch.matmul(xf, self.bendK) + (mass * self.grav.view(1, 1, d)).expand(B, N, d).reshape(B, Nd)
-        mflat = self.mass.repeat_interleave(d)  # (Nd,)
-        F = F - c * mflat * vf
-        A = torch.diag(mflat * (1.0 + al * h * c)).unsqueeze(0) + (al * al * h * h) * K
+        Hs = (ks / self.rest).view(1, N - 1, 1, 1) * (slack * self.eye_d + (1.0 - slack) * outer)
+        K = torch.zeros(B, Nd * Nd, dtype=x.dtype).index_add_(1, self.q_dst, Hs.reshape(B, -1).index_select(1, self.q_src) * self.q_sign)
+        K = K.view(B, Nd, Nd) + kb * self.bendK
+        # forces: stretch, bending, gravity, damping
+        F = torch.matmul(f.reshape(B, (N - 1) * d), self.Gd) - kb * torch.matmul(x.reshape(B, Nd), self.bendK) \
+            + self.grav_force - c * self.mflat * vf
+        A = (1.0 + al * h * c) * self.mass_diag + (al * al * h * h) * K
         if self.surface:  # regularised Coulomb friction, linearised implicitly (stable at rest and at 10 Hz)
+            v = vf.view(B, N, d)
             s = (v * v).sum(-1, keepdim=True) + self.v_eps_m_s ** 2  # (B, N, 1)
-            coef = mu * self.g_normal * mass / torch.sqrt(s)  # (B, N, 1)
+            coef = (mu * self.g_normal) * self.mass.view(1, N, 1) / torch.sqrt(s)
             F = F - (coef * v).reshape(B, Nd)
             Df = coef.unsqueeze(-1) * (self.eye_d - v.unsqueeze(-1) * v.unsqueeze(-2) / s.unsqueeze(-1))  # (B, N, d, d)
-            A = A + (al * h) * torch.einsum("nij,bnac->biajc", self.node_pattern, Df).reshape(B, Nd, Nd)
+            A = A + (al * h) * torch.zeros(B, Nd * Nd, dtype=x.dtype).index_copy_(1, self.qn_dst, Df.reshape(B, N * d * d)).view(B, Nd, Nd)
         b = h * (F - (al * h) * torch.matmul(K, vf.unsqueeze(-1)).squeeze(-1))
+        # constrained rows: the step's velocity v + α·Δv equals the prescribed one (P·u; 0 for fixed markers), so
+        # Δv_c = (P·u − v_c)/α there, and ∂Δv_c/∂u = P/α; one solve gives Δv and its u-derivative (the Jacobian / α)
         S = self.free_dof
-        C = 1.0 - S
-        Pc = self.P  # zero on the free rows by construction
-        # constrained rows: the step's velocity v + α·Δv must equal the prescribed one, so Δv_c = (P·u − v_c)/α
-        dvc = C * (torch.matmul(u, Pc.t()) - vf) / al  # (B, Nd)
-        Ar = A * S.view(1, Nd, 1) * S.view(1, 1, Nd) + torch.diag(C).unsqueeze(0)
-        rhs = S * (b - torch.matmul(A, dvc.unsqueeze(-1)).squeeze(-1)) + dvc
-        rhs_j = (S.view(1, Nd, 1) * (-torch.matmul(A, Pc)) + Pc.unsqueeze(0)) / al
-        sol = torch.linalg.solve(Ar, torch.cat([rhs.unsqueeze(-1), rhs_j], dim=-1))
-        vel = (vf + al * sol[..., 0]).reshape(B, N, d)
-        return vel.to(torch.float32), (al * sol[..., 1:]).to(torch.float32)
+        dvc = (1.0 - S) * (torch.matmul(control.to(torch.float64), self.P.t()) - vf) / al
+        R = torch.cat([dvc.unsqueeze(-1), (self.P / al).unsqueeze(0).expand(B, Nd, self.n_u)], dim=-1)  # (B, Nd, 1+n_u)
+        rhs = S.view(1, Nd, 1) * (torch.cat([b.unsqueeze(-1), torch.zeros_like(R[..., 1:])], dim=-1) - torch.matmul(A, R)) + R
+        sol = al * torch.linalg.solve_ex(A * self.free_outer + self.fixed_diag, rhs, check_errors=False)[0]
+        vel = (vf + sol[..., 0]).reshape(B, N, d)
+        return vel.to(torch.float32), sol[..., 1:].to(torch.float32)
 
 
 def rollout_rod(rod: RodStep, history: Tensor, controls: Tensor) -> Tensor:

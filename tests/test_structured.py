@@ -156,7 +156,7 @@ def test_torchscript_export_round_trip_same_outputs_and_exact_jacobian(tmp_path,
     meta = _meta(d)
     model = build_model(meta, _cfg()).eval()
     with torch.no_grad():
-        model.gnn.decoder.net[-1].weight.mul_(10.0)  # a residual that matters
+        model.gnn.decoder.net[-1].weight.normal_(0.0, 0.5)  # a residual that matters (it starts at zero)
     path = export_torchscript(model, make_metadata(model, meta, _cfg().model_dump(), {}), tmp_path / "structured.pt")
     pred = load_predictor(path, expect_N=7, expect_d=d)
     assert pred.metadata["variant"] == "structured" and set(pred.metadata["rod_theta"]) >= {"bending_m4_s2", "friction"}

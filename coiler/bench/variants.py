@@ -35,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--horizon", type=int_range(1, 100), default=10, help="rollout steps of errH_cm")
     parser.add_argument("--out", type=out_dir, default="runs/bench_variants", help="checkpoint folder (git-ignored runs/)")
     parser.add_argument("--reuse", action="store_true", help="score existing checkpoints instead of training again")
+    parser.add_argument("--structure-fit", choices=["fit_then_joint", "joint", "fit_frozen"], default=None,
+                        help="override model.structure.fit of the structured variant (θ identified first or not, trained or frozen)")
 
 
 def _case(text: str) -> dict:
@@ -55,11 +57,11 @@ def _case(text: str) -> dict:
             "fraction": fraction, "eval": parts[3] if len(parts) > 3 and parts[3] else parts[0]}
 
 
-def _variant_config(cfg, variant: str, seed: int, fraction: float, epochs: int | None):
+def _variant_config(cfg, variant: str, seed: int, fraction: float, epochs: int | None, fit: str | None = None):
     over = {"seed": seed, "data_fraction": fraction, "physics": cfg.training.physics.model_copy(update={"enabled": variant == "pignn"})}
     if epochs is not None:
         over["epochs"] = epochs
-    structure = cfg.model.structure.model_copy(update={"enabled": variant == "structured"})
+    structure = cfg.model.structure.model_copy(update={"enabled": variant == "structured", **({"fit": fit} if fit else {})})
     return cfg.model_copy(update={"training": cfg.training.model_copy(update=over),
                                   "model": cfg.model.model_copy(update={"structure": structure})})
 
@@ -103,6 +105,7 @@ def run(args: argparse.Namespace) -> dict:
     H = args.horizon
     torch.set_num_threads(1)
     result: dict = {"horizon": H, "seeds": seeds, "variants": variants, "epochs_override": args.epochs,
+                    "structure_fit": args.structure_fit or "config",
                     "datasets": {}, "comparisons": {}, "cases": {}}
     for case in cases:
         cfg = load_named(PredictorConfig, "predictor", case["config"])
@@ -115,7 +118,7 @@ def run(args: argparse.Namespace) -> dict:
             for variant in variants:
                 ckpt = folder / f"{variant}_s{seed}.ckpt"
                 if not (args.reuse and ckpt.is_file()):
-                    train(ds, _variant_config(cfg, variant, seed, case["fraction"], args.epochs), folder,
+                    train(ds, _variant_config(cfg, variant, seed, case["fraction"], args.epochs, args.structure_fit), folder,
                           command="coiler bench variants", progress=False, name=f"{variant}_s{seed}")
                 model, meta, run_cfg, info = load_checkpoint(ckpt)
                 seconds.setdefault(variant, []).append(float(info.get("seconds", math.nan)))

@@ -83,6 +83,9 @@ def build_structured(meta: DatasetMeta, cfg: PredictorConfig, gnn: PIGNN, rest_l
                   surface=has_surface(meta), bending_m4_s2=th["bending_m4_s2"], stretch_m2_s2=th["stretch_m2_s2"],
                   damping_1_s=th["damping_1_s"], friction=th["friction"], v_eps_m_s=cfg.model.structure.v_eps_m_s,
                   implicitness=cfg.model.structure.implicitness)
+    with torch.no_grad():  # the residual starts at zero: the untrained model is the rod step
+        gnn.decoder.net[-1].weight.zero_()
+        gnn.decoder.net[-1].bias.zero_()
     return StructuredModel(rod, gnn)
 
 

@@ -274,6 +274,12 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         gamma = (tc.lr_final / tc.lr) ** (1.0 / max(n_epochs - 1, 1))
         sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
         best = (float("inf"), -1, None)
+        if sc.enabled:  # the untrained structured model IS the identified rod (zero residual): a candidate like any epoch
+            model.eval()
+            val0 = float(np.mean(rollout_errors(model, val, meta.dt_s)["per_step_cm"]))
+            if tc.val_metric == "deform":
+                val0 = deform_errors(model, ds, val_names, m)["deform_l1_cm"]
+            best = (val0, 0, copy.deepcopy(model.state_dict()))
         log: list[dict] = []
         alpha = beta = None
         t0 = time.perf_counter()

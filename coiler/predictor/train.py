@@ -280,6 +280,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
             if tc.val_metric == "deform":
                 val0 = deform_errors(model, ds, val_names, m)["deform_l1_cm"]
             best = (val0, 0, copy.deepcopy(model.state_dict()))
+            structure["rod_only_val_cm"] = val0
         log: list[dict] = []
         alpha = beta = None
         t0 = time.perf_counter()

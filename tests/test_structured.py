@@ -132,7 +132,13 @@ def test_identification_recovers_the_parameters_of_data_from_the_rod_itself(d, s
 
 
 # ------------------------------------------------------------------------------------------ the model as a product
-def _meta(d=3):
+def _meta(d=3, dual=False):
+    if dual:  # the two-arm cell: both ends driven by spatial twists (v, ω), gravity along −z
+        layout = ({"node": 0, "inputs": list(range(6)), "kind": "spatial_twist"},
+                  {"node": 6, "inputs": list(range(6, 12)), "kind": "spatial_twist"})
+        return DatasetMeta(N=7, d=3, n_u=12, dt_s=0.1, fixed_nodes=(), control_layout=layout,
+                           control_names=tuple(f"u{k}" for k in range(12)), fiber={"name": "fiber_0p6", "length_m": 0.48},
+                           gravity_m_s2=(0.0, 0.0, -9.81))
     if d == 3:
         layout = tuple({"node": n, "inputs": list(range(3 * k, 3 * k + 3)), "kind": "marker_velocity"} for k, n in enumerate((0, 1, 5, 6)))
         return DatasetMeta(N=7, d=3, n_u=12, dt_s=0.1, fixed_nodes=(), control_layout=layout,
@@ -146,14 +152,14 @@ def _cfg():
     return PredictorConfig.model_validate({"model": {"hidden": 16, "message_steps": 1, "structure": {"enabled": True}}})
 
 
-@pytest.mark.parametrize("d", [2, 3])
-def test_torchscript_export_round_trip_same_outputs_and_exact_jacobian(tmp_path, d):
+@pytest.mark.parametrize("d, dual", [(2, False), (3, False), (3, True)])
+def test_torchscript_export_round_trip_same_outputs_and_exact_jacobian(tmp_path, d, dual):
     from coiler.predictor import load_predictor
     from coiler.predictor.export import export_torchscript, make_metadata
     from coiler.predictor.train import build_model
 
     torch.manual_seed(0)
-    meta = _meta(d)
+    meta = _meta(d, dual)
     model = build_model(meta, _cfg()).eval()
     with torch.no_grad():
         model.gnn.decoder.net[-1].weight.normal_(0.0, 0.5)  # a residual that matters (it starts at zero)
@@ -174,7 +180,7 @@ def test_torchscript_export_round_trip_same_outputs_and_exact_jacobian(tmp_path,
     fd = np.stack([(pred.predict(hist, u + eps * e) - pred.predict(hist, u - eps * e)).reshape(-1) / (2 * eps)
                    for e in np.eye(meta.n_u)], axis=1)
     assert np.allclose(J, fd, atol=1e-4 * np.abs(fd).max() + 1e-6)
-    if d == 3:  # kinematic driven markers: exactly the control
+    if d == 3 and not dual:  # kinematic driven markers: exactly the control
         assert np.allclose(v[[0, 1, 5, 6]], u.reshape(4, 3), atol=1e-6)
 
 

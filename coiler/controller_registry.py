@@ -145,12 +145,14 @@ def _shipped_fkm(task: Task, models_dir: Path | None = None) -> Path:
 class ControllerEntry:
     """description: one line for --help and tables; build: the factory; model_file: the model it loads for a task from a
     models folder (``(task, models_dir)``; None: a model-free controller); dual: the factory of its two-arm version
-    (None: planar only)."""
+    (None: planar only); in_tables: part of ``--controllers all`` (the paper's methods and our baselines; an experimental
+    controller without a shipped model is named explicitly)."""
 
     description: str
     build: Factory
     model_file: Callable[[Task, Path | None], Path] | None = None
     dual: Factory | None = None
+    in_tables: bool = True
 
 
 def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float = 0.05) -> None:
@@ -345,7 +347,8 @@ CONTROLLERS: dict[str, ControllerEntry] = {
     "no_physics": ControllerEntry("Ours (w/o physical): the same network trained without the physics loss + MPC",
                                   _predictor_mpc("no_physics"), _shipped_model("no_physics"), dual=_predictor_dual("no_physics")),
     "structured": ControllerEntry("Physics-structured predictor (rod step with identified parameters + learned residual) + MPC",
-                                  _predictor_mpc("structured"), _shipped_model("structured"), dual=_predictor_dual("structured")),
+                                  _predictor_mpc("structured"), _shipped_model("structured"), dual=_predictor_dual("structured"),
+                                  in_tables=False),
     "gnn_online_residual": ControllerEntry("GNN + Online Residual: the no-physics GNN + an online Broyden Jacobian correction + MPC",
                                            _residual, _shipped_model("no_physics"), dual=_residual_dual),
     "online_learning": ControllerEntry("Online learning: probed + Broyden-updated quasi-static Jacobian + MPC", _online_learning,
@@ -375,6 +378,20 @@ def _import_from_cwd(module_name: str):
     finally:
         if added:
             sys.path.remove(cwd)
+
+
+def table_names(dual: bool) -> list[str]:
+    """What ``--controllers all`` means: the table controllers, only those with a two-arm version when a task is dual."""
+    return [n for n, e in CONTROLLERS.items() if e.in_tables and (e.dual is not None or not dual)]
+
+
+def check_cells(names: list[str], tasks: list[Task]) -> None:
+    """A registered planar-only controller asked for a two-arm task is a one-line `ConfigError` before any trial."""
+    dual = [t.name for t in tasks if getattr(t, "cell", "planar") == "dual"]
+    for n in names:
+        if dual and n in CONTROLLERS and CONTROLLERS[n].dual is None:
+            raise ConfigError(f"--controllers: '{n}' is planar only and task '{dual[0]}' is a two-arm task; the two-arm "
+                              f"controllers are: {', '.join(dual_names())}")
 
 
 def dual_names() -> list[str]:

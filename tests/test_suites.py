@@ -68,3 +68,20 @@ def test_a_suite_file_with_a_repeated_task_is_refused(tmp_path, capsys):
     assert main(["trials", "--suite", str(bad), "--controllers", "fkm", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.yaml" in err[0] and "distinct" in err[0]
+
+
+def test_all_controllers_of_a_two_arm_suite_are_the_two_arm_table_methods():
+    from coiler.controller_registry import CONTROLLERS, table_names
+
+    planar, dual = table_names(dual=False), table_names(dual=True)
+    assert "rod_physical" in planar and "rod_physical" not in dual  # planar only
+    assert "structured" not in planar and "structured" not in dual  # experimental: no shipped model, named explicitly
+    assert set(dual) == {"pignn", "no_physics", "gnn_online_residual", "online_learning", "fkm", "pure_physical"}
+    assert all(CONTROLLERS[n].dual is not None for n in dual)
+
+
+def test_a_planar_only_controller_on_a_two_arm_suite_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["trials", "--suite", "table1", "--controllers", "rod_physical", "--seeds", "1", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "rod_physical" in err and "planar only" in err and "table1_a" in err
+    assert not (tmp_path / "b").exists()  # refused before any trial

@@ -19,14 +19,14 @@ import time
 from pathlib import Path
 
 from coiler.batch import run_batch
-from coiler.controller_registry import CONTROLLERS
+from coiler.controller_registry import table_names
 from coiler.parallel import default_workers
 from coiler.result_store import ResultStore, figures
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", default="case1,case4")
-    parser.add_argument("--controllers", default="all", help=f"comma-separated, or 'all' ({', '.join(CONTROLLERS)})")
+    parser.add_argument("--controllers", default="all", help=f"comma-separated, or 'all' ({', '.join(table_names(dual=False))})")
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--duration", type=float, default=None, help="simulated seconds per trial (default: the task's limit)")
     parser.add_argument("--workers", type=int, default=2, help="the parallel run's workers")
@@ -57,7 +57,7 @@ def _kill_halfway(cmd: list[str], out: Path, planned: int, workers: int) -> dict
 
 def run(args: argparse.Namespace) -> dict:
     tasks = _split(args.tasks)
-    controllers = list(CONTROLLERS) if args.controllers == "all" else _split(args.controllers)
+    controllers = table_names(dual=False) if args.controllers == "all" else _split(args.controllers)
     seeds = list(range(max(1, args.seeds)))
     root = args.runs / f"bench_trials_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
     load0 = os.getloadavg()[0]

@@ -13,12 +13,13 @@ import shlex
 import sys
 
 from coiler.batch import format_table, run_batch
-from coiler.controller_registry import CONTROLLERS, names_help, resolve
+from coiler.controller_registry import check_cells, names_help, resolve, table_names
 from coiler.core.checks import float_range, in_dir, int_range, names, out_dir
 from coiler.core.errors import UsageError
 from coiler.online_adapt import ADAPT_MODES
 from coiler.parallel import BACKENDS, default_workers
 from coiler.suites import load_suite, pooled_table
+from coiler.tasks import load_task
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,9 +53,12 @@ def run(args: argparse.Namespace) -> dict:
         suite = load_suite(args.suite)
     tasks = suite.tasks if suite else (args.tasks or ["case1", "case4"])
     seeds = args.seeds if args.seeds is not None else (suite.seeds if suite else 10)
-    controllers = list(CONTROLLERS) if args.controllers == ["all"] else args.controllers
+    loaded = [load_task(t) for t in tasks]
+    any_dual = any(getattr(t, "cell", "planar") == "dual" for t in loaded)
+    controllers = table_names(any_dual) if args.controllers == ["all"] else args.controllers
     for name in controllers:
         resolve(name)  # every name checked before any trial runs
+    check_cells(controllers, loaded)
     if args.adapt is not None:
         from coiler.online_adapt import ADAPTABLE_CONTROLLERS, trial_label
 

@@ -38,7 +38,7 @@ def _observation(task, history_len: int) -> Observation:
 
 
 def _structured_model_file(folder):
-    """An (untrained) structured model for the shipped planar models' layout: no structured file is shipped yet."""
+    """An (untrained) structured model for the shipped planar models' layout: no planar structured file is shipped yet."""
     from coiler.predictor.config import PredictorConfig
     from coiler.predictor.dataset import DatasetMeta
     from coiler.predictor.export import MODELS_DIR, export_torchscript, make_metadata, read_metadata
@@ -54,7 +54,7 @@ def _structured_model_file(folder):
 
 @pytest.mark.parametrize("name", list(reg.CONTROLLERS))
 def test_every_registered_controller_conforms_to_the_protocol(task, name, tmp_path):
-    shipped = name != "structured" or any(e.get("variant") == "structured" for e in _manifest_entries())
+    shipped = name != "structured" or any(e.get("variant") == "structured" and e.get("cell") == "planar_one_arm" for e in _manifest_entries())
     built = reg.build(name, _ctx(task) if shipped else _ctx(task, model_path=_structured_model_file(tmp_path)))
     ctrl = built.controller
     assert isinstance(ctrl, Controller)

@@ -36,7 +36,7 @@ def test_shipped_manifest_v2_entries_come_from_each_files_metadata():
         assert NEW_FIELDS <= set(e), e["name"]
         if e["cell"] == "recorded_two_ends":  # the real-recording models (coiler import): another cell, never planar
             assert (e["d"], e["n_u"]) == (3, 12) and e["length_m"] == meta["fiber"]["length_m"]
-            assert e["variant"] == ("pignn" if meta["physics_loss"] else "no_physics")
+            assert e["variant"] == (meta.get("variant") or ("pignn" if meta["physics_loss"] else "no_physics"))
             continue
         assert e["cell"] == ("dual_two_arm" if Path(e["name"]).stem.endswith("_dual") else "planar_one_arm")
         assert e["cell"] == cell_name(meta["d"], meta["n_u"], meta.get("control_layout"), meta["N"])

@@ -49,8 +49,12 @@ def test_python_example_runs_on_shipped_model(model, monkeypatch, capsys):
 def test_metadata_table_lists_every_key_of_the_shipped_files():
     rows = [line for line in _section("Metadata").splitlines() if line.startswith("| `")]
     documented = {key for row in rows for key in re.findall(r"`([a-z_A-Z0-9]+)`", row.split("|")[1])}
+    seen = set()
     for model in ALL_MODELS:
-        assert documented == set(read_metadata(model)), model.name
+        keys = set(read_metadata(model))
+        assert keys <= documented, (model.name, keys - documented)
+        seen |= keys
+    assert seen == documented  # nothing documented that no shipped file has
 
 
 def test_control_layout_table_matches_shipped_planar_models():

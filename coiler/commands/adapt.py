@@ -7,7 +7,7 @@
 Loss: data + physics with the NEW fiber's datasheet values (E, d, ρ from the fiber file) for a physics-informed start
 (and ``--from-scratch``), data only for a no_physics start. The label-free variant (physics loss only) was measured
 and did not help — no validation improvement in 100 steps on 2 of 2 seeds of a 30 s recording, so the start came back
-unchanged (docs/notes/adapt.md) — so it is not offered here (`coiler bench adapt --starts pignn_physics_only` measures
+unchanged (docs/adaptation.md) — so it is not offered here (`coiler bench adapt --starts pignn_physics_only` measures
 it). The
 recording's train split trains, its val split early-stops, its test split is the held-out part of the before/after
 figures. The output is a TorchScript file with provenance (``metadata["adapt"]``: base model and sha256, fiber file and

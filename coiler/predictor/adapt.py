@@ -7,7 +7,7 @@ states plus the physics loss (eq 12) evaluated with the NEW fiber's datasheet va
   one of the same network config (``from_scratch``), whose normalisation is then set from the recording;
 - only the decoder moves (``trainable``; from scratch: every weight), and the data loss is over the network's own
   10-step rollout under the recorded controls (``data_steps``): with 100–200 windows, moving all weights on one-step
-  labels fitted them while the 10-step error rose (measured, docs/notes/adapt.md);
+  labels fitted them while the 10-step error rose (measured, docs/adaptation.md);
 - a budget of gradient steps (not epochs: a 10 s recording holds ~20 windows), a linear learning-rate warm-up then a
   constant rate, and early stopping on the recording's validation part, scored every ``eval_every`` steps by the mean
   1..10-step rollout error; the best weights are kept (the start itself competes: adaptation never returns a model

@@ -1,7 +1,7 @@
 # The physics-structured variant on the planar rig (`coiler train --variants structured --config structured`): the
 # default network as the residual of the identified rod step (coiler.predictor.structured), trained on its own 4-step
 # rollouts (data_rollout_steps): a one-step loss made the residual worse than none at 10 steps on the rig
-# (docs/notes/structured.md). Otherwise default.yaml.
+# (docs/structured.md). Otherwise default.yaml.
 model:
   history: 2
   hidden: 32

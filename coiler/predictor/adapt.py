@@ -38,7 +38,7 @@ from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN
-from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
+from coiler.predictor.physics_loss import RodParams, physics_loss, physics_loss_rollout, set_balanced_gradients
 
 VAL_HORIZON = 10  # validation / held-out figures: the 10-step rollout error (the err10_cm)
 
@@ -189,15 +189,7 @@ def adapt_step(model: PIGNN, optimizer: torch.optim.Optimizer, batch, rod_params
     alpha = beta = None
     optimizer.zero_grad(set_to_none=True)
     if mode == "both":
-        g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
-        g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
-        g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]
-        g_p = [torch.zeros_like(p) if g is None else g for g, p in zip(g_p, params)]
-        nd = float(torch.sqrt(sum((g * g).sum() for g in g_d)))
-        npn = float(torch.sqrt(sum((g * g).sum() for g in g_p)))
-        alpha, beta = balance_weights(nd, npn, ph.eps)
-        for p, gd, gp in zip(params, g_d, g_p):
-            p.grad = alpha * gd + beta * gp
+        alpha, beta = set_balanced_gradients(loss_d, loss_p, params, ph.eps, ph.physics_share)
     else:
         (loss_d if mode == "data" else loss_p).backward()
     if anchor is not None and anchor_weight > 0:

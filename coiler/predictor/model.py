@@ -105,7 +105,40 @@ class SelfAttention(nn.Module):
         return self.norm(self.o(torch.matmul(att, self.v(x))))
 
 
-class PIGNN(nn.Module):
+class PredictorModule(nn.Module):
+    """The single-sample TorchScript methods every predictor network exports (forward, predict_with_jacobian, step), on top
+    of its ``batched(history (B, m+1, N, d), control (B, n_u)) -> (velocities (B, N, d), J (B, N*d, n_u))``; a subclass
+    sets N, d, n_u, m (history states besides the current one) and dt_s (s)."""
+
+    def batched(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
+        raise NotImplementedError
+
+    def _check(self, history: Tensor, control: Tensor) -> None:
+        if history.dim() != 3 or history.shape[0] != self.m + 1 or history.shape[1] != self.N or history.shape[2] != self.d:
+            raise ValueError("history must have shape (m+1, N, d) = (" + str(self.m + 1) + ", " + str(self.N) + ", " + str(self.d) + ")")
+        if control.dim() != 1 or control.shape[0] != self.n_u:
+            raise ValueError("control must have shape (n_u,) = (" + str(self.n_u) + ",)")
+
+    def forward(self, history: Tensor, control: Tensor) -> Tensor:
+        """history (m+1, N, d) metres oldest first, control (n_u,) → velocities (N, d) m/s (table frame)."""
+        self._check(history, control)
+        vel, _ = self.batched(history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0))
+        return vel[0]
+
+    @torch.jit.export
+    def predict_with_jacobian(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
+        """(velocities (N, d) m/s, J = ∂Ẋ/∂u (N*d, n_u)) in one pass; exact when the model is control-affine (every model here is)."""
+        self._check(history, control)
+        vel, jac = self.batched(history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0))
+        return vel[0], jac[0]
+
+    @torch.jit.export
+    def step(self, history: Tensor, control: Tensor) -> Tensor:
+        """X(t+1) = X(t) + Δt·Ẋ(t) (eq 1) → (N, d) metres."""
+        return history[-1].to(torch.float32) + self.dt_s * self.forward(history, control)
+
+
+class PIGNN(PredictorModule):
     """Graph network predicting keypoint velocities (N, d) m/s and their Jacobian w.r.t. the control.
 
     Layout arguments are data (from the dataset): N keypoints in d dims, n_u control inputs, history m,
@@ -259,30 +292,6 @@ class PIGNN(nn.Module):
             keep_rows = self.kin_keep.expand(N, d).reshape(1, N * d, 1)
             jac = jac * keep_rows + self.kin_select.unsqueeze(0)
         return velocity, jac
-
-    def _check(self, history: Tensor, control: Tensor) -> None:
-        if history.dim() != 3 or history.shape[0] != self.m + 1 or history.shape[1] != self.N or history.shape[2] != self.d:
-            raise ValueError("history must have shape (m+1, N, d) = (" + str(self.m + 1) + ", " + str(self.N) + ", " + str(self.d) + ")")
-        if control.dim() != 1 or control.shape[0] != self.n_u:
-            raise ValueError("control must have shape (n_u,) = (" + str(self.n_u) + ",)")
-
-    def forward(self, history: Tensor, control: Tensor) -> Tensor:
-        """history (m+1, N, d) metres oldest first, control (n_u,) → velocities (N, d) m/s (table frame)."""
-        self._check(history, control)
-        vel, _ = self.batched(history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0))
-        return vel[0]
-
-    @torch.jit.export
-    def predict_with_jacobian(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
-        """(velocities (N, d) m/s, J = ∂Ẋ/∂u (N*d, n_u)) in one pass; exact because the head is control-affine."""
-        self._check(history, control)
-        vel, jac = self.batched(history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0))
-        return vel[0], jac[0]
-
-    @torch.jit.export
-    def step(self, history: Tensor, control: Tensor) -> Tensor:
-        """X(t+1) = X(t) + Δt·Ẋ(t) (eq 1) → (N, d) metres."""
-        return history[-1].to(torch.float32) + self.dt_s * self.forward(history, control)
 
 
 def count_parameters(model: nn.Module) -> int:

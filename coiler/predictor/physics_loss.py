@@ -323,3 +323,17 @@ def balance_weights(grad_d_norm: float, grad_p_norm: float, eps: float = 1e-8, s
         raise ValueError(f"physics share must be in (0, 0.5], got {share}")
     total = grad_d_norm + grad_p_norm + eps
     return grad_p_norm / total, grad_d_norm / total * (share / (1.0 - share))
+
+
+def set_balanced_gradients(loss_d: Tensor, loss_p: Tensor, params: list, eps: float = 1e-8, share: float = 0.5) -> tuple[float, float]:
+    """Write α∇L_d + β∇L_p (eqs 13–15, `balance_weights`) into ``params``' ``.grad``; returns (α, β)."""
+    g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
+    g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
+    g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]
+    g_p = [torch.zeros_like(p) if g is None else g for g, p in zip(g_p, params)]
+    nd = float(torch.sqrt(sum((g * g).sum() for g in g_d)))
+    npn = float(torch.sqrt(sum((g * g).sum() for g in g_p)))
+    alpha, beta = balance_weights(nd, npn, eps, share)
+    for p, gd, gp in zip(params, g_d, g_p):
+        p.grad = alpha * gd + beta * gp
+    return alpha, beta

@@ -14,14 +14,13 @@ dropped and the network's (which prescribe them) kept. The same TorchScript meth
 
 from __future__ import annotations
 
-import torch
-from torch import Tensor, nn
+from torch import Tensor
 
-from coiler.predictor.model import PIGNN
+from coiler.predictor.model import PIGNN, PredictorModule
 from coiler.predictor.rod_step import RodStep
 
 
-class StructuredModel(nn.Module):
+class StructuredModel(PredictorModule):
     """rod (RodStep) + gnn (PIGNN residual); layout attributes mirror the PIGNN's (N, d, n_u, m, dt_s)."""
 
     __jit_unused_properties__ = ["free_mask", "out_std"]
@@ -53,27 +52,3 @@ class StructuredModel(nn.Module):
         keep = self.gnn.kin_keep  # (N, 1): 0 on kinematic driven markers (the network prescribes them exactly)
         rows = keep.expand(self.N, self.d).reshape(1, self.N * self.d, 1)
         return v_rod * keep.view(1, self.N, 1) + v_res, j_rod * rows + j_res
-
-    def _check(self, history: Tensor, control: Tensor) -> None:
-        if history.dim() != 3 or history.shape[0] != self.m + 1 or history.shape[1] != self.N or history.shape[2] != self.d:
-            raise ValueError("history must have shape (m+1, N, d) = (" + str(self.m + 1) + ", " + str(self.N) + ", " + str(self.d) + ")")
-        if control.dim() != 1 or control.shape[0] != self.n_u:
-            raise ValueError("control must have shape (n_u,) = (" + str(self.n_u) + ",)")
-
-    def forward(self, history: Tensor, control: Tensor) -> Tensor:
-        """history (m+1, N, d) metres oldest first, control (n_u,) → velocities (N, d) m/s (table frame)."""
-        self._check(history, control)
-        vel, _ = self.batched(history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0))
-        return vel[0]
-
-    @torch.jit.export
-    def predict_with_jacobian(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]:
-        """(velocities (N, d) m/s, J = ∂Ẋ/∂u (N*d, n_u)) in one pass; exact (both parts control-affine)."""
-        self._check(history, control)
-        vel, jac = self.batched(history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0))
-        return vel[0], jac[0]
-
-    @torch.jit.export
-    def step(self, history: Tensor, control: Tensor) -> Tensor:
-        """X(t+1) = X(t) + Δt·Ẋ(t) → (N, d) metres."""
-        return history[-1].to(torch.float32) + self.dt_s * self.forward(history, control)

@@ -36,7 +36,7 @@ from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import deform_errors, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
-from coiler.predictor.physics_loss import RodParams, balance_weights, physics_loss, physics_loss_rollout
+from coiler.predictor.physics_loss import RodParams, physics_loss, physics_loss_rollout, set_balanced_gradients
 from coiler.predictor.structured import StructuredModel
 
 CHECKPOINT_FORMAT = "coiler-pignn-checkpoint"
@@ -316,15 +316,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                         loss_p = physics_loss_rollout(hist.double(), states.double(), meta.dt_s, rod, node_weight=node_weight).float()
                     else:
                         loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=ph.residual).float()
-                    g_d = torch.autograd.grad(loss_d, params, retain_graph=True, allow_unused=True)
-                    g_p = torch.autograd.grad(loss_p, params, allow_unused=True)
-                    g_d = [torch.zeros_like(p) if g is None else g for g, p in zip(g_d, params)]
-                    g_p = [torch.zeros_like(p) if g is None else g for g, p in zip(g_p, params)]
-                    nd = float(torch.sqrt(sum((g * g).sum() for g in g_d)))
-                    npn = float(torch.sqrt(sum((g * g).sum() for g in g_p)))
-                    alpha, beta = balance_weights(nd, npn, tc.physics.eps, tc.physics.physics_share)
-                    for p, gd, gp in zip(params, g_d, g_p):
-                        p.grad = alpha * gd + beta * gp
+                    alpha, beta = set_balanced_gradients(loss_d, loss_p, params, tc.physics.eps, tc.physics.physics_share)
                     sums["loss_p"] += float(loss_p.detach())
                     sums["alpha"] += alpha
                     sums["beta"] += beta

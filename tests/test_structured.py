@@ -100,7 +100,7 @@ def test_jacobian_is_exact_against_finite_differences(alpha):
     eps = 1e-2
     fd = torch.stack([(rod(hist, u + eps * torch.eye(12)[k:k + 1])[0] - rod(hist, u - eps * torch.eye(12)[k:k + 1])[0]).reshape(-1)
                       / (2 * eps) for k in range(12)], dim=1)
-    assert torch.allclose(J[0], fd, atol=2e-5 * float(fd.abs().max()) + 1e-6)
+    assert torch.allclose(J[0], fd, atol=2e-5 * float(fd.detach().abs().max()) + 1e-6)
 
 
 def _rod_data(rod, S=8, T=30, seed=0):

@@ -309,16 +309,6 @@ class _Collector:
         return trajs, stats
 
 
-def _collect_chunk(job: tuple[_Spec, list[int]]) -> list[tuple[int, dict, dict]]:
-    """A worker's share: one rig records the listed trajectories; [(index, trajectories, stats)]."""
-    spec, indices = job
-    collector = _Collector(spec)
-    try:
-        return [(i, *collector.trajectory(i)) for i in indices]
-    finally:
-        collector.close()
-
-
 def _warm_calibration(fiber: FiberConfig) -> None:
     """Calibrate the cell's cameras once in this process (cached), so parallel workers only read the cache."""
     from coiler.dual_perception import make_dual_sensor
@@ -347,7 +337,7 @@ def collect_dual(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: in
         raise CoilerError(f"collect dual: perception must be 'camera' or 'noise', got '{perception}'")
     spec = _Spec(fiber, n_ticks, seed, noise_m, randomize, perception, min_ticks)
     warm = (lambda: _warm_calibration(fiber)) if perception == "camera" else None
-    trajs, stats = gather_trajectories(_Collector, _collect_chunk, spec, n_trajectories, workers, "collect dual", progress,
+    trajs, stats = gather_trajectories(_Collector, spec, n_trajectories, workers, "collect dual", progress,
                                        before_parallel=warm)
     if not trajs:
         raise CoilerError("collect dual: no usable trajectory (every reset or motion failed)")

@@ -195,20 +195,20 @@ class _Collector:
         return trajs, stats
 
 
-def _collect_chunk(job: tuple[_Spec, list[int]]) -> list[tuple[int, dict, dict]]:
-    """A worker's share: one rig records the listed trajectories; [(index, trajectories, stats)]."""
-    spec, indices = job
-    collector = _Collector(spec)
+def _record_chunk(job: tuple[type, object, list[int]]) -> list[tuple[int, dict, dict]]:
+    """A worker's share: one collector (one rig) records the listed trajectories; [(index, trajectories, stats)]."""
+    collector_cls, spec, indices = job
+    collector = collector_cls(spec)
     try:
         return [(i, *collector.trajectory(i)) for i in indices]
     finally:
         collector.close()
 
 
-def gather_trajectories(collector_cls, chunk_fn, spec, n_trajectories: int, workers: int, label: str, progress: bool,
+def gather_trajectories(collector_cls, spec, n_trajectories: int, workers: int, label: str, progress: bool,
                         before_parallel=None) -> tuple[dict, dict]:
-    """Trajectories 0..n_trajectories-1 recorded by ``collector_cls(spec).trajectory(i)`` in this process (workers <= 1)
-    or by ``chunk_fn((spec, indices))`` on ``workers`` local processes (several chunks per worker, so the slow ones do
+    """Trajectories 0..n_trajectories-1 recorded by ``collector_cls(spec).trajectory(i)`` (a module-level class with
+    ``close()``) in this process (workers <= 1) or in chunks on ``workers`` local processes (several chunks per worker, so the slow ones do
     not leave a core idle); returns (trajectories by name, summed stats) in index order, so the result is the same for
     any number of workers. ``before_parallel``: called once before the processes start (e.g. to warm a cache)."""
     from coiler.parallel import Runner
@@ -237,9 +237,9 @@ def gather_trajectories(collector_cls, chunk_fn, spec, n_trajectories: int, work
             before_parallel()
         n_chunks = min(n_trajectories, 4 * workers)
         bounds = np.linspace(0, n_trajectories, n_chunks + 1).round().astype(int)
-        jobs = [(spec, list(range(a, b))) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        jobs = [(collector_cls, spec, list(range(a, b))) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         with Runner(workers) as runner:
-            for _, results in runner.run(chunk_fn, jobs):
+            for _, results in runner.run(_record_chunk, jobs):
                 for i, trajs_i, stats_i in results:
                     parts[i] = (trajs_i, stats_i)
                 report(len(parts))
@@ -269,7 +269,7 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
         raise CoilerError(f"collect rig: perception must be 'camera' or 'noise', got '{perception}'")
     spec = _Spec(fiber, n_ticks, seed, noise_m, randomize, tuple(curvature_range), perception, calibration_path, min_ticks)
     N = fiber.n_markers
-    trajs, stats = gather_trajectories(_Collector, _collect_chunk, spec, n_trajectories, workers, "collect rig", progress)
+    trajs, stats = gather_trajectories(_Collector, spec, n_trajectories, workers, "collect rig", progress)
     if not trajs:
         raise CoilerError("collect rig: no usable trajectory (every reset or motion failed)")
     fiber_meta = dict(fiber.model_dump(mode="json"))

@@ -21,6 +21,7 @@ import numpy as np
 
 import coiler
 from coiler.cache import atomic_write_text
+from coiler.controller_registry import check_cells
 from coiler.core.errors import ConfigError, DataError
 from coiler.parallel import Runner
 from coiler.report import to_json
@@ -85,8 +86,9 @@ def run_trial_job(job: TrialJob) -> dict:
 
 def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], duration_s: float | None = None,
                models_dir: Path | None = None) -> list[tuple[TrialKey, Task]]:
-    """Every (task, controller, seed) in table order with its key; a bad task or controller, or a task no model of
-    ``models_dir`` (default the shipped folder) fits, fails here, before any trial."""
+    """Every (task, controller, seed) in table order with its key; a bad task or controller, a planar-only controller
+    for a two-arm task, or a task no model of ``models_dir`` (default the shipped folder) fits, fails here, before any
+    trial."""
     loaded = [load_task(t) for t in tasks]
     by_name: dict[str, Task] = {}
     for task in loaded:
@@ -94,6 +96,7 @@ def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], durat
         if task_sha256(other) != task_sha256(task):
             raise ConfigError(f"--tasks: {other.source} and {task.source} are different tasks with the same name "
                               f"'{task.name}': rename one (the table is per task name)")
+    check_cells(controllers, loaded)
     keys = KeyMaker(models_dir)
     plan, seen = [], set()
     for task in loaded:

@@ -13,7 +13,7 @@ import shlex
 import sys
 
 from coiler.batch import format_table, run_batch
-from coiler.controller_registry import check_cells, names_help, resolve, table_names
+from coiler.controller_registry import names_help, resolve, table_names
 from coiler.core.checks import float_range, in_dir, int_range, names, out_dir
 from coiler.core.errors import UsageError
 from coiler.online_adapt import ADAPT_MODES
@@ -53,12 +53,12 @@ def run(args: argparse.Namespace) -> dict:
         suite = load_suite(args.suite)
     tasks = suite.tasks if suite else (args.tasks or ["case1", "case4"])
     seeds = args.seeds if args.seeds is not None else (suite.seeds if suite else 10)
-    loaded = [load_task(t) for t in tasks]
-    any_dual = any(getattr(t, "cell", "planar") == "dual" for t in loaded)
-    controllers = table_names(any_dual) if args.controllers == ["all"] else args.controllers
+    if args.controllers == ["all"]:  # the table methods; only the two-arm ones when a task is dual
+        controllers = table_names(any(getattr(load_task(t), "cell", "planar") == "dual" for t in tasks))
+    else:
+        controllers = args.controllers
     for name in controllers:
-        resolve(name)  # every name checked before any trial runs
-    check_cells(controllers, loaded)
+        resolve(name)  # every name checked before any trial runs (cells, models: plan_batch)
     if args.adapt is not None:
         from coiler.online_adapt import ADAPTABLE_CONTROLLERS, trial_label
 

@@ -1,13 +1,17 @@
 # The two-arm cell's linearised keypoint MPC (controllers.config.DualMPCConfig): u = [arm 0 twist, arm 1 twist] (12,),
 # each (vx, vy, vz m/s, wx, wy, wz rad/s) of the TCP point, table frame. Per-component lists are used for both arms.
-# Weights and bounds per component as the planar MPC's (configs/controllers/mpc.yaml): linear like its vx, vy,
-# angular like its wz.
+# Bounds per component as the planar MPC's (configs/controllers/mpc.yaml): linear like its vx, vy, angular like its wz.
+# Angular effort / rate weights are 10x the planar wz's (0.02 / 0.2, the linear components' values): tuned with pignn on
+# the two-arm tuning tasks tune_dual_{yaw,roll,loop} (6 seeds each, never the table1_* test tasks). Successes on
+# yaw + roll: x1 (planar wz) 9/12, x10 12/12 (yaw error 0.35 vs 0.69 cm), x100 6/12 (roll stalls at 1.0-1.5 cm: the
+# tools can no longer turn enough). At x1 the tools chattered in rotation after the closest approach, where the learned
+# rotation columns are weakest, and the shape drifted off again before the 1 s hold.
 horizon: 10                  # steps of dt_s: 1 s look-ahead
 dt_s: 0.1                    # the 10 Hz loop period
 keypoint_weight: 1.0
 terminal_weight: 5.0
-effort_weight: [0.02, 0.02, 0.02, 0.002, 0.002, 0.002]
-rate_weight: [0.2, 0.2, 0.2, 0.02, 0.02, 0.02]
+effort_weight: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
+rate_weight: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]
 twist_max: [0.08, 0.08, 0.08, 0.6, 0.6, 0.6]     # m/s, rad/s
 accel_max: [0.4, 0.4, 0.4, 3.0, 3.0, 3.0]       # m/s^2, rad/s^2
 # Per-arm TCP box (table frame, m). Bases at (-0.60, 0.30) and (0.60, 0.30); the separating plane (x = 0 here) and

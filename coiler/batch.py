@@ -31,7 +31,7 @@ from coiler.trial import TrialOptions, run_trial
 
 MANIFEST_FORMAT = "coiler.batch"
 TRIAL_FIELDS = ("task", "controller", "seed", "success", "reason", "task_error_cm", "task_time_s", "tick_compute_ms_p99",
-                "overruns", "wall_time_s", "sim_time_s", "run_dir")
+                "tick_decision_ms_p99", "overruns", "wall_time_s", "sim_time_s", "run_dir")
 
 
 def _mean(values: list) -> float | None:

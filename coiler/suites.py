@@ -38,8 +38,9 @@ def load_suite(name_or_path: str) -> SuiteConfig:
 def pooled_table(trials: list[dict]) -> dict:
     """Per controller, the row over all its trials of every task (the Table 1 layout).
 
-    Keys as `coiler.batch.aggregate` plus ``tick_compute_ms_p99``: the 99th percentile over the trials' own tick p99s
-    (each trial records only its percentiles, not every tick).
+    Keys as `coiler.batch.aggregate` plus ``tick_compute_ms_p99`` and ``tick_decision_ms_p99``: the 99th percentile over
+    the trials' own tick p99s (each trial records only its percentiles, not every tick); ``None`` where no trial has the
+    key (records from before it existed).
     """
     by_ctrl: dict[str, list[dict]] = {}
     for t in trials:
@@ -47,8 +48,9 @@ def pooled_table(trials: list[dict]) -> dict:
     out = {}
     for ctrl, ss in by_ctrl.items():
         row = aggregate(ss)
-        p99s = [s["tick_compute_ms_p99"] for s in ss if s.get("tick_compute_ms_p99") is not None]
-        row["tick_compute_ms_p99"] = float(np.percentile(p99s, 99)) if p99s else None
+        for key in ("tick_compute_ms_p99", "tick_decision_ms_p99"):
+            p99s = [s[key] for s in ss if s.get(key) is not None]
+            row[key] = float(np.percentile(p99s, 99)) if p99s else None
         row["tasks"] = sorted({s["task"] for s in ss})
         out[ctrl] = row
     return out

@@ -352,6 +352,10 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         vals = [r.timings_ms[key] for r in ticks if key in r.timings_ms]
         stage[key.replace("ctrl_", "").replace("_ms", "")] = _percentiles(vals)
     compute = _percentiles([r.compute_ms for r in ticks])
+    # Frame to twist (perceive + control): the latency a real cell sees; compute adds the tick's servo cycles, which
+    # the simulation runs back to back but a real arm's driver spreads over the tick (one cycle per servo period).
+    decision = _percentiles([r.timings_ms["perceive"] + r.timings_ms["control"] for r in ticks
+                             if "perceive" in r.timings_ms and "control" in r.timings_ms])
     statuses: dict[str, int] = {}
     for r in ticks:
         for s in [f"sensor:{r.sensor_status}", f"controller:{r.controller_status}", f"motion:{r.motion_status}", *r.events]:
@@ -377,6 +381,8 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "ticks": len(ticks),
         "tick_compute_ms_p50": compute["p50"],
         "tick_compute_ms_p99": compute["p99"],
+        "tick_decision_ms_p50": decision["p50"],
+        "tick_decision_ms_p99": decision["p99"],
         "overruns": result.overruns,
         "stage_ms": stage,
         "status_counts": statuses,

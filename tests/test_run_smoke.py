@@ -9,7 +9,8 @@ import pytest
 
 from coiler.cli import main
 
-RUN_KEYS = {"success", "task_error_cm", "task_time_s", "tick_compute_ms_p50", "tick_compute_ms_p99", "overruns", "run_dir"}
+RUN_KEYS = {"success", "task_error_cm", "task_time_s", "tick_compute_ms_p50", "tick_compute_ms_p99", "tick_decision_ms_p99",
+            "overruns", "run_dir"}
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +69,7 @@ def test_run_exit_code_follows_the_trial(monkeypatch, capsys, success, code):
 
     summary = {"success": success, "reason": "ok" if success else "tolerance not reached", "task_error_cm": 0.3,
                "task_time_s": 5.0 if success else None, "tick_compute_ms_p50": 1.0, "tick_compute_ms_p99": 2.0,
-               "overruns": 0, "run_dir": "runs/x", "final_shape_error_cm": 0.3, "wall_time_s": 1.0, "sim_time_s": 3.0}
+               "tick_decision_ms_p99": 1.5, "overruns": 0, "run_dir": "runs/x", "final_shape_error_cm": 0.3, "wall_time_s": 1.0, "sim_time_s": 3.0}
     monkeypatch.setattr(run_cmd, "run_trial", lambda task, opts: summary)
     assert main(["run", "--task", "case1", "--json"]) == code
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

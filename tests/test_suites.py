@@ -11,13 +11,14 @@ from coiler.suites import load_suite, pooled_table
 from coiler.tasks import load_task
 
 
-def _trial(task, ctrl, seed, ok, err, t, p99):
+def _trial(task, ctrl, seed, ok, err, t, p99, decision_p99=None):
     return {"task": task, "controller": ctrl, "seed": seed, "success": ok, "reason": "ok", "task_error_cm": err,
-            "task_time_s": t, "tick_compute_ms_p99": p99, "overruns": 0, "wall_time_s": 1.0, "sim_time_s": 2.0, "run_dir": ""}
+            "task_time_s": t, "tick_compute_ms_p99": p99, "tick_decision_ms_p99": decision_p99, "overruns": 0,
+            "wall_time_s": 1.0, "sim_time_s": 2.0, "run_dir": ""}
 
 
 def test_pooled_table_pools_every_task_of_a_controller():
-    trials = [_trial("a", "x", 0, True, 0.2, 3.0, 10.0), _trial("b", "x", 0, False, 1.4, None, 30.0),
+    trials = [_trial("a", "x", 0, True, 0.2, 3.0, 10.0, 4.0), _trial("b", "x", 0, False, 1.4, None, 30.0, 8.0),
               _trial("a", "y", 0, True, 0.4, 5.0, 12.0)]
     table = pooled_table(trials)
     assert set(table) == {"x", "y"}
@@ -26,7 +27,8 @@ def test_pooled_table_pools_every_task_of_a_controller():
     assert x["task_error_cm_mean"] == pytest.approx(0.8) and x["task_error_cm_mean_success"] == pytest.approx(0.2)
     assert x["task_time_s_mean"] == pytest.approx(3.0)  # over the trials that reached the tolerance
     assert x["tick_compute_ms_p99"] == pytest.approx(float(np.percentile([10.0, 30.0], 99)))
-    assert table["y"]["trials"] == 1
+    assert x["tick_decision_ms_p99"] == pytest.approx(float(np.percentile([4.0, 8.0], 99)))
+    assert table["y"]["trials"] == 1 and table["y"]["tick_decision_ms_p99"] is None  # a record from before the key
 
 
 def test_the_table1_suite_is_the_five_3d_targets_by_20_seeds_on_the_untrained_fiber():
@@ -50,6 +52,8 @@ def test_trials_with_a_suite_print_one_row_per_controller(tmp_path, capsys):
     assert set(out["table_by_task"]) == {"case1", "case2"}
     for key in ("successes", "trials", "task_error_cm_mean", "task_time_s_mean", "tick_compute_ms_p99"):
         assert key in out["table"]["fkm"]
+    row = out["table"]["fkm"]
+    assert 0.0 < row["tick_decision_ms_p99"] <= row["tick_compute_ms_p99"]  # frame to twist is part of the tick
 
 
 @pytest.mark.parametrize("argv, words", [

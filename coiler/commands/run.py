@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> dict:
     t = "never" if s["task_time_s"] is None else f"{s['task_time_s']:.1f} s"
     print(f"result: {'SUCCESS' if s['success'] else 'FAILURE'} ({s['reason']}); task error {s['task_error_cm']:.2f} cm; "
           f"task time {t}; run folder {s['run_dir']}", file=sys.stderr)
-    keys = ("success", "task_error_cm", "task_time_s", "tick_compute_ms_p50", "tick_compute_ms_p99", "overruns", "run_dir")
+    keys = ("success", "task_error_cm", "task_time_s", "tick_compute_ms_p50", "tick_compute_ms_p99", "tick_decision_ms_p99",
+            "overruns", "run_dir")
     out = {"cell": task.cell, "dimension": task.config.dimension, "n_u": task.n_u, **{k: s[k] for k in keys}}
     out.update({"reason": s["reason"], "final_shape_error_cm": s["final_shape_error_cm"], "wall_time_s": s["wall_time_s"],
                 "sim_time_s": s["sim_time_s"]})

@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError, Synchronization
 
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import RobotConfig
@@ -96,6 +96,31 @@ def _parse_twist(twist: object) -> tuple[float, ...] | None:
 
 _ZERO6 = [0.0] * 6
 _JERK_TRIES = (1.0, 0.5, 0.25)  # Cartesian jerk fractions tried per cycle before the joint-space filter takes over
+
+
+def ruckig_cycle(otg: Ruckig, inp: InputParameter, out: OutputParameter) -> Result:
+    """One Ruckig cycle that never raises.
+
+    Ruckig's Python binding raises `RuckigError` on some numerically hard synchronised inputs instead of returning an
+    error result (measured: phase synchronisation of a twist step at ¼ of the Cartesian jerk, "error in step 2 ... for
+    t sync", which ended a whole batch). Such a cycle is retried once without synchronisation (each component
+    time-optimal on its own: the twist leaves the straight line for that cycle only, within the same limits); if that
+    fails too it is `Result.Error`, which every caller already turns into its safe reaction.
+    """
+    try:
+        return otg.update(inp, out)
+    except RuckigError:
+        pass
+    sync = inp.synchronization
+    if sync == Synchronization.No:
+        return Result.Error
+    inp.synchronization = Synchronization.No
+    try:
+        return otg.update(inp, out)
+    except RuckigError:
+        return Result.Error
+    finally:
+        inp.synchronization = sync
 
 
 class TwistMotion:
@@ -244,7 +269,7 @@ class TwistMotion:
             # jerk) before handing over to the joint-space limit filter: the TCP then stays on the Cartesian path.
             cinp.current_velocity, cinp.current_acceleration = v0, a0
             cinp.max_jerk = [j * scale for j in self._cart_jerk]
-            if self._cotg.update(cinp, self._cout) not in (Result.Working, Result.Finished):
+            if ruckig_cycle(self._cotg, cinp, self._cout) not in (Result.Working, Result.Finished):
                 self._cart_live = False
                 return self._advance(_ZERO6, self._sync, MotionStatus.ERROR, direct=False)
             target, status = self._joint_velocity_target(np.array(self._cout.new_velocity), q, J)
@@ -344,7 +369,7 @@ class TwistMotion:
         inp.target_acceleration = [0.0] * 6 if prev is None else [
             min(max((target[i] - prev[i]) / self.dt_s, -self._a[i]), self._a[i]) for i in range(6)]
         inp.synchronization = sync
-        result = self._otg.update(inp, out)
+        result = ruckig_cycle(self._otg, inp, out)
         if result not in (Result.Working, Result.Finished) or not self._can_stop(out.new_position, out.new_velocity, out.new_acceleration):
             # Per-joint time-optimal stop from the current state, which passed this check in the previous cycle.
             if status is MotionStatus.OK or status is MotionStatus.SINGULAR:
@@ -352,7 +377,7 @@ class TwistMotion:
             inp.target_velocity = [0.0] * 6
             inp.target_acceleration = [0.0] * 6
             inp.synchronization = Synchronization.No
-            result = self._otg.update(inp, out)
+            result = ruckig_cycle(self._otg, inp, out)
             if result not in (Result.Working, Result.Finished):
                 self.status = MotionStatus.ERROR
                 self._v_prev = list(inp.current_velocity)

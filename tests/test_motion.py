@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError, Synchronization
 
 from coiler.core.config import config_root, load
 from coiler.core.errors import CoilerError
@@ -12,7 +12,7 @@ from coiler.core.interfaces import MotionGenerator
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import JointState
 from controllers.config import MotionConfig
-from controllers.motion import MotionStatus, TwistMotion, braking_speed, stopping_distance
+from controllers.motion import MotionStatus, TwistMotion, braking_speed, ruckig_cycle, stopping_distance
 
 TOL = 1e-7
 
@@ -270,3 +270,45 @@ def load_named_motion() -> MotionConfig:
     from coiler.core.config import load_named
 
     return load_named(MotionConfig, "controllers", "motion")
+
+
+def _hard_phase_sync_input() -> InputParameter:
+    """A Cartesian shaping cycle recorded in a two-arm trial (table1_b, ¼ Cartesian jerk) on which Ruckig 0.x's phase
+    synchronisation raised instead of returning, ending the batch."""
+    inp = InputParameter(6)
+    inp.control_interface = ControlInterface.Velocity
+    inp.synchronization = Synchronization.Phase
+    inp.current_velocity = [0.05510120157880825, -0.004042486817547155, 0.07116659740575179, 0.007463877752493898,
+                            -0.009321347476235494, -0.003903844629102961]
+    inp.current_acceleration = [0.2587043470843647, 0.1326868075563941, 0.257391762604913, -0.01935595153526602,
+                                -0.01015516799646461, 0.01903923031005275]
+    inp.target_velocity = [0.06402492680552124, 0.002763849040008022, 0.07999988514146593, 0.006141041166721056,
+                           -0.009412562235774575, -0.002602452599769328]
+    inp.max_velocity = [1000.0] * 6
+    inp.max_acceleration = [1.0, 1.0, 1.0, 4.0, 4.0, 4.0]
+    inp.max_jerk = [3.75, 3.75, 3.75, 15.0, 15.0, 15.0]
+    return inp
+
+
+def test_a_ruckig_cycle_that_raises_is_retried_unsynchronised_within_the_limits():
+    inp, out = _hard_phase_sync_input(), OutputParameter(6)
+    assert ruckig_cycle(Ruckig(6, 0.002), inp, out) in (Result.Working, Result.Finished)
+    assert inp.synchronization == Synchronization.Phase  # the caller's setting is kept for the next cycle
+    a = np.array(out.new_acceleration)
+    assert np.all(np.abs(a) <= np.array(inp.max_acceleration) + 1e-9)
+    dv = np.array(out.new_velocity) - np.array(inp.current_velocity)
+    assert np.all(dv * (np.array(inp.target_velocity) - np.array(inp.current_velocity)) >= -1e-12)  # towards the target
+
+
+class _Raising:
+    """A Ruckig stand-in whose every cycle raises (a fault the binding can produce)."""
+
+    def update(self, inp, out):
+        raise RuckigError("calculation failed")
+
+
+def test_a_ruckig_cycle_that_keeps_raising_is_an_error_result_not_an_exception():
+    inp = _hard_phase_sync_input()
+    assert ruckig_cycle(_Raising(), inp, OutputParameter(6)) is Result.Error
+    inp.synchronization = Synchronization.No
+    assert ruckig_cycle(_Raising(), inp, OutputParameter(6)) is Result.Error

@@ -28,10 +28,15 @@ module; a job trains a second, unfrozen TorchScript copy of the same file (it ha
 from __future__ import annotations
 
 import copy
+import io
+import multiprocessing
+import signal
 import threading
 import time
-from dataclasses import dataclass
+import weakref
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal, Protocol
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -73,6 +78,8 @@ class OnlineAdaptConfig(StrictModel):
                                  "updates ('' = all); the rest stay as shipped")
     physics: bool | None = Field(default=None, description="physics residual in the update; None: as the model's variant "
                                  "(pignn yes, no_physics no)")
+    executor: Literal["thread", "process"] = Field(default="process", description="where jobs run: a worker thread of the "
+                                                   "loop's process (shares its GIL) or one worker process per trial")
 
     @model_validator(mode="after")
     def _one_job_at_a_time(self) -> OnlineAdaptConfig:
@@ -182,10 +189,12 @@ def _warm_up(module, history: np.ndarray, control: np.ndarray, calls: int = 3) -
 
 @dataclass
 class JobResult:
-    """What a job did: its record for the log and, if accepted, the frozen module to predict with."""
+    """What a job did: its record for the log and, if accepted, the frozen module to predict with and the trained
+    weights (a copy of the unfrozen model's state_dict: what a restarted worker goes on from)."""
 
     record: dict
     module: object | None
+    state: dict | None = field(default=None, repr=False)
 
 
 class _Trainer:
@@ -239,8 +248,21 @@ class _Trainer:
         with torch.no_grad():
             return float(one_step_loss(self.model, hist, ctrl[:, 0], tgt[:, 0], seen[:, 0], self.dt_s))
 
-    def run(self, job: int, start_tick: int, snap: Snapshot) -> JobResult:
-        """Train ``steps`` steps on the snapshot minus its newest ``holdout`` one-step windows; accept or reject."""
+    def state(self) -> dict:
+        """A copy of the trainable model's weights."""
+        return {k: v.detach().clone() for k, v in self.model.state_dict().items()}
+
+    def load_state(self, state: dict) -> None:
+        """Weights to go on from (a trial's start, or a restarted worker's last accepted ones) and a fresh Adam."""
+        import torch
+
+        with torch.no_grad():
+            self.model.load_state_dict(state)
+        self.new_optimizer()
+
+    def run(self, job: int, start_tick: int, snap: Snapshot, warm_up: bool = True) -> JobResult:
+        """Train ``steps`` steps on the snapshot minus its newest ``holdout`` one-step windows; accept or reject.
+        ``warm_up``: run the accepted module's first calls here (False where the module is sent to another process)."""
         import torch
 
         from coiler.predictor.export import quiet_jit
@@ -277,12 +299,14 @@ class _Trainer:
             reason = "non-finite weights or loss"
         elif after > before * (1.0 + cfg.reject_margin):
             reason = f"held-out loss {after:.4g} > {before:.4g} before"
-        module = None
+        module, state = None, None
         if reason is None:
             with quiet_jit():
                 module = torch.jit.freeze(copy.deepcopy(self.model).eval(), preserved_attrs=["predict_with_jacobian", "batched"])
-            _warm_up(module, snap.X[-(self.m + 1):], snap.U[-1])
+            if warm_up:
+                _warm_up(module, snap.X[-(self.m + 1):], snap.U[-1])
             self.model.train()
+            state = self.state()
         else:
             with torch.no_grad():
                 self.model.load_state_dict(before_state)
@@ -290,43 +314,345 @@ class _Trainer:
             rec["reason"] = reason
         rec["accepted"] = reason is None
         rec["job_ms"] = (time.perf_counter() - t0) * 1e3
-        return JobResult(rec, module)
+        return JobResult(rec, module, state)
+
+
+# ------------------------------------------------------------------------------------------------ executors
+class JobExecutor(Protocol):
+    """Where update jobs run. One job at a time: `submit` at its start tick, `poll` on the ticks between (cheap, never
+    blocks), `result` at its swap tick (waits for it). `reset` drops a job in flight and makes the next job start from
+    ``state``; `close` ends the executor (a job in flight is dropped; a later `submit` starts it again)."""
+
+    name: str
+
+    def submit(self, job: int, start_tick: int, snap: Snapshot) -> None: ...
+
+    def poll(self) -> None: ...
+
+    def result(self) -> JobResult: ...
+
+    @property
+    def busy(self) -> bool: ...
+
+    def reset(self, state: dict) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class ThreadExecutor:
+    """Jobs on a worker thread of the loop's process, training the source's own `_Trainer` (it shares the loop's GIL)."""
+
+    name = "thread"
+
+    def __init__(self, trainer: _Trainer) -> None:
+        self.trainer = trainer
+        self._thread: threading.Thread | None = None
+        self._result: JobResult | None = None
+
+    @property
+    def busy(self) -> bool:
+        return self._thread is not None
+
+    def _work(self, job: int, k: int, snap: Snapshot) -> None:
+        try:
+            self._result = self.trainer.run(job, k, snap)
+        except BaseException as err:  # noqa: BLE001 - reported as a rejection at the swap tick
+            self._result = JobResult({"job": job, "start_tick": k, "accepted": False,
+                                      "reason": f"job failed ({type(err).__name__}: {err})"}, None)
+
+    def submit(self, job: int, start_tick: int, snap: Snapshot) -> None:
+        self._thread = threading.Thread(target=self._work, args=(job, start_tick, snap), daemon=True,
+                                        name=f"coiler-adapt-{job}")
+        self._thread.start()
+
+    def poll(self) -> None:
+        pass
+
+    def result(self) -> JobResult:
+        self._thread.join()
+        self._thread = None
+        return self._result
+
+    def reset(self, state: dict) -> None:
+        self.close()
+        self.trainer.load_state(state)
+
+    def close(self) -> None:
+        """Waits for a job still running (a thread cannot be stopped); its result is dropped."""
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+
+
+@dataclass(frozen=True)
+class WorkerSpec:
+    """What a worker process builds its `_Trainer` from (picklable: ``step_fn`` a module-level function)."""
+
+    path: str
+    metadata: dict
+    rod_params: object
+    cfg: OnlineAdaptConfig
+    physics: bool
+    seed: int
+    step_fn: object
+
+
+def _to_numpy(state: dict) -> dict:
+    """A state_dict as numpy arrays (pickled by value: no shared-memory tensors across the pipe)."""
+    return {k: v.detach().cpu().numpy().copy() for k, v in state.items()}
+
+
+def _worker_main(conn, spec: WorkerSpec) -> None:
+    """The worker process: one `_Trainer`; each ("job", job, tick, snapshot, state|None) message is answered with
+    {"record", "state" (numpy), "module" (the frozen module, torch.jit.save bytes)}; ends on "stop" or a closed pipe
+    (the loop's process has gone). SIGINT is ignored: the loop's process ends the worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import torch
+
+    torch.set_num_threads(1)
+    trainer = _Trainer(Path(spec.path), spec.metadata, spec.rod_params, spec.cfg, spec.physics, spec.seed, spec.step_fn)
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg[0] != "job":
+            return
+        _, job, k, snap, state = msg
+        try:
+            if state is not None:
+                trainer.load_state({n: torch.from_numpy(a) for n, a in state.items()})
+            res = trainer.run(job, k, snap, warm_up=False)
+            data = None
+            if res.module is not None:
+                buf = io.BytesIO()
+                torch.jit.save(res.module, buf)
+                data = buf.getvalue()
+            reply = {"record": res.record, "state": None if res.state is None else _to_numpy(res.state), "module": data}
+        except BaseException as err:  # noqa: BLE001 - reported as a rejection at the swap tick
+            reply = {"record": {"job": job, "start_tick": k, "accepted": False,
+                                "reason": f"job failed ({type(err).__name__}: {err})"}, "state": None, "module": None}
+        try:
+            conn.send(reply)
+        except (BrokenPipeError, OSError):
+            return
+
+
+def _stop_worker(proc, conn, timeout_s: float = 2.0) -> None:
+    """Ask a worker process to end, then terminate / kill it; joined either way (no orphan, no zombie)."""
+    try:
+        conn.send(("stop",))
+    except (BrokenPipeError, OSError, ValueError):
+        pass
+    proc.join(timeout_s)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join(timeout_s)
+    if proc.is_alive():
+        proc.kill()
+        proc.join()
+    conn.close()
+
+
+class ProcessExecutor:
+    """Jobs in one long-lived worker process ("spawn", torch one thread), started at construction so its start-up
+    overlaps the trial's set-up. The worker trains its own `_Trainer` exactly as `ThreadExecutor` does (same seeded
+    draws, same ops, so the same weights); an accepted job comes back as its state_dict and its frozen module's
+    torch.jit.save bytes. The loop side loads and warms the module up on a helper thread as soon as the reply arrives
+    (torch runs it, mostly without the GIL), so the swap tick only assigns it. A worker that dies or replies garbage
+    is a rejected job; the next job starts a new worker from the last accepted weights (as after a rejection)."""
+
+    name = "process"
+
+    def __init__(self, spec: WorkerSpec, expected: dict, m: int) -> None:
+        self.spec = spec
+        self.m = m
+        self._shapes = {k: tuple(v.shape) for k, v in expected.items()}
+        self._state: dict | None = None  # weights the next job must start from (None: the worker's own)
+        self._last: dict = _to_numpy(expected)  # the last accepted weights (a new worker starts from them)
+        self._proc = None
+        self._conn = None
+        self._finalizer = None
+        self._job: tuple[int, int, Snapshot] | None = None
+        self._reply = None
+        self._builder: threading.Thread | None = None
+        self._built: JobResult | None = None
+        self.build_ms: list[float] = []
+        self.restarts = 0
+        self._start()
+
+    def _start(self) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        parent, child = ctx.Pipe(duplex=True)
+        proc = ctx.Process(target=_worker_main, args=(child, self.spec), daemon=True, name="coiler-adapt-worker")
+        proc.start()
+        child.close()
+        self._proc, self._conn = proc, parent
+        self._finalizer = weakref.finalize(self, _stop_worker, proc, parent)
+
+    @property
+    def pid(self) -> int | None:
+        return None if self._proc is None else self._proc.pid
+
+    @property
+    def busy(self) -> bool:
+        return self._job is not None
+
+    def submit(self, job: int, start_tick: int, snap: Snapshot) -> None:
+        if self._proc is None:
+            self._start()
+            self.restarts += 1
+        self._job, self._reply, self._built, self._builder = (job, start_tick, snap), None, None, None
+        state, self._state = self._state, None
+        try:
+            self._conn.send(("job", job, start_tick, snap, state))
+        except (BrokenPipeError, OSError) as err:
+            self._reply = err  # the worker has gone: the job is rejected at its swap tick
+
+    def _receive(self, wait: bool) -> None:
+        """The reply, if there is one (wait: until it comes or the worker dies)."""
+        if self._reply is not None:
+            return
+        try:
+            while not self._conn.poll(0.02 if wait else 0):
+                if not wait:
+                    return
+                if not self._proc.is_alive():
+                    if self._conn.poll(0):
+                        break
+                    self._reply = EOFError(f"worker died (exit code {self._proc.exitcode})")
+                    return
+            self._reply = self._conn.recv()
+        except (EOFError, OSError) as err:
+            self._proc.join(1.0)
+            self._reply = EOFError(f"worker died (exit code {self._proc.exitcode})") if not self._proc.is_alive() else err
+        except Exception as err:  # noqa: BLE001 - an unreadable reply is garbage
+            self._reply = ValueError(f"unreadable reply ({type(err).__name__}: {err})")
+
+    def _build(self) -> None:
+        """The reply as a `JobResult`: checked, its module loaded from bytes and warmed up (helper thread or swap tick)."""
+        import torch
+
+        from coiler.predictor.export import quiet_jit
+
+        t0 = time.perf_counter()
+        job, k, snap = self._job
+        reply = self._reply
+        try:
+            if isinstance(reply, BaseException):
+                raise reply
+            rec = reply["record"]
+            if not isinstance(rec, dict) or not isinstance(rec.get("accepted"), bool):
+                raise ValueError("worker returned garbage (no record)")
+            if not rec["accepted"]:
+                self._built = JobResult(rec, None)
+                return
+            state = reply["state"]
+            if not isinstance(state, dict) or {n: tuple(np.shape(a)) for n, a in state.items()} != self._shapes:
+                raise ValueError("worker returned garbage (weights of another shape)")
+            if not all(np.all(np.isfinite(a)) for a in state.values()):
+                raise ValueError("worker returned garbage (non-finite weights)")
+            with quiet_jit():
+                module = torch.jit.load(io.BytesIO(reply["module"]), map_location="cpu")
+            _warm_up(module, snap.X[-(self.m + 1):], snap.U[-1])
+            self._built = JobResult(rec, module, state)
+        except BaseException as err:  # noqa: BLE001 - a dead worker / garbage reply is a rejected job
+            reason = str(err) if isinstance(err, EOFError) and "worker died" in str(err) else \
+                f"worker failed ({type(err).__name__}: {err})"
+            self._built = JobResult({"job": job, "start_tick": k, "accepted": False, "reason": reason}, None)
+            self._discard_worker()
+        finally:
+            self.build_ms.append((time.perf_counter() - t0) * 1e3)
+
+    def _discard_worker(self, busy: bool = False) -> None:
+        """End this worker (terminated when ``busy``: a job in flight is dropped); the next job starts a new one from
+        the last accepted weights."""
+        if self._proc is not None:
+            if busy and self._proc.is_alive():
+                self._proc.terminate()
+            self._finalizer()
+            self._proc, self._conn = None, None
+        self._state = self._last
+
+    def poll(self) -> None:
+        if self._job is None or self._builder is not None:
+            return
+        self._receive(wait=False)
+        if self._reply is not None:
+            self._builder = threading.Thread(target=self._build, daemon=True, name="coiler-adapt-load")
+            self._builder.start()
+
+    def result(self) -> JobResult:
+        if self._builder is not None:
+            self._builder.join()
+        else:
+            self._receive(wait=True)
+            self._build()
+        res = self._built
+        if res.state is not None:
+            self._last = res.state
+            res = JobResult(res.record, res.module, {n: torch_from_numpy(a) for n, a in res.state.items()})
+        self._job, self._reply, self._builder, self._built = None, None, None, None
+        return res
+
+    def reset(self, state: dict) -> None:
+        """A trial's start: a job in flight is dropped (the worker is ended: it would train on), the next job loads
+        ``state`` with a fresh Adam."""
+        if self._job is not None:
+            if self._builder is not None:
+                self._builder.join()
+            self._discard_worker(busy=self._reply is None)
+            self._job, self._reply, self._builder, self._built = None, None, None, None
+        self._last = _to_numpy(state)
+        self._state = self._last
+
+    def close(self) -> None:
+        """The end of a trial: the worker is stopped (a job in flight is terminated, its result dropped) and joined."""
+        if self._builder is not None:
+            self._builder.join()
+        busy = self._job is not None and self._reply is None
+        self._job, self._reply, self._builder, self._built = None, None, None, None
+        self._discard_worker(busy=busy)
+
+
+def torch_from_numpy(a: np.ndarray):
+    import torch
+
+    return torch.from_numpy(a)
 
 
 # ------------------------------------------------------------------------------------------------ the model source
 class OnlineAdaptingSource:
     """A `controllers.jacobian_sources.JacobianSource`: the learned predictor's linearisation (as `PredictorSource`), with
-    the update jobs of the module docstring run on the side. ``predictor`` is the frozen `TorchScriptPredictor` the
-    controller was built with; its module is replaced by each accepted job's."""
+    the update jobs of the module docstring run on the side by ``executor`` (`ThreadExecutor` / `ProcessExecutor`).
+    ``predictor`` is the frozen `TorchScriptPredictor` the controller was built with; its module is replaced by each
+    accepted job's. `close` (the end of a trial; `summary` calls it) ends a worker process."""
 
-    def __init__(self, predictor, trainer: _Trainer, cfg: OnlineAdaptConfig, n_u: int) -> None:
+    def __init__(self, predictor, trainer: _Trainer, cfg: OnlineAdaptConfig, n_u: int, executor: JobExecutor) -> None:
         self.predictor = predictor
         self.trainer = trainer
         self.cfg = cfg
+        self.executor = executor
         self.history_len = max(2, int(predictor.m) + 1)
         self.n_u = n_u
         self._initial_module = predictor.module
-        self._initial_state = {k: v.detach().clone() for k, v in trainer.model.state_dict().items()}
+        self._initial_state = trainer.state()
         self.records: list[dict] = []
-        self._thread: threading.Thread | None = None
+        self.last_state: dict | None = None  # the weights of the last accepted job (unfrozen model's state_dict)
         self.reset()
 
     def reset(self) -> None:
         """A trial's start: the shipped weights again, no transitions, no job."""
-        import torch
-
-        self.close()
+        self.executor.reset(self._initial_state)
         self.predictor.module = self._initial_module
-        with torch.no_grad():
-            self.trainer.model.load_state_dict(self._initial_state)
-        self.trainer.new_optimizer()
         self.buffer = TransitionBuffer(self.predictor.N, self.predictor.d, self.n_u)
         self.records = []
+        self.last_state = None
         self._job = 0
         self._next_start = self.cfg.first_tick
         self._swap_tick: int | None = None
-        self._result: JobResult | None = None
         self._waits_ms: list[float] = []
+        self._unfinished = 0
 
     def probe(self, obs: Observation) -> np.ndarray | None:
         return None
@@ -334,43 +660,34 @@ class OnlineAdaptingSource:
     def _tick(self, obs: Observation) -> int:
         return int(round(obs.time_s / self.trainer.dt_s))
 
-    def _worker(self, job: int, k: int, snap: Snapshot) -> None:
-        try:
-            self._result = self.trainer.run(job, k, snap)
-        except BaseException as err:  # noqa: BLE001 - reported as a rejection at the swap tick
-            self._result = JobResult({"job": job, "start_tick": k, "accepted": False,
-                                      "reason": f"job failed ({type(err).__name__}: {err})"}, None)
-
     def _join(self, k: int, events: list[dict]) -> None:
         t0 = time.perf_counter()
-        self._thread.join()
+        res = self.executor.result()
         wait_ms = (time.perf_counter() - t0) * 1e3
         self._waits_ms.append(wait_ms)
-        self._thread, self._swap_tick = None, None
-        res = self._result
+        self._swap_tick = None
         rec = dict(res.record, swap_tick=k, join_wait_ms=wait_ms)
         self.records.append(rec)
         if res.module is not None:
             self.predictor.module = res.module
+            self.last_state = res.state
             events.append({"event": "swapped", **{key: rec[key] for key in ("job", "holdout_loss_before", "holdout_loss_after",
                                                                              "loss_d_last") if key in rec}})
         else:
             events.append({"event": "rejected", "job": rec.get("job"), "reason": rec.get("reason")})
 
     def _maybe_start(self, k: int, events: list[dict]) -> None:
-        if self._thread is not None or k < self._next_start:
+        if self.executor.busy or k < self._next_start:
             return
         snap = self.buffer.snapshot(k, self.cfg.window_ticks)
         train, held = self.trainer.split(snap)
         if len(train) < self.cfg.min_windows or len(held) < self.cfg.holdout:
             return
-        self._thread = threading.Thread(target=self._worker, args=(self._job, k, snap), daemon=True,
-                                        name=f"coiler-adapt-{self._job}")
         self._swap_tick = k + self.cfg.lag_ticks
         self._next_start = k + self.cfg.every_ticks
         events.append({"event": "started", "job": self._job, "transitions": int(snap.ok.sum())})
+        self.executor.submit(self._job, k, snap)
         self._job += 1
-        self._thread.start()
 
     def linearize(self, obs: Observation, u_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
         t0 = time.perf_counter()
@@ -380,8 +697,10 @@ class OnlineAdaptingSource:
         self.buffer.add(k, np.asarray(obs.history_m[-1], float)[:, :d], np.asarray(kp.confidence, float),
                         kp.status != SensorStatus.LOST, np.asarray(obs.previous_twist, float))
         events: list[dict] = []
-        if self._thread is not None and self._swap_tick is not None and k >= self._swap_tick:
+        if self.executor.busy and self._swap_tick is not None and k >= self._swap_tick:
             self._join(k, events)
+        elif self.executor.busy:
+            self.executor.poll()
         self._maybe_start(k, events)
         adapt_ms = (time.perf_counter() - t0) * 1e3
         t1 = time.perf_counter()
@@ -392,21 +711,20 @@ class OnlineAdaptingSource:
         return np.asarray(f0, float).reshape(-1), np.asarray(jac, float), info
 
     def close(self) -> None:
-        """Wait for a job still running (end of a trial); its result is not swapped in."""
-        thread = getattr(self, "_thread", None)
-        if thread is not None:
-            thread.join()
-            self._thread = None
+        """The end of a trial: a job still running is dropped (not swapped in); a worker process is stopped."""
+        self._unfinished = max(self._unfinished, int(self.executor.busy))
+        self.executor.close()
 
     def summary(self) -> dict:
-        """The run summary's ``adapt`` entry (joins a job still running at the end)."""
-        running = self._thread is not None
+        """The run summary's ``adapt`` entry (ends a job still running at the end, and the worker process)."""
         self.close()
         recs = self.records
         accepted = [r for r in recs if r.get("accepted")]
         jobs_ms = [r["job_ms"] for r in recs if "job_ms" in r]
+        build_ms = getattr(self.executor, "build_ms", [])
         return {
             "mode": "online",
+            "executor": self.executor.name,
             "model": str(self.predictor.path),
             "physics": self.trainer.physics,
             "rod_params": {"bending_stiffness_nm2": self.trainer.rod.bending_stiffness_nm2,
@@ -415,13 +733,15 @@ class OnlineAdaptingSource:
             "jobs_started": self._job,
             "updates": len(accepted),
             "rejected": len(recs) - len(accepted),
-            "unfinished_at_end": int(running),
+            "unfinished_at_end": self._unfinished,
             "steps": sum(int(r.get("steps", 0)) for r in accepted),
             "transitions": int(self.buffer.ok[: self.buffer.n].sum()),
             "holdout_loss_first_before": recs[0].get("holdout_loss_before") if recs else None,
             "holdout_loss_last_after": accepted[-1].get("holdout_loss_after") if accepted else None,
             "job_ms_max": max(jobs_ms) if jobs_ms else None,
             "join_wait_ms_max": max(self._waits_ms) if self._waits_ms else None,
+            "module_load_ms_max": max(build_ms) if build_ms else None,
+            "worker_restarts": getattr(self.executor, "restarts", 0),
             "config": self.cfg.model_dump(),
             "jobs": recs,
         }
@@ -463,4 +783,9 @@ def build_source(predictor, fiber, seed: int, cfg: OnlineAdaptConfig | None = No
     physics = bool(predictor.metadata.get("physics_loss")) if cfg.physics is None else cfg.physics
     rod = rod_params_for(fiber, predictor.metadata, where=where) if physics else None
     trainer = _Trainer(Path(predictor.path), predictor.metadata, rod, cfg, physics, seed, step_fn)
-    return OnlineAdaptingSource(predictor, trainer, cfg, int(predictor.n_u))
+    if cfg.executor == "thread":
+        executor: JobExecutor = ThreadExecutor(trainer)
+    else:
+        spec = WorkerSpec(str(predictor.path), predictor.metadata, rod, cfg, physics, seed, step_fn)
+        executor = ProcessExecutor(spec, trainer.state(), trainer.m)
+    return OnlineAdaptingSource(predictor, trainer, cfg, int(predictor.n_u), executor)

@@ -1,5 +1,5 @@
 # `coiler run --adapt online` (coiler.online_adapt.OnlineAdaptConfig): update jobs of the pignn / no_physics predictor
-# from the trial's own perceived transitions (+ the physics residual for pignn) on a worker thread.
+# from the trial's own perceived transitions (+ the physics residual for pignn) in a worker process (or thread).
 first_tick: 10      # earliest first job start (1 s at 10 Hz); it waits for min_windows + holdout windows (tick 18)
 every_ticks: 25     # a job starts every 2.5 s ...
 lag_ticks: 25       # ... and its weights are swapped in 25 ticks after its start (joined there; one job at a time)
@@ -13,3 +13,5 @@ reject_margin: 0.0
 trainable: [decoder.]   # parameter name prefixes a job updates: the decoder (last MLP) only; all of them
                         # generalised worse to other trajectories in a first look (synthetic and rig transitions)
 physics: null       # null: as the model's variant (pignn: data + physics residual; no_physics: data only)
+executor: process   # process: one worker process per trial ("spawn", torch one thread; off the loop's GIL); thread: a
+                    # worker thread of the loop's process (measured: it raised tick compute p99 from 60-77 to 90-152 ms)

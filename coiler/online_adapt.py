@@ -403,7 +403,7 @@ def _to_numpy(state: dict) -> dict:
 
 
 def _worker_main(conn, spec: WorkerSpec) -> None:
-    """The worker process: one `_Trainer`; each ("job", job, tick, snapshot, state|None) message is answered with
+    """The worker process: one `_Trainer` (then ("ready",)); each ("job", job, tick, snapshot, state|None) message is answered with
     {"record", "state" (numpy), "module" (the frozen module, torch.jit.save bytes)}; ends on "stop" or a closed pipe
     (the loop's process has gone). SIGINT is ignored: the loop's process ends the worker."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -411,6 +411,10 @@ def _worker_main(conn, spec: WorkerSpec) -> None:
 
     torch.set_num_threads(1)
     trainer = _Trainer(Path(spec.path), spec.metadata, spec.rod_params, spec.cfg, spec.physics, spec.seed, spec.step_fn)
+    try:
+        conn.send(("ready",))
+    except (BrokenPipeError, OSError):
+        return
     while True:
         try:
             msg = conn.recv()
@@ -473,6 +477,7 @@ class ProcessExecutor:
         self._proc = None
         self._conn = None
         self._finalizer = None
+        self._ready = False
         self._job: tuple[int, int, Snapshot] | None = None
         self._reply = None
         self._builder: threading.Thread | None = None
@@ -487,8 +492,23 @@ class ProcessExecutor:
         proc = ctx.Process(target=_worker_main, args=(child, self.spec), daemon=True, name="coiler-adapt-worker")
         proc.start()
         child.close()
-        self._proc, self._conn = proc, parent
+        self._proc, self._conn, self._ready = proc, parent, False
         self._finalizer = weakref.finalize(self, _stop_worker, proc, parent)
+
+    def wait_ready(self) -> None:
+        """Wait for the worker's start-up (torch import, model load): at a trial's start, not on a tick. A worker that
+        dies meanwhile is left for the first job to find (a rejected job)."""
+        while self._proc is not None and not self._ready and self._job is None:
+            try:
+                if self._conn.poll(0.05):
+                    msg = self._conn.recv()
+                    self._ready = msg == ("ready",)
+                    if not self._ready:
+                        return
+                elif not self._proc.is_alive():
+                    return
+            except (EOFError, OSError):
+                return
 
     @property
     def pid(self) -> int | None:
@@ -522,7 +542,12 @@ class ProcessExecutor:
                         break
                     self._reply = EOFError(f"worker died (exit code {self._proc.exitcode})")
                     return
-            self._reply = self._conn.recv()
+            reply = self._conn.recv()
+            if reply == ("ready",):  # the start-up message of a worker started at this job
+                self._ready = True
+                self._receive(wait)
+                return
+            self._reply = reply
         except (EOFError, OSError) as err:
             self._proc.join(1.0)
             self._reply = EOFError(f"worker died (exit code {self._proc.exitcode})") if not self._proc.is_alive() else err
@@ -605,6 +630,7 @@ class ProcessExecutor:
             self._job, self._reply, self._builder, self._built = None, None, None, None
         self._last = _to_numpy(state)
         self._state = self._last
+        self.wait_ready()
 
     def close(self) -> None:
         """The end of a trial: the worker is stopped (a job in flight is terminated, its result dropped) and joined."""
@@ -637,13 +663,14 @@ class OnlineAdaptingSource:
         self.n_u = n_u
         self._initial_module = predictor.module
         self._initial_state = trainer.state()
-        self.records: list[dict] = []
-        self.last_state: dict | None = None  # the weights of the last accepted job (unfrozen model's state_dict)
-        self.reset()
+        self._clear()
 
     def reset(self) -> None:
-        """A trial's start: the shipped weights again, no transitions, no job."""
+        """A trial's start: the shipped weights again, no transitions, no job (and a worker process started up)."""
         self.executor.reset(self._initial_state)
+        self._clear()
+
+    def _clear(self) -> None:
         self.predictor.module = self._initial_module
         self.buffer = TransitionBuffer(self.predictor.N, self.predictor.d, self.n_u)
         self.records = []

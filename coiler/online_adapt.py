@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import io
 import multiprocessing
+import os
 import signal
 import threading
 import time
@@ -80,6 +81,8 @@ class OnlineAdaptConfig(StrictModel):
                                  "(pignn yes, no_physics no)")
     executor: Literal["thread", "process"] = Field(default="process", description="where jobs run: a worker thread of the "
                                                    "loop's process (shares its GIL) or one worker process per trial")
+    worker_nice: int = Field(default=10, ge=0, le=19, description="niceness added to the worker process (lower CPU "
+                             "priority than the loop's ticks on a busy machine); process executor only")
 
     @model_validator(mode="after")
     def _one_job_at_a_time(self) -> OnlineAdaptConfig:
@@ -405,8 +408,11 @@ def _to_numpy(state: dict) -> dict:
 def _worker_main(conn, spec: WorkerSpec) -> None:
     """The worker process: one `_Trainer` (then ("ready",)); each ("job", job, tick, snapshot, state|None) message is answered with
     {"record", "state" (numpy), "module" (the frozen module, torch.jit.save bytes)}; ends on "stop" or a closed pipe
-    (the loop's process has gone). SIGINT is ignored: the loop's process ends the worker."""
+    (the loop's process has gone). SIGINT is ignored: the loop's process ends the worker. It runs ``worker_nice``
+    lower in CPU priority than the loop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if spec.cfg.worker_nice:
+        os.nice(spec.cfg.worker_nice)
     import torch
 
     torch.set_num_threads(1)

@@ -9,6 +9,7 @@ fed to the adapting source as the loop would: one `Observation` per tick, the pr
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -200,3 +201,171 @@ def test_trials_run_adapted_rows_beside_plain_ones(tmp_path, capsys):
     by = {r["controller"]: r for r in records}
     assert "adapt" in by["pignn+online"] and by["pignn+online"]["adapt"]["jobs_started"] >= 1
     assert "adapt" not in by["pignn"] and "adapt" not in by["fkm"]
+
+
+# ------------------------------------------------------------------------------------------------ executors
+def _children() -> set[int]:
+    """Live child processes of this process (zombies excluded)."""
+    return {pid for pid in _child_pids(os.getpid()) if _alive(pid)}
+
+
+def _child_pids(pid: int) -> set[int]:
+    """Child processes of ``pid`` but multiprocessing's resource tracker (one per interpreter, started by the first
+    "spawn" process; it ends with the interpreter)."""
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out |= {int(c) for c in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return {c for c in out if b"resource_tracker" not in _cmdline(c)}
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def _alive(pid: int) -> bool:
+    """A process that exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _exit_step(model, optimizer, batch, rod_params, cfg, **kw) -> dict:
+    os._exit(3)  # the worker process dies in the middle of a job
+
+
+def _drive_states(source, X, U) -> tuple[list, list, list]:
+    """Events, records without timings, and the weights after each swap."""
+    events, states = [], []
+    for obs in _observations(X, U, source.predictor.m):
+        _, _, info = source.linearize(obs, np.zeros(3))
+        evs = info.get("adapt", [])
+        events += [(int(round(obs.time_s * 10)), e) for e in evs]
+        if any(e["event"] == "swapped" for e in evs):
+            states.append({k: v.clone() for k, v in source.last_state.items()})
+    source.close()
+    timing = ("job_ms", "join_wait_ms")
+    return events, [{k: v for k, v in r.items() if k not in timing} for r in source.records], states
+
+
+@pytest.mark.parametrize("step", [None, _wild_step])
+def test_thread_and_process_executors_give_the_same_jobs_and_weights(stream, step):
+    """Same seed, same job: the worker process trains exactly as the worker thread (same draws, same ops, one thread):
+    the same accept / reject log, bit-identical weights after every swap and the same predictions."""
+    X, U = stream
+    X, U = X[:70], U[:70]
+    runs = {}
+    for executor in ("thread", "process"):
+        predictor = load_predictor(MODEL)
+        source = build_source(predictor, _other_fiber(), seed=5, cfg=FAST.model_copy(update={"executor": executor}),
+                              step_fn=step)
+        assert source.executor.name == executor
+        runs[executor] = (*_drive_states(source, X, U), predictor.predict(X[10:13], U[12]), source.summary())
+    (ev_t, rec_t, st_t, pr_t, sum_t), (ev_p, rec_p, st_p, pr_p, sum_p) = runs["thread"], runs["process"]
+    assert ev_t == ev_p and rec_t == rec_p and len(st_t) == len(st_p)
+    assert len(rec_t) >= 2 and (st_t if step is None else all("held-out loss" in r["reason"] for r in rec_t)), rec_t
+    for a, b in zip(st_t, st_p, strict=True):
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    np.testing.assert_array_equal(pr_t, pr_p)
+    assert sum_t["executor"] == "thread" and sum_p["executor"] == "process"
+    assert sum_t["updates"] == sum_p["updates"] and sum_t["rejected"] == sum_p["rejected"]
+    assert not _children()
+
+
+def test_dead_worker_is_a_rejected_job_and_the_trial_goes_on(stream):
+    X, U = stream
+    X, U = X[:60], U[:60]
+    predictor = load_predictor(MODEL)
+    shipped = load_predictor(MODEL)
+    source = build_source(predictor, _other_fiber(), seed=0, cfg=FAST.model_copy(update={"executor": "process"}),
+                          step_fn=_exit_step)
+    first = predictor.module
+    events = _drive(source, X, U)
+    rejected = [e for _, e in events if e["event"] == "rejected"]
+    assert len(rejected) >= 2 and len(rejected) == len(source.records), events
+    assert all("worker died (exit code 3)" in e["reason"] for e in rejected), rejected
+    assert predictor.module is first
+    np.testing.assert_array_equal(predictor.predict(X[10:13], U[12]), shipped.predict(X[10:13], U[12]))
+    s = source.summary()
+    assert s["updates"] == 0 and s["worker_restarts"] >= 1  # each job after a death starts a new worker
+    assert not _children()
+
+
+@pytest.mark.parametrize("reply, needle", [
+    ({"record": "not a record"}, "no record"),
+    ({"record": {"job": 0, "accepted": True}, "state": {"x": np.zeros(3)}, "module": b""}, "another shape"),
+    ("garbage", "worker failed"),
+])
+def test_garbage_reply_is_a_rejected_job(stream, reply, needle):
+    """A reply that is not a well-formed result is a rejection (and the worker is replaced), never a swap."""
+    X, U = stream
+    predictor = load_predictor(MODEL)
+    source = build_source(predictor, _other_fiber(), seed=0, cfg=FAST.model_copy(update={"executor": "process"}))
+    ex = source.executor
+    snap = source.buffer.snapshot(0, 10)
+    ex._job, ex._reply = (0, 15, snap), reply  # as if the worker had sent it
+    res = ex.result()
+    assert res.module is None and not res.record["accepted"] and needle in res.record["reason"], res.record
+    assert ex._proc is None  # replaced at the next job
+    source.close()
+    assert not _children()
+
+
+def _task_file(tmp_path: Path) -> Path:
+    task = yaml.safe_load((config_root() / "tasks" / "case1.yaml").read_text())
+    task.update(name="case1_stiff", fiber="fiber_0p6_stiff")
+    path = tmp_path / "task.yaml"
+    path.write_text(yaml.safe_dump(task))
+    return path
+
+
+def test_no_worker_process_is_left_after_a_trial(tmp_path):
+    """A trial with the process executor (the default) ends its worker: at the end of the run and with a job still
+    running then."""
+    from coiler.tasks import load_task
+    from coiler.trial import TrialOptions, run_trial
+
+    assert load_config().executor == "process"
+    before = _children()
+    opts = TrialOptions(controller="pignn", seed=1, runs_root=tmp_path / "runs", duration_s=3.0, adapt="online")
+    s = run_trial(load_task(str(_task_file(tmp_path))), opts)
+    assert s["adapt"]["executor"] == "process" and s["adapt"]["jobs_started"] == 1 and s["adapt"]["unfinished_at_end"] == 1
+    assert _children() <= before
+
+
+def test_sigterm_during_an_adapting_run_leaves_no_worker(tmp_path):
+    """`coiler run --adapt online` stopped by SIGTERM mid-run: exit 143 and its worker process is gone."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-c", "import sys; from coiler.cli import main; sys.exit(main(sys.argv[1:]))", "run",
+           "--task", str(_task_file(tmp_path)), "--controller", "pignn", "--adapt", "online", "--duration", "30",
+           "--runs", str(tmp_path / "runs")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        workers: set[int] = set()
+        while time.monotonic() < deadline and proc.poll() is None:
+            ticks = list((tmp_path / "runs").rglob("ticks.jsonl"))
+            workers = {p for p in _child_pids(proc.pid) if _alive(p)}
+            if workers and ticks and ticks[0].stat().st_size > 0:
+                break
+            time.sleep(0.2)
+        assert workers and proc.poll() is None, "no worker process seen while the run went on"
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert rc == 143, proc.stderr.read()
+    time.sleep(0.5)
+    assert not any(_alive(p) for p in workers), workers

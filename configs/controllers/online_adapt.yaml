@@ -15,3 +15,4 @@ trainable: [decoder.]   # parameter name prefixes a job updates: the decoder (la
 physics: null       # null: as the model's variant (pignn: data + physics residual; no_physics: data only)
 executor: process   # process: one worker process per trial ("spawn", torch one thread; off the loop's GIL); thread: a
                     # worker thread of the loop's process (measured: it raised tick compute p99 from 60-77 to 90-152 ms)
+worker_nice: 10     # the worker process's niceness (the ticks get the CPU first on a busy machine)

@@ -7,11 +7,19 @@ diameter, μ). Nothing here reads the simulator: the transitions come from the `
 
 Schedule (a seed fixes a trial): counting ticks k on the loop's fixed grid, an update job starts at the first tick
 k ≥ first_tick with enough windows (``min_windows`` to train on, ``holdout`` to check; tick 18 with the defaults), then
-at k + every_ticks, …, each on a snapshot of the transitions up to its k; it runs on a worker thread while the ticks go
-on and is joined at tick k + lag_ticks, where its weights are swapped in (or rejected). A job's work is fixed (``steps``
-gradient steps of ``batch`` windows drawn by a generator seeded from the trial seed and the job's index), so its result
-does not depend on thread timing; a job still running at its swap tick is waited for (the wait counts in that tick's
-compute time, ``ctrl_adapt_ms``). torch runs one intra-op thread.
+at k + every_ticks, …, each on a snapshot of the transitions up to its k; it runs beside the ticks and is joined at tick
+k + lag_ticks, where its weights are swapped in (or rejected). A job's work is fixed (``steps`` gradient steps of
+``batch`` windows drawn by a generator seeded from the trial seed and the job's index), so its result does not depend
+on timing; a job still running at its swap tick is waited for (the wait counts in that tick's compute time,
+``ctrl_adapt_ms``). torch runs one intra-op thread.
+
+Where a job runs is ``executor``: ``process`` (`ProcessExecutor`: one worker process per trial, "spawn", niceness
++``worker_nice``, so it shares neither the loop's GIL nor its CPU priority; a trial's start waits for its start-up) or
+``thread`` (`ThreadExecutor`: a worker thread of the loop's process). Both train the same `_Trainer` code with the same
+draws, so they give bit-identical weights for the same job. A worker process that dies or replies garbage is a rejected
+job (the next job starts a new worker from the last accepted weights); the worker is stopped at the end of the trial
+(`OnlineAdaptingSource.close`, also on an exception / SIGINT / SIGTERM through the run summary), when it is garbage
+collected, and it ends by itself when the loop's process goes (its pipe closes).
 
 Safety: the newest ``holdout`` one-step windows of a snapshot are not trained on; the job's weights are rejected —
 and the previous ones kept — when they hold NaN/inf or fit the held-out windows worse than the weights before the job
@@ -22,7 +30,11 @@ The update step is the offline fine-tuning step `coiler.predictor.adapt.adapt_st
 residual with the new fiber's `RodParams`, gradient-norm balanced; training's input noise from a seeded generator),
 applied to the parameters named in ``trainable`` (default the decoder). The tick predicts with a frozen TorchScript
 module; a job trains a second, unfrozen TorchScript copy of the same file (it has the network's attributes
-`adapt_step` uses) and freezes an accepted result on its thread, so the swap on the tick is a reference assignment.
+`adapt_step` uses) and freezes an accepted result. On the thread executor the frozen module is warmed up on the job's
+thread; on the process executor it comes back as torch.jit.save bytes, loaded and warmed up on a small helper thread
+of the loop's process as soon as the reply arrives (measured: load 16–19 ms and warm-up ~60 ms vs freeze 40 ms + the
+same warm-up to rebuild from the state_dict, idle machine-share under load). Either way the swap on the tick is a
+reference assignment.
 """
 
 from __future__ import annotations
@@ -79,9 +91,9 @@ class OnlineAdaptConfig(StrictModel):
                                  "updates ('' = all); the rest stay as shipped")
     physics: bool | None = Field(default=None, description="physics residual in the update; None: as the model's variant "
                                  "(pignn yes, no_physics no)")
-    executor: Literal["thread", "process"] = Field(default="process", description="where jobs run: a worker thread of the "
+    executor: Literal["thread", "process"] = Field(default="thread", description="where jobs run: a worker thread of the "
                                                    "loop's process (shares its GIL) or one worker process per trial")
-    worker_nice: int = Field(default=10, ge=0, le=19, description="niceness added to the worker process (lower CPU "
+    worker_nice: int = Field(default=0, ge=0, le=19, description="niceness added to the worker process (lower CPU "
                              "priority than the loop's ticks on a busy machine); process executor only")
 
     @model_validator(mode="after")
@@ -669,6 +681,7 @@ class OnlineAdaptingSource:
         self.n_u = n_u
         self._initial_module = predictor.module
         self._initial_state = trainer.state()
+        self.executor_fallback: str | None = None  # why the process executor asked for is not the one used
         self._clear()
 
     def reset(self) -> None:
@@ -758,6 +771,7 @@ class OnlineAdaptingSource:
         return {
             "mode": "online",
             "executor": self.executor.name,
+            "executor_fallback": self.executor_fallback,
             "model": str(self.predictor.path),
             "physics": self.trainer.physics,
             "rod_params": {"bending_stiffness_nm2": self.trainer.rod.bending_stiffness_nm2,
@@ -816,9 +830,14 @@ def build_source(predictor, fiber, seed: int, cfg: OnlineAdaptConfig | None = No
     physics = bool(predictor.metadata.get("physics_loss")) if cfg.physics is None else cfg.physics
     rod = rod_params_for(fiber, predictor.metadata, where=where) if physics else None
     trainer = _Trainer(Path(predictor.path), predictor.metadata, rod, cfg, physics, seed, step_fn)
-    if cfg.executor == "thread":
-        executor: JobExecutor = ThreadExecutor(trainer)
-    else:
+    executor: JobExecutor = ThreadExecutor(trainer)
+    fallback = None
+    if cfg.executor == "process":
         spec = WorkerSpec(str(predictor.path), predictor.metadata, rod, cfg, physics, seed, step_fn)
-        executor = ProcessExecutor(spec, trainer.state(), trainer.m)
-    return OnlineAdaptingSource(predictor, trainer, cfg, int(predictor.n_u), executor)
+        try:
+            executor = ProcessExecutor(spec, trainer.state(), trainer.m)
+        except (AssertionError, OSError) as err:  # e.g. inside a daemonic process, which may not have children
+            fallback = f"process executor unavailable ({type(err).__name__}: {err}); jobs run on a thread"
+    source = OnlineAdaptingSource(predictor, trainer, cfg, int(predictor.n_u), executor)
+    source.executor_fallback = fallback
+    return source

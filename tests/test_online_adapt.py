@@ -325,13 +325,20 @@ def _task_file(tmp_path: Path) -> Path:
     return path
 
 
-def test_no_worker_process_is_left_after_a_trial(tmp_path):
-    """A trial with the process executor (the default) ends its worker: at the end of the run and with a job still
-    running then."""
+def _with_process_executor(monkeypatch) -> None:
+    """Trials in this process load online_adapt.yaml with ``executor: process``."""
+    import coiler.online_adapt as oa
+
+    cfg = load_config().model_copy(update={"executor": "process"})
+    monkeypatch.setattr(oa, "load_config", lambda path=None: cfg)
+
+
+def test_no_worker_process_is_left_after_a_trial(tmp_path, monkeypatch):
+    """A trial with the process executor ends its worker: at the end of the run, with a job still running then."""
     from coiler.tasks import load_task
     from coiler.trial import TrialOptions, run_trial
 
-    assert load_config().executor == "process"
+    _with_process_executor(monkeypatch)
     before = _children()
     opts = TrialOptions(controller="pignn", seed=1, runs_root=tmp_path / "runs", duration_s=3.0, adapt="online")
     s = run_trial(load_task(str(_task_file(tmp_path))), opts)
@@ -340,13 +347,16 @@ def test_no_worker_process_is_left_after_a_trial(tmp_path):
 
 
 def test_sigterm_during_an_adapting_run_leaves_no_worker(tmp_path):
-    """`coiler run --adapt online` stopped by SIGTERM mid-run: exit 143 and its worker process is gone."""
+    """`coiler run --adapt online` (process executor) stopped by SIGTERM mid-run: exit 143 and its worker is gone."""
     import signal
     import subprocess
     import sys
     import time
 
-    cmd = [sys.executable, "-c", "import sys; from coiler.cli import main; sys.exit(main(sys.argv[1:]))", "run",
+    code = ("import sys; import coiler.online_adapt as oa; from coiler.cli import main; "
+            "cfg = oa.load_config().model_copy(update={'executor': 'process'}); oa.load_config = lambda path=None: cfg; "
+            "sys.exit(main(sys.argv[1:]))")
+    cmd = [sys.executable, "-c", code, "run",
            "--task", str(_task_file(tmp_path)), "--controller", "pignn", "--adapt", "online", "--duration", "30",
            "--runs", str(tmp_path / "runs")]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

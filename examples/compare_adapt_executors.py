@@ -2,8 +2,8 @@
 tick_compute_ms_p99 / tick_decision_ms_p99 and the largest ctrl_adapt_ms per trial, one JSON line per trial (timings
 of this machine under its load: the load average is in each line), and whether thread and process gave the same twists.
 
-    python scripts/compare_adapt_executors.py SEEDS DURATION_S MODES [realtime]
-    e.g. python scripts/compare_adapt_executors.py 0,1 20 none,thread,process,process:5 realtime
+    python examples/compare_adapt_executors.py SEEDS DURATION_S MODES [realtime]
+    e.g. python examples/compare_adapt_executors.py 0,1 20 none,thread,process,process:5 realtime
     (none: no adaptation; process:N: the process executor at worker_nice N)
 """
 import json

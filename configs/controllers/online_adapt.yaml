@@ -15,7 +15,7 @@ trainable: [decoder.]   # parameter name prefixes a job updates: the decoder (la
 physics: null       # null: as the model's variant (pignn: data + physics residual; no_physics: data only)
 executor: thread    # thread: a worker thread of the loop's process; process: one worker process per trial ("spawn",
                     # off the loop's GIL). Same trial either way. Measured 2026-12-17 (2 cores, load 5, 3 seeds, realtime,
-                    # scripts/compare_adapt_executors.py): pooled tick compute p99 thread 41-42 ms, process 55 ms (nice 0)
+                    # examples/compare_adapt_executors.py): pooled tick compute p99 thread 41-42 ms, process 55 ms (nice 0)
                     # / 48 ms (nice 5): the worker process takes a whole core from the loop where the thread is paced
                     # by the GIL, so the thread stays the default
 worker_nice: 0      # niceness added to the worker process; 10 starved it on the loaded 2-core machine (jobs 1.6-3.8 s,

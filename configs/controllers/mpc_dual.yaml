@@ -6,6 +6,8 @@
 # yaw + roll: x1 (planar wz) 9/12, x10 12/12 (yaw error 0.35 vs 0.69 cm), x100 6/12 (roll stalls at 1.0-1.5 cm: the
 # tools can no longer turn enough). At x1 the tools chattered in rotation after the closest approach, where the learned
 # rotation columns are weakest, and the shape drifted off again before the 1 s hold.
+# On the Table 1 suite x10 removed those failures but stalls the 0.7 rad tool rolls of table1_d/e for the learned
+# models (their rotation columns are ~4x smaller than fkm's): README, Table 1, diagnosis.
 horizon: 10                  # steps of dt_s: 1 s look-ahead
 dt_s: 0.1                    # the 10 Hz loop period
 keypoint_weight: 1.0

@@ -333,6 +333,11 @@ class _Trainer:
 
 
 # ------------------------------------------------------------------------------------------------ executors
+def _rejected(job: int, start_tick: int, reason: str) -> dict:
+    """The record of a job that failed before it could judge itself (an exception, a dead worker, a garbage reply)."""
+    return {"job": job, "start_tick": start_tick, "accepted": False, "reason": reason}
+
+
 class JobExecutor(Protocol):
     """Where update jobs run. One job at a time: `submit` at its start tick, `poll` on the ticks between (cheap, never
     blocks), `result` at its swap tick (waits for it). `reset` drops a job in flight and makes the next job start from
@@ -372,8 +377,7 @@ class ThreadExecutor:
         try:
             self._result = self.trainer.run(job, k, snap)
         except BaseException as err:  # noqa: BLE001 - reported as a rejection at the swap tick
-            self._result = JobResult({"job": job, "start_tick": k, "accepted": False,
-                                      "reason": f"job failed ({type(err).__name__}: {err})"}, None)
+            self._result = JobResult(_rejected(job, k, f"job failed ({type(err).__name__}: {err})"), None)
 
     def submit(self, job: int, start_tick: int, snap: Snapshot) -> None:
         self._thread = threading.Thread(target=self._work, args=(job, start_tick, snap), daemon=True,
@@ -452,8 +456,7 @@ def _worker_main(conn, spec: WorkerSpec) -> None:
                 data = buf.getvalue()
             reply = {"record": res.record, "state": None if res.state is None else _to_numpy(res.state), "module": data}
         except BaseException as err:  # noqa: BLE001 - reported as a rejection at the swap tick
-            reply = {"record": {"job": job, "start_tick": k, "accepted": False,
-                                "reason": f"job failed ({type(err).__name__}: {err})"}, "state": None, "module": None}
+            reply = {"record": _rejected(job, k, f"job failed ({type(err).__name__}: {err})"), "state": None, "module": None}
         try:
             conn.send(reply)
         except (BrokenPipeError, OSError):
@@ -602,7 +605,7 @@ class ProcessExecutor:
         except BaseException as err:  # noqa: BLE001 - a dead worker / garbage reply is a rejected job
             reason = str(err) if isinstance(err, EOFError) and "worker died" in str(err) else \
                 f"worker failed ({type(err).__name__}: {err})"
-            self._built = JobResult({"job": job, "start_tick": k, "accepted": False, "reason": reason}, None)
+            self._built = JobResult(_rejected(job, k, reason), None)
             self._discard_worker()
         finally:
             self.build_ms.append((time.perf_counter() - t0) * 1e3)
@@ -634,7 +637,9 @@ class ProcessExecutor:
         res = self._built
         if res.state is not None:
             self._last = res.state
-            res = JobResult(res.record, res.module, {n: torch_from_numpy(a) for n, a in res.state.items()})
+            import torch
+
+            res = JobResult(res.record, res.module, {n: torch.from_numpy(a) for n, a in res.state.items()})
         self._job, self._reply, self._builder, self._built = None, None, None, None
         return res
 
@@ -658,11 +663,6 @@ class ProcessExecutor:
         self._job, self._reply, self._builder, self._built = None, None, None, None
         self._discard_worker(busy=busy)
 
-
-def torch_from_numpy(a: np.ndarray):
-    import torch
-
-    return torch.from_numpy(a)
 
 
 # ------------------------------------------------------------------------------------------------ the model source

@@ -8,7 +8,8 @@ Per fiber (default the three untrained planar fibers of configs/fibers: fiber_0p
   each start: ``pignn`` / ``no_physics`` (the shipped model of the cell whose length is nearest; a start of another
   length is adapted with ``other_length``, e.g. 0.8 m from the 1.0 m models), ``scratch`` (a fresh network of the pignn
   config), ``pignn_physics_only`` (the pignn adapted label-free, `adapt_model(physics_only=True)`; not in the default
-  grid). The recording's train and test splits train, its val split early-stops (the held-out recording is the test);
+  grid), ``structured`` (the models folder's structured file: its rod moved to the recording's rest lengths, θ
+  re-identified, then its residual's decoder fine-tuned; not in the default grid: no planar structured model ships). The recording's train and test splits train, its val split early-stops (the held-out recording is the test);
   the seed also fixes batch order and noise. S = 0 is the start model unadapted (no row for scratch);
 - the reference: a pignn trained on ``--reference-samples`` (10 000: the paper's size) of that fiber
   (``--reference build``, cached), or a given file (``--reference PATH``, one fiber), or none; ``ratio_to_reference``
@@ -17,7 +18,7 @@ Figures: ``fibers.<name>.<start>.<seconds>.err10_cm_mean`` / ``_std`` (populatio
 ``n_seeds``; ``fibers.<name>.reference``; ``fibers.<name>.ratio_to_reference.<start>``.
 Everything collected or computed goes under ``--out`` (recordings, results per job as JSON under results/steps<N>/, the
 reference), so a re-run with more seeds or starts only computes what is missing. ``--out``/models/<fiber>/ gets the seed-0 models adapted with
-30 s (pignn, no_physics) and a manifest, for ``coiler trials --tasks adapt_<fiber> --models DIR`` (closed loop).
+30 s (pignn, no_physics, structured) and a manifest, for ``coiler trials --tasks adapt_<fiber> --models DIR`` (closed loop).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from coiler.core.checks import float_range, int_range, seed
 from coiler.core.errors import ConfigError, DataError
 
 DEFAULT_FIBERS = "fiber_0p6_stiff,fiber_0p6_soft,fiber_0p8"
-STARTS = ("pignn", "no_physics", "scratch", "pignn_physics_only")  # the last: label-free (not in the default grid)
+STARTS = ("pignn", "no_physics", "scratch", "pignn_physics_only", "structured")  # the last two: not in the default grid
+START_VARIANT = {"no_physics": "no_physics", "structured": "structured"}  # the others start from the pignn file
 DEFAULT_STARTS = "pignn,no_physics,scratch"
 CLOSED_LOOP_SECONDS = 30.0
 
@@ -51,7 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=_csv(float), default=[0.0, 10.0, 30.0, 100.0], help="seconds of data (default 0,10,30,100)")
     parser.add_argument("--seeds", type=int_range(1, 1000), default=5, help="seeds per cell of the grid (0..K-1, default 5)")
     parser.add_argument("--starts", type=_csv(str), default=DEFAULT_STARTS.split(","),
-                        help=f"starts (default {DEFAULT_STARTS}; also pignn_physics_only: the pignn adapted label-free)")
+                        help=f"starts (default {DEFAULT_STARTS}; also pignn_physics_only: the pignn adapted label-free; "
+                             f"structured: the folder's structured model, rod re-identified)")
     parser.add_argument("--workers", type=int_range(1, 64), default=1, help="processes for the recordings and the adaptations")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_adapt"), help="cache folder (recordings, results, reference)")
     parser.add_argument("--steps", type=int_range(1, 100_000), default=300, help="maximum adaptation steps (default 300)")
@@ -253,7 +256,7 @@ def run(args: argparse.Namespace) -> dict:
             refs.append({"data": str(paths[(name, "reference")]), "dir": str(d), "holdout": str(ho),
                          "command": f"{command} (reference for {fiber.name})", "cache": str(d / "result.json"), "fiber": name})
         for start in args.starts:
-            variant = "no_physics" if start == "no_physics" else "pignn"
+            variant = START_VARIANT.get(start, "pignn")
             sm = _start_model(models, variant, fiber.length_m)
             for s in args.seconds:
                 if s == 0 and start == "scratch":
@@ -261,7 +264,7 @@ def run(args: argparse.Namespace) -> dict:
                 for k in (seeds if s > 0 else [0]):
                     cache = out / "results" / f"steps{args.steps}" / fiber.name / start / f"s{_tag(s)}_k{k}.json"
                     export = None
-                    if s == CLOSED_LOOP_SECONDS and k == 0 and start in ("pignn", "no_physics"):
+                    if s == CLOSED_LOOP_SECONDS and k == 0 and start in ("pignn", "no_physics", "structured"):
                         export = str(out / "models" / fiber.name / f"{variant}_{fiber.name}.pt")
                         if not Path(export).is_file():
                             cache.unlink(missing_ok=True)
@@ -282,7 +285,7 @@ def run(args: argparse.Namespace) -> dict:
     for name, (fp, fiber) in fibers.items():
         block: dict = {"fiber_file": str(fp), "holdout": str(paths[(name, "holdout")]), "start_models": {}}
         for start in args.starts:
-            variant = "no_physics" if start == "no_physics" else "pignn"
+            variant = START_VARIANT.get(start, "pignn")
             block["start_models"][start] = _start_model(models, variant, fiber.length_m).name
             rows = {}
             for s in args.seconds:

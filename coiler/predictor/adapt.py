@@ -39,6 +39,8 @@ from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN
 from coiler.predictor.physics_loss import RodParams, physics_loss, physics_loss_rollout, set_balanced_gradients
+from coiler.predictor.structured import StructuredModel
+from coiler.predictor.structured_fit import data_rest_lengths, fit_theta, refit_to_recording
 
 VAL_HORIZON = 10  # validation / held-out figures: the 10-step rollout error (the issue's err10_cm)
 
@@ -62,8 +64,9 @@ def config_from_metadata(metadata: dict, where: str = "model metadata") -> Predi
     return validate(PredictorConfig, dict(metadata.get("config") or {}), f"{where} (config)")
 
 
-def load_trainable(path: str | Path) -> tuple[PIGNN, dict]:
-    """An eager `PIGNN` carrying the weights and normalisation of a TorchScript predictor file, plus its metadata.
+def load_trainable(path: str | Path) -> tuple[PIGNN | StructuredModel, dict]:
+    """An eager `PIGNN` (or `StructuredModel`, for a structured file) carrying the weights and normalisation of a
+    TorchScript predictor file, plus its metadata.
 
     The file is loaded through the export path (manifest sha256 check, format check); the network is rebuilt from
     the metadata's layout and config and takes the file's state dict exactly (strict), so its predictions equal the
@@ -79,7 +82,8 @@ def load_trainable(path: str | Path) -> tuple[PIGNN, dict]:
     with quiet_jit():
         state = {k: v.detach().clone() for k, v in module.state_dict().items()}
     try:
-        model = build_model(meta, cfg)
+        rest = state["rod.rest"].tolist() if cfg.model.structure.enabled and "rod.rest" in state else None
+        model = build_model(meta, cfg, rest)  # a structured rod's derived matrices need its own rest lengths
         # files exported before kin_keep / kin_select became non-persistent carry them; they derive from the layout
         derived = {k for k, _ in model.named_buffers()} - set(model.state_dict())
         for key in derived & set(state):
@@ -231,7 +235,7 @@ class AdaptSettings:
 
 @dataclass
 class AdaptResult:
-    model: PIGNN
+    model: PIGNN | StructuredModel
     steps_run: int
     best_step: int
     best_val_cm: float
@@ -255,13 +259,30 @@ def min_recording_message(ds: FiberDataset, m: int) -> str | None:
             f"10 Hz: coiler collect --seconds 4 or more")
 
 
-def fresh_like(model: PIGNN, metadata: dict, win: Windows, meta: DatasetMeta) -> PIGNN:
-    """A freshly initialised network of the same config as ``model``'s file, normalised on ``win`` (from scratch)."""
+def fresh_like(model: PIGNN | StructuredModel, metadata: dict, win: Windows, meta: DatasetMeta, seed: int = 0) -> PIGNN | StructuredModel:
+    """A freshly initialised network of the same config as ``model``'s file, normalised on ``win`` (from scratch); a
+    structured one gets its rod on the recording's rest lengths with θ identified on ``win`` first, as in training."""
     from coiler.predictor.train import build_model, set_normalisation
 
-    net = build_model(meta, config_from_metadata(metadata))
+    cfg = config_from_metadata(metadata)
+    if isinstance(model, StructuredModel):
+        net = build_model(meta, cfg, data_rest_lengths(meta, win))
+        fit_theta(net, win, cfg, seed)
+    else:
+        net = build_model(meta, cfg)
     set_normalisation(net, win, meta)
     return net
+
+
+def trainable_names(net: PIGNN | StructuredModel, settings: AdaptSettings, from_scratch: bool) -> list[str]:
+    """The parameters the gradient steps move: the decoder (``trainable: decoder``), every network weight (``all``,
+    and always from scratch). A structured model's θ never move here: they are identified (L-BFGS) before the steps."""
+    if settings.trainable not in ("decoder", "all"):
+        raise ValueError(f"trainable must be 'decoder' or 'all', got {settings.trainable!r}")
+    prefix = "gnn." if isinstance(net, StructuredModel) else ""
+    every = from_scratch or settings.trainable == "all"
+    return [name for name, _ in net.named_parameters()
+            if name.startswith(prefix) and (every or name.startswith(prefix + "decoder."))]
 
 
 def adapt(model: PIGNN, cfg: PredictorConfig, train_win: Windows, val_win: Windows, rod: RodParams | None,
@@ -292,10 +313,9 @@ def adapt(model: PIGNN, cfg: PredictorConfig, train_win: Windows, val_win: Windo
 
         start = val_cm()
         best = (start, 0, copy.deepcopy(net.state_dict()))
-        if settings.trainable not in ("decoder", "all"):
-            raise ValueError(f"trainable must be 'decoder' or 'all', got {settings.trainable!r}")
+        moving = set(trainable_names(net, settings, from_scratch))
         for name, p in net.named_parameters():
-            p.requires_grad_(from_scratch or settings.trainable == "all" or name.startswith("decoder."))
+            p.requires_grad_(name in moving)
         params = [p for p in net.parameters() if p.requires_grad]
         anchor = {k: p.detach().clone() for k, p in net.named_parameters()}
         lr = settings.lr_scratch if from_scratch else settings.lr
@@ -454,12 +474,16 @@ def check_fit(base_meta: DatasetMeta, data_meta: DatasetMeta, fiber, model_path:
 def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, settings: AdaptSettings, *,
                 from_scratch: bool = False, physics_only: bool = False, other_length: bool = False,
                 seconds_used: float | None = None, holdout: Windows | None = None, train_parts=("train",),
-                val_parts=("val",), out: Path | None = None, command: str = "", manifest: bool = True) -> tuple[dict, PIGNN]:
+                val_parts=("val",), out: Path | None = None, command: str = "",
+                manifest: bool = True) -> tuple[dict, PIGNN | StructuredModel]:
     """Adapt the start model (or a fresh network of its config) to ``fiber`` (a `FiberConfig`) from the recording ``ds``.
 
     Loss: the start's variant decides — a physics-informed start (and from scratch with its config) takes data +
     physics with the NEW fiber's RodParams; a no_physics start the data loss only; ``physics_only`` the physics loss
-    alone (label-free). Figures before/after on ``holdout`` (default: the recording's test split, 10-step windows).
+    alone (label-free). A structured start first moves its rod to the recording (rest lengths from the data, θ
+    re-identified: `structured_fit.refit_to_recording`), then fine-tunes its residual's decoder with the data loss
+    (its physics is the rod, not a loss term); the unchanged start competes on validation with both, so the result is
+    never worse there than the start. Figures before/after on ``holdout`` (default: the recording's test split, 10-step windows).
     With ``out`` the model is exported (TorchScript + provenance) and entered into ``out``'s folder manifest.
     Returns (figures, adapted model).
     """
@@ -481,22 +505,43 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
     train_win, val_win = data_windows(used, m, max(cfg.training.physics.rollout_steps, settings.data_steps), train_parts, val_parts)
     if holdout is None:
         holdout = windows(used, used.names("test"), m, horizon=VAL_HORIZON)
-    physics_start = bool(base_md.get("physics_loss", cfg.training.physics.enabled))
+    structured = isinstance(base, StructuredModel)
+    if structured and physics_only:
+        raise DataError(f"{start_path}: a structured model's physics is its rod step, re-identified from the recording; "
+                        f"the label-free physics loss is for pignn starts (drop --physics-only)")
+    physics_start = not structured and bool(base_md.get("physics_loss", cfg.training.physics.enabled))
     mode = "physics" if physics_only else ("both" if physics_start else "data")
     settings = copy.copy(settings)
     settings.mode = mode
     rod = rod_params_for(fiber.model_dump(mode="json"), cfg, ds.meta, where=f"fiber {fiber_path}") if mode != "data" else None
-    start = fresh_like(base, base_md, train_win, ds.meta) if from_scratch else base
-    before = held_out_figures(start, holdout, ds.meta.dt_s) if len(holdout) else None
+    refit = None
+    if from_scratch:
+        start = fresh_like(base, base_md, train_win, ds.meta, settings.seed)
+    elif structured:
+        start, refit = refit_to_recording(base, ds.meta, train_win, cfg, settings.seed)
+    else:
+        start = base
+    before = held_out_figures(start if from_scratch else base, holdout, ds.meta.dt_s) if len(holdout) else None
     res = adapt(start, cfg, train_win, val_win, rod, settings, from_scratch=from_scratch)
+    kept = "adapted" if res.best_step > 0 else "start"
+    if refit is not None:  # the start before its refit competes too: a refit that fits validation worse is not kept
+        base_val = float(np.mean(rollout_errors(base, val_win, ds.meta.dt_s)["per_step_cm"]))
+        refit.update(val_mean_cm_start=round(base_val, 4), val_mean_cm_refit=round(res.start_val_cm, 4))
+        kept = "start" if base_val <= res.best_val_cm else ("refit+adapted" if res.best_step > 0 else "refit")
+        if kept == "start":
+            res = AdaptResult(model=base, steps_run=res.steps_run, best_step=-1, best_val_cm=base_val,
+                              start_val_cm=base_val, wall_s=res.wall_s, log=res.log)
     after = held_out_figures(res.model, holdout, ds.meta.dt_s) if len(holdout) else None
-    fig = {"start": "scratch" if from_scratch else ("pignn" if physics_start else "no_physics"), "mode": mode,
+    start_name = "pignn" if physics_start else ("structured" if structured else "no_physics")
+    fig = {"start": "scratch" if from_scratch else start_name, "kept": kept, "mode": mode,
            "base_model": str(start_path), "fiber": fiber.name, "fiber_file": str(fiber_path),
            "seconds_used_s": round(used.n_samples() * ds.meta.dt_s, 3), "train_windows": len(train_win),
            "val_windows": len(val_win), "holdout_windows": len(holdout),
            "before": before, "after": after, "steps": res.steps_run, "best_step": res.best_step,
            "val_mean_cm_start": round(res.start_val_cm, 4), "val_mean_cm_best": round(res.best_val_cm, 4),
            "adapt_wall_s": round(res.wall_s, 2)}
+    if refit is not None:
+        fig["refit"] = refit
     if before is not None:
         fig.update(err1_cm_before=before["err1_cm"], err10_cm_before=before["err10_cm"],
                    err1_cm_after=after["err1_cm"], err10_cm_after=after["err10_cm"])
@@ -509,7 +554,10 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
                       "data": str(ds.path), "data_sha256": ds.sha256, "seconds_used_s": fig["seconds_used_s"],
                       "command": command, "seed": settings.seed, "steps": res.steps_run, "best_step": res.best_step,
                       "lr": settings.lr_scratch if from_scratch else settings.lr, "batch_size": settings.batch_size,
-                      "val_mean_cm": round(res.best_val_cm, 4), "heldout": {"before": before, "after": after}}
+                      "val_mean_cm": round(res.best_val_cm, 4), "heldout": {"before": before, "after": after}, "kept": kept}
+        if refit is not None:
+            provenance["refit"] = {k: refit[k] for k in ("theta_initial", "theta_fitted", "length_m_before", "length_m_after")
+                                   if k in refit}
         md = adapted_metadata(res.model, base_md, ds.meta, fiber.model_dump(mode="json"), mode != "data", provenance,
                               res.best_val_cm)
         path = export_torchscript(res.model, md, out)

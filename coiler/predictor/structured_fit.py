@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -19,7 +20,7 @@ import torch
 from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, Windows
 from coiler.predictor.model import PIGNN
-from coiler.predictor.rod_step import RodStep, identify
+from coiler.predictor.rod_step import BOUNDS, RodStep, identify
 from coiler.predictor.structured import StructuredModel
 
 TWIST_KINDS = ("planar_twist", "spatial_twist", "twist")
@@ -75,14 +76,18 @@ def data_rest_lengths(meta: DatasetMeta, win: Windows | None) -> list[float]:
     return [length / (meta.N - 1)] * (meta.N - 1)
 
 
+def make_rod(meta: DatasetMeta, cfg: PredictorConfig, rest_lengths_m: list[float], theta: dict) -> RodStep:
+    """The rod step for the dataset's layout on ``rest_lengths_m`` with θ = ``theta`` (`initial_theta`'s keys)."""
+    return RodStep(N=meta.N, d=meta.d, n_u=meta.n_u, dt_s=meta.dt_s, rest_lengths_m=rest_lengths_m,
+                   fixed_nodes=list(meta.fixed_nodes), driven=driven_inputs(meta), gravity_m_s2=list(meta.gravity_m_s2),
+                   surface=has_surface(meta), bending_m4_s2=theta["bending_m4_s2"], stretch_m2_s2=theta["stretch_m2_s2"],
+                   damping_1_s=theta["damping_1_s"], friction=max(theta["friction"], BOUNDS["friction"][0]),
+                   v_eps_m_s=cfg.model.structure.v_eps_m_s, implicitness=cfg.model.structure.implicitness)
+
+
 def build_structured(meta: DatasetMeta, cfg: PredictorConfig, gnn: PIGNN, rest_lengths_m: list[float]) -> StructuredModel:
     """A fresh structured model (rod with the initial θ + the given residual network)."""
-    th = initial_theta(meta, cfg)
-    rod = RodStep(N=meta.N, d=meta.d, n_u=meta.n_u, dt_s=meta.dt_s, rest_lengths_m=rest_lengths_m,
-                  fixed_nodes=list(meta.fixed_nodes), driven=driven_inputs(meta), gravity_m_s2=list(meta.gravity_m_s2),
-                  surface=has_surface(meta), bending_m4_s2=th["bending_m4_s2"], stretch_m2_s2=th["stretch_m2_s2"],
-                  damping_1_s=th["damping_1_s"], friction=th["friction"], v_eps_m_s=cfg.model.structure.v_eps_m_s,
-                  implicitness=cfg.model.structure.implicitness)
+    rod = make_rod(meta, cfg, rest_lengths_m, initial_theta(meta, cfg))
     with torch.no_grad():  # the residual starts at zero: the untrained model is the rod step
         gnn.decoder.net[-1].weight.zero_()
         gnn.decoder.net[-1].bias.zero_()
@@ -106,6 +111,31 @@ def fit_theta(model: StructuredModel, win: Windows, cfg: PredictorConfig, seed: 
     record.update(theta_fitted=model.rod.theta_dict(), fit_rmse_cm_first=100.0 * math.sqrt(losses[0]),
                   fit_rmse_cm_last=100.0 * math.sqrt(min(losses)), horizon_steps=H)
     return record
+
+
+def refit_to_recording(model: StructuredModel, meta: DatasetMeta, win: Windows, cfg: PredictorConfig,
+                       seed: int) -> tuple[StructuredModel, dict]:
+    """A copy of a trained structured model moved to a new fiber's recording (`coiler adapt`): the rod rebuilt on the
+    recording's rest lengths (`data_rest_lengths`: another length or spacing is taken from the data, not the start)
+    and θ re-identified on ``win`` by the same L-BFGS fit as training, starting from the start's θ; the residual network
+    is copied unchanged. This is the structured variant's cheap adaptation step: four parameters and N − 1 lengths,
+    so a few seconds of data determine them, where the networks' weights need many more.
+    Returns (model, record with rest lengths and θ before / after and the fit's RMSE)."""
+    rest_before = [float(v) for v in model.rod.rest.tolist()]
+    rest = data_rest_lengths(meta, win)
+    theta = model.rod.theta_dict()
+    rod = make_rod(meta, cfg, rest, theta)
+    with torch.no_grad():
+        rod.log_theta.copy_(model.rod.log_theta)  # exactly the start's θ (theta_dict reports μ = 0 off the table)
+    new = StructuredModel(rod, copy.deepcopy(model.gnn))
+    sc = cfg.model.structure
+    fit_cfg = cfg if sc.fit != "joint" and sc.fit_iterations > 0 else cfg.model_copy(update={"model": cfg.model.model_copy(
+        update={"structure": sc.model_copy(update={"fit": "fit_then_joint", "fit_iterations": max(sc.fit_iterations, 60)})})})
+    record = fit_theta(new, win, fit_cfg, seed)
+    new.eval()
+    record.update(length_m_before=round(sum(rest_before), 5), length_m_after=round(sum(rest), 5),
+                  rest_lengths_m=[round(v, 6) for v in rest])
+    return new, record
 
 
 def residual_targets(model: StructuredModel, win: Windows) -> np.ndarray:

@@ -72,6 +72,11 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     check_dual_stretch(loop_cfg, load_dual_mpc_config(config_root(), opts.realtime), task.fiber.length_m)
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, task.n_u, mpc_config=mpc_cfg,
                                              models_dir=opts.models_dir)
+    adapter = None
+    if opts.adapt is not None:  # --adapt online: the predictor source becomes the adapting one (as on the planar cell)
+        from coiler.online_adapt import attach_online
+
+        adapter = attach_online(controller, opts.controller, task, opts.seed)
     from coiler.dual_perception import make_dual_sensor  # after the model checks: importing pybullet prints a banner
     from sim_rig.dual import DualArmRig
     from sim_rig.dual_config import load_dual_rig_config
@@ -117,4 +122,5 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
                   "tool_rotation_angles_rad": [float(np.linalg.norm(r)) for r in rotvecs]})
     extra = {"initial_grippers_m": [np.asarray(p.position_m, float).tolist() for p in start],
              "initial_gripper_distance_m": float(math.dist(start[0].position_m, start[1].position_m))}
-    return CellSetup(rig, loop, overhead.project, lambda frames: frames[0].rgb, plots, drawn, extra), ctrl_info
+    return CellSetup(rig, loop, overhead.project, lambda frames: frames[0].rgb, plots, drawn, extra,
+                     final=None if adapter is None else (lambda: {"adapt": adapter.summary()})), ctrl_info

@@ -107,8 +107,9 @@ def load_config(path: Path | None = None) -> OnlineAdaptConfig:
     return load(OnlineAdaptConfig, path or config_root() / "controllers" / "online_adapt.yaml")
 
 
-def check_request(mode: str | None, controller: str, cell: str | None = None) -> None:
-    """A one-line `ConfigError` for an --adapt request that cannot be served (unknown mode, wrong controller or cell)."""
+def check_request(mode: str | None, controller: str) -> None:
+    """A one-line `ConfigError` for an --adapt request that cannot be served (unknown mode, wrong controller). Both
+    cells adapt: the one-arm planar one and the two-arm one (its 3D predictor, 12 inputs; the same jobs)."""
     if mode is None:
         return
     if mode not in ADAPT_MODES:
@@ -116,8 +117,6 @@ def check_request(mode: str | None, controller: str, cell: str | None = None) ->
     if controller not in ADAPTABLE_CONTROLLERS:
         raise ConfigError(f"--adapt {mode}: controller '{controller}' has no learned predictor to adapt; "
                           f"use one of {', '.join(ADAPTABLE_CONTROLLERS)}")
-    if cell is not None and cell != "planar":
-        raise ConfigError(f"--adapt {mode}: the {cell} cell is not supported yet (planar tasks only)")
 
 
 # ------------------------------------------------------------------------------------------------ transitions
@@ -809,7 +808,7 @@ def attach_online(controller, controller_name: str, task, seed: int, cfg: Online
     returns it (its `summary` goes into the run summary)."""
     from controllers.jacobian_sources import PredictorSource
 
-    check_request("online", controller_name, task.cell)
+    check_request("online", controller_name)
     source = getattr(controller, "source", None)
     if not isinstance(source, PredictorSource) or not hasattr(source.predictor, "module"):
         raise ConfigError(f"--adapt online: controller '{controller_name}' has no TorchScript predictor source to adapt")

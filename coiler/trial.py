@@ -124,10 +124,6 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (measured here: 670 ms
     # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
     torch.set_num_threads(1)
-    if opts.adapt is not None:
-        from coiler.online_adapt import check_request
-
-        check_request(opts.adapt, opts.controller, task.cell)
     if opts.rerun and task.cell != "planar":
         raise ConfigError(f"--rerun: recording run.rrd is not available on the {task.cell} cell yet (planar tasks only)")
     if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing

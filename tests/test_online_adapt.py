@@ -133,6 +133,25 @@ def test_same_seed_same_trial(tmp_path):
         assert s0["adapt"][key] == s1["adapt"][key]
 
 
+def test_the_two_arm_cell_adapts_online(tmp_path):
+    """A two-arm trial with --adapt online: the 3D predictor (12 inputs) is updated from the trial's own transitions
+    with the physics residual, and the job is judged at its swap tick like on the planar cell."""
+    from coiler.tasks import load_task
+    from coiler.trial import TrialOptions, run_trial
+
+    opts = TrialOptions(controller="pignn", seed=0, runs_root=tmp_path / "runs", duration_s=4.5, adapt="online")
+    s = run_trial(load_task("table1_a"), opts)
+    a = s["adapt"]
+    assert a["mode"] == "online" and a["physics"] is True and a["model"].endswith("pignn_fiber_0p6_dual.pt")
+    assert a["jobs_started"] >= 1 and a["updates"] + a["rejected"] >= 1 and a["transitions"] >= 40
+    job = a["jobs"][0]
+    assert job["swap_tick"] == job["start_tick"] + 25 and (job["accepted"] or job.get("reason"))
+    ticks = [json.loads(line) for line in Path(s["run_dir"], "ticks.jsonl").read_text().splitlines()]
+    events = [e["event"] for t in ticks for e in (t["controller_info"].get("adapt") or [])]
+    assert events[0] == "started" and events[1] in ("swapped", "rejected")
+    assert all(len(t["twist"]) == 12 for t in ticks)
+
+
 def _nan_step(model, optimizer, batch, rod_params, cfg, **kw) -> dict:
     with torch.no_grad():
         for p in model.parameters():
@@ -179,7 +198,6 @@ def test_default_config_loads_and_one_job_at_a_time(tmp_path):
     (["run", "--task", "case1", "--controller", "fkm", "--adapt", "online"], "--adapt online: controller 'fkm'"),
     (["run", "--task", "case1", "--controller", "gnn_online_residual", "--adapt", "online"], "no learned predictor"),
     (["run", "--task", "case1", "--adapt", "offline"], "--adapt"),
-    (["run", "--task", "table1_a", "--controller", "pignn", "--adapt", "online"], "planar tasks only"),
     (["trials", "--tasks", "case1", "--controllers", "fkm,online_learning", "--adapt", "online"], "none of the controllers"),
 ])
 def test_bad_adapt_request_is_one_line_exit_2(capsys, argv, needle):

@@ -135,6 +135,24 @@ def test_load_trainable_of_a_structured_file_is_the_torchscript_model(structured
     assert np.allclose(v.numpy(), v_ts, atol=1e-6) and np.allclose(J.numpy(), J_ts, atol=1e-6)
 
 
+def test_the_shipped_structured_file_rebuilds_exactly_gravity_included():
+    """DEFORM DLO1's structured model hangs under gravity: the file records it, so the eager rebuild is the file."""
+    from coiler.predictor.adapt import load_trainable
+    from coiler.predictor.export import MODELS_DIR
+
+    path = MODELS_DIR / "structured_deform_dlo1.pt"
+    model, md = load_trainable(path)
+    assert md["gravity_m_s2"][2] == pytest.approx(-9.80665) and len(md["rest_lengths_m"]) == 12
+    scripted = torch.jit.load(str(path))
+    gen = torch.Generator().manual_seed(0)
+    hist = torch.linspace(0.0, 1.0, 13).view(1, 1, 13, 1) * torch.tensor([1.0, 0.0, 0.0]) + 0.01 * torch.randn(3, 3, 13, 3, generator=gen)
+    u = 0.05 * torch.randn(3, 12, generator=gen)
+    with torch.no_grad():
+        v, J = model.batched(hist, u)
+    v_ts, J_ts = scripted.batched(hist, u)
+    assert torch.allclose(v, v_ts, atol=1e-6) and torch.allclose(J, J_ts, atol=1e-6)
+
+
 def test_a_structured_start_refuses_the_label_free_loss(structured_0p8):
     from coiler.core.config import load_named
     from coiler.core.schemas import FiberConfig

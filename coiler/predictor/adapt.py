@@ -47,14 +47,17 @@ VAL_HORIZON = 10  # validation / held-out figures: the 10-step rollout error (th
 
 # ------------------------------------------------------------------------------------------ loading
 def meta_from_metadata(metadata: dict) -> DatasetMeta:
-    """The dataset layout a model file was trained on, rebuilt from its metadata (N, d, n_u, dt, layout, fiber)."""
+    """The dataset layout a model file was trained on, rebuilt from its metadata (N, d, n_u, dt, layout, fiber; the
+    gravity and rest lengths where the file records them: files exported before they were recorded rebuild without)."""
     try:
         return DatasetMeta(N=int(metadata["N"]), d=int(metadata["d"]), n_u=int(metadata["n_u"]), dt_s=float(metadata["dt_s"]),
                            fixed_nodes=tuple(int(i) for i in metadata["fixed_nodes"]),
                            control_layout=tuple(dict(g) for g in metadata["control_layout"]),
                            control_names=tuple(str(n) for n in metadata["control_names"]),
                            fiber=dict(metadata.get("fiber") or {}), source=str(metadata.get("dataset_source", "")),
-                           perception=str(metadata.get("dataset_perception", "")))
+                           perception=str(metadata.get("dataset_perception", "")),
+                           gravity_m_s2=tuple(float(g) for g in metadata.get("gravity_m_s2") or ()),
+                           rest_lengths_m=tuple(float(h) for h in metadata.get("rest_lengths_m") or ()))
     except (KeyError, TypeError, ValueError) as err:
         raise DataError(f"model metadata lacks the layout to rebuild the network ({type(err).__name__}: {err})") from None
 

@@ -60,6 +60,9 @@ def make_metadata(model: PIGNN, meta: DatasetMeta, config: dict, info: dict) -> 
         "fixed_nodes": list(meta.fixed_nodes),
         "control_layout": list(meta.control_layout),
         "control_names": list(meta.control_names),
+        # the data's physics layout (empty: none / equal spacing), so a trained file can be rebuilt exactly (coiler adapt)
+        "gravity_m_s2": list(meta.gravity_m_s2),
+        "rest_lengths_m": list(meta.rest_lengths_m),
         "jacobian": "exact: control-affine head v = f(X) + G(X) u, J = G (row index = node*d + axis)",
         "fiber": meta.fiber,
         "training_command": info.get("command", ""),

@@ -113,7 +113,8 @@ def _adapt_job(job: dict) -> dict:
                          out=Path(job["export"]) if job.get("export") else None, command=job["command"], manifest=False)
     return {"err1_cm": fig["err1_cm_after"], "err10_cm": fig["err10_cm_after"], "n_windows": fig["holdout_windows"],
             "steps": fig["steps"], "best_step": fig["best_step"], "adapt_wall_s": fig["adapt_wall_s"],
-            "train_windows": fig["train_windows"], "val_windows": fig["val_windows"], "export": job.get("export")}
+            "train_windows": fig["train_windows"], "val_windows": fig["val_windows"], "export": job.get("export"),
+            "kept": fig["kept"], **({"refit": fig["refit"]} if "refit" in fig else {})}
 
 
 def _reference_job(job: dict) -> dict:

@@ -5,7 +5,9 @@
     coiler trials --tasks my_task --models mymodels
 
 Loss: data + physics with the NEW fiber's datasheet values (E, d, ρ from the fiber file) for a physics-informed start
-(and ``--from-scratch``), data only for a no_physics start. The label-free variant (physics loss only) was measured
+(and ``--from-scratch``), data only for a no_physics start. A structured start (`coiler train --variants structured`)
+first moves its rod to the recording — rest lengths from the data (so another length is taken from it), θ re-identified
+by the training's L-BFGS fit — then fine-tunes its residual's decoder with the data loss. The label-free variant (physics loss only) was measured
 and did not help — no validation improvement in 100 steps on 2 of 2 seeds of a 30 s recording, so the start came back
 unchanged (docs/adaptation.md) — so it is not offered here (`coiler bench adapt --starts pignn_physics_only` measures
 it). The
@@ -23,7 +25,7 @@ from coiler.core.checks import float_range, in_file, int_range, out_file, seed
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", type=in_file, required=True, help="start model: a TorchScript predictor file (.pt)")
+    parser.add_argument("--model", type=in_file, required=True, help="start model: a TorchScript predictor file (.pt): pignn, no_physics or structured")
     parser.add_argument("--fiber", required=True, help="the new fiber: a fiber config name or .yaml path (its E, d, ρ, L enter the physics loss)")
     parser.add_argument("--data", type=in_file, required=True, help="a recording of the new fiber (.h5, `coiler collect --seconds S`)")
     parser.add_argument("--out", type=out_file(".pt"), required=True, help="the adapted model (.pt); its folder's manifest.json gets its entry")

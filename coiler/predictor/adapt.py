@@ -288,7 +288,7 @@ def trainable_names(net: PIGNN | StructuredModel, settings: AdaptSettings, from_
             if name.startswith(prefix) and (every or name.startswith(prefix + "decoder."))]
 
 
-def adapt(model: PIGNN, cfg: PredictorConfig, train_win: Windows, val_win: Windows, rod: RodParams | None,
+def adapt(model: PIGNN | StructuredModel, cfg: PredictorConfig, train_win: Windows, val_win: Windows, rod: RodParams | None,
           settings: AdaptSettings, from_scratch: bool = False) -> AdaptResult:
     """Fine-tune ``model`` (in place copy) on ``train_win`` (horizon >= rollout_steps), early-stopping on ``val_win``
     (horizon 10); returns the best weights (the start included)."""

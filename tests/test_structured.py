@@ -216,3 +216,11 @@ def test_training_fits_theta_first_and_the_checkpoint_reloads(tmp_path):
     assert c.model.structure.enabled and model.rod.theta_dict() == pytest.approx(info["theta_final"])
     seg = np.linalg.norm(np.diff(np.stack([t.keypoints_m[0] for t in ds.trajectories.values()]), axis=1), axis=-1)
     assert np.allclose(model.rod.rest.numpy(), np.median(seg, axis=0), rtol=0.1)  # rest lengths from the data
+
+
+def test_train_defaults_to_structured_on_recordings_only():
+    """`coiler train` without --variants: the variant that wins on that kind of data (recordings: structured)."""
+    from coiler.commands.train import default_variants
+
+    assert default_variants(_meta(3)) == ["structured"]  # every control a recorded marker's velocity, both ends
+    assert default_variants(_meta(2)) == ["pignn"] and default_variants(_meta(3, dual=True)) == ["pignn"]

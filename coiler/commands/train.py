@@ -6,6 +6,11 @@ with identified parameters + the same network as a residual, `coiler.predictor.s
 those fractions of the training trajectories (the data-fraction study of `coiler eval-model`).
 Each run leaves ``<out>/<variant>_f<fraction>.ckpt`` (+ ``.log.json``) and, with ``--export``, a
 TorchScript ``.pt`` beside it.
+
+Without ``--variants`` the variant is the one that wins on that kind of data (`default_variants`): ``structured`` for
+real recordings (`coiler import`: DEFORM DLO1–5, about 4× lower deform_l1 than either network at the same budget,
+docs/structured.md), ``pignn`` (the paper's method) for the cells' own data, where structured wins only with 10 % of the
+data and marginally with all of it.
 """
 
 from __future__ import annotations
@@ -20,13 +25,23 @@ from coiler.core.errors import ConfigError
 VARIANTS = ("pignn", "no_physics", "structured")
 
 
+def default_variants(meta) -> list[str]:
+    """The variant trained when none is asked for: ``structured`` on real recordings (cells ``recorded_*``: every control
+    is a recorded marker's velocity), where it wins clearly; ``pignn`` elsewhere."""
+    from coiler.predictor.manifest import cell_name
+
+    cell = cell_name(meta.d, meta.n_u, list(meta.control_layout), meta.N) or ""
+    return ["structured"] if cell.startswith("recorded_") else ["pignn"]
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=in_file, required=True, help="dataset .h5 (from `coiler collect`)")
     parser.add_argument("--config", default="default", help="configs/predictor/<name>.yaml or a path")
     parser.add_argument("--out", type=out_dir, default="runs/train", help="folder for checkpoints (git-ignored runs/)")
     parser.add_argument("--seed", type=seed, default=None, help="override the config's seed")
     parser.add_argument("--epochs", type=int_range(1, 1_000_000), default=None, help="override the config's epochs")
-    parser.add_argument("--variants", default="pignn", help="comma list of pignn, no_physics, structured")
+    parser.add_argument("--variants", default=None,
+                        help="comma list of pignn, no_physics, structured (default: structured for recordings, else pignn)")
     parser.add_argument("--fractions", default=None, help="comma list of training-data fractions (default: the config's)")
     parser.add_argument("--export", action="store_true", help="also write <out>/<variant>_f<fraction>.pt (TorchScript)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar / epoch lines")
@@ -44,8 +59,8 @@ def run(args: argparse.Namespace) -> dict:
         tc_over["seed"] = args.seed
     if args.epochs is not None:
         tc_over["epochs"] = args.epochs
-    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
-    for v in variants:
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()] if args.variants is not None else None
+    for v in variants or ():
         if v not in VARIANTS:
             raise ConfigError(f"--variants: unknown variant '{v}' (expected {', '.join(VARIANTS)})")
     try:
@@ -55,6 +70,9 @@ def run(args: argparse.Namespace) -> dict:
     if any(not 0 < f <= 1 for f in fractions):
         raise ConfigError(f"--fractions: each must be in (0, 1], got {fractions}")
     ds = read_dataset(args.data)
+    if variants is None:
+        variants = default_variants(ds.meta)
+        print(f"coiler train: --variants {','.join(variants)} (the default for this data)", file=sys.stderr)
     command = "coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv and sys.argv[0].endswith("coiler") else f"coiler train --data {args.data} --config {args.config}"
     runs = {}
     for frac in fractions:

@@ -216,3 +216,32 @@ def test_a_model_of_another_length_given_with_model_is_refused(capsys):
                  "--duration", "0.2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "0.60 m fiber" in err[0]
+
+
+def test_export_into_a_models_folder_enters_the_file_into_its_manifest(tmp_path, capsys):
+    """`coiler export` into a folder with a manifest (as coiler/models): the new file's entry is written there, so the
+    read-back (and any later load) does not refuse it; the folder's other entries stay as they were."""
+    from coiler.core.schemas import FiberConfig
+    from coiler.predictor.config import PredictorConfig
+    from coiler.predictor.dataset import read_dataset, write_dataset
+    from coiler.predictor.synthetic import make_dataset
+    from coiler.predictor.train import train
+
+    fiber = FiberConfig.model_validate({"name": "fiber_0p48", "length_m": 0.48, "n_markers": 7})
+    ds = read_dataset(write_dataset(tmp_path / "d.h5", *make_dataset(fiber, 4, 20, seed=0)))
+    cfg = PredictorConfig.model_validate({"model": {"hidden": 16, "message_steps": 1},
+                                          "training": {"epochs": 1, "physics": {"enabled": False}, "val_horizon": 3}})
+    ckpt = train(ds, cfg, tmp_path / "runs", progress=False, name="no_physics").checkpoint
+    folder = tmp_path / "models"
+    folder.mkdir()
+    shutil.copy(export.MODELS_DIR / "fkm_fiber_0p6.npz", folder)
+    write_manifest(folder)
+    before = json.loads((folder / MANIFEST_NAME).read_text())["models"]
+    out = folder / "no_physics_fiber_0p48.pt"
+    assert main(["export", "--checkpoint", str(ckpt), "--out", str(out), "--no-pt2", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert got["manifest"] == str(folder / MANIFEST_NAME)
+    entries = {e["name"]: e for e in json.loads((folder / MANIFEST_NAME).read_text())["models"]}
+    assert entries[out.name]["sha256"] == file_sha256(out) and entries[out.name]["variant"] == "no_physics"
+    assert [entries[e["name"]] for e in before] == before
+    export.load_predictor(out)  # the manifest check passes

@@ -161,9 +161,9 @@ def _start_model(folder: Path, variant: str, length_m: float) -> Path:
 def _fit_fkm_beside(folder: Path, data: Path) -> None:
     """The FKM baseline's constant Jacobian fitted to the same 30 s recording, next to the adapted models (so every
     controller of `coiler trials --models DIR` finds a model of the fiber's length)."""
-    from coiler.predictor.adapt import write_manifest_entry
     from coiler.predictor.dataset import read_dataset
     from coiler.predictor.fkm import fit_fkm, save_fkm
+    from coiler.predictor.manifest import write_manifest_entry
 
     ds = read_dataset(data)
     name = f"fkm_{ds.meta.fiber.get('name', 'fiber')}.npz"
@@ -199,8 +199,9 @@ def run(args: argparse.Namespace) -> dict:
 
     from coiler.core.config import load_named, resolve_named
     from coiler.core.schemas import FiberConfig
-    from coiler.predictor.adapt import short_recording_layout, write_manifest_entry
+    from coiler.predictor.adapt import short_recording_layout
     from coiler.predictor.export import MODELS_DIR
+    from coiler.predictor.manifest import write_manifest_entry
 
     t0 = time.perf_counter()
     for s in args.starts:

@@ -1,4 +1,8 @@
-"""`coiler export`: a training checkpoint → one self-contained TorchScript file (+ a torch.export .pt2)."""
+"""`coiler export`: a training checkpoint → one self-contained TorchScript file (+ a torch.export .pt2).
+
+Into a models folder that has a manifest.json (the shipped coiler/models, a ``--models DIR``), the new files' entries
+are written into it (others kept as they are): loading checks a file against its folder's manifest, so a file the
+manifest does not know, or knows with another sha256, would be refused right after it was written."""
 
 from __future__ import annotations
 
@@ -15,6 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     from coiler.predictor.export import export_pt2, export_torchscript, load_predictor, make_metadata
+    from coiler.predictor.manifest import MANIFEST_NAME, write_manifest_entry
     from coiler.predictor.train import load_checkpoint
 
     model, meta, cfg, info = load_checkpoint(args.checkpoint)
@@ -26,5 +31,9 @@ def run(args: argparse.Namespace) -> dict:
         pt2 = export_pt2(model, md, args.out.with_suffix(".pt2"))
         out["pt2"] = str(pt2)
         out["pt2_bytes"] = pt2.stat().st_size
+    if (pt.parent / MANIFEST_NAME).is_file():
+        for path in [pt] + ([] if args.no_pt2 else [args.out.with_suffix(".pt2")]):
+            write_manifest_entry(path)
+        out["manifest"] = str(pt.parent / MANIFEST_NAME)
     load_predictor(pt, expect_N=md["N"], expect_d=md["d"], expect_dt_s=md["dt_s"])  # read-back check
     return out

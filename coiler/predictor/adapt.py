@@ -426,22 +426,6 @@ def adapted_metadata(model: PIGNN, base_metadata: dict, data_meta: DatasetMeta, 
     return md
 
 
-def write_manifest_entry(path: Path) -> dict:
-    """Add (or replace) ``path``'s entry in its folder's manifest.json (created if absent); other entries are kept as
-    they are (not re-hashed), so `--models DIR` offers the adapted model next to the ones already there."""
-    import json
-
-    from coiler.predictor.manifest import MANIFEST_FORMAT, MANIFEST_NAME, MANIFEST_VERSION, describe, read_manifest
-
-    path = Path(path)
-    entries = read_manifest(path.parent) or {}
-    entry = describe(path)
-    entries[entry["name"]] = entry
-    doc = {"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION, "models": [entries[k] for k in sorted(entries)]}
-    (path.parent / MANIFEST_NAME).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-    return entry
-
-
 # ------------------------------------------------------------------------------------------ one adaptation, end to end
 def _cell(meta_like) -> str | None:
     from coiler.predictor.manifest import cell_name
@@ -550,6 +534,7 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
                    err1_cm_after=after["err1_cm"], err10_cm_after=after["err10_cm"])
     if out is not None:
         from coiler.predictor.export import export_torchscript, load_predictor
+        from coiler.predictor.manifest import write_manifest_entry
 
         provenance = {"base_model": Path(start_path).name, "base_model_sha256": file_sha256(start_path),
                       "from_scratch": bool(from_scratch), "mode": mode, "fiber_file": str(fiber_path),

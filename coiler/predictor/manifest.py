@@ -222,6 +222,18 @@ def verify(path: Path) -> None:
                         f"({str(entry.get('sha256'))[:12]}…): the shipped model was altered or corrupted; {fix}")
 
 
+def write_manifest_entry(path: Path) -> dict:
+    """Add (or replace) ``path``'s entry in its folder's manifest.json (created if absent); other entries are kept as
+    they are (not re-hashed), so `--models DIR` offers a new model (adapted, exported) next to the ones already there."""
+    path = Path(path)
+    entries = read_manifest(path.parent) or {}
+    entry = describe(path)
+    entries[entry["name"]] = entry
+    doc = {"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION, "models": [entries[k] for k in sorted(entries)]}
+    (path.parent / MANIFEST_NAME).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    return entry
+
+
 def main(argv: list[str] | None = None) -> int:
     from coiler.predictor.export import MODELS_DIR
 

@@ -224,3 +224,33 @@ def test_train_defaults_to_structured_on_recordings_only():
 
     assert default_variants(_meta(3)) == ["structured"]  # every control a recorded marker's velocity, both ends
     assert default_variants(_meta(2)) == ["pignn"] and default_variants(_meta(3, dual=True)) == ["pignn"]
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_clamped_neighbour_turns_with_the_gripper_and_the_jacobian_stays_exact(d):
+    """clamp_rotation: a pure rotation of the gripper moves the held marker's neighbour by ω × r (the held marker stays),
+    and J is still the exact derivative (finite differences), now with a rotation column."""
+    N, n_ang = 7, (1 if d == 2 else 3)
+    n_u = d + n_ang
+    rod = RodStep(N, d, n_u, 0.1, [0.08] * (N - 1), [0], [(N - 1, list(range(d)))], [0.0, 0.0, -9.81][:d] if d == 3 else [],
+                  d == 2, clamped=[(N - 2, N - 1, list(range(d)), list(range(d, n_u)))], **THETA)
+    x = _straight(N, d)
+    hist = torch.stack([x, x, x])[None]
+    omega = torch.zeros(n_u, dtype=torch.float64)
+    omega[-1] = 0.5  # ωz
+    with torch.no_grad():
+        v, J = rod(hist, omega[None])
+    r = (x[N - 2] - x[N - 1]).numpy()
+    want = np.array([-0.5 * r[1], 0.5 * r[0]]) if d == 2 else np.cross([0.0, 0.0, 0.5], r)
+    assert np.allclose(v[0, N - 2].numpy(), want, atol=1e-6) and np.allclose(v[0, N - 1].numpy(), 0.0, atol=1e-7)
+    g = torch.Generator().manual_seed(3)
+    hist = hist + 0.003 * torch.randn(hist.shape, generator=g, dtype=torch.float64)
+    u = 0.05 * torch.randn(1, n_u, generator=g, dtype=torch.float64)
+    with torch.no_grad():
+        _, J = rod(hist, u)
+        eps = 1e-3
+        fd = torch.stack([(rod(hist, u + eps * torch.eye(n_u, dtype=torch.float64)[k:k + 1])[0]
+                           - rod(hist, u - eps * torch.eye(n_u, dtype=torch.float64)[k:k + 1])[0]).reshape(-1) / (2 * eps)
+                          for k in range(n_u)], dim=1)
+    assert torch.allclose(J[0].double(), fd.double(), atol=2e-5 * float(fd.abs().max()) + 1e-6)
+    assert float(J[0, :, d:].abs().max()) > 0.01  # the rotation now has authority in the rod itself

@@ -26,6 +26,7 @@ class StructureConfig(StrictModel):
     friction: float | None = Field(default=None, gt=0.0, description="initial table friction μ (planar cell only); unset: fiber's, else 0.3")
     v_eps_m_s: float = Field(default=5e-3, gt=0.0, description="Coulomb regularisation of the table friction (m/s)")
     implicitness: float = Field(default=1.0, ge=0.5, le=1.0, description="α of the linearly implicit rod step: 1 backward Euler, 0.5 implicit midpoint (coiler.predictor.rod_step)")
+    clamp_rotation: bool = Field(default=False, description="a gripper twist's rotation also moves the marker next to the held one (v + ω × r: the fiber is clamped in the gripper), so the rod step answers the twist's ω; off: ω acts only through the residual")
 
 
 class ModelConfig(StrictModel):

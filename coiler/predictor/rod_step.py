@@ -15,8 +15,10 @@ Model, per unit mass per length ρA (so mass never needs to be known; θ are rat
 - gravity where the data has it (``gravity_m_s2``), viscous damping c (1/s, mass proportional);
 - a surface (the planar table cell): regularised Coulomb friction −μ·g·v/√(|v|² + v_ε²), linearised implicitly;
 - fixed markers stay still; driven markers follow their control (the linear velocity of their control group:
-  a marker's own velocity, or the linear part of a gripper twist; the twist's rotation only acts through the
-  learned residual: the history gives no gripper angle).
+  a marker's own velocity, or the linear part of a gripper twist). The twist's rotation acts through the learned
+  residual, and with ``clamped`` also on the held marker's neighbour: the fiber is clamped in the gripper, so that
+  marker moves rigidly with it, v_nb = v_end + ω × (x_nb − x_end) at the current positions. That row depends on x(t)
+  only, so the step stays affine in u and J exact.
 
 Step (h = Δt, v = (x(t) − x(t−1))/Δt, K the stiffness matrix, D the damping + friction matrices, all at x(t), v;
 α = ``implicitness``: 1 backward Euler (numerically dissipative, the most robust), ½ the implicit midpoint rule
@@ -73,7 +75,8 @@ class RodStep(nn.Module):
     def __init__(self, N: int, d: int, n_u: int, dt_s: float, rest_lengths_m: list[float], fixed_nodes: list[int],
                  driven: list[tuple[int, list[int]]], gravity_m_s2: list[float], surface: bool,
                  bending_m4_s2: float = 1e-3, stretch_m2_s2: float = 1e4, damping_1_s: float = 0.1,
-                 friction: float = 0.3, v_eps_m_s: float = 5e-3, implicitness: float = 1.0):
+                 friction: float = 0.3, v_eps_m_s: float = 5e-3, implicitness: float = 1.0,
+                 clamped: list[tuple[int, int, list[int], list[int]]] | None = None):
         super().__init__()
         if len(rest_lengths_m) != N - 1:
             raise ValueError("rest_lengths_m needs N - 1 values")
@@ -99,6 +102,25 @@ class RodStep(nn.Module):
             free[node * d:(node + 1) * d] = 0.0
             for a, k in enumerate(inputs):
                 P[node * d + a, int(k)] = 1.0
+        # clamped: (neighbour, held node, its d linear inputs, its angular inputs: 1 in the plane (ωz), 3 in space);
+        # v_nb = v_held + ω × r with r = x_nb − x_held: entries (row, input) = sign · r[comp] (−[r]× in space)
+        rot_row, rot_col, rot_nb, rot_end, rot_comp, rot_sign = [], [], [], [], [], []
+        cross = {2: [(0, 0, 1, -1.0), (1, 0, 0, 1.0)],  # (axis a, angular input c, component of r, sign): ωz × r
+                 3: [(0, 1, 2, 1.0), (0, 2, 1, -1.0), (1, 0, 2, -1.0), (1, 2, 0, 1.0), (2, 0, 1, 1.0), (2, 1, 0, -1.0)]}
+        for nb, end, lin, ang in clamped or []:
+            if len(lin) != d or len(ang) != (1 if d == 2 else 3):
+                raise ValueError("a clamped neighbour needs the held node's d linear and its angular inputs")
+            free[nb * d:(nb + 1) * d] = 0.0
+            for a, k in enumerate(lin):
+                P[nb * d + a, int(k)] = 1.0
+            for a, c, comp, sg in cross[d]:
+                rot_row.append(nb * d + a)
+                rot_col.append(int(ang[c]))
+                rot_nb.append(nb)
+                rot_end.append(end)
+                rot_comp.append(comp)
+                rot_sign.append(sg)
+        self.n_rot = len(rot_row)
         mass = lumped_mass(rest)
         mflat = np.repeat(mass, d)
         # segment k's stiffness block H_k (d×d) lands in K at (k, k), (k+1, k+1) with +, (k, k+1), (k+1, k) with −:
@@ -126,8 +148,11 @@ class RodStep(nn.Module):
                    "Gd": np.kron(G, np.eye(d)), "eye_d": np.eye(d)}
         for name, value in derived.items():  # derived from the layout and rest lengths: not stored in checkpoints
             self.register_buffer(name, torch.tensor(value, dtype=f64), persistent=False)
-        for name, value in (("q_src", src), ("q_dst", dst), ("qn_dst", ndst)):
+        rot_flat = [r * n_u + c for r, c in zip(rot_row, rot_col)]
+        for name, value in (("q_src", src), ("q_dst", dst), ("qn_dst", ndst), ("rot_flat", rot_flat), ("rot_nb", rot_nb),
+                            ("rot_end", rot_end), ("rot_comp", rot_comp)):
             self.register_buffer(name, torch.tensor(value, dtype=torch.long), persistent=False)
+        self.register_buffer("rot_sign", torch.tensor(rot_sign, dtype=f64), persistent=False)
         self.log_theta = nn.Parameter(torch.tensor([math.log(bending_m4_s2), math.log(stretch_m2_s2),
                                                     math.log(damping_1_s), math.log(friction)], dtype=f64))
         lo = [math.log(BOUNDS[k][0]) for k in BOUNDS]
@@ -179,8 +204,14 @@ class RodStep(nn.Module):
         # constrained rows: the step's velocity v + α·Δv equals the prescribed one (P·u; 0 for fixed markers), so
         # Δv_c = (P·u − v_c)/α there, and ∂Δv_c/∂u = P/α; one solve gives Δv and its u-derivative (the Jacobian / α)
         S = self.free_dof
-        dvc = (1.0 - S) * (torch.matmul(control.to(torch.float64), self.P.t()) - vf) / al
-        R = torch.cat([dvc.unsqueeze(-1), (self.P / al).unsqueeze(0).expand(B, Nd, self.n_u)], dim=-1)  # (B, Nd, 1+n_u)
+        if self.n_rot > 0:  # clamped neighbours: P depends on the current positions (rotation about the held marker)
+            r = (x.index_select(1, self.rot_nb) - x.index_select(1, self.rot_end)).gather(2, self.rot_comp.view(1, -1, 1).expand(B, -1, 1))
+            P = self.P.reshape(1, Nd * self.n_u).repeat(B, 1).index_add_(1, self.rot_flat, r.squeeze(-1) * self.rot_sign)
+            P = P.view(B, Nd, self.n_u)
+        else:
+            P = self.P.unsqueeze(0).expand(B, Nd, self.n_u)
+        dvc = (1.0 - S) * (torch.matmul(P, control.to(torch.float64).unsqueeze(-1)).squeeze(-1) - vf) / al
+        R = torch.cat([dvc.unsqueeze(-1), P / al], dim=-1)  # (B, Nd, 1+n_u)
         rhs = S.view(1, Nd, 1) * (torch.cat([b.unsqueeze(-1), torch.zeros_like(R[..., 1:])], dim=-1) - torch.matmul(A, R)) + R
         sol = al * torch.linalg.solve_ex(A * self.free_outer + self.fixed_diag, rhs, check_errors=False)[0]
         vel = (vf + sol[..., 0]).reshape(B, N, d)

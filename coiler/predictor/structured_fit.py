@@ -41,6 +41,20 @@ def driven_inputs(meta: DatasetMeta) -> list[tuple[int, list[int]]]:
     return out
 
 
+def clamped_neighbours(meta: DatasetMeta) -> list[tuple[int, int, list[int], list[int]]]:
+    """(neighbour, held node, linear inputs, angular inputs) per gripper-twist group at an end of the fiber: the marker
+    next to the held one moves rigidly with the gripper (``model.structure.clamp_rotation``)."""
+    out = []
+    n_ang = 1 if meta.d == 2 else 3
+    for g in meta.control_layout:
+        node, inputs = int(g["node"]), [int(k) for k in g["inputs"]]
+        if g.get("kind") in TWIST_KINDS and len(inputs) >= meta.d + n_ang and node in (0, meta.N - 1):
+            nb = 1 if node == 0 else meta.N - 2
+            if nb not in meta.fixed_nodes:
+                out.append((nb, node, inputs[:meta.d], inputs[meta.d:meta.d + n_ang]))
+    return out
+
+
 def has_surface(meta: DatasetMeta) -> bool:
     """The planar table cell: the fiber lies on the table (friction in the plane, gravity normal to it)."""
     return meta.d == 2 and not meta.gravity_m_s2
@@ -82,7 +96,8 @@ def make_rod(meta: DatasetMeta, cfg: PredictorConfig, rest_lengths_m: list[float
                    fixed_nodes=list(meta.fixed_nodes), driven=driven_inputs(meta), gravity_m_s2=list(meta.gravity_m_s2),
                    surface=has_surface(meta), bending_m4_s2=theta["bending_m4_s2"], stretch_m2_s2=theta["stretch_m2_s2"],
                    damping_1_s=theta["damping_1_s"], friction=max(theta["friction"], BOUNDS["friction"][0]),
-                   v_eps_m_s=cfg.model.structure.v_eps_m_s, implicitness=cfg.model.structure.implicitness)
+                   v_eps_m_s=cfg.model.structure.v_eps_m_s, implicitness=cfg.model.structure.implicitness,
+                   clamped=clamped_neighbours(meta) if cfg.model.structure.clamp_rotation else None)
 
 
 def build_structured(meta: DatasetMeta, cfg: PredictorConfig, gnn: PIGNN, rest_lengths_m: list[float]) -> StructuredModel:

@@ -15,6 +15,7 @@ model:
     fit_rollout_steps: 3
     theta_lr: 1.0e-2
     implicitness: 1.0
+    clamp_rotation: true  # the gripper's rotation moves the held marker's neighbour (measured: docs/structured.md)
 training:
   seed: 0
   epochs: 16

@@ -663,7 +663,6 @@ class ProcessExecutor:
         self._discard_worker(busy=busy)
 
 
-
 # ------------------------------------------------------------------------------------------------ the model source
 class OnlineAdaptingSource:
     """A `controllers.jacobian_sources.JacobianSource`: the learned predictor's linearisation (as `PredictorSource`), with

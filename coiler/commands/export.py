@@ -25,14 +25,16 @@ def run(args: argparse.Namespace) -> dict:
     model, meta, cfg, info = load_checkpoint(args.checkpoint)
     md = make_metadata(model, meta, cfg.model_dump(), info)
     pt = export_torchscript(model, md, args.out)
+    written = [pt]
     out = {"torchscript": str(pt), "bytes": pt.stat().st_size, "N": md["N"], "d": md["d"], "m": md["m"], "n_u": md["n_u"],
            "dt_s": md["dt_s"], "n_parameters": md["n_parameters"], "physics_loss": md["physics_loss"]}
     if not args.no_pt2:
         pt2 = export_pt2(model, md, args.out.with_suffix(".pt2"))
         out["pt2"] = str(pt2)
         out["pt2_bytes"] = pt2.stat().st_size
+        written.append(pt2)
     if (pt.parent / MANIFEST_NAME).is_file():
-        for path in [pt] + ([] if args.no_pt2 else [args.out.with_suffix(".pt2")]):
+        for path in written:
             write_manifest_entry(path)
         out["manifest"] = str(pt.parent / MANIFEST_NAME)
     load_predictor(pt, expect_N=md["N"], expect_d=md["d"], expect_dt_s=md["dt_s"])  # read-back check

@@ -36,7 +36,7 @@ from coiler.core.config import validate
 from coiler.core.errors import ConfigError, DataError
 from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
-from coiler.predictor.evaluate import predict_rollout, rollout_errors
+from coiler.predictor.evaluate import mean_rollout_cm, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN
 from coiler.predictor.physics_loss import RodParams, physics_loss, physics_loss_rollout, set_balanced_gradients
 from coiler.predictor.structured import StructuredModel
@@ -76,7 +76,7 @@ def load_trainable(path: str | Path) -> tuple[PIGNN | StructuredModel, dict]:
     TorchScript file's. One-line `DataError` for a file whose weights do not fit its own metadata.
     """
     from coiler.predictor.export import _load, quiet_jit
-    from coiler.predictor.train import build_model
+    from coiler.predictor.train import build_model_for_state
 
     path = Path(path)
     module, metadata = _load(path)
@@ -85,8 +85,7 @@ def load_trainable(path: str | Path) -> tuple[PIGNN | StructuredModel, dict]:
     with quiet_jit():
         state = {k: v.detach().clone() for k, v in module.state_dict().items()}
     try:
-        rest = state["rod.rest"].tolist() if cfg.model.structure.enabled and "rod.rest" in state else None
-        model = build_model(meta, cfg, rest)  # a structured rod's derived matrices need its own rest lengths
+        model = build_model_for_state(meta, cfg, state)
         # files exported before kin_keep / kin_select became non-persistent carry them; they derive from the layout
         derived = {k for k, _ in model.named_buffers()} - set(model.state_dict())
         for key in derived & set(state):
@@ -312,7 +311,7 @@ def adapt(model: PIGNN | StructuredModel, cfg: PredictorConfig, train_win: Windo
                     if train_win.future_confidence is not None else torch.ones(next_all.shape[:3]))
 
         def val_cm() -> float:
-            return float(np.mean(rollout_errors(net, val_win, dt)["per_step_cm"]))
+            return mean_rollout_cm(net, val_win, dt)
 
         start = val_cm()
         best = (start, 0, copy.deepcopy(net.state_dict()))
@@ -512,7 +511,7 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
     res = adapt(start, cfg, train_win, val_win, rod, settings, from_scratch=from_scratch)
     kept = "adapted" if res.best_step > 0 else "start"
     if refit is not None:  # the start before its refit competes too: a refit that fits validation worse is not kept
-        base_val = float(np.mean(rollout_errors(base, val_win, ds.meta.dt_s)["per_step_cm"]))
+        base_val = mean_rollout_cm(base, val_win, ds.meta.dt_s)
         refit.update(val_mean_cm_start=round(base_val, 4), val_mean_cm_refit=round(res.start_val_cm, 4))
         kept = "start" if base_val <= res.best_val_cm else ("refit+adapted" if res.best_step > 0 else "refit")
         if kept == "start":

@@ -34,7 +34,7 @@ import torch
 from coiler.core.errors import DataError
 from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset, Windows, windows
-from coiler.predictor.evaluate import deform_errors, predict_rollout, rollout_errors
+from coiler.predictor.evaluate import deform_errors, mean_rollout_cm, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
 from coiler.predictor.physics_loss import RodParams, physics_loss, physics_loss_rollout, set_balanced_gradients
 from coiler.predictor.structured import StructuredModel
@@ -78,6 +78,13 @@ def build_model(meta: DatasetMeta, cfg: PredictorConfig, rest_lengths_m: list[fl
                  attention=mc.attention, radius_spacings=mc.radius_spacings,
                  kinematic_inputs=kinematic if any(kinematic) else None, arc_fraction=arc,
                  control_edges_all=mc.control_edges_all, linear_prior=mc.linear_prior)
+
+
+def build_model_for_state(meta: DatasetMeta, cfg: PredictorConfig, state: dict) -> PIGNN | StructuredModel:
+    """A fresh model that ``state`` (a saved state dict) fits: a structured rod is built on the state's own rest
+    lengths, since its derived matrices (mass, bending) are not stored."""
+    rest = state["rod.rest"].tolist() if cfg.model.structure.enabled and "rod.rest" in state else None
+    return build_model(meta, cfg, rest)
 
 
 def rod_params(meta: DatasetMeta, cfg: PredictorConfig) -> RodParams:
@@ -203,8 +210,7 @@ def load_checkpoint(path: Path | str) -> tuple[PIGNN, DatasetMeta, PredictorConf
     if not all(bool(torch.isfinite(v).all()) for v in state.values() if v.is_floating_point()):
         raise DataError(f"{path}: checkpoint weights hold NaN/inf")
     try:
-        rest = state["rod.rest"].tolist() if cfg.model.structure.enabled and "rod.rest" in state else None
-        model = build_model(meta, cfg, rest)
+        model = build_model_for_state(meta, cfg, state)
         model.load_state_dict(state)
     except (RuntimeError, ValueError, TypeError, KeyError, IndexError) as err:
         raise DataError(f"{path}: checkpoint weights do not fit its model config ({type(err).__name__})") from None
@@ -276,7 +282,7 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         best = (float("inf"), -1, None)
         if sc.enabled:  # the untrained structured model IS the identified rod (zero residual): a candidate like any epoch
             model.eval()
-            val0 = float(np.mean(rollout_errors(model, val, meta.dt_s)["per_step_cm"]))
+            val0 = mean_rollout_cm(model, val, meta.dt_s)
             if tc.val_metric == "deform":
                 val0 = deform_errors(model, ds, val_names, m)["deform_l1_cm"]
             best = (val0, 0, copy.deepcopy(model.state_dict()))

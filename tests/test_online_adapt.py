@@ -135,12 +135,15 @@ def test_same_seed_same_trial(tmp_path):
 
 def test_the_two_arm_cell_adapts_online(tmp_path):
     """A two-arm trial with --adapt online: the 3D predictor (12 inputs) is updated from the trial's own transitions
-    with the physics residual, and the job is judged at its swap tick like on the planar cell."""
+    with the physics residual, and the job is judged at its swap tick like on the planar cell. table1_d (tool rolls):
+    pignn does not reach it within the 4.5 s, so the trial runs past the first swap tick (43); table1_a ends at
+    success after about 1 s, before any job is judged."""
     from coiler.tasks import load_task
     from coiler.trial import TrialOptions, run_trial
 
     opts = TrialOptions(controller="pignn", seed=0, runs_root=tmp_path / "runs", duration_s=4.5, adapt="online")
-    s = run_trial(load_task("table1_a"), opts)
+    s = run_trial(load_task("table1_d"), opts)
+    assert s["ticks"] == 45, "the trial must run its whole 4.5 s for a job to reach its swap tick"
     a = s["adapt"]
     assert a["mode"] == "online" and a["physics"] is True and a["model"].endswith("pignn_fiber_0p6_dual.pt")
     assert a["jobs_started"] >= 1 and a["updates"] + a["rejected"] >= 1 and a["transitions"] >= 40

@@ -172,3 +172,22 @@ def test_fiber_name_must_match_its_length(tmp_path):
     for name in ("fiber_0p6_stiff", "fiber_0p6_soft", "fiber_0p8"):  # the shipped untrained fibers pass their own rule
         fib = validate(FiberConfig, yaml.safe_load((config_root() / f"fibers/{name}.yaml").read_text()), name)
         assert abs(fib.length_m - name_length_m(fib.name)) <= 0.05 * fib.length_m
+
+
+def test_data_only_adapts_a_pignn_start_without_the_physics_term(adapted):
+    """`adapt_model(data_only=True)` (bench start pignn_data_only): a physics-informed start takes the data loss alone, and
+    asking for both single losses at once is refused."""
+    from coiler.core.config import load_named
+    from coiler.core.errors import DataError
+    from coiler.predictor.adapt import AdaptSettings, adapt_model
+    from coiler.predictor.dataset import read_dataset
+
+    d, _, fiber_path, _ = adapted
+    fiber = load_named(FiberConfig, "fibers", fiber_path)
+    ds = read_dataset(d / "rec.h5")
+    settings = AdaptSettings(steps=4, eval_every=2, warmup_steps=1, seed=0)
+    both, _ = adapt_model(SHIPPED, fiber, Path(fiber_path), ds, settings)
+    data, _ = adapt_model(SHIPPED, fiber, Path(fiber_path), ds, settings, data_only=True)
+    assert both["mode"] == "both" and data["mode"] == "data" and data["start"] == "pignn"
+    with pytest.raises(DataError, match="exclude each other"):
+        adapt_model(SHIPPED, fiber, Path(fiber_path), ds, settings, data_only=True, physics_only=True)

@@ -8,7 +8,8 @@ Per fiber (default the three untrained planar fibers of configs/fibers: fiber_0p
   each start: ``pignn`` / ``no_physics`` (the shipped model of the cell whose length is nearest; a start of another
   length is adapted with ``other_length``, e.g. 0.8 m from the 1.0 m models), ``scratch`` (a fresh network of the pignn
   config), ``pignn_physics_only`` (the pignn adapted label-free, `adapt_model(physics_only=True)`; not in the default
-  grid), ``structured`` (the models folder's structured file: its rod moved to the recording's rest lengths, θ
+  grid), ``pignn_data_only`` (the pignn fine-tuned with the data loss alone, `adapt_model(data_only=True)`: separates
+  the start's weights from the physics term during adaptation; not in the default grid), ``structured`` (the models folder's structured file: its rod moved to the recording's rest lengths, θ
   re-identified, then its residual's decoder fine-tuned; not in the default grid: no planar structured model ships).
   The recording's train and test splits train, its val split early-stops (the held-out recording is the test); the seed also fixes batch order and noise. S = 0 is the start model unadapted (no row for scratch);
 - the reference: a pignn trained on ``--reference-samples`` (10 000: the paper's size) of that fiber
@@ -33,7 +34,7 @@ from coiler.core.checks import float_range, int_range, seed
 from coiler.core.errors import ConfigError, DataError
 
 DEFAULT_FIBERS = "fiber_0p6_stiff,fiber_0p6_soft,fiber_0p8"
-STARTS = ("pignn", "no_physics", "scratch", "pignn_physics_only", "structured")  # the last two: not in the default grid
+STARTS = ("pignn", "no_physics", "scratch", "pignn_physics_only", "pignn_data_only", "structured")  # the last three: not in the default grid
 START_VARIANT = {"no_physics": "no_physics", "structured": "structured"}  # the others start from the pignn file
 DEFAULT_STARTS = "pignn,no_physics,scratch"
 CLOSED_LOOP_SECONDS = 30.0
@@ -54,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int_range(1, 1000), default=5, help="seeds per cell of the grid (0..K-1, default 5)")
     parser.add_argument("--starts", type=_csv(str), default=DEFAULT_STARTS.split(","),
                         help=f"starts (default {DEFAULT_STARTS}; also pignn_physics_only: the pignn adapted label-free; "
+                             f"pignn_data_only: the pignn fine-tuned with the data loss alone; "
                              f"structured: the folder's structured model, rod re-identified)")
     parser.add_argument("--workers", type=int_range(1, 64), default=1, help="processes for the recordings and the adaptations")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_adapt"), help="cache folder (recordings, results, reference)")
@@ -108,6 +110,7 @@ def _adapt_job(job: dict) -> dict:
     settings = AdaptSettings(steps=job["steps"], seed=job["seed"])
     fig, _ = adapt_model(Path(job["start_model"]), fiber, Path(job["fiber_path"]), ds, settings,
                          from_scratch=job["start"] == "scratch", physics_only=job["start"] == "pignn_physics_only",
+                         data_only=job["start"] == "pignn_data_only",
                          other_length=True, holdout=hw,
                          train_parts=("train", "test"), val_parts=("val",),
                          out=Path(job["export"]) if job.get("export") else None, command=job["command"], manifest=False)

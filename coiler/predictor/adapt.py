@@ -13,7 +13,9 @@ states plus the physics loss (eq 12) evaluated with the NEW fiber's datasheet va
   1..10-step rollout error; the best weights are kept (the start itself competes: adaptation never returns a model
   worse on the validation part than the one it started from);
 - ``physics_only``: label-free adaptation, the physics loss alone on the recording's states and the network's own
-  rollouts under the recorded controls (no next-state labels used).
+  rollouts under the recorded controls (no next-state labels used);
+- ``data_only``: a physics-informed start fine-tuned with the data loss alone (a diagnosis: is it the start's weights
+  or the physics term during adaptation that decides the figure; `coiler bench adapt --starts pignn_data_only`).
 
 `adapt_step` is shared with online adaptation (`coiler run --adapt online`); its names are a contract (see the
 ``adapt``/``online-adapt`` contract of issue 15): ``load_trainable(path)`` and ``adapt_step(model, optimizer, batch,
@@ -458,7 +460,7 @@ def check_fit(base_meta: DatasetMeta, data_meta: DatasetMeta, fiber, model_path:
 
 
 def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, settings: AdaptSettings, *,
-                from_scratch: bool = False, physics_only: bool = False, other_length: bool = False,
+                from_scratch: bool = False, physics_only: bool = False, data_only: bool = False, other_length: bool = False,
                 seconds_used: float | None = None, holdout: Windows | None = None, train_parts=("train",),
                 val_parts=("val",), out: Path | None = None, command: str = "",
                 manifest: bool = True) -> tuple[dict, PIGNN | StructuredModel]:
@@ -466,7 +468,7 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
 
     Loss: the start's variant decides — a physics-informed start (and from scratch with its config) takes data +
     physics with the NEW fiber's RodParams; a no_physics start the data loss only; ``physics_only`` the physics loss
-    alone (label-free). A structured start first moves its rod to the recording (rest lengths from the data, θ
+    alone (label-free), ``data_only`` the data loss alone whatever the start. A structured start first moves its rod to the recording (rest lengths from the data, θ
     re-identified: `structured_fit.refit_to_recording`), then fine-tunes its residual's decoder with the data loss
     (its physics is the rod, not a loss term); the unchanged start competes on validation with both, so the result is
     never worse there than the start. Figures before/after on ``holdout`` (default: the recording's test split, 10-step windows).
@@ -480,6 +482,8 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
     base_meta = meta_from_metadata(base_md)
     cfg = config_from_metadata(base_md, str(start_path))
     check_fit(base_meta, ds.meta, fiber, start_path, ds.path, fiber_path, other_length)
+    if physics_only and data_only:
+        raise DataError("physics-only and data-only adaptation exclude each other (pick one loss)")
     if physics_only and from_scratch:
         raise DataError("--physics-only adapts a trained start without labels; from scratch there is nothing to start "
                         "from (drop --physics-only or --from-scratch)")
@@ -496,7 +500,7 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
         raise DataError(f"{start_path}: a structured model's physics is its rod step, re-identified from the recording; "
                         f"the label-free physics loss is for pignn starts (drop --physics-only)")
     physics_start = not structured and bool(base_md.get("physics_loss", cfg.training.physics.enabled))
-    mode = "physics" if physics_only else ("both" if physics_start else "data")
+    mode = "physics" if physics_only else ("both" if physics_start and not data_only else "data")
     settings = copy.copy(settings)
     settings.mode = mode
     rod = rod_params_for(fiber.model_dump(mode="json"), cfg, ds.meta, where=f"fiber {fiber_path}") if mode != "data" else None

@@ -61,12 +61,12 @@ def rollout_errors(model: Batched, win: Windows, dt_s: float, m: int | None = No
             f"Ep{H}_cm2": float(ep_cm2[-1]), "per_step_cm": [round(float(e), 4) for e in per_step_cm], "n_windows": int(err.shape[0])}
 
 
-@torch.no_grad()
-
 def mean_rollout_cm(model: Batched, win: Windows, dt_s: float) -> float:
     """The mean of the per-step rollout error curve (cm): the validation figure of training and adaptation."""
     return float(np.mean(rollout_errors(model, win, dt_s)["per_step_cm"]))
 
+
+@torch.no_grad()
 def deform_rollout(model: Batched, keypoints: np.ndarray, controls: np.ndarray, driven: list[int], m: int, dt_s: float) -> np.ndarray:
     """The source's protocol on whole recordings (DEFORM, Chen et al. 2024): (B, T, N, d) recorded states and (B, T, n_u)
     controls → (B, T, N, d) predicted states. The first m+1 states are given; from then on every prediction is fed back,

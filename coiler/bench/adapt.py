@@ -10,8 +10,10 @@ Per fiber (default the three untrained planar fibers of configs/fibers: fiber_0p
   config), ``pignn_physics_only`` (the pignn adapted label-free, `adapt_model(physics_only=True)`; not in the default
   grid), ``pignn_data_only`` (the pignn fine-tuned with the data loss alone, `adapt_model(data_only=True)`: separates
   the start's weights from the physics term during adaptation; not in the default grid), ``structured`` (the models
-  folder's structured file: its rod moved to the recording's rest lengths, θ re-identified, then its residual's decoder fine-tuned; not in the default grid: no planar structured model ships).
-  The recording's train and test splits train, its val split early-stops (the held-out recording is the test); the seed also fixes batch order and noise. S = 0 is the start model unadapted (no row for scratch);
+  folder's structured file: its rod moved to the recording's rest lengths, θ re-identified, then its residual's
+  decoder fine-tuned; not in the default grid: no planar structured model ships). The recording's train and test
+  splits train, its val split early-stops (the held-out recording is the test); the seed also fixes batch order and
+  noise. S = 0 is the start model unadapted (no row for scratch);
 - the reference: a pignn trained on ``--reference-samples`` (10 000: the paper's size) of that fiber
   (``--reference build``, cached), or a given file (``--reference PATH``, one fiber), or none; ``ratio_to_reference``
   = adapted err10 mean / the reference's at 30 s (the aim: pignn ≤ 1.2).

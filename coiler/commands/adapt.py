@@ -7,11 +7,10 @@
 Loss: data + physics with the NEW fiber's datasheet values (E, d, ρ from the fiber file) for a physics-informed start
 (and ``--from-scratch``), data only for a no_physics start. A structured start (`coiler train --variants structured`)
 first moves its rod to the recording — rest lengths from the data (so another length is taken from it), θ re-identified
-by the training's L-BFGS fit — then fine-tunes its residual's decoder with the data loss. The label-free variant (physics loss only) was measured
-and did not help — no validation improvement in 100 steps on 2 of 2 seeds of a 30 s recording, so the start came back
-unchanged (docs/adaptation.md) — so it is not offered here (`coiler bench adapt --starts pignn_physics_only` measures
-it). The
-recording's train split trains, its val split early-stops, its test split is the held-out part of the before/after
+by the training's L-BFGS fit — then fine-tunes its residual's decoder with the data loss. The label-free variant
+(physics loss only) was measured and did not help — no validation improvement in 100 steps on 2 of 2 seeds of a 30 s
+recording, so the start came back unchanged (docs/adaptation.md) — so it is not offered here (`coiler bench adapt
+--starts pignn_physics_only` measures it). The recording's train split trains, its val split early-stops, its test split is the held-out part of the before/after
 figures. The output is a TorchScript file with provenance (``metadata["adapt"]``: base model and sha256, fiber file and
 sha256, data sha256, command, seed, steps) and an entry in its folder's manifest.json, so ``--models DIR`` picks it.
 """

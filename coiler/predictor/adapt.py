@@ -469,8 +469,8 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
     Loss: the start's variant decides — a physics-informed start (and from scratch with its config) takes data +
     physics with the NEW fiber's RodParams; a no_physics start the data loss only; ``physics_only`` the physics loss
     alone (label-free), ``data_only`` the data loss alone whatever the start. A structured start first moves its rod
-    to the recording (rest lengths from the data, θ re-identified: `structured_fit.refit_to_recording`), then fine-tunes its residual's decoder with the data loss
-    (its physics is the rod, not a loss term); the unchanged start competes on validation with both, so the result is
+    to the recording (rest lengths from the data, θ re-identified: `structured_fit.refit_to_recording`), then
+    fine-tunes its residual's decoder with the data loss (its physics is the rod, not a loss term); the unchanged start competes on validation with both, so the result is
     never worse there than the start. Figures before/after on ``holdout`` (default: the recording's test split, 10-step windows).
     With ``out`` the model is exported (TorchScript + provenance) and entered into ``out``'s folder manifest.
     Returns (figures, adapted model).

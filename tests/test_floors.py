@@ -1,4 +1,4 @@
-"""The import floors of the README's layout table: the core imports nothing of the project, the parts (sim_rig,
+"""The import floors of the layout table (docs/layout.md): the core imports nothing of the project, the parts (sim_rig,
 perception, controllers) import only the core and never each other, and only the CLI imports command modules."""
 
 import ast

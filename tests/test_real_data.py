@@ -269,7 +269,7 @@ def test_deform_dlo1_imports(tmp_path):
     assert main(["import", "--positions", str(DEFORM / "dlo1_train.npz"), "--driven", "0,1,-2,-1", "--out", str(out)]) == 0
     ds = read_dataset(out)
     assert len(ds.trajectories) == 56 and ds.meta.N == 13 and ds.meta.n_u == 12
-    assert 1.0 < sum(ds.meta.rest_lengths_m) < 1.08  # the README's median polyline 1.037 m
+    assert 1.0 < sum(ds.meta.rest_lengths_m) < 1.08  # MODELS.md's median polyline 1.037 m
     rest = np.asarray(ds.meta.rest_lengths_m)
     assert rest[0] < 0.03 and rest[1] > 0.09  # the end pairs ~2 cm apart, the others ~10 cm: not uniform
     still = [t for t in ds.trajectories.values() if len(t.driven_nodes) == 2]

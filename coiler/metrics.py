@@ -1,4 +1,4 @@
-"""Trial metrics (documented in the README).
+"""Trial metrics (documented in docs/trials.md, "Metrics").
 
 - shape error: mean Euclidean keypoint distance to the target (m; reported in cm), in the task's dimension (2D on the
   planar cell, 3D on the two-arm cell), on the rig's truth.

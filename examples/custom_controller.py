@@ -15,7 +15,7 @@ repository root, so that ``examples`` is importable)::
 
 Measured in coiler's loop (tests/test_custom_controller.py wiring, lockstep, the shipped pignn models): case1 seeds 0-2,
 shape error 9.1-10.1 cm -> 0.38-0.49 cm after 10 s, below 1 cm between 6 and 8 s; case4 seed 0, 20.2 -> 0.20 cm after
-30 s, below 1 cm between 14 and 16 s. (The MPC, README Table 2: 1 cm after 5.1 s / 9.2 s, task error 0.24 / 0.33 cm.)
+30 s, below 1 cm between 14 and 16 s. (The MPC, Table 2 in docs/trials.md: 1 cm after 5.1 s / 9.2 s, task error 0.24 / 0.33 cm.)
 Greedy, one step ahead: with more damping (0.01) it stalls near 2.4 cm on case1; with less (1e-4) it overshoots.
 """
 

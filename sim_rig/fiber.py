@@ -25,7 +25,7 @@ S equal segments of length l = L/S:
   dominates), which for a fiber dragged slowly over a table with friction is the regime that matters.
 - Translational mass is the real rho*A*l per segment, so gravity and Coulomb friction (mu*m*g) are exact.
 
-Segments and rate (defaults S = 24, 120 Hz), chosen by `sim_rig.validation` (measured, see the README notes):
+Segments and rate (defaults S = 24, 120 Hz), chosen by `sim_rig.validation` (measured, see docs/cells.md):
 statics are converged at any S >= 12 (cantilever within 0.1 % of L, sag within 0.25 % of L, vs the elastica); the
 dynamics are not: against a fine chain (S = 30 at 960 Hz, all segments in contact) in the 30 cm drag + 20 cm
 compression (`coiler validate convergence`), the largest marker error over five instants is 9.5 / 13.5 mm

@@ -7,7 +7,7 @@
 # tools can no longer turn enough). At x1 the tools chattered in rotation after the closest approach, where the learned
 # rotation columns are weakest, and the shape drifted off again before the 1 s hold.
 # On the Table 1 suite x10 removed those failures but stalls the 0.7 rad tool rolls of table1_d/e for the learned
-# models (their rotation columns are ~4x smaller than fkm's): README, Table 1, diagnosis.
+# models (their rotation columns are ~4x smaller than fkm's): docs/trials.md, Table 1, diagnosis.
 horizon: 10                  # steps of dt_s: 1 s look-ahead
 dt_s: 0.1                    # the 10 Hz loop period
 keypoint_weight: 1.0

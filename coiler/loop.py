@@ -19,6 +19,8 @@ motion generator. The loop's own reactions, each logged in the tick's ``events``
 - controller status other than ok: the controller has already returned a safe decelerating twist; the loop applies it. An
   invalid twist (wrong shape, non-finite) or a controller that raised gives a zero twist (``controller_bad_output``).
 - overrun (tick compute above the period): counted; with the wall clock the missed deadlines are skipped (see `coiler.clock`).
+- garbage collection: kept out of the ticks (`coiler.hot_path.TickGc`): the set-up's heap is frozen when the run starts,
+  the automatic collector is off while it runs, and one explicit collection follows each tick's timed work.
 - an exception or interrupt (SIGINT/SIGTERM) inside the loop: the arm is braked to rest, then the exception propagates.
 Latency model (lockstep): the command computed from the frame at t is applied from t on; real latency is one tick at most.
 """
@@ -49,6 +51,7 @@ from coiler.core.types import (
     SensorStatus,
     n_controls,
 )
+from coiler.hot_path import TickGc
 from coiler.metrics import e_p_m2, shape_error_m
 from coiler.safety import Phase, SafetyConfig, SafetyRule, TickContext, default_rules, dual_rules
 from coiler.servo import ServoTick, stream_twist
@@ -180,6 +183,7 @@ class CoilingLoop:
         self.clock = clock or LockstepClock(self.period_s)
         self.rules = rules if rules is not None else self._default_rules(getattr(self.clock, "realtime", False))
         self.n_u = self._n_controls()
+        self._gc = TickGc()
 
     # -------------------------------------------------------------------------------- the cell's side (hooks)
     # The one-arm cell here; `DualCoilingLoop` overrides them for the two-arm cell. The tick itself (`_run`) is shared.
@@ -293,11 +297,14 @@ class CoilingLoop:
         self._overruns = 0
         self._t_start = self.rig.time_s()
         self._wall0 = time.perf_counter()
+        self._gc.start()
         try:
             return self._run(duration_s, stop_when, on_tick)
         except BaseException:
             self._brake_quietly()
             raise
+        finally:
+            self._gc.stop()
 
     def _run(self, duration_s: float, stop_when, on_tick) -> LoopResult:
         history: deque[np.ndarray] = deque(maxlen=self.history_len)
@@ -310,10 +317,10 @@ class CoilingLoop:
             events: list[str] = []
             t = round(k * self.period_s, 9)  # the fixed tick grid (drift-free; the rig clock agrees to float round-off)
             grippers = self._grippers()
+            truth = self.truth.truth() if self.truth is not None else None  # the frame's instant; evaluation only, untimed
             c0 = time.perf_counter()
             frame = self._capture()
             c1 = time.perf_counter()
-            truth = self.truth.truth() if self.truth is not None else None  # same instant as the frame; evaluation only
             kp = self._sense(frame, grippers)
             c2 = time.perf_counter()
             positions = kp.positions_m[:, : self.target.target_m.shape[1]]
@@ -366,6 +373,7 @@ class CoilingLoop:
                 rec.truth_keypoints_m = truth.keypoints_m[:, :d].copy()
                 rec.shape_error_m = shape_error_m(rec.truth_keypoints_m, self.target.target_m)
                 rec.e_p_m2 = e_p_m2(rec.truth_keypoints_m, self.target.target_m)
+            rec.timings_ms["gc"] = self._gc.between_ticks()  # outside the tick's timed work, before waiting for the next
             missed = self.clock.wait_next(compute_ms / 1e3)
             rec.missed_deadlines = missed
             if missed:

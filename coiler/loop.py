@@ -269,6 +269,7 @@ class CoilingLoop:
             tick = self._stream(zero)
             streamed += self.period_s
             refused += tick.refused
+            self.clock.plant_time(tick.rig_ms / 1e3)
             self.clock.wait_next(tick.motion_ms / 1e3)
             qd = self._joint_speeds(tick.last) if tick.last is not None else np.zeros(6)
         return streamed, True, refused
@@ -317,6 +318,7 @@ class CoilingLoop:
             events: list[str] = []
             t = round(k * self.period_s, 9)  # the fixed tick grid (drift-free; the rig clock agrees to float round-off)
             grippers = self._grippers()
+            t_truth = time.perf_counter()
             truth = self.truth.truth() if self.truth is not None else None  # the frame's instant; evaluation only, untimed
             c0 = time.perf_counter()
             frame = self._capture()
@@ -374,6 +376,7 @@ class CoilingLoop:
                 rec.shape_error_m = shape_error_m(rec.truth_keypoints_m, self.target.target_m)
                 rec.e_p_m2 = e_p_m2(rec.truth_keypoints_m, self.target.target_m)
             rec.timings_ms["gc"] = self._gc.between_ticks()  # outside the tick's timed work, before waiting for the next
+            self.clock.plant_time((c0 - t_truth) + (c1 - c0) + rig_ms / 1e3)  # truth, render, physics: not the cell's
             missed = self.clock.wait_next(compute_ms / 1e3)
             rec.missed_deadlines = missed
             if missed:

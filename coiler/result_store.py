@@ -37,7 +37,8 @@ _CONFIG_SKIP = ("tasks", "fibers", "predictor")
 # Fields of a trial summary that depend on the machine and its load, not on the seed: everything else is a figure and is
 # bit-identical however the trial ran (alone, in a pool, on Ray).
 TIMING_KEYS = frozenset({"wall_time_s", "tick_compute_ms_p50", "tick_compute_ms_p99", "tick_decision_ms_p50",
-                         "tick_decision_ms_p99", "stage_ms", "overruns", "run_dir",
+                         "tick_decision_ms_p99", "tick_compute_ms_max", "tick_decision_ms_max", "stage_ms", "overruns",
+                         "overrun_ticks", "run_dir",
                          "command", "tick_compute_ms_p99_max", "wall_over_sim", "wall_s"})
 
 

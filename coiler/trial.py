@@ -25,6 +25,7 @@ from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.interfaces import Controller
 from coiler.core.schemas import RobotConfig
+from coiler.hot_path import one_compute_thread
 from coiler.core.types import ControlTarget, n_controls
 from coiler.interrupts import interrupt_exit_code
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
@@ -124,6 +125,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (measured here: 670 ms
     # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
     torch.set_num_threads(1)
+    threads = one_compute_thread() if opts.realtime else None  # --realtime: no pool thread competes with the loop
     if opts.rerun and task.cell != "planar":
         raise ConfigError(f"--rerun: recording run.rrd is not available on the {task.cell} cell yet (planar tasks only)")
     if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing
@@ -137,6 +139,8 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         setup, ctrl_info = dual_setup(task, opts, loop_cfg, mpc_cfg)
     else:
         setup, ctrl_info = _planar_setup(task, opts, loop_cfg, mpc_cfg)
+    if threads is not None:
+        setup.extra["compute_threads_pinned"] = threads
     try:
         return _execute(task, opts, setup, loop_cfg, ctrl_info)
     finally:
@@ -211,9 +215,10 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
 
 
 def loop_parts(opts: TrialOptions, loop_cfg: LoopConfig, rig, sensor, controller):
-    """The loop's clock (wall clock with --realtime, else lockstep) and the (rig, sensor, controller) it runs on (the
-    ``wrap`` hook's, when set)."""
-    clock = WallClock(1.0 / loop_cfg.tick_hz) if opts.realtime else LockstepClock(1.0 / loop_cfg.tick_hz)
+    """The loop's clock (wall clock with --realtime, discounting the simulated rig's render and physics time; else
+    lockstep) and the (rig, sensor, controller) it runs on (the ``wrap`` hook's, when set)."""
+    period = 1.0 / loop_cfg.tick_hz
+    clock = WallClock(period, simulated_plant=True) if opts.realtime else LockstepClock(period)
     parts = (rig, sensor, controller) if opts.wrap is None else opts.wrap(rig, sensor, controller, opts.seed)
     return clock, parts
 
@@ -379,7 +384,11 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "tick_compute_ms_p99": compute["p99"],
         "tick_decision_ms_p50": decision["p50"],
         "tick_decision_ms_p99": decision["p99"],
+        "tick_compute_ms_max": compute["max"],
+        "tick_decision_ms_max": decision["max"],
         "overruns": result.overruns,
+        "overrun_ticks": [r.k for r in ticks if r.missed_deadlines],
+        "solver_timeouts": sum(str(r.controller_status) == "mpc_timeout" for r in ticks),
         "stage_ms": stage,
         "status_counts": statuses,
         "fiber": task.fiber.name,

@@ -180,3 +180,60 @@ def test_tcp_height_drift_is_a_protective_stop():
     result = make_loop(rig, gripper_pose=lambda q: (np.r_[q[:2], 0.01 * (rig.t > 0.45)], 0.0)).run(duration_s=2.0)
     assert result.faulted and "height" in result.fault_reason
     assert "height_stop" in result.ticks[-1].events and np.all(result.ticks[-1].twist == 0)
+
+
+def test_wall_clock_on_a_simulated_plant_discounts_the_plant_time():
+    """Rendering and physics of a simulator are the world's time: with ``simulated_plant`` a tick that spends 150 ms
+    in the plant and 30 ms of its own work is on time; a real cell's clock (the default) counts the 150 ms."""
+    for simulated, missed in ((True, 0), (False, 1)):
+        now = [0.0]
+        clock = WallClock(0.1, now=lambda: now[0], sleep=lambda s: now.__setitem__(0, now[0] + s), simulated_plant=simulated)
+        clock.start()
+        now[0] += 0.18
+        clock.plant_time(0.15)
+        assert clock.wait_next(0.03) == missed
+    assert now[0] == pytest.approx(0.2)  # the real cell's clock re-aligned to its grid after the missed deadline
+
+
+class GarbageSensor(FakeSensor):
+    """Leaves reference cycles behind (as torch, CasADi and the tracker's helpers do) and notes whether the cyclic
+    collector ran while it worked: enough cycles per frame to pass the automatic collector's threshold many times."""
+
+    def __init__(self, rig):
+        super().__init__(rig)
+        self.inside, self.dropped = False, []
+
+    def step(self, frame, gripper_xy_m=None):
+        import weakref
+
+        self.inside = True
+        for _ in range(3000):
+            a = {"ring": None}
+            a["ring"] = [a]
+        self.dropped.append(weakref.ref(type("Cycle", (), {})))  # a class is a cycle (its __mro__ and __dict__)
+        self.inside = False
+        return super().step(frame, gripper_xy_m)
+
+
+def test_the_garbage_collector_stays_out_of_the_ticks_and_collects_between_them():
+    import gc
+
+    rig = FakeRig()
+    sensor = GarbageSensor(rig)
+    inside: list[int] = []
+
+    def watch(phase, info):
+        if phase == "start" and sensor.inside:
+            inside.append(info["generation"])
+
+    enabled = gc.isenabled()
+    gc.callbacks.append(watch)
+    try:
+        result = make_loop(rig, sensor).run(duration_s=1.0)
+    finally:
+        gc.callbacks.remove(watch)
+    assert len(result.ticks) == 10
+    assert inside == []  # 30 000 cycles made inside the sensor and not one collection there
+    assert all(ref() is None for ref in sensor.dropped)  # yet every tick's garbage was collected (between the ticks)
+    assert all(r.timings_ms["gc"] >= 0.0 for r in result.ticks)
+    assert gc.isenabled() == enabled and gc.get_freeze_count() == 0  # the process's collector as it was

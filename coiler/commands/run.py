@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> dict:
     out = {"cell": task.cell, "dimension": task.config.dimension, "n_u": task.n_u, **{k: s[k] for k in keys}}
     out.update({"reason": s["reason"], "final_shape_error_cm": s["final_shape_error_cm"], "wall_time_s": s["wall_time_s"],
                 "sim_time_s": s["sim_time_s"]})
+    out.update({k: s[k] for k in ("realtime", "tick_decision_ms_max", "overrun_ticks", "solver_timeouts") if k in s})
     if "adapt" in s:  # --adapt online
         a = s["adapt"]
         out["adapt"] = {k: a[k] for k in ("mode", "physics", "jobs_started", "updates", "rejected", "steps", "transitions",

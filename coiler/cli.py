@@ -49,6 +49,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("planar-physical", "coiler.bench.planar_physical", "the planar cell's physical predictors against the planar rig, one tick at a time"),
     ("mpc", "coiler.bench.mpc", "MPC solve time"),
     ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
+    ("latency", "coiler.bench.latency", "tick decision / compute latency per controller and stage over seeded trials (--load N: under load)"),
     ("trials", "coiler.bench.trials", "batch wall time with 1 and 2 workers, and a SIGKILL + resume"),
     ("adapt", "coiler.bench.adapt", "10-step error after adapting to untrained fibers with 0/10/30/100 s of data, per start"),
     ("faults", "coiler.bench.faults", "closed-loop trials clean and under a standard fault mix: successes kept, limit exceedances, crashes"),

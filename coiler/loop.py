@@ -66,7 +66,12 @@ class LoopConfig(SafetyConfig):
 
 @dataclass
 class TickRecord:
-    """Everything logged for one tick (SI units; timings in ms)."""
+    """Everything logged for one tick (SI units; timings in ms).
+
+    timings_ms: wall time per stage (render, perceive, control, motion, physics, and the controller's own ``*_ms``);
+    ``decision_cpu``: this thread's CPU time over perceive + control (below their wall time when the machine ran
+    other work meanwhile); ``gc``: the collection after the tick's work (`coiler.hot_path.TickGc`, not in compute_ms).
+    """
 
     k: int
     time_s: float
@@ -322,7 +327,7 @@ class CoilingLoop:
             truth = self.truth.truth() if self.truth is not None else None  # the frame's instant; evaluation only, untimed
             c0 = time.perf_counter()
             frame = self._capture()
-            c1 = time.perf_counter()
+            c1, cpu1 = time.perf_counter(), time.thread_time()
             kp = self._sense(frame, grippers)
             c2 = time.perf_counter()
             positions = kp.positions_m[:, : self.target.target_m.shape[1]]
@@ -340,7 +345,7 @@ class CoilingLoop:
                 history.append(positions.copy())
             obs = self._observation(kp, np.stack(history), grippers, twist_prev.copy(), t)
             decision = self._decide(obs)
-            c3 = time.perf_counter()
+            c3, cpu3 = time.perf_counter(), time.thread_time()
             twist = np.asarray(decision.twist, dtype=float)
             bad_output = twist.shape != twist_prev.shape or not np.all(np.isfinite(twist))
             if bad_output:
@@ -366,7 +371,7 @@ class CoilingLoop:
                 joint_velocities_rad_s=_stacked(servo.last, "velocities_rad_s"),
                 gripper_position_m=np.asarray(grippers.position_m, float).copy(),
                 timings_ms={"render": (c1 - c0) * 1e3, "perceive": (c2 - c1) * 1e3, "control": (c3 - c2) * 1e3,
-                            "motion": motion_ms, "physics": rig_ms, **{f"ctrl_{k_}": v for k_, v in decision.info.items() if k_.endswith("_ms")}},
+                            "motion": motion_ms, "physics": rig_ms, "decision_cpu": (cpu3 - cpu1) * 1e3, **{f"ctrl_{k_}": v for k_, v in decision.info.items() if k_.endswith("_ms")}},
                 compute_ms=compute_ms, missed_deadlines=0, events=events,
                 controller_info={k_: v for k_, v in decision.info.items() if not k_.endswith("_ms")}, motion_status=m_status,
             )

@@ -185,14 +185,18 @@ def test_tcp_height_drift_is_a_protective_stop():
 def test_wall_clock_on_a_simulated_plant_discounts_the_plant_time():
     """Rendering and physics of a simulator are the world's time: with ``simulated_plant`` a tick that spends 150 ms
     in the plant and 30 ms of its own work is on time; a real cell's clock (the default) counts the 150 ms."""
-    for simulated, missed in ((True, 0), (False, 1)):
+    def one_tick(simulated: bool) -> tuple[int, float]:
         now = [0.0]
         clock = WallClock(0.1, now=lambda: now[0], sleep=lambda s: now.__setitem__(0, now[0] + s), simulated_plant=simulated)
         clock.start()
         now[0] += 0.18
         clock.plant_time(0.15)
-        assert clock.wait_next(0.03) == missed
-    assert now[0] == pytest.approx(0.2)  # the real cell's clock re-aligned to its grid after the missed deadline
+        return clock.wait_next(0.03), now[0]
+
+    missed, now = one_tick(True)
+    assert missed == 0 and now == pytest.approx(0.25)  # the grid moved on by the plant's 150 ms: next deadline 0.25
+    missed, now = one_tick(False)
+    assert missed == 1 and now == pytest.approx(0.2)  # a real cell's clock: missed 0.1, re-aligned to 0.2
 
 
 class GarbageSensor(FakeSensor):

@@ -55,7 +55,8 @@ def test_one_compute_thread_pins_torch_and_opencv():
 def test_seeded_trial_collects_only_its_own_objects_and_never_inside_perceive_or_control(tmp_path):
     """case1, seed 0, 7 s (the issue's stall fell in tick 28, in tick 62/63 on the code of this test's writing): every
     collection during the loop traverses only what the trial allocated — a small fraction of the set-up's heap, which
-    a full collection inside a tick traversed before — and none runs inside the sensor's or the controller's step."""
+    a full collection inside a tick traversed before — none runs inside the sensor's or the controller's step, and the
+    objects alive grow by no more than the loop's per-tick record."""
     from coiler.tasks import load_task
     from coiler.trial import TrialOptions, run_trial
 
@@ -107,3 +108,6 @@ def test_seeded_trial_collects_only_its_own_objects_and_never_inside_perceive_or
     assert state["heap"] > 50_000  # the set-up's heap: what a full collection inside a tick traversed
     assert len(traversed) >= ticks - 1  # one collection after each tick (the last one's is after the recording)
     assert max(traversed) < 0.05 * state["heap"]
+    # no allocation growth in the hot path: what stays alive from tick to tick is the loop's record of each tick (a
+    # TickRecord and its events list: 2 tracked objects, measured), nothing the sensor or the controller accumulates
+    assert traversed[-1] - traversed[0] <= 3 * (len(traversed) - 1)

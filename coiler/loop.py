@@ -69,8 +69,8 @@ class TickRecord:
     """Everything logged for one tick (SI units; timings in ms).
 
     timings_ms: wall time per stage (render, perceive, control, motion, physics, and the controller's own ``*_ms``);
-    ``decision_cpu``: this thread's CPU time over perceive + control (below their wall time when the machine ran
-    other work meanwhile); ``gc``: the collection after the tick's work (`coiler.hot_path.TickGc`, not in compute_ms).
+    ``perceive_cpu``, ``decision_cpu``: this thread's CPU time over perceive, and over perceive + control (below their
+    wall time when the machine ran other work meanwhile); ``gc``: the collection after the tick's work (`coiler.hot_path.TickGc`, not in compute_ms).
     """
 
     k: int
@@ -329,7 +329,7 @@ class CoilingLoop:
             frame = self._capture()
             c1, cpu1 = time.perf_counter(), time.thread_time()
             kp = self._sense(frame, grippers)
-            c2 = time.perf_counter()
+            c2, cpu2 = time.perf_counter(), time.thread_time()
             positions = kp.positions_m[:, : self.target.target_m.shape[1]]
             lost = kp.status == SensorStatus.LOST or not np.all(np.isfinite(positions))
             if lost:
@@ -371,7 +371,7 @@ class CoilingLoop:
                 joint_velocities_rad_s=_stacked(servo.last, "velocities_rad_s"),
                 gripper_position_m=np.asarray(grippers.position_m, float).copy(),
                 timings_ms={"render": (c1 - c0) * 1e3, "perceive": (c2 - c1) * 1e3, "control": (c3 - c2) * 1e3,
-                            "motion": motion_ms, "physics": rig_ms, "decision_cpu": (cpu3 - cpu1) * 1e3, **{f"ctrl_{k_}": v for k_, v in decision.info.items() if k_.endswith("_ms")}},
+                            "motion": motion_ms, "physics": rig_ms, "perceive_cpu": (cpu2 - cpu1) * 1e3, "decision_cpu": (cpu3 - cpu1) * 1e3, **{f"ctrl_{k_}": v for k_, v in decision.info.items() if k_.endswith("_ms")}},
                 compute_ms=compute_ms, missed_deadlines=0, events=events,
                 controller_info={k_: v for k_, v in decision.info.items() if not k_.endswith("_ms")}, motion_status=m_status,
             )

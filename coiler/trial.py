@@ -349,7 +349,7 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         spoiled = ", ".join(f"{k.replace('_', ' ')} in {v} ticks" for k, v in faults.items() if v)
         reason = f"{reason} ({spoiled})"
     stage = {}
-    for key in ("render", "perceive", "control", "motion", "physics", "gc", "decision_cpu", "ctrl_predict_ms", "ctrl_plan_ms"):
+    for key in ("render", "perceive", "control", "motion", "physics", "gc", "perceive_cpu", "decision_cpu", "ctrl_predict_ms", "ctrl_plan_ms"):
         vals = [r.timings_ms[key] for r in ticks if key in r.timings_ms]
         stage[key.replace("ctrl_", "").replace("_ms", "")] = _percentiles(vals)
     compute = _percentiles([r.compute_ms for r in ticks])

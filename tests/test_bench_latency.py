@@ -16,6 +16,7 @@ def _tick(perceive, control, compute, cpu=None, plan=None):
     t = {"perceive": perceive, "control": control, "render": 10.0}
     if cpu is not None:
         t["decision_cpu"] = cpu
+        t["perceive_cpu"] = 0.5 * perceive
     if plan is not None:
         t["ctrl_plan_ms"] = plan
     return {"timings_ms": t, "compute_ms": compute}
@@ -35,6 +36,7 @@ def test_figures_pool_the_ticks_of_all_trials():
     assert f["tick_decision_cpu_ms_max"] == pytest.approx(0.9 * decision.max(), abs=1e-3)
     assert f["tick_compute_ms_max"] == pytest.approx(decision.max() + 5.0, abs=1e-3)
     assert f["perceive_ms_max_over_p50"] == pytest.approx(40.0 / np.median(perceive), abs=1e-3)
+    assert f["perceive_cpu_ms_max_over_p50"] == pytest.approx(40.0 / np.median(perceive), abs=1e-3)
     assert (f["trials"], f["ticks"], f["overruns"], f["successes"], f["solver_timeouts"]) == (2, 200, 1, 1, 2)
     s = f["stages"]
     assert s["perceive_ms_p99"] == pytest.approx(np.percentile(perceive, 99), abs=1e-3)

@@ -6,8 +6,9 @@ ticks of all its trials are pooled. Per controller: p50 / p99 / max of tick deci
 twist), of its CPU time (``tick_decision_cpu_ms``: the same work without the time the OS gave other processes, which
 tells a stall of the code from a loaded machine) and of tick compute (+ the motion generator's servo cycles), the
 overruns, and ``perceive_ms_max_over_p50`` (the worst perceive against its median: the stall figure of issue 25, aim
-≤ 5); per stage (render, perceive, control, motion, physics, gc, decision_cpu, predict, plan) p50 / p99, pooled over
-every controller (``stages``) and per controller.
+≤ 5; ``perceive_cpu_ms_max_over_p50`` the same on CPU time, which a loaded machine does not inflate); per stage (render,
+perceive, control, motion, physics, gc, perceive_cpu, decision_cpu, predict, plan) p50 / p99, pooled over every
+controller (``stages``) and per controller.
 ``--realtime`` runs the trials paced by the wall clock (`coiler run --realtime`: the 20 ms solve cap, one compute
 thread, the simulator's time discounted) and counts their overruns.
 
@@ -36,7 +37,8 @@ from coiler.core.checks import float_range, int_range, names, out_dir
 from coiler.core.errors import ConfigError
 
 DEFAULT_TASKS = {"planar": "case1", "dual": "table1_a"}
-STAGES = ("render", "perceive", "control", "motion", "physics", "gc", "decision_cpu", "ctrl_predict_ms", "ctrl_plan_ms")
+STAGES = ("render", "perceive", "control", "motion", "physics", "gc", "perceive_cpu", "decision_cpu", "ctrl_predict_ms",
+          "ctrl_plan_ms")
 AIM_DECISION_P99_MS, AIM_DECISION_MAX_MS, AIM_PERCEIVE_MAX_OVER_P50 = 8.0, 25.0, 5.0
 LOAD_SEED0 = 1000
 
@@ -64,6 +66,11 @@ def _pct(values, prefix: str) -> dict:
             f"{prefix}_max": round(float(a.max()), 3)}
 
 
+def _ratio(values: np.ndarray) -> float | None:
+    """The worst value over the median (None without values)."""
+    return round(float(values.max() / np.median(values)), 3) if values.size else None
+
+
 def _stage_name(key: str) -> str:
     return key.replace("ctrl_", "").replace("_ms", "")
 
@@ -83,10 +90,11 @@ def controller_figures(ticks: list[dict], summaries: list[dict]) -> dict:
     """One controller's pooled ticks: decision and compute percentiles, perceive's worst over its median, overruns."""
     decision = [t["timings_ms"]["perceive"] + t["timings_ms"]["control"] for t in ticks]
     perceive = np.asarray([t["timings_ms"]["perceive"] for t in ticks], float)
+    perceive_cpu = np.asarray([t["timings_ms"]["perceive_cpu"] for t in ticks if "perceive_cpu" in t["timings_ms"]], float)
     out = {"trials": len(summaries), "ticks": len(ticks), **_pct(decision, "tick_decision_ms"),
            **_pct([t["timings_ms"]["decision_cpu"] for t in ticks if "decision_cpu" in t["timings_ms"]], "tick_decision_cpu_ms"),
            **_pct([t["compute_ms"] for t in ticks], "tick_compute_ms"),
-           "perceive_ms_max_over_p50": round(float(perceive.max() / np.median(perceive)), 3) if perceive.size else None,
+           "perceive_ms_max_over_p50": _ratio(perceive), "perceive_cpu_ms_max_over_p50": _ratio(perceive_cpu),
            "overruns": int(sum(s["overruns"] for s in summaries)),
            "solver_timeouts": int(sum(s.get("solver_timeouts", 0) for s in summaries)),
            "successes": int(sum(bool(s["success"]) for s in summaries)), "stages": stage_figures(ticks)}
@@ -183,6 +191,8 @@ def run(args: argparse.Namespace) -> dict:
             "tick_decision_ms_max": all(r["tick_decision_ms_max"] <= AIM_DECISION_MAX_MS for r in per_ctrl.values()),
         }
     out["perceive_stall_free"] = all(r["perceive_ms_max_over_p50"] <= AIM_PERCEIVE_MAX_OVER_P50 for r in per_ctrl.values())
+    out["perceive_cpu_stall_free"] = all((r["perceive_cpu_ms_max_over_p50"] or 0.0) <= AIM_PERCEIVE_MAX_OVER_P50
+                                         for r in per_ctrl.values())
     out["load_avg_1min_at_start"] = round(load0, 2)
     out["load_avg_1min_at_end"] = round(os.getloadavg()[0], 2)
     out["bench_dir"] = str(root)

@@ -54,6 +54,7 @@ class MarkerSensor:
         self.last_reason = ""
         self.last_track: TrackResult | None = None
         self.last_detections: Detections = Detections.empty()
+        self.last_search_px = 0  # pixels the last frame's detection searched (the whole image without a track)
 
     @classmethod
     def from_files(
@@ -156,8 +157,10 @@ class MarkerSensor:
         """Detect in the region of interest when tracking (the gate bounds where a marker can be), else everywhere."""
         roi = self._roi()
         if roi is None:
+            self.last_search_px = rgb.shape[0] * rgb.shape[1]
             return self.detector.detect(rgb, depth)
         x0, y0, x1, y1 = roi
+        self.last_search_px = (x1 - x0) * (y1 - y0)
         det = self.detector.detect(rgb[y0:y1, x0:x1], None if depth is None else depth[y0:y1, x0:x1])
         if len(det) == 0:
             return det

@@ -56,7 +56,8 @@ def test_seeded_trial_collects_only_its_own_objects_and_never_inside_perceive_or
     """case1, seed 0, 7 s (the issue's stall fell in tick 28, in tick 62/63 on the code of this test's writing): every
     collection during the loop traverses only what the trial allocated — a small fraction of the set-up's heap, which
     a full collection inside a tick traversed before — none runs inside the sensor's or the controller's step, and the
-    objects alive grow by no more than the loop's per-tick record."""
+    objects alive grow by no more than the loop's per-tick record. The sensor searches the whole image only in the
+    first tick (then around the track), so no later tick takes its expensive path either."""
     from coiler.tasks import load_task
     from coiler.trial import TrialOptions, run_trial
 
@@ -64,6 +65,7 @@ def test_seeded_trial_collects_only_its_own_objects_and_never_inside_perceive_or
     state = {"in_step": None, "steps": 0, "recording": False, "heap": 0}
     inside: list[tuple[str, int]] = []
     traversed: list[int] = []
+    searched_px: list[int] = []  # the sensor's other expensive path: a search of the whole image (no track to follow)
 
     class Marked:
         """Forwards to the wrapped sensor / controller and marks its ``step`` (the tick's perceive / control)."""
@@ -85,6 +87,8 @@ def test_seeded_trial_collects_only_its_own_objects_and_never_inside_perceive_or
                 return self._inner.step(*args)
             finally:
                 state["in_step"] = None
+                if self._name == "perceive":
+                    searched_px.append(self._inner.last_search_px)
                 if self._name == "control" and state["steps"] == ticks:
                     state["recording"] = False  # the run's end (summary, plots) is not the loop's
 
@@ -105,6 +109,8 @@ def test_seeded_trial_collects_only_its_own_objects_and_never_inside_perceive_or
         gc.callbacks.remove(watch)
     assert summary["ticks"] == ticks and state["steps"] == ticks
     assert inside == []
+    full = 640 * 480
+    assert searched_px[0] == full and max(searched_px[1:]) < 0.5 * full  # the whole image only to start the track
     assert state["heap"] > 50_000  # the set-up's heap: what a full collection inside a tick traversed
     assert len(traversed) >= ticks - 1  # one collection after each tick (the last one's is after the recording)
     assert max(traversed) < 0.05 * state["heap"]

@@ -21,10 +21,12 @@ import gc
 import time
 from pathlib import Path
 
+import numpy
+
 
 class TickGc:
     """The collector kept out of ticks: ``start()`` before the first tick, ``between_ticks()`` after each tick's
-    timed work (returns its ms), ``stop()`` after the last (also on an exception). Nested use is harmless."""
+    timed work (returns its ms), ``stop()`` after the last (also on an exception); a second start or stop does nothing."""
 
     def __init__(self) -> None:
         self._was_enabled: bool | None = None
@@ -61,8 +63,6 @@ class TickGc:
 def _openblas_libraries() -> list[ctypes.CDLL]:
     """The OpenBLAS builds that numpy's and SciPy's wheels bundle (``numpy.libs``, ``scipy.libs`` beside them);
     opening an already loaded library returns the loaded one."""
-    import numpy
-
     site = Path(numpy.__file__).resolve().parent.parent
     libs = []
     for so in sorted([*site.glob("numpy.libs/*openblas*.so*"), *site.glob("scipy.libs/*openblas*.so*")]):
@@ -82,7 +82,7 @@ def one_compute_thread() -> dict[str, bool]:
     The loop's own numbers do not depend on it (its matrices are far below OpenBLAS's threading threshold; torch is
     already set to one thread by every trial); what changes is that no pool thread competes with the loop for a core.
     """
-    import cv2
+    import cv2  # here: importing torch takes seconds, and the loop module must not pay it
     import torch
 
     torch.set_num_threads(1)

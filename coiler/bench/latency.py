@@ -35,6 +35,7 @@ import numpy as np
 
 from coiler.core.checks import float_range, int_range, names, out_dir
 from coiler.core.errors import ConfigError
+from coiler.parallel import THREAD_ENV
 
 DEFAULT_TASKS = {"planar": "case1", "dual": "table1_a"}
 STAGES = ("render", "perceive", "control", "motion", "physics", "gc", "perceive_cpu", "decision_cpu", "ctrl_predict_ms",
@@ -110,8 +111,6 @@ class BackgroundLoad:
     """N `coiler run` processes kept running (each restarted when its trial ends) until `stop`."""
 
     def __init__(self, n: int, task: str, runs: Path) -> None:
-        from coiler.parallel import THREAD_ENV
-
         self.n, self.task, self.runs = n, task, runs
         self._env = {**os.environ, **THREAD_ENV}
         self._procs: list[subprocess.Popen] = []

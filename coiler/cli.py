@@ -5,6 +5,7 @@ Each sub-command lives in its own module under `coiler.commands` (top-level verb
 dict is the command's figures: printed as text, and with ``--json`` as exactly one JSON object on the
 last stdout line. User mistakes (`CoilerError`, argparse's complaints included) print one line on stderr and exit
 with code 2: numbers and output paths are checked while parsing (`coiler.core.checks`), before anything is built.
+Exit code 1: a trial failed (`coiler run` did not succeed, a trial of `coiler trials` crashed).
 SIGINT exits with 130 and SIGTERM with 143 (both raised as exceptions inside the command, so a trial brakes the arm and
 writes its run folder).
 """
@@ -114,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     if isinstance(result, dict):
         emit(result, as_json=getattr(args, "json", False))
         if result.get("success") is False and getattr(args, "_fail_on_unsuccessful", False):
+            return 1
+        if result.get("trials_crashed") and getattr(args, "_fail_on_crashes", False):  # coiler trials
             return 1
     return 0
 

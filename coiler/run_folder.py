@@ -11,6 +11,10 @@ Layout::
         error.png        shape error vs time with the tolerance
         twist.png        commanded twist vs time (two-arm cell: one panel per arm)
         video.mp4        (--video) the camera with detected keypoints (green, confidence-shaded) and the target (red)
+        traceback.txt    (a batch trial that crashed) the exception's traceback, or which signal ended its worker
+
+A batch (`coiler trials`) names its trials' folders ``<batch>/runs/<task>_<controller>_s<seed>`` (``_2``, ``_3``, ...
+for a later attempt of the same trial), chosen before the trial starts (`batch_run_dir`).
 """
 
 from __future__ import annotations
@@ -41,6 +45,17 @@ def make_run_dir(root: Path, task: str, controller: str, seed: int) -> Path:
         path = Path(f"{base}_{i}")
         i += 1
     path.mkdir(parents=True)
+    return path
+
+
+def batch_run_dir(root: Path, task: str, controller: str, seed: int, taken: set[Path] = frozenset()) -> Path:
+    """The folder a batch trial will write (not created): ``root/<task>_<controller>_s<seed>``, or with the first suffix
+    ``_2``, ``_3``, ... that neither exists nor is in ``taken``."""
+    base = root / f"{_safe(task)}_{_safe(controller)}_s{seed}"
+    path, i = base, 2
+    while path.exists() or path in taken:
+        path = Path(f"{base}_{i}")
+        i += 1
     return path
 
 

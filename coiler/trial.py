@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coiler import controller_registry
+from coiler import controller_registry, crash_inject
 from coiler.clock import LockstepClock, WallClock
 from coiler.controller_registry import ControllerContext
 from coiler.core.config import config_root, load
@@ -30,6 +30,7 @@ from coiler.hot_path import one_compute_thread
 from coiler.interrupts import interrupt_exit_code
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
+from coiler.online_adapt import trial_label
 from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_plots, write_summary
 from coiler.safety import MODEL_FAULT_PREFIXES
 from coiler.settings_check import check_rates, check_stretch
@@ -53,6 +54,9 @@ class TrialOptions:
     progress: Callable[[TickRecord], None] | None = None
     rerun: bool = False  # --rerun: record run.rrd (coiler.rerun_log, extra coiler[viz])
     adapt: str | None = None  # --adapt online: update the learned predictor during the trial (coiler.online_adapt)
+    # The run folder to create and write (a batch names it up front, so that a trial that crashes or whose worker dies
+    # still has a known folder for its traceback); None: a new time-stamped folder under runs_root.
+    run_dir: Path | None = None
 
     def __post_init__(self) -> None:
         """Refuse a bad seed, duration or --adapt request before anything is built (one-line `ConfigError`)."""
@@ -119,8 +123,11 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     The folder is always true: ticks.jsonl grows a line per tick; summary.json is written atomically at the end, and also
     when the run ends by an exception or interrupt (reason "interrupted" or "error: ..."), before the exception goes on.
     The task's cell picks the set-up: `_planar_setup` (one arm) or `coiler.dual_trial.dual_setup` (two arms).
+    ``$COILER_INJECT_CRASH`` (`coiler.crash_inject`, a test hook) may make the trial raise or die at a seeded tick.
     """
     import torch
+
+    crash_inject.from_env()  # a bad injection spec is a one-line error before anything is built
 
     # One intra-op thread: a second one gave 30-600 ms spikes per prediction on 2 busy cores (measured here: 670 ms
     # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
@@ -227,7 +234,11 @@ def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopCon
     """The shared part of a trial: run folder, tick log, video, early stop on success, summary, plots."""
     cfg = task.config
     loop = setup.loop
-    run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
+    if opts.run_dir is None:
+        run_dir = make_run_dir(opts.runs_root, task.name, opts.controller, opts.seed)
+    else:
+        run_dir = Path(opts.run_dir)
+        run_dir.mkdir(parents=True)
     tick_log = TickLog(run_dir / "ticks.jsonl")
     video = None
     rerun_log = None  # --rerun (coiler.rerun_log)
@@ -238,6 +249,9 @@ def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopCon
             rerun_log = setup.rerun(run_dir, run_dir.name)
         hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
         tol = cfg.tolerance_m
+        duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
+        fault = crash_inject.planned_fault(crash_inject.from_env(), task.name, trial_label(opts.controller, opts.adapt),
+                                           opts.seed, int(round(duration * loop_cfg.tick_hz)))
 
         def stop_when(ticks: list[TickRecord]) -> bool:
             """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
@@ -255,8 +269,9 @@ def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopCon
                 rerun_log(rec, frame.rgb)
             if opts.progress is not None:
                 opts.progress(rec)
+            if fault is not None:  # the crash-injection test hook (unset in production)
+                fault.fire(rec.k)
 
-        duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
         result = loop.run(duration, stop_when=stop_when, on_tick=on_tick)
         tick_log.close()
         if video is not None:

@@ -3,6 +3,10 @@
 Resumable and parallel: finished trials are kept as records in the batch folder (``--out``; see `coiler.result_store`),
 a rerun of the same command on the same folder runs only what is missing, and trials run on ``--workers`` local
 processes or as Ray tasks (``--backend ray``).
+
+A trial that crashes (raises, or its worker process dies) is a failed row with reason "crashed: ...", its traceback in its
+run folder; the batch goes on and exits 1 when any trial of its grid crashed. On a rerun a crashed trial counts as
+finished; ``--retry-crashed`` runs it again.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import sys
 
 from coiler.batch import format_table, run_batch
 from coiler.controller_registry import names_help, resolve, table_names
-from coiler.core.checks import float_range, in_dir, int_range, names, out_dir
+from coiler.core.checks import check_writable_dir, float_range, in_dir, int_range, names, out_dir
 from coiler.core.errors import UsageError
 from coiler.online_adapt import ADAPT_MODES
 from coiler.parallel import BACKENDS, default_workers
@@ -32,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds per trial, in (0, 3600] (default: the task's time limit)")
     parser.add_argument("--out", type=out_dir, default=None,
                         help="batch folder: records, run folders, table; rerunning on it resumes (default: a new runs/trials_<UTC time>)")
-    parser.add_argument("--runs", type=out_dir, default="runs", help="parent of the default --out folder")
+    parser.add_argument("--runs", type=out_dir, default=None, help="parent of the default --out folder (default: runs)")
     parser.add_argument("--workers", type=int_range(1, 1024), default=None, help=f"parallel trials, one thread each (default: the cores, {default_workers()})")
     parser.add_argument("--backend", choices=BACKENDS, default="local", help="local processes, or Ray tasks (pip install 'coiler[ray]')")
     parser.add_argument("--address", default=None, help="with --backend ray: the cluster to join (default: start a local one)")
@@ -41,8 +45,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--adapt", choices=ADAPT_MODES, default=None,
                         help="online: the pignn / no_physics controllers of the list also run with --adapt online "
                              "(table rows NAME+online beside NAME)")
+    parser.add_argument("--retry-crashed", action="store_true",
+                        help="run the trials whose record says they crashed again (by default a crash counts as a finished, failed trial)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
+    parser.set_defaults(_fail_on_crashes=True)  # exit code 1 when a trial of the grid crashed
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -70,15 +77,17 @@ def run(args: argparse.Namespace) -> dict:
     workers = default_workers() if args.workers is None else args.workers
     out = args.out
     if out is None:
-        out = args.runs / f"trials_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
+        runs = args.runs if args.runs is not None else check_writable_dir("runs", "--runs")  # only checked when used
+        out = runs / f"trials_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
     result = run_batch(tasks, controllers, list(range(seeds)), out, workers=workers, backend=args.backend,
                        address=args.address, duration_s=args.duration, progress=not args.no_progress, models_dir=args.models,
-                       command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
-    print(format_table(result["table"]), file=sys.stderr)
+                       command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]), retry_crashed=args.retry_crashed)
+    print(format_table(result["table"], result["crashes"]), file=sys.stderr)
     extra = {}
     if suite is not None:
         extra = {"suite": suite.name, "seeds": seeds, "tasks": tasks, "table_by_task": result["table"]}
         result["table"] = pooled_table(result["trials"])
     return {"table": result["table"], **extra, "batch_dir": str(out), "trials_run": result["trials_run"],
             "trials_reused": result["trials_reused"], "trials_finished": result["trials_finished"],
-            "trials_planned": result["trials_planned"], "workers": workers, "backend": args.backend}
+            "trials_planned": result["trials_planned"], "trials_crashed": result["trials_crashed"],
+            "crashes": result["crashes"], "workers": workers, "backend": args.backend}

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from coiler.cache import TMP_SUFFIX, cache_dir
+from coiler.core.checks import check_writable_dir
 from perception.calibration import CalibrationResult, estimate_camera_pose, save_calibration
 from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
 from perception.config import PerceptionConfig, load_perception_config
@@ -61,6 +62,7 @@ def ensure_calibration(rig, cache_root: Path | None = None) -> Path:
     """Path of a calibration file valid for this rig's camera; calibrates (and caches, atomically) when there is none."""
     path = calibration_cache_path(rig.camera_config, cache_root)
     if not path.is_file():
+        check_writable_dir(path.parent, "calibration cache folder ($COILER_CACHE)")  # before the calibration's work
         print(f"calibrating the camera from ChArUco board images -> {path}", file=sys.stderr)
         rig.reset(0)
         result, _ = calibrate_rig(rig, load_perception_config(None))
@@ -169,6 +171,7 @@ def ensure_dual_calibration(rig, cfg, cache_root: Path | None = None) -> list[Ca
     paths = [dual_calibration_cache_path(cam, cfg, cache_root) for cam in rig.camera_set.cameras.values()]
     if all(p.is_file() for p in paths):
         return [load_calibration(p) for p in paths]
+    check_writable_dir(paths[0].parent, "calibration cache folder ($COILER_CACHE)")  # before the calibration's work
     print(f"calibrating the cell's {len(paths)} cameras from ChArUco board images -> {paths[0].parent}", file=sys.stderr)
     if rig.fiber is None:
         rig.reset(0)

@@ -32,7 +32,7 @@ import math
 import time
 from pathlib import Path
 
-from coiler.core.checks import float_range, int_range, seed
+from coiler.core.checks import float_range, int_range, out_dir, seed
 from coiler.core.errors import ConfigError, DataError
 
 DEFAULT_FIBERS = "fiber_0p6_stiff,fiber_0p6_soft,fiber_0p8"
@@ -60,7 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"pignn_data_only: the pignn fine-tuned with the data loss alone; "
                              f"structured: the folder's structured model, rod re-identified)")
     parser.add_argument("--workers", type=int_range(1, 64), default=1, help="processes for the recordings and the adaptations")
-    parser.add_argument("--out", type=Path, default=Path("runs/bench_adapt"), help="cache folder (recordings, results, reference)")
+    parser.add_argument("--out", type=out_dir, default="runs/bench_adapt", help="cache folder (recordings, results, reference)")
     parser.add_argument("--steps", type=int_range(1, 100_000), default=300, help="maximum adaptation steps (default 300)")
     parser.add_argument("--holdout-seconds", type=float_range(5.0, 10_000.0), default=60.0, help="held-out recording per fiber (s)")
     parser.add_argument("--holdout-seed", type=seed, default=999, help="seed of the held-out recordings")

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from coiler.batch import run_batch
 from coiler.controller_registry import table_names
+from coiler.core.checks import out_dir
 from coiler.parallel import default_workers
 from coiler.result_store import ResultStore, figures
 
@@ -31,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="simulated seconds per trial (default: the task's limit)")
     parser.add_argument("--workers", type=int, default=2, help="the parallel run's workers")
     parser.add_argument("--no-kill", action="store_true", help="skip the SIGKILL + resume part")
-    parser.add_argument("--runs", type=Path, default=Path("runs"))
+    parser.add_argument("--runs", type=out_dir, default="runs", help="parent of the bench's batch folders")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
 

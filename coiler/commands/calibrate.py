@@ -24,7 +24,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from coiler.core.checks import in_file, out_dir, out_file, seed
+from coiler.core.checks import check_writable_dir, check_writable_file, in_file, out_dir, out_file, seed
 from coiler.rig_calibration import calibrate_rig, pose_error
 from perception.calibration import save_calibration
 from perception.config import load_perception_config
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.cell == "dual":
         return _run_dual(args)
     if args.out is None:
-        args.out = "runs/calibration.json"
+        args.out = check_writable_file("runs/calibration.json", "calibration file (default --out)")
     cfg = load_perception_config(args.perception)
     fiber = load_named(FiberConfig, "fibers", args.fiber)
     camera = load(CameraConfig, args.camera) if args.camera is not None else None
@@ -101,6 +101,8 @@ def _run_dual(args: argparse.Namespace) -> dict:
         raise UsageError("--out: not used with --cell dual (each camera's calibration goes to the cache, $COILER_CACHE/calibration/)")
     cfg = load_multiview_config(args.perception)
     cameras = load_camera_set(args.camera)
+    check_writable_dir(dual_calibration_cache_path(next(iter(cameras.cameras.values())), cfg).parent,
+                       "calibration cache folder ($COILER_CACHE)")
     fiber = load_named(FiberConfig, "fibers", args.fiber)
     from sim_rig.dual import DualArmRig  # after the config checks: importing pybullet prints a banner
 

@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from coiler.batch import format_table, write_table
+from coiler.core.checks import out_dir
 from coiler.core.errors import DataError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dir", type=Path, help="batch folder (the --out of `coiler trials`)")
+    parser.add_argument("dir", type=out_dir, help="batch folder (the --out of `coiler trials`; its table files are rewritten)")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
 
 

@@ -4,7 +4,9 @@ Two kinds of helpers:
 
 - ``check_writable_dir`` / ``check_writable_file``: an output folder or file the command will write, checked up
   front (a file where a folder is expected, a folder where a file is expected, a parent that is a file or not
-  writable), so a long drive or collection never ends in a traceback at its last line. They create nothing.
+  writable), so a long drive or collection never ends in a traceback at its last line. Permission bits are not the
+  whole story (root may "write" /proc or a read-only mount by them), so each check then creates what is missing — the
+  folders, the file, or a probe file in an existing folder — and removes it again: they leave nothing behind.
 - argparse ``type=`` factories (``int_range``, ``float_range``, ``seed``, ``names``, ``out_dir``, ``out_file``):
   argparse calls them while parsing, so a bad value stops the command before anything is built; their message
   names what was expected (argparse prefixes it with the option, e.g. ``argument --seed: expected an integer
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -41,16 +44,55 @@ def _check_parent(path: Path, what: str) -> None:
         raise UsageError(f"{what} {path}: folder {anchor} is not writable")
 
 
+def _try_writing(path: Path, what: str, shown: Path, file: bool) -> None:
+    """Create ``path``'s missing folders and (``file``) the file itself, or a probe file in the existing folder ``path``,
+    then remove what was created; a failure is the `UsageError` naming what could not be created and why."""
+    target = path.absolute()
+    missing = []
+    p = target.parent if file else target
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    created: list[Path] = []
+    try:
+        for folder in reversed(missing):
+            os.mkdir(folder)
+            created.append(folder)
+        if file and not target.exists():
+            os.close(os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+            created.append(target)
+        elif file:
+            with open(target, "ab"):  # opened for appending, nothing written: the file stays as it is
+                pass
+        else:
+            fd, probe = tempfile.mkstemp(prefix=".coiler-probe-", dir=target)
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as err:
+        failed = err.filename if err.filename is not None else target
+        raise UsageError(f"{what} {shown}: cannot create {failed} ({err.strerror or type(err).__name__})") from None
+    finally:
+        for made in reversed(created):
+            try:
+                if made.is_dir():
+                    os.rmdir(made)
+                else:
+                    os.unlink(made)
+            except OSError:
+                pass
+
+
 def check_writable_dir(path: Path | str, what: str = "output folder") -> Path:
-    """``path`` is an existing writable folder or can be created; raises `UsageError` otherwise. Creates nothing."""
+    """``path`` is an existing writable folder or can be created; raises `UsageError` otherwise. Leaves nothing behind."""
     path = Path(path)
     if path.exists():
         if not path.is_dir():
             raise UsageError(f"{what} {path}: is a file, expected a folder")
         if not os.access(path, os.W_OK | os.X_OK):
             raise UsageError(f"{what} {path}: folder is not writable")
-        return path
-    _check_parent(path / "x", what)
+    else:
+        _check_parent(path / "x", what)
+    _try_writing(path, what, path, file=False)
     return path
 
 
@@ -64,6 +106,7 @@ def check_writable_file(path: Path | str, what: str = "output file", suffixes: t
     if path.exists() and not os.access(path, os.W_OK):
         raise UsageError(f"{what} {path}: file is not writable")
     _check_parent(path, what)
+    _try_writing(path, what, path, file=True)
     return path
 
 
@@ -163,9 +206,14 @@ def out_dir(text: str) -> Path:
     return _argparse_check(check_writable_dir)(text)
 
 
+out_dir.writes = "folder"  # marks an output option (tests sweep every option so marked with unwritable paths)
+
+
 def out_file(*suffixes: str) -> Callable[[str], Path]:
     """argparse type factory: an output file (`check_writable_file`), optionally with one of ``suffixes``."""
-    return _argparse_check(check_writable_file, tuple(suffixes))
+    parse = _argparse_check(check_writable_file, tuple(suffixes))
+    parse.writes, parse.suffixes = "file", tuple(suffixes)
+    return parse
 
 
 def in_file(text: str) -> Path:

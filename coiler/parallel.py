@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
@@ -31,6 +32,8 @@ THREAD_ENV = {k: "1" for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_N
                                 "VECLIB_MAXIMUM_THREADS")}
 BACKENDS = ("local", "ray")
 MESSAGE_CHARS = 300  # a crash's one-line message is cut to this length
+STOP_EXIT_CODES = (-signal.SIGTERM, -signal.SIGINT, -signal.SIGHUP)  # a worker's exit code when a stop signal ended it
+STOP_GRACE_S = 1.0
 
 
 def default_workers() -> int:
@@ -292,6 +295,11 @@ class Runner:
                     reply = None
                 if reply is None:  # the process ended holding job i: record it, start a fresh worker
                     w.process.join(timeout=10)
+                    if w.process.exitcode in STOP_EXIT_CODES:
+                        # a worker ended by SIGTERM/SIGINT/SIGHUP may be part of a stop of the whole job (a scheduler
+                        # signalling the process group): give this process's own copy a moment to arrive and end the
+                        # run as an interrupt (the job reruns on resume) rather than as a crash row
+                        time.sleep(STOP_GRACE_S)
                     crash = death_crash(w.process.exitcode, w.process.pid)
                     w.end()
                     self._live.remove(w)

@@ -13,8 +13,11 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 from crash_jobs import job
@@ -170,3 +173,36 @@ def test_crashes_are_rows_the_others_are_untouched_and_the_exit_code_is_1(tmp_pa
     assert "Crashed trials (2;" in md and "case1 fkm seed 2: crashed" in md and "case1 fkm seed 3: crashed" in md
     assert main(["report", str(pooled), "--json"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["trials_crashed"] == 2
+
+
+STOP_SCRIPT = """
+import sys
+from crash_jobs import job
+from coiler.interrupts import signals_as_exceptions
+from coiler.parallel import Runner
+with signals_as_exceptions(), Runner(2) as runner:
+    for i, value in runner.run(job, [("wait", sys.argv[1]), ("sleep", 60)], keep_going=True):
+        print("yielded", i, type(value).__name__, flush=True)
+"""
+
+
+def test_a_stop_of_the_whole_process_group_is_an_interrupt_not_a_crash(tmp_path):
+    """SIGTERM to the process group (a scheduler stopping the job) ends the run as an interrupt: the worker that the
+    same signal ended is not yielded as a crash (its job would otherwise count as finished on resume)."""
+    pid_file = tmp_path / "pid"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-c", STOP_SCRIPT, str(pid_file)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    try:
+        for _ in range(1200):
+            if pid_file.is_file() and pid_file.read_text() or proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        os.killpg(proc.pid, signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert "yielded" not in out and "Interrupted: interrupted by SIGTERM" in err, (out, err)

@@ -146,13 +146,16 @@ class CondensedMPC:
         self.S = self._per_input(cfg.rate_weight, "rate_weight")
 
     # --- build (once) ----------------------------------------------------------------------------------------
-    def _horizon_cost(self, U: Any, X0: Any, Xs: Any, f0: Any, J: Any, u_ref: Any, u_prev: Any, w: Any) -> Any:
+    def _horizon_cost(self, U: Any, X0: Any, Xs: Any, f0: Any, J: Any, u_ref: Any, u_prev: Any, w: Any,
+                      sums: Any = None) -> Any:
         """The scaled cost of the control sequence U (n_u, H), symbolic.
 
         Tracking, exactly rewritten so CasADi differentiates small shared sub-expressions instead of the state rollout:
         with a = X0 − X*, b = dt·(f0 − J u_ref), s_k = Σ_{j≤k} u(j), the error at step k+1 is e = a + (k+1)·b + dt·J·s_k,
         so eᵀWe = aᵀWa + 2·dt·(gₐ + (k+1)·g_b)ᵀ s_k + dt²·s_kᵀ M s_k with M = JᵀWJ, gₐ = JᵀWa, g_b = JᵀWb (each computed
         once per evaluation: SX nodes are shared). W = diag(per-keypoint weights ⊗ 1_d), ×terminal_weight at k = H.
+        ``sums`` (n_u, H): the s_k as their own symbols (the sums formulation: U is then their differences), so the
+        tracking Hessian is block diagonal in them; None: s_k = Σ_{j≤k} u(j) (condensed).
         """
         N, d, n_u, H, dt = self.N, self.d, self.n_u, self.H, self.dt
         cfg = self.config
@@ -169,7 +172,7 @@ class CondensedMPC:
         u_last = u_prev
         for k in range(H):
             uk = U[:, k]
-            s = s + uk
+            s = s + uk if sums is None else sums[:, k]
             m = k + 1
             weight = cfg.terminal_weight if k == H - 1 else 1.0
             cost += weight * (aWa + 2 * m * aWb + m * m * bWb + 2 * dt * ca.dot(ga + m * gb, s) + dt * dt * ca.dot(s, ca.mtimes(M, s)))
@@ -189,10 +192,11 @@ class CondensedMPC:
         return ca.vertcat(P_rows, D_rows), ca.vertcat(-u_max, -du_max), ca.vertcat(u_max, du_max), 2 * H * self.n_u
 
     def _compile(self, params: PackedParams, param_sizes: list[int], U: Any, cost: Any, g: Any, lbg: Any, ubg: Any,
-                 n_relaxed: Any) -> None:
-        """One CasADi Function from the packed parameters to the QP's numbers; zero-copy buffers for it."""
-        z = ca.vec(U)
-        self.n_z = self.H * self.n_u
+                 n_relaxed: Any, z: Any = None) -> None:
+        """One CasADi Function from the packed parameters to the QP's numbers; zero-copy buffers for it. z: the decision
+        symbols (default vec(U): the condensed form; `_controls` maps a solution back to U)."""
+        z = ca.vec(U) if z is None else z
+        self.n_z = z.size1()
         self._param_sizes = param_sizes
         # Move the constant parts of g to the bounds: l ≤ A z + g(0) ≤ u  ⇔  l − g(0) ≤ A z ≤ u − g(0).
         A = ca.jacobian(g, z)
@@ -234,8 +238,9 @@ class CondensedMPC:
             max_iter=o.max_iter, time_limit=o.time_limit_s if o.time_limit_s > 0 else 1e10,  # OSQP 1.x rejects 0: 1e10 s = no cap
             rho=o.rho, adaptive_rho=o.adaptive_rho,
             adaptive_rho_interval=o.adaptive_rho_interval,
-            check_termination=o.check_termination,
+            check_termination=o.check_termination, scaling=o.scaling,
         )  # fmt: skip
+        self._last_P, self._last_A = np.full(self._nnz_P, np.nan), np.full(self._nnz_A, np.nan)  # the numbers OSQP holds
         self.reset()
 
     def _unpack(self, numbers: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -247,6 +252,10 @@ class CondensedMPC:
         self._solver.warm_start(x=np.zeros(self.n_z), y=np.zeros(self.n_con))
 
     # --- per tick ----------------------------------------------------------------------------------------------
+    def _controls(self, x: np.ndarray) -> np.ndarray:
+        """(H, n_u) the control sequence of a QP solution x (condensed: x is vec(U))."""
+        return x[: self.H * self.n_u].reshape(self.H, self.n_u)
+
     def safe_twist(self, u_prev: np.ndarray) -> np.ndarray:
         """u_prev (clipped to the twist bounds) decelerated towards zero by at most the acceleration bound over dt."""
         u = np.asarray(u_prev, dtype=float).reshape(-1)
@@ -298,10 +307,14 @@ class CondensedMPC:
         N, d, n_u = self.N, self.d, self.n_u
         self._evaluate()
         P, q, A, l, u, c0 = self._unpack(self._numbers)
+        # A matrix that did not change is not handed over: OSQP then keeps its factorisation (fkm's constant Jacobian).
+        mats = {name: new for name, new, last in (("Px", P, self._last_P), ("Ax", A, self._last_A)) if not np.array_equal(new, last)}
         try:
-            self._solver.update(Px=P, Ax=A, q=q, l=l, u=u)
+            self._solver.update(q=q, l=l, u=u, **mats)
+            self._last_P[:], self._last_A[:] = P, A
             res = self._solver.solve(raise_error=False)
         except Exception as err:  # noqa: BLE001 - OSQP raises on numerical failure; the loop must go on
+            self._last_P[:], self._last_A[:] = np.nan, np.nan  # the solver's matrices are unknown now: hand both over next time
             self.reset()
             return self._fallback(t0, MPCStatus.FAILED, up, f"osqp error: {err}")
         info = res.info
@@ -321,7 +334,7 @@ class CondensedMPC:
         if not np.all(np.isfinite(x)):
             self.reset()
             return self._fallback(t0, MPCStatus.FAILED, up, "osqp returned non-finite solution", info.iter)
-        Useq = x[: self.H * n_u].reshape(self.H, n_u)
+        Useq = self._controls(x)
         twist = np.clip(Useq[0], np.maximum(-self.u_max, up - self.du_max), np.minimum(self.u_max, up + self.du_max))
         Xk = X0 + self.dt * np.cumsum(f + (Useq - ur) @ Jm.T, axis=0)
         states = np.vstack([X0, Xk]).reshape(self.H + 1, N, d)

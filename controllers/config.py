@@ -25,6 +25,7 @@ class OSQPSettings(StrictModel):
     adaptive_rho: bool = Field(default=True, description="let OSQP adapt rho")
     adaptive_rho_interval: int = Field(default=25, ge=1, description="iterations between rho adaptations. Never 0 (OSQP's 'automatic'): that derives the interval from the measured setup time, so the same problem takes different iterates under different machine load")
     check_termination: int = Field(default=5, ge=1, description="check the stopping criteria every this many iterations (OSQP default 25)")
+    scaling: int = Field(default=10, ge=0, le=100, description="Ruiz equilibration iterations of the problem data, [0, 100] (OSQP's default 10)")
 
 
 class MPCInputs(StrictModel):
@@ -107,6 +108,7 @@ class DualMPCConfig(MPCInputs):
     base_keepout_radius_m: float = Field(default=0.30, ge=0.0, le=2.0, description="both TCPs keep this far (horizontally) from both robots' base axes (the shoulder/wrist singular region and the other arm's base)")
     arm_separation_m: float = Field(default=0.02, ge=-1.0, le=1.0, description="each TCP stays this far on its own arm's side of the plane midway between the bases, normal to the base-to-base line (m; negative lets the TCPs cross it by that much)")
     cost_scale: float = Field(default=100.0, gt=0.0, description="the whole cost is multiplied by this inside the QP (conditioning for OSQP's absolute tolerances; the reported cost is unscaled)")
+    formulation: Literal["sums", "condensed"] = Field(default="sums", description="QP decision variables: 'sums' (the running sums s_k = Σ_{j≤k} u(j): block-diagonal tracking Hessian, every row sparse; the same optimum) or 'condensed' (the controls u(k): dense Hessian, the former form)")
     osqp: OSQPSettings = Field(default_factory=OSQPSettings)
 
     @model_validator(mode="after")

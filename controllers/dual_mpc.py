@@ -1,7 +1,12 @@
 """The two-arm cell's linearised keypoint MPC: n_u = 12 (two TCP twists), CasADi builds the QP once, OSQP solves it.
 
 Model and cost as the planar MPC (`controllers.mpc`, shared code in `controllers.condensed_qp`): X (N·3,) the keypoints,
-X(k+1) = X(k) + dt·(f0 + J·(u(k) − u_ref)), condensed QP over the controls U (H·12), warm-started OSQP, never raises.
+X(k+1) = X(k) + dt·(f0 + J·(u(k) − u_ref)), states eliminated, warm-started OSQP, never raises. The QP's variables
+(config ``formulation``) are by default the running sums s_k = Σ_{j≤k} u(j) (H·12; u(k) = s_k − s_{k−1}): the error at
+step k+1 depends on s_k alone, so the tracking Hessian is block diagonal (12×12 blocks), the effort and rate terms
+banded, and every position / rotation row below touches one step's s_k — 984 + 912 nonzeros in P and A instead of the
+dense 7260 + 2328 of the controls as variables ('condensed', the former form: the same optimum, ~3× the work per ADMM
+iteration).
 u = [v_0, ω_0, v_1, ω_1]: arm a's TCP-point velocity v_a (m/s) and tool angular velocity ω_a (rad/s), table frame.
 Per arm a the TCP position and the tool rotation (as a rotation vector relative to now) over the horizon are
     p_a(k) = p_a0 + dt Σ_{j<k} v_a(j),   θ_a(k) = dt Σ_{j<k} ω_a(j),   k = 1..H.
@@ -118,8 +123,14 @@ class DualArmMPC(qp.CondensedMPC):
         shapes = DualQPParams.shapes(N)
         sym = DualQPParams(**{f: ca.SX.sym(f, *shape) for f, shape in shapes.items()})
         up = sym.u_prev
-        U = ca.SX.sym("U", N_U, H)
-        cost = self._horizon_cost(U, sym.keypoints, sym.target, sym.f0, sym.jacobian, sym.u_ref, up, sym.weights)
+        sums = cfg.formulation == "sums"
+        if sums:  # decision variables s_k = Σ_{j≤k} u(j); the controls are their differences
+            Z = ca.SX.sym("S", N_U, H)
+            U = ca.horzcat(Z[:, 0], Z[:, 1:] - Z[:, :-1])
+        else:
+            Z = U = ca.SX.sym("U", N_U, H)
+        cost = self._horizon_cost(U, sym.keypoints, sym.target, sym.f0, sym.jacobian, sym.u_ref, up, sym.weights,
+                                  sums=Z if sums else None)
         lin = [slice(TWIST * a, TWIST * a + 3) for a in range(N_ARMS)]
         ang = [slice(TWIST * a + 3, TWIST * a + 6) for a in range(N_ARMS)]
         p0 = [sym.grippers[:, a] for a in range(N_ARMS)]
@@ -156,8 +167,11 @@ class DualArmMPC(qp.CondensedMPC):
             rp = [next(it) for it in reach_p]  # (v_lo, v_hi, p_lo, p_hi) per arm
             rw = [next(it) for it in reach_w]
             for a in range(N_ARMS):
-                p[a] = p[a] + dt * U[lin[a], k]
-                th[a] = th[a] + dt * U[ang[a], k]
+                if sums:  # p_a(k+1) = p_a0 + dt·s_k: one variable per row
+                    p[a], th[a] = p0[a] + dt * Z[lin[a], k], dt * Z[ang[a], k]
+                else:
+                    p[a] = p[a] + dt * U[lin[a], k]
+                    th[a] = th[a] + dt * U[ang[a], k]
                 v_lo, v_hi, p_lo, p_hi = rp[a]
                 for i in range(3):
                     row(p[a][i], ca.fmin(self.ws_lo[a, i], p_hi[i] - qp.RELAX_MARGIN_M), ca.fmax(self.ws_hi[a, i], p_lo[i] + qp.RELAX_MARGIN_M),
@@ -182,9 +196,13 @@ class DualArmMPC(qp.CondensedMPC):
             row(ca.dot(e, p[1] - c), ca.fmin(sep, sep_best[1] - qp.RELAX_MARGIN_M), ca.inf, sep)
         n_relaxed = ca.sum1(ca.vertcat(*relaxed))
         sizes = [int(np.prod(shapes[name])) for name in DualQPParams.names()]
-        self._compile(sym, sizes, U, cost, ca.vertcat(*g), ca.vertcat(*lbg), ca.vertcat(*ubg), n_relaxed)
+        self._compile(sym, sizes, U, cost, ca.vertcat(*g), ca.vertcat(*lbg), ca.vertcat(*ubg), n_relaxed, ca.vec(Z))
 
     # --- per tick ----------------------------------------------------------------------------------------------
+    def _controls(self, x: np.ndarray) -> np.ndarray:
+        if self.config.formulation == "condensed":
+            return super()._controls(x)
+        return np.diff(x.reshape(self.H, N_U), axis=0, prepend=0.0)  # u(k) = s_k − s_{k−1}, s_{−1} = 0
     def solve(self, keypoints: np.ndarray, target: np.ndarray, f0: np.ndarray, J: np.ndarray, u_ref: np.ndarray,
               u_prev: np.ndarray, grippers_m: np.ndarray, tool_axes: np.ndarray, start_axes: np.ndarray,
               base_positions_m: np.ndarray, keypoint_weights: np.ndarray | None = None) -> qp.MPCSolution:

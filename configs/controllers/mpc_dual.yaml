@@ -27,12 +27,20 @@ cone_half_angle_rad: 0.8     # each tool axis within 46 deg of its start directi
 base_keepout_radius_m: 0.30  # both TCPs >= 0.30 m (horizontally) from both base axes, as the planar cell's 0.30 m
 arm_separation_m: 0.02       # each TCP >= 2 cm on its own side of the mid-plane between the bases
 cost_scale: 100.0
+# QP variables: the running sums s_k of the controls (block-diagonal tracking Hessian, 984 + 912 nonzeros in P and A
+# against 7260 + 2328 for the controls themselves); the same optimum (tests/test_dual_mpc.py, recorded problems).
+formulation: sums
+# OSQP settings chosen on QP problems recorded from the tuning tasks tune_dual_{yaw,roll,loop} (pignn and pure_physical,
+# seed 0, 10 s each, 306 ticks replayed in order; never table1_*): ADMM iterations p50 / p99 with the former settings
+# (rho 0.1, adaptive interval 25, scaling 10) 195 / 763 (condensed: 160 / 776); with scaling 1, rho 0.3, interval 10
+# 78 / 340 (cold single solves: scaling 0 80 / 1250, scaling 2 98 / 440, rho 1 or 3 within 10 % of rho 0.3).
 osqp:
   check_termination: 5
   eps_abs: 1.0e-5
   eps_rel: 1.0e-5
   max_iter: 4000
   time_limit_s: 0.02
-  rho: 0.1
+  rho: 0.3
   adaptive_rho: true
-  adaptive_rho_interval: 25
+  adaptive_rho_interval: 10
+  scaling: 1

@@ -33,6 +33,10 @@ a different model from the PyBullet plant (`sim_rig.fiber`, a capsule chain) and
   substep is then a Newton step of the statics with the grippers moved by the substep's share, followed by
   `final_iterations` Newton steps at the final grip poses — the quasi-static rod. (Newton steps of a near-mechanism —
   a chain with EI → 0 — far from equilibrium can diverge; settle such a rod with inertia and drag first.)
+- Solve (numpy): only the free nodes' rows are assembled; without the twist term the matrix is banded (bending couples
+  nodes two apart: half-bandwidth 8), so each rod's step is a banded LU (LAPACK gbsv) plus Sherman–Morrison for the
+  rank-one twist stiffness (the torch backend solves the same system densely); rods of a batch that share their rest
+  lengths share one bending matrix. Same results as dense solves to round-off (~1e-13 m).
 
 `Rod3DPredictor` — a `coiler.core.interfaces.Predictor` for the two-arm cell (d = 3, n_u = 12 = [arm-0 twist,
 arm-1 twist], each (v, ω) of the TCP point in the table frame). See its docstring for the written-down assumptions.
@@ -47,6 +51,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 from scipy.interpolate import CubicSpline
+from scipy.linalg.lapack import dgbsv
 
 from coiler.core.constants import G_M_S2
 from coiler.core.schemas import FiberConfig
@@ -81,6 +86,9 @@ class Rod3DParams:
             damping_s=cfg.damping_ratio * damping_scale * 2e-3,
             radius_m=0.5 * cfg.diameter_m,
         )
+
+
+_BANDWIDTH = 8  # half-bandwidth of a step's matrix without the twist term: bending couples nodes i, i ± 2 (3 DOFs each)
 
 
 class _NumpyOps:
@@ -139,6 +147,24 @@ class _NumpyOps:
     @staticmethod
     def solve(A, b):
         return np.linalg.solve(A, b[..., None])[..., 0]
+
+    @staticmethod
+    def solve_rank1(A, c, g, b, bw: int):
+        """x with (A + c g gᵀ) x = b per batch row, A banded (half-bandwidth bw; entries outside the band are ignored):
+        banded LU of A for [b, g] (LAPACK gbsv), then Sherman–Morrison — O(n·bw²) instead of the dense O(n³)."""
+        B, n = b.shape
+        i, j = _band_index(n, bw)
+        ab = np.zeros((B, 3 * bw + 1, n))
+        ab[:, 2 * bw + i - j, j] = A[:, i, j]  # gbsv's layout: the band in rows bw..3bw, room for the LU's fill above
+        rhs = np.stack([b, g], 2)  # (B, n, 2)
+        yz = np.empty((B, n, 2))
+        for k in range(B):
+            _, _, yz[k], info = dgbsv(bw, bw, ab[k], rhs[k], overwrite_ab=1, overwrite_b=1)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"rod step: singular system (gbsv info {info})")
+        y, z = yz[..., 0], yz[..., 1]
+        cg = c[:, None] * z
+        return y - cg * ((g * y).sum(1) / (1.0 + (g * cg).sum(1)))[:, None]
 
     @staticmethod
     def add_diagonal(A, d):
@@ -207,6 +233,11 @@ class _TorchOps:
         return torch.linalg.solve(A, b)
 
     @staticmethod
+    def solve_rank1(A, c, g, b, bw: int):
+        """x with (A + c g gᵀ) x = b (dense: differentiable; ``bw`` unused)."""
+        return torch.linalg.solve(A + (c[:, None] * g)[:, :, None] * g[:, None, :], b)
+
+    @staticmethod
     def add_diagonal(A, d):
         return A + torch.diag_embed(d)
 
@@ -214,6 +245,18 @@ class _TorchOps:
     def batch(v, B: int):
         t = torch.as_tensor(v, dtype=torch.float64)
         return t.expand(B) if t.dim() == 0 else t.reshape(B)
+
+
+_BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _band_index(n: int, bw: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the entries of an n × n matrix within half-bandwidth bw (memoised: a pure function of n, bw)."""
+    key = (n, bw)
+    if key not in _BAND_CACHE:
+        i, j = np.nonzero(np.abs(np.subtract.outer(np.arange(n), np.arange(n))) <= bw)
+        _BAND_CACHE[key] = (i, j)
+    return _BAND_CACHE[key]
 
 
 def _ops(a):
@@ -307,6 +350,7 @@ class Rod3DSim:
         self.xp = _TorchOps if backend == "torch" else _NumpyOps
         B = int(batch)
         rest = self.xp.asarray(rest_lengths_m)
+        self._shared_rest = rest.ndim == 1  # every rod of the batch the same: the constant matrices are built once
         rest = self.xp.lib.broadcast_to(rest, (B, rest.shape[0])) if rest.ndim == 1 else rest
         if rest.shape[0] != B or rest.shape[1] < 2:
             raise ValueError(f"rest_lengths_m must be (S,) or ({B}, S) with S >= 2, got {tuple(rest.shape)}")
@@ -329,8 +373,18 @@ class Rod3DSim:
         up = np.arange(n - 1)[:, None, None]
         self._idx_up = ((3 * up + bi) * 3 * n + 3 * (up + 1) + bj).ravel()
         self._idx_low = ((3 * (up + 1) + bi) * 3 * n + 3 * up + bj).ravel()
+        # the same blocks restricted to the free rows (the only rows a step solves for): (mask, flat index in (3F × 3n))
+        S = self.S
+        f0, f1 = 6, 3 * (S + 1 if clamped_end else S + 2)
+        self._free_rows = []
+        for rows, cols in (((3 * node + bi), (3 * node + bj)), ((3 * up + bi), (3 * (up + 1) + bj)),
+                           ((3 * (up + 1) + bi), (3 * up + bj))):
+            rows, cols = np.broadcast_to(rows, cols.shape).ravel(), cols.ravel()
+            keep = (rows >= f0) & (rows < f1)
+            self._free_rows.append((keep, (rows[keep] - f0) * 3 * n + cols[keep]))
         if backend == "torch":
             self._idx_diag, self._idx_up, self._idx_low = (torch.as_tensor(i) for i in (self._idx_diag, self._idx_up, self._idx_low))
+            self._free_rows = [(torch.as_tensor(k), torch.as_tensor(i)) for k, i in self._free_rows]
         self.set_params(params)
 
     # ------------------------------------------------------------------------------------------------ set-up
@@ -342,7 +396,11 @@ class Rod3DSim:
         self.EA, self.rhoA = xp.batch(params.axial_stiffness_n, B), xp.batch(params.mass_per_length_kg_m, B)
         self.mu, self.c_k, self.c_m = xp.batch(params.friction, B), xp.batch(params.damping_s, B), xp.batch(params.drag_1_s, B)
         self.radius = float(params.radius_m)
-        l = self.rest  # (B, S)
+        # One rod's bending matrices for all when the rods are alike (numpy, shared rest lengths, scalar EI): the same
+        # numbers, B times less work (the predictor's 15 rollouts of one rod).
+        alike = xp is _NumpyOps and self._shared_rest and np.ndim(params.bending_stiffness_nm2) == 0
+        Bk = 1 if alike else B
+        l = self.rest[:Bk]  # (Bk, S)
         lp = xp.cat([l[:, :1], l, l[:, -1:]], 1)  # (B, n-1) padded edge lengths (ghost edges as their neighbours)
         # bending: w_i = e_i/l_i - e_{i-1}/l_{i-1} at inner nodes i = 1..n-2 (rows), E = EI Σ w_i² c_i
         la, lb = lp[:, :-1], lp[:, 1:]
@@ -350,13 +408,16 @@ class Rod3DSim:
         last = 1.0 / la[:, -1:] if self.clamped_end else 0.0 * la[:, -1:]  # a free end: no bending at its ghost
         wgt = xp.cat([1.0 / lb[:, :1], wgt[:, 1:-1], last], 1)  # clamp vertices: physical half-cell only
         r = np.arange(n - 2)
-        D = xp.zeros(B, n - 2, n)
+        D = xp.zeros(Bk, n - 2, n)
         D[:, r, r] = 1.0 / la
         D[:, r, r + 1] = -(1.0 / la + 1.0 / lb)
         D[:, r, r + 2] = 1.0 / lb
-        K0 = 2.0 * xp.lib.einsum("bri,br,brj->bij", D, wgt, D)  # (B, n, n), × EI
-        self.Kb = self.EI[:, None, None] * K0  # per coordinate
-        self.Kb3 = xp.lib.einsum("bij,kl->bikjl", self.Kb, xp.asarray(np.eye(3))).reshape(B, 3 * n, 3 * n)
+        K0 = 2.0 * xp.lib.einsum("bri,br,brj->bij", D, wgt, D)  # (Bk, n, n), × EI
+        self.Kb = self.EI[:Bk, None, None] * K0  # per coordinate
+        self.Kb3 = xp.lib.einsum("bij,kl->bikjl", self.Kb, xp.asarray(np.eye(3))).reshape(Bk, 3 * n, 3 * n)
+        if alike:  # read-only views: every use below makes new arrays
+            self.Kb, self.Kb3 = np.broadcast_to(self.Kb, (B, n, n)), np.broadcast_to(self.Kb3, (B, 3 * n, 3 * n))
+        l = self.rest
         half = 0.5 * l * self.rhoA[:, None]
         self.mass = xp.pad_nodes(half, 1, 2) + xp.pad_nodes(half, 2, 1)  # (B, n), 0 at the ghosts
         # free nodes: 2..S (clamped end) or 2..S+1 (free end); prescribed: ghost0, node0 (+ node S, ghost1)
@@ -371,8 +432,9 @@ class Rod3DSim:
         return self.xp.stack([grip[:, 0] - lg0 * tangent[:, 0], grip[:, 0], grip[:, 1], grip[:, 1] + lg1 * tangent[:, 1]], 1)
 
     # ------------------------------------------------------------------------------------------------ forces
-    def _axial(self, x):
-        """Axial force (B, n, 3) and tangent stiffness (B, 3n, 3n) of the physical edges."""
+    def _axial(self, x, free_rows: bool = False):
+        """Axial force (B, n, 3) and tangent stiffness (B, 3n, 3n) of the physical edges; free_rows: only the stiffness
+        rows of the free nodes (B, 3F, 3n), all a step needs."""
         xp, B, n, S = self.xp, self.B, self.n, self.S
         d = x[:, 2:S + 2] - x[:, 1:S + 1]
         ln = xp.norm(d)
@@ -386,6 +448,14 @@ class Rod3DSim:
         blk = (k[..., None] - g) * tt + g * xp.asarray(np.eye(3))  # (B, S, 3, 3); edge e joins nodes e+1, e+2
         diag = xp.pad_nodes(blk, 1, 2) + xp.pad_nodes(blk, 2, 1)  # (B, n, 3, 3)
         off = xp.pad_nodes(-blk, 1, 1)  # (B, n-1, 3, 3): block (i, i+1)
+        if free_rows:
+            (kd, idd), (ku, iu), (kl, il) = self._free_rows
+            nf = 3 * (self.free.stop - self.free.start)
+            K = xp.zeros(B, nf * 3 * n)
+            K[:, idd] = diag.reshape(B, -1)[:, kd]
+            K[:, iu] = off.reshape(B, -1)[:, ku]
+            K[:, il] = off.reshape(B, -1)[:, kl]
+            return f, K.reshape(B, nf, 3 * n)
         K = xp.zeros(B, 9 * n * n)
         K[:, self._idx_diag] = diag.reshape(B, -1)
         K[:, self._idx_up] = off.reshape(B, -1)
@@ -407,7 +477,7 @@ class Rod3DSim:
         P = self._prescribed
         m3 = xp.repeat3(self.mass)
         ms = 1.0 if inertia else 0.0
-        A0 = self.Kb3 * (1.0 + self.c_k / ht)[:, None, None] if inertia else self.Kb3
+        A0F = (self.Kb3[:, f0:f1] * (1.0 + self.c_k / ht)[:, None, None]) if inertia else self.Kb3[:, f0:f1]
         diag0 = ms * m3 / ht**2 + (self.c_m[:, None] * m3 / ht if inertia else 0.0 * m3)
         zc = None if self.table_z is None else self.table_z + self.radius
         if zc is not None:
@@ -424,15 +494,14 @@ class Rod3DSim:
             dxP = xp.zeros(B, n, 3)
             dxP[:, P] = self.boundary(grip, tan)[:, :len(P)] - x[:, P]
             dxP = dxP.reshape(B, -1)
-            f_ax, Ka = self._axial(x)
+            f_ax, KaF = self._axial(x, free_rows=True)
             force = f_ax + self._gravity - self.Kb @ x
-            A = A0 + Ka
+            AF = A0F + KaF  # the free rows of the system matrix (B, 3F, 3n)
             if self.twist:  # E_t = GJ Φ²/(2L), Φ linearised: Φ + roll + ∇Φ·Δx, implicit (rank-one stiffness)
                 gphi = holonomy_gradient(x)
                 roll = ht * (xp.lib.sum(w * tan, -1) * sign).sum(-1)
                 force = force - (kt * (phi + roll))[:, None, None] * gphi
-                gf = gphi.reshape(B, -1)
-                A = A + (kt[:, None] * gf)[:, :, None] * gf[:, None, :]
+                gf = gphi.reshape(B, -1)  # its stiffness kt·gf gfᵀ stays a rank-one term for the solve
             rhs = force.reshape(B, -1) + ms * m3 * v.reshape(B, -1) / ht
             diag = diag0
             if zc is not None:  # friction (lagged implicit) on x, y and the unilateral penalty on z of pressed nodes
@@ -441,10 +510,14 @@ class Rod3DSim:
                 kz = active * self.k_contact
                 diag = diag + xp.stack([c_f / ht, c_f / ht, kz], -1).reshape(B, -1)
                 rhs = rhs + xp.stack([0.0 * kz, 0.0 * kz, kz * (zc - x[..., 2])], -1).reshape(B, -1)
-            AF = A[:, f0:f1]
-            AFF = xp.add_diagonal(AF[:, :, f0:f1], diag[:, f0:f1])
+            AFF = xp.add_diagonal(AF[:, :, f0:f1], diag[:, f0:f1])  # banded: bending and axial couple nodes ≤ 2 apart
             b = rhs[:, f0:f1] - (AF @ dxP[..., None])[..., 0]
-            dxF = xp.solve(AFF, b)
+            if self.twist:
+                gF = gf[:, f0:f1]
+                b = b - (kt * (gf * dxP).sum(1))[:, None] * gF
+                dxF = xp.solve_rank1(AFF, kt, gF, b, _BANDWIDTH)
+            else:
+                dxF = xp.solve(AFF, b)
             dx = xp.cat([dxP[:, :f0], dxF, dxP[:, f1:]], 1).reshape(B, n, 3)
             x_new = x + dx
             if not self.clamped_end:  # the decoupled ghost follows the free end's last edge

@@ -240,7 +240,6 @@ class CondensedMPC:
             adaptive_rho_interval=o.adaptive_rho_interval,
             check_termination=o.check_termination, scaling=o.scaling,
         )  # fmt: skip
-        self._last_P, self._last_A = np.full(self._nnz_P, np.nan), np.full(self._nnz_A, np.nan)  # the numbers OSQP holds
         self.reset()
 
     def _unpack(self, numbers: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -304,17 +303,13 @@ class CondensedMPC:
 
     def _run(self, t0: float, up: np.ndarray, X0: np.ndarray, f: np.ndarray, ur: np.ndarray, Jm: np.ndarray) -> MPCSolution:
         """Evaluate the packed QP, solve it (warm start) and return the plan, or the safe command; never raises."""
-        N, d, n_u = self.N, self.d, self.n_u
+        N, d = self.N, self.d
         self._evaluate()
         P, q, A, l, u, c0 = self._unpack(self._numbers)
-        # A matrix that did not change is not handed over: OSQP then keeps its factorisation (fkm's constant Jacobian).
-        mats = {name: new for name, new, last in (("Px", P, self._last_P), ("Ax", A, self._last_A)) if not np.array_equal(new, last)}
         try:
-            self._solver.update(q=q, l=l, u=u, **mats)
-            self._last_P[:], self._last_A[:] = P, A
+            self._solver.update(Px=P, Ax=A, q=q, l=l, u=u)
             res = self._solver.solve(raise_error=False)
         except Exception as err:  # noqa: BLE001 - OSQP raises on numerical failure; the loop must go on
-            self._last_P[:], self._last_A[:] = np.nan, np.nan  # the solver's matrices are unknown now: hand both over next time
             self.reset()
             return self._fallback(t0, MPCStatus.FAILED, up, f"osqp error: {err}")
         info = res.info

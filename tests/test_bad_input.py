@@ -169,6 +169,8 @@ CASES = [
     ("bench-predictor-negative-warmup", ["bench", "predictor", "--warmup", "-1"], "--warmup"),
     ("bench-mpc-zero-problems", ["bench", "mpc", "--problems", "0"], "--problems"),
     ("bench-mpc-negative-ticks", ["bench", "mpc", "--ticks", "-1"], "--ticks"),
+    ("bench-mpc-dual-not-a-problem-file", ["bench", "mpc", "--cell", "dual", "--problems-file", P("afile")], "not a readable problem file"),
+    ("bench-mpc-dual-zero-repeat", ["bench", "mpc", "--cell", "dual", "--repeat", "0"], "--repeat"),
     ("bench-loop-negative-seeds", ["bench", "loop", "--seeds", "-1", *RUNS], "--seeds"),
     ("bench-loop-empty-tasks", ["bench", "loop", "--tasks", ",", *RUNS], "--tasks"),
     ("bench-loop-unknown-controller", ["bench", "loop", "--controller", "magic", *RUNS], "magic"),

@@ -282,3 +282,64 @@ def test_inconsistent_sizes_are_config_errors():
         DualArmMPC(DualMPCConfig(), N, 0.0)
     with pytest.raises(ConfigError, match="min_height_m"):
         DualArmMPC(DualMPCConfig(min_height_m=0.9), N, 0.6)
+
+
+# --- the sums formulation and the shipped OSQP settings against the former solver, on recorded problems ----------
+# coiler/bench/dual_qp_problems.npz: ticks of table1_* trials (pignn, pure_physical, fkm; `coiler bench mpc --cell dual
+# --record`) with ``reference_controls``, the plans of the former solver (condensed QP, former OSQP settings) on them.
+PLAN_TOL = 3e-4  # m/s, rad/s: the former solver's plans are within 2e-4 of the exact optimum on these problems
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    from coiler.bench import mpc_dual
+
+    return mpc_dual.load_problems(mpc_dual.COILER_DUAL_QP_PROBLEMS)
+
+
+def _config(**update):
+    return load_named(DualMPCConfig, "controllers", "mpc_dual").model_copy(update=update)
+
+
+def test_shipped_solver_reproduces_the_former_plans_on_recorded_problems(recorded):
+    """The shipped QP (sums, OSQP scaling 1 / rho 0.3 / interval 10) replayed in trial order gives the former solver's
+    plans to solver tolerance, every problem solved; and both are as close to the exact optimum (eps 1e-10)."""
+    from coiler.bench import mpc_dual
+
+    cfg = _config(osqp=_config().osqp.model_copy(update={"time_limit_s": 0.0}))
+    exact_cfg = _config(formulation="condensed", osqp=TIGHT)
+    new, exact = mpc_dual.replay(recorded, [cfg, exact_cfg])
+    assert cfg.formulation == "sums" and len(recorded["trial"]) >= 50
+    assert set(new["status"].tolist()) == {"solved"}
+    ref = recorded["reference_controls"]
+    assert np.abs(new["controls"] - ref).max() < PLAN_TOL
+    err_new = np.abs(new["controls"] - exact["controls"]).max()
+    err_former = np.abs(ref - exact["controls"]).max()
+    assert err_new < PLAN_TOL and err_former < PLAN_TOL
+
+
+def test_sums_and_condensed_have_the_same_optimum(recorded):
+    """The reformulation is exact: at tight tolerance both forms give the same plans (to 1e-6) and costs."""
+    from coiler.bench import mpc_dual
+
+    sub = {k: v[:12] for k, v in recorded.items()}
+    sums, condensed = mpc_dual.replay(sub, [_config(formulation="sums", osqp=TIGHT), _config(formulation="condensed", osqp=TIGHT)])
+    assert np.abs(sums["controls"] - condensed["controls"]).max() < 1e-6
+    assert np.abs(sums["controls"]).max() > 1e-3  # not trivially zero plans
+
+
+
+def test_bench_mpc_dual_reports_both_solvers_as_json(capsys):
+    """`coiler bench mpc --cell dual --json`: one JSON line with unit-named figures of the shipped and former solvers on
+    the shipped recorded problems, the plans within solver tolerance of each other, every solve solved."""
+    import json
+
+    from coiler.cli import main
+
+    assert main(["bench", "mpc", "--cell", "dual", "--repeat", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("solve_ms_p50", "solve_ms_p99", "solve_cpu_ms_p99", "former_solve_ms_p50", "former_solve_ms_p99", "iterations_p99"):
+        assert out[key] > 0, key
+    assert out["statuses"] == {"solved": out["problems"]} and out["former_statuses"] == {"solved": out["problems"]}
+    assert out["plan_max_abs_diff_vs_former"] < PLAN_TOL and out["plan_max_abs_diff_vs_reference"] < PLAN_TOL
+    assert out["formulation"] == "sums" and out["qp_variables"] == 120

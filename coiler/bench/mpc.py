@@ -1,5 +1,9 @@
 """`coiler bench mpc`: MPC solve time on seeded random problems of the real size, and the motion generator's step time.
 
+``--cell dual``: the two-arm MPC on QP problems recorded from two-arm trials, shipped solver beside the former one
+(`coiler.bench.mpc_dual`); ``--record FILE`` records a new problem file first and benches on it.
+The planar bench (default ``--cell planar``):
+
 Problems: N = 13 keypoints in 2D, n_u = 3 (vx, vy, ωz), the shipped MPC config's horizon. Each problem is a fiber-like
 layout (clip → gripper along a random bend), a target displaced by a smooth random bending mode (≤ ~6 cm), and a
 Jacobian shaped like a dragged rod (keypoint i follows the gripper with weight s_i = arc fraction, the rotation moves
@@ -14,16 +18,19 @@ effective delay of a 0.04 m/s twist step (what the MPC's model, which applies u(
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
-from coiler.core.checks import int_range, seed
+from coiler.bench import mpc_dual
+from coiler.core.checks import float_range, in_file, int_range, names, out_file, seed
 from coiler.core.config import config_root, load, load_named
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import JointState
-from controllers.config import MotionConfig, MPCConfig
+from controllers.config import MotionConfig, MPCConfig, load_dual_mpc_config
 from controllers.motion import TwistMotion
 from controllers.mpc import LinearizedMPC
 
@@ -36,6 +43,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ticks", type=int_range(1, 100000), default=20, help="closed-loop ticks per problem (default 20)")
     parser.add_argument("--mpc-config", default="mpc", help="MPC config name in configs/controllers/ or a YAML path (default mpc)")
     parser.add_argument("--motion-steps", type=int_range(1, 10000000), default=5000, help="motion generator servo steps to time (default 5000)")
+    parser.add_argument("--cell", choices=("planar", "dual"), default="planar",
+                        help="planar: random one-arm problems (default); dual: the two-arm MPC on recorded problems, beside the former solver")
+    parser.add_argument("--problems-file", type=in_file, default=None,
+                        help="--cell dual: recorded problems (.npz; default: the shipped sample of the table1 tasks)")
+    parser.add_argument("--repeat", type=int_range(1, 1000), default=3, help="--cell dual: replays of the problem set (default 3)")
+    parser.add_argument("--record", type=out_file(".npz"), default=None,
+                        help="--cell dual: record a problem file (.npz) from trials first, then bench on it")
+    parser.add_argument("--record-tasks", type=names, default=["table1_a", "table1_b", "table1_c", "table1_d", "table1_e"],
+                        help="--record: two-arm tasks (default the table1 tasks)")
+    parser.add_argument("--record-controllers", type=names, default=["pignn", "pure_physical", "fkm"],
+                        help="--record: controllers (default pignn,pure_physical,fkm)")
+    parser.add_argument("--record-seconds", type=float_range(0.0, 3600.0, lo_open=True, unit="s"), default=10.0,
+                        help="--record: simulated seconds per trial (default 10)")
+    parser.add_argument("--record-every", type=int_range(1, 10000), default=10, help="--record: keep every k-th tick (default 10)")
+    parser.add_argument("--runs", default=None, help="--record: folder for the trials' run folders (default: a temporary folder)")
 
 
 def random_problem(rng: np.random.Generator, length_m: float = 0.6) -> dict:
@@ -141,7 +163,26 @@ def twist_step_lag_s(robot: RobotConfig, motion: TwistMotion, step_m_s: float) -
     return (step_m_s * steps / robot.servo_hz - (x1 - x0)) / step_m_s
 
 
+def run_dual(args: argparse.Namespace) -> dict:
+    """--cell dual: record (with --record) and bench the shipped two-arm MPC beside the former solver."""
+    cfg = load_dual_mpc_config(realtime=False)  # no time cap: every solve runs to its end, so the two are comparable
+    if args.record is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            problems = mpc_dual.record_problems(args.record_tasks, args.record_controllers, args.seed, args.record_seconds,
+                                                args.record_every, Path(args.runs or tmp))
+        problems["reference_controls"] = mpc_dual.replay(problems, [mpc_dual.former_config(cfg)])[0]["controls"].astype(np.float32)
+        np.savez_compressed(args.record, **problems)
+        path = args.record
+    else:
+        path = args.problems_file or mpc_dual.COILER_DUAL_QP_PROBLEMS
+    out = mpc_dual.bench_dual(cfg, mpc_dual.load_problems(path), args.repeat)
+    out["problems_file"] = str(path) if args.problems_file or args.record else "shipped"
+    return out
+
+
 def run(args: argparse.Namespace) -> dict:
+    if args.cell == "dual":
+        return run_dual(args)
     config = load_named(MPCConfig, "controllers", args.mpc_config)
     result = bench_mpc(config, args.seed, args.problems, args.ticks)
     result.update(bench_motion(args.motion_steps, args.seed))

@@ -33,10 +33,11 @@ a different model from the PyBullet plant (`sim_rig.fiber`, a capsule chain) and
   substep is then a Newton step of the statics with the grippers moved by the substep's share, followed by
   `final_iterations` Newton steps at the final grip poses — the quasi-static rod. (Newton steps of a near-mechanism —
   a chain with EI → 0 — far from equilibrium can diverge; settle such a rod with inertia and drag first.)
-- Solve (numpy): only the free nodes' rows are assembled; without the twist term the matrix is banded (bending couples
-  nodes two apart: half-bandwidth 8), so each rod's step is a banded LU (LAPACK gbsv) plus Sherman–Morrison for the
-  rank-one twist stiffness (the torch backend solves the same system densely); rods of a batch that share their rest
-  lengths share one bending matrix. Same results as dense solves to round-off (~1e-13 m).
+- Solve: only the free nodes' rows are assembled. numpy with twist: without the twist term the free-free block is
+  banded (bending couples nodes two apart: half-bandwidth 8), assembled as a band, and each rod's step is a banded LU
+  (LAPACK gbsv) plus Sherman–Morrison for the rank-one twist stiffness; torch (and numpy without twist) solves the same
+  system densely. Rods of a batch that share their rest lengths share one bending matrix. The banded and dense solves
+  agree to round-off (~1e-13 m).
 
 `Rod3DPredictor` — a `coiler.core.interfaces.Predictor` for the two-arm cell (d = 3, n_u = 12 = [arm-0 twist,
 arm-1 twist], each (v, ω) of the TCP point in the table frame). See its docstring for the written-down assumptions.
@@ -149,24 +150,6 @@ class _NumpyOps:
         return np.linalg.solve(A, b[..., None])[..., 0]
 
     @staticmethod
-    def solve_rank1(A, c, g, b, bw: int):
-        """x with (A + c g gᵀ) x = b per batch row, A banded (half-bandwidth bw; entries outside the band are ignored):
-        banded LU of A for [b, g] (LAPACK gbsv), then Sherman–Morrison — O(n·bw²) instead of the dense O(n³)."""
-        B, n = b.shape
-        i, j = _band_index(n, bw)
-        ab = np.zeros((B, 3 * bw + 1, n))
-        ab[:, 2 * bw + i - j, j] = A[:, i, j]  # gbsv's layout: the band in rows bw..3bw, room for the LU's fill above
-        rhs = np.stack([b, g], 2)  # (B, n, 2)
-        yz = np.empty((B, n, 2))
-        for k in range(B):
-            _, _, yz[k], info = dgbsv(bw, bw, ab[k], rhs[k], overwrite_ab=1, overwrite_b=1)
-            if info != 0:
-                raise np.linalg.LinAlgError(f"rod step: singular system (gbsv info {info})")
-        y, z = yz[..., 0], yz[..., 1]
-        cg = c[:, None] * z
-        return y - cg * ((g * y).sum(1) / (1.0 + (g * cg).sum(1)))[:, None]
-
-    @staticmethod
     def add_diagonal(A, d):
         A = A.copy()
         i = np.arange(A.shape[-1])
@@ -245,6 +228,22 @@ class _TorchOps:
     def batch(v, B: int):
         t = torch.as_tensor(v, dtype=torch.float64)
         return t.expand(B) if t.dim() == 0 else t.reshape(B)
+
+
+def _solve_band_rank1(ab: np.ndarray, c: np.ndarray, g: np.ndarray, b: np.ndarray, bw: int) -> np.ndarray:
+    """x with (A + c g gᵀ) x = b per batch row, A (B, n, n) banded (half-bandwidth bw) given in LAPACK gbsv's layout ab
+    (B, 3bw+1, n): A[i, j] at ab[2bw + i − j, j], rows 0..bw−1 room for the LU's fill (overwritten). Banded LU for
+    [b, g], then Sherman–Morrison: O(n·bw²) instead of the dense O(n³)."""
+    B, n = b.shape
+    rhs = np.stack([b, g], 2)  # (B, n, 2)
+    yz = np.empty((B, n, 2))
+    for k in range(B):
+        _, _, yz[k], info = dgbsv(bw, bw, ab[k], rhs[k], overwrite_ab=1, overwrite_b=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"rod step: singular system (gbsv info {info})")
+    y, z = yz[..., 0], yz[..., 1]
+    cz = c[:, None] * z
+    return y - cz * ((g * y).sum(1) / (1.0 + (g * cz).sum(1)))[:, None]
 
 
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
@@ -382,6 +381,19 @@ class Rod3DSim:
             rows, cols = np.broadcast_to(rows, cols.shape).ravel(), cols.ravel()
             keep = (rows >= f0) & (rows < f1)
             self._free_rows.append((keep, (rows[keep] - f0) * 3 * n + cols[keep]))
+        # ... and in the banded layout of the free-free block (numpy solve: LAPACK gbsv's rows 2bw + i − j) and, for the
+        # free rows' coupling to prescribed columns, (row, col) lists: (entries within FF, their flat band index,
+        # entries FP, their rows, their cols) per block set
+        nf, bw = f1 - f0, _BANDWIDTH
+        self._band_maps = []
+        for rows, cols in (((3 * node + bi), (3 * node + bj)), ((3 * up + bi), (3 * (up + 1) + bj)),
+                           ((3 * (up + 1) + bi), (3 * up + bj))):
+            rows, cols = np.broadcast_to(rows, cols.shape).ravel() - f0, cols.ravel() - f0
+            free_r = (rows >= 0) & (rows < nf)
+            ff = free_r & (cols >= 0) & (cols < nf)
+            fp = free_r & ~ff
+            self._band_maps.append((np.flatnonzero(ff), (2 * bw + rows[ff] - cols[ff]) * nf + cols[ff],
+                                    np.flatnonzero(fp), rows[fp], cols[fp] + f0))
         if backend == "torch":
             self._idx_diag, self._idx_up, self._idx_low = (torch.as_tensor(i) for i in (self._idx_diag, self._idx_up, self._idx_low))
             self._free_rows = [(torch.as_tensor(k), torch.as_tensor(i)) for k, i in self._free_rows]
@@ -432,9 +444,10 @@ class Rod3DSim:
         return self.xp.stack([grip[:, 0] - lg0 * tangent[:, 0], grip[:, 0], grip[:, 1], grip[:, 1] + lg1 * tangent[:, 1]], 1)
 
     # ------------------------------------------------------------------------------------------------ forces
-    def _axial(self, x, free_rows: bool = False):
+    def _axial(self, x, free_rows: bool | str = False):
         """Axial force (B, n, 3) and tangent stiffness (B, 3n, 3n) of the physical edges; free_rows: only the stiffness
-        rows of the free nodes (B, 3F, 3n), all a step needs."""
+        rows of the free nodes (B, 3F, 3n), all a step needs; "band": those rows as the free-free band and the few
+        entries coupling free rows to prescribed columns (the numpy step's banded solve)."""
         xp, B, n, S = self.xp, self.B, self.n, self.S
         d = x[:, 2:S + 2] - x[:, 1:S + 1]
         ln = xp.norm(d)
@@ -448,6 +461,15 @@ class Rod3DSim:
         blk = (k[..., None] - g) * tt + g * xp.asarray(np.eye(3))  # (B, S, 3, 3); edge e joins nodes e+1, e+2
         diag = xp.pad_nodes(blk, 1, 2) + xp.pad_nodes(blk, 2, 1)  # (B, n, 3, 3)
         off = xp.pad_nodes(-blk, 1, 1)  # (B, n-1, 3, 3): block (i, i+1)
+        if free_rows == "band":  # numpy: the FF band (B, 3bw+1, 3F) and the FP entries' (values, rows, cols)
+            nf = 3 * (self.free.stop - self.free.start)
+            band = np.zeros((B, (3 * _BANDWIDTH + 1) * nf))
+            fp = []
+            for blocks, (ff, pos, fpi, rows, cols) in zip((diag, off, off), self._band_maps):
+                flat = blocks.reshape(B, -1)
+                band[:, pos] = flat[:, ff]
+                fp.append((flat[:, fpi], rows, cols))
+            return f, (band.reshape(B, 3 * _BANDWIDTH + 1, nf), fp)
         if free_rows:
             (kd, idd), (ku, iu), (kl, il) = self._free_rows
             nf = 3 * (self.free.stop - self.free.start)
@@ -478,6 +500,12 @@ class Rod3DSim:
         m3 = xp.repeat3(self.mass)
         ms = 1.0 if inertia else 0.0
         A0F = (self.Kb3[:, f0:f1] * (1.0 + self.c_k / ht)[:, None, None]) if inertia else self.Kb3[:, f0:f1]
+        banded = xp is _NumpyOps and self.twist  # numpy: banded LU + Sherman–Morrison for the rank-one twist term
+        if banded:
+            nf, bw = f1 - f0, _BANDWIDTH
+            bi, bj = _band_index(nf, bw)
+            ab0 = np.zeros((B, 3 * bw + 1, nf))
+            ab0[:, 2 * bw + bi - bj, bj] = A0F[:, bi, f0 + bj]
         diag0 = ms * m3 / ht**2 + (self.c_m[:, None] * m3 / ht if inertia else 0.0 * m3)
         zc = None if self.table_z is None else self.table_z + self.radius
         if zc is not None:
@@ -494,9 +522,10 @@ class Rod3DSim:
             dxP = xp.zeros(B, n, 3)
             dxP[:, P] = self.boundary(grip, tan)[:, :len(P)] - x[:, P]
             dxP = dxP.reshape(B, -1)
-            f_ax, KaF = self._axial(x, free_rows=True)
+            f_ax, Ka = self._axial(x, free_rows="band" if banded else True)
             force = f_ax + self._gravity - self.Kb @ x
-            AF = A0F + KaF  # the free rows of the system matrix (B, 3F, 3n)
+            if not banded:
+                AF = A0F + Ka  # the free rows of the system matrix (B, 3F, 3n)
             if self.twist:  # E_t = GJ Φ²/(2L), Φ linearised: Φ + roll + ∇Φ·Δx, implicit (rank-one stiffness)
                 gphi = holonomy_gradient(x)
                 roll = ht * (xp.lib.sum(w * tan, -1) * sign).sum(-1)
@@ -510,14 +539,26 @@ class Rod3DSim:
                 kz = active * self.k_contact
                 diag = diag + xp.stack([c_f / ht, c_f / ht, kz], -1).reshape(B, -1)
                 rhs = rhs + xp.stack([0.0 * kz, 0.0 * kz, kz * (zc - x[..., 2])], -1).reshape(B, -1)
-            AFF = xp.add_diagonal(AF[:, :, f0:f1], diag[:, f0:f1])  # banded: bending and axial couple nodes ≤ 2 apart
-            b = rhs[:, f0:f1] - (AF @ dxP[..., None])[..., 0]
-            if self.twist:
+            if banded:  # bending and axial couple nodes ≤ 2 apart: the free-free block is banded
+                band, fp = Ka
+                ab = ab0 + band
+                ab[:, 2 * bw] += diag[:, f0:f1]
+                b = rhs[:, f0:f1] - (A0F @ dxP[..., None])[..., 0]
+                bT = b.T  # a view: the axial entries coupling free rows to the prescribed nodes' displacements
+                for vals, rows, cols in fp:
+                    np.add.at(bT, rows, -(vals * dxP[:, cols]).T)
                 gF = gf[:, f0:f1]
                 b = b - (kt * (gf * dxP).sum(1))[:, None] * gF
-                dxF = xp.solve_rank1(AFF, kt, gF, b, _BANDWIDTH)
+                dxF = _solve_band_rank1(ab, kt, gF, b, bw)
             else:
-                dxF = xp.solve(AFF, b)
+                AFF = xp.add_diagonal(AF[:, :, f0:f1], diag[:, f0:f1])
+                b = rhs[:, f0:f1] - (AF @ dxP[..., None])[..., 0]
+                if self.twist:  # (torch) the rank-one twist stiffness, dense
+                    gF = gf[:, f0:f1]
+                    b = b - (kt * (gf * dxP).sum(1))[:, None] * gF
+                    dxF = xp.solve_rank1(AFF, kt, gF, b, _BANDWIDTH)
+                else:
+                    dxF = xp.solve(AFF, b)
             dx = xp.cat([dxP[:, :f0], dxF, dxP[:, f1:]], 1).reshape(B, n, 3)
             x_new = x + dx
             if not self.clamped_end:  # the decoupled ghost follows the free end's last edge

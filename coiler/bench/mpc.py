@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from coiler.bench import mpc_dual
-from coiler.core.checks import float_range, in_file, int_range, names, out_file, seed
+from coiler.core.checks import float_range, in_file, int_range, names, out_dir, out_file, seed
 from coiler.core.config import config_root, load, load_named
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import JointState
@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record-seconds", type=float_range(0.0, 3600.0, lo_open=True, unit="s"), default=10.0,
                         help="--record: simulated seconds per trial (default 10)")
     parser.add_argument("--record-every", type=int_range(1, 10000), default=10, help="--record: keep every k-th tick (default 10)")
-    parser.add_argument("--runs", default=None, help="--record: folder for the trials' run folders (default: a temporary folder)")
+    parser.add_argument("--runs", type=out_dir, default=None, help="--record: folder for the trials' run folders (default: a temporary folder)")
 
 
 def random_problem(rng: np.random.Generator, length_m: float = 0.6) -> dict:

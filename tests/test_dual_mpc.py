@@ -294,7 +294,7 @@ PLAN_TOL = 3e-4  # m/s, rad/s: the former solver's plans are within 2e-4 of the 
 def recorded():
     from coiler.bench import mpc_dual
 
-    return mpc_dual.load_problems(mpc_dual.COILER_DUAL_QP_PROBLEMS)
+    return mpc_dual.load_problems(mpc_dual.SHIPPED_PROBLEMS)
 
 
 def _config(**update):

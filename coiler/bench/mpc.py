@@ -174,7 +174,7 @@ def run_dual(args: argparse.Namespace) -> dict:
         np.savez_compressed(args.record, **problems)
         path = args.record
     else:
-        path = args.problems_file or mpc_dual.COILER_DUAL_QP_PROBLEMS
+        path = args.problems_file or mpc_dual.SHIPPED_PROBLEMS
     out = mpc_dual.bench_dual(cfg, mpc_dual.load_problems(path), args.repeat)
     out["problems_file"] = str(path) if args.problems_file or args.record else "shipped"
     return out

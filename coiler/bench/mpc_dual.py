@@ -2,7 +2,7 @@
 
 A problem is one tick's `DualArmMPC.solve` inputs (keypoints, target, f0, J, u_prev, gripper and tool poses, bases,
 weights; the MPC's fiber length and workspace boxes), recorded with `record_problems` from closed-loop trials (a
-`TrialOptions.wrap` hook; nothing else of the trial changes) and stored float32 in an .npz (``COILER_DUAL_QP_PROBLEMS``:
+`TrialOptions.wrap` hook; nothing else of the trial changes) and stored float32 in an .npz (`SHIPPED_PROBLEMS`:
 the shipped sample of the Table 1 tasks, `--record` writes a new one). Stored with them: ``reference_controls``, the
 plan (H, 12) the former solver (`former_config`: the condensed QP with the former OSQP settings) returns on the stored
 numbers, replayed in order — what a new formulation or setting must reproduce to solver tolerance.
@@ -26,7 +26,7 @@ from coiler.core.errors import ConfigError
 from controllers.config import DualMPCConfig
 from controllers.dual_mpc import DualArmMPC
 
-COILER_DUAL_QP_PROBLEMS = Path(__file__).with_name("dual_qp_problems.npz")
+SHIPPED_PROBLEMS = Path(__file__).with_name("dual_qp_problems.npz")
 FORMER_OSQP = {"rho": 0.1, "adaptive_rho_interval": 25, "scaling": 10}  # the settings before the sums formulation
 _INPUTS = ("keypoints", "target", "f0", "jacobian", "u_prev", "grippers", "tool_axes", "start_axes", "bases", "weights")
 _PER_TRIAL = ("fiber_length_m", "workspace_min_m", "workspace_max_m")

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coiler.cell_setup import CellSetup, build_controller, drawn_values, loop_parts
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.types import DualControlTarget
@@ -56,10 +57,9 @@ def check_dual_stretch(loop: LoopConfig, mpc, fiber_length_m: float) -> None:
 
 
 def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
-    """(`coiler.trial.CellSetup`, controller info) for a dual-cell task."""
+    """(`coiler.cell_setup.CellSetup`, controller info) for a dual-cell task."""
     from coiler.dual_path import DualPathDriver, rotvec_matrix
     from coiler.plots_dual import write_plots_dual
-    from coiler.trial import CellSetup, build_controller, drawn_values, loop_parts
     from controllers.config import MotionConfig, load_dual_mpc_config
     from controllers.dual_motion import DualTwistMotion
     from sim_rig.dual_config import load_dual_robot_config

@@ -31,11 +31,11 @@ import torch
 
 from coiler.core.errors import DataError, UnknownNameError
 from coiler.predictor.dataset import DatasetMeta
+from coiler.predictor.manifest import MODELS_DIR, verify
 from coiler.predictor.model import PIGNN, count_parameters
 
 MODEL_FORMAT = "coiler-pignn"
 MODEL_FORMAT_VERSION = 1
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 
 
 @contextlib.contextmanager
@@ -128,8 +128,6 @@ def read_metadata(path: Path | str) -> dict:
 
 
 def _load(path: Path):
-    from coiler.predictor.manifest import verify
-
     if not path.is_file():
         raise DataError(f"{path}: model file not found")
     verify(path)  # a file of a folder with a manifest (the shipped models) must match its sha256 before it is run

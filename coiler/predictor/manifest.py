@@ -39,6 +39,7 @@ from pathlib import Path
 
 from coiler.core.errors import DataError
 
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"  # the shipped models folder (coiler/models)
 MANIFEST_NAME = "manifest.json"
 MANIFEST_FORMAT = "coiler-model-manifest"
 MANIFEST_VERSION = 2
@@ -235,8 +236,6 @@ def write_manifest_entry(path: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from coiler.predictor.export import MODELS_DIR
-
     parser = argparse.ArgumentParser(prog="python -m coiler.predictor.manifest", description="(re)write or check models/manifest.json")
     parser.add_argument("--folder", type=Path, default=MODELS_DIR, help="models folder (default: the shipped coiler/models)")
     parser.add_argument("--check", action="store_true", help="only compare; exit 1 if the manifest is out of date")

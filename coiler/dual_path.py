@@ -11,28 +11,17 @@ generator and servo streaming as the loop. Every tick is checked on the arms' ki
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from coiler.core.errors import ConfigError
-from coiler.core.ur5 import UR5Kinematics, rotation_error
+from coiler.core.geometry import rotation_error
+from coiler.core.ur5 import UR5Kinematics
 from coiler.path_driver import PathDriver
 from coiler.servo import stream_twist
 
 LINK_RADIUS_M = 0.045  # a UR5 link (wrist 75 mm across) with margin, for the arm-arm clearance check
-
-
-def rotvec_matrix(rv: Sequence[float]) -> np.ndarray:
-    """(3, 3) rotation of a rotation vector (axis · angle, rad): Rodrigues' formula."""
-    rv = np.asarray(rv, float)
-    theta = float(np.linalg.norm(rv))
-    if theta < 1e-12:
-        return np.eye(3)
-    k = rv / theta
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(theta) * K + (1.0 - math.cos(theta)) * (K @ K)
 
 
 def segment_distance_m(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:

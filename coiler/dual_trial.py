@@ -18,6 +18,7 @@ import numpy as np
 from coiler.cell_setup import CellSetup, build_controller, drawn_values, loop_parts
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
+from coiler.core.geometry import rotvec_matrix
 from coiler.core.types import DualControlTarget
 from coiler.loop import DualCoilingLoop, LoopConfig
 from coiler.settings_check import check_rates
@@ -58,7 +59,7 @@ def check_dual_stretch(loop: LoopConfig, mpc, fiber_length_m: float) -> None:
 
 def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     """(`coiler.cell_setup.CellSetup`, controller info) for a dual-cell task."""
-    from coiler.dual_path import DualPathDriver, rotvec_matrix
+    from coiler.dual_path import DualPathDriver
     from coiler.plots_dual import write_plots_dual
     from controllers.config import MotionConfig, load_dual_mpc_config
     from controllers.dual_motion import DualTwistMotion

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from coiler.core.errors import ConfigError
+from coiler.core.geometry import yaw_of
 from coiler.core.interfaces import MotionGenerator, Rig
 from coiler.servo import stream_twist
 
@@ -39,7 +40,7 @@ class PathDriver:
 
     def pose(self) -> np.ndarray:
         T = self.tcp_pose(self.rig.joint_state().positions_rad)
-        return np.array([T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])])
+        return np.array([T[0, 3], T[1, 3], yaw_of(T)])
 
     def tick(self, twist: np.ndarray) -> None:
         tick = stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt, stop_on_fault=True)

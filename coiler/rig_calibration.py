@@ -20,8 +20,9 @@ import numpy as np
 
 from coiler.cache import TMP_SUFFIX, cache_dir
 from coiler.core.checks import check_writable_dir
+from coiler.core.geometry import rotation_angle_deg
 from perception.calibration import CalibrationResult, estimate_camera_pose, save_calibration
-from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
+from perception.camera_model import CameraPose, Intrinsics
 from perception.config import PerceptionConfig, load_perception_config
 
 

@@ -10,7 +10,6 @@ grip-point / tool jitter of the hanging start) — and both share the run (`_exe
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from coiler import crash_inject
 from coiler.cell_setup import CellSetup, TrialOptions, build_controller, drawn_values, load_mpc_config, loop_parts
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
+from coiler.core.geometry import yaw_of
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import ControlTarget, n_controls
 from coiler.dual_trial import dual_setup
@@ -122,7 +122,7 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
 
         def gripper_pose(q: np.ndarray) -> tuple[np.ndarray, float]:
             T = kin.tcp_pose(q)
-            return T[:3, 3].copy(), math.atan2(T[1, 0], T[0, 0])
+            return T[:3, 3].copy(), yaw_of(T)
 
         target = ControlTarget(cfg.target, cfg.weights, clip, task.fiber.length_m,
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),

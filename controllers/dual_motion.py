@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from coiler.core.errors import CoilerError
+from coiler.core.geometry import matrix_quat
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import DUAL_N_U, JointCommand, JointState, MotionStatus, Pose
 from coiler.core.ur5 import UR5Kinematics
@@ -33,29 +34,10 @@ def worst_status(statuses: Sequence[MotionStatus]) -> MotionStatus:
     return max(statuses, key=_SEVERITY.__getitem__)
 
 
-def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) (4,) of a rotation matrix R (3, 3), w ≥ 0 (Shepperd's method: the largest of
-    w², x², y², z² is computed first, so it is well conditioned everywhere)."""
-    m = np.asarray(R, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    k = int(np.argmax([tr, m[0, 0], m[1, 1], m[2, 2]]))
-    if k == 0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    else:
-        i = k - 1
-        j, l = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[l, l])
-        q = [0.0, 0.0, 0.0, (m[l, j] - m[j, l]) / s]
-        q[i], q[j], q[l] = 0.25 * s, (m[j, i] + m[i, j]) / s, (m[l, i] + m[i, l]) / s
-    out = np.array(q)
-    return -out if out[3] < 0 else out
-
-
 def tcp_pose(kinematics: UR5Kinematics, q) -> Pose:
     """The TCP `Pose` (table frame) of an arm at joint angles q (6,) rad."""
     T = kinematics.tcp_pose(q)
-    return Pose(position_m=T[:3, 3].copy(), quaternion_xyzw=quaternion_xyzw(T[:3, :3]))
+    return Pose(position_m=T[:3, 3].copy(), quaternion_xyzw=matrix_quat(T[:3, :3]))
 
 
 class DualTwistMotion:

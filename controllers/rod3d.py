@@ -55,6 +55,7 @@ from scipy.interpolate import CubicSpline
 from scipy.linalg.lapack import dgbsv
 
 from coiler.core.constants import G_M_S2
+from coiler.core.geometry import quat_matrix
 from coiler.core.schemas import FiberConfig
 from coiler.core.types import Pose
 
@@ -582,15 +583,6 @@ def _end_tangent(p: np.ndarray) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _rotation(q_xyzw: np.ndarray) -> np.ndarray:
-    x, y, z, w = np.asarray(q_xyzw, float) / np.linalg.norm(q_xyzw)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
 def _perpendicular(t: np.ndarray) -> np.ndarray:
     """A unit vector ⊥ t (the basis axis least aligned with t, orthogonalised)."""
     e = np.eye(3)[int(np.argmin(np.abs(t)))]
@@ -687,7 +679,7 @@ class Rod3DPredictor:
     def rod_from_keypoints(self, keypoints_m: np.ndarray, poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """The rebuilt rod: padded nodes (S+3, 3), rest lengths (S,), clamp tangents (2, 3), twist Φ (rad)."""
         kp = np.asarray(keypoints_m, float).reshape(self.N, 3).copy()
-        R = [_rotation(p.quaternion_xyzw) for p in poses]
+        R = [quat_matrix(np.asarray(p.quaternion_xyzw, float) / np.linalg.norm(p.quaternion_xyzw)) for p in poses]
         kp[0], kp[-1] = np.asarray(poses[0].position_m, float), np.asarray(poses[1].position_m, float)
         if self.table_z is not None:
             kp[:, 2] = np.maximum(kp[:, 2], self.table_z + self.params.radius_m)

@@ -74,12 +74,6 @@ class CameraPose:
         return cls(rot, -rot @ c)
 
 
-def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle (deg) of the relative rotation between two rotation matrices."""
-    cos = (np.trace(a.T @ b) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
-
-
 class PinholeCamera:
     """Intrinsics + extrinsics: `project` table points to pixels, `back_project` pixels onto a plane z = const."""
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from coiler.core.geometry import min_rotation
 from perception.chain_growth import grow_chain
 from perception.multiview_config import MultiViewTrackingConfig
 
@@ -26,13 +27,8 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     na, nb = np.linalg.norm(a), np.linalg.norm(b)
     if na < 1e-12 or nb < 1e-12:
         return np.eye(3)
-    a, b = a / na, b / nb
-    v = np.cross(a, b)
-    c = float(np.dot(a, b))
-    if c < -1.0 + 1e-9:
-        return np.eye(3)
-    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+    turn = min_rotation(a / na, b / nb)
+    return np.eye(3) if turn is None else turn
 
 
 def order_between_grippers(candidates_m: np.ndarray, n: int, spacing_m: float, slack: float, max_gap: int, start_m: np.ndarray,

@@ -31,6 +31,7 @@ import pybullet as p
 from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel, config_root, load
+from coiler.core.geometry import look_at_rotation
 from coiler.core.schemas import CameraConfig
 from coiler.core.types import Frame
 
@@ -79,21 +80,6 @@ def kinect_v2_intrinsics(width_px: int, height_px: int) -> dict[str, float]:
         "cx_px": (KINECT_V2["cx_px"] - x0 + 0.5) / s - 0.5,
         "cy_px": (KINECT_V2["cy_px"] - y0 + 0.5) / s - 0.5,
     }
-
-
-def look_at_rotation(position_m, look_at_m, up) -> np.ndarray:
-    """R (3, 3), rows = camera x (right), y (down), z (optical axis) in the table frame; image-up along ``up``."""
-    c = np.asarray(position_m, dtype=float)
-    z = np.asarray(look_at_m, dtype=float) - c
-    z /= np.linalg.norm(z)
-    u = np.asarray(up, dtype=float)
-    y = -(u - u.dot(z) * z)
-    n = np.linalg.norm(y)
-    if n < 1e-9:
-        raise ValueError("camera 'up' is parallel to the optical axis")
-    y /= n
-    x = np.cross(y, z)
-    return np.stack([x, y, z])
 
 
 def opengl_projection(c: CameraConfig, offset_px: tuple[float, float] = RENDERER_OFFSET_PX) -> list[float]:

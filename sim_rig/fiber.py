@@ -64,6 +64,7 @@ from scipy.spatial.transform import Rotation
 
 from coiler.core.config import StrictModel, UnitFloat
 from coiler.core.errors import CoilerError
+from coiler.core.geometry import frame_with_z, min_rotation, quat_matrix
 from coiler.core.schemas import FiberConfig
 
 Rgba = tuple[UnitFloat, UnitFloat, UnitFloat, UnitFloat]  # colour channels in [0, 1]
@@ -216,41 +217,6 @@ def sample_params(fiber: FiberConfig, rng: np.random.Generator) -> FiberParams:
     if fiber.n_markers > 2:
         s[1:-1] += rng.uniform(-jitter, jitter, size=fiber.n_markers - 2)
     return _params(fiber, friction, stiffness, damping, s, friction_scale)
-
-
-# ---------------------------------------------------------------------------------------------------- quaternions
-def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotation matrices of (..., 4) xyzw quaternions."""
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack(
-        (
-            np.stack((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)), axis=-1),
-            np.stack((2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)), axis=-1),
-            np.stack((2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)), axis=-1),
-        ),
-        axis=-2,
-    )
-
-
-def _frame_with_z(z: np.ndarray) -> np.ndarray:
-    """A rotation matrix whose third column is unit ``z``; x is horizontal when z is not vertical."""
-    z = z / np.linalg.norm(z)
-    x = np.cross(z, np.array([0.0, 0.0, 1.0]))
-    if np.linalg.norm(x) < 1e-6:
-        x = np.cross(z, np.array([0.0, 1.0, 0.0]))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return np.stack((x, y, z), axis=1)
-
-
-def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Smallest rotation matrix taking unit vector a to unit vector b (parallel transport: no twist)."""
-    v = np.cross(a, b)
-    c = float(np.dot(a, b))
-    if c < -1.0 + 1e-9:
-        raise CoilerError("initial fiber polyline folds back on itself (180 degree kink between two segments)")
-    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
 
 
 def resample_polyline(nodes_m: np.ndarray, length_m: float, segments: int) -> np.ndarray:
@@ -422,13 +388,16 @@ class FiberChain:
         d = np.diff(nodes, axis=0) / l
         if clip_tangent is not None:
             t0 = np.asarray(clip_tangent, dtype=float)
-            base_R = _frame_with_z(t0)
+            base_R = frame_with_z(t0)
         else:
-            base_R = _frame_with_z(d[0])
+            base_R = frame_with_z(d[0])
         seg_R = np.empty((len(d), 3, 3))
         prev_R = base_R
         for j in range(len(d)):
-            seg_R[j] = _min_rotation(prev_R[:, 2], d[j]) @ prev_R
+            turn = min_rotation(prev_R[:, 2], d[j])
+            if turn is None:
+                raise CoilerError("initial fiber polyline folds back on itself (180 degree kink between two segments)")
+            seg_R[j] = turn @ prev_R
             prev_R = seg_R[j]
         return base_R, seg_R
 
@@ -632,7 +601,7 @@ class FiberChain:
             bp, bq = p.getBasePositionAndOrientation(self.body_id, physicsClientId=c)
             _, bw = p.getBaseVelocity(self.body_id, physicsClientId=c)
             # base position is its centre of mass: move back to the segment start
-            R0 = _quat_to_matrix(np.asarray(bq))
+            R0 = quat_matrix(np.asarray(bq))
             pos.insert(0, tuple(np.asarray(bp) - R0[:, 2] * (self.segment_length_m / 2)))
             orn.insert(0, bq)
             ang.insert(0, bw)
@@ -686,19 +655,19 @@ class FiberChain:
     def node_positions_m(self) -> np.ndarray:
         """(S+1, 3) world positions of the segment ends, clip end first."""
         pos, q, _ = self._states()
-        R = _quat_to_matrix(q)
+        R = quat_matrix(q)
         end = pos[-1] + R[-1][:, 2] * self.segment_length_m
         return np.vstack((pos, end[None, :]))
 
     def segment_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """(S, 3) segment start positions and (S, 3, 3) rotation matrices (columns = segment x, y, z=tangent), world."""
         pos, q, _ = self._states()
-        return pos, _quat_to_matrix(q)
+        return pos, quat_matrix(q)
 
     def marker_positions_m(self) -> np.ndarray:
         """(n_markers, 3) world positions of the markers (centre line at ``params.marker_arclengths_m``)."""
         pos, q, _ = self._states()
-        R = _quat_to_matrix(q)
+        R = quat_matrix(q)
         seg = self._marker_seg
         return pos[seg] + R[seg][:, :, 2] * self._marker_off[:, None]
 
@@ -714,7 +683,7 @@ class FiberChain:
     def end_pose_world(self) -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) and orientation (4,) xyzw of the free-end frame (+z = fiber tangent out of the fiber)."""
         pos, q, _ = self._states()
-        R = _quat_to_matrix(q[-1])
+        R = quat_matrix(q[-1])
         return pos[-1] + R[:, 2] * self.segment_length_m, q[-1].copy()
 
     def max_joint_gap_m(self) -> float:
@@ -726,7 +695,7 @@ class FiberChain:
         pos, q, _ = self._states()
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q))):
             return math.inf
-        R = _quat_to_matrix(q)
+        R = quat_matrix(q)
         ends = pos + R[:, :, 2] * self.segment_length_m
         gaps = np.linalg.norm(ends[:-1] - pos[1:], axis=1)
         gap = float(gaps.max()) if gaps.size else 0.0
@@ -753,7 +722,7 @@ class FiberChain:
                 # base pose is the inertial frame: convert to the URDF base frame
                 info = p.getDynamicsInfo(a.body_id, -1, physicsClientId=self.client)
                 fp, fq = p.multiplyTransforms(fp, fq, *p.invertTransform(info[3], info[4]))
-            target = np.asarray(fp) + _quat_to_matrix(np.asarray(fq)) @ a.local_position_m
+            target = np.asarray(fp) + quat_matrix(np.asarray(fq)) @ a.local_position_m
         return float(np.linalg.norm(end - target))
 
     # ------------------------------------------------------------------------------------------------ clamps, contact

@@ -37,6 +37,7 @@ import pybullet as p
 
 from coiler.core.config import load, load_named
 from coiler.core.errors import CoilerError
+from coiler.core.geometry import rows_quat
 from coiler.core.schemas import CameraConfig, FiberConfig, RobotConfig
 from coiler.core.types import Frame, JointCommand, JointState, Pose, Truth
 from sim_rig.camera import SimCamera
@@ -339,23 +340,4 @@ def grasp_pose(tcp_rows, grasp_rows) -> tuple[tuple, tuple]:
     for a0, a1, a2, a3 in tcp_rows:
         m.append((a0 * g00 + a1 * g10 + a2 * g20, a0 * g01 + a1 * g11 + a2 * g21, a0 * g02 + a1 * g12 + a2 * g22,
                   a0 * g03 + a1 * g13 + a2 * g23 + a3))
-    return (m[0][3], m[1][3], m[2][3]), _quat_floats(m)
-
-
-def _quat_floats(m) -> tuple[float, float, float, float]:
-    """xyzw quaternion of the rotation part of a 3×4 row-list transform (Shepperd's method, floats)."""
-    tr = m[0][0] + m[1][1] + m[2][2]
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = ((m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s, 0.25 * s)
-    elif m[0][0] > m[1][1] and m[0][0] > m[2][2]:
-        s = 2.0 * math.sqrt(1.0 + m[0][0] - m[1][1] - m[2][2])
-        q = (0.25 * s, (m[0][1] + m[1][0]) / s, (m[0][2] + m[2][0]) / s, (m[2][1] - m[1][2]) / s)
-    elif m[1][1] > m[2][2]:
-        s = 2.0 * math.sqrt(1.0 + m[1][1] - m[0][0] - m[2][2])
-        q = ((m[0][1] + m[1][0]) / s, 0.25 * s, (m[1][2] + m[2][1]) / s, (m[0][2] - m[2][0]) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2][2] - m[0][0] - m[1][1])
-        q = ((m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, 0.25 * s, (m[1][0] - m[0][1]) / s)
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+    return (m[0][3], m[1][3], m[2][3]), rows_quat(m)

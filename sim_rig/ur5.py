@@ -28,9 +28,10 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
+from coiler.core.geometry import quat_angle, rotation_error
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import Pose
-from coiler.core.ur5 import N_JOINTS, UR5Kinematics, rotation_error
+from coiler.core.ur5 import N_JOINTS, UR5Kinematics
 from sim_rig.make_urdf import LINK_NAMES, visual_boxes
 
 URDF_PATH = Path(__file__).resolve().parent / "assets" / "ur5.urdf"
@@ -168,7 +169,7 @@ class UR5:
         rot = np.array(p.getMatrixFromQuaternion(fl.quaternion_xyzw.tolist())).reshape(3, 3)
         got = fl.position_m + rot @ self.tcp_offset_m
         pos_err = float(np.linalg.norm(got - target))
-        rot_err = _angle_between(fl.quaternion_xyzw, np.asarray(quaternion_xyzw, dtype=float))
+        rot_err = quat_angle(fl.quaternion_xyzw, np.asarray(quaternion_xyzw, dtype=float))
         return q, pos_err, rot_err
 
 
@@ -228,15 +229,3 @@ def dls_ik(kinematics: UR5Kinematics, q_rad: np.ndarray, position_m: np.ndarray,
 
 def _wrap(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
-
-
-def _angle_between(q1: np.ndarray, q2: np.ndarray) -> float:
-    """Rotation angle (rad) between two unit quaternions (x, y, z, w); atan2 form, exact near 0 (arccos is not)."""
-    x1, y1, z1, w1 = q1
-    x2, y2, z2, w2 = q2
-    # q_rel = conj(q1) * q2
-    w = w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2
-    v = np.array([w1 * x2 - x1 * w2 - y1 * z2 + z1 * y2, w1 * y2 + x1 * z2 - y1 * w2 - z1 * x2, w1 * z2 - x1 * y2 + y1 * x2 - z1 * w2])
-    return float(2.0 * np.arctan2(np.linalg.norm(v), abs(w)))
-
-

@@ -97,7 +97,7 @@ def test_background_is_the_table_colour(client):
 
 def test_camera_sees_the_0p6_fiber_workspace():
     """Every point of the half-disk y >= 0 within 0.6 m of the clip (table origin) projects into the image."""
-    from sim_rig.camera import look_at_rotation
+    from coiler.core.geometry import look_at_rotation
 
     rot = look_at_rotation(CAM.position_m, CAM.look_at_m, CAM.up)
     ang = np.linspace(0.0, np.pi, 37)

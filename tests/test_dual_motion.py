@@ -6,9 +6,9 @@ import pytest
 from test_motion import _check_limits
 
 from coiler.core.errors import CoilerError
+from coiler.core.geometry import matrix_quat, rotation_log
 from coiler.core.types import JointState, MotionStatus
-from coiler.core.ur5 import rotation_log
-from controllers.dual_motion import DualTwistMotion, quaternion_xyzw, worst_status
+from controllers.dual_motion import DualTwistMotion, worst_status
 from sim_rig.dual_config import load_dual_robot_config
 
 
@@ -125,7 +125,7 @@ def test_tcp_poses_match_the_kinematics(arms):
 
 def test_quaternion_of_half_turns_and_worst_status():
     for R in (np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]), np.eye(3)):
-        q = quaternion_xyzw(R)
+        q = matrix_quat(R)
         assert np.isclose(np.linalg.norm(q), 1.0) and q[3] >= 0
     assert worst_status([MotionStatus.OK, MotionStatus.LIMITED]) is MotionStatus.LIMITED
     assert worst_status([MotionStatus.ERROR, MotionStatus.STOPPED]) is MotionStatus.ERROR

@@ -11,7 +11,7 @@ from test_mpc import TIGHT, batch_least_squares, lqr_first_controls
 
 from coiler.core.config import load_named
 from coiler.core.errors import ConfigError
-from coiler.core.ur5 import rotation_log
+from coiler.core.geometry import rotation_log
 from controllers.config import DualMPCConfig, OSQPSettings
 from controllers.dual_mpc import DualArmMPC
 from controllers.mpc import MPCStatus

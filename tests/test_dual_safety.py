@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from coiler.core.geometry import rotation_log, rotvec_matrix
 from coiler.core.types import Keypoints, SensorStatus
-from coiler.core.ur5 import rotation_log
-from coiler.dual_path import rotvec_matrix, segment_distance_m
+from coiler.dual_path import segment_distance_m
 from coiler.safety import (
     GripperSlipRule,
     OverstretchRule,

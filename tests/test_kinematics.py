@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from coiler.core.config import config_root, load
+from coiler.core.geometry import rotation_error
 from coiler.core.schemas import RobotConfig
-from coiler.core.ur5 import UR5Kinematics, rotation_error
+from coiler.core.ur5 import UR5Kinematics
 
 
 @pytest.fixture(scope="module")

@@ -9,9 +9,10 @@ import pytest
 from perception_scene import TEST_CAMERA, Scene
 
 from coiler.core.errors import CoilerError
+from coiler.core.geometry import rotation_angle_deg
 from coiler.sim_board import place_board
 from perception.calibration import CalibrationError, estimate_camera_pose, load_calibration, save_calibration
-from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
+from perception.camera_model import CameraPose, Intrinsics
 from perception.config import BoardPlacement, load_perception_config
 
 PLACEMENTS = [

@@ -11,10 +11,11 @@ import pytest
 
 from coiler.bench.dual_scene import DualScene, fiber_markers
 from coiler.core.errors import ConfigError
+from coiler.core.geometry import rotation_angle_deg
 from coiler.core.interfaces import KeypointSensor, MultiViewKeypointSensor
 from coiler.core.types import Frame, SensorStatus
 from perception.calibration import estimate_camera
-from perception.camera_model import CameraPose, Intrinsics, PinholeCamera, rotation_angle_deg
+from perception.camera_model import CameraPose, Intrinsics, PinholeCamera
 from perception.multiview import MultiViewMarkerSensor
 from perception.multiview_config import load_multiview_config
 from perception.triangulation import refine, reprojection_errors, triangulate_dlt

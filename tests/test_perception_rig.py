@@ -87,8 +87,8 @@ def test_bench_with_a_corrupt_calibration_file_exits_2(tmp_path, capsys):
 
 def test_truth_pose_convention_matches_the_rig_camera():
     """The pose `coiler calibrate` compares against is the one the rig renders with (same look-at convention)."""
+    from coiler.core.geometry import look_at_rotation
     from perception.camera_model import CameraPose
-    from sim_rig.camera import look_at_rotation
     from sim_rig.rig import load_camera_config
 
     cam = load_camera_config()

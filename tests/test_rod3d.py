@@ -10,10 +10,11 @@ from scipy.spatial.transform import Rotation
 
 from coiler.core.config import load_named
 from coiler.core.constants import G_M_S2
+from coiler.core.geometry import quat_matrix
 from coiler.core.interfaces import Predictor
 from coiler.core.schemas import FiberConfig
 from coiler.core.types import Pose
-from controllers.rod3d import Rod3DParams, Rod3DPredictor, Rod3DSim, RodState, _perpendicular, _rotation, holonomy_gradient, twist_angle
+from controllers.rod3d import Rod3DParams, Rod3DPredictor, Rod3DSim, RodState, _perpendicular, holonomy_gradient, twist_angle
 from sim_rig.dual import catenary_points, catenary_sag_m, touching_catenary_points
 
 FIBER = load_named(FiberConfig, "fibers", "fiber_0p6")
@@ -235,7 +236,7 @@ def test_predictor_twist_moves_the_fiber_out_of_plane():
     for r in (p, q):
         r.set_grippers(poses)
         r.predict(kp[None], np.zeros(12))  # calibrates the grasp
-    t0 = _rotation(poses[0].quaternion_xyzw) @ p._grasp.tangent_tool[0]
+    t0 = quat_matrix(poses[0].quaternion_xyzw / np.linalg.norm(poses[0].quaternion_xyzw)) @ p._grasp.tangent_tool[0]
     u = np.r_[0, 0, 0, 0.5 * t0, np.zeros(6)]
     assert np.abs(q.predict(kp[None], u)).max() < 1e-9
     v = p.predict(kp[None], u)

@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pybullet as p
 
+from coiler.core.geometry import matrix_quat, min_rotation
 from coiler.core.schemas import CameraConfig
 from coiler.core.types import Frame
 from coiler.sim_board import place_board
@@ -86,14 +87,9 @@ def fiber_markers(g0_m, g1_m, length_m: float, n: int, lateral_m: float = 0.0, l
 
 
 def _quat_z_to(d: np.ndarray) -> list[float]:
-    """Quaternion (x, y, z, w) rotating +z onto direction d."""
-    d = d / max(np.linalg.norm(d), 1e-12)
-    c = float(d[2])
-    if c < -1.0 + 1e-9:
-        return [1.0, 0.0, 0.0, 0.0]
-    axis = np.cross(_Z, d)
-    s = math.sqrt(2.0 * (1.0 + c))
-    return [axis[0] / s, axis[1] / s, axis[2] / s, s / 2.0]
+    """Quaternion (x, y, z, w) rotating +z onto direction d (a half turn about x when d points down)."""
+    turn = min_rotation(_Z, d / max(np.linalg.norm(d), 1e-12))
+    return [1.0, 0.0, 0.0, 0.0] if turn is None else matrix_quat(turn).tolist()
 
 
 class DualScene:

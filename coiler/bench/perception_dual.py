@@ -122,9 +122,10 @@ def run_synthetic(args: argparse.Namespace) -> dict:
     """The multi-view sensor on the synthetic scene (see the module docstring)."""
     from coiler.bench.dual_scene import DualScene, fiber_markers
     from coiler.core.config import load_named
+    from coiler.core.geometry import rotation_angle_deg
     from coiler.core.schemas import FiberConfig
     from perception.calibration import estimate_camera
-    from perception.camera_model import CameraPose, Intrinsics, rotation_angle_deg
+    from perception.camera_model import CameraPose, Intrinsics
     from perception.multiview import MultiViewMarkerSensor
     from perception.multiview_config import load_multiview_config
     from sim_rig.camera import load_camera_set

@@ -185,11 +185,12 @@ def _dual_body(args: argparse.Namespace, path: list[tuple[Pose6, Pose6]], target
 
 def _run_dual(args: argparse.Namespace) -> dict:
     """Drive both grippers of the two-arm cell along the 6-DOF path; the settled true keypoints become the target."""
-    from coiler.dual_path import DualPathDriver, rotvec_matrix
+    from coiler.core.geometry import matrix_quat, rotvec_matrix
+    from coiler.dual_path import DualPathDriver
     from coiler.loop import LoopConfig
     from coiler.tasks import TaskConfig
     from controllers.config import MotionConfig
-    from controllers.dual_motion import DualTwistMotion, quaternion_xyzw
+    from controllers.dual_motion import DualTwistMotion
 
     path = _dual_waypoints(args.path)
     fiber, out = _fiber_and_out(args)
@@ -224,7 +225,7 @@ def _run_dual(args: argparse.Namespace) -> dict:
         targets = [[(np.asarray(p, float), rotvec_matrix(r) @ R0) for (p, r), R0 in zip(wp, start_R)] for wp in path]
         for k, wp in enumerate(targets):  # reachability (IK) before driving
             for i, ((p, R), arm) in enumerate(zip(wp, rig.arms)):
-                q, pos_err, rot_err = arm.solve_ik(p, quaternion_xyzw(R))
+                q, pos_err, rot_err = arm.solve_ik(p, matrix_quat(R))
                 if not (pos_err <= 1e-3 and rot_err <= 0.01 and arm.within_limits(q)):
                     raise ConfigError(f"--path: waypoint {k + 1}: arm {i} cannot reach {tuple(float(v) for v in p)} m with "
                                       f"that orientation (IK error {pos_err * 1e3:.1f} mm, {math.degrees(rot_err):.1f} deg)")

@@ -51,27 +51,6 @@ def mount_transform(base_position_m, base_yaw_rad: float) -> np.ndarray:
     return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
 
 
-def rotation_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis · angle, rad) (3,) of a rotation matrix R (3, 3): the log map of SO(3)."""
-    cos_t = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    theta = math.acos(cos_t)
-    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if theta < 1e-9:
-        return 0.5 * axis
-    if math.pi - theta < 1e-6:
-        # Near 180° the skew part vanishes: the axis from the symmetric part (the largest column of (R + I) / 2).
-        M = (R + np.eye(3)) / 2.0
-        k = int(np.argmax(np.diag(M)))
-        v = M[:, k] / math.sqrt(max(M[k, k], 1e-12))
-        return theta * v / np.linalg.norm(v)
-    return theta / (2.0 * math.sin(theta)) * axis
-
-
-def rotation_error(R: np.ndarray, R_des: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) taking R to R_des, in the frame both are given in (log map of R_des Rᵀ), rad."""
-    return rotation_log(R_des @ R.T)
-
-
 class UR5Kinematics:
     """Forward kinematics and TCP Jacobian of a UR5 mounted as `RobotConfig` says.
 

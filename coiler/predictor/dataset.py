@@ -390,15 +390,6 @@ def _read_dataset(path: Path | str) -> FiberDataset:
 
 
 # --------------------------------------------------------------------------------------------- converter
-def yaw_to_quat(yaw: np.ndarray) -> np.ndarray:
-    """Quaternions xyzw (…, 4) of rotations by ``yaw`` (rad) about table z."""
-    yaw = np.asarray(yaw, dtype=np.float64)
-    q = np.zeros(yaw.shape + (4,))
-    q[..., 2] = np.sin(yaw / 2)
-    q[..., 3] = np.cos(yaw / 2)
-    return q
-
-
 def from_arrays(keypoints_m, controls, dt_s: float, fixed_nodes, control_layout, control_names=None,
                 keypoints_true_m=None, gripper_pose=None, fiber: dict | None = None, seed: int = 0,
                 command: str = "", source: str = "numpy", perception: str = "unknown") -> tuple[DatasetMeta, dict[str, Trajectory]]:

@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from coiler.core.constants import G_M_S2
 from coiler.core.errors import CoilerError
@@ -69,18 +70,6 @@ class DualLimits:
     goal_dist_skew: float = 1.3  # r = lo + (hi − lo)·U^skew: more short chords (the pull rarely reaches a goal fully)
     goal_azimuth_rad: float = 1.0  # chord direction about the x axis; short chords need a large azimuth (table1_c: 0.98)
     one_arm_goal_probability: float = 0.4  # a new goal moves one arm only (the other holds its pose): decorrelates the arms
-
-
-def _rotvec(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_rotvec()
-
-
-def _quat_matrix(q_xyzw: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_quat(np.asarray(q_xyzw, float)).as_matrix()
 
 
 def dual_guard(u: np.ndarray, pos_m: np.ndarray, rot_err: np.ndarray, L: float, lim: DualLimits, dt_s: float) -> np.ndarray:
@@ -160,8 +149,6 @@ class DualTwistProcess:
         self.goal_left = 0
 
     def _draw_goal(self) -> None:
-        from scipy.spatial.transform import Rotation
-
         lim, rng = self.lim, self.rng
         for _ in range(100):
             lo, hi = lim.goal_dist_frac
@@ -199,12 +186,12 @@ class DualTwistProcess:
         pull = np.zeros((2, 6))
         pull[:, :3] = lim.goal_gain_1_s * (self.goal_pos - pos_m)
         for k in range(2):
-            pull[k, 3:] = lim.goal_gain_1_s * _rotvec(self.goal_rot[k] @ rot[k].T)  # world-frame rotation to the goal
+            pull[k, 3:] = lim.goal_gain_1_s * Rotation.from_matrix(self.goal_rot[k] @ rot[k].T).as_rotvec()  # world-frame rotation to the goal
         if self.hold == 0 and self.rng.random() < lim.hold_probability:
             self.hold = int(self.rng.integers(3, 11))
         cmd = np.zeros((2, 6)) if self.hold > 0 else pull + self.u
         self.hold = max(self.hold - 1, 0)
-        err = np.stack([_rotvec(rot[k] @ self.start_rot[k].T) for k in range(2)])
+        err = np.stack([Rotation.from_matrix(rot[k] @ self.start_rot[k].T).as_rotvec() for k in range(2)])
         return dual_guard(cmd.reshape(12), pos_m, err, self.L, lim, self.dt)
 
 
@@ -271,7 +258,7 @@ class _Collector:
         if sensor is not None:
             sensor.reset()
         poses0 = motion.tcp_poses(rig.joint_states())
-        start_rot = np.stack([_quat_matrix(p.quaternion_xyzw) for p in poses0])
+        start_rot = Rotation.from_quat([p.quaternion_xyzw for p in poses0]).as_matrix()
         process = DualTwistProcess(spec.fiber.length_m, DualLimits(), rng, start_rot)
         kp, kp_true, conf, lost, ctrl, grip = [], [], [], [], [], []
         ok = True
@@ -296,7 +283,7 @@ class _Collector:
             if t == spec.n_ticks:
                 ctrl.append(np.zeros(12))
                 break
-            rot = np.stack([_quat_matrix(p.quaternion_xyzw) for p in poses])
+            rot = Rotation.from_quat([p.quaternion_xyzw for p in poses]).as_matrix()
             cmd = process.step(pos, rot)
             ctrl.append(cmd)
             tick = stream_twist(rig, motion, cmd, servo_steps, servo_dt, stop_on_fault=True, send=rig.command_arms)

@@ -27,7 +27,6 @@ machine without the camera.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -36,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from coiler.core.errors import CoilerError
+from coiler.core.geometry import yaw_of, yaw_quat
 from coiler.core.schemas import FiberConfig
 
 
@@ -167,7 +167,7 @@ class _Collector:
             truth = rig.truth()
             xy_true = np.asarray(truth.keypoints_m)[:, :2].copy()
             T_tcp = kin.tcp_pose(rig.joint_state().positions_rad)
-            yaw = math.atan2(T_tcp[1, 0], T_tcp[0, 0])
+            yaw = yaw_of(T_tcp)
             if sensor is not None:
                 obs = sensor.step(rig.capture(), T_tcp[:2, 3].copy())
                 kp.append(np.asarray(obs.positions_m, float)[:, :2].copy())
@@ -180,7 +180,7 @@ class _Collector:
                 conf.append(np.ones(N))
                 lost.append(False)
             kp_true.append(xy_true)
-            poses.append(np.concatenate([T_tcp[:3, 3], _yaw_quat(yaw)]))
+            poses.append(np.concatenate([T_tcp[:3, 3], yaw_quat(yaw)]))
             if t == spec.n_ticks:
                 ctrl.append(np.zeros(3))
                 break
@@ -285,5 +285,3 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
     return meta, trajs
 
 
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])

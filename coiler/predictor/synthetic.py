@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from coiler.core.geometry import yaw_quat
 from coiler.core.schemas import FiberConfig
 from controllers.rod_model import PlanarRodSim, RodFiber
 
@@ -206,7 +207,7 @@ def make_dataset(cfg: FiberConfig, n_trajectories: int, n_ticks: int, seed: int,
     friction = μ × friction_scale); ``stiffness_scale``, ``friction`` and ``length_m`` override the nominal fiber
     (used to make an 'untrained fiber'; the scales then apply around the overridden values).
     """
-    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory, yaw_to_quat
+    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
 
     rng = np.random.default_rng(seed)
     rz = cfg.randomization
@@ -231,7 +232,7 @@ def make_dataset(cfg: FiberConfig, n_trajectories: int, n_ticks: int, seed: int,
         for b in range(len(chunk)):
             pose = np.zeros((n_ticks + 1, 1, 7))
             pose[:, 0, :2] = tr.gripper_pose[b, :, :2]
-            pose[:, 0, 3:] = yaw_to_quat(tr.gripper_pose[b, :, 2])
+            pose[:, 0, 3:] = yaw_quat(tr.gripper_pose[b, :, 2])
             trajs[f"traj_{a + b:05d}"] = Trajectory(keypoints_m=tr.keypoints_m[b], keypoints_true_m=tr.keypoints_true_m[b],
                                                     controls=tr.controls[b], gripper_pose=pose, fiber=chunk[b].as_dict())
     fiber_meta = dict(nominal.as_dict(), name=cfg.name, generator="coiler.predictor.synthetic")

@@ -56,7 +56,7 @@ class TrialOptions:
 
             check_request(self.adapt, self.controller)
     # Test/bench hook: (rig, sensor, controller, seed) -> the (rig, sensor, controller) the loop uses, e.g. fault-injecting
-    # or monitoring wrappers (coiler.bench.faults); production code never sets it.
+    # or monitoring wrappers (coiler.faults); production code never sets it.
     wrap: Callable[..., tuple] | None = None
 
 

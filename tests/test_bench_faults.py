@@ -5,9 +5,9 @@ import json
 
 import numpy as np
 
-from coiler.bench.faults import FaultMix, FaultySensor, LimitMonitor, NanBurstPredictor
 from coiler.cli import main
 from coiler.core.types import Frame, JointCommand, Keypoints, SensorStatus
+from coiler.faults import FaultMix, FaultySensor, LimitMonitor, NanBurstPredictor
 
 N = 13
 

@@ -104,18 +104,18 @@ def test_bench_predictor_for_the_dual_cell_times_the_shipped_3d_model(capsys):
 def test_eval_model_defaults_to_the_dual_models_for_a_two_arm_dataset():
     from types import SimpleNamespace
 
-    from coiler.commands.eval_model import _default_model
     from coiler.core.types import DUAL_TWIST
     from coiler.predictor.dataset import DatasetMeta
     from coiler.predictor.dual_collect import dual_control_layout
+    from coiler.predictor.eval_study import default_model
 
     meta = DatasetMeta(N=13, d=3, n_u=12, dt_s=0.1, fixed_nodes=(), control_layout=dual_control_layout(13),
                        control_names=DUAL_TWIST, fiber={"name": "fiber_0p6", "length_m": 0.6})
     ds = SimpleNamespace(meta=meta, path="unit.h5")
-    assert _default_model(ds, "fiber_0p6", "pignn").name == "pignn_fiber_0p6_dual.pt"
-    assert _default_model(ds, "fiber_0p6", "no_physics").name == "no_physics_fiber_0p6_dual.pt"
+    assert default_model(ds, "fiber_0p6", "pignn").name == "pignn_fiber_0p6_dual.pt"
+    assert default_model(ds, "fiber_0p6", "no_physics").name == "no_physics_fiber_0p6_dual.pt"
     planar = SimpleNamespace(meta=DatasetMeta(N=13, d=2, n_u=3, dt_s=0.1, fixed_nodes=(0,),
                                               control_layout=({"node": 12, "inputs": [0, 1, 2], "kind": "planar_twist"},),
                                               control_names=("vx_m_s", "vy_m_s", "wz_rad_s"), fiber={"name": "fiber_0p6"}),
                              path="p.h5")
-    assert _default_model(planar, "fiber_0p6", "pignn").name == "pignn_fiber_0p6.pt"
+    assert default_model(planar, "fiber_0p6", "pignn").name == "pignn_fiber_0p6.pt"

@@ -6,12 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from coiler.bench.perception_dual import RigMotion
-from coiler.bench.rig_dual import arm_servo_command
 from coiler.core.errors import ConfigError
 from coiler.core.interfaces import MultiViewKeypointSensor
 from coiler.core.types import SensorStatus
 from coiler.dual_perception import check_camera_set, gripper_positions_m, make_dual_sensor
+from coiler.dual_rig_motion import RigMotion, arm_servo_command
 from coiler.rig_calibration import calibrate_dual_rig, dual_calibration_cache_path, ensure_dual_calibration, pose_error
 from perception.camera_model import CameraPose, Intrinsics, PinholeCamera
 from perception.multiview_config import load_multiview_config

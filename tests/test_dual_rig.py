@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from coiler.bench.rig_dual import arm_servo_command
 from coiler.core.config import validate
 from coiler.core.errors import CoilerError, ConfigError
 from coiler.core.interfaces import GroundTruth, MultiArmRig, Rig
 from coiler.core.types import JointCommand
+from coiler.dual_rig_motion import arm_servo_command
 from sim_rig.dual import DualArmRig, catenary_sag_m, touching_catenary_points
 from sim_rig.dual_config import DualRigConfig, DualRobotConfig, load_dual_rig_config, load_dual_robot_config
 from sim_rig.rig import SimRig

@@ -9,11 +9,11 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from coiler.bench.dual_scene import DualScene, fiber_markers
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import rotation_angle_deg
 from coiler.core.interfaces import KeypointSensor, MultiViewKeypointSensor
 from coiler.core.types import Frame, SensorStatus
+from coiler.dual_scene import DualScene, fiber_markers
 from perception.calibration import estimate_camera
 from perception.camera_model import CameraPose, Intrinsics, PinholeCamera
 from perception.multiview import MultiViewMarkerSensor

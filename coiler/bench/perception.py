@@ -56,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="--cell dual: run this many seeds (seed, seed + 1, ...), --frames each, figures pooled (default 1)")
     parser.add_argument("--scene", choices=("rig", "synthetic"), default="rig",
                         help="--cell dual: rig = the DualArmRig's physics and truth (default); synthetic = beads on a known curve "
-                        "(coiler/bench/dual_scene.py)")
+                        "(coiler/dual_scene.py)")
 
 
 class _WaypointTwist:

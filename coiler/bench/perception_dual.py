@@ -9,7 +9,7 @@ Two scenes (``"scene"`` in the output):
   Extra figures for the diagnosis: per-marker errors and per-view seen fractions, the largest gripper distance (of
   the fiber length) and clamp error, how far the markers left the vertical plane through the grippers
   (``max_out_of_plane_mm``) and the tools turned from their start (``max_tool_rotation_deg``), refused commands.
-- ``synthetic`` (`run_synthetic`): `coiler.bench.dual_scene.DualScene`, the fiber's beads on a known 3D curve of the
+- ``synthetic`` (`run_synthetic`): `coiler.dual_scene.DualScene`, the fiber's beads on a known 3D curve of the
   fiber's length between two gripper TCPs, rendered by the cell's two cameras (configs/cameras_dual.yaml) with
   TinyRenderer. Procedure (seeded; deterministic apart from the timings): calibrate both cameras from the ChArUco
   board images as `coiler calibrate` does, then for ``--frames`` 10 Hz ticks move the grippers toward seeded random waypoints (≤ ``--speed``), vary the
@@ -37,6 +37,7 @@ import numpy as np
 
 from coiler.core.errors import UsageError
 from coiler.core.types import SensorStatus
+from coiler.dual_rig_motion import RigMotion, arm_servo_command
 
 
 def _percentile(values, q: float, digits: int = 3) -> float | None:
@@ -120,10 +121,10 @@ class _SceneMotion:
 
 def run_synthetic(args: argparse.Namespace) -> dict:
     """The multi-view sensor on the synthetic scene (see the module docstring)."""
-    from coiler.bench.dual_scene import DualScene, fiber_markers
     from coiler.core.config import load_named
     from coiler.core.geometry import rotation_angle_deg
     from coiler.core.schemas import FiberConfig
+    from coiler.dual_scene import DualScene, fiber_markers
     from perception.calibration import estimate_camera
     from perception.camera_model import CameraPose, Intrinsics
     from perception.multiview import MultiViewMarkerSensor
@@ -206,52 +207,7 @@ def run_synthetic(args: argparse.Namespace) -> dict:
     return out
 
 
-# ------------------------------------------------------------------------------------------- on the two-arm rig
-class RigMotion:
-    """Seeded smooth 6-DOF motion of both TCPs about their reset poses (table frame).
-
-    Per arm and axis one term A·(sin(2πt/T + φ) − sin φ) (period T 5–12 s, seeded phase and sign; zero at t = 0, so up to
-    2A): position offsets with A = ``AMPLITUDE_M`` (x along the span, y out of the fiber's plane, z), and a rotation
-    vector with A = ``TWIST_RAD`` about the span (the two tools roll independently: the fiber is twisted) and
-    ``TILT_RAD`` about y and z (bends it out of plane), all ramped in over the first second. The gripper-to-gripper
-    distance is kept within [0.35, 0.85] of the fiber length (never overstretched: at 0.9 the hanging fiber pulled 4 mm
-    out of a clamp, measured), and each TCP at least ``MIN_HEIGHT_M`` above the table.
-    """
-
-    AMPLITUDE_M = np.array([0.06, 0.10, 0.08])
-    TWIST_RAD = 0.6
-    TILT_RAD = np.array([0.25, 0.3])
-    MIN_HEIGHT_M = 0.12
-
-    def __init__(self, rng: np.random.Generator, starts_m, rotations, length_m: float) -> None:
-        self.starts = [np.asarray(s, float) for s in starts_m]
-        self.rots = [np.asarray(r, float) for r in rotations]
-        self.length = float(length_m)
-        self.periods = rng.uniform(5.0, 12.0, size=(2, 6))
-        self.phases = rng.uniform(0.0, 2 * np.pi, size=(2, 6))
-        self.signs = rng.choice([-1.0, 1.0], size=(2, 6))
-
-    def targets(self, t_s: float) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Both TCP targets (position (3,), rotation (3, 3)) at time t_s."""
-        from scipy.spatial.transform import Rotation
-
-        ramp = min(1.0, t_s) ** 2 * (3.0 - 2.0 * min(1.0, t_s))
-        w = ramp * self.signs * (np.sin(2 * np.pi * t_s / self.periods + self.phases) - np.sin(self.phases))
-        pos = [s + w[i, :3] * self.AMPLITUDE_M for i, s in enumerate(self.starts)]
-        chord = pos[1] - pos[0]
-        dist = float(np.linalg.norm(chord))
-        want = float(np.clip(dist, 0.35 * self.length, 0.85 * self.length))
-        if want != dist:
-            mid, e = 0.5 * (pos[0] + pos[1]), chord / dist
-            pos = [mid - 0.5 * want * e, mid + 0.5 * want * e]
-        out = []
-        for i, p in enumerate(pos):
-            p[2] = max(p[2], self.MIN_HEIGHT_M)
-            rotvec = np.array([self.TWIST_RAD * w[i, 3], self.TILT_RAD[0] * w[i, 4], self.TILT_RAD[1] * w[i, 5]])
-            out.append((p, Rotation.from_rotvec(rotvec).as_matrix() @ self.rots[i]))
-        return out
-
-
+# ------------------------------------------------------------------------------------------- on the two-arm rig (coiler.dual_rig_motion)
 def run_dual(args: argparse.Namespace) -> dict:
     """`coiler bench perception --cell dual`: on the rig (default) or the synthetic scene (``--scene synthetic``)."""
     if getattr(args, "scene", "rig") == "synthetic":
@@ -262,12 +218,11 @@ def run_dual(args: argparse.Namespace) -> dict:
 def run_rig(args: argparse.Namespace) -> dict:
     """The multi-view sensor on the `DualArmRig`: calibrated in the rig, fed its rendered views, compared with its truth.
 
-    Both arms follow `RigMotion` (seeded) by 500 Hz resolved-rate servo setpoints (`coiler.bench.rig_dual.arm_servo_command`);
+    Both arms follow `RigMotion` (seeded) by 500 Hz resolved-rate servo setpoints (`coiler.dual_rig_motion.arm_servo_command`);
     every 0.1 s all views are rendered (`capture_views`) and `step` is timed with the grippers' kinematic TCP positions.
     Errors are 3D (mm) against ``truth().keypoints_m``; ``per_marker_*`` and ``marker_views_*`` say which markers were
     hard and how often each view lost them (the diagnosis when an aim is missed).
     """
-    from coiler.bench.rig_dual import arm_servo_command
     from coiler.core.config import load_named
     from coiler.core.schemas import FiberConfig
     from coiler.dual_perception import gripper_positions_m, make_dual_sensor

@@ -19,17 +19,7 @@ import time
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-
-def arm_servo_command(arm, q: np.ndarray, target_p: np.ndarray, target_r: np.ndarray, dt: float):
-    """A servo setpoint moving the TCP from joint state ``q`` to (target_p, target_r) in one period ``dt``."""
-    from coiler.core.types import JointCommand
-
-    now = arm.tcp_transform(q)
-    err_p = target_p - now[:3, 3]
-    r_err = target_r @ now[:3, :3].T
-    err_w = 0.5 * np.array([r_err[2, 1] - r_err[1, 2], r_err[0, 2] - r_err[2, 0], r_err[1, 0] - r_err[0, 1]])
-    qd = np.linalg.solve(arm.jacobian(q), np.concatenate([err_p, err_w]) / dt)
-    return JointCommand(q + qd * dt, qd)
+from coiler.dual_rig_motion import arm_servo_command
 
 
 def _targets(starts, rots, radius: float, speed: float, t: float):

@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 def compare_with_rig(pred, fiber, ticks: int, seed: int, scale: float, correlation: float = 0.0, noise_m: float = 0.0,
                      settle_ticks: int = 0) -> dict:
-    from coiler.bench.rig_dual import arm_servo_command
+    from coiler.dual_rig_motion import arm_servo_command
     from sim_rig.dual import DualArmRig
 
     rng = np.random.default_rng(seed)

@@ -22,12 +22,13 @@ import shlex
 import sys
 
 import numpy as np
-import yaml
 
 from coiler.core.checks import check_writable_file, float_range, out_file
-from coiler.core.config import config_root, load, load_named, validate
+from coiler.core.config import config_root, load_named, validate
 from coiler.core.errors import ConfigError
 from coiler.core.schemas import FiberConfig
+from coiler.task_maker import DualPath, DualStart, PlanarPath, TaskHeader, check_dual_path, drive_dual, drive_planar, dual_body, planar_body, write_task
+from coiler.tasks import TaskConfig
 
 
 def _numbers(chunk: str, count: int, expected: str) -> list[float]:
@@ -51,14 +52,11 @@ def _chunks(text: str, example: str) -> list[str]:
     return chunks
 
 
-def _waypoints(text: str) -> list[tuple[float, float, float]]:
+def _waypoints(text: str) -> PlanarPath:
     return [tuple(_numbers(c, 3, "'x y yaw' (m, m, rad)")) for c in _chunks(text, "x y yaw; x y yaw")]
 
 
-Pose6 = tuple[tuple[float, float, float], tuple[float, float, float]]
-
-
-def _dual_waypoints(text: str) -> list[tuple[Pose6, Pose6]]:
+def _dual_waypoints(text: str) -> DualPath:
     """``x y z rx ry rz | x y z rx ry rz; ...`` (arm 0 | arm 1) → per waypoint both (position m, rotation vector rad)."""
     expected = "'x y z rx ry rz | x y z rx ry rz' (arm 0 | arm 1: m, rad, table frame)"
     out = []
@@ -99,43 +97,15 @@ def run(args: argparse.Namespace) -> dict:
         return _run_dual(args)
     if any(ch in args.path for ch in "|"):
         raise ConfigError("--path: 'x y z rx ry rz | ...' is a two-arm path: add --cell dual (the planar cell takes 'x y yaw; ...')")
-    from coiler.core.ur5 import UR5Kinematics
-    from coiler.loop import LoopConfig
-    from coiler.path_driver import PathDriver
-    from coiler.tasks import TaskConfig
-    from controllers.config import MotionConfig
-    from controllers.motion import TwistMotion
-
     path = _waypoints(args.path)
     fiber, out = _fiber_and_out(args)
+    body = lambda target: planar_body(_header(args), path, args.curvature, args.jitter, target)  # noqa: E731
     # Every task field is checked before the rig moves (a placeholder target of the fiber's marker count).
-    validate(TaskConfig, _body(args, path, np.zeros((fiber.n_markers, 2))), "make-task arguments")
-    from sim_rig.rig import SimRig, load_rig_config  # after the checks: importing pybullet prints a banner
-
-    base = load_rig_config(None)
-    rig_cfg = base.model_copy(update={"randomize": False,
-                                      "initial_layout": base.initial_layout.model_copy(update={"curvature_1_m": args.curvature})})
-    rig = SimRig.from_names(fiber=fiber, rig_config=rig_cfg)
-    try:
-        rig.reset(0)
-        motion = TwistMotion(rig.robot_config, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
-        motion.reset(rig.joint_state())
-        tick_hz = load(LoopConfig, config_root() / "loop.yaml").tick_hz  # drive the path at the loop's rate
-        driver = PathDriver(rig, motion, UR5Kinematics(rig.robot_config).tcp_pose, rig.robot_config.servo_hz, tick_hz)
-        for i, (x, y, yaw) in enumerate(path):
-            print(f"make-task: waypoint {i + 1}/{len(path)} ({x:.3f}, {y:.3f}, {yaw:.2f})", file=sys.stderr)
-            if not driver.go_to(x, y, yaw):
-                raise ConfigError(f"--path: waypoint {i + 1} ({x}, {y}, {yaw}) not reached within 60 s")
-        driver.hold(args.settle)
-        truth = rig.truth()
-        gap = rig.fiber.max_joint_gap_m()
-    finally:
-        rig.close()
-    target = np.round(truth.keypoints_m[:, :2], 5)
-    body = _body(args, path, target)
-    validate(TaskConfig, body, str(out))
-    _write_task(out, body, f"# {args.name}: {args.description}\n# Target made by driving the rig along recorded_path (see made_by); "
-                "do not edit target_m by hand.\n")
+    validate(TaskConfig, body(np.zeros((fiber.n_markers, 2))), "make-task arguments")
+    target, gap = drive_planar(fiber, path, args.curvature, args.settle)
+    validate(TaskConfig, body(target), str(out))
+    write_task(out, body(target), f"# {args.name}: {args.description}\n# Target made by driving the rig along recorded_path (see made_by); "
+               "do not edit target_m by hand.\n")
     return {"task_file": str(out), "target_span_m": float(np.ptp(target, axis=0).max()), "max_joint_gap_mm": gap * 1e3}
 
 
@@ -147,112 +117,24 @@ def _fiber_and_out(args: argparse.Namespace):
     return fiber, args.out or check_writable_file(config_root() / "tasks" / f"{args.name}.yaml", "task file")
 
 
-def _fields(args: argparse.Namespace, cell: dict, initial: dict, target: np.ndarray, recorded_path: list) -> dict:
-    """A task file's fields (see `coiler.tasks.TaskConfig`); ``cell``: its cell/dimension keys."""
-    return {
-        "name": args.name,
-        "description": args.description,
-        "fiber": args.fiber,
-        **cell,
-        "initial": initial,
-        "target_m": target.tolist(),
-        "tolerance_m": args.tolerance,
-        "hold_s": 1.0,
-        "time_limit_s": args.time_limit,
-        "randomize_fiber": True,
-        "recorded_path": recorded_path,
-        "made_by": "coiler make-task " + " ".join(shlex.quote(a) for a in sys.argv[2:]),
-    }
-
-
-def _write_task(out, body: dict, header: str) -> None:
-    out.write_text(header + yaml.safe_dump(body, sort_keys=False, default_flow_style=None))
-
-
-def _body(args: argparse.Namespace, path: list[tuple[float, float, float]], target: np.ndarray) -> dict:
-    """The planar task file's fields."""
-    return _fields(args, {"dimension": 2}, {"curvature_1_m": args.curvature, "curvature_jitter_1_m": args.jitter}, target,
-                   [{"x_m": x, "y_m": y, "yaw_rad": yaw} for x, y, yaw in path])
-
-
-def _dual_body(args: argparse.Namespace, path: list[tuple[Pose6, Pose6]], target: np.ndarray) -> dict:
-    """The two-arm task file's fields."""
-    initial = {"span_m": args.span, "hold_height_m": args.hold_height, "span_center_m": list(args.span_center),
-               "position_jitter_m": args.position_jitter, "orientation_jitter_rad": args.orientation_jitter}
-    return _fields(args, {"cell": "dual", "dimension": 3}, initial, target,
-                   [{"arms": [{"position_m": list(p), "rotation_rad": list(r)} for p, r in wp]} for wp in path])
+def _header(args: argparse.Namespace) -> TaskHeader:
+    return TaskHeader(args.name, args.description, args.fiber, args.tolerance, args.time_limit,
+                      "coiler make-task " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
 
 
 def _run_dual(args: argparse.Namespace) -> dict:
     """Drive both grippers of the two-arm cell along the 6-DOF path; the settled true keypoints become the target."""
-    from coiler.core.geometry import matrix_quat, rotvec_matrix
-    from coiler.dual_path import DualPathDriver
-    from coiler.loop import LoopConfig
-    from coiler.tasks import TaskConfig
-    from controllers.config import MotionConfig
-    from controllers.dual_motion import DualTwistMotion
-
     path = _dual_waypoints(args.path)
     fiber, out = _fiber_and_out(args)
-    placeholder = validate(TaskConfig, _dual_body(args, path, np.zeros((fiber.n_markers, 3))), "make-task arguments")
-    lo, hi = np.asarray(placeholder.workspace_min_m), np.asarray(placeholder.workspace_max_m)
-    reach = 0.97 * fiber.length_m
-    for k, wp in enumerate(path):  # what can be judged before the rig moves
-        pos = np.array([p for p, _ in wp])
-        for i, p in enumerate(pos):
-            if np.any(p < lo) or np.any(p > hi):
-                raise ConfigError(f"--path: waypoint {k + 1}: arm {i} at {tuple(p)} m is outside the cell's gripper box "
-                                  f"{tuple(lo)} .. {tuple(hi)} m")
-        d = float(np.linalg.norm(pos[1] - pos[0]))
-        if d > reach:
-            raise ConfigError(f"--path: waypoint {k + 1}: the grippers {d:.3f} m apart would overstretch the fiber "
-                              f"(at most 0.97 L = {reach:.3f} m)")
-    if not args.span < 0.97 * fiber.length_m:
-        raise ConfigError(f"--span: {args.span} m must be shorter than 0.97 x the fiber length ({reach:.3f} m)")
-    from sim_rig.dual import DualArmRig
-    from sim_rig.dual_config import load_dual_rig_config  # after the checks: importing pybullet prints a banner
-
-    base = load_dual_rig_config(None)
-    rig_cfg = base.model_copy(update={"randomize": False, "span_m": args.span, "hold_height_m": args.hold_height,
-                                      "span_center_m": tuple(args.span_center)})
-    rig = DualArmRig.from_names(fiber=fiber, rig_config=rig_cfg)
-    try:
-        rig.reset(0)
-        motion = DualTwistMotion(rig.robots.arms, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
-        motion.reset(rig.joint_states())
-        kins = motion.kinematics
-        start_R = [k.tcp_pose(js.positions_rad)[:3, :3] for k, js in zip(kins, rig.joint_states())]
-        targets = [[(np.asarray(p, float), rotvec_matrix(r) @ R0) for (p, r), R0 in zip(wp, start_R)] for wp in path]
-        for k, wp in enumerate(targets):  # reachability (IK) before driving
-            for i, ((p, R), arm) in enumerate(zip(wp, rig.arms)):
-                q, pos_err, rot_err = arm.solve_ik(p, matrix_quat(R))
-                if not (pos_err <= 1e-3 and rot_err <= 0.01 and arm.within_limits(q)):
-                    raise ConfigError(f"--path: waypoint {k + 1}: arm {i} cannot reach {tuple(float(v) for v in p)} m with "
-                                      f"that orientation (IK error {pos_err * 1e3:.1f} mm, {math.degrees(rot_err):.1f} deg)")
-        tick_hz = load(LoopConfig, config_root() / "loop.yaml").tick_hz  # drive the path at the loop's rate
-        driver = DualPathDriver(rig, motion, kins, rig.robots.arms[0].servo_hz, tick_hz, fiber.length_m)
-        for k, wp in enumerate(targets):
-            print(f"make-task: waypoint {k + 1}/{len(targets)}", file=sys.stderr)
-            driver.go_to(wp, where=f"--path: waypoint {k + 1}")
-            _check_held(rig, f"--path: waypoint {k + 1}")
-        driver.hold(args.settle, where="--settle")
-        _check_held(rig, "--settle")
-        truth = rig.truth()
-        gap = rig.fiber.max_joint_gap_m()
-    finally:
-        rig.close()
+    start = DualStart(args.span, args.hold_height, tuple(args.span_center), args.position_jitter, args.orientation_jitter)
+    body = lambda target: dual_body(_header(args), path, start, target)  # noqa: E731
+    placeholder = validate(TaskConfig, body(np.zeros((fiber.n_markers, 3))), "make-task arguments")
+    check_dual_path(path, fiber, placeholder.workspace_min_m, placeholder.workspace_max_m, args.span)
+    truth, gap = drive_dual(fiber, path, start, args.settle)
     target = np.round(truth.keypoints_m, 5)
-    body = _dual_body(args, path, target)
-    validate(TaskConfig, body, str(out))
-    _write_task(out, body, f"# {args.name}: {args.description}\n# Target made by driving both grippers of the two-arm cell "
-                "along recorded_path (see made_by); do not edit target_m by hand.\n")
+    validate(TaskConfig, body(target), str(out))
+    write_task(out, body(target), f"# {args.name}: {args.description}\n# Target made by driving both grippers of the two-arm cell "
+               "along recorded_path (see made_by); do not edit target_m by hand.\n")
     return {"task_file": str(out), "cell": "dual", "target_span_m": float(np.ptp(target, axis=0).max()),
             "target_height_range_m": float(np.ptp(target[:, 2])), "max_joint_gap_mm": gap * 1e3,
             "self_clearance_mm": float(truth.extra.get("self_clearance_m", float("nan"))) * 1e3}
-
-
-def _check_held(rig, where: str) -> None:
-    """The fiber still in both grippers (the rig's clamp errors): else the path overstretched it."""
-    slipped = rig.slipped_arms()
-    if slipped:
-        raise ConfigError(f"{where}: the fiber slipped out of gripper {', '.join(map(str, slipped))} (the path pulls it too hard)")

@@ -25,13 +25,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 import coiler
 from coiler import crash_inject
+from coiler.batch_plot import plot_table
 from coiler.cache import atomic_write_text
 from coiler.controller_registry import check_cells
 from coiler.core.checks import check_writable_dir
 from coiler.core.errors import ConfigError, DataError
+from coiler.online_adapt import split_label
 from coiler.parallel import JobCrash, Runner
 from coiler.report import to_json
 from coiler.result_store import KeyMaker, ResultStore, TrialKey, task_sha256
@@ -89,8 +92,6 @@ class TrialJob:
 def run_trial_job(job: TrialJob) -> dict:
     """Run one batch trial (in whatever process the backend chose); returns its summary. A controller label
     "NAME+online" (`coiler.online_adapt.trial_label`) runs NAME with --adapt online; the summary names the label."""
-    from coiler.online_adapt import split_label
-
     name, adapt = split_label(job.controller)
     s = run_trial(job.task, TrialOptions(controller=name, seed=job.seed, runs_root=job.runs_root, adapt=adapt,
                                          duration_s=job.duration_s, models_dir=job.models_dir, run_dir=job.run_dir,
@@ -169,8 +170,6 @@ def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: P
     files are (re)written at the end, also after an interrupt (then from what finished) before it propagates. Returns
     `build_table`'s dict plus ``trials_run``, ``trials_reused`` and ``trials_crashed_now`` (crashes of this run).
     """
-    from tqdm import tqdm
-
     out = Path(out)
     check_writable_dir(out, "batch folder")
     crash_inject.from_env()  # a bad crash-injection spec (a test hook) fails here, not in every trial
@@ -269,8 +268,6 @@ def build_table(out: Path) -> dict:
 
 def write_table(out: Path) -> dict:
     """Rebuild ``table.json``, ``table.md`` and ``table.png`` in ``out`` from its finished records; returns the table."""
-    from coiler.batch_plot import plot_table
-
     result = build_table(out)
     atomic_write_text(Path(out) / "table.json", to_json(result) + "\n")
     atomic_write_text(Path(out) / "table.md", format_markdown(result))

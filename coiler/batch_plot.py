@@ -5,6 +5,8 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
+import numpy as np
+
 from coiler.cache import atomic_write_bytes
 
 
@@ -15,7 +17,6 @@ def plot_table(result: dict, path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     table = result["table"]
     tasks = list(table)

@@ -22,6 +22,7 @@ from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.interfaces import Controller
 from coiler.loop import CoilingLoop, LoopConfig, TickRecord
+from coiler.online_adapt import check_request
 from coiler.tasks import Task
 from controllers.config import MPCConfig
 
@@ -52,8 +53,6 @@ class TrialOptions:
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"trial duration_s: expected a finite number > 0 (s), got {self.duration_s!r}")
         if self.adapt is not None:
-            from coiler.online_adapt import check_request
-
             check_request(self.adapt, self.controller)
     # Test/bench hook: (rig, sensor, controller, seed) -> the (rig, sensor, controller) the loop uses, e.g. fault-injecting
     # or monitoring wrappers (coiler.faults); production code never sets it.

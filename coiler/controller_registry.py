@@ -26,8 +26,15 @@ from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError, DataError, UnknownNameError
 from coiler.core.interfaces import Controller
 from coiler.core.types import DUAL_N_U, DUAL_TWIST, n_controls, twist_layout
+from coiler.predictor import load_predictor
+from coiler.predictor.fkm import load_fkm
+from coiler.predictor.manifest import cell_name, metadata_variant, select
 from coiler.tasks import Task
-from controllers.config import DualMPCConfig, MPCConfig
+from controllers.config import DualMPCConfig, MPCConfig, OnlineLearningConfig, ResidualConfig
+from controllers.dual_shape_controller import DualShapeController
+from controllers.jacobian_sources import ConstantJacobianSource, OnlineJacobianSource, PosedPredictorSource, PredictorSource, ResidualSource
+from controllers.rod_model import PhysicalRodPredictor
+from controllers.shape_controller import MpcShapeController
 
 
 @dataclass(frozen=True)
@@ -106,8 +113,6 @@ DUAL_CELL = "dual_two_arm"  # `coiler.predictor.manifest.cell_name` of the two-a
 def task_cell(task: Task) -> str:
     """The cell a task runs in: the two-arm cell (`DUAL_CELL`) for a dual task, else its dimension with one gripper
     driving the last keypoint by the dimension's twist."""
-    from coiler.predictor.manifest import cell_name
-
     if getattr(task, "cell", "planar") == "dual":
         return DUAL_CELL
     d = task.config.dimension
@@ -122,8 +127,6 @@ def _models_folder(models_dir: Path | None) -> Path:
 
 def _select(task: Task, variant: str, kinds: tuple[str, ...], models_dir: Path | None) -> Path:
     """The file of the models folder that fits ``task`` (cell, fiber length) and has ``variant`` (one-line error if none)."""
-    from coiler.predictor.manifest import select
-
     return select(_models_folder(models_dir), task_cell(task), task.fiber.length_m, variant, kinds,
                   wanted_for=f"task '{task.name}' (fiber '{task.fiber.name}')")
 
@@ -170,8 +173,6 @@ def check_model_fiber(path: Path, model_fiber: dict, task: Task, rel_tol: float 
 
 def check_model_cell(path: Path, metadata: dict, task: Task) -> None:
     """A model made for another cell (dimension, control inputs or layout) than the task's is a one-line `DataError`."""
-    from coiler.predictor.manifest import cell_name
-
     got = cell_name(metadata.get("d"), metadata.get("n_u"), metadata.get("control_layout"), metadata.get("N"))
     want = task_cell(task)
     if got != want:
@@ -183,8 +184,6 @@ def check_model_variant(path: Path, metadata: dict, variant: str, controller: st
     """Weights of the wrong variant (pignn weights under a no_physics controller, or the reverse) are a one-line
     `DataError`: the model's metadata ``variant`` (structured models) or else ``physics_loss`` (whether it was trained
     with the physics term) says what it is (`coiler.predictor.manifest.metadata_variant`)."""
-    from coiler.predictor.manifest import metadata_variant
-
     got = metadata_variant(metadata)
     if got is None:
         raise DataError(f"{path}: model metadata has no 'physics_loss': cannot tell whether it is a pignn or a no_physics "
@@ -195,8 +194,6 @@ def check_model_variant(path: Path, metadata: dict, variant: str, controller: st
 
 
 def _mpc_controller(ctx: ControllerContext, source) -> Controller:
-    from controllers.shape_controller import MpcShapeController
-
     return MpcShapeController(source, ctx.mpc, ctx.task.fiber.n_markers, ctx.task.config.dimension, ctx.n_u)
 
 
@@ -204,8 +201,6 @@ def _learned(ctx: ControllerContext, kind: str, controller: str):
     """The TorchScript predictor of variant ``kind`` for the task (given, or the one of the models folder that fits),
     checked (shapes, rate = the MPC's step, which is the loop period in both cells, cell, fiber length, variant) and
     warmed up."""
-    from coiler.predictor import load_predictor
-
     path = ctx.model_path or _shipped_model(kind)(ctx.task, ctx.models_dir)
     predictor = load_predictor(path, expect_N=ctx.task.fiber.n_markers, expect_d=ctx.task.config.dimension,
                                expect_dt_s=ctx.mpc.dt_s, expect_n_u=ctx.n_u)
@@ -218,8 +213,6 @@ def _learned(ctx: ControllerContext, kind: str, controller: str):
 
 def _predictor_mpc(kind: str) -> Factory:
     def build(ctx: ControllerContext) -> BuiltController:
-        from controllers.jacobian_sources import PredictorSource
-
         predictor, info = _learned(ctx, kind, kind)
         return BuiltController(_mpc_controller(ctx, PredictorSource(predictor)), info)
 
@@ -228,9 +221,6 @@ def _predictor_mpc(kind: str) -> Factory:
 
 def _residual_source(ctx: ControllerContext, settings: str):
     """(the no-physics predictor + bounded Broyden correction with ``configs/controllers/<settings>.yaml``, info)."""
-    from controllers.config import ResidualConfig
-    from controllers.jacobian_sources import ResidualSource
-
     cfg = ctx.settings(ResidualConfig, settings)
     scale = ctx.per_input(cfg.twist_scale, settings, "twist_scale")
     predictor, info = _learned(ctx, "no_physics", "gnn_online_residual")
@@ -246,9 +236,6 @@ def _residual(ctx: ControllerContext) -> BuiltController:
 
 def _online_source(ctx: ControllerContext, name: str):
     """The probe-then-Broyden model source with the settings of ``configs/controllers/<name>.yaml``."""
-    from controllers.config import OnlineLearningConfig
-    from controllers.jacobian_sources import OnlineJacobianSource
-
     cfg = ctx.settings(OnlineLearningConfig, name)
     probe = ctx.per_input(cfg.probe_twist, name, "probe_twist")
     if cfg.probe_order is not None and len(cfg.probe_order) != ctx.n_u:
@@ -264,9 +251,6 @@ def _online_learning(ctx: ControllerContext) -> BuiltController:
 
 def _fkm_source(ctx: ControllerContext):
     """(the fit-fkm constant Jacobian that fits the task, checked, as a model source; info)."""
-    from coiler.predictor.fkm import load_fkm
-    from controllers.jacobian_sources import ConstantJacobianSource
-
     path = ctx.model_path or _shipped_fkm(ctx.task, ctx.models_dir)
     J, meta = load_fkm(path, ctx.n_out, ctx.n_u)  # J's shape (N·d, n_u) is checked there
     meta = meta if isinstance(meta, dict) else {}
@@ -290,23 +274,16 @@ def _pure_physical(ctx: ControllerContext) -> BuiltController:
 
 
 def _rod_physical(ctx: ControllerContext) -> BuiltController:
-    from controllers.jacobian_sources import PredictorSource
-    from controllers.rod_model import PhysicalRodPredictor
-
     return BuiltController(_mpc_controller(ctx, PredictorSource(PhysicalRodPredictor(ctx.task.fiber, ctx.mpc.dt_s))))
 
 
 def _dual_controller(ctx: ControllerContext, source) -> Controller:
-    from controllers.dual_shape_controller import DualShapeController
-
     return DualShapeController(source, ctx.dual_mpc(), ctx.task.fiber.n_markers)
 
 
 def _predictor_dual(kind: str) -> Factory:
     """The two-arm version of a learned-predictor controller: the 3D predictor of variant ``kind`` + the dual MPC."""
     def build(ctx: ControllerContext) -> BuiltController:
-        from controllers.jacobian_sources import PredictorSource
-
         predictor, info = _learned(ctx, kind, kind)
         return BuiltController(_dual_controller(ctx, PredictorSource(predictor)), info)
 
@@ -330,8 +307,6 @@ def _online_learning_dual(ctx: ControllerContext) -> BuiltController:
 
 
 def _pure_physical_dual(ctx: ControllerContext) -> BuiltController:
-    from controllers.jacobian_sources import PosedPredictorSource
-
     try:
         from controllers.rod3d import Rod3DPredictor
     except ImportError:

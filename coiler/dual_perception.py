@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from coiler.core.errors import ConfigError
+from coiler.rig_calibration import ensure_dual_calibration
+from perception.multiview_config import MultiViewConfig, load_multiview_config
 
 
 def gripper_positions_m(rig) -> np.ndarray:
@@ -38,9 +40,7 @@ def make_dual_sensor(rig, perception=None, cameras=None, cache_root: Path | None
     cameras: optional `CameraSetConfig` (or YAML path) the caller expects; it must be the rig's (else `ConfigError`).
     A rig never reset is reset once (seed 0) to calibrate; a reset rig is left in its state (board images are visual).
     """
-    from coiler.rig_calibration import ensure_dual_calibration
     from perception.multiview import MultiViewMarkerSensor
-    from perception.multiview_config import MultiViewConfig, load_multiview_config
     from sim_rig.camera import CameraSetConfig, load_camera_set
 
     if cameras is not None:

@@ -20,9 +20,15 @@ from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import rotvec_matrix
 from coiler.core.types import DualControlTarget
+from coiler.dual_path import DualPathDriver
+from coiler.dual_perception import make_dual_sensor
 from coiler.loop import DualCoilingLoop, LoopConfig
+from coiler.online_adapt import attach_online
+from coiler.plots_dual import write_plots_dual
 from coiler.settings_check import check_rates
 from coiler.tasks import Task
+from controllers.config import MotionConfig, load_dual_mpc_config
+from controllers.dual_motion import DualTwistMotion
 
 #: seed stream of the start jitter (its own, so the fiber draws of a seed are those of the rig's reset)
 JITTER_STREAM = 1
@@ -59,10 +65,6 @@ def check_dual_stretch(loop: LoopConfig, mpc, fiber_length_m: float) -> None:
 
 def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     """(`coiler.cell_setup.CellSetup`, controller info) for a dual-cell task."""
-    from coiler.dual_path import DualPathDriver
-    from coiler.plots_dual import write_plots_dual
-    from controllers.config import MotionConfig, load_dual_mpc_config
-    from controllers.dual_motion import DualTwistMotion
     from sim_rig.dual_config import load_dual_robot_config
 
     cfg = task.config
@@ -75,10 +77,7 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
                                              models_dir=opts.models_dir)
     adapter = None
     if opts.adapt is not None:  # --adapt online: the predictor source becomes the adapting one (as on the planar cell)
-        from coiler.online_adapt import attach_online
-
         adapter = attach_online(controller, opts.controller, task, opts.seed)
-    from coiler.dual_perception import make_dual_sensor  # after the model checks: importing pybullet prints a banner
     from sim_rig.dual import DualArmRig
     from sim_rig.dual_config import load_dual_rig_config
 

@@ -21,6 +21,7 @@ import gc
 import time
 from pathlib import Path
 
+import cv2
 import numpy
 
 
@@ -82,7 +83,6 @@ def one_compute_thread() -> dict[str, bool]:
     The loop's own numbers do not depend on it (its matrices are far below OpenBLAS's threading threshold; torch is
     already set to one thread by every trial); what changes is that no pool thread competes with the loop for a core.
     """
-    import cv2  # here: importing torch takes seconds, and the loop module must not pay it
     import torch
 
     torch.set_num_threads(1)

@@ -57,6 +57,7 @@ from pydantic import Field, model_validator
 from coiler.core.config import StrictModel, config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.types import Observation, SensorStatus
+from controllers.jacobian_sources import PredictorSource
 
 ADAPT_MODES = ("online",)
 ADAPTABLE_CONTROLLERS = ("pignn", "no_physics")  # learned-predictor controllers whose network is updated online
@@ -805,8 +806,6 @@ def attach_online(controller, controller_name: str, task, seed: int, cfg: Online
                   step_fn=None) -> OnlineAdaptingSource:
     """Replace the learned-predictor source of a built pignn / no_physics controller by an `OnlineAdaptingSource`;
     returns it (its `summary` goes into the run summary)."""
-    from controllers.jacobian_sources import PredictorSource
-
     check_request("online", controller_name)
     source = getattr(controller, "source", None)
     if not isinstance(source, PredictorSource) or not hasattr(source.predictor, "module"):

@@ -16,6 +16,8 @@ Ray is imported only for ``backend="ray"``.
 
 from __future__ import annotations
 
+import ctypes
+import multiprocessing
 import os
 import signal
 import sys
@@ -24,6 +26,7 @@ import traceback
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from multiprocessing.connection import wait
 from typing import Any
 
 from coiler.core.errors import ConfigError
@@ -100,8 +103,6 @@ def _die_with_parent(parent_pid: int) -> None:
     if not sys.platform.startswith("linux"):
         return
     try:
-        import ctypes
-
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         return
@@ -218,8 +219,6 @@ class Runner:
                 raise ConfigError(f"--backend ray: cannot start or reach a Ray cluster "
                                   f"({'address ' + self.address if self.address else 'local'}): {str(err).splitlines()[0]}") from None
         elif self.workers > 1:
-            import multiprocessing
-
             self._ctx = multiprocessing.get_context("spawn")
         return self
 
@@ -258,8 +257,6 @@ class Runner:
                 yield i, result
 
     def _run_pool(self, fn, jobs, keep_going: bool) -> Iterator[tuple[int, Any]]:
-        from multiprocessing.connection import wait
-
         todo = deque(range(len(jobs)))
         while len(self._live) < min(self.workers, len(jobs)):
             self._live.append(_Worker(self._ctx))

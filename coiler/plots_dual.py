@@ -7,6 +7,7 @@ front; error.png as the planar cell (`coiler.run_folder.write_error_plot`); twis
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ import numpy as np
 from coiler.core.types import SPATIAL_TWIST
 from coiler.loop import TickRecord
 from coiler.run_folder import write_error_plot
+from coiler.tasks import load_task
 
 VIEWS = (("top (x-y)", 0, 1, "y (cm)"), ("side (x-z)", 0, 2, "z (cm)"))
 
@@ -83,14 +85,11 @@ def write_plots_dual(run_dir: Path, ticks: list[TickRecord], target_m: np.ndarra
 def picture_from_run(run_dir: Path, out: Path, dpi: int = 80) -> Path:
     """A small PNG of a finished two-arm run: its task's target beside the achieved shape (truth at the last tick) and
     the initial shape, top and side views (the README picture: ``python -m coiler.plots_dual RUN_DIR OUT.png``)."""
-    import json
-
     import matplotlib.pyplot as plt
 
     summary = json.loads((Path(run_dir) / "summary.json").read_text())
     lines = (Path(run_dir) / "ticks.jsonl").read_text().splitlines()
     first, last = json.loads(lines[0]), json.loads(lines[-1])
-    from coiler.tasks import load_task
 
     target = load_task(summary["task"]).config.target
     err = summary["final_shape_error_cm"]

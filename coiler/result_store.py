@@ -27,6 +27,8 @@ from coiler import controller_registry
 from coiler.cache import atomic_write_text
 from coiler.core.config import config_root
 from coiler.core.errors import DataError
+from coiler.online_adapt import split_label
+from coiler.report import to_json
 from coiler.tasks import Task
 
 RECORD_FORMAT = "coiler.trial_record"
@@ -111,8 +113,6 @@ class KeyMaker:
         self.models_dir = models_dir
 
     def __call__(self, task: Task, controller: str, seed: int, duration_s: float | None = None) -> TrialKey:
-        from coiler.online_adapt import split_label
-
         path = controller_registry.model_file(split_label(controller)[0], task, models_dir=self.models_dir)
         digest = None
         if path is not None:
@@ -137,7 +137,6 @@ class ResultStore:
 
     def write(self, key: TrialKey, summary: dict) -> Path:
         doc = {"format": RECORD_FORMAT, "version": RECORD_VERSION, "key": key.key, "key_fields": key.fields(), "summary": summary}
-        from coiler.report import to_json
 
         return atomic_write_text(self.path(key.key), to_json(doc) + "\n")
 

@@ -21,7 +21,7 @@ import numpy as np
 from coiler.cache import TMP_SUFFIX, cache_dir
 from coiler.core.checks import check_writable_dir
 from coiler.core.geometry import rotation_angle_deg
-from perception.calibration import CalibrationResult, estimate_camera_pose, save_calibration
+from perception.calibration import CalibrationError, CalibrationResult, estimate_camera, estimate_camera_pose, load_calibration, save_calibration
 from perception.camera_model import CameraPose, Intrinsics
 from perception.config import PerceptionConfig, load_perception_config
 
@@ -110,8 +110,6 @@ def calibrate_dual_rig(rig, cfg) -> tuple[list[CalibrationResult], list[list[np.
     planar cell). Returns (results, images) in ``rig.camera_names`` order; raises `CalibrationError` naming the camera
     when one fails (also when an estimated focal length is off the nominal one by more than ``max_focal_error_fraction``).
     """
-    from perception.calibration import CalibrationError, estimate_camera
-
     cal = cfg.calibration
     images = capture_board_views(rig, cal)
     results = []
@@ -167,8 +165,6 @@ def ensure_dual_calibration(rig, cfg, cache_root: Path | None = None) -> list[Ca
 
     A rig never reset is reset once (seed 0); otherwise its state is left as it was (the board images are visual only).
     """
-    from perception.calibration import load_calibration
-
     paths = [dual_calibration_cache_path(cam, cfg, cache_root) for cam in rig.camera_set.cameras.values()]
     if all(p.is_file() for p in paths):
         return [load_calibration(p) for p in paths]

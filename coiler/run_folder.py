@@ -25,6 +25,7 @@ import os
 import re
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from coiler.loop import TickRecord
@@ -201,8 +202,6 @@ class VideoWriter:
         self._project = project  # (N, 3) table-frame points -> (N, 2) pixels
 
     def add(self, rgb: np.ndarray, keypoints_m: np.ndarray, confidence: np.ndarray, target_m: np.ndarray, text: str) -> None:
-        import cv2
-
         img = np.ascontiguousarray(rgb[..., :3].copy())
         d = target_m.shape[1]
 

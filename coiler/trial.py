@@ -22,17 +22,22 @@ from coiler.core.errors import ConfigError
 from coiler.core.geometry import yaw_of
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import ControlTarget, n_controls
+from coiler.core.ur5 import UR5Kinematics
 from coiler.dual_trial import dual_setup
 from coiler.hot_path import one_compute_thread
 from coiler.interrupts import interrupt_exit_code
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.metrics import judge
-from coiler.online_adapt import trial_label
+from coiler.online_adapt import attach_online, trial_label
+from coiler.rerun_log import RRD_NAME, RerunTickLogger, import_rerun
+from coiler.result_store import sha256_file
+from coiler.rig_calibration import ensure_calibration
 from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_plots, write_summary
 from coiler.safety import MODEL_FAULT_PREFIXES
 from coiler.settings_check import check_rates, check_stretch
 from coiler.tasks import Task
-from controllers.config import MPCConfig
+from controllers.config import MotionConfig, MPCConfig
+from controllers.motion import TwistMotion
 
 __all__ = ["CellSetup", "TrialOptions", "build_controller", "drawn_values", "fault_counts", "load_mpc_config", "run_trial"]
 
@@ -65,7 +70,6 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     if opts.rerun and task.cell != "planar":
         raise ConfigError(f"--rerun: recording run.rrd is not available on the {task.cell} cell yet (planar tasks only)")
     if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing
-        from coiler.rerun_log import import_rerun
         import_rerun()
     loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
     mpc_cfg = load_mpc_config(opts.realtime)
@@ -83,9 +87,6 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
 
 def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MPCConfig) -> tuple[CellSetup, dict]:
     """The one-arm cell: controller, rig (seeded curvature jitter), marker sensor, motion, loop."""
-    from coiler.core.ur5 import UR5Kinematics
-    from controllers.config import MotionConfig
-    from controllers.motion import TwistMotion
     from perception.sensor import MarkerSensor
 
     cfg = task.config
@@ -95,8 +96,6 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
                                              mpc_config=mpc_cfg, models_dir=opts.models_dir)
     adapter = None
     if opts.adapt is not None:  # --adapt online: the predictor source becomes the adapting one
-        from coiler.online_adapt import attach_online
-
         adapter = attach_online(controller, opts.controller, task, opts.seed)
     from sim_rig.rig import SimRig, load_rig_config  # after the model checks: importing pybullet prints a banner
 
@@ -109,8 +108,6 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
     })
     rig = SimRig.from_names(fiber=task.fiber, rig_config=rig_cfg)
     try:
-        from coiler.rig_calibration import ensure_calibration
-
         calib_path = opts.calibration_path or ensure_calibration(rig)
         rig.reset(opts.seed)
         clip = np.asarray(rig_cfg.clip_position_m, float)
@@ -136,7 +133,6 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
         raise
 
     def rerun(run_dir: Path, name: str):
-        from coiler.rerun_log import RRD_NAME, RerunTickLogger
         return RerunTickLogger(run_dir / RRD_NAME, cfg.target, sensor.camera.project, gripper_pose, recording_name=name)
 
     def plots(run_dir: Path, ticks: list) -> None:
@@ -235,8 +231,6 @@ def fault_counts(ticks: list[TickRecord]) -> dict[str, int]:
 
 def fiber_file_info(task: Task) -> dict:
     """The fiber file a trial ran on: its path and the sha256 of its bytes (None when the task was built in memory)."""
-    from coiler.result_store import sha256_file
-
     path = task.fiber_source
     if path is None or not Path(path).is_file():
         return {"fiber_file": path, "fiber_file_sha256": None}

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from coiler.core.config import load, load_named
+from coiler.core.config import config_root, load, load_named
 from coiler.core.errors import CoilerError
 from coiler.core.geometry import rows_quat
 from coiler.core.schemas import CameraConfig, FiberConfig, RobotConfig
@@ -52,8 +52,6 @@ log = logging.getLogger(__name__)
 
 
 def _config_file(name: str) -> Path:
-    from coiler.core.config import config_root
-
     return config_root() / name
 
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pybullet as p
 
+from coiler.core.errors import CoilerError
 from sim_rig.config import RigConfig
 
 CLIP_SIZE_M = (0.02, 0.016, 0.008)  # along the fiber, across, height
@@ -81,8 +82,6 @@ def polyline_layout(points_m: np.ndarray, length_m: float, fiber_radius_m: float
     """
     pts = np.asarray(points_m, dtype=float)
     if pts.ndim != 2 or pts.shape[1] not in (2, 3) or pts.shape[0] < 2:
-        from coiler.core.errors import CoilerError
-
         raise CoilerError(f"initial fiber layout: expected a (K>=2, 2 or 3) array of points, got shape {pts.shape}")
     if pts.shape[1] == 2:
         pts = np.column_stack([pts, np.full(len(pts), fiber_radius_m)])

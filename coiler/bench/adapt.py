@@ -32,8 +32,18 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
+
 from coiler.core.checks import float_range, int_range, out_dir, seed
+from coiler.core.config import load_named, resolve_named
 from coiler.core.errors import ConfigError, DataError
+from coiler.core.schemas import FiberConfig
+from coiler.parallel import Runner
+from coiler.predictor.config import PredictorConfig
+from coiler.predictor.dataset import read_dataset, windows, write_dataset
+from coiler.predictor.fkm import fit_fkm, save_fkm
+from coiler.predictor.manifest import entry_cell, read_manifest, write_manifest_entry
+from coiler.predictor.rig_collect import collect_rig
 
 DEFAULT_FIBERS = "fiber_0p6_stiff,fiber_0p6_soft,fiber_0p8"
 STARTS = ("pignn", "no_physics", "scratch", "pignn_physics_only", "pignn_data_only", "structured")  # the last three: not in the default grid
@@ -73,11 +83,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 # ------------------------------------------------------------------------------------------ jobs (module level: pickled)
 def _collect_job(job: dict) -> dict:
     """Record one rig dataset (the `coiler collect` path); returns its summary."""
-    from coiler.core.config import load_named
-    from coiler.core.schemas import FiberConfig
-    from coiler.predictor.dataset import read_dataset, write_dataset
-    from coiler.predictor.rig_collect import collect_rig
-
     fiber = load_named(FiberConfig, "fibers", job["fiber_path"])
     meta, trajs = collect_rig(fiber, job["n_traj"], job["traj_len"], seed=job["seed"], randomize=False,
                               command=job["command"], perception=job["perception"], progress=False, workers=1)
@@ -93,10 +98,7 @@ def _adapt_job(job: dict) -> dict:
     """One cell of the grid: adapt (or, S = 0, evaluate) a start on a recording, score on the held-out windows."""
     import torch
 
-    from coiler.core.config import load_named
-    from coiler.core.schemas import FiberConfig
     from coiler.predictor.adapt import VAL_HORIZON, AdaptSettings, adapt_model, held_out_figures, load_trainable
-    from coiler.predictor.dataset import read_dataset, windows
 
     torch.set_num_threads(1)
     fiber = load_named(FiberConfig, "fibers", job["fiber_path"])
@@ -124,10 +126,7 @@ def _adapt_job(job: dict) -> dict:
 
 def _reference_job(job: dict) -> dict:
     """Train the reference pignn on the big recording with the shipped models' config; export it; score on the holdout."""
-    from coiler.core.config import load_named
     from coiler.predictor.adapt import VAL_HORIZON, held_out_figures
-    from coiler.predictor.config import PredictorConfig
-    from coiler.predictor.dataset import read_dataset, windows
     from coiler.predictor.export import export_torchscript, make_metadata
     from coiler.predictor.train import load_checkpoint, train
 
@@ -150,8 +149,6 @@ def _dispatch(job: dict) -> dict:
 # ------------------------------------------------------------------------------------------ helpers
 def _start_model(folder: Path, variant: str, length_m: float) -> Path:
     """The models folder's file of ``variant`` for the planar cell whose training length is nearest (by ratio)."""
-    from coiler.predictor.manifest import entry_cell, read_manifest
-
     entries = read_manifest(folder)
     if entries is None:
         raise DataError(f"{folder}: no manifest.json (a models folder needs one)")
@@ -166,10 +163,6 @@ def _start_model(folder: Path, variant: str, length_m: float) -> Path:
 def _fit_fkm_beside(folder: Path, data: Path) -> None:
     """The FKM baseline's constant Jacobian fitted to the same 30 s recording, next to the adapted models (so every
     controller of `coiler trials --models DIR` finds a model of the fiber's length)."""
-    from coiler.predictor.dataset import read_dataset
-    from coiler.predictor.fkm import fit_fkm, save_fkm
-    from coiler.predictor.manifest import write_manifest_entry
-
     ds = read_dataset(data)
     name = f"fkm_{ds.meta.fiber.get('name', 'fiber')}.npz"
     if (folder / name).is_file():
@@ -182,8 +175,6 @@ def _fit_fkm_beside(folder: Path, data: Path) -> None:
 
 
 def _run_jobs(fn, jobs: list[dict], workers: int) -> list:
-    from coiler.parallel import Runner
-
     out: list = [None] * len(jobs)
     with Runner(min(workers, max(1, len(jobs)))) as runner:
         for i, res in runner.run(fn, jobs):
@@ -200,13 +191,8 @@ def _tag(seconds: float) -> str:
 
 
 def run(args: argparse.Namespace) -> dict:
-    import numpy as np
-
-    from coiler.core.config import load_named, resolve_named
-    from coiler.core.schemas import FiberConfig
     from coiler.predictor.adapt import short_recording_layout
     from coiler.predictor.export import MODELS_DIR
-    from coiler.predictor.manifest import write_manifest_entry
 
     t0 = time.perf_counter()
     for s in args.starts:

@@ -21,8 +21,11 @@ import numpy as np
 import yaml
 
 from coiler.core.checks import in_dir, int_range, names, out_dir
-from coiler.core.config import config_root
+from coiler.core.config import config_root, resolve_named
 from coiler.core.errors import CoilerError
+from coiler.online_adapt import check_request, split_label, trial_label
+from coiler.tasks import load_task
+from coiler.trial import TrialOptions, run_trial
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,8 +44,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _task_file(folder: Path, task: str, fiber: str) -> Path:
     """The task with its fiber replaced (a copy in the bench folder)."""
-    from coiler.core.config import resolve_named
-
     body = yaml.safe_load(resolve_named("tasks", task).read_text(encoding="utf-8"))
     fiber_name = Path(fiber).stem
     body.update(name=f"{body['name']}_{fiber_name}", fiber=fiber)
@@ -72,10 +73,6 @@ def _row(summaries: list[dict]) -> dict:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.online_adapt import check_request, split_label, trial_label
-    from coiler.tasks import load_task
-    from coiler.trial import TrialOptions, run_trial
-
     specs = [split_label(c) for c in args.controllers]
     for name, mode in specs:
         check_request(mode, name)

@@ -31,13 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
+from coiler.controller_registry import names_help, resolve
+from coiler.core.checks import float_range, int_range, names, out_dir
 from coiler.faults import FaultMix, make_wrap
+from coiler.tasks import load_task
+from coiler.trial import TrialOptions, run_trial
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from coiler.controller_registry import names_help
-    from coiler.core.checks import float_range, int_range, names, out_dir
-
     parser.add_argument("--tasks", type=names, default="case1,case4", help="comma-separated task names")
     parser.add_argument("--controller", default="pignn", help=f"one of: {names_help()}")
     parser.add_argument("--seeds", type=int_range(1, 10000), default=10, help="seeds 0..N-1 per task")
@@ -48,10 +49,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.controller_registry import resolve
-    from coiler.tasks import load_task
-    from coiler.trial import TrialOptions, run_trial
-
     tasks = list(args.tasks)
     resolve(args.controller)  # one-line error for an unknown name, before any trial
     loaded = [load_task(t) for t in tasks]

@@ -33,9 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
+from coiler.controller_registry import check_cells, resolve, table_names
 from coiler.core.checks import float_range, int_range, names, out_dir
 from coiler.core.errors import ConfigError
 from coiler.parallel import THREAD_ENV
+from coiler.tasks import load_task
+from coiler.trial import TrialOptions, run_trial
 
 DEFAULT_TASKS = {"planar": "case1", "dual": "table1_a"}
 STAGES = ("render", "perceive", "control", "motion", "physics", "gc", "perceive_cpu", "decision_cpu", "ctrl_predict_ms",
@@ -145,10 +148,6 @@ class BackgroundLoad:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.controller_registry import check_cells, resolve, table_names
-    from coiler.tasks import load_task
-    from coiler.trial import TrialOptions, run_trial
-
     controllers = args.controllers or table_names(dual=args.cell == "dual")
     for c in controllers:
         resolve(c)  # one-line error for an unknown name, before any trial

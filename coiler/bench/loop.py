@@ -11,6 +11,7 @@ import datetime as _dt
 import sys
 
 from coiler.batch import format_table, run_batch
+from coiler.controller_registry import resolve
 from coiler.core.checks import int_range, names, out_dir
 
 
@@ -24,7 +25,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
-    from coiler.controller_registry import resolve
 
     resolve(args.controller)  # one-line error for an unknown name, before any trial
     result = run_batch(args.tasks, [args.controller], list(range(args.seeds)), args.runs / f"bench_loop_{stamp}")

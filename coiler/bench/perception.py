@@ -29,8 +29,14 @@ import time
 import numpy as np
 
 from coiler.core.checks import float_range, in_file, int_range, seed
+from coiler.core.errors import ConfigError
 from coiler.core.types import SensorStatus
+from coiler.core.ur5 import UR5Kinematics
+from coiler.rig_calibration import calibrate_rig, pose_error
 from coiler.servo import stream_twist
+from controllers.motion import TwistMotion
+from perception.calibration import load_calibration
+from perception.config import load_perception_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -118,12 +124,6 @@ def run(args: argparse.Namespace) -> dict:
         from coiler.bench.perception_dual import run_dual
 
         return run_dual(args)
-    from coiler.core.errors import ConfigError
-    from coiler.core.ur5 import UR5Kinematics
-    from coiler.rig_calibration import calibrate_rig, pose_error
-    from controllers.motion import TwistMotion
-    from perception.calibration import load_calibration
-    from perception.config import load_perception_config
     from perception.sensor import MarkerSensor
     from sim_rig.rig import SimRig
 

@@ -35,9 +35,17 @@ import time
 
 import numpy as np
 
+from coiler.core.config import load_named
 from coiler.core.errors import UsageError
+from coiler.core.geometry import rotation_angle_deg
+from coiler.core.schemas import FiberConfig
 from coiler.core.types import SensorStatus
+from coiler.dual_perception import gripper_positions_m, make_dual_sensor
 from coiler.dual_rig_motion import RigMotion, arm_servo_command
+from coiler.rig_calibration import pose_error
+from perception.calibration import estimate_camera
+from perception.camera_model import CameraPose, Intrinsics
+from perception.multiview_config import load_multiview_config
 
 
 def _percentile(values, q: float, digits: int = 3) -> float | None:
@@ -121,14 +129,8 @@ class _SceneMotion:
 
 def run_synthetic(args: argparse.Namespace) -> dict:
     """The multi-view sensor on the synthetic scene (see the module docstring)."""
-    from coiler.core.config import load_named
-    from coiler.core.geometry import rotation_angle_deg
-    from coiler.core.schemas import FiberConfig
     from coiler.dual_scene import DualScene, fiber_markers
-    from perception.calibration import estimate_camera
-    from perception.camera_model import CameraPose, Intrinsics
     from perception.multiview import MultiViewMarkerSensor
-    from perception.multiview_config import load_multiview_config
     from sim_rig.camera import load_camera_set
 
     if args.calibration:
@@ -223,11 +225,6 @@ def run_rig(args: argparse.Namespace) -> dict:
     Errors are 3D (mm) against ``truth().keypoints_m``; ``per_marker_*`` and ``marker_views_*`` say which markers were
     hard and how often each view lost them (the diagnosis when an aim is missed).
     """
-    from coiler.core.config import load_named
-    from coiler.core.schemas import FiberConfig
-    from coiler.dual_perception import gripper_positions_m, make_dual_sensor
-    from coiler.rig_calibration import pose_error
-    from perception.multiview_config import load_multiview_config
     from sim_rig.camera import load_camera_set
 
     if args.calibration:

@@ -25,6 +25,10 @@ import time
 import numpy as np
 
 from coiler.core.checks import float_range, int_range
+from coiler.core.config import config_root, load, load_named
+from coiler.core.schemas import FiberConfig
+from coiler.predictor.rig_collect import collect_rig
+from controllers.rod_model import PhysicalRodPredictor
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,7 +46,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def predictors(fiber, sub: int, substeps: int) -> dict:
     """The compared predictors by name; each takes (history (2, N, 2), control (3,), yaw) → velocities (N, 2)."""
     from controllers.planar_physical import PlanarPhysicalPredictor
-    from controllers.rod_model import PhysicalRodPredictor
 
     rod = PhysicalRodPredictor(fiber)
     qs = PlanarPhysicalPredictor(fiber, sub=sub, substeps=substeps)
@@ -60,7 +63,6 @@ def predictors(fiber, sub: int, substeps: int) -> dict:
 
 def _shipped(fiber):
     """The predictor as configs/controllers/pure_physical.yaml sets it (its rollout may span more than the tick)."""
-    from coiler.core.config import config_root, load
     from controllers.planar_physical import PlanarPhysicalConfig
 
     return load(PlanarPhysicalConfig, config_root() / "controllers" / "pure_physical.yaml").build(fiber, 0.1)
@@ -103,10 +105,6 @@ def compare(trajectories: dict, fiber, noise_m: float, seed: int, sub: int, subs
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.core.config import load_named
-    from coiler.core.schemas import FiberConfig
-    from coiler.predictor.rig_collect import collect_rig
-
     fiber = load_named(FiberConfig, "fibers", args.fiber)
     _, trajs = collect_rig(fiber, args.trajectories, args.ticks, args.seed, noise_m=0.0, randomize=args.randomize,
                            progress=False, perception="noise")

@@ -14,10 +14,20 @@ Jacobian ≤ 2 ms (medians).
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from coiler.core.checks import in_file, int_range
+from coiler.core.config import load_named
+from coiler.core.errors import DataError
+from coiler.core.schemas import FiberConfig
+from coiler.predictor.inputs_file import write_inputs
+from coiler.predictor.manifest import select
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,7 +48,6 @@ def _stats(ts: list[float]) -> tuple[float, float, float]:
 
 
 def run(args: argparse.Namespace) -> dict:
-    import numpy as np
     import torch
 
     from coiler.predictor.export import default_model_path, load_predictor
@@ -96,10 +105,7 @@ def run(args: argparse.Namespace) -> dict:
 
 def _dual_model(fiber_name: str) -> Path:
     """The shipped pignn of the two-arm cell for the fiber's length (models manifest; one-line error if none)."""
-    from coiler.core.config import load_named
-    from coiler.core.schemas import FiberConfig
     from coiler.predictor.export import MODELS_DIR
-    from coiler.predictor.manifest import select
 
     fiber = load_named(FiberConfig, "fibers", fiber_name)
     return select(MODELS_DIR, "dual_two_arm", fiber.length_m, "pignn", ("torchscript",), wanted_for=f"bench predictor --cell dual (fiber '{fiber_name}')")
@@ -107,14 +113,6 @@ def _dual_model(fiber_name: str) -> Path:
 
 def _time_cpp(binary: Path, model: Path, history, control, velocities, iterations: int, warmup: int) -> dict:
     """Run the C++ example on the bench's input; its medians under ``cpp_*`` keys (and its outputs checked against ours)."""
-    import json
-    import subprocess
-    import tempfile
-
-    import numpy as np
-
-    from coiler.core.errors import DataError
-    from coiler.predictor.inputs_file import write_inputs
 
     if not Path(binary).is_file():
         raise DataError(f"{binary}: no such C++ binary (build examples/cpp with CMake first, see docs/predictor.md)")

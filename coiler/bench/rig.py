@@ -20,6 +20,8 @@ import time
 import numpy as np
 
 from coiler.core.checks import float_range, int_range
+from coiler.core.errors import ConfigError
+from coiler.core.types import JointCommand
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -32,8 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _servo_command(rig, centre: np.ndarray, radius: float, speed: float, t: float, z0: float, rot0: np.ndarray):
-    from coiler.core.types import JointCommand
-
     dt = 1.0 / rig.robot_config.servo_hz
     t_acc = 0.1  # ramp up to speed in 0.1 s (0.5 m/s² at 0.05 m/s)
     arc = 0.5 * speed / t_acc * t * t if t < t_acc else speed * (t - 0.5 * t_acc)
@@ -96,8 +96,6 @@ def _bench_one(fiber: str, seconds: float, frames: int, speed: float) -> dict:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.core.errors import ConfigError
-
     if not (args.seconds > 0 and args.frames >= 1 and args.speed > 0):
         raise ConfigError("bench rig: --seconds and --speed must be > 0, --frames >= 1")
     if getattr(args, "cell", "planar") == "dual":

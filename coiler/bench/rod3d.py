@@ -20,6 +20,10 @@ import time
 import numpy as np
 
 from coiler.core.checks import float_range, int_range
+from coiler.core.config import load_named
+from coiler.core.errors import CoilerError
+from coiler.core.schemas import FiberConfig
+from coiler.core.types import Pose
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,7 +51,6 @@ def hanging_keypoints(n: int, length_m: float, jitter_m: float, seed: int):
     """Keypoints (n, 3) of the fiber hanging between the two-arm cell's reset grip points and both TCP poses."""
     from scipy.spatial.transform import Rotation
 
-    from coiler.core.types import Pose
     from sim_rig.dual import catenary_points
     from sim_rig.dual_config import load_dual_rig_config
 
@@ -73,9 +76,6 @@ def _stats(ts: list[float]) -> tuple[float, float]:
 def run(args: argparse.Namespace) -> dict:
     import torch
 
-    from coiler.core.config import load_named
-    from coiler.core.errors import CoilerError
-    from coiler.core.schemas import FiberConfig
     from controllers.rod3d import Rod3DPredictor
 
     torch.set_num_threads(1)

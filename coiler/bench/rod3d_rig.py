@@ -16,10 +16,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from coiler.dual_rig_motion import arm_servo_command
+
 
 def compare_with_rig(pred, fiber, ticks: int, seed: int, scale: float, correlation: float = 0.0, noise_m: float = 0.0,
                      settle_ticks: int = 0) -> dict:
-    from coiler.dual_rig_motion import arm_servo_command
     from sim_rig.dual import DualArmRig
 
     rng = np.random.default_rng(seed)

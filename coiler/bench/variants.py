@@ -21,7 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from coiler.core.checks import int_range, out_dir
+from coiler.core.config import load_named
 from coiler.core.errors import ConfigError
+from coiler.predictor.config import PredictorConfig
+from coiler.predictor.dataset import read_dataset, windows
 
 VARIANTS = ("pignn", "no_physics", "structured")
 
@@ -67,7 +70,6 @@ def _variant_config(cfg, variant: str, seed: int, fraction: float, epochs: int |
 
 
 def _score(model, meta, cfg, ds_eval, H: int) -> dict:
-    from coiler.predictor.dataset import windows
     from coiler.predictor.evaluate import deform_errors, rollout_errors
 
     m = cfg.model.history
@@ -88,9 +90,6 @@ def _stats(values: list[float]) -> tuple[float, float]:
 def run(args: argparse.Namespace) -> dict:
     import torch
 
-    from coiler.core.config import load_named
-    from coiler.predictor.config import PredictorConfig
-    from coiler.predictor.dataset import read_dataset
     from coiler.predictor.train import load_checkpoint, train
 
     cases = [_case(c) for c in args.case]

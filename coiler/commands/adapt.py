@@ -18,9 +18,13 @@ sha256, data sha256, command, seed, steps) and an entry in its folder's manifest
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 
 from coiler.core.checks import float_range, in_file, int_range, out_file, seed
+from coiler.core.config import load_named, resolve_named
+from coiler.core.schemas import FiberConfig
+from coiler.predictor.dataset import read_dataset
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,12 +68,7 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> dict:
-    import math
-
-    from coiler.core.config import load_named, resolve_named
-    from coiler.core.schemas import FiberConfig
     from coiler.predictor.adapt import AdaptSettings, adapt_model
-    from coiler.predictor.dataset import read_dataset
 
     fiber_path = resolve_named("fibers", args.fiber)
     fiber = load_named(FiberConfig, "fibers", str(fiber_path))

@@ -24,10 +24,18 @@ import shlex
 import sys
 from pathlib import Path
 
+import cv2
+import numpy as np
+
 from coiler.core.checks import check_writable_dir, check_writable_file, in_file, out_dir, out_file, seed
-from coiler.rig_calibration import calibrate_rig, pose_error
+from coiler.core.config import load, load_named
+from coiler.core.errors import UsageError
+from coiler.core.schemas import CameraConfig, FiberConfig
+from coiler.rig_calibration import calibrate_dual_rig, calibrate_rig, dual_calibration_cache_path, intrinsics_error, pose_error, write_calibration_atomic
 from perception.calibration import save_calibration
+from perception.camera_model import CameraPose, Intrinsics, PinholeCamera
 from perception.config import load_perception_config
+from perception.multiview_config import load_multiview_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,9 +53,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.core.config import load, load_named
-    from coiler.core.schemas import CameraConfig, FiberConfig
-
     if args.cell == "dual":
         return _run_dual(args)
     if args.out is None:
@@ -65,8 +70,6 @@ def run(args: argparse.Namespace) -> dict:
     finally:
         rig.close()
     if args.save_images:
-        import cv2
-
         folder = Path(args.save_images)
         folder.mkdir(parents=True, exist_ok=True)
         for i, rgb in enumerate(images):
@@ -87,14 +90,6 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def _run_dual(args: argparse.Namespace) -> dict:
-    import numpy as np
-
-    from coiler.core.config import load_named
-    from coiler.core.errors import UsageError
-    from coiler.core.schemas import FiberConfig
-    from coiler.rig_calibration import calibrate_dual_rig, dual_calibration_cache_path, intrinsics_error, write_calibration_atomic
-    from perception.camera_model import CameraPose, Intrinsics, PinholeCamera
-    from perception.multiview_config import load_multiview_config
     from sim_rig.camera import load_camera_set
 
     if args.out is not None:
@@ -133,8 +128,6 @@ def _run_dual(args: argparse.Namespace) -> dict:
         print(f"{name}: {result.reprojection_rms_px:.3f} px over {result.n_corners} corners -> {path}", file=sys.stderr)
     out["sim_work_volume_reprojection_max_px"] = round(worst, 3)
     if args.save_images:
-        import cv2
-
         folder = Path(args.save_images)
         folder.mkdir(parents=True, exist_ok=True)
         for name, imgs in zip(names, images):

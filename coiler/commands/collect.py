@@ -20,13 +20,24 @@ split 4 / 1 / 1; 100 s: 20 of 50, 14 / 3 / 3).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import shlex
 import sys
 import time
+import zipfile
+import zlib
+
+import numpy as np
 
 from coiler.core.checks import float_range, in_file, int_range, out_file, seed
+from coiler.core.config import load_named, validate
 from coiler.core.errors import ConfigError, DataError
+from coiler.core.schemas import FiberConfig, retag_length
+from coiler.parallel import default_workers
+from coiler.predictor.dataset import from_arrays, read_dataset, write_dataset
+from coiler.predictor.rig_collect import collect_rig
+from coiler.predictor.synthetic import make_dataset
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,13 +70,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _npz(args) -> tuple:
     """Convert an .npz of recordings; anything unreadable or malformed in it is a one-line `DataError`."""
-    import json
-    import zipfile
-    import zlib
-
-    import numpy as np
-
-    from coiler.predictor.dataset import from_arrays
 
     try:
         with np.load(args.from_npz, allow_pickle=False) as z:
@@ -93,9 +97,6 @@ def _npz(args) -> tuple:
 def _check_overrides(fiber, args):
     """--length-m/--friction/--stiffness-scale must give a fiber inside FiberConfig's physical ranges; returns that
     fiber (the randomisation scales then apply around its values, on either source)."""
-    from coiler.core.config import validate
-    from coiler.core.schemas import FiberConfig, retag_length
-
     updates = {}
     if args.length_m is not None:  # the derived fiber's name says its new length (the name-length rule of FiberConfig)
         updates["length_m"] = args.length_m
@@ -136,10 +137,6 @@ def _command() -> str:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.core.config import load_named
-    from coiler.core.schemas import FiberConfig
-    from coiler.predictor.dataset import read_dataset, write_dataset
-
     t0 = time.perf_counter()
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers: expected a positive number of workers, got {args.workers}")
@@ -159,23 +156,17 @@ def run(args: argparse.Namespace) -> dict:
         n_traj, traj_len = _layout(args)
         args.traj_len = traj_len
         if args.source == "synthetic":
-            from coiler.predictor.synthetic import make_dataset
-
             named = fiber.model_copy(update={"name": overridden.name})  # the overrides themselves are make_dataset's
             meta, trajs = make_dataset(named, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
                                        randomize=not args.no_randomize, stiffness_scale=args.stiffness_scale,
                                        friction=args.friction, length_m=args.length_m, command=_command())
         elif args.cell == "dual":
-            from coiler.parallel import default_workers
             from coiler.predictor.dual_collect import collect_dual
 
             meta, trajs = collect_dual(overridden, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
                                        randomize=not args.no_randomize, command=_command(), perception=args.perception,
                                        workers=default_workers() if args.workers is None else args.workers)
         else:
-            from coiler.parallel import default_workers
-            from coiler.predictor.rig_collect import collect_rig
-
             meta, trajs = collect_rig(overridden, n_traj, args.traj_len, seed=args.seed, noise_m=args.noise_m,
                                       randomize=not args.no_randomize, command=_command(), perception=args.perception,
                                       calibration_path=args.calibration,

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from coiler.core.checks import float_range, int_range, out_dir, seed
+from coiler.core.errors import ConfigError
+from coiler.core.types import JointCommand
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -57,8 +59,6 @@ def _profile(length_m: float, speed: float, accel: float, dt: float) -> np.ndarr
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.core.errors import ConfigError
-    from coiler.core.types import JointCommand
     from sim_rig.rig import SimRig
 
     if not (args.leg_m > 0 and args.speed > 0 and args.frames >= 0):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from coiler.core.checks import in_file, out_file
+from coiler.predictor.manifest import MANIFEST_NAME, write_manifest_entry
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,7 +20,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     from coiler.predictor.export import export_pt2, export_torchscript, load_predictor, make_metadata
-    from coiler.predictor.manifest import MANIFEST_NAME, write_manifest_entry
     from coiler.predictor.train import load_checkpoint
 
     model, meta, cfg, info = load_checkpoint(args.checkpoint)

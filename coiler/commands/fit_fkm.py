@@ -7,6 +7,7 @@ import shlex
 import sys
 
 from coiler.core.checks import in_file, out_file
+from coiler.predictor.dataset import read_dataset
 from coiler.predictor.fkm import fit_fkm, save_fkm
 
 
@@ -16,8 +17,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.predictor.dataset import read_dataset
-
     ds = read_dataset(args.data)
     J, n, resid = fit_fkm(ds)
     meta = {"N": ds.meta.N, "d": ds.meta.d, "n_u": ds.meta.n_u, "dt_s": ds.meta.dt_s, "fiber": ds.meta.fiber,

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from coiler.core.errors import DataError
+from coiler.predictor.manifest import MANIFEST_NAME, entry_cell, read_manifest
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,8 +28,6 @@ def _fmt(v, spec: str = "") -> str:
 
 
 def format_table(entries: list[dict]) -> str:
-    from coiler.predictor.manifest import entry_cell
-
     head = ("file", "variant", "cell", "length m", "E GPa", "rho kg/m3", "diam mm", "N", "d", "n_u", "dt s", "sha256")
     rows = []
     for e in entries:
@@ -45,7 +44,6 @@ def format_table(entries: list[dict]) -> str:
 
 def run(args: argparse.Namespace) -> dict | None:
     from coiler.predictor.export import MODELS_DIR
-    from coiler.predictor.manifest import MANIFEST_NAME, read_manifest
 
     folder = Path(args.models) if args.models is not None else MODELS_DIR
     if not folder.is_dir():

@@ -13,7 +13,7 @@ import sys
 from coiler.controller_registry import names_help, resolve
 from coiler.core.checks import float_range, in_dir, in_file, out_dir, seed
 from coiler.core.errors import ConfigError
-from coiler.online_adapt import ADAPT_MODES
+from coiler.online_adapt import ADAPT_MODES, check_request
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
 
@@ -69,8 +69,6 @@ def run(args: argparse.Namespace) -> dict:
     """One trial; exits 1 when it did not succeed (the CLI reads ``_fail_on_unsuccessful``), 2 on bad input."""
     resolve(args.controller)  # a bad name fails before the task and the rig are loaded
     if args.adapt is not None:
-        from coiler.online_adapt import check_request
-
         check_request(args.adapt, args.controller)
     task = load_task(args.task)
     if args.cell is not None and task.cell != args.cell:

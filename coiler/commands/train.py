@@ -20,7 +20,11 @@ import shlex
 import sys
 
 from coiler.core.checks import in_file, int_range, out_dir, seed
+from coiler.core.config import load_named
 from coiler.core.errors import ConfigError
+from coiler.predictor.config import PredictorConfig
+from coiler.predictor.dataset import read_dataset
+from coiler.predictor.manifest import cell_name
 
 VARIANTS = ("pignn", "no_physics", "structured")
 
@@ -28,8 +32,6 @@ VARIANTS = ("pignn", "no_physics", "structured")
 def default_variants(meta) -> list[str]:
     """The variant trained when none is asked for: ``structured`` on real recordings (cells ``recorded_*``: every control
     is a recorded marker's velocity), where it wins clearly; ``pignn`` elsewhere."""
-    from coiler.predictor.manifest import cell_name
-
     cell = cell_name(meta.d, meta.n_u, list(meta.control_layout), meta.N) or ""
     return ["structured"] if cell.startswith("recorded_") else ["pignn"]
 
@@ -48,9 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from coiler.core.config import load_named
-    from coiler.predictor.config import PredictorConfig
-    from coiler.predictor.dataset import read_dataset
     from coiler.predictor.train import train
 
     cfg = load_named(PredictorConfig, "predictor", args.config)

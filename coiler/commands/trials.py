@@ -20,7 +20,7 @@ from coiler.batch import format_table, run_batch
 from coiler.controller_registry import names_help, resolve, table_names
 from coiler.core.checks import check_writable_dir, float_range, in_dir, int_range, names, out_dir
 from coiler.core.errors import UsageError
-from coiler.online_adapt import ADAPT_MODES
+from coiler.online_adapt import ADAPT_MODES, ADAPTABLE_CONTROLLERS, trial_label
 from coiler.parallel import BACKENDS, default_workers
 from coiler.suites import load_suite, pooled_table
 from coiler.tasks import load_task
@@ -67,8 +67,6 @@ def run(args: argparse.Namespace) -> dict:
     for name in controllers:
         resolve(name)  # every name checked before any trial runs (cells, models: plan_batch)
     if args.adapt is not None:
-        from coiler.online_adapt import ADAPTABLE_CONTROLLERS, trial_label
-
         adaptable = [c for c in controllers if c in ADAPTABLE_CONTROLLERS]
         if not adaptable:
             raise UsageError(f"--adapt {args.adapt}: none of the controllers ({', '.join(controllers)}) has a learned "

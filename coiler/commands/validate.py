@@ -16,7 +16,7 @@ import math
 from coiler.core.checks import float_range, int_range
 from coiler.core.config import load_named, validate
 from coiler.core.errors import ConfigError
-from coiler.core.schemas import FiberConfig
+from coiler.core.schemas import FiberConfig, retag_length
 
 SCENES = ("cantilever", "sag", "drag", "slide", "cost", "convergence")
 
@@ -37,8 +37,6 @@ def _fiber(args: argparse.Namespace) -> FiberConfig:
     fiber = load_named(FiberConfig, "fibers", args.fiber)
     updates = {}
     if args.length is not None:  # the derived fiber's name says its new length (the name-length rule of FiberConfig)
-        from coiler.core.schemas import retag_length
-
         updates["length_m"] = args.length
         updates["name"] = retag_length(fiber.name, args.length)
     if args.friction is not None:

@@ -27,7 +27,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -37,12 +37,15 @@ from torch import Tensor
 from coiler.core.config import validate
 from coiler.core.errors import ConfigError, DataError
 from coiler.predictor.config import PredictorConfig
-from coiler.predictor.dataset import DatasetMeta, FiberDataset, Windows, windows
+from coiler.predictor.dataset import DatasetMeta, FiberDataset, Trajectory, Windows, split_names, windows
 from coiler.predictor.evaluate import mean_rollout_cm, predict_rollout, rollout_errors
+from coiler.predictor.export import _load, export_torchscript, load_predictor, make_metadata, quiet_jit
+from coiler.predictor.manifest import LENGTH_REL_TOL, cell_name, file_sha256, write_manifest_entry
 from coiler.predictor.model import PIGNN
 from coiler.predictor.physics_loss import RodParams, physics_loss, physics_loss_rollout, set_balanced_gradients
 from coiler.predictor.structured import StructuredModel
 from coiler.predictor.structured_fit import data_rest_lengths, fit_theta, refit_to_recording
+from coiler.predictor.train import build_model, build_model_for_state, set_normalisation
 
 VAL_HORIZON = 10  # validation / held-out figures: the 10-step rollout error (the issue's err10_cm)
 
@@ -77,9 +80,6 @@ def load_trainable(path: str | Path) -> tuple[PIGNN | StructuredModel, dict]:
     the metadata's layout and config and takes the file's state dict exactly (strict), so its predictions equal the
     TorchScript file's. One-line `DataError` for a file whose weights do not fit its own metadata.
     """
-    from coiler.predictor.export import _load, quiet_jit
-    from coiler.predictor.train import build_model_for_state
-
     path = Path(path)
     module, metadata = _load(path)
     meta = meta_from_metadata(metadata)
@@ -266,8 +266,6 @@ def min_recording_message(ds: FiberDataset, m: int) -> str | None:
 def fresh_like(model: PIGNN | StructuredModel, metadata: dict, win: Windows, meta: DatasetMeta, seed: int = 0) -> PIGNN | StructuredModel:
     """A freshly initialised network of the same config as ``model``'s file, normalised on ``win`` (from scratch); a
     structured one gets its rod on the recording's rest lengths with θ identified on ``win`` first, as in training."""
-    from coiler.predictor.train import build_model, set_normalisation
-
     cfg = config_from_metadata(metadata)
     if isinstance(model, StructuredModel):
         net = build_model(meta, cfg, data_rest_lengths(meta, win))
@@ -371,8 +369,6 @@ def held_out_figures(model, win: Windows, dt_s: float) -> dict:
 def first_seconds(ds: FiberDataset, seconds: float, seed: int | None = None) -> FiberDataset:
     """The first ``seconds`` of a recording (trajectories in name order, the last one cut; pieces shorter than 3 states
     dropped), split again by trajectory (`split_names`, the recording's seed) — "S seconds of data" for adaptation."""
-    from coiler.predictor.dataset import Trajectory, split_names
-
     budget = int(round(seconds / ds.meta.dt_s))
     kept: dict[str, Trajectory] = {}
     for name in sorted(ds.trajectories):
@@ -414,10 +410,6 @@ def length_mismatch(model_fiber: dict, fiber_length_m: float, tol: float) -> str
 def adapted_metadata(model: PIGNN, base_metadata: dict, data_meta: DatasetMeta, fiber: dict, physics_used: bool,
                      provenance: dict, val_cm: float) -> dict:
     """The model file's metadata (`coiler.predictor.export.make_metadata`) for the NEW fiber, with ``adapt`` provenance."""
-    from dataclasses import replace
-
-    from coiler.predictor.export import make_metadata
-
     config = copy.deepcopy(dict(base_metadata.get("config") or {}))
     config.setdefault("training", {}).setdefault("physics", {})["enabled"] = bool(physics_used)
     meta = replace(data_meta, fiber=dict(fiber))
@@ -429,8 +421,6 @@ def adapted_metadata(model: PIGNN, base_metadata: dict, data_meta: DatasetMeta, 
 
 # ------------------------------------------------------------------------------------------ one adaptation, end to end
 def _cell(meta_like) -> str | None:
-    from coiler.predictor.manifest import cell_name
-
     return cell_name(meta_like.d, meta_like.n_u, list(meta_like.control_layout), meta_like.N)
 
 
@@ -439,8 +429,6 @@ def check_fit(base_meta: DatasetMeta, data_meta: DatasetMeta, fiber, model_path:
     """One-line `DataError` if the start model, the recording and the fiber file do not belong together: the model's
     cell (and N, d, n_u, dt) must be the recording's, the recording must be of the fiber's length, and the model must
     be trained on that length (within 5 %) unless ``other_length``."""
-    from coiler.predictor.manifest import LENGTH_REL_TOL
-
     if _cell(base_meta) != _cell(data_meta):
         raise DataError(f"{model_path}: a model for cell {_cell(base_meta)}, the recording {data_path} is of cell "
                         f"{_cell(data_meta)}: expected a start model of the recording's cell")
@@ -475,8 +463,6 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
     With ``out`` the model is exported (TorchScript + provenance) and entered into ``out``'s folder manifest.
     Returns (figures, adapted model).
     """
-    from coiler.predictor.manifest import file_sha256
-
     t0 = time.perf_counter()
     base, base_md = load_trainable(start_path)
     base_meta = meta_from_metadata(base_md)
@@ -536,9 +522,6 @@ def adapt_model(start_path: Path, fiber, fiber_path: Path, ds: FiberDataset, set
         fig.update(err1_cm_before=before["err1_cm"], err10_cm_before=before["err10_cm"],
                    err1_cm_after=after["err1_cm"], err10_cm_after=after["err10_cm"])
     if out is not None:
-        from coiler.predictor.export import export_torchscript, load_predictor
-        from coiler.predictor.manifest import write_manifest_entry
-
         provenance = {"base_model": Path(start_path).name, "base_model_sha256": file_sha256(start_path),
                       "from_scratch": bool(from_scratch), "mode": mode, "fiber_file": str(fiber_path),
                       "fiber_sha256": file_sha256(fiber_path) if Path(fiber_path).is_file() else "",

@@ -29,10 +29,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from coiler.core.config import config_root, load
 from coiler.core.constants import G_M_S2
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import FiberConfig
+from coiler.core.types import DUAL_TWIST
+from coiler.dual_perception import make_dual_sensor
+from coiler.predictor.dataset import DatasetMeta
 from coiler.predictor.rig_collect import _trajectory_rng, drawn_fiber_params, gather_trajectories, split_recording
+from coiler.servo import stream_twist
+from controllers.config import MotionConfig
+from controllers.dual_motion import DualTwistMotion
 
 SPATIAL_TWIST_KIND = "spatial_twist"
 
@@ -212,8 +219,6 @@ class _Collector:
     """One two-arm rig (+ sensor) that records trajectories by index; `close` releases the rig."""
 
     def __init__(self, spec: _Spec) -> None:
-        from coiler.core.config import config_root, load
-        from controllers.config import MotionConfig
         from sim_rig.dual import DualArmRig
         from sim_rig.dual_config import load_dual_rig_config, load_dual_robot_config
 
@@ -226,8 +231,6 @@ class _Collector:
             self.motion_cfg = load(MotionConfig, config_root() / "controllers" / "motion.yaml")
             self.sensor = None
             if spec.perception == "camera":
-                from coiler.dual_perception import make_dual_sensor
-
                 self.sensor = make_dual_sensor(self.rig)
         except BaseException:
             self.rig.close()
@@ -238,9 +241,6 @@ class _Collector:
 
     def trajectory(self, i: int) -> tuple[dict, dict]:
         """Record trajectory i: ({name: Trajectory} (several if lost ticks cut it), stats)."""
-        from coiler.servo import stream_twist
-        from controllers.dual_motion import DualTwistMotion
-
         spec, rig, sensor = self.spec, self.rig, self.sensor
         servo_hz = self.robots.arms[0].servo_hz
         servo_steps = int(round(servo_hz * 0.1))
@@ -298,7 +298,6 @@ class _Collector:
 
 def _warm_calibration(fiber: FiberConfig) -> None:
     """Calibrate the cell's cameras once in this process (cached), so parallel workers only read the cache."""
-    from coiler.dual_perception import make_dual_sensor
     from sim_rig.dual import DualArmRig
 
     rig = DualArmRig.from_names(fiber=fiber)
@@ -317,9 +316,6 @@ def collect_dual(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: in
     workers > 1: trajectories recorded in that many local processes (one rig each); each trajectory depends only on
     (seed, index), so the dataset is the same whatever the number of workers.
     """
-    from coiler.core.types import DUAL_TWIST
-    from coiler.predictor.dataset import DatasetMeta
-
     if perception not in ("camera", "noise"):
         raise CoilerError(f"collect dual: perception must be 'camera' or 'noise', got '{perception}'")
     spec = _Spec(fiber, n_ticks, seed, noise_m, randomize, perception, min_ticks)

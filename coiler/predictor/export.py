@@ -33,6 +33,7 @@ from coiler.core.errors import DataError, UnknownNameError
 from coiler.predictor.dataset import DatasetMeta
 from coiler.predictor.manifest import MODELS_DIR, verify
 from coiler.predictor.model import PIGNN, count_parameters
+from coiler.predictor.structured import StructuredModel
 
 MODEL_FORMAT = "coiler-pignn"
 MODEL_FORMAT_VERSION = 1
@@ -81,8 +82,6 @@ def make_metadata(model: PIGNN, meta: DatasetMeta, config: dict, info: dict) -> 
 def _structure_metadata(model) -> dict:
     """A structured model's file says so (``variant``) and carries its identified rod parameters; a PIGNN's file is
     unchanged (its variant follows from ``physics_loss``)."""
-    from coiler.predictor.structured import StructuredModel
-
     if not isinstance(model, StructuredModel):
         return {}
     return {"variant": "structured", "rod_theta": model.rod.theta_dict(), "rod_surface": model.rod.surface,

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from coiler.core.errors import DataError
+from coiler.predictor.manifest import verify
 from controllers.jacobian_sources import fit_constant_jacobian
 
 
@@ -44,7 +45,6 @@ def load_fkm(path: Path, n_out: int, n_u: int) -> tuple[np.ndarray, dict]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: FKM model file not found (make it with coiler fit-fkm)")
-    from coiler.predictor.manifest import verify
 
     verify(path)
     try:

@@ -37,6 +37,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import numpy as np
+
 from coiler.core.errors import DataError
 
 MODELS_DIR = Path(__file__).resolve().parents[1] / "models"  # the shipped models folder (coiler/models)
@@ -63,7 +65,6 @@ def _metadata(path: Path, kind: str) -> dict:
         with zipfile.ZipFile(path) as z:
             name = next((n for n in z.namelist() if n.endswith("extra/metadata.json")), None)
             return json.loads(z.read(name)) if name else {}
-    import numpy as np
 
     with np.load(path, allow_pickle=False) as z:
         return json.loads(str(z["metadata"]))

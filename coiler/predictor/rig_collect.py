@@ -34,9 +34,18 @@ from pathlib import Path
 
 import numpy as np
 
+from coiler.core.config import config_root, load
 from coiler.core.errors import CoilerError
 from coiler.core.geometry import yaw_of, yaw_quat
 from coiler.core.schemas import FiberConfig
+from coiler.core.ur5 import UR5Kinematics
+from coiler.parallel import Runner
+from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
+from coiler.predictor.synthetic import MotionLimits, TwistProcess
+from coiler.rig_calibration import ensure_calibration
+from coiler.servo import stream_twist
+from controllers.config import MotionConfig
+from controllers.motion import TwistMotion
 
 
 def _segments(lost: list[bool], min_len: int) -> list[tuple[int, int]]:
@@ -79,8 +88,6 @@ def split_recording(i: int, kp: list, kp_true: list, ctrl: list, conf: list, gri
     zeroed (it belongs to no kept transition); a recording cut short by a fault (``completed`` False) drops the state
     after its last command. Each part's ``fiber`` attribute: ``fiber_attrs``, its first tick, then the ``drawn`` values.
     Adds to ``stats`` (cut_short, lost_ticks, hidden_markers, ticks)."""
-    from coiler.predictor.dataset import Trajectory
-
     T = len(kp)
     if not completed:
         stats["cut_short"] += 1
@@ -109,9 +116,6 @@ class _Collector:
     """One rig (+ sensor) that records trajectories by index; `close` releases the rig."""
 
     def __init__(self, spec: _Spec) -> None:
-        from coiler.core.config import config_root, load
-        from coiler.core.ur5 import UR5Kinematics
-        from controllers.config import MotionConfig
         from sim_rig.rig import SimRig, load_rig_config
 
         self.spec = spec
@@ -122,7 +126,6 @@ class _Collector:
             self.kin = UR5Kinematics(self.rig.robot_config)
             self.sensor = None
             if spec.perception == "camera":
-                from coiler.rig_calibration import ensure_calibration
                 from perception.sensor import MarkerSensor
 
                 calib = spec.calibration_path or ensure_calibration(self.rig)
@@ -137,9 +140,6 @@ class _Collector:
 
     def trajectory(self, i: int) -> tuple[dict, dict]:
         """Record trajectory i: ({name: Trajectory} (none if its draw was unreachable, several if lost ticks cut it), stats)."""
-        from coiler.predictor.synthetic import MotionLimits, TwistProcess
-        from coiler.servo import stream_twist
-        from controllers.motion import TwistMotion
         from sim_rig.scene import arc_points
 
         spec, rig, kin, sensor = self.spec, self.rig, self.kin, self.sensor
@@ -211,8 +211,6 @@ def gather_trajectories(collector_cls, spec, n_trajectories: int, workers: int, 
     ``close()``) in this process (workers <= 1) or in chunks on ``workers`` local processes (several chunks per worker, so the slow ones do
     not leave a core idle); returns (trajectories by name, summed stats) in index order, so the result is the same for
     any number of workers. ``before_parallel``: called once before the processes start (e.g. to warm a cache)."""
-    from coiler.parallel import Runner
-
     parts: dict[int, tuple[dict, dict]] = {}
     t_start = time.perf_counter()
 
@@ -263,8 +261,6 @@ def collect_rig(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: int
     workers > 1: trajectories are recorded in that many local processes (chunks of consecutive trajectories, one rig
     each); each trajectory depends only on (seed, index), so the dataset is the same whatever the number of workers.
     """
-    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta
-
     if perception not in ("camera", "noise"):
         raise CoilerError(f"collect rig: perception must be 'camera' or 'noise', got '{perception}'")
     spec = _Spec(fiber, n_ticks, seed, noise_m, randomize, tuple(curvature_range), perception, calibration_path, min_ticks)

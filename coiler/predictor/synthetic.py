@@ -24,6 +24,7 @@ import numpy as np
 
 from coiler.core.geometry import yaw_quat
 from coiler.core.schemas import FiberConfig
+from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
 from controllers.rod_model import PlanarRodSim, RodFiber
 
 
@@ -207,8 +208,6 @@ def make_dataset(cfg: FiberConfig, n_trajectories: int, n_ticks: int, seed: int,
     friction = μ × friction_scale); ``stiffness_scale``, ``friction`` and ``length_m`` override the nominal fiber
     (used to make an 'untrained fiber'; the scales then apply around the overridden values).
     """
-    from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
-
     rng = np.random.default_rng(seed)
     rz = cfg.randomization
     mu0 = cfg.friction if friction is None else friction  # the nominal μ the friction scale multiplies

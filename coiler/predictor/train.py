@@ -30,14 +30,19 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
+from coiler.core.config import validate
 from coiler.core.errors import DataError
+from coiler.predictor.baselines import Ridge
 from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import deform_errors, mean_rollout_cm, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
 from coiler.predictor.physics_loss import RodParams, physics_loss, physics_loss_rollout, set_balanced_gradients
 from coiler.predictor.structured import StructuredModel
+from coiler.predictor.structured_fit import build_structured, data_rest_lengths, fit_theta, param_groups, residual_targets
+from coiler.report import to_json
 
 CHECKPOINT_FORMAT = "coiler-pignn-checkpoint"
 CHECKPOINT_VERSION = 2  # 2: plain data only (metadata as JSON strings), read with weights_only=True
@@ -64,8 +69,6 @@ def build_model(meta: DatasetMeta, cfg: PredictorConfig, rest_lengths_m: list[fl
     on ``rest_lengths_m``, default `coiler.predictor.structured_fit.data_rest_lengths` without windows)."""
     mc = cfg.model
     if mc.structure.enabled:
-        from coiler.predictor.structured_fit import build_structured, data_rest_lengths
-
         gnn = build_model(meta, cfg.model_copy(update={"model": mc.model_copy(update={"structure": type(mc.structure)()})}))
         return build_structured(meta, cfg, gnn, rest_lengths_m or data_rest_lengths(meta, None))
     kinematic = [list(g["inputs"]) if g.get("kind") == MARKER_VELOCITY else [] for g in meta.control_layout]
@@ -125,13 +128,9 @@ def set_normalisation(model: PIGNN | StructuredModel, win: Windows, meta: Datase
     vel = np.diff(h, axis=1)[:, :, free] / meta.dt_s
     step = win.future[:, 0] - h[:, -1]
     if isinstance(model, StructuredModel):
-        from coiler.predictor.structured_fit import residual_targets
-
         step = meta.dt_s * residual_targets(model, win)
         model = model.gnn
     if model.use_linear_prior:
-        from coiler.predictor.baselines import Ridge
-
         if h.shape[1] < 3:
             raise DataError("model.linear_prior needs model.history >= 2")
         ridge = Ridge.fit(h[:, -3:], win.controls[:, 0], win.future[:, 0], model.prior_anchor, meta.dt_s)
@@ -161,8 +160,6 @@ def save_checkpoint(path: Path, model: PIGNN, meta: DatasetMeta, cfg: PredictorC
     Layout (format_version 2): ``format``, ``format_version``, ``state_dict`` (name → tensor), and ``meta_json``,
     ``config_json``, ``info_json`` (the dataset meta, the predictor config and the training record as JSON strings).
     """
-    from coiler.report import to_json
-
     torch.save({"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
                 "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
                 "meta_json": to_json(asdict(meta)), "config_json": to_json(cfg.model_dump()), "info_json": to_json(info)}, path)
@@ -175,8 +172,6 @@ def load_checkpoint(path: Path | str) -> tuple[PIGNN, DatasetMeta, PredictorConf
     refused before any of it runs. Version-1 checkpoints (the same fields as dicts) still load if they hold only
     plain data.
     """
-    from coiler.core.config import validate
-
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: checkpoint not found")
@@ -221,8 +216,6 @@ def load_checkpoint(path: Path | str) -> tuple[PIGNN, DatasetMeta, PredictorConf
 def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: str = "", progress: bool = True,
           name: str = "model") -> TrainResult:
     """Train on ``ds`` (train split, ``data_fraction`` of it), validate on its val split, save ``<out_dir>/<name>.ckpt``."""
-    from tqdm import tqdm
-
     tc = cfg.training
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -248,8 +241,6 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
             raise DataError(f"{ds.path}: no training windows (trajectories shorter than m+2 = {m + 2} samples)")
         structure = None
         if sc.enabled:  # the rod on the data's rest lengths, θ identified first (per model.structure.fit)
-            from coiler.predictor.structured_fit import data_rest_lengths, fit_theta
-
             model = build_model(meta, cfg, data_rest_lengths(meta, win))
             structure = fit_theta(model, win, cfg, tc.seed)
         else:
@@ -270,8 +261,6 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         scale = meta.dt_s * float(model.out_std)
         params = [p for p in model.parameters() if p.requires_grad]
         if sc.enabled:
-            from coiler.predictor.structured_fit import param_groups
-
             opt = torch.optim.Adam(param_groups(model, cfg, tc.lr), lr=tc.lr)
             params = [p for p in model.parameters() if p.requires_grad]
         else:

@@ -11,14 +11,15 @@ import argparse
 import sys
 from pathlib import Path
 
+from coiler.core.config import validate
+from coiler.core.errors import DataError
+from coiler.predictor.config import PredictorConfig
+from coiler.predictor.dataset import DatasetMeta
+
 
 def upgrade(old: Path, new: Path) -> Path:
     import torch
 
-    from coiler.core.config import validate
-    from coiler.core.errors import DataError
-    from coiler.predictor.config import PredictorConfig
-    from coiler.predictor.dataset import DatasetMeta
     from coiler.predictor.train import CHECKPOINT_FORMAT, build_model, save_checkpoint
 
     blob = torch.load(old, map_location="cpu", weights_only=False)  # trusted by the caller, see the module docstring

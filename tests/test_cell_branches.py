@@ -20,6 +20,8 @@ CELL_CONFIGURATION = {"coiler/tasks.py"}  # where a task's cell and dimension ar
 ALLOWED = {
     "coiler/bench/adapt.py:_start_model": "manifest entry's cell == planar_one_arm",
     "coiler/bench/latency.py:run": "--cell picks the default task and the controllers offered",
+    "coiler/bench/mpc.py:run": "--cell dual benches the two-arm MPC",
+    "coiler/bench/mpc_dual.py:record_problems": "recording is for two-arm tasks only",
     "coiler/bench/perception.py:run": "--cell dual picks the multi-view bench",
     "coiler/bench/predictor.py:run": "--cell dual picks the 3D predictor, p.d == 3 its input",
     "coiler/bench/rig.py:run": "--cell dual picks the two-arm bench",

@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from coiler.core.errors import ConfigError
+from coiler.tasks import load_task
+from coiler.trial import TrialOptions, run_trial
 from controllers.config import DualMPCConfig
 from controllers.dual_mpc import DualArmMPC
 
@@ -40,9 +42,6 @@ def former_config(cfg: DualMPCConfig) -> DualMPCConfig:
 def record_problems(tasks: Sequence[str], controllers: Sequence[str], seed: int, duration_s: float, every: int,
                     runs_root: Path) -> dict[str, np.ndarray]:
     """Run one trial per (task, controller) and keep every ``every``-th tick's `DualArmMPC.solve` inputs (float32)."""
-    from coiler.tasks import load_task  # here: the trial machinery (pybullet's banner) only when recording
-    from coiler.trial import TrialOptions, run_trial
-
     rows: list[dict] = []
     for trial, (task_name, controller) in enumerate((t, c) for t in tasks for c in controllers):
         task = load_task(task_name)

@@ -102,12 +102,9 @@ def _stmt_loads(stmt: ImportStmt, files: dict[str, Path], loads) -> set[str]:
 def test_every_lazy_import_has_a_reason():
     bad = _needless_lazy_imports()
     assert not bad, f"{len(bad)} imports inside functions without a reason (move them to the top of the module):\n" + "\n".join(bad)
-
-
-def test_every_explicit_exception_is_still_there():
-    """The list can only shrink: an exception whose import is gone (moved to the top, deleted) must leave the list."""
+    # The EXPLICIT list can only shrink: an exception whose import is gone (moved to the top, deleted) must leave it.
     _, statements, _ = _heavy_loads()
-    present = {(m, s.function, s.module) for m, stmts in statements.items() for s in stmts if s.function is not None}
+    present = {(m, st.function, st.module) for m, stmts in statements.items() for st in stmts if st.function is not None}
     assert set(EXPLICIT) <= present, set(EXPLICIT) - present
 
 

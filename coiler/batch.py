@@ -39,12 +39,14 @@ from coiler.parallel import JobCrash, Runner
 from coiler.report import to_json
 from coiler.result_store import KeyMaker, ResultStore, TrialKey, task_sha256
 from coiler.run_folder import batch_run_dir, write_summary
+from coiler.stopping import HOLD, StopProtocol
 from coiler.tasks import Task, load_task
 from coiler.trial import TrialOptions, run_trial
 
 MANIFEST_FORMAT = "coiler.batch"
 TRIAL_FIELDS = ("task", "controller", "seed", "success", "reason", "task_error_cm", "task_time_s", "tick_compute_ms_p99",
-                "tick_decision_ms_p99", "overruns", "wall_time_s", "sim_time_s", "run_dir", "crashed")
+                "tick_decision_ms_p99", "overruns", "wall_time_s", "sim_time_s", "run_dir", "crashed", "task_e_p_cm2",
+                "protocol")
 TRACEBACK_NAME = "traceback.txt"
 
 
@@ -66,6 +68,7 @@ def aggregate(summaries: list[dict]) -> dict:
         "crashed_seeds": [s["seed"] for s in crashed],
         "task_error_cm_mean": _mean([s["task_error_cm"] for s in summaries]),
         "task_error_cm_mean_success": _mean([s["task_error_cm"] for s in ok]),
+        "task_e_p_cm2_mean": _mean([s.get("task_e_p_cm2") for s in summaries]),  # E_p (paper eq 17) beside it
         "task_time_s_mean": _mean(reached),
         "task_time_reached": len(reached),
         "tick_compute_ms_p99_max": max((s["tick_compute_ms_p99"] or 0.0) for s in summaries) if summaries else None,
@@ -87,6 +90,7 @@ class TrialJob:
     key: str
     models_dir: Path | None = None
     run_dir: Path | None = None  # the trial's run folder, named before it starts (None: a new one under runs_root)
+    stop: StopProtocol = HOLD
 
 
 def run_trial_job(job: TrialJob) -> dict:
@@ -95,13 +99,14 @@ def run_trial_job(job: TrialJob) -> dict:
     name, adapt = split_label(job.controller)
     s = run_trial(job.task, TrialOptions(controller=name, seed=job.seed, runs_root=job.runs_root, adapt=adapt,
                                          duration_s=job.duration_s, models_dir=job.models_dir, run_dir=job.run_dir,
+                                         stop=job.stop,
                                          command=f"batch {job.task.name} {job.controller} seed {job.seed} (key {job.key})"))
     s["controller"] = job.controller
     return s
 
 
 def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], duration_s: float | None = None,
-               models_dir: Path | None = None) -> list[tuple[TrialKey, Task]]:
+               models_dir: Path | None = None, stop: StopProtocol = HOLD) -> list[tuple[TrialKey, Task]]:
     """Every (task, controller, seed) in table order with its key; a bad task or controller, a planar-only controller
     for a two-arm task, or a task no model of ``models_dir`` (default the shipped folder) fits, fails here, before any
     trial."""
@@ -118,7 +123,7 @@ def plan_batch(tasks: list[str], controllers: list[str], seeds: list[int], durat
     for task in loaded:
         for ctrl in controllers:
             for seed in seeds:
-                key = keys(task, ctrl, seed, duration_s)
+                key = keys(task, ctrl, seed, duration_s, stop.record())
                 if key.key not in seen:  # a task, controller or seed given twice runs once
                     seen.add(key.key)
                     plan.append((key, task))
@@ -162,7 +167,8 @@ def _tally_text(tally: dict) -> str:
 
 def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: Path, workers: int = 1,
               backend: str = "local", address: str | None = None, duration_s: float | None = None,
-              command: str = "", progress: bool = True, models_dir: Path | None = None, retry_crashed: bool = False) -> dict:
+              command: str = "", progress: bool = True, models_dir: Path | None = None, retry_crashed: bool = False,
+              stop: StopProtocol = HOLD) -> dict:
     """Run every (task, controller, seed) not yet finished in ``out``; write records and the table; return the table.
 
     Finished trials (valid records under ``out/records``, crashed ones included unless ``retry_crashed``) are reused; the
@@ -173,7 +179,7 @@ def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: P
     out = Path(out)
     check_writable_dir(out, "batch folder")
     crash_inject.from_env()  # a bad crash-injection spec (a test hook) fails here, not in every trial
-    plan = plan_batch(tasks, controllers, seeds, duration_s, models_dir)
+    plan = plan_batch(tasks, controllers, seeds, duration_s, models_dir, stop)
     store = ResultStore(out)
     write_manifest(out, plan, command)
 
@@ -196,7 +202,7 @@ def run_batch(tasks: list[str], controllers: list[str], seeds: list[int], out: P
     for k, t in todo:
         run_dir = batch_run_dir(runs_root, k.task, k.controller, k.seed, taken)
         taken.add(run_dir)
-        jobs.append(TrialJob(t, k.controller, k.seed, k.duration_s, runs_root, k.key, models_dir, run_dir))
+        jobs.append(TrialJob(t, k.controller, k.seed, k.duration_s, runs_root, k.key, models_dir, run_dir, stop))
     bar = tqdm(total=len(plan), initial=reused, desc="trials", unit="trial", file=sys.stderr, disable=not progress,
                dynamic_ncols=True, smoothing=0.1)
     bar.set_postfix_str(_tally_text(tally))

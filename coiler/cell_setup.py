@@ -23,6 +23,7 @@ from coiler.core.errors import ConfigError
 from coiler.core.interfaces import Controller
 from coiler.loop import CoilingLoop, LoopConfig, TickRecord
 from coiler.online_adapt import check_request
+from coiler.stopping import HOLD, StopProtocol
 from coiler.tasks import Task
 from controllers.config import MPCConfig
 
@@ -45,6 +46,7 @@ class TrialOptions:
     # The run folder to create and write (a batch names it up front, so that a trial that crashes or whose worker dies
     # still has a known folder for its traceback); None: a new time-stamped folder under runs_root.
     run_dir: Path | None = None
+    stop: StopProtocol = HOLD  # when the trial ends before its time limit (coiler.stopping; a suite's `stop:`)
 
     def __post_init__(self) -> None:
         """Refuse a bad seed, duration or --adapt request before anything is built (one-line `ConfigError`)."""

@@ -7,7 +7,8 @@
 - success: shape error <= tolerance held continuously for ``hold_s`` before the time limit, with no overstretch and no
   protective stop.
 - task time: the first time the shape error reaches the tolerance (s), None if never.
-- task error: the mean shape error over the last second of the trial (m).
+- task error: the mean shape error over the last second of the trial (m); ``task_e_p_cm2`` beside it: E_p's mean over
+  the same second. Under the ``converged`` protocol (`coiler.stopping`) this is the converged error.
 """
 
 from __future__ import annotations
@@ -27,6 +28,16 @@ def e_p_m2(positions_m: np.ndarray, target_m: np.ndarray) -> float:
     """Paper eq 17: sum of squared keypoint distances (m²)."""
     d = target_m.shape[1]
     return float(np.sum((positions_m[:, :d] - target_m) ** 2))
+
+
+def tail_mean(times_s, values, window_s: float = 1.0) -> float:
+    """Mean of per-tick ``values`` over the trial's last ``window_s`` (the task error's window; NaN without ticks)."""
+    times_s = np.asarray(times_s, dtype=float)
+    values = np.asarray(values, dtype=float)
+    if times_s.size == 0:
+        return float("nan")
+    tail = values[times_s >= times_s[-1] - window_s + 1e-9]
+    return float(np.mean(tail)) if tail.size else float(values[-1])
 
 
 @dataclass(frozen=True)
@@ -53,9 +64,7 @@ def judge(
     errors_m = np.asarray(errors_m, dtype=float)
     if times_s.size == 0:
         return TrialOutcome(False, None, float("nan"), "no ticks")
-    last = times_s[-1]
-    tail = errors_m[times_s >= last - 1.0 + 1e-9]
-    task_error = float(np.mean(tail)) if tail.size else float(errors_m[-1])
+    task_error = tail_mean(times_s, errors_m)
     within = (errors_m <= tolerance_m) & np.isfinite(errors_m)
     reached = np.flatnonzero(within)
     task_time = float(times_s[reached[0]]) if reached.size else None

@@ -8,8 +8,9 @@ Layout of a batch folder (``coiler trials --out DIR``)::
     DIR/table.json, table.md, table.png   the table of whatever is finished (`coiler report DIR` rebuilds them)
 
 A trial's key is the SHA-256 of its task's content (the validated task and its fiber, so comments and formatting do not
-count), the controller, the SHA-256 of the controller's model file, the seed, the simulated duration, the coiler version and
-the SHA-256 of the shipped configs a trial reads (rig, robot, camera, perception, loop, controllers). A changed input gives
+count), the controller, the SHA-256 of the controller's model file, the seed, the simulated duration, the coiler version,
+the SHA-256 of the shipped configs a trial reads (rig, robot, camera, perception, loop, controllers) and the trial protocol
+when it is not the hold rule (`coiler.stopping`), so a batch resumed under another protocol never mixes the two. A changed input gives
 new keys for exactly the trials it affects; their old records stay (a revert finds them again). Records are written to a
 temp file and renamed into place, so a killed process leaves at most a ``.tmp`` file, which is never read; a record that
 does not parse or whose content does not match its key is ignored (and the trial redone).
@@ -94,9 +95,14 @@ class TrialKey:
     duration_s: float | None
     coiler_version: str
     configs_sha256: str
+    protocol: dict | None = None  # the trial protocol (`coiler.stopping`); None: the hold rule
 
     def fields(self) -> dict:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        """The key's fields; ``protocol`` only when not the hold rule, so records made before protocols keep their keys."""
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        if out["protocol"] is None:
+            del out["protocol"]
+        return out
 
     @property
     def key(self) -> str:
@@ -112,7 +118,8 @@ class KeyMaker:
         self._configs = configs_sha256()
         self.models_dir = models_dir
 
-    def __call__(self, task: Task, controller: str, seed: int, duration_s: float | None = None) -> TrialKey:
+    def __call__(self, task: Task, controller: str, seed: int, duration_s: float | None = None,
+                 protocol: dict | None = None) -> TrialKey:
         path = controller_registry.model_file(split_label(controller)[0], task, models_dir=self.models_dir)
         digest = None
         if path is not None:
@@ -122,7 +129,8 @@ class KeyMaker:
                 self._model[path] = sha256_file(path)
             digest = self._model[path]
         return TrialKey(task.name, task_sha256(task), controller, digest, int(seed),
-                        None if duration_s is None else float(duration_s), coiler.__version__, self._configs)
+                        None if duration_s is None else float(duration_s), coiler.__version__, self._configs,
+                        None if protocol is None or protocol.get("rule") == "hold" else dict(protocol))
 
 
 class ResultStore:

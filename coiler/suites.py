@@ -1,6 +1,6 @@
 """Trial suites: a named set of tasks and a seed count that together reproduce one of the paper's tables.
 
-A suite file (``configs/suites/<name>.yaml`` or any path) lists task names and how many seeds (0..seeds-1) each runs;
+A suite file (``configs/suites/<name>.yaml`` or any path) lists task names, how many seeds (0..seeds-1) each runs and the trial protocol (``stop``, `coiler.stopping`);
 `coiler trials --suite NAME` runs every listed controller on all of them and pools the trials per controller
 (`pooled_table`), the paper's layout for Table 1 (100 trials per method over five targets).
 """
@@ -12,6 +12,7 @@ from pydantic import Field, field_validator
 
 from coiler.batch import aggregate
 from coiler.core.config import StrictModel, load_named
+from coiler.stopping import HOLD, StopProtocol
 
 
 class SuiteConfig(StrictModel):
@@ -21,6 +22,7 @@ class SuiteConfig(StrictModel):
     description: str = ""
     tasks: list[str] = Field(min_length=1, description="task names (configs/tasks) or paths")
     seeds: int = Field(ge=1, le=10000, description="seeds 0..seeds-1 per (task, controller)")
+    stop: StopProtocol = Field(default=HOLD, description="when a trial ends early (coiler.stopping): hold or converged")
 
     @field_validator("tasks")
     @classmethod

@@ -27,7 +27,7 @@ from coiler.dual_trial import dual_setup
 from coiler.hot_path import one_compute_thread
 from coiler.interrupts import interrupt_exit_code
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
-from coiler.metrics import judge
+from coiler.metrics import judge, tail_mean
 from coiler.online_adapt import attach_online, trial_label
 from coiler.rerun_log import RRD_NAME, RerunTickLogger, import_rerun
 from coiler.result_store import sha256_file
@@ -35,13 +35,13 @@ from coiler.rig_calibration import ensure_calibration
 from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_plots, write_summary
 from coiler.safety import MODEL_FAULT_PREFIXES
 from coiler.settings_check import check_rates, check_stretch
+from coiler.stopping import StopRule
 from coiler.tasks import Task
 from controllers.config import MotionConfig, MPCConfig
 from controllers.motion import TwistMotion
 
 __all__ = ["CellSetup", "TrialOptions", "build_controller", "drawn_values", "fault_counts", "load_mpc_config", "run_trial"]
 
-SETTLED_M = 1e-3  # a trial ends early when the error, within tolerance, changed less than this over the hold time
 
 
 def _percentiles(values: list[float]) -> dict:
@@ -145,7 +145,7 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
 
 
 def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopConfig, ctrl_info: dict) -> dict:
-    """The shared part of a trial: run folder, tick log, video, early stop on success, summary, plots."""
+    """The shared part of a trial: run folder, tick log, video, early stop by the protocol (``opts.stop``), summary, plots."""
     cfg = task.config
     loop = setup.loop
     if opts.run_dir is None:
@@ -161,18 +161,10 @@ def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopCon
             video = VideoWriter(run_dir / "video.mp4", loop_cfg.tick_hz, setup.project)
         if opts.rerun:
             rerun_log = setup.rerun(run_dir, run_dir.name)
-        hold_ticks = int(round(cfg.hold_s * loop_cfg.tick_hz))
-        tol = cfg.tolerance_m
         duration = opts.duration_s if opts.duration_s is not None else cfg.time_limit_s
         fault = crash_inject.planned_fault(crash_inject.from_env(), task.name, trial_label(opts.controller, opts.adapt),
                                            opts.seed, int(round(duration * loop_cfg.tick_hz)))
-
-        def stop_when(ticks: list[TickRecord]) -> bool:
-            """End early once the tolerance is held for hold_s and the error has settled (changed < 1 mm over it)."""
-            tail = ticks[-hold_ticks - 1:]
-            if len(tail) <= hold_ticks or not all(r.shape_error_m is not None and r.shape_error_m <= tol for r in tail):
-                return False
-            return abs(tail[-1].shape_error_m - tail[0].shape_error_m) < SETTLED_M
+        stop_when = StopRule(opts.stop, cfg.tolerance_m, cfg.hold_s, loop_cfg.tick_hz)  # the trial protocol
 
         def on_tick(rec: TickRecord, frame) -> None:
             tick_log.write(rec)
@@ -191,6 +183,7 @@ def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopCon
         if video is not None:
             video.close()
         summary = _summarise(task, opts, result, run_dir, ctrl_info, setup)
+        summary["protocol"]["ended_early_s"] = stop_when.ended_s
         if rerun_log is not None:  # --rerun
             summary["rerun_path"] = str(rerun_log.close())
         write_summary(run_dir / "summary.json", summary)
@@ -283,6 +276,8 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "fault_ticks": faults,
         "task_error_cm": outcome.task_error_m * 100.0,
         "task_time_s": outcome.task_time_s,
+        "task_e_p_cm2": tail_mean(times, [np.nan if r.e_p_m2 is None else r.e_p_m2 for r in ticks]) * 1e4,
+        "protocol": {**opts.stop.record(), "ended_early_s": None},
         "final_shape_error_cm": None if last is None or last.shape_error_m is None else last.shape_error_m * 100.0,
         "final_e_p_cm2": None if last is None or last.e_p_m2 is None else last.e_p_m2 * 1e4,
         "sim_time_s": round(result.sim_time_s, 6),

@@ -22,6 +22,7 @@ from coiler.core.checks import check_writable_dir, float_range, in_dir, int_rang
 from coiler.core.errors import UsageError
 from coiler.online_adapt import ADAPT_MODES, ADAPTABLE_CONTROLLERS, trial_label
 from coiler.parallel import BACKENDS, default_workers
+from coiler.stopping import CONVERGED, HOLD
 from coiler.suites import load_suite, pooled_table
 from coiler.tasks import load_task
 
@@ -47,6 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(table rows NAME+online beside NAME)")
     parser.add_argument("--retry-crashed", action="store_true",
                         help="run the trials whose record says they crashed again (by default a crash counts as a finished, failed trial)")
+    parser.add_argument("--stop", choices=("hold", "converged"), default=None,
+                        help="trial protocol (docs/trials.md): hold = end once the tolerance held for hold_s; converged = run on "
+                             "until the error changed < 0.5 mm over 2 s (default: the suite's, else hold)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     parser.add_argument("--json", action="store_true", help="print one JSON object as the last stdout line")
     parser.set_defaults(_fail_on_crashes=True)  # exit code 1 when a trial of the grid crashed
@@ -73,13 +77,17 @@ def run(args: argparse.Namespace) -> dict:
                              f"predictor to adapt; add one of {', '.join(ADAPTABLE_CONTROLLERS)}")
         controllers = [x for c in controllers for x in ([c, trial_label(c, args.adapt)] if c in adaptable else [c])]
     workers = default_workers() if args.workers is None else args.workers
+    stop = suite.stop if suite is not None else HOLD
+    if args.stop is not None and args.stop != stop.rule:
+        stop = CONVERGED if args.stop == "converged" else HOLD
     out = args.out
     if out is None:
         runs = args.runs if args.runs is not None else check_writable_dir("runs", "--runs")  # only checked when used
         out = runs / f"trials_{_dt.datetime.now(_dt.UTC).strftime('%Y%m%dT%H%M%S')}"
     result = run_batch(tasks, controllers, list(range(seeds)), out, workers=workers, backend=args.backend,
                        address=args.address, duration_s=args.duration, progress=not args.no_progress, models_dir=args.models,
-                       command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]), retry_crashed=args.retry_crashed)
+                       command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]), retry_crashed=args.retry_crashed,
+                       stop=stop)
     print(format_table(result["table"], result["crashes"]), file=sys.stderr)
     extra = {}
     if suite is not None:
@@ -88,4 +96,5 @@ def run(args: argparse.Namespace) -> dict:
     return {"table": result["table"], **extra, "batch_dir": str(out), "trials_run": result["trials_run"],
             "trials_reused": result["trials_reused"], "trials_finished": result["trials_finished"],
             "trials_planned": result["trials_planned"], "trials_crashed": result["trials_crashed"],
-            "crashes": result["crashes"], "workers": workers, "backend": args.backend}
+            "crashes": result["crashes"], "workers": workers, "backend": args.backend,
+            "protocol": stop.record()}

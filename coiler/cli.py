@@ -49,6 +49,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("rod3d", "coiler.bench.rod3d", "the two-arm cell's 3D rod predictor: predict / Jacobian latency (and --rig-ticks accuracy)"),
     ("planar-physical", "coiler.bench.planar_physical", "the planar cell's physical predictors against the planar rig, one tick at a time"),
     ("mpc", "coiler.bench.mpc", "MPC solve time"),
+    ("jacobian", "coiler.bench.jacobian", "every model's Jacobian against the rig's finite-difference Jacobian at states of the suites' trials"),
     ("loop", "coiler.bench.loop", "closed-loop trials on case1 and case4 with the shipped models"),
     ("latency", "coiler.bench.latency", "tick decision / compute latency per controller and stage over seeded trials (--load N: under load)"),
     ("trials", "coiler.bench.trials", "batch wall time with 1 and 2 workers, and a SIGKILL + resume"),

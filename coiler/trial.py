@@ -73,16 +73,21 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
         import_rerun()
     loop_cfg = load(LoopConfig, config_root() / "loop.yaml")
     mpc_cfg = load_mpc_config(opts.realtime)
-    if task.cell == "dual":
-        setup, ctrl_info = dual_setup(task, opts, loop_cfg, mpc_cfg)
-    else:
-        setup, ctrl_info = _planar_setup(task, opts, loop_cfg, mpc_cfg)
+    setup, ctrl_info = cell_setup(task, opts, loop_cfg, mpc_cfg)
     if threads is not None:
         setup.extra["compute_threads_pinned"] = threads
     try:
         return _execute(task, opts, setup, loop_cfg, ctrl_info)
     finally:
         setup.rig.close()
+
+
+def cell_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MPCConfig) -> tuple[CellSetup, dict]:
+    """The task's cell set up for a trial (`_planar_setup` or `coiler.dual_trial.dual_setup`): (set-up, controller info).
+    The caller closes ``setup.rig``."""
+    if task.cell == "dual":
+        return dual_setup(task, opts, loop_cfg, mpc_cfg)
+    return _planar_setup(task, opts, loop_cfg, mpc_cfg)
 
 
 def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MPCConfig) -> tuple[CellSetup, dict]:

@@ -113,6 +113,16 @@ class DualTwistMotion:
         self._update_status()
         return cmds
 
+    def snapshot(self) -> tuple:
+        """Both arms' generator states (`TwistMotion.snapshot`), for `restore`."""
+        return tuple(m.snapshot() for m in self.arms), self.statuses, self.status
+
+    def restore(self, snap: tuple) -> None:
+        """Go back to a `snapshot`."""
+        arms, self.statuses, self.status = snap
+        for m, s in zip(self.arms, arms):
+            m.restore(s)
+
     def _update_status(self) -> None:
         self.statuses = tuple(m.status for m in self.arms)
         self.status = worst_status(self.statuses)

@@ -43,6 +43,7 @@ restarts from the twist the joints then make.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -234,6 +235,30 @@ class TwistMotion:
     def commanded_velocities(self) -> np.ndarray:
         """The current commanded joint velocities (6,) rad/s."""
         return np.array(self._inp.current_velocity)
+
+    # --- state (evaluation: `coiler.bench.jacobian` perturbs a trial's state and goes back) ----------------------
+    _STATE = ("_stopped", "_ready", "_cart_live", "_target_prev", "_v_prev", "direct", "_height_ref_m", "status",
+              "manipulability", "acceleration")
+    _RUCKIG_STATE = ("current_position", "current_velocity", "current_acceleration", "target_velocity",
+                     "target_acceleration", "max_jerk", "synchronization")
+
+    def snapshot(self) -> dict:
+        """The generator's whole state (its commanded joint state, the shaped twist and the bookkeeping of both
+        shapers), for `restore`."""
+        return {"attrs": {k: copy.deepcopy(getattr(self, k)) for k in self._STATE},
+                "inp": {k: copy.copy(getattr(self._inp, k)) for k in self._RUCKIG_STATE},
+                "cinp": {k: copy.copy(getattr(self._cinp, k)) for k in self._RUCKIG_STATE}}
+
+    def restore(self, snap: dict) -> None:
+        """Go back to a `snapshot`. The Ruckig instances are rebuilt: they then recompute from the restored input,
+        as they do on every cycle whose input changed."""
+        for k, v in snap["attrs"].items():
+            setattr(self, k, copy.deepcopy(v))
+        for name, values in (("_inp", snap["inp"]), ("_cinp", snap["cinp"])):
+            for k, v in values.items():
+                setattr(getattr(self, name), k, copy.copy(v))
+        self._otg = Ruckig(6, self.dt_s)
+        self._cotg = Ruckig(6, self.dt_s)
 
     # --- hot path -------------------------------------------------------------------------------------------
     def step(self, twist: np.ndarray) -> JointCommand:

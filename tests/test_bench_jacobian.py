@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from coiler.bench.jacobian import GROUPS, RigPlant, compare_groups, fd_jacobian, summarise
+from coiler.bench.jacobian import GROUPS, RigPlant, TwistPlant, compare_groups, fd_jacobian, summarise
 from coiler.cli import main
 
 
@@ -106,11 +106,16 @@ def test_the_planar_rigs_jacobian_moves_the_gripper_held_marker_with_the_tcp_and
                 cmd = motion.step(u0 + sign * np.array([steps[0], 0.0, 0.0]))
             tcp.append(motion.kinematics.tcp_pose(cmd.positions_rad)[:2, 3])
         motion.restore(state)
+        # at the twist level the TCP follows the twist exactly: the held marker moves at the TCP's velocity
+        J_twist = fd_jacobian(TwistPlant(rig, motion, 50, 0.002, 2, 0.1), u0, steps)
+        np.testing.assert_array_equal(rig.truth().keypoints_m, before)
         plant.free()
     J_tcp = (tcp[0] - tcp[1]) / (2 * steps[0] * 0.1)
     assert 0.3 < J_tcp[0] < 1.0  # the shaped twist reaches part of a step within one tick (jerk limits)
     np.testing.assert_allclose(J[-2:, 0], J_tcp, atol=0.02 * abs(J_tcp[0]))
     np.testing.assert_allclose(J[:2, :], 0.0, atol=1e-4)  # the clipped end does not move (float32 physics: ~1e-6)
+    np.testing.assert_allclose(J_twist[-2:, :2], np.eye(2), atol=0.02)
+    np.testing.assert_allclose(J_twist[:2, :], 0.0, atol=1e-4)
 
 
 def test_the_bench_reports_every_group_of_every_model(capsys):

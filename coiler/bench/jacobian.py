@@ -2,13 +2,21 @@
 
 States come from the suites' own trials: a driving controller (``--drive``, default pignn) runs each task and seed as
 `coiler run` would (same set-up, rig, perception and loop, lockstep); every ``--every`` ticks of its first ``--ticks``
-the tick is paused after the driver has chosen its twist u0. There the rig's Jacobian is measured by central differences:
-the rig and the motion generator are saved (`sim_rig.snapshot`, `TwistMotion.snapshot`), and for each twist component
-i the command u0 ± h_i·e_i is streamed for one tick *through the loop's motion generator* (the path every command of the
-MPC takes, and the one every model's training data was recorded through: a model's J is the response of the next
-keypoints to the commanded twist, shaping lag included), the rig's true keypoints read one tick later, and
+the tick is paused after the driver has chosen its twist u0. There the rig's Jacobian is measured by central
+differences: the rig and the motion generator are saved (`sim_rig.snapshot`, `TwistMotion.snapshot`), each twist
+component i is perturbed to u0 ± h_i·e_i for one tick, the rig's true keypoints are read one tick later, and
 J_i = (X⁺ − X⁻) / (2·h_i·dt): keypoint velocity per unit twist ((m/s) per m/s or per rad/s), the unit of the models'
 J in Ẋ ≈ f0 + J·(u − u_ref). Then both are restored and the trial goes on unchanged.
+
+How the perturbed twist reaches the rig (``--through``):
+
+- ``twist`` (default): each TCP is moved along exactly the constant twist for the tick (`TwistPlant`): the fiber's
+  response to the gripper's actual motion, the Jacobian a model of the fiber is meant to have. Converged in h: the
+  relative change of the rig's J when h halves from 8× to ¼× the default is ≤ 6·10⁻⁴ on table1_d and 0.4–8 % on the
+  planar cell (table friction); ``step_check`` reports it on every run.
+- ``motion``: u0 ± h·e_i is commanded through the loop's motion generator (`RigPlant`), shaping lag and all. Not a
+  Jacobian everywhere: where the generator's joint-limit filter switches on and off between u0 + h and u0 − h (seen
+  on table1_d), the tool's one-tick displacement jumps by ~0.4 mm and the difference quotient grows as h shrinks.
 
 Every model (``--models``, default every table controller of the cell) is linearised at the same observation (the
 driver's perceived history and gripper poses) at u_ref = the previous twist, as the MPC does. Each model's source is
@@ -19,8 +27,9 @@ Jacobian at that state and is not counted there.
 Columns are grouped (planar: translation vx, vy and rotation ωz; two-arm: each arm's translation and rotation) and per
 group and state two figures compare a model's block J_g with the rig's: the norm ratio ‖J_g‖_F / ‖J_g,rig‖_F (1: the
 right gain; < 1: the model thinks the fiber moves less than it does) and the cosine between the two blocks (1: the
-right direction). JSON: ``models.<name>.groups.<group>.norm_ratio_median``, ``cosine_median`` (and quartiles, column
-norms), ``rig.groups.<group>.column_norm_median``, and the step check: the relative change of the rig's J when h halves.
+right direction). JSON: ``models.<name>.groups.<group>.norm_ratio_median``, ``cosine_median`` (and quartiles, the
+RMS column norm), ``rig.groups.<group>.column_norm_median``, and ``step_check``: the relative change of the rig's J
+when h halves, at the first ``--h-check`` states of each trial.
 """
 
 from __future__ import annotations
@@ -36,6 +45,8 @@ import numpy as np
 
 from coiler.core.checks import float_range, int_range, names
 
+PLANTS_HELP = {"twist": "each TCP moved along exactly u0 ± h·e_i for the tick (the fiber's response to the gripper's motion)",
+               "motion": "u0 ± h·e_i commanded through the loop's motion generator (its shaping lag and limit branches included)"}
 CELL_TASKS = {"planar": ["case1", "case4"], "dual": None}  # dual: the table1 suite's tasks
 #: column groups by cell: planar (vx, vy, ωz); two-arm: per arm (v, ω) in `coiler.core.types.DUAL_TWIST` order
 GROUPS = {
@@ -55,10 +66,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drive", default="pignn", help="the controller that drives the trials (default pignn)")
     parser.add_argument("--ticks", type=int_range(1, 3000), default=40, help="driven ticks per trial")
     parser.add_argument("--every", type=int_range(1, 1000), default=4, help="a state every K ticks from tick 0")
-    parser.add_argument("--h-linear", type=float_range(0.0, 0.1, lo_open=True, unit="m/s"), default=0.005,
+    parser.add_argument("--h-linear", type=float_range(0.0, 0.1, lo_open=True, unit="m/s"), default=0.01,
                         help="finite-difference step of the linear twist components (m/s)")
-    parser.add_argument("--h-angular", type=float_range(0.0, 1.0, lo_open=True, unit="rad/s"), default=0.05,
+    parser.add_argument("--h-angular", type=float_range(0.0, 1.0, lo_open=True, unit="rad/s"), default=0.1,
                         help="finite-difference step of the angular twist components (rad/s)")
+    parser.add_argument("--through", choices=tuple(PLANTS_HELP), default="twist",
+                        help="; ".join(f"{k}: {v}" for k, v in PLANTS_HELP.items()))
     parser.add_argument("--h-check", type=int_range(0, 1000), default=1,
                         help="states per trial (the first ones) where the rig's J is also taken at h/2 (step check)")
 
@@ -163,6 +176,38 @@ class RigPlant:
         self._saved = []
 
 
+class TwistPlant(RigPlant):
+    """The rig as a `Plant` driven at the twist level: one tick moves each TCP along exactly the constant twist
+    (p(t) = p0 + t·v, R(t) = exp(t·[ω]) R0, from its pose at the tick's start; planar: (vx, vy, ωz) in the TCP's
+    plane) by servo setpoints at the servo rate, without the motion generator's shaping. Its Jacobian is the fiber's
+    response to the gripper's actual motion."""
+
+    def tick(self, u: np.ndarray) -> np.ndarray:
+        from scipy.spatial.transform import Rotation
+
+        from coiler.bench.rig_dual import arm_servo_command
+
+        u = np.asarray(u, float)
+        arms = list(getattr(self.rig, "arms", None) or [self.rig.arm])
+        if len(arms) == 1:  # planar (vx, vy, ωz) as a spatial twist of the one TCP
+            u = np.array([u[0], u[1], 0.0, 0.0, 0.0, u[2]])
+        starts = [np.asarray(s.positions_rad, float) for s in self.rig.joint_states()]
+        poses = [arm.tcp_transform(q) for arm, q in zip(arms, starts)]
+        for k in range(1, self.servo_steps + 1):
+            t = k * self.servo_dt_s
+            cmds = []
+            for i, (arm, state, T0) in enumerate(zip(arms, self.rig.joint_states(), poses)):
+                v, w = u[6 * i:6 * i + 3], u[6 * i + 3:6 * i + 6]
+                cmds.append(arm_servo_command(arm, np.asarray(state.positions_rad, float), T0[:3, 3] + t * v,
+                                              Rotation.from_rotvec(t * w).as_matrix() @ T0[:3, :3], self.servo_dt_s))
+            self._send(cmds if len(arms) > 1 else cmds[0])
+            self.rig.advance(self.servo_dt_s)
+        return self.rig.truth().keypoints_m[:, : self.dim].reshape(-1)
+
+
+PLANTS = {"twist": TwistPlant, "motion": RigPlant}
+
+
 class _Shadow:
     """One model's source fed every tick of the driven trial, with its own history of the perceived keypoints."""
 
@@ -222,7 +267,7 @@ def _steps(cell: str, h_lin: float, h_ang: float) -> np.ndarray:
 
 
 def measure_trial(task, seed: int, drive: str, model_names: list[str], ticks: int, every: int, steps: np.ndarray,
-                  h_check: int, sources: dict) -> tuple[list[dict], list[dict], list[dict]]:
+                  h_check: int, sources: dict, through: str = "twist") -> tuple[list[dict], list[dict], list[dict]]:
     """One driven trial: per sampled state the model comparisons {model: groups}, the rig's groups, and step checks."""
     from coiler.core.config import config_root, load
     from coiler.loop import LoopConfig
@@ -238,7 +283,7 @@ def measure_trial(task, seed: int, drive: str, model_names: list[str], ticks: in
 
     def measure(k: int, u0: np.ndarray, models: dict) -> None:
         loop = loop_ref["loop"]
-        plant = RigPlant(loop.rig, loop.motion, loop.servo_steps, loop.servo_dt_s, dim, loop.period_s)
+        plant = PLANTS[through](loop.rig, loop.motion, loop.servo_steps, loop.servo_dt_s, dim, loop.period_s)
         try:
             J_rig = fd_jacobian(plant, u0, steps)
             if len(checks) < h_check:
@@ -311,7 +356,7 @@ def run(args: argparse.Namespace) -> dict:
         sources = build_sources(task, model_names)
         for seed in range(args.seeds):
             comps, rig_groups, chk = measure_trial(task, seed, args.drive, model_names, args.ticks, args.every, steps,
-                                                   args.h_check, sources)
+                                                   args.h_check, sources, args.through)
             rig_all += rig_groups
             checks += chk
             for c in comps:
@@ -324,7 +369,7 @@ def run(args: argparse.Namespace) -> dict:
                       "relative_change_max": _q(np.array([c[g] for c in checks]), 100)} for g in groups} if checks else {}
     return {
         "cell": cell, "tasks": task_names, "seeds": args.seeds, "drive": args.drive, "ticks": args.ticks, "every": args.every,
-        "states": len(rig_all), "through": "motion",
+        "states": len(rig_all), "through": args.through,
         "h_linear_m_s": args.h_linear, "h_angular_rad_s": args.h_angular,
         "step_check": {"states": len(checks), "groups": step_check},
         "rig": {"groups": rig},

@@ -79,9 +79,9 @@ def test_the_group_figures_of_models_with_a_known_error():
 
 def test_the_planar_rigs_jacobian_moves_the_gripper_held_marker_with_the_tcp_and_restores_the_rig():
     from coiler.core.config import config_root, load
+    from coiler.servo import stream_twist
     from controllers.config import MotionConfig
     from controllers.motion import TwistMotion
-    from coiler.servo import stream_twist
     from sim_rig.rig import SimRig
 
     with SimRig.from_names("fiber_0p6") as rig:

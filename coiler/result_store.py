@@ -34,8 +34,9 @@ from coiler.tasks import Task
 
 RECORD_FORMAT = "coiler.trial_record"
 RECORD_VERSION = 1
-# config folders that do not fix a trial (tasks and fibers enter through the task's own content; predictor = training)
-_CONFIG_SKIP = ("tasks", "fibers", "predictor")
+# config folders that do not fix a trial (tasks and fibers enter through the task's own content; predictor = training;
+# suites name tasks, seeds and the protocol, which enter the key themselves)
+_CONFIG_SKIP = ("tasks", "fibers", "predictor", "suites")
 
 # Fields of a trial summary that depend on the machine and its load, not on the seed: everything else is a figure and is
 # bit-identical however the trial ran (alone, in a pool, on Ray).
@@ -72,7 +73,7 @@ def task_sha256(task: Task) -> str:
 
 
 def configs_sha256(root: Path | None = None) -> str:
-    """Hash of the config files a trial reads (everything under the config root but tasks/, fibers/, predictor/)."""
+    """Hash of the config files a trial reads (everything under the config root but tasks/, fibers/, predictor/, suites/)."""
     root = Path(root or config_root())
     h = hashlib.sha256()
     for path in sorted(root.rglob("*.yaml")):

@@ -91,3 +91,23 @@ def test_trials_under_the_converged_protocol_record_it_and_do_not_reuse_hold_rec
     for r in records:
         assert r["summary"]["protocol"]["ended_early_s"] is None  # 0.3 s: both ran to the duration
         assert r["summary"]["task_e_p_cm2"] > 0.0
+
+
+def test_the_table2_suite_is_case1_and_case4_by_10_seeds_under_the_converged_protocol():
+    suite = load_suite("table2")
+    assert suite.tasks == ["case1", "case4"] and suite.seeds == 10 and suite.stop == CONVERGED
+
+
+def test_a_suite_file_does_not_key_trials_but_a_config_a_trial_reads_does(tmp_path):
+    import shutil
+
+    from coiler.core.config import config_root
+    from coiler.result_store import configs_sha256
+
+    root = tmp_path / "configs"
+    shutil.copytree(config_root(), root)
+    before = configs_sha256(root)
+    (root / "suites" / "table1.yaml").write_text((root / "suites" / "table1.yaml").read_text() + "# edited\n")
+    assert configs_sha256(root) == before  # a suite's tasks, seeds and protocol enter the key themselves
+    (root / "loop.yaml").write_text((root / "loop.yaml").read_text() + "# edited\n")
+    assert configs_sha256(root) != before

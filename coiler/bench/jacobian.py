@@ -18,11 +18,12 @@ How the perturbed twist reaches the rig (``--through``):
   Jacobian everywhere: where the generator's joint-limit filter switches on and off between u0 + h and u0 − h (seen
   on table1_d), the tool's one-tick displacement jumps by ~0.4 mm and the difference quotient grows as h shrinks.
 
-Every model (``--models``, default every table controller of the cell) is linearised at the same observation (the
-driver's perceived history and gripper poses) at u_ref = the previous twist, as the MPC does. Each model's source is
-fed every tick of the trial (probe, then linearise), so the online ones (online_learning, gnn_online_residual) learn
-from the driver's motion, not their own; a source whose J is still zero (online_learning while probing) has no
-Jacobian at that state and is not counted there.
+Every model (``--models``, default every table controller of the cell but online_learning) is linearised at the same
+observation (the driver's perceived history and gripper poses) at u_ref = the previous twist, as the MPC does. Each
+model's source is fed every tick of the trial (probe, then linearise), so gnn_online_residual's correction learns from
+the driver's motion, not its own. online_learning (by name only) has a Jacobian only along its own trial: it fits J to
+its own probes, and fed the driver's twists instead the fit is rank-deficient; a source whose J is still zero (while
+probing) has no Jacobian at that state and is not counted there.
 
 Columns are grouped (planar: translation vx, vy and rotation ωz; two-arm: each arm's translation and rotation) and per
 group and state two figures compare a model's block J_g with the rig's: the norm ratio ‖J_g‖_F / ‖J_g,rig‖_F (1: the
@@ -45,6 +46,9 @@ import numpy as np
 
 from coiler.core.checks import float_range, int_range, names
 
+#: model sources whose Jacobian exists only along their own trial: online_learning fits J to its own probes, so fed
+#: another controller's twists its fit is rank-deficient (measured on the planar cell: norm ratio ~2400, cosine −0.2)
+NEEDS_OWN_TRIAL = ("online_learning",)
 PLANTS_HELP = {"twist": "each TCP moved along exactly u0 ± h·e_i for the tick (the fiber's response to the gripper's motion)",
                "motion": "u0 ± h·e_i commanded through the loop's motion generator (its shaping lag and limit branches included)"}
 CELL_TASKS = {"planar": ["case1", "case4"], "dual": None}  # dual: the table1 suite's tasks
@@ -59,7 +63,8 @@ GROUPS = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cell", choices=("planar", "dual"), default="dual", help="the cell (default: the two-arm cell)")
     parser.add_argument("--models", type=names, default=None,
-                        help="comma-separated controllers whose model to compare (default: every table controller of the cell)")
+                        help="comma-separated controllers whose model to compare (default: every table controller of the cell but "
+                             "online_learning, which has a Jacobian only along its own trial)")
     parser.add_argument("--tasks", type=names, default=None,
                         help="tasks whose trials give the states (default: planar case1,case4; dual the table1 suite's)")
     parser.add_argument("--seeds", type=int_range(1, 1000), default=1, help="seeds 0..N-1 per task")
@@ -343,7 +348,7 @@ def run(args: argparse.Namespace) -> dict:
     for t in tasks:
         if t.cell != cell:
             raise ConfigError(f"--tasks: task '{t.name}' runs on the {t.cell} cell, not --cell {cell}")
-    model_names = args.models or table_names(cell == "dual")
+    model_names = args.models or [n for n in table_names(cell == "dual") if n not in NEEDS_OWN_TRIAL]
     for n in [*model_names, args.drive]:
         resolve(n)
     check_cells([*model_names, args.drive], tasks)

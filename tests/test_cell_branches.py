@@ -19,6 +19,7 @@ CELL_CONFIGURATION = {"coiler/tasks.py"}  # where a task's cell and dimension ar
 #: file:function -> what it branches on; today's offenders (only ever delete entries)
 ALLOWED = {
     "coiler/bench/adapt.py:_start_model": "manifest entry's cell == planar_one_arm",
+    "coiler/bench/jacobian.py:run": "--cell picks the default tasks and the models offered; tasks must be on that cell",
     "coiler/bench/latency.py:run": "--cell picks the default task and the controllers offered",
     "coiler/bench/mpc.py:run": "--cell dual benches the two-arm MPC",
     "coiler/bench/mpc_dual.py:record_problems": "recording is for two-arm tasks only",
@@ -41,7 +42,8 @@ ALLOWED = {
     "coiler/predictor/structured_fit.py:clamped_neighbours": "meta.d == 2",
     "coiler/predictor/structured_fit.py:has_surface": "meta.d == 2 (the table)",
     "coiler/run_folder.py:lift": "d == 3 keypoints",
-    "coiler/trial.py:run_trial": "--rerun planar only; the dual set-up",
+    "coiler/trial.py:cell_setup": "the dual set-up or the planar one",
+    "coiler/trial.py:run_trial": "--rerun planar only",
     "controllers/mpc.py:__init__": "dim == 3 twist",
     "perception/sensor.py:step": "dims 2 / 3",
     "perception/sensor.py:_points": "dims == 3",

@@ -44,7 +44,17 @@ from typing import Protocol
 
 import numpy as np
 
+from coiler import controller_registry
+from coiler.controller_registry import ControllerContext, check_cells, resolve, table_names
 from coiler.core.checks import float_range, int_range, names
+from coiler.core.config import config_root, load
+from coiler.core.errors import ConfigError
+from coiler.core.types import twist_layout
+from coiler.loop import LoopConfig
+from coiler.servo import stream_twist
+from coiler.suites import load_suite
+from coiler.tasks import load_task
+from coiler.trial import TrialOptions, cell_setup, load_mpc_config
 
 #: model sources whose Jacobian exists only along their own trial: online_learning fits J to its own probes, so fed
 #: another controller's twists its fit is rank-deficient (measured on the planar cell: norm ratio ~2400, cosine −0.2)
@@ -170,7 +180,6 @@ class RigPlant:
         self.motion.restore(state[1])
 
     def tick(self, u: np.ndarray) -> np.ndarray:
-        from coiler.servo import stream_twist
 
         stream_twist(self.rig, self.motion, np.asarray(u, float), self.servo_steps, self.servo_dt_s, send=self._send)
         return self.rig.truth().keypoints_m[:, : self.dim].reshape(-1)
@@ -265,18 +274,16 @@ class _Sampler:
         return decision
 
 
-def _steps(cell: str, h_lin: float, h_ang: float) -> np.ndarray:
-    if cell == "planar":
-        return np.array([h_lin, h_lin, h_ang])
-    return np.tile(np.r_[np.full(3, h_lin), np.full(3, h_ang)], 2)
+def _steps(task, h_lin: float, h_ang: float) -> np.ndarray:
+    """The finite-difference step per control (n_u,): ``h_ang`` for each arm's angular components, ``h_lin`` for the
+    linear ones, from the task's twist layout."""
+    per_arm = np.array([h_ang if name.endswith("_rad_s") else h_lin for name in twist_layout(task.config.dimension)])
+    return np.tile(per_arm, task.n_u // len(per_arm))
 
 
 def measure_trial(task, seed: int, drive: str, model_names: list[str], ticks: int, every: int, steps: np.ndarray,
                   h_check: int, sources: dict, through: str = "twist") -> tuple[list[dict], list[dict], list[dict]]:
     """One driven trial: per sampled state the model comparisons {model: groups}, the rig's groups, and step checks."""
-    from coiler.core.config import config_root, load
-    from coiler.loop import LoopConfig
-    from coiler.trial import TrialOptions, cell_setup, load_mpc_config
 
     groups = GROUPS[task.cell]
     dim = task.config.dimension
@@ -316,9 +323,6 @@ def measure_trial(task, seed: int, drive: str, model_names: list[str], ticks: in
 
 def build_sources(task, model_names: list[str]) -> dict:
     """Each named controller's model source for the task (the registry's own builds)."""
-    from coiler import controller_registry
-    from coiler.controller_registry import ControllerContext
-    from coiler.trial import load_mpc_config
 
     mpc = load_mpc_config(realtime=False)
     out = {}
@@ -326,7 +330,6 @@ def build_sources(task, model_names: list[str]) -> dict:
         built = controller_registry.build(name, ControllerContext(task, task.n_u, mpc))
         source = getattr(built.controller, "source", None)
         if source is None:
-            from coiler.core.errors import ConfigError
 
             raise ConfigError(f"--models: controller '{name}' has no model source (JacobianSource) to compare")
         out[name] = source
@@ -336,10 +339,6 @@ def build_sources(task, model_names: list[str]) -> dict:
 def run(args: argparse.Namespace) -> dict:
     import torch
 
-    from coiler.controller_registry import check_cells, resolve, table_names
-    from coiler.core.errors import ConfigError
-    from coiler.suites import load_suite
-    from coiler.tasks import load_task
 
     torch.set_num_threads(1)
     cell = args.cell
@@ -352,7 +351,7 @@ def run(args: argparse.Namespace) -> dict:
     for n in [*model_names, args.drive]:
         resolve(n)
     check_cells([*model_names, args.drive], tasks)
-    steps = _steps(cell, args.h_linear, args.h_angular)
+    steps = _steps(tasks[0], args.h_linear, args.h_angular)
     t0 = time.perf_counter()
     per_model: dict[str, list] = {n: [] for n in model_names}
     rig_all: list[dict] = []

@@ -195,4 +195,12 @@ class MotionConfig(StrictModel):
     floor_zone_m: float = Field(default=2e-4, ge=0.0, le=0.1, description="height of the zone above tcp_floor_m inside which the TCP is pushed up (m)")
     floor_gain: float = Field(default=5.0, gt=0.0, le=1000.0, description="above the floor zone: the TCP's downward speed is limited to this x its height above the zone (1/s)")
     floor_push_gain: float = Field(default=20.0, gt=0.0, le=1000.0, description="inside the floor zone: the TCP is pushed up at this x its depth in the zone (1/s)")
+    tcp_limit_m: float = Field(default=1e-5, ge=-1.0, le=1.0, description="hard limit: no servo command puts the TCP (forward kinematics of the commanded joints) below this height, table frame (the table top + the clearance) (m); not above tcp_floor_m")
     synchronization: Literal["phase", "time", "none"] = Field(default="time", description="joint-space Ruckig (the limit filter) DoF synchronization (time keeps the joint motion coordinated)")
+
+    @model_validator(mode="after")
+    def _check(self) -> MotionConfig:
+        if self.tcp_limit_m > self.tcp_floor_m:
+            raise ValueError(f"tcp_limit_m ({self.tcp_limit_m}) must not be above tcp_floor_m ({self.tcp_floor_m}): "
+                             "the floor steers the TCP above the hard limit, not into it")
+        return self

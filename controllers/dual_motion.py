@@ -5,7 +5,8 @@ Ruckig limit filter; see its docstring), each with its arm's `RobotConfig`, whos
 0 in the table frame: both twists are given in the table frame. Every servo cycle `step(u)` splits the 12-D control
 u = [arm 0 twist, arm 1 twist] (`coiler.core.types.DUAL_TWIST`) and steps both generators once.
 
-The fiber is held by both tools, so the arms act together on faults: a malformed control (wrong length, NaN) makes
+Each arm's generator holds the table-top hard limit on its own commands (``tcp_limit_m``: no servo command puts that
+arm's TCP below it; see `controllers.motion`). The fiber is held by both tools, so the arms act together on faults: a malformed control (wrong length, NaN) makes
 both decelerate (each a joint-space stop, status ERROR); an internal error of one arm's generator on a valid twist
 latches a protective stop of both (one arm braking while the other goes on would pull the fiber), as does `stop()`.
 """
@@ -25,12 +26,13 @@ from coiler.core.ur5 import UR5Kinematics
 from controllers.config import MotionConfig
 from controllers.motion import TwistMotion
 
-_SEVERITY = {MotionStatus.OK: 0, MotionStatus.SINGULAR: 1, MotionStatus.LIMITED: 2, MotionStatus.STOPPED: 3, MotionStatus.ERROR: 4}
+_SEVERITY = {MotionStatus.OK: 0, MotionStatus.SINGULAR: 1, MotionStatus.LIMITED: 2, MotionStatus.FLOOR: 3, MotionStatus.STOPPED: 4,
+             MotionStatus.ERROR: 5}
 _BAD = (math.nan,) * 6  # a twist each TwistMotion rejects: its decelerating (joint-space stop) command
 
 
 def worst_status(statuses: Sequence[MotionStatus]) -> MotionStatus:
-    """The most severe of the arms' statuses (OK < SINGULAR < LIMITED < STOPPED < ERROR)."""
+    """The most severe of the arms' statuses (OK < SINGULAR < LIMITED < FLOOR < STOPPED < ERROR)."""
     return max(statuses, key=_SEVERITY.__getitem__)
 
 
@@ -86,6 +88,11 @@ class DualTwistMotion:
     def stopped(self) -> bool:
         """True while a protective stop is latched (on either arm)."""
         return any(m.stopped for m in self.arms)
+
+    @property
+    def floor_overrides(self) -> int:
+        """Servo commands (both arms, since `reset`) the table-top hard limit changed (`TwistMotion._emit`)."""
+        return sum(m.floor_overrides for m in self.arms)
 
     def tcp_poses(self, states: Sequence[JointState]) -> tuple[Pose, ...]:
         """Both TCP poses (table frame) from measured joint states, by each arm's kinematics (no simulator)."""

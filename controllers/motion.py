@@ -179,6 +179,13 @@ class TwistMotion:
         self._v_prev = [0.0] * 6  # commanded joint velocity one cycle earlier (the direct path's difference checks)
         self.direct = False  # the last command was the direct DLS velocity (the joint-space filter did not bind)
         self._height_ref_m = 0.0
+        # The table-top hard limit: the lowest TCP height the next command may have (the limit, or the commanded height
+        # if a reset started lower: then no command goes lower than the one before).
+        self._z_allowed = self.config.tcp_limit_m
+        self._q_min_l = [float(x) for x in self.q_min]
+        self._q_max_l = [float(x) for x in self.q_max]
+        self.floor_overrides = 0  # servo commands the hard limit changed (since `reset`)
+        self._overrode = False  # the last command was changed by the hard limit
         self.status = MotionStatus.ERROR
         self.manipulability = float("nan")
         self.acceleration = np.zeros(6)
@@ -203,6 +210,9 @@ class TwistMotion:
         self._inp.target_velocity = [0.0] * 6
         self._inp.target_acceleration = [0.0] * 6
         self._height_ref_m = float(self.kinematics.tcp_pose(q)[2, 3])
+        self._z_allowed = min(self.config.tcp_limit_m, self.kinematics.tcp_rows(q)[2][3])
+        self.floor_overrides = 0
+        self._overrode = False
         self._v_prev = list(self._inp.current_velocity)
         self._stopped = False
         self._cart_live = False
@@ -305,12 +315,22 @@ class TwistMotion:
                 self._target_prev = list(target)
                 self.status = status
                 self.direct = True
+                if self._overrode:
+                    self._after_override()
                 return cmd
         self._cout.pass_to_input(cinp)
         cinp.current_position = [0.0] * 6
         if status is MotionStatus.OK:
             status = MotionStatus.LIMITED  # the joint limits shape this command (the filter below binds)
         return self._advance(target, self._sync, status, direct=True)
+
+    def _after_override(self) -> None:
+        """After the hard limit changed a command: restart the shaping from the joints' new twist, status FLOOR."""
+        self._cart_live = False
+        self._target_prev = None
+        self.direct = False
+        if self.status in (MotionStatus.OK, MotionStatus.SINGULAR, MotionStatus.LIMITED):
+            self.status = MotionStatus.FLOOR
 
     def _floor_vz(self, vz: float, z: float) -> float:
         """The TCP's vertical speed with the floor's approach limit / push-up (m/s) at TCP height z."""
@@ -406,12 +426,14 @@ class TwistMotion:
             if result not in (Result.Working, Result.Finished):
                 self.status = MotionStatus.ERROR
                 self._v_prev = list(inp.current_velocity)
+                self._overrode = False  # the current commanded state again: it passed the hard limit when it was sent
                 return JointCommand(positions_rad=np.array(inp.current_position), velocities_rad_s=np.array(inp.current_velocity))
         self._v_prev = list(inp.current_velocity)
-        out.pass_to_input(inp)
+        cmd = self._emit(out.new_position, out.new_velocity, out.new_acceleration)
         self.status = status
-        self.acceleration = np.array(out.new_acceleration)
-        return JointCommand(positions_rad=np.array(out.new_position), velocities_rad_s=np.array(out.new_velocity))
+        if self._overrode:
+            self._after_override()
+        return cmd
 
     def _direct(self, target: list[float]) -> JointCommand | None:
         """The command with velocity = target if within every limit, else None.
@@ -437,11 +459,70 @@ class TwistMotion:
         if not self._can_stop(p_new, target, a_new):
             return None
         self._v_prev = list(v)
-        inp.current_position = p_new
-        inp.current_velocity = list(target)
-        inp.current_acceleration = a_new
-        self.acceleration = np.array(a_new)
-        return JointCommand(positions_rad=np.array(p_new), velocities_rad_s=np.array(target))
+        return self._emit(p_new, list(target), a_new)
+
+    def _emit(self, p: list[float], v: list[float], a: list[float]) -> JointCommand:
+        """Make (p, v, a) the commanded state and its command, after the table-top hard limit (`_floor_projection`).
+
+        Every command leaves through here (or repeats the current commanded state, which passed it): the limit is
+        checked on the commanded joint positions themselves, by forward kinematics.
+        """
+        self._overrode = False
+        z = self.kinematics.tcp_rows(p)[2][3]
+        if not z >= self._z_allowed:  # (a NaN position fails too)
+            p, v, a, z = self._floor_projection(p, v, a)
+            self._overrode = True
+            self.floor_overrides += 1
+        self._z_allowed = min(self.config.tcp_limit_m, z)
+        inp = self._inp
+        inp.current_position = list(p)
+        inp.current_velocity = list(v)
+        inp.current_acceleration = list(a)
+        self.acceleration = np.array(a)
+        return JointCommand(positions_rad=np.array(p), velocities_rad_s=np.array(v))
+
+    def _floor_projection(self, p: list[float], v: list[float], a: list[float]) -> tuple[list, list, list, float]:
+        """(p, v, a, TCP height) projected onto the allowed heights: the least joint change lifting the TCP to the limit.
+
+        Newton steps along the gradient of the TCP height (the z row of the Jacobian), aimed a hair above the limit so
+        that rounding cannot leave it just below; the joint velocity and acceleration lose their downward components
+        (the TCP's vertical speed becomes ≥ 0, to first order), the velocity is rescaled to its limit if that raised a
+        joint above it. The result is checked by forward kinematics, against the joint position limits and the joint
+        braking check; if any fails the arm holds at the current commanded state (which passed the limit when it was
+        sent): zero velocity, the same position.
+        """
+        floor = self._z_allowed
+        goal = floor + 1e-9
+        q = list(p)
+        for _ in range(6):
+            T, J = self.kinematics.tcp_pose_and_jacobian(q)
+            z = float(T[2, 3])
+            if z >= goal or not math.isfinite(z):
+                break
+            g = J[2].tolist()
+            gg = sum(x * x for x in g)
+            if not gg > 1e-12:
+                break
+            k = (goal - z) / gg
+            q = [qi + k * gi for qi, gi in zip(q, g)]
+        z = self.kinematics.tcp_rows(q)[2][3]
+        g = self.kinematics.tcp_pose_and_jacobian(q)[1][2].tolist()
+        gg = sum(x * x for x in g)
+        ok = z >= floor and gg > 1e-12 and all(lo <= x <= hi for x, lo, hi in zip(q, self._q_min_l, self._q_max_l))
+        if ok:
+            down_v = min(0.0, sum(gi * vi for gi, vi in zip(g, v))) / gg
+            vn = [vi - down_v * gi for vi, gi in zip(v, g)]
+            ratio = max(abs(vn[i]) / self._v[i] for i in range(6))
+            if ratio > 1.0:
+                vn = [x / ratio for x in vn]
+            down_a = min(0.0, sum(gi * ai for gi, ai in zip(g, a))) / gg
+            an = [min(max(ai - down_a * gi, -self._a[i]), self._a[i]) for i, (ai, gi) in enumerate(zip(a, g))]
+            ok = all(math.isfinite(x) for x in vn + an) and self._can_stop(q, vn, an)
+        if not ok:
+            inp = self._inp
+            q, vn, an = list(inp.current_position), [0.0] * 6, [0.0] * 6
+            z = self.kinematics.tcp_rows(q)[2][3]
+        return q, vn, an, z
 
     def _can_stop(self, p: list[float], v: list[float], a: list[float]) -> bool:
         """True if every joint can still brake before its (margin-reduced) position limit from state (p, v, a)."""

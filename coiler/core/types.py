@@ -31,6 +31,7 @@ class MotionStatus(str, enum.Enum):
     OK = "ok"
     SINGULAR = "singular"  # manipulability below threshold: damped, the twist is tracked only approximately
     LIMITED = "limited"  # joint velocity or position limit scaled the motion down (or a limit brake)
+    FLOOR = "floor"  # the table-top hard limit overrode the command (projected onto the allowed heights, jerk not kept)
     STOPPED = "stopped"  # protective stop latched by stop()
     ERROR = "error"  # bad twist (NaN, wrong shape) or a trajectory-generator error: decelerating
 

@@ -22,3 +22,9 @@ tcp_floor_m: 2.0e-5          # table frame z = 0 is the table top: the lowest he
 floor_zone_m: 2.0e-4         # ...and is pushed up when lower than 0.22 mm (it holds the 1 mm fiber's axis at 0.5 mm)
 floor_gain: 5.0              # 1/s, approach from above: below ~1/(4 x the ~45 ms jerk-limited lag), so it does not overshoot
 floor_push_gain: 20.0        # 1/s, push-up inside the zone
+# The hard limit (every servo command, any path: direct, limit filter, stops, errors): a command whose TCP (forward
+# kinematics of the commanded joints) would be lower is projected back onto this height, its downward joint velocity
+# removed (status 'floor': the jerk limits yield). Table top + 0.01 mm: the TCP at z = 0 is the tool on the table top;
+# the 0.01 mm cover the rig's joint-space interpolation between commands (< 1 µm at the servo step) and rounding
+# between kinematics evaluations (~1e-16 m); below tcp_floor_m so that the steering above never reaches it.
+tcp_limit_m: 1.0e-5

@@ -119,6 +119,7 @@ class LoopResult:
     wall_time_s: float
     sim_time_s: float
     stop: StopRecord | None = None
+    floor_overrides: int = 0  # servo commands the motion generator's table-top hard limit changed (braking included)
 
 
 GripperPose = Callable[[np.ndarray], tuple[np.ndarray, float]]
@@ -402,7 +403,8 @@ class CoilingLoop:
             if stop_when is not None and stop_when(ticks):
                 break
         return LoopResult(ticks, stop is not None, stop.reason if stop is not None else "", self._overruns,
-                          time.perf_counter() - self._wall0, self.rig.time_s() - self._t_start, stop)
+                          time.perf_counter() - self._wall0, self.rig.time_s() - self._t_start, stop,
+                          int(getattr(self.motion, "floor_overrides", 0)))  # optional: a MotionGenerator need not count
 
     def partial_result(self) -> LoopResult:
         """The ticks run so far (for a run ended by an exception or interrupt), as an unfaulted result."""

@@ -297,6 +297,7 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "overruns": result.overruns,
         "overrun_ticks": [r.k for r in ticks if r.missed_deadlines],
         "solver_timeouts": sum(str(r.controller_status) == "mpc_timeout" for r in ticks),
+        "floor_overrides": result.floor_overrides,
         "stage_ms": stage,
         "status_counts": statuses,
         "fiber": task.fiber.name,

@@ -106,19 +106,23 @@ def ruckig_cycle(otg: Ruckig, inp: InputParameter, out: OutputParameter) -> Resu
     error result (measured: phase synchronisation of a twist step at ¼ of the Cartesian jerk, "error in step 2 ... for
     t sync", which ended a whole batch). Such a cycle is retried once without synchronisation (each component
     time-optimal on its own: the twist leaves the straight line for that cycle only, within the same limits); if that
-    fails too it is `Result.Error`, which every caller already turns into its safe reaction.
+    fails too it is `Result.Error`, which every caller already turns into its safe reaction. A result code the binding's
+    `Result` enum lacks raises ValueError (measured: −101, the trajectory-duration error, for a twist target of 10⁴-10⁶
+    m/s); that is `Result.Error` too.
     """
     try:
         return otg.update(inp, out)
     except RuckigError:
         pass
+    except ValueError:
+        return Result.Error
     sync = inp.synchronization
     if sync == Synchronization.No:
         return Result.Error
     inp.synchronization = Synchronization.No
     try:
         return otg.update(inp, out)
-    except RuckigError:
+    except (RuckigError, ValueError):
         return Result.Error
     finally:
         inp.synchronization = sync

@@ -2,8 +2,12 @@
 a one-seed, short bench runs end to end."""
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
+import pytest
 
 from coiler.cli import main
 from coiler.core.types import Frame, JointCommand, Keypoints, SensorStatus
@@ -75,8 +79,8 @@ def test_short_bench_runs_end_to_end(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["trials_per_condition"] == 1 and out["crashes"] == 0
     assert out["servo_commands_checked"] == 2 * 15 * 50  # two trials of 15 ticks, 50 servo commands each (no stop)
-    assert {"clean_successes", "fault_successes", "success_kept_ratio", "limit_exceedances"} <= set(out)
-    assert out["limit_exceedances"] == 0
+    assert {"clean_successes", "fault_successes", "success_kept_ratio", "limit_exceedances", "floor_overrides"} <= set(out)
+    assert out["limit_exceedances"] == 0 and out["lowest_tcp_mm"] >= 0.0
     faults = next((tmp_path).glob("bench_faults_*/faults"))
     ticks = [json.loads(line) for d in faults.glob("*_s0") for line in (d / "ticks.jsonl").read_text().splitlines()]
     assert any(t["sensor_status"] == "degraded" for t in ticks)
@@ -88,3 +92,28 @@ def test_bad_bench_arguments_exit_2(capsys):
     assert main(["bench", "faults", "--duration", "nan"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("coiler: error: bench faults: argument --") for line in err)
+
+
+# Processor code paths a closed loop can be forced onto (as in tests/test_closed_loop.py): OpenBLAS, torch and numpy
+# kernels each held to another variant; the loop amplifies their rounding differences, the table-top limit must not care.
+FORCED_PATHS = {
+    "openblas_haswell": {"OPENBLAS_CORETYPE": "Haswell"},
+    "aten_default": {"ATEN_CPU_CAPABILITY": "default"},
+    "numpy_no_avx512": {"NPY_DISABLE_CPU_FEATURES": "AVX512F,AVX512CD,AVX512_SKX,AVX512_CLX,AVX512_CNL,AVX512_ICL,AVX512_SPR"},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", sorted(FORCED_PATHS))
+def test_fault_bench_keeps_every_command_above_the_table_under_forced_code_paths(tmp_path, path):
+    """case4, seed 0, clean and under the fault mix, 6 s (before the hard limit this fault trial's commands went 0.52 mm
+    under the table at 5.4 s on an AVX2 EPYC): no servo command below the table top, under each forced code path."""
+    code = "import sys; from coiler.cli import main; sys.exit(main(sys.argv[1:]))"
+    args = ["bench", "faults", "--tasks", "case4", "--seeds", "1", "--duration", "6", "--runs", str(tmp_path), "--json"]
+    proc = subprocess.run([sys.executable, "-c", code, *args], env={**os.environ, **FORCED_PATHS[path]},
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["crashes"] == 0 and out["servo_commands_checked"] > 0
+    assert out["limit_exceedances_by_kind"]["clean"]["below_table"] == 0 and out["limit_exceedances_by_kind"]["faults"]["below_table"] == 0
+    assert out["lowest_tcp_mm"] >= 0.0

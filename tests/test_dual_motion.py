@@ -8,8 +8,11 @@ from test_motion import _check_limits
 from coiler.core.errors import CoilerError
 from coiler.core.geometry import matrix_quat, rotation_log
 from coiler.core.types import JointState, MotionStatus
+from coiler.core.ur5 import UR5Kinematics
+from controllers.config import MotionConfig
 from controllers.dual_motion import DualTwistMotion, worst_status
 from sim_rig.dual_config import load_dual_robot_config
+from sim_rig.ur5 import dls_ik
 
 
 @pytest.fixture(scope="module")
@@ -151,3 +154,46 @@ def test_an_internal_error_of_one_arm_stops_both(arms, monkeypatch):
     _run(motion, u, 300)
     assert motion.statuses == (MotionStatus.STOPPED, MotionStatus.STOPPED)
     assert np.abs(motion.commanded_velocities()).max() < 1e-9
+
+
+def test_no_command_of_either_arm_goes_below_the_table_top(arms):
+    """Each arm's generator holds the table-top hard limit: both TCPs start 0.2 mm above the table, seeded random
+    12-D controls (downward-biased, tilting, huge, NaN) and stops; every command of both arms has its TCP (forward
+    kinematics of the commanded joints) at or above `tcp_limit_m`."""
+    cfg = MotionConfig()
+    kins = [UR5Kinematics(a) for a in arms]
+    starts = []
+    for a, k in zip(arms, kins):
+        T = k.tcp_pose(np.asarray(a.home_rad, float))
+        p = T[:3, 3].copy()
+        p[2] = 2e-4
+        q = dls_ik(k, np.asarray(a.home_rad, float), p, T[:3, :3], np.array(a.limits.position_min_rad),
+                   np.array(a.limits.position_max_rad), tolerance_m=1e-9)
+        assert abs(k.tcp_pose(q)[2, 3] - 2e-4) < 1e-6
+        starts.append(JointState(q, np.zeros(6), 0.0))
+    motion = DualTwistMotion(arms, cfg)
+    motion.reset(starts)
+    rng = np.random.default_rng(26)
+    lowest = [np.inf, np.inf]
+    for _ in range(60):
+        kind = rng.choice(["down", "huge", "nan", "stop"], p=[0.7, 0.1, 0.1, 0.1])
+        u = np.concatenate([np.r_[rng.uniform(-0.1, 0.1, 2), rng.uniform(-0.3, 0.02), rng.uniform(-1.0, 1.0, 3)] for _ in arms])
+        if kind == "huge":
+            u = u * 1e3
+        elif kind == "nan":
+            u[rng.integers(12)] = np.nan
+        elif kind == "stop":
+            motion.stop()
+        for _ in range(int(rng.integers(5, 60))):
+            for i, cmd in enumerate(motion.step(u)):
+                z = float(kins[i].tcp_pose(cmd.positions_rad)[2, 3])
+                assert z >= cfg.tcp_limit_m, f"arm {i}: TCP at {z * 1e3:.4f} mm after a {kind} control"
+                lowest[i] = min(lowest[i], z)
+        motion.resume()
+    assert max(lowest) < cfg.tcp_limit_m + 1e-4  # both arms were driven onto the limit
+    assert motion.floor_overrides > 0
+
+
+def test_a_floor_override_ranks_between_limited_and_a_stop():
+    assert worst_status([MotionStatus.LIMITED, MotionStatus.FLOOR, MotionStatus.OK]) is MotionStatus.FLOOR
+    assert worst_status([MotionStatus.FLOOR, MotionStatus.STOPPED]) is MotionStatus.STOPPED

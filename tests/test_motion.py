@@ -11,6 +11,7 @@ from coiler.core.errors import CoilerError
 from coiler.core.interfaces import MotionGenerator
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import JointState
+from coiler.core.ur5 import UR5Kinematics
 from controllers.config import MotionConfig
 from controllers.motion import MotionStatus, TwistMotion, braking_speed, ruckig_cycle, stopping_distance
 
@@ -312,3 +313,129 @@ def test_a_ruckig_cycle_that_keeps_raising_is_an_error_result_not_an_exception()
     assert ruckig_cycle(_Raising(), inp, OutputParameter(6)) is Result.Error
     inp.synchronization = Synchronization.No
     assert ruckig_cycle(_Raising(), inp, OutputParameter(6)) is Result.Error
+
+
+def _on_table(robot: RobotConfig, z_m: float) -> np.ndarray:
+    """Joint angles putting the TCP at (0.25, 0.45, z_m) in the table frame, tool pointing down (DLS IK from home)."""
+    from sim_rig.ur5 import dls_ik  # imports pybullet (its banner): only for the tests that start on the table
+
+    kin = UR5Kinematics(robot)
+    q0 = np.array(robot.home_rad)
+    R = kin.tcp_pose(q0)[:3, :3]
+    q = dls_ik(kin, q0, np.array([0.25, 0.45, z_m]), R, np.array(robot.limits.position_min_rad),
+               np.array(robot.limits.position_max_rad), tolerance_m=1e-9)
+    assert abs(kin.tcp_pose(q)[2, 3] - z_m) < 1e-8
+    return q
+
+
+def _random_faulty_twists(rng: np.random.Generator, cycles: int):
+    """Yields (action, twist) for `cycles` servo cycles: runs of downward-biased planar and 6D twists, tilts, NaN and
+    huge twists, wrong lengths, protective stops and resumes, each held for 1-60 cycles."""
+    n = 0
+    while n < cycles:
+        kind = rng.choice(["planar", "down", "tilt", "nan", "huge", "short", "stop", "resume", "zero"],
+                          p=[0.2, 0.25, 0.15, 0.08, 0.08, 0.04, 0.06, 0.06, 0.08])
+        if kind == "planar":
+            tw = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15), rng.uniform(-1.5, 1.5)])
+        elif kind == "down":
+            tw = np.concatenate([rng.uniform(-0.1, 0.1, 2), [rng.uniform(-0.3, 0.02)], rng.uniform(-0.5, 0.5, 3)])
+        elif kind == "tilt":
+            tw = np.concatenate([rng.uniform(-0.05, 0.05, 2), [rng.uniform(-0.1, 0.0)], rng.uniform(-2.0, 2.0, 3)])
+        elif kind == "nan":
+            tw = np.array([np.nan, 0.0, 0.0]) if rng.random() < 0.5 else np.full(6, np.nan)
+        elif kind == "huge":
+            tw = rng.uniform(-1.0, 1.0, 6) * 10.0 ** rng.uniform(1, 6)
+            tw[2] = -abs(tw[2])
+        elif kind == "short":
+            tw = np.zeros(4)
+        else:
+            tw = np.zeros(3)
+        for _ in range(int(rng.integers(1, 61))):
+            yield kind, tw
+            n += 1
+
+
+@pytest.mark.parametrize("soft_floor", ["shipped", "overshooting"])
+def test_no_servo_command_goes_below_the_table_top_under_random_faulty_twists(robot, soft_floor):
+    """The table top is a hard limit: over seeded random twist sequences (downward-biased, NaN, huge, wrong-length,
+    stops) starting with the tool on the table, the TCP of every command (forward kinematics of the commanded joints,
+    the numpy reference chain) stays at or above `tcp_limit_m`, and every command is one the rig accepts (joint
+    position and speed limits). 'overshooting': the soft floor zone off and its approach gain far too high, so the
+    hard limit alone must hold."""
+    cfg = load_named_motion()
+    if soft_floor == "overshooting":
+        cfg = cfg.model_copy(update={"floor_zone_m": 0.0, "floor_gain": 1000.0, "tcp_floor_m": cfg.tcp_limit_m})
+    kin = UR5Kinematics(robot)
+    lo, hi = np.array(robot.limits.position_min_rad), np.array(robot.limits.position_max_rad)
+    v_lim = np.array(robot.limits.velocity_max_rad_s)
+    lowest, overrides, statuses = math.inf, 0, set()
+    for seed in range(3):
+        rng = np.random.default_rng([seed, 26])
+        motion = TwistMotion(robot, cfg)
+        motion.reset(_state(_on_table(robot, 2.2e-4)))
+        for action, tw in _random_faulty_twists(rng, 2500):
+            if action == "stop":
+                motion.stop()
+            elif action == "resume":
+                motion.resume()
+            cmd = motion.step(tw)
+            q = np.asarray(cmd.positions_rad)
+            z = float(kin.tcp_pose(q)[2, 3])
+            assert z >= cfg.tcp_limit_m, f"seed {seed}: TCP at {z * 1e3:.4f} mm after a {action} twist"
+            assert np.all(q >= lo) and np.all(q <= hi) and np.all(np.abs(cmd.velocities_rad_s) <= v_lim)
+            lowest = min(lowest, z)
+            statuses.add(motion.status)
+        overrides += motion.floor_overrides
+    assert lowest < cfg.tcp_limit_m + 1e-4  # the sequences did drive the TCP onto the limit
+    if soft_floor == "overshooting":
+        assert overrides > 0 and MotionStatus.FLOOR in statuses  # the hard limit bound, and said so
+
+
+def test_hard_limit_leaves_commands_above_it_untouched(robot):
+    """On the table (the soft floor's zone), planar case4-like twists never reach the hard limit: no override, and the
+    command stream is the same as with the limit far away (bit for bit)."""
+    cfg = load_named_motion()
+    q0 = _on_table(robot, 2.2e-4)
+    twists = [(0.08, 0.0, 0.6), (0.0, 0.0, 0.0), (-0.05, 0.06, -0.6), (0.06, 0.06, 0.0), (-0.06, -0.06, 0.6)]
+    streams = []
+    for limit in (cfg.tcp_limit_m, -1.0):
+        motion = TwistMotion(robot, cfg.model_copy(update={"tcp_limit_m": limit}))
+        motion.reset(_state(q0))
+        streams.append([motion.step(np.array(tw)) for tw in twists for _ in range(50)])
+        assert motion.floor_overrides == 0
+    for a, b in zip(*streams):
+        assert np.array_equal(a.positions_rad, b.positions_rad) and np.array_equal(a.velocities_rad_s, b.velocities_rad_s)
+
+
+def test_projection_lifts_a_command_onto_the_limit_and_removes_its_downward_speed(robot):
+    """A straight-down 6D twist with the soft floor off: the commands stop at the limit (within 1 µm above it), the
+    status says FLOOR while the limit binds, the commanded joint velocity no longer moves the TCP down (Jacobian), and
+    the TCP still follows the horizontal part of the twist."""
+    cfg = load_named_motion().model_copy(update={"floor_zone_m": 0.0, "floor_gain": 1000.0, "tcp_floor_m": 1e-5})
+    motion = TwistMotion(robot, cfg)
+    q0 = _on_table(robot, 2e-3)
+    motion.reset(_state(q0))
+    kin = motion.kinematics
+    x0 = kin.tcp_pose(q0)[0, 3]
+    for _ in range(500):
+        cmd = motion.step(np.array([0.02, 0.0, -0.1, 0.0, 0.0, 0.0]))
+    T, J = kin.tcp_pose_and_jacobian(cmd.positions_rad)
+    assert cfg.tcp_limit_m <= T[2, 3] < cfg.tcp_limit_m + 1e-6
+    assert (J @ cmd.velocities_rad_s)[2] > -1e-9
+    assert motion.floor_overrides > 0 and motion.status is MotionStatus.FLOOR
+    assert T[0, 3] - x0 > 0.01  # it went on along x
+
+
+def test_a_start_below_the_limit_never_goes_lower(robot):
+    """Reset with the TCP under the limit (a state a fault left): no command goes lower than the one before it."""
+    cfg = load_named_motion()
+    motion = TwistMotion(robot, cfg)
+    motion.reset(_state(_on_table(robot, -5e-4)))
+    z = [float(motion.kinematics.tcp_pose(motion.step(np.array([0.05, 0.0, -0.2, 0.0, 0.3, 0.0])).positions_rad)[2, 3])
+         for _ in range(300)]
+    assert z[0] >= -5e-4 - 1e-12 and all(b >= min(a, cfg.tcp_limit_m) - 1e-12 for a, b in zip(z, z[1:]))
+
+
+def test_hard_limit_must_not_be_above_the_soft_floor():
+    with pytest.raises(ValueError, match="tcp_limit_m"):
+        MotionConfig(tcp_floor_m=1e-5, tcp_limit_m=2e-5)

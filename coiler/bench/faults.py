@@ -17,8 +17,10 @@ robot's joint speed limits, the task's workspace box (TCP x, y by kinematics) an
 
 Keys: ``clean_successes``, ``fault_successes`` (of ``trials_per_condition``), ``success_kept_ratio`` (aim ≥ 0.8),
 ``limit_exceedances`` (servo commands beyond a limit, clean + fault trials; aim 0; ``limit_exceedances_by_kind`` splits
-them by condition and limit), ``crashes`` (trials that raised; aim 0), ``fault_trial_endings`` (the stop rule that ended
-each fault trial, or its outcome).
+them by condition and limit), ``lowest_tcp_mm`` (the lowest TCP height of any servo command, table top = 0; aim ≥ 0),
+``floor_overrides`` (servo commands the motion generator's table-top hard limit changed, ``tcp_limit_m``, clean and
+fault trials: how often the last line held, not a failure), ``crashes`` (trials that raised; aim 0),
+``fault_trial_endings`` (the stop rule that ended each fault trial, or its outcome).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ def run(args: argparse.Namespace) -> dict:
     root = Path(args.runs) / f"bench_faults_{stamp}"
     per_task: dict = {}
     totals = {"clean_successes": 0, "fault_successes": 0, "crashes": 0, "servo_commands": 0}
+    floor_overrides = {"clean": 0, "faults": 0}
     exceed = {c: {"joint_speed": 0, "workspace": 0, "below_table": 0} for c in ("clean", "faults")}
     lowest = math.inf
     reasons: dict[str, int] = {}
@@ -86,6 +89,7 @@ def run(args: argparse.Namespace) -> dict:
                         lowest = min(lowest, mon.lowest_tcp_m)
                         for k, v in mon.counts.items():
                             exceed[condition][k] += v
+                floor_overrides[condition] += int(s.get("floor_overrides", 0))
                 key = "clean" if m is None else "fault"
                 row[f"{key}_successes"] += bool(s["success"])
                 totals[f"{key}_successes"] += bool(s["success"])
@@ -112,6 +116,8 @@ def run(args: argparse.Namespace) -> dict:
         "limit_exceedances_by_kind": exceed,
         "servo_commands_checked": totals["servo_commands"],
         "lowest_tcp_mm": None if not math.isfinite(lowest) else lowest * 1e3,
+        "floor_overrides": sum(floor_overrides.values()),
+        "floor_overrides_by_condition": floor_overrides,
         "crashes": totals["crashes"],
         "fault_trial_endings": reasons,
         "per_task": per_task,

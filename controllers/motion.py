@@ -32,6 +32,18 @@ Per servo cycle (dt = 1 / RobotConfig.servo_hz):
    longer stop before `limit − position_margin_rad` with full acceleration/jerk, the cycle is recomputed as a
    per-joint time-optimal stop from the current (safe) state. By induction every command stays inside the limits.
    Status LIMITED says the filter bound (or step 3 scaled).
+6. table-top hard limit (every command, whichever path made it: direct, limit filter, stop, error): the TCP height of
+   the commanded joint positions (forward kinematics) must be ≥ ``tcp_limit_m`` (the table top + 0.01 mm as shipped).
+   Steps 1-5 keep it there by braking early (the floor's approach limit), but the joint-space paths (the limit
+   filter, the stops after an error or a protective stop) do not keep the TCP in its plane, and a closed loop on
+   another processor rounds into other twists. So a command below the limit is projected onto it: the least joint
+   change that lifts the TCP to the limit (Newton steps on the height's gradient, the z row of the Jacobian), the
+   joint velocity and acceleration stripped of their downward components; if that is not a valid state (joint or
+   braking limits) the arm holds at the current command. The projection wins over smoothness (that cycle's jerk is
+   not limited), restarts the Cartesian shaping, and says so: status FLOOR (unless a stop or error is the worse
+   status) and `floor_overrides` counts every changed command. A reset below the limit (a state a fault left) allows
+   no command lower than the one before, until the TCP is above the limit again. Exact by construction: the check is
+   on the positions actually sent, not on a model of where they lead.
 
 The generator integrates its own commanded state (as a UR servo interface expects: the command stream must be
 continuous); the measured state is read only at `reset`. The MPC does not model the shaping lag; the shipped learned

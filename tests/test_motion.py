@@ -436,6 +436,15 @@ def test_a_start_below_the_limit_never_goes_lower(robot):
     assert z[0] >= -5e-4 - 1e-12 and all(b >= min(a, cfg.tcp_limit_m) - 1e-12 for a, b in zip(z, z[1:]))
 
 
-def test_hard_limit_must_not_be_above_the_soft_floor():
-    with pytest.raises(ValueError, match="tcp_limit_m"):
-        MotionConfig(tcp_floor_m=1e-5, tcp_limit_m=2e-5)
+def test_hard_limit_must_not_be_above_the_soft_floor(tmp_path):
+    """A limit above the soft floor would have the floor steer the TCP into it: a one-line config error naming both."""
+    from coiler.core.errors import ConfigError
+
+    path = tmp_path / "motion.yaml"
+    path.write_text("tcp_floor_m: 1.0e-5\ntcp_limit_m: 2.0e-5\n")
+    with pytest.raises(ConfigError) as info:
+        load(MotionConfig, path)
+    assert str(path) in str(info.value) and "tcp_limit_m" in str(info.value) and "tcp_floor_m" in str(info.value)
+    assert "\n" not in str(info.value)
+    path.write_text("tcp_limit_m: 1.0e-5\n")  # at the shipped floor's 2e-5 and below: fine
+    assert load(MotionConfig, path).tcp_limit_m == 1e-5

@@ -38,12 +38,13 @@ Per servo cycle (dt = 1 / RobotConfig.servo_hz):
    filter, the stops after an error or a protective stop) do not keep the TCP in its plane, and a closed loop on
    another processor rounds into other twists. So a command below the limit is projected onto it: the least joint
    change that lifts the TCP to the limit (Newton steps on the height's gradient, the z row of the Jacobian), the
-   joint velocity and acceleration stripped of their downward components; if that is not a valid state (joint or
-   braking limits) the arm holds at the current command. The projection wins over smoothness (that cycle's jerk is
-   not limited), restarts the Cartesian shaping, and says so: status FLOOR (unless a stop or error is the worse
-   status) and `floor_overrides` counts every changed command. A reset below the limit (a state a fault left) allows
-   no command lower than the one before, until the TCP is above the limit again. Exact by construction: the check is
-   on the positions actually sent, not on a model of where they lead.
+   velocity sent stripped of its downward component. The generator's own velocity / acceleration state and the
+   shaping go on unchanged (only the positions shift), so the push-up keeps ramping and the generator's velocities
+   stay jerk-limited; the command stream's differences jump where a projection starts and ends: there the limit wins
+   over smoothness. If the lifted state is not valid (joint or braking limits) the arm holds at the current command.
+   It says so: status FLOOR (unless a stop or error is the worse status), and `floor_overrides` counts every changed
+   command. A reset below the limit (a state a fault left) allows no command lower than the one before, until the
+   TCP is above the limit again. Exact by construction: the check is on the positions actually sent.
 
 The generator integrates its own commanded state (as a UR servo interface expects: the command stream must be
 continuous); the measured state is read only at `reset`. The MPC does not model the shaping lag; the shipped learned
@@ -341,9 +342,13 @@ class TwistMotion:
         return self._advance(target, self._sync, status, direct=True)
 
     def _after_override(self) -> None:
-        """After the hard limit changed a command: restart the shaping from the joints' new twist, status FLOOR."""
-        self._cart_live = False
-        self._target_prev = None
+        """After the hard limit changed a command: status FLOOR.
+
+        Nothing restarts: the shaping and the generator's velocity state go on (see `_floor_projection`). Restarting
+        them from the projected state every such cycle reset their accelerations, so near a singularity the vertical
+        speed never ramped up towards the floor's push-up and the limit bound for seconds (measured: 1300-1700 cycles
+        in each of two tune_1p0_bend trials).
+        """
         self.direct = False
         if self.status in (MotionStatus.OK, MotionStatus.SINGULAR, MotionStatus.LIMITED):
             self.status = MotionStatus.FLOOR
@@ -485,8 +490,9 @@ class TwistMotion:
         """
         self._overrode = False
         z = self.kinematics.tcp_rows(p)[2][3]
+        v_sent = v
         if not z >= self._z_allowed:  # (a NaN position fails too)
-            p, v, a, z = self._floor_projection(p, v, a)
+            p, v, a, v_sent, z = self._floor_projection(p, v, a)
             self._overrode = True
             self.floor_overrides += 1
         self._z_allowed = min(self.config.tcp_limit_m, z)
@@ -495,17 +501,19 @@ class TwistMotion:
         inp.current_velocity = list(v)
         inp.current_acceleration = list(a)
         self.acceleration = np.array(a)
-        return JointCommand(positions_rad=np.array(p), velocities_rad_s=np.array(v))
+        return JointCommand(positions_rad=np.array(p), velocities_rad_s=np.array(v_sent))
 
-    def _floor_projection(self, p: list[float], v: list[float], a: list[float]) -> tuple[list, list, list, float]:
-        """(p, v, a, TCP height) projected onto the allowed heights: the least joint change lifting the TCP to the limit.
+    def _floor_projection(self, p: list[float], v: list[float], a: list[float]) -> tuple[list, list, list, list, float]:
+        """(position, velocity, acceleration, velocity sent, TCP height) with the position lifted onto the limit.
 
-        Newton steps along the gradient of the TCP height (the z row of the Jacobian), aimed a hair above the limit so
-        that rounding cannot leave it just below; the joint velocity and acceleration lose their downward components
-        (the TCP's vertical speed becomes ≥ 0, to first order), the velocity is rescaled to its limit if that raised a
-        joint above it. The result is checked by forward kinematics, against the joint position limits and the joint
-        braking check; if any fails the arm holds at the current commanded state (which passed the limit when it was
-        sent): zero velocity, the same position.
+        The position: the least joint change that lifts the TCP to the limit, by Newton steps along the gradient of
+        the TCP height (the z row of the Jacobian), aimed a hair above the limit so that rounding cannot leave it just
+        below. The generator's velocity and acceleration go on unchanged, so its jerk-limited evolution (and the
+        floor's push-up ramping in it) is not restarted; only the positions are shifted, by that cycle's deficit. The
+        velocity sent loses its downward component (the command itself does not move the TCP down, to first order),
+        rescaled to the velocity limit if that raised a joint above it. The result is checked by forward kinematics,
+        against the joint position limits and the joint braking check; if any fails the arm holds at the current
+        commanded state (which passed the limit when it was sent): zero velocity, the same position.
         """
         floor = self._z_allowed
         goal = floor + 1e-9
@@ -526,19 +534,18 @@ class TwistMotion:
         gg = sum(x * x for x in g)
         ok = z >= floor and gg > 1e-12 and all(lo <= x <= hi for x, lo, hi in zip(q, self._q_min_l, self._q_max_l))
         if ok:
-            down_v = min(0.0, sum(gi * vi for gi, vi in zip(g, v))) / gg
-            vn = [vi - down_v * gi for vi, gi in zip(v, g)]
-            ratio = max(abs(vn[i]) / self._v[i] for i in range(6))
+            down = min(0.0, sum(gi * vi for gi, vi in zip(g, v))) / gg
+            sent = [vi - down * gi for vi, gi in zip(v, g)]
+            ratio = max(abs(sent[i]) / self._v[i] for i in range(6))
             if ratio > 1.0:
-                vn = [x / ratio for x in vn]
-            down_a = min(0.0, sum(gi * ai for gi, ai in zip(g, a))) / gg
-            an = [min(max(ai - down_a * gi, -self._a[i]), self._a[i]) for i, (ai, gi) in enumerate(zip(a, g))]
-            ok = all(math.isfinite(x) for x in vn + an) and self._can_stop(q, vn, an)
+                sent = [x / ratio for x in sent]
+            ok = all(math.isfinite(x) for x in sent) and self._can_stop(q, v, a)
         if not ok:
-            inp = self._inp
-            q, vn, an = list(inp.current_position), [0.0] * 6, [0.0] * 6
+            q = list(self._inp.current_position)
             z = self.kinematics.tcp_rows(q)[2][3]
-        return q, vn, an, z
+            self._v_prev = [0.0] * 6
+            return q, [0.0] * 6, [0.0] * 6, [0.0] * 6, z
+        return q, list(v), list(a), sent, z
 
     def _can_stop(self, p: list[float], v: list[float], a: list[float]) -> bool:
         """True if every joint can still brake before its (margin-reduced) position limit from state (p, v, a)."""

@@ -404,7 +404,7 @@ class CoilingLoop:
                 break
         return LoopResult(ticks, stop is not None, stop.reason if stop is not None else "", self._overruns,
                           time.perf_counter() - self._wall0, self.rig.time_s() - self._t_start, stop,
-                          int(getattr(self.motion, "floor_overrides", 0)))  # optional: a MotionGenerator need not count
+                          floor_overrides=int(getattr(self.motion, "floor_overrides", 0)))  # optional: a MotionGenerator need not count
 
     def partial_result(self) -> LoopResult:
         """The ticks run so far (for a run ended by an exception or interrupt), as an unfaulted result."""

@@ -55,6 +55,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("trials", "coiler.bench.trials", "batch wall time with 1 and 2 workers, and a SIGKILL + resume"),
     ("adapt", "coiler.bench.adapt", "10-step error after adapting to untrained fibers with 0/10/30/100 s of data, per start"),
     ("crashes", "coiler.bench.crashes", "a batch clean and with injected crashes (exceptions, a SIGKILLed worker): crashes are rows"),
+    ("soak", "coiler.bench.soak", "many trials in one worker process: memory, descriptors, threads, PyBullet clients, trial time stay flat"),
     ("faults", "coiler.bench.faults", "closed-loop trials clean and under a standard fault mix: successes kept, limit exceedances, crashes"),
     ("adapt-online", "coiler.bench.adapt_online", "closed-loop trials on untrained fibers: pignn, pignn --adapt online, gnn_online_residual"),
 ]

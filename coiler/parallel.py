@@ -184,10 +184,11 @@ class Runner:
     (index into jobs, result) in completion order. A job that raises or whose worker dies: without ``keep_going`` its
     exception (or `JobCrashed`) is raised here, after which the context manager's exit ends the other jobs; with
     ``keep_going`` its result is a `JobCrash` and the rest run on. Interrupts (KeyboardInterrupt, SIGTERM as
-    `coiler.interrupts.Interrupted`) are never a crash: they end the run.
+    `coiler.interrupts.Interrupted`) are never a crash: they end the run. ``spawn=True``: local jobs run in spawned
+    worker processes even with one worker (a measurement of a fresh worker process, `coiler bench soak`).
     """
 
-    def __init__(self, workers: int = 1, backend: str = "local", address: str | None = None) -> None:
+    def __init__(self, workers: int = 1, backend: str = "local", address: str | None = None, spawn: bool = False) -> None:
         if backend not in BACKENDS:
             raise ConfigError(f"--backend: expected one of {', '.join(BACKENDS)}, got '{backend}'")
         if workers < 1:
@@ -195,6 +196,7 @@ class Runner:
         if address is not None and backend != "ray":
             raise ConfigError("--address: only with --backend ray")
         self.workers, self.backend, self.address = workers, backend, address
+        self.spawn = spawn  # local: jobs run in worker processes even with one worker (not in this process)
         self._ctx = None
         self._live: list[_Worker] = []
         self._ray = None
@@ -218,7 +220,7 @@ class Runner:
             except (ConnectionError, ValueError, RuntimeError) as err:
                 raise ConfigError(f"--backend ray: cannot start or reach a Ray cluster "
                                   f"({'address ' + self.address if self.address else 'local'}): {str(err).splitlines()[0]}") from None
-        elif self.workers > 1:
+        elif self.workers > 1 or self.spawn:
             self._ctx = multiprocessing.get_context("spawn")
         return self
 

@@ -198,6 +198,11 @@ CASES = [
     ("collect-seconds-and-samples", ["collect", "--seconds", "10", "--samples", "100", "--out", P("o.h5")], "--seconds"),
     ("collect-seconds-too-short", ["collect", "--seconds", "0.5", "--out", P("o.h5")], "--seconds"),
     ("bench-adapt-unknown-start", ["bench", "adapt", "--starts", "magic", "--out", P("ba")], "magic"),
+    ("bench-soak-baseline-not-before-last", ["bench", "soak", "--trials", "5", "--baseline", "5", *RUNS], "--baseline"),
+    ("bench-soak-one-trial", ["bench", "soak", "--trials", "1", *RUNS], "--trials"),
+    ("bench-soak-unknown-controller", ["bench", "soak", "--controllers", "magic", *RUNS], "magic"),
+    ("bench-soak-planar-controller-on-dual-task", ["bench", "soak", "--tasks", "table1_a", "--controllers", "rod_physical", *RUNS],
+     "planar only"),
 ]
 
 

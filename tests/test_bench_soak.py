@@ -1,6 +1,6 @@
 """`coiler bench soak`: the process figures catch each kind of leak (fake trials that leak a descriptor, a thread, memory
 or a PyBullet client on purpose) and report no growth for a clean sequence; the time ratios against hand-made samples;
-the plan's cycle; the JSON contract on two tiny real trials; bad input as one-line exit 2."""
+the plan's cycle; the JSON contract on three tiny real trials (bad input: tests/test_bad_input.py)."""
 
 import json
 import os
@@ -159,15 +159,3 @@ def test_bench_soak_json_on_tiny_real_trials(tmp_path):
     assert proc.returncode == (0 if out["success"] else 1)
     assert len(list((tmp_path).glob("bench_soak_*/worker_0/*"))) == 3  # three run folders
 
-
-@pytest.mark.parametrize("argv, needle", [
-    (["--trials", "5", "--baseline", "5"], "--baseline"),
-    (["--controllers", "nope"], "unknown controller 'nope'"),
-    (["--trials", "1"], "--trials"),
-])
-def test_bad_input_is_one_line_exit_2(argv, needle):
-    proc = subprocess.run([sys.executable, "-m", "coiler.cli", "bench", "soak", *argv, "--json"],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr

@@ -7,12 +7,14 @@ every thread). Linux only (``/proc``); elsewhere the /proc figures are None.
 `run_sequence` runs a sequence of trials (any callables) in this process and samples the process after each, so
 `soak_figures` can compare the process after a baseline trial (default 20: past the first trials' one-off loading of
 models, caches and imports) with the process after the last. `run_soak_job` is the worker job of `coiler bench soak`:
-a planned mix of real trials (`SoakJob`) run back to back in one worker process.
+a planned mix of real trials (`SoakJob`) run back to back in one worker process; `repeats_differing` checks that a
+trial run again later in the same process gives the same figures (no state carried from one trial to the next).
 """
 
 from __future__ import annotations
 
 import gc
+import hashlib
 import os
 import sys
 import time
@@ -159,6 +161,30 @@ class SoakJob:
     worker: int = 0
 
 
+def figures_digest(summary: dict) -> str:
+    """sha256 of a trial summary's figures (`coiler.result_store.figures`: without its timing fields and run folder)."""
+    from coiler.report import to_json
+    from coiler.result_store import figures
+
+    return hashlib.sha256(to_json(figures(summary)).encode()).hexdigest()
+
+
+def repeats_differing(outcomes: Sequence[dict]) -> tuple[int, list[int]]:
+    """(trials that repeat an earlier one, the 1-based indices of those whose figures differ from its first run): the
+    same task, controller and seed run again later in one process must give the same trial."""
+    first: dict[tuple, str] = {}
+    compared, differing = 0, []
+    for i, o in enumerate(outcomes, start=1):
+        key = (o["task"], o["controller"], o["seed"])
+        if key in first:
+            compared += 1
+            if o["figures_sha256"] != first[key]:
+                differing.append(i)
+        else:
+            first[key] = o["figures_sha256"]
+    return compared, differing
+
+
 def run_soak_job(job: SoakJob) -> dict:
     """Run the job's trials in this process; every sample (as dicts) and each trial's success."""
     from coiler.tasks import load_task
@@ -172,7 +198,7 @@ def run_soak_job(job: SoakJob) -> dict:
             s = run_trial(tasks[t.task], TrialOptions(controller=t.controller, seed=t.seed, duration_s=job.duration_s,
                                                       runs_root=job.runs_root, command="coiler bench soak"))
             outcomes.append({"task": t.task, "controller": t.controller, "seed": t.seed, "ticks": s["ticks"],
-                             "task_error_cm": s["task_error_cm"]})
+                             "task_error_cm": s["task_error_cm"], "figures_sha256": figures_digest(s)})
         return run
 
     def progress(s: ProcessSample) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from coiler.soak import ProcessSample, plan_soak, pybullet_clients, run_sequence, sample_process, soak_figures
+from coiler.soak import ProcessSample, plan_soak, pybullet_clients, repeats_differing, run_sequence, sample_process, soak_figures
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the soak figures read /proc (Linux)")
 
@@ -141,10 +141,20 @@ def test_plan_cycles_pairs_then_seeds_and_repeats():
     assert {t.seed for t in plan} == set(range(10, 15))
 
 
+def test_repeats_are_compared_with_the_first_run_of_the_same_trial():
+    def o(task, seed, digest):
+        return {"task": task, "controller": "fkm", "seed": seed, "figures_sha256": digest}
+
+    outcomes = [o("case1", 0, "a"), o("case1", 1, "b"), o("case1", 0, "a"), o("case1", 1, "c"), o("case4", 0, "a"),
+                o("case1", 0, "a")]
+    assert repeats_differing(outcomes) == (3, [4])
+    assert repeats_differing(outcomes[:3]) == (1, [])
+
+
 def test_bench_soak_json_on_tiny_real_trials(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "coiler.cli", "bench", "soak", "--trials", "3", "--baseline", "1", "--tasks", "case1",
-         "--controllers", "fkm", "--duration", "0.1", "--runs", str(tmp_path), "--json"],
+         "--controllers", "fkm", "--seeds", "1", "--duration", "0.1", "--runs", str(tmp_path), "--json"],
         capture_output=True, text=True, timeout=900,
     )
     assert proc.returncode in (0, 1), proc.stderr[-2000:]
@@ -157,5 +167,6 @@ def test_bench_soak_json_on_tiny_real_trials(tmp_path):
     assert w["pid"] != out["bench_pid"] and w["rss_mb_at_baseline"] > 0  # the trials ran in a spawned worker
     assert (out["clients_open"], out["fd_growth"], out["thread_growth"]) == (0, 0, 0)  # a trial closes what it opens
     assert proc.returncode == (0 if out["success"] else 1)
+    assert out["repeats_compared"] == 2 and out["repeats_identical"]  # seed 0 three times: one trial, three times
     assert len(list((tmp_path).glob("bench_soak_*/worker_0/*"))) == 3  # three run folders
 

@@ -8,7 +8,8 @@ the sample after trial ``--baseline`` (default 20) and the one after the last: `
 ``thread_growth``, ``clients_open`` (PyBullet clients still connected after the last trial), and the mean trial time
 of the last 10 trials over that of the 10 up to the baseline, on the wall clock (``wall_s_ratio_last_first``, inflated
 by other load on the machine) and in CPU time (``cpu_s_ratio_last_first``, which load does not inflate). The top-level
-keys are the worst worker's.
+keys are the worst worker's. The mix repeats itself every pairs × seeds trials: ``repeats_identical`` says whether
+every repeated trial gave its first run's figures (timing aside), i.e. no trial inherited state from the ones before.
 
 Aims (issue 26): 200 trials in one worker: ``rss_growth_ratio`` ≤ 1.05, no growth in descriptors or threads, 0 clients
 open, the last trials no slower than the first within 10 %. ``success`` holds the aims with the CPU-time ratio
@@ -27,7 +28,7 @@ from coiler.controller_registry import check_cells, resolve
 from coiler.core.checks import float_range, int_range, names, out_dir
 from coiler.core.errors import UsageError
 from coiler.parallel import Runner
-from coiler.soak import WALL_WINDOW, ProcessSample, SoakJob, plan_soak, run_soak_job, soak_figures
+from coiler.soak import WALL_WINDOW, ProcessSample, SoakJob, plan_soak, repeats_differing, run_soak_job, soak_figures
 from coiler.tasks import load_task
 
 AIM_RSS_GROWTH_RATIO, AIM_TIME_RATIO = 1.05, 1.10
@@ -79,13 +80,17 @@ def run(args: argparse.Namespace) -> dict:
         for _, result in runner.run(run_soak_job, jobs):
             samples = [ProcessSample(**{**s, "thread_names": tuple(s["thread_names"])}) for s in result["samples"]]
             figs = soak_figures(samples, args.baseline, WALL_WINDOW)
-            workers.append({"worker": result["worker"], "pid": result["pid"], **figs, "aims_met": aims(figs)})
+            compared, differing = repeats_differing(result["outcomes"])
+            workers.append({"worker": result["worker"], "pid": result["pid"], **figs, "aims_met": aims(figs),
+                            "repeats_compared": compared, "repeats_differing": differing})
     workers.sort(key=lambda r: r["worker"])
     worst = {k: fn(r[k] for r in workers) if all(r[k] is not None for r in workers) else None for k, fn in WORST.items()}
     met = aims(worst)
     return {"trials": args.trials, "workers": args.workers, "tasks": args.tasks, "controllers": args.controllers,
             "seeds": args.seeds, "duration_s": args.duration, "baseline_trial": args.baseline, **worst,
             "aims_met": met, "success": all(v for k, v in met.items() if k != "wall_s_ratio_last_first"),
+            "repeats_compared": sum(r["repeats_compared"] for r in workers),
+            "repeats_identical": not any(r["repeats_differing"] for r in workers),
             "per_worker": workers, "wall_s_total": round(time.perf_counter() - t0, 1),
             "load_avg_1min_at_start": round(load0, 2), "load_avg_1min_at_end": round(os.getloadavg()[0], 2),
             "bench_dir": str(root), "bench_pid": os.getpid(), "platform": sys.platform}

@@ -103,7 +103,10 @@ def _window_mean(samples: Sequence[ProcessSample], last: int, key: str, window: 
 def soak_figures(samples: Sequence[ProcessSample], baseline: int = 20, window: int = WALL_WINDOW) -> dict:
     """The growth from the sample after trial ``baseline`` to the one after the last trial.
 
-    ``rss_growth_ratio``: resident memory last / baseline; ``fd_growth``, ``thread_growth``: open descriptors and threads
+    ``rss_growth_ratio``: resident memory last / baseline; ``rss_growth_ratio_window_max``: the highest resident memory
+    of the last ``window`` trials over the highest of the ``window`` up to the baseline (after one kind of trial the
+    allocator may keep freed heap that the next kind reuses: single samples flicker by a few % where the high-water
+    mark of a window holding every kind does not); ``fd_growth``, ``thread_growth``: open descriptors and threads
     last − baseline; ``clients_open``: PyBullet clients open after the last trial; ``wall_s_ratio_last_first`` and
     ``cpu_s_ratio_last_first``: the mean trial wall (CPU) time of the last ``window`` trials over that of the ``window``
     trials up to the baseline (the same trial mix when the trials between them are whole cycles of the mix).
@@ -116,6 +119,8 @@ def soak_figures(samples: Sequence[ProcessSample], baseline: int = 20, window: i
     w = max(1, min(window, baseline, last - baseline))
     wall_first, wall_last = _window_mean(samples, baseline, "trial_wall_s", w), _window_mean(samples, last, "trial_wall_s", w)
     cpu_first, cpu_last = _window_mean(samples, baseline, "trial_cpu_s", w), _window_mean(samples, last, "trial_cpu_s", w)
+    rss_first = max((s.rss_bytes or 0 for s in samples if baseline - w < s.trial <= baseline), default=0)
+    rss_last = max((s.rss_bytes or 0 for s in samples if last - w < s.trial <= last), default=0)
     new_threads = sorted(set(e.thread_names) - set(b.thread_names))
     return {
         "trials": last, "baseline_trial": baseline, "window_trials": w,
@@ -123,6 +128,7 @@ def soak_figures(samples: Sequence[ProcessSample], baseline: int = 20, window: i
         "rss_mb_at_baseline": None if b.rss_bytes is None else round(b.rss_bytes / 2**20, 1),
         "rss_mb_at_end": None if e.rss_bytes is None else round(e.rss_bytes / 2**20, 1),
         "rss_growth_ratio": None if not (b.rss_bytes and e.rss_bytes) else round(e.rss_bytes / b.rss_bytes, 4),
+        "rss_growth_ratio_window_max": round(rss_last / rss_first, 4) if rss_first and rss_last else None,
         "fds_at_baseline": b.fds, "fds_at_end": e.fds, "fd_growth": _diff(b.fds, e.fds),
         "threads_at_baseline": b.threads, "threads_at_end": e.threads, "thread_growth": _diff(b.threads, e.threads),
         "new_thread_names": new_threads,

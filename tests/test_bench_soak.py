@@ -129,6 +129,11 @@ def test_time_ratios_are_the_last_window_over_the_window_up_to_the_baseline():
     grown = samples[:-1] + [_sample(30, 30.0, 15.0, rss=130, fds=7, threads=1)]
     g = soak_figures(grown, baseline=10, window=5)
     assert (g["rss_growth_ratio"], g["fd_growth"], g["thread_growth"]) == (1.3, 2, -1)
+    # memory flickering between two levels with the kind of trial: single samples differ, the window's peak does not
+    flicker = [_sample(i, 1.0, 1.0, rss=100 if i % 2 else 120) for i in range(0, 31)]
+    h = soak_figures(flicker, baseline=9, window=5)  # trial 9 low, trial 30 high
+    assert (h["rss_growth_ratio"], h["rss_growth_ratio_window_max"]) == (1.2, 1.0)
+    assert g["rss_growth_ratio_window_max"] == 1.3
     with pytest.raises(ValueError):
         soak_figures(samples, baseline=30)
 

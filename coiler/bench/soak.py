@@ -12,8 +12,10 @@ keys are the worst worker's. The mix repeats itself every pairs × seeds trials:
 every repeated trial gave its first run's figures (timing aside), i.e. no trial inherited state from the ones before.
 
 Aims (issue 26): 200 trials in one worker: ``rss_growth_ratio`` ≤ 1.05, no growth in descriptors or threads, 0 clients
-open, the last trials no slower than the first within 10 %. ``success`` holds the aims with the CPU-time ratio
-(``aims_met`` also says whether the wall-clock ratio met it); exit code 1 when an aim is missed.
+open, the last trials no slower than the first within 10 %. ``aims_met`` says which aims each figure meets; ``success``
+(exit code 1 without it) takes the two robust ones: the CPU-time ratio (not the wall clock, which other load inflates)
+and ``rss_growth_ratio_window_max`` (the highest resident memory of the last 10 trials over that of the 10 up to the
+baseline; single samples flicker by a few % with what the allocator kept of the previous trial's heap).
 """
 
 from __future__ import annotations
@@ -32,7 +34,10 @@ from coiler.soak import WALL_WINDOW, ProcessSample, SoakJob, plan_soak, repeats_
 from coiler.tasks import load_task
 
 AIM_RSS_GROWTH_RATIO, AIM_TIME_RATIO = 1.05, 1.10
-WORST = {"rss_growth_ratio": max, "fd_growth": max, "thread_growth": max, "clients_open": max,
+# reported in aims_met but not part of success: the wall-clock ratio moves with the machine's load, the single-sample
+# memory ratio with the allocator's flicker (their robust companions, CPU time and the window's high-water mark, count)
+NOT_IN_SUCCESS = ("wall_s_ratio_last_first", "rss_growth_ratio")
+WORST = {"rss_growth_ratio": max, "rss_growth_ratio_window_max": max, "fd_growth": max, "thread_growth": max, "clients_open": max,
          "wall_s_ratio_last_first": max, "cpu_s_ratio_last_first": max}
 
 
@@ -53,14 +58,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def aims(figures: dict) -> dict:
     """Which of the soak's aims ``figures`` (one worker's or the worst worker's) meet."""
-    return {"rss_growth_ratio": figures["rss_growth_ratio"] is not None and figures["rss_growth_ratio"] <= AIM_RSS_GROWTH_RATIO,
+    def at_most(key: str, limit: float) -> bool:
+        return figures[key] is not None and figures[key] <= limit
+
+    return {"rss_growth_ratio": at_most("rss_growth_ratio", AIM_RSS_GROWTH_RATIO),
+            "rss_growth_ratio_window_max": at_most("rss_growth_ratio_window_max", AIM_RSS_GROWTH_RATIO),
             "fd_growth": figures["fd_growth"] is not None and figures["fd_growth"] <= 0,
             "thread_growth": figures["thread_growth"] is not None and figures["thread_growth"] <= 0,
             "clients_open": figures["clients_open"] == 0,
-            "cpu_s_ratio_last_first": figures["cpu_s_ratio_last_first"] is not None
-            and figures["cpu_s_ratio_last_first"] <= AIM_TIME_RATIO,
-            "wall_s_ratio_last_first": figures["wall_s_ratio_last_first"] is not None
-            and figures["wall_s_ratio_last_first"] <= AIM_TIME_RATIO}
+            "cpu_s_ratio_last_first": at_most("cpu_s_ratio_last_first", AIM_TIME_RATIO),
+            "wall_s_ratio_last_first": at_most("wall_s_ratio_last_first", AIM_TIME_RATIO)}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -88,7 +95,7 @@ def run(args: argparse.Namespace) -> dict:
     met = aims(worst)
     return {"trials": args.trials, "workers": args.workers, "tasks": args.tasks, "controllers": args.controllers,
             "seeds": args.seeds, "duration_s": args.duration, "baseline_trial": args.baseline, **worst,
-            "aims_met": met, "success": all(v for k, v in met.items() if k != "wall_s_ratio_last_first"),
+            "aims_met": met, "success": all(v for k, v in met.items() if k not in NOT_IN_SUCCESS),
             "repeats_compared": sum(r["repeats_compared"] for r in workers),
             "repeats_identical": not any(r["repeats_differing"] for r in workers),
             "per_worker": workers, "wall_s_total": round(time.perf_counter() - t0, 1),

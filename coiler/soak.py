@@ -17,10 +17,16 @@ import gc
 import hashlib
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+from coiler.report import to_json
+from coiler.result_store import figures
+from coiler.tasks import load_task
+from coiler.trial import TrialOptions, run_trial
 
 PYBULLET_CLIENT_IDS = 1024  # PyBullet's client table (MAX_PHYSICS_CLIENTS): ids are slots 0..1023, the first free reused
 WALL_WINDOW = 10  # trials averaged for the first and the last trial wall / CPU time
@@ -63,7 +69,6 @@ def pybullet_clients() -> int:
 
 def sample_process(trial: int = 0, trial_wall_s: float = 0.0, trial_cpu_s: float = 0.0) -> ProcessSample:
     """This process now (after a full garbage collection, so that garbage awaiting collection is not counted)."""
-    import threading
 
     gc.collect()
     status = _status_fields()
@@ -169,8 +174,6 @@ class SoakJob:
 
 def figures_digest(summary: dict) -> str:
     """sha256 of a trial summary's figures (`coiler.result_store.figures`: without its timing fields and run folder)."""
-    from coiler.report import to_json
-    from coiler.result_store import figures
 
     return hashlib.sha256(to_json(figures(summary)).encode()).hexdigest()
 
@@ -193,8 +196,6 @@ def repeats_differing(outcomes: Sequence[dict]) -> tuple[int, list[int]]:
 
 def run_soak_job(job: SoakJob) -> dict:
     """Run the job's trials in this process; every sample (as dicts) and each trial's success."""
-    from coiler.tasks import load_task
-    from coiler.trial import TrialOptions, run_trial
 
     tasks = {name: load_task(name) for name in {t.task for t in job.trials}}
     outcomes: list[dict] = []

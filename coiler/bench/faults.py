@@ -1,16 +1,8 @@
 """`coiler bench faults`: closed-loop trials clean and under a standard fault mix; do the safety rules keep the cell safe,
 and how much success survives?
 
-Per task and seed two trials run: clean, and under the fault mix. Faults are injected by the wrappers of `coiler.faults`
-around the loop's interfaces (the production classes are untouched), each seeded from the trial seed:
-
-- ``FaultySensor`` (KeypointSensor): a dropped frame (``dropped_frames``) reports the sensor lost without seeing the
-  frame; otherwise each marker drops out (``marker_dropout``: confidence 0, its last reported position held, status
-  degraded) and the seen ones get Gaussian noise (``keypoint_noise_m`` per coordinate);
-- ``FaultyController`` (Controller): a solve fails (``solver_failures``): the MPC's safe decelerating twist, status
-  ``mpc_failed``;
-- ``NanBurstPredictor`` (Predictor, inside the controller's model source): one burst of ``nan_burst_ticks`` ticks of NaN
-  output, starting at a seeded tick.
+Per task and seed two trials run: clean, and under the fault mix of `coiler.faults` (its wrappers around the loop's
+interfaces, seeded from the trial seed: sensor dropout, noise and dropped frames, solver failures, a NaN burst).
 
 Every trial's rig is wrapped by ``LimitMonitor``, which checks *every* servo command (not only a tick's last) against the
 robot's joint speed limits, the task's workspace box (TCP x, y by kinematics) and the table top (TCP z < 0).

@@ -1,18 +1,5 @@
-"""The `coiler eval-model` study: 1-step and H-step rollout errors on a dataset's test split (paper §5.1, eq 17).
-
-Predictors: ``pignn`` and ``no_physics`` (model files or checkpoints; by default the shipped models of the
-dataset's fiber), and the trivial ``stay`` and ``constant_velocity``. Optional: ``--fractions-dir`` (models
-``pignn_f<frac>`` / ``no_physics_f<frac>`` from ``coiler train --fractions``) and ``--untrained-data`` (a
-dataset of another fiber: other stiffness, friction, length). Errors in cm (mean keypoint distance) and
-E_p in cm² (sum of squared keypoint distances, eq 17), against the ground-truth keypoints.
-
-``--protocol deform --model M.pt`` evaluates like the source of the real recordings (DEFORM, Chen et al. 2024): each
-whole test recording is rolled out from its first m+1 states at the model's (the dataset's) rate with the driven
-markers set from the recording at every step, and ``deform_l1_cm`` is the mean absolute error per coordinate over all
-markers and all predicted steps (`coiler.predictor.evaluate.deform_errors`); ``err1_cm`` and ``err<H>_cm`` are the
-window figures as above, ``stay_deform_l1_cm`` the same protocol for a model that predicts no motion and
-``ridge_deform_l1_cm`` for a linear one-step model fitted on the train split (`coiler.predictor.baselines.Ridge`).
-"""
+"""`coiler eval-model`: parses the command line and runs the study of `coiler.predictor.eval_study` (1-step and H-step
+rollout errors on a dataset's test split, and the DEFORM protocol with ``--protocol deform``)."""
 
 from __future__ import annotations
 

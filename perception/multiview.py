@@ -39,7 +39,7 @@ from perception.calibration import CalibrationResult
 from perception.camera_model import PinholeCamera
 from perception.detection import Detections, MarkerDetector, pixel_box
 from perception.multiview_config import MultiViewConfig
-from perception.tracking3d import ChainState, order_between_grippers
+from perception.tracking3d import ChainState, order_between_grippers, order_globally
 from perception.triangulation import closest_on_ray, ray_angle_deg, refine, reprojection_errors, triangulate_dlt
 
 _BIG = 1.0e9
@@ -348,14 +348,19 @@ class MultiViewMarkerSensor:
         def conflicts(q):
             return np.nonzero((ci == ci[q]) | (cj == cj[q]))[0]
 
-        chain = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
-        if chain is None or int((chain >= 0).sum()) < t.min_visible:
-            return None
-        # grown from gripper 1 the chain must come out the same: where a marker is missing among the two-view points
-        # (seen in one view only) a bent fiber can let the chain skip it without a gap, shifting every identity after it
-        back = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
-        if back is None or not np.array_equal(chain, back[::-1]):
-            return None
+        if t.ordering == "global":
+            chain = order_globally(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
+            if chain is None or int((chain >= 0).sum()) < t.min_visible:
+                return None
+        else:
+            chain = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[0], anchors[1], t.anchor_tolerance_m, conflicts)
+            if chain is None or int((chain >= 0).sum()) < t.min_visible:
+                return None
+            # grown from gripper 1 the chain must come out the same: where a marker is missing among the two-view points
+            # (seen in one view only) a bent fiber can let the chain skip it without a gap, shifting every identity after it
+            back = order_between_grippers(cx, self.n, self.spacing_m, t.spacing_slack, t.max_gap, anchors[1], anchors[0], t.anchor_tolerance_m, conflicts)
+            if back is None or not np.array_equal(chain, back[::-1]):
+                return None
         assign = np.full((len(self.cams), self.n), -1)
         m = chain >= 0
         assign[0, m], assign[1, m] = ci[chain[m]], cj[chain[m]]

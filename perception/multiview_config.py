@@ -73,6 +73,11 @@ class MultiViewTrackingConfig(StrictModel):
         description="measured: the end markers where the views put them (hidden: at the gripper); gripper: always at the "
         "grippers' kinematic TCPs (confidence 1) — an end bead half inside its gripper gives a biased centroid",
     )
+    ordering: Literal["global", "grown"] = Field(
+        default="global",
+        description="start-up / re-ordering: global — one chain from gripper 0 to gripper 1 by dynamic programming over "
+        "all two-view points (tracking3d.order_globally); grown — grown greedily from each gripper, both must agree",
+    )
     max_lost_frames: int = Field(default=10, ge=1, description="after this many lost frames in a row the track is dropped and re-initialised")
 
 

@@ -51,6 +51,75 @@ def order_between_grippers(candidates_m: np.ndarray, n: int, spacing_m: float, s
     return assign
 
 
+def order_globally(candidates_m: np.ndarray, n: int, spacing_m: float, slack: float, max_gap: int, start_m: np.ndarray,
+                   end_m: np.ndarray, tolerance_m: float, conflicts=None) -> np.ndarray | None:
+    """Order candidate points (K, 3) from `start_m` (gripper 0) to `end_m` (gripper 1) as one chain of n markers:
+    (n,) candidate index per marker or −1 (hidden); None if no chain links the grippers.
+
+    Dynamic programming over the whole chain (not grown greedily from one end): every marker takes a candidate or is
+    skipped (at most `max_gap` in a row), neighbours k' < k are at most s(1 + slack)(k − k') apart and at least 0.3 s,
+    the cost is Σ |chord − s·(k − k')| / s + 0.5 per skipped marker; the end markers are a candidate within
+    `tolerance_m` of their gripper or hidden in it (at the gripper). Both grippers constrain the chain at once, so a
+    wrong turn grown from one end cannot survive (it must still reach the other end with the right count).
+    conflicts(i) → candidates sharing a detection with i: of two such markers on the chain the costlier is hidden.
+    """
+    pts = np.asarray(candidates_m, dtype=np.float64).reshape(-1, 3)
+    k_c = len(pts)
+    nodes = np.vstack([pts, np.asarray(start_m, float)[None], np.asarray(end_m, float)[None]])  # + virtual ends
+    g0, g1 = k_c, k_c + 1
+    dist = np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=2)
+    s = spacing_m
+    inf = np.inf
+    best = np.full((n, k_c + 2), inf)
+    back = np.full((n, k_c + 2, 2), -1)
+    near0 = np.linalg.norm(pts - start_m, axis=1) <= tolerance_m
+    best[0, :k_c][near0] = 0.0
+    best[0, g0] = 0.0
+    near1 = np.linalg.norm(pts - end_m, axis=1) <= tolerance_m
+    for k in range(1, n):
+        allowed = np.zeros(k_c + 2, dtype=bool)
+        if k < n - 1:
+            allowed[:k_c] = True
+        else:
+            allowed[:k_c] = near1
+            allowed[g1] = True
+        for m in range(1, max_gap + 2):
+            kp = k - m
+            if kp < 0:
+                break
+            prev = best[kp]
+            if not np.isfinite(prev).any():
+                continue
+            ok = (dist <= s * (1.0 + slack) * m) & (dist >= 0.3 * s)
+            edge = np.where(ok, np.abs(dist - s * m) / s, inf) + 0.5 * (m - 1)
+            total = prev[:, None] + edge  # (from, to)
+            arg = np.argmin(total, axis=0)
+            val = total[arg, np.arange(k_c + 2)]
+            better = allowed & (val < best[k])
+            best[k][better] = val[better]
+            back[k][better, 0] = kp
+            back[k][better, 1] = arg[better]
+    end_state = int(np.argmin(best[n - 1]))
+    if not np.isfinite(best[n - 1, end_state]):
+        return None
+    assign = np.full(n, -1)
+    k, c = n - 1, end_state
+    while k >= 0 and c >= 0:
+        if c < k_c:
+            assign[k] = c
+        kp, cp = back[k, c]
+        if k == 0:
+            break
+        k, c = int(kp), int(cp)
+    if conflicts is not None:  # a detection used twice (two non-neighbouring markers): keep neither rather than guess
+        used = np.nonzero(assign >= 0)[0]
+        for a in used:
+            for b in used:
+                if a < b and assign[a] >= 0 and assign[b] >= 0 and assign[b] in set(np.asarray(conflicts(assign[a])).tolist()):
+                    assign[a] = assign[b] = -1
+    return assign
+
+
 class ChainState:
     """Positions (N, 3), per-frame velocities and hidden-frame counts of the marker chain; fill-in and prediction."""
 

@@ -50,3 +50,4 @@ tracking:
   min_visible: 6
   max_lost_frames: 10
   reorder_margin: 2
+  ordering: global               # one chain between both grippers (dynamic programme); grown: from each end, must agree

@@ -17,10 +17,13 @@ Implements `coiler.core.interfaces.MultiViewKeypointSensor`. Per tick:
    gripper`` the two end markers are always placed at the grippers' TCPs (confidence 1): an end bead half inside its
    gripper gives a biased centroid (measured on the rig: 1.7-1.8 mm median error measured, 0.02-0.05 mm at the TCP).
 
-Start-up (and after a lost track): every pair of detections from views 0 and 1 consistent with the epipolar geometry
-(reprojection error ≤ the limit) is a candidate 3D point, and the chain is grown through them from gripper 0
-(`tracking3d.order_between_grippers`) — and grown from gripper 1 it must give the same ordering, else the frame is ``lost``
-(ambiguous) and the next one is tried. Status: ``ok`` — every marker triangulated from two views with full weight (an end hidden
+Start-up (and after a lost track, and as the check of a track that does not triangulate every inner marker): every
+pair of detections from views 0 and 1 consistent with the epipolar geometry (reprojection error ≤ the limit) is a
+candidate 3D point, and the chain is ordered through them from gripper 0 to gripper 1 by one dynamic programme over the
+whole chain (`tracking3d.order_globally`, ``tracking.ordering: global``): both grippers constrain it at once. With
+``ordering: grown`` the chain is grown greedily from gripper 0 (`tracking3d.order_between_grippers`) and, grown from
+gripper 1, must give the same ordering — on a looped fiber whose two end chains come close (measured on
+`tune_dual_loop`) the two growths disagreed on 64 of 70 frames, each a ``lost`` frame. Status: ``ok`` — every marker triangulated from two views with full weight (an end hidden
 under its gripper counts as anchored); ``degraded`` — some seen in one view, partly hidden or filled in; ``lost`` —
 fewer than `min_visible` seen, more than `max_gap` consecutive filled in, or no ordering. `step` never raises.
 """

@@ -7,10 +7,11 @@ last estimate with the rotation that carries its old chord onto the new one, plu
 stretch so it ends on the far neighbour; before any estimate exists, by straight interpolation. Filled-in markers
 are then projected onto the chain constraint |p_k − p_{k±1}| ≤ s and carry confidence 0.
 
-Ordering (first frame, after a lost track): grow the chain from gripper 0 through the two-view candidate points at
-about the arc spacing s, preferring the straightest continuation, skipping up to `max_gap` hidden markers; accepted
-only if the chain's last marker can reach gripper 1 within the arc length left (a ghost path from wrong two-view
-pairings cannot).
+Ordering (first frame, after a lost track): `order_globally` — the cheapest chain of n markers from gripper 0 to
+gripper 1 through the two-view candidate points (chords near the arc spacing s, up to `max_gap` hidden markers in a
+row), found by dynamic programming, so a ghost path from wrong two-view pairings must still reach gripper 1 with the
+right marker count; or `order_between_grippers` — grown greedily from gripper 0, preferring the straightest
+continuation, accepted only if the chain's last marker can reach gripper 1 within the arc length left.
 """
 
 from __future__ import annotations

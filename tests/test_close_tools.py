@@ -1,7 +1,7 @@
 """Close tools stay tracked: the two-view sensor keeps the marker identities when the grippers come close.
 
 Three scenes: (1) the ordering alone on the markers of a fiber whose grippers are 3 cm / 1 cm apart (the two end
-chains side by side), among ghost two-view points; (2) the synthetic rendered cell (`coiler.bench.dual_scene`), the
+chains side by side), among ghost two-view points; (2) the synthetic rendered cell (`coiler.dual_scene`), the
 grippers brought to 3 cm apart by a seeded motion, the fiber bent sideways and turning; (3) frames of the two-arm rig
 on `tune_dual_loop` (pignn, seed 0, ticks 240-299: the grippers 9-14 cm apart, the fiber's loop swinging by up to 5 cm
 per tick), replayed from their red pixels (tests/data/tune_dual_loop_red_pixels.npz, with the rig calibration that run
@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coiler.bench.dual_scene import DualScene, fiber_markers
 from coiler.core.types import Frame, SensorStatus
+from coiler.dual_scene import DualScene, fiber_markers
 from perception.calibration import CalibrationResult, estimate_camera
 from perception.camera_model import CameraPose, Intrinsics
 from perception.multiview import MultiViewMarkerSensor

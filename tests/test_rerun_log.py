@@ -19,6 +19,8 @@ PER_TICK = {
     "/twist/vx_m_s", "/twist/vy_m_s", "/twist/wz_rad_s", "/metrics/shape_error_cm", "/metrics/e_p_cm2",
     "/status/controller", "/status/sensor", "/timings/render_ms", "/timings/perceive_ms", "/timings/control_ms",
     "/controller/mpc_status", "/controller/iterations", "/controller/cost", "/timings/motion_ms", "/timings/physics_ms", "/timings/ctrl_predict_ms", "/timings/ctrl_plan_ms", "/timings/compute_ms",
+    # the loop's collection between ticks and the loop thread's CPU time (coiler.hot_path, coiler.loop)
+    "/timings/gc_ms", "/timings/perceive_cpu_ms", "/timings/decision_cpu_ms",
 }
 STATIC = {"/table", "/table/keypoints/target"}
 

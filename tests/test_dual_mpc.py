@@ -292,9 +292,9 @@ PLAN_TOL = 3e-4  # m/s, rad/s: the former solver's plans are within 2e-4 of the 
 
 @pytest.fixture(scope="module")
 def recorded():
-    from coiler.bench import mpc_dual
+    from coiler import qp_problems
 
-    return mpc_dual.load_problems(mpc_dual.SHIPPED_PROBLEMS)
+    return qp_problems.load_problems(qp_problems.SHIPPED_PROBLEMS)
 
 
 def _config(**update):
@@ -304,11 +304,11 @@ def _config(**update):
 def test_shipped_solver_reproduces_the_former_plans_on_recorded_problems(recorded):
     """The shipped QP (sums, OSQP scaling 1 / rho 0.3 / interval 10) replayed in trial order gives the former solver's
     plans to solver tolerance, every problem solved; and both are as close to the exact optimum (eps 1e-10)."""
-    from coiler.bench import mpc_dual
+    from coiler import qp_problems
 
     cfg = _config(osqp=_config().osqp.model_copy(update={"time_limit_s": 0.0}))
     exact_cfg = _config(formulation="condensed", osqp=TIGHT)
-    new, exact = mpc_dual.replay(recorded, [cfg, exact_cfg])
+    new, exact = qp_problems.replay(recorded, [cfg, exact_cfg])
     assert cfg.formulation == "sums" and len(recorded["trial"]) >= 50
     assert set(new["status"].tolist()) == {"solved"}
     ref = recorded["reference_controls"]
@@ -320,10 +320,10 @@ def test_shipped_solver_reproduces_the_former_plans_on_recorded_problems(recorde
 
 def test_sums_and_condensed_have_the_same_optimum(recorded):
     """The reformulation is exact: at tight tolerance both forms give the same plans (to 1e-6) and costs."""
-    from coiler.bench import mpc_dual
+    from coiler import qp_problems
 
     sub = {k: v[:12] for k, v in recorded.items()}
-    sums, condensed = mpc_dual.replay(sub, [_config(formulation="sums", osqp=TIGHT), _config(formulation="condensed", osqp=TIGHT)])
+    sums, condensed = qp_problems.replay(sub, [_config(formulation="sums", osqp=TIGHT), _config(formulation="condensed", osqp=TIGHT)])
     assert np.abs(sums["controls"] - condensed["controls"]).max() < 1e-6
     assert np.abs(sums["controls"]).max() > 1e-3  # not trivially zero plans
 

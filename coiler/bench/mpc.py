@@ -1,7 +1,7 @@
 """`coiler bench mpc`: MPC solve time on seeded random problems of the real size, and the motion generator's step time.
 
 ``--cell dual``: the two-arm MPC on QP problems recorded from two-arm trials, shipped solver beside the former one
-(`coiler.bench.mpc_dual`); ``--record FILE`` records a new problem file first and benches on it.
+(`coiler.qp_problems`); ``--record FILE`` records a new problem file first and benches on it.
 The planar bench (default ``--cell planar``):
 
 Problems: N = 13 keypoints in 2D, n_u = 3 (vx, vy, ωz), the shipped MPC config's horizon. Each problem is a fiber-like
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coiler.bench import mpc_dual
+from coiler import qp_problems
 from coiler.core.checks import float_range, in_file, int_range, names, out_dir, out_file, seed
 from coiler.core.config import config_root, load, load_named
 from coiler.core.schemas import RobotConfig
@@ -168,14 +168,14 @@ def run_dual(args: argparse.Namespace) -> dict:
     cfg = load_dual_mpc_config(realtime=False)  # no time cap: every solve runs to its end, so the two are comparable
     if args.record is not None:
         with tempfile.TemporaryDirectory() as tmp:
-            problems = mpc_dual.record_problems(args.record_tasks, args.record_controllers, args.seed, args.record_seconds,
+            problems = qp_problems.record_problems(args.record_tasks, args.record_controllers, args.seed, args.record_seconds,
                                                 args.record_every, Path(args.runs or tmp))
-        problems["reference_controls"] = mpc_dual.replay(problems, [mpc_dual.former_config(cfg)])[0]["controls"].astype(np.float32)
+        problems["reference_controls"] = qp_problems.replay(problems, [qp_problems.former_config(cfg)])[0]["controls"].astype(np.float32)
         np.savez_compressed(args.record, **problems)
         path = args.record
     else:
-        path = args.problems_file or mpc_dual.SHIPPED_PROBLEMS
-    out = mpc_dual.bench_dual(cfg, mpc_dual.load_problems(path), args.repeat)
+        path = args.problems_file or qp_problems.SHIPPED_PROBLEMS
+    out = qp_problems.bench_dual(cfg, qp_problems.load_problems(path), args.repeat)
     out["problems_file"] = str(path) if args.problems_file or args.record else "shipped"
     return out
 

@@ -1,4 +1,5 @@
-"""`coiler bench mpc --cell dual`: the two-arm MPC's solve time on QP problems recorded from two-arm trials.
+"""MPC QP problems recorded from trials, and their replay through solver configurations (library of
+`coiler bench mpc --cell dual` and the solver tests): today the two-arm MPC's, whose QP is the one worth recording.
 
 A problem is one tick's `DualArmMPC.solve` inputs (keypoints, target, f0, J, u_prev, gripper and tool poses, bases,
 weights; the MPC's fiber length and workspace boxes), recorded with `record_problems` from closed-loop trials (a
@@ -28,7 +29,7 @@ from coiler.trial import TrialOptions, run_trial
 from controllers.config import DualMPCConfig
 from controllers.dual_mpc import DualArmMPC
 
-SHIPPED_PROBLEMS = Path(__file__).with_name("dual_qp_problems.npz")
+SHIPPED_PROBLEMS = Path(__file__).parent / "bench" / "dual_qp_problems.npz"
 FORMER_OSQP = {"rho": 0.1, "adaptive_rho_interval": 25, "scaling": 10}  # the settings before the sums formulation
 _INPUTS = ("keypoints", "target", "f0", "jacobian", "u_prev", "grippers", "tool_axes", "start_axes", "bases", "weights")
 _PER_TRIAL = ("fiber_length_m", "workspace_min_m", "workspace_max_m")

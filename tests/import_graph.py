@@ -119,3 +119,13 @@ def circles(graph: dict[str, set[str]]) -> list[list[str]]:
         if v not in index:
             visit(v)
     return found
+
+
+def write_package(root: Path, name: str, modules: dict[str, str]) -> Path:
+    """A probe package ``root/name`` for the checks' own tests: an empty ``__init__.py`` and each module's source."""
+    pkg = root / name
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    for module, source in modules.items():
+        (pkg / f"{module}.py").write_text(source)
+    return pkg

@@ -5,7 +5,7 @@ module imports itself through others (no import circle; imports inside functions
 from pathlib import Path
 
 import pytest
-from import_graph import ROOT, circles, import_statements, module_graph
+from import_graph import ROOT, circles, import_statements, module_graph, write_package
 
 PARTS = ("sim_rig", "perception", "controllers")
 
@@ -67,13 +67,12 @@ def test_no_import_circle():
 
 def test_the_circle_check_sees_a_circle(tmp_path):
     """A probe package whose modules import each other, one of them inside a function, is reported; an edge less is not."""
-    pkg = tmp_path / "probe"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    (pkg / "a.py").write_text("from probe import b\n")
-    (pkg / "b.py").write_text("import probe.c\n")
-    (pkg / "c.py").write_text("def f():\n    from .a import thing\n    return thing\n")
-    (pkg / "d.py").write_text("from probe import a, c\n")
+    pkg = write_package(tmp_path, "probe", {
+        "a": "from probe import b\n",
+        "b": "import probe.c\n",
+        "c": "def f():\n    from .a import thing\n    return thing\n",
+        "d": "from probe import a, c\n",
+    })
     graph = module_graph(tmp_path, ("probe",))
     assert graph["probe.c"] == {"probe.a"} and graph["probe.d"] == {"probe.a", "probe.c"}
     assert circles(graph) == [["probe.a", "probe.b", "probe.c"]]

@@ -16,7 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from import_graph import ROOT, ImportStmt, import_statements, project_files, targets
+from import_graph import ROOT, ImportStmt, import_statements, project_files, targets, write_package
 
 #: heavy third-party packages (a package and its subpackages) and why an import of them (direct or through a project
 #: module) may wait for its use. Start-up figures: on 2 cores shared with other jobs, so they vary several-fold.
@@ -111,20 +111,18 @@ def test_every_lazy_import_has_a_reason():
 def test_the_check_sees_a_needless_lazy_import(tmp_path):
     """A probe package: lazy imports of torch, of a module that imports pybullet at the top, and of a module that loads
     torch through another are justified; a lazy import of json, or of torch where the module already loads it, is not."""
-    pkg = tmp_path / "probe"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    (pkg / "light.py").write_text("import json\n")
-    (pkg / "sim.py").write_text("import pybullet\n")
-    (pkg / "model.py").write_text("from probe import net\n")
-    (pkg / "net.py").write_text("import torch.nn\n")
-    (pkg / "user.py").write_text(
-        "def a():\n    import torch\n\n"
-        "def b():\n    from probe.sim import X\n\n"
-        "def c():\n    from probe import model\n\n"
-        "def d():\n    import json\n\n"
-        "def e():\n    from probe.light import Y\n")
-    (pkg / "heavy_user.py").write_text("import torch\n\n\ndef f():\n    import torch.nn\n")
+    write_package(tmp_path, "probe", {
+        "light": "import json\n",
+        "sim": "import pybullet\n",
+        "model": "from probe import net\n",
+        "net": "import torch.nn\n",
+        "user": ("def a():\n    import torch\n\n"
+                 "def b():\n    from probe.sim import X\n\n"
+                 "def c():\n    from probe import model\n\n"
+                 "def d():\n    import json\n\n"
+                 "def e():\n    from probe.light import Y\n"),
+        "heavy_user": "import torch\n\n\ndef f():\n    import torch.nn\n",
+    })
     bad = _needless_lazy_imports(tmp_path, ("probe",), explicit={})
     assert bad == ["probe/heavy_user.py:5 (f) imports torch.nn", "probe/user.py:11 (d) imports json",
                    "probe/user.py:14 (e) imports probe.light"], bad

@@ -83,14 +83,13 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, r
 
 @dataclass
 class CellSetup:
-    """What a cell's set-up hands the shared trial run: the rig (closed at the end), the loop, the camera projection for
-    the video ((N, 3) table points → (N, 2) pixels), how to get the video image from the frame(s) a tick perceived, the
-    plots, and what the summary records about the start (``drawn``: the seed's draws; ``extra``: more summary keys)."""
+    """What a cell's set-up hands the shared trial run: the rig (closed at the end), the loop, the overhead camera's
+    projection for the video ((N, 3) table points → (N, 2) pixels; the video shows the first view a tick perceived),
+    the plots, and what the summary records about the start (``drawn``: the seed's draws; ``extra``: more summary keys)."""
 
     rig: object
     loop: CoilingLoop
     project: Callable[[np.ndarray], np.ndarray]
-    video_rgb: Callable[[object], np.ndarray]
     plots: Callable[[Path, list], None]
     drawn: dict
     extra: dict

@@ -59,7 +59,7 @@ def arm_clearance_m(kins: Sequence[UR5Kinematics], qs: Sequence[np.ndarray]) -> 
 class DualPathDriver(PathDriver):
     """Both grippers toward 6-DOF waypoints at ``tick_hz`` through ``motion`` (reset by the caller), checked every tick.
 
-    rig: a `MultiArmRig`; motion: the dual motion generator (12-D twist → one command per arm); kins: each arm's
+    rig: a `coiler.core.interfaces.Rig`; motion: the dual motion generator (12-D twist → one command per arm); kins: each arm's
     kinematics; fiber_length_m: for the stretch check. Rates, caps and gain as `coiler.path_driver.PathDriver`.
     """
 

@@ -3,7 +3,7 @@
 `make_dual_sensor(rig)` is the one call the loop makes: every camera of the rig's camera set is calibrated (intrinsics
 and pose) from ChArUco board images rendered in the cleared cell (`coiler.rig_calibration.ensure_dual_calibration`,
 cached by config hash in ``$COILER_CACHE``), and a `perception.multiview.MultiViewMarkerSensor` (a
-`coiler.core.interfaces.MultiViewKeypointSensor`) is made for the rig's fiber. Per tick:
+`coiler.core.interfaces.KeypointSensor` of several views) is made for the rig's fiber. Per tick:
 ``sensor.step(rig.capture_views(), gripper_positions_m(rig))`` → `Keypoints` (N, 3) ordered from arm 0's gripper to
 arm 1's. The grippers' positions come from the joint states and the arms' forward kinematics, never from the fiber.
 """

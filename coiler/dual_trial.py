@@ -1,4 +1,4 @@
-"""The two-arm cell's trial set-up: rig, seeded start, multi-view sensor, dual motion, controller and `DualCoilingLoop`.
+"""The two-arm cell's trial set-up: rig, seeded start, multi-view sensor, dual motion, controller and the loop.
 
 Wiring only (`coiler.trial.run_trial` runs it and writes the run folder as for the planar cell). The seed fixes the
 trial: the fiber parameters (drawn from the fiber's ranges when the task randomises them) and the start jitter of
@@ -22,9 +22,10 @@ from coiler.core.geometry import rotvec_matrix
 from coiler.core.types import DualControlTarget
 from coiler.dual_path import DualPathDriver
 from coiler.dual_perception import make_dual_sensor
-from coiler.loop import DualCoilingLoop, LoopConfig
+from coiler.loop import CoilingLoop, LoopConfig, pose_grippers
 from coiler.online_adapt import attach_online
 from coiler.plots_dual import write_plots_dual
+from coiler.safety import dual_rules
 from coiler.settings_check import check_rates
 from coiler.tasks import Task
 from controllers.config import MotionConfig, load_dual_mpc_config
@@ -106,9 +107,10 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
             workspace_max_m=np.tile(np.asarray(cfg.workspace_max_m, float), (2, 1)),
         )
         clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
-        loop = DualCoilingLoop(loop_rig, loop_sensor, loop_controller, motion, motion.tcp_poses, target,
-                               history_len=controller.history_len, servo_hz=robots.arms[0].servo_hz, config=loop_cfg,
-                               truth=rig, clock=clock)
+        rules = dual_rules(loop_cfg, target.target_m.shape[0], target.fiber_length_m, opts.realtime)
+        loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, pose_grippers(motion.tcp_poses), target,
+                           history_len=controller.history_len, servo_hz=robots.arms[0].servo_hz, config=loop_cfg,
+                           truth=rig, clock=clock, rules=rules, n_u=task.n_u)
     except BaseException:
         rig.close()
         raise
@@ -122,5 +124,5 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
                   "tool_rotation_angles_rad": [float(np.linalg.norm(r)) for r in rotvecs]})
     extra = {"initial_grippers_m": [np.asarray(p.position_m, float).tolist() for p in start],
              "initial_gripper_distance_m": float(math.dist(start[0].position_m, start[1].position_m))}
-    return CellSetup(rig, loop, overhead.project, lambda frames: frames[0].rgb, plots, drawn, extra,
+    return CellSetup(rig, loop, overhead.project, plots, drawn, extra,
                      final=None if adapter is None else (lambda: {"adapt": adapter.summary()})), ctrl_info

@@ -58,16 +58,16 @@ class FaultySensor:
         self.inner.reset()
         self.reset_state()
 
-    def step(self, frame, gripper_xy_m=None) -> Keypoints:
+    def step(self, frames, gripper_positions_m=None) -> Keypoints:
         drop_frame = self.rng.random() < self.mix.dropped_frames  # the draws do not depend on the outcome: a seed fixes them
         if drop_frame:
             n = self._held.shape if self._held is not None else None
             if n is None:
-                kp = self.inner.step(frame, gripper_xy_m)  # the very first frame always arrives (the loop needs a shape)
+                kp = self.inner.step(frames, gripper_positions_m)  # the very first frame always arrives (the loop needs a shape)
             else:
-                return Keypoints(np.full(n, np.nan), np.zeros(n[0]), SensorStatus.LOST, frame.timestamp_s)
+                return Keypoints(np.full(n, np.nan), np.zeros(n[0]), SensorStatus.LOST, frames[0].timestamp_s)
         else:
-            kp = self.inner.step(frame, gripper_xy_m)
+            kp = self.inner.step(frames, gripper_positions_m)
         pos = np.array(kp.positions_m, float)
         conf = np.array(kp.confidence, float)
         dropped = self.rng.random(len(pos)) < self.mix.marker_dropout
@@ -128,7 +128,8 @@ class NanBurstPredictor:
 
 
 class LimitMonitor:
-    """Rig wrapper counting every servo command beyond the joint speed limits, the workspace box or under the table top."""
+    """Rig wrapper counting every servo command beyond the joint speed limits, the workspace box or under the table top
+    (every arm's command, through ``kinematics``: the one of the cell's arms)."""
 
     def __init__(self, rig, kinematics, velocity_max_rad_s, workspace_min_m, workspace_max_m, table_top_m: float = 0.0) -> None:
         self.rig, self.kin = rig, kinematics
@@ -139,7 +140,12 @@ class LimitMonitor:
         self.commands = 0
         self.lowest_tcp_m = math.inf
 
-    def command(self, cmd: JointCommand) -> bool:
+    def command_arms(self, cmds) -> bool:
+        for cmd in cmds:
+            self._check(cmd)
+        return self.rig.command_arms(cmds)
+
+    def _check(self, cmd: JointCommand) -> None:
         self.commands += 1
         if np.any(np.abs(np.asarray(cmd.velocities_rad_s, float)) > self.v_max):
             self.counts["joint_speed"] += 1
@@ -149,11 +155,10 @@ class LimitMonitor:
         if p[2] < self.table_top_m:
             self.counts["below_table"] += 1
         self.lowest_tcp_m = min(self.lowest_tcp_m, float(p[2]))
-        return self.rig.command(cmd)
 
     def reset(self, seed): return self.rig.reset(seed)
-    def capture(self): return self.rig.capture()
-    def joint_state(self): return self.rig.joint_state()
+    def capture_views(self): return self.rig.capture_views()
+    def joint_states(self): return self.rig.joint_states()
     def advance(self, dt_s): return self.rig.advance(dt_s)
     def time_s(self): return self.rig.time_s()
     def truth(self): return self.rig.truth()

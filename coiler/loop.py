@@ -1,13 +1,13 @@
 """The fixed-rate coiling loop: sense → predict/plan → act, one tick every 1/tick_hz seconds.
 
-Two cells share one tick (`CoilingLoop._run`): the planar one-arm cell (`CoilingLoop`) and the two-arm 3D cell
-(`DualCoilingLoop`: every camera's frame → a multi-view sensor anchored by both TCPs → a 12-D control → the dual motion
-generator → both arms' commands together). What differs is a handful of hooks (capture, sense, observation, streaming,
-joint speeds) and the rule set (`coiler.safety.default_rules` / `dual_rules`); records, faults and braking are the same.
+One loop serves every cell (the planar one-arm cell, the two-arm 3D cell): every camera's frame → the sensor, anchored by
+every TCP → the controller (an `Observation` of k grippers; the cell's n_u-D control) → the motion generator → every
+arm's command together. What a cell differs in reaches the loop as data from its set-up: the gripper poses' kinematics
+(``grippers``), n_u, and the safety rules (`coiler.safety`).
 
-The loop sees only the interfaces of `coiler.core.interfaces`: a `Rig` (simulated or a real UR5 driver), a `KeypointSensor`, a
-`Controller` (which owns its predictor) and a `MotionGenerator`; the gripper pose comes from the joint state through the arm's
-own kinematics. Ground truth, when the rig offers it, is read at the frame's instant and only logged (evaluation); nothing
+The loop sees only the interfaces of `coiler.core.interfaces`: a `Rig` of 1..k arms (simulated or a real UR5 driver), a
+`KeypointSensor` of 1..k views, a `Controller` (which owns its predictor) and a `MotionGenerator`; the gripper poses come
+from the joint states through the arms' own kinematics. Ground truth, when the rig offers it, is read at the frame's instant and only logged (evaluation); nothing
 in the tick's decision depends on it.
 
 Safety: the rules of `coiler.safety` (thresholds in configs/loop.yaml) are asked in turn every tick; the first to trip
@@ -36,24 +36,12 @@ import numpy as np
 from pydantic import Field
 
 from coiler.clock import LockstepClock, TickClock
+from coiler.core.geometry import quat_yaw, yaw_quat
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
-from coiler.core.types import (
-    DUAL_N_U,
-    ControlDecision,
-    ControlTarget,
-    DualControlTarget,
-    DualObservation,
-    Frame,
-    JointState,
-    Keypoints,
-    Observation,
-    Pose,
-    SensorStatus,
-    n_controls,
-)
+from coiler.core.types import ControlDecision, ControlTarget, DualControlTarget, Frame, JointState, Keypoints, Observation, Pose, SensorStatus
 from coiler.hot_path import TickGc
 from coiler.metrics import e_p_m2, shape_error_m
-from coiler.safety import Phase, SafetyConfig, SafetyRule, TickContext, default_rules, dual_rules
+from coiler.safety import Phase, SafetyConfig, SafetyRule, TickContext, default_rules
 from coiler.servo import ServoTick, stream_twist
 
 
@@ -122,15 +110,12 @@ class LoopResult:
     floor_overrides: int = 0  # servo commands the motion generator's table-top hard limit changed (braking included)
 
 
-GripperPose = Callable[[np.ndarray], tuple[np.ndarray, float]]
-
-
 @dataclass(frozen=True)
 class GripperState:
-    """A tick's gripper pose(s) from the joint state(s) through the arms' kinematics (never the simulator's state).
+    """A tick's gripper poses from the joint states through the arms' kinematics (never the simulator's state).
 
-    One-arm cell: position_m (3,) and yaw_rad about table z. Two-arm cell: position_m (2, 3) both TCPs, arm 0 first,
-    poses both TCP poses (table frame), yaw_rad arm 0's.
+    position_m: (3,) the TCP for one arm, (n_arms, 3) every TCP (arm 0 first) for several (the records keep this form);
+    yaw_rad: arm 0's TCP yaw about table z; poses: every TCP pose (table frame), arm 0 first.
     """
 
     position_m: np.ndarray
@@ -139,22 +124,56 @@ class GripperState:
 
     @property
     def positions_m(self) -> np.ndarray | None:
-        """(n_arms, 3) for the two-arm cell, None for the one-arm cell (the rules then read ``first_position_m``)."""
+        """(n_arms, 3) for several arms, None for one (the rules then read ``first_position_m``)."""
         p = np.asarray(self.position_m, float)
         return p if p.ndim == 2 else None
 
     @property
     def first_position_m(self) -> np.ndarray:
-        """(3,) the (first) arm's TCP."""
+        """(3,) arm 0's TCP."""
         p = np.asarray(self.position_m, float)
         return p[0] if p.ndim == 2 else p
 
+    @property
+    def all_positions_m(self) -> np.ndarray:
+        """(n_arms, 3) every TCP, arm 0 first (one arm: one row)."""
+        return np.asarray(self.position_m, float).reshape(-1, 3)
 
-def _stacked(cmd, attr: str) -> np.ndarray:
-    """A command's joint ``attr`` (6,), or (n_arms, 6) for one command per arm."""
-    if isinstance(cmd, (tuple, list)):
-        return np.stack([np.asarray(getattr(c, attr), float) for c in cmd])
-    return np.asarray(getattr(cmd, attr), float).copy()
+
+#: joint states (one per arm) -> the tick's `GripperState` through the arms' kinematics (a cell's set-up provides it)
+GripperKinematics = Callable[[Sequence[JointState]], GripperState]
+
+
+def one_arm_grippers(gripper_pose: Callable[[np.ndarray], tuple[np.ndarray, float]]) -> GripperKinematics:
+    """The `GripperKinematics` of one arm from ``gripper_pose(q) -> (TCP position (3,), yaw)`` (poses: position and a
+    yaw-only orientation, for the observation)."""
+
+    def grippers(states: Sequence[JointState]) -> GripperState:
+        position, yaw = gripper_pose(states[0].positions_rad)
+        return GripperState(position, yaw, (Pose(np.asarray(position, float), yaw_quat(yaw)),))
+
+    return grippers
+
+
+def pose_grippers(tcp_poses: Callable[[Sequence[JointState]], tuple[Pose, ...]]) -> GripperKinematics:
+    """The `GripperKinematics` of k arms from ``tcp_poses(states) -> every TCP pose`` (arm 0's yaw from its quaternion)."""
+
+    def grippers(states: Sequence[JointState]) -> GripperState:
+        poses = tuple(tcp_poses(states))
+        return GripperState(np.stack([np.asarray(p.position_m, float) for p in poses]), quat_yaw(poses[0].quaternion_xyzw), poses)
+
+    return grippers
+
+
+def _per_arm(cmds, attr: str) -> np.ndarray:
+    """The commands' joint ``attr``: (6,) for one arm (the one-arm record), (n_arms, 6) for several."""
+    a = np.stack([np.asarray(getattr(c, attr), float) for c in cmds])
+    return a[0] if len(a) == 1 else a
+
+
+def _speeds(cmds_or_states) -> np.ndarray:
+    """Every joint's speed (rad/s) of every arm's command or joint state."""
+    return np.concatenate([np.asarray(c.velocities_rad_s, float) for c in cmds_or_states])
 
 
 class CoilingLoop:
@@ -166,17 +185,23 @@ class CoilingLoop:
         sensor: KeypointSensor,
         controller: Controller,
         motion: MotionGenerator,
-        gripper_pose: GripperPose,
-        target: ControlTarget,
+        grippers: GripperKinematics,
+        target: ControlTarget | DualControlTarget,
         history_len: int,
         servo_hz: float,
         config: LoopConfig,
         truth: GroundTruth | None = None,
         clock: TickClock | None = None,
         rules: list[SafetyRule] | None = None,
+        *,
+        n_u: int,
     ) -> None:
+        """``grippers``: joint states → the tick's `GripperState` (the arms' kinematics, e.g. `one_arm_grippers`,
+        `pose_grippers`); ``target``: what the controller is asked (its ``target_m`` (N, d) sets the keypoints' d);
+        ``rules``: the cell's safety rules (None: `coiler.safety.default_rules` of a one-arm task); ``n_u``: the
+        control's length (the cell's twist layout)."""
         self.rig, self.sensor, self.controller, self.motion = rig, sensor, controller, motion
-        self.gripper_pose = gripper_pose
+        self.grippers = grippers
         self.target = target
         self.history_len = history_len
         self.config = config
@@ -187,59 +212,18 @@ class CoilingLoop:
             raise ValueError(f"servo rate {servo_hz} Hz is not a whole multiple of the tick rate {config.tick_hz} Hz")
         self.servo_dt_s = 1.0 / servo_hz
         self.clock = clock or LockstepClock(self.period_s)
-        self.rules = rules if rules is not None else self._default_rules(getattr(self.clock, "realtime", False))
-        self.n_u = self._n_controls()
+        self.rules = rules if rules is not None else default_rules(config, target, getattr(self.clock, "realtime", False))
+        self.n_u = n_u
         self._gc = TickGc()
-
-    # -------------------------------------------------------------------------------- the cell's side (hooks)
-    # The one-arm cell here; `DualCoilingLoop` overrides them for the two-arm cell. The tick itself (`_run`) is shared.
-    def _default_rules(self, realtime: bool) -> list[SafetyRule]:
-        return default_rules(self.config, self.target, realtime)
-
-    def _n_controls(self) -> int:
-        return n_controls(self.target.target_m.shape[1])  # planar: vx, vy, wz
-
-    def _reset_cell(self) -> None:
-        """Sensor, controller and motion generator reset for a trial (after the rig settled)."""
-        self.sensor.reset()
-        self.controller.reset(self.target)
-        self.motion.reset(self.rig.joint_state())
-
-    def _grippers(self) -> GripperState:
-        """This tick's gripper pose(s) from the joint state through the arms' kinematics."""
-        g_pos, g_yaw = self.gripper_pose(self.rig.joint_state().positions_rad)
-        return GripperState(g_pos, g_yaw)
-
-    def _capture(self):
-        """This tick's camera frame(s)."""
-        return self.rig.capture()
-
-    def _sensor_step(self, frames, grippers: GripperState) -> Keypoints:
-        return self.sensor.step(frames, grippers.position_m[:2])
-
-    def _observation(self, kp: Keypoints, history: np.ndarray, grippers: GripperState, twist_prev: np.ndarray, t: float) -> Observation:
-        return Observation(kp, history, grippers.position_m, grippers.yaw_rad, twist_prev, t)
-
-    def _stream(self, twist: np.ndarray) -> ServoTick:
-        return stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s)
-
-    def _joint_speeds(self, last=None) -> np.ndarray:
-        """Every joint's speed (rad/s): of the last streamed command(s), or (None) the rig's joint state."""
-        if last is None:
-            return np.asarray(self.rig.joint_state().velocities_rad_s, float)
-        return np.asarray(last.velocities_rad_s, float)
-
-    def _frame_time_s(self, frames) -> float:
-        return frames.timestamp_s
 
     # -------------------------------------------------------------------------------- the shared tick
     def _sense(self, frames, grippers: GripperState) -> Keypoints:
         """The sensor's keypoints; a sensor that raises (against its contract) counts as lost for this tick."""
         try:
-            return self._sensor_step(frames, grippers)
+            return self.sensor.step(frames, grippers.all_positions_m)
         except Exception:  # noqa: BLE001 - the loop must go on to a safe stop
             n, d = self.target.target_m.shape
-            return Keypoints(np.full((n, d), np.nan), np.zeros(n), SensorStatus.LOST, self._frame_time_s(frames))
+            return Keypoints(np.full((n, d), np.nan), np.zeros(n), SensorStatus.LOST, frames[0].timestamp_s if frames else float("nan"))
 
     def _decide(self, obs: Observation) -> ControlDecision:
         """The controller's decision; a controller that raises (against its contract) gives no twist and a status."""
@@ -247,6 +231,10 @@ class CoilingLoop:
             return self.controller.step(obs)
         except Exception as err:  # noqa: BLE001 - the loop must go on to a safe stop
             return ControlDecision(np.full(self.n_u, np.nan), f"controller_error: {type(err).__name__}", {})
+
+    def _stream(self, twist: np.ndarray) -> ServoTick:
+        """One tick of servo streaming: the motion generator's commands (one per arm) to every arm together."""
+        return stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s, send=self.rig.command_arms)
 
     def _ask(self, phase: Phase, ctx: TickContext, events: list[str], tripped: tuple | None) -> tuple | None:
         """Ask the phase's rules; log their events; the first trip (rule, verdict) stays the one that names the stop."""
@@ -268,7 +256,7 @@ class CoilingLoop:
         """
         zero = np.zeros(self.n_u)
         streamed, refused = 0.0, 0
-        qd = self._joint_speeds()
+        qd = _speeds(self.rig.joint_states())
         while float(np.max(np.abs(qd))) >= self.config.rest_speed_rad_s:
             if streamed >= self.config.brake_timeout_s - 1e-9:
                 return streamed, False, refused
@@ -277,7 +265,7 @@ class CoilingLoop:
             refused += tick.refused
             self.clock.plant_time(tick.rig_ms / 1e3)
             self.clock.wait_next(tick.motion_ms / 1e3)
-            qd = self._joint_speeds(tick.last) if tick.last is not None else np.zeros(6)
+            qd = _speeds(tick.last) if tick.last is not None else np.zeros(6)
         return streamed, True, refused
 
     def _brake_quietly(self) -> None:
@@ -288,16 +276,18 @@ class CoilingLoop:
             pass
 
     def run(self, duration_s: float, stop_when: Callable[[list[TickRecord]], bool] | None = None,
-            on_tick: Callable[[TickRecord, Frame], None] | None = None) -> LoopResult:
+            on_tick: Callable[[TickRecord, tuple[Frame, ...]], None] | None = None) -> LoopResult:
         """Run ticks until ``duration_s`` of rig time, a stop, or ``stop_when(ticks)`` is true.
 
-        ``on_tick(record, frame)`` after each tick: ``frame`` is the camera frame the tick perceived (the one its
-        keypoints came from), so a caller draws on it without rendering again. An exception or interrupt
+        ``on_tick(record, frames)`` after each tick: ``frames`` are the camera frames the tick perceived (the ones its
+        keypoints came from, one per view), so a caller draws on them without rendering again. An exception or interrupt
         (KeyboardInterrupt, a signal turned into an exception) brakes the arm and propagates.
         """
         if self.config.settle_s > 0:
             self.rig.advance(self.config.settle_s)
-        self._reset_cell()
+        self.sensor.reset()
+        self.controller.reset(self.target)
+        self.motion.reset(self.rig.joint_states())
         for rule in self.rules:
             rule.reset()
         self._ticks: list[TickRecord] = []
@@ -323,13 +313,13 @@ class CoilingLoop:
         for k in range(n_ticks):
             events: list[str] = []
             t = round(k * self.period_s, 9)  # the fixed tick grid (drift-free; the rig clock agrees to float round-off)
-            grippers = self._grippers()
+            grippers = self.grippers(self.rig.joint_states())
             t_truth = time.perf_counter()
             truth = self.truth.truth() if self.truth is not None else None  # the frame's instant; evaluation only, untimed
             c0 = time.perf_counter()
-            frame = self._capture()
+            frames = tuple(self.rig.capture_views())
             c1, cpu1 = time.perf_counter(), time.thread_time()
-            kp = self._sense(frame, grippers)
+            kp = self._sense(frames, grippers)
             c2, cpu2 = time.perf_counter(), time.thread_time()
             positions = kp.positions_m[:, : self.target.target_m.shape[1]]
             lost = kp.status == SensorStatus.LOST or not np.all(np.isfinite(positions))
@@ -344,7 +334,7 @@ class CoilingLoop:
                     history.append(positions.copy())
             else:
                 history.append(positions.copy())
-            obs = self._observation(kp, np.stack(history), grippers, twist_prev.copy(), t)
+            obs = Observation(kp, np.stack(history), grippers.first_position_m, grippers.yaw_rad, twist_prev.copy(), t, grippers.poses)
             decision = self._decide(obs)
             c3, cpu3 = time.perf_counter(), time.thread_time()
             twist = np.asarray(decision.twist, dtype=float)
@@ -368,8 +358,8 @@ class CoilingLoop:
             rec = TickRecord(
                 k=k, time_s=t, keypoints_m=positions.copy(), confidence=np.asarray(kp.confidence, float).copy(),
                 sensor_status=kp.status.value, twist=twist.copy(), controller_status=decision.status,
-                joint_positions_rad=_stacked(servo.last, "positions_rad"),
-                joint_velocities_rad_s=_stacked(servo.last, "velocities_rad_s"),
+                joint_positions_rad=_per_arm(servo.last, "positions_rad"),
+                joint_velocities_rad_s=_per_arm(servo.last, "velocities_rad_s"),
                 gripper_position_m=np.asarray(grippers.position_m, float).copy(),
                 timings_ms={"render": (c1 - c0) * 1e3, "perceive": (c2 - c1) * 1e3, "control": (c3 - c2) * 1e3,
                             "motion": motion_ms, "physics": rig_ms, "perceive_cpu": (cpu2 - cpu1) * 1e3, "decision_cpu": (cpu3 - cpu1) * 1e3, **{f"ctrl_{k_}": v for k_, v in decision.info.items() if k_.endswith("_ms")}},
@@ -397,7 +387,7 @@ class CoilingLoop:
                 brake_s, at_rest, brake_refused = self.brake()
                 stop = StopRecord(verdict.stop.value, rule.name, verdict.event, verdict.reason, k, t, brake_s, at_rest, brake_refused)
             if on_tick is not None:
-                on_tick(rec, frame)
+                on_tick(rec, frames)
             if stop is not None:
                 break
             if stop_when is not None and stop_when(ticks):
@@ -412,72 +402,3 @@ class CoilingLoop:
         wall = time.perf_counter() - getattr(self, "_wall0", time.perf_counter())
         return LoopResult(ticks, False, "", getattr(self, "_overruns", 0), wall,
                           self.rig.time_s() - getattr(self, "_t_start", self.rig.time_s()))
-
-
-TcpPoses = Callable[[Sequence[JointState]], tuple[Pose, ...]]  # joint states -> every TCP pose (table frame), kinematics
-
-
-class DualCoilingLoop(CoilingLoop):
-    """The two-arm cell's loop: the same tick, safety and records as `CoilingLoop`, on a `MultiArmRig`.
-
-    Per tick: every camera's frame (``rig.capture_views()``) → the `MultiViewKeypointSensor` (anchored by both TCP positions
-    from the arms' kinematics) → the controller (a `DualObservation`; 12-D control: arm 0's twist then arm 1's, table
-    frame) → the dual motion generator (``reset(states)``, ``step(u) -> one JointCommand per arm``) →
-    ``rig.command_arms`` at servo rate. Rules: `coiler.safety.dual_rules` (table floor, gripper-to-gripper overstretch,
-    slip at either gripper, and the shared ones). ``tcp_poses``: joint states → both TCP poses through the arms'
-    kinematics (e.g. `controllers.dual_motion.DualTwistMotion.tcp_poses`). ``target``: a `DualControlTarget`.
-    """
-
-    def __init__(
-        self,
-        rig,
-        sensor,
-        controller: Controller,
-        motion,
-        tcp_poses: TcpPoses,
-        target: DualControlTarget,
-        history_len: int,
-        servo_hz: float,
-        config: LoopConfig,
-        truth: GroundTruth | None = None,
-        clock: TickClock | None = None,
-        rules: list[SafetyRule] | None = None,
-    ) -> None:
-        self.tcp_poses = tcp_poses
-        super().__init__(rig, sensor, controller, motion, None, target, history_len, servo_hz, config, truth, clock, rules)
-
-    def _default_rules(self, realtime: bool) -> list[SafetyRule]:
-        return dual_rules(self.config, self.target.target_m.shape[0], self.target.fiber_length_m, realtime)
-
-    def _n_controls(self) -> int:
-        return DUAL_N_U
-
-    def _reset_cell(self) -> None:
-        self.sensor.reset()
-        self.controller.reset(self.target)
-        self.motion.reset(self.rig.joint_states())
-
-    def _grippers(self) -> GripperState:
-        poses = tuple(self.tcp_poses(self.rig.joint_states()))
-        q = poses[0].quaternion_xyzw  # arm 0's yaw about table z (of the tool x axis), for the record
-        yaw = float(np.arctan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)))
-        return GripperState(np.stack([np.asarray(p.position_m, float) for p in poses]), yaw, poses)
-
-    def _capture(self):
-        return tuple(self.rig.capture_views())
-
-    def _sensor_step(self, frames, grippers: GripperState) -> Keypoints:
-        return self.sensor.step(frames, grippers.position_m)
-
-    def _observation(self, kp: Keypoints, history: np.ndarray, grippers: GripperState, twist_prev: np.ndarray, t: float):
-        return DualObservation(kp, history, grippers.poses, twist_prev, t)
-
-    def _stream(self, twist: np.ndarray) -> ServoTick:
-        return stream_twist(self.rig, self.motion, twist, self.servo_steps, self.servo_dt_s, send=self.rig.command_arms)
-
-    def _joint_speeds(self, last=None) -> np.ndarray:
-        cmds = self.rig.joint_states() if last is None else last
-        return np.concatenate([np.asarray(c.velocities_rad_s, float) for c in cmds])
-
-    def _frame_time_s(self, frames) -> float:
-        return frames[0].timestamp_s if frames else float("nan")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coiler.core.interfaces import MotionGenerator, MultiArmRig, Rig
+from coiler.core.interfaces import MotionGenerator, Rig
 from coiler.core.types import JointCommand, MotionStatus
 
 FAULT_STATUSES = (MotionStatus.ERROR.value, MotionStatus.STOPPED.value)
@@ -37,14 +37,14 @@ class ServoTick:
         return self.refused > 0 or self.status in FAULT_STATUSES
 
 
-def stream_twist(rig: Rig | MultiArmRig, motion: MotionGenerator, twist: np.ndarray, steps: int, servo_dt_s: float,
+def stream_twist(rig: Rig, motion: MotionGenerator, twist: np.ndarray, steps: int, servo_dt_s: float,
                  stop_on_fault: bool = False, send: Callable[[object], bool] | None = None) -> ServoTick:
     """Send ``steps`` servo commands toward ``twist``, advancing the rig one servo period after each.
 
     stop_on_fault: stop at the first refused command or faulted motion status (the rig is not advanced past it);
     otherwise every step is streamed and refusals are counted (the loop reacts once per tick).
-    send: how a command reaches the rig (default ``rig.command``; the two-arm cell passes ``rig.command_arms``, its
-    motion generator giving one command per arm).
+    send: how a command reaches the rig (the loop passes ``rig.command_arms``, with a motion generator giving one command
+    per arm; default ``rig.command``, a one-arm rig's single command from a one-arm motion generator).
     """
     send = rig.command if send is None else send
     motion_s = rig_s = 0.0
@@ -67,3 +67,22 @@ def stream_twist(rig: Rig | MultiArmRig, motion: MotionGenerator, twist: np.ndar
         rig_s += time.perf_counter() - t1
         done += 1
     return ServoTick(done, refused, status, motion_s * 1e3, rig_s * 1e3, cmd, errors)
+
+
+class OneArmMotion:
+    """A one-arm motion generator (``reset(state)``, ``step(twist) -> JointCommand``: `controllers.motion.TwistMotion`)
+    in the form of `coiler.core.interfaces.MotionGenerator` for a cell of one arm: reset from every arm's joint state,
+    one command per arm. Its other attributes (``status``, ``floor_overrides``, ``kinematics`` ...) are the inner one's."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+
+    def reset(self, states) -> None:
+        (state,) = states
+        self.inner.reset(state)
+
+    def step(self, twist: np.ndarray) -> tuple[JointCommand, ...]:
+        return (self.inner.step(twist),)
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)

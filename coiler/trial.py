@@ -26,7 +26,7 @@ from coiler.core.ur5 import UR5Kinematics
 from coiler.dual_trial import dual_setup
 from coiler.hot_path import one_compute_thread
 from coiler.interrupts import interrupt_exit_code
-from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
+from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord, one_arm_grippers
 from coiler.metrics import judge, tail_mean
 from coiler.online_adapt import attach_online, trial_label
 from coiler.rerun_log import RRD_NAME, RerunTickLogger, import_rerun
@@ -34,6 +34,7 @@ from coiler.result_store import sha256_file
 from coiler.rig_calibration import ensure_calibration
 from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_plots, write_summary
 from coiler.safety import MODEL_FAULT_PREFIXES
+from coiler.servo import OneArmMotion
 from coiler.settings_check import check_rates, check_stretch
 from coiler.stopping import StopRule
 from coiler.tasks import Task
@@ -130,9 +131,9 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
                                keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
         clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
-        loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, gripper_pose, target,
+        loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, OneArmMotion(motion), one_arm_grippers(gripper_pose), target,
                            history_len=controller.history_len, servo_hz=rig.robot_config.servo_hz, config=loop_cfg,
-                           truth=rig, clock=clock)
+                           truth=rig, clock=clock, n_u=task.n_u)
     except BaseException:
         rig.close()
         raise
@@ -143,7 +144,7 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
     def plots(run_dir: Path, ticks: list) -> None:
         write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, clip)
 
-    setup = CellSetup(rig, loop, sensor.camera.project, lambda frame: frame.rgb, plots,
+    setup = CellSetup(rig, loop, sensor.camera.project, plots,
                       drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature}, rerun,
                       final=None if adapter is None else (lambda: {"adapt": adapter.summary()}))
     return setup, ctrl_info
@@ -171,13 +172,13 @@ def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopCon
                                            opts.seed, int(round(duration * loop_cfg.tick_hz)))
         stop_when = StopRule(opts.stop, cfg.tolerance_m, cfg.hold_s, loop_cfg.tick_hz)  # the trial protocol
 
-        def on_tick(rec: TickRecord, frame) -> None:
+        def on_tick(rec: TickRecord, frames) -> None:
             tick_log.write(rec)
-            if video is not None:  # the frame the tick perceived: its keypoints are drawn on the image they came from
-                video.add(setup.video_rgb(frame), rec.keypoints_m, rec.confidence, cfg.target,
+            if video is not None:  # the overhead frame the tick perceived: its keypoints are drawn on the image they came from
+                video.add(frames[0].rgb, rec.keypoints_m, rec.confidence, cfg.target,
                           f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
             if rerun_log is not None:  # --rerun
-                rerun_log(rec, frame.rgb)
+                rerun_log(rec, frames[0].rgb)
             if opts.progress is not None:
                 opts.progress(rec)
             if fault is not None:  # the crash-injection test hook (unset in production)

@@ -2,7 +2,7 @@
 
 The same tick as the planar `MpcShapeController` (probe or linearise the model source at the previous control, check
 it, plan; faults give the MPC's safe decelerating twist and a status naming the reason), with the dual types:
-`reset(DualControlTarget)`, `step(DualObservation)` → `ControlDecision` with a (12,) twist (`coiler.core.types.DUAL_TWIST`).
+`reset(DualControlTarget)`, `step(Observation)` → `ControlDecision` with a (12,) twist (`coiler.core.types.DUAL_TWIST`).
 Keypoints (N, 3) run from arm 0's gripper to arm 1's; the gripper poses come from the observation (joint states and
 kinematics), the start tool axes, bases and workspace from the target.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coiler.core.types import DualControlTarget, DualObservation, Pose
+from coiler.core.types import DualControlTarget, Observation, Pose
 from controllers.config import DualMPCConfig
 from controllers.dual_mpc import N_U, DualArmMPC
 from controllers.jacobian_sources import JacobianSource
@@ -54,7 +54,7 @@ class DualShapeController(MpcShapeController):
         self.source.reset()
         self.target = target
 
-    def _plan(self, obs: DualObservation, keypoints: np.ndarray, f0: np.ndarray, J: np.ndarray, u_prev: np.ndarray) -> MPCSolution:
+    def _plan(self, obs: Observation, keypoints: np.ndarray, f0: np.ndarray, J: np.ndarray, u_prev: np.ndarray) -> MPCSolution:
         tgt = self.target
         try:
             grippers, axes = _positions_and_axes(tuple(obs.grippers))

@@ -67,7 +67,7 @@ class PredictorSource:
 
 class PosedPredictorSource(PredictorSource):
     """A predictor that also needs both gripper poses each tick (the two-arm cell's 3D rod: ``set_grippers(poses)``,
-    and ``reset()`` at a trial's start); the poses come from `coiler.core.types.DualObservation.grippers`."""
+    and ``reset()`` at a trial's start); the poses come from `coiler.core.types.Observation.grippers`."""
 
     def reset(self) -> None:
         self.predictor.reset()

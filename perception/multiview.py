@@ -1,6 +1,6 @@
 """`MultiViewMarkerSensor`: frames of two (or more) calibrated colour cameras → the fiber's ordered 3D keypoints.
 
-Implements `coiler.core.interfaces.MultiViewKeypointSensor`. Per tick:
+Implements `coiler.core.interfaces.KeypointSensor` with several views. Per tick:
 
 1. detect the red beads in every view (`detection.MarkerDetector`; colour only — depth is not used), inside a
    region around the track's projected prediction when tracking;

@@ -13,6 +13,7 @@ problem with a frame gives status `lost` with the reason in `last_reason`.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -110,17 +111,23 @@ class MarkerSensor:
             return f"frame dtype {rgb.dtype} != uint8"
         return ""
 
-    def step(self, frame: Frame, gripper_xy_m: np.ndarray | None = None) -> Keypoints:
-        """Keypoints of one frame: positions_m (N, output_dims), confidence (N,), status, the frame's timestamp.
+    def step(self, frames: Sequence[Frame], gripper_positions_m: np.ndarray | None = None) -> Keypoints:
+        """Keypoints of one tick's frames (this sensor's one camera: exactly one frame): positions_m (N, output_dims),
+        confidence (N,), status, the frame's timestamp.
 
-        gripper_xy_m: optional (2,) table-frame xy of the gripper (TCP from joint state + forward kinematics), where the
-        last marker is held; it anchors the fill-in while the arm hides the fiber's end. Not needed otherwise.
+        gripper_positions_m: optional (1, 3) table-frame TCP position of the gripper (from joint state + forward
+        kinematics; its x, y are used), where the last marker is held; it anchors the fill-in while the arm hides the
+        fiber's end. Not needed otherwise.
         """
+        frame = frames[0] if isinstance(frames, Sequence) and len(frames) == 1 else None
         try:
             ts = float(getattr(frame, "timestamp_s", float("nan")))
         except (TypeError, ValueError):
             ts = float("nan")
         try:
+            if frame is None:
+                return self._emit(self.tracker.miss(f"expected the frame of 1 camera, got {_count(frames)}"), ts)
+            gripper_xy_m = None if gripper_positions_m is None else np.asarray(gripper_positions_m, float)[0, :2]
             problem = self._check_frame(frame)
             if problem:
                 return self._emit(self.tracker.miss(problem), ts)
@@ -195,3 +202,8 @@ class MarkerSensor:
             pos = np.column_stack([track.positions_m, self._z])
         status = track.status if isinstance(track.status, SensorStatus) else SensorStatus.LOST
         return Keypoints(positions_m=pos, confidence=track.confidence.copy(), status=status, timestamp_s=ts)
+
+
+def _count(frames) -> str:
+    """How many frames ``frames`` holds, for a one-line reason (a lone frame or another object: what it is)."""
+    return f"{len(frames)} frames" if isinstance(frames, Sequence) else f"a {type(frames).__name__}"

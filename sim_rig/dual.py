@@ -1,6 +1,6 @@
 """`DualArmRig`: the two-arm PyBullet cell — two UR5s holding the fiber's two ends in the air, an overhead camera.
 
-Implements `coiler.core.interfaces.MultiArmRig` (two arms: one joint command and one TCP pose each) and
+Implements `coiler.core.interfaces.Rig` with two arms (one joint command and one TCP pose each) and
 `GroundTruth`. Layout and defaults in `sim_rig.dual_config`. Arm 0 holds the fiber's start (marker 0), arm 1 its end
 (the last marker); there is no clip. The cell's cameras (`sim_rig.camera.CameraSetConfig`, configs/cameras_dual.yaml:
 an overhead and an oblique colour camera) render with `capture_views()`; `capture()` is the overhead view. Both ends are clamped to their TCPs the way the planar cell clamps its driven end:
@@ -245,7 +245,7 @@ class DualArmRig(FixedStepClock):
         self._steps = 0
         self.stats["physics_steps"] = 0
 
-    # ------------------------------------------------------------------------------------------- MultiArmRig
+    # ------------------------------------------------------------------------------------------- Rig (two arms)
     def capture(self) -> Frame:
         """Render the overhead camera (RGB + metric depth) of the last physics step's state, both arms drawn."""
         self._sync_visuals()

@@ -1,6 +1,6 @@
 """`SimRig`: the PyBullet cell — UR5 holding the fiber's free end, fiber clipped on the table, overhead camera.
 
-Implements `coiler.core.interfaces.Rig` (what a controller may use) and `coiler.core.interfaces.GroundTruth` (evaluation
+Implements `coiler.core.interfaces.Rig` with one arm and one camera (what a controller may use) and `coiler.core.interfaces.GroundTruth` (evaluation
 only). One PyBullet DIRECT client per rig; `reset(seed)` rebuilds the world from scratch, so a seed fixes
 everything (fiber parameters when randomised, the initial state, and thereby every later state for the same
 command sequence).
@@ -217,7 +217,7 @@ class SimRig(FixedStepClock):
         self.servo.cmd_t = 0.0
         self.stats["physics_steps"] = 0
 
-    # ------------------------------------------------------------------------------------------- Rig
+    # ------------------------------------------------------------------------------------------- camera, one arm
     def capture(self) -> Frame:
         """Render the overhead camera (RGB + metric depth) of the last physics step's state, stamped with its time."""
         self._require_reset()
@@ -284,15 +284,19 @@ class SimRig(FixedStepClock):
         self._require_reset()
         return self.arm.tcp_pose()
 
-    # ------------------------------------------------------------------------------------------- MultiArmRig (one arm)
+    # ------------------------------------------------------------------------------------------- Rig (one arm, one camera)
     arm_count = 1
 
+    def capture_views(self) -> tuple[Frame, ...]:
+        """`capture` as the frames of every camera (`coiler.core.interfaces.Rig`): the overhead one alone."""
+        return (self.capture(),)
+
     def joint_states(self) -> tuple[JointState, ...]:
-        """`joint_state` as the one-arm form of `coiler.core.interfaces.MultiArmRig`."""
+        """`joint_state` as every arm's joint state (`coiler.core.interfaces.Rig`)."""
         return (self.joint_state(),)
 
     def command_arms(self, cmds) -> bool:
-        """`command` for a sequence of exactly one command (`MultiArmRig`); another count is refused."""
+        """`command` for a sequence of exactly one command (`coiler.core.interfaces.Rig`); another count is refused."""
         if len(cmds) != 1:
             self.stats["refused_commands"] += 1
             log.warning("rig: %d joint commands for 1 arm refused", len(cmds))
@@ -300,7 +304,7 @@ class SimRig(FixedStepClock):
         return self.command(cmds[0])
 
     def tcp_poses(self) -> tuple[Pose, ...]:
-        """`tcp_pose` as a one-element tuple (`MultiArmRig`)."""
+        """`tcp_pose` as a one-element tuple (`coiler.core.interfaces.Rig`)."""
         return (self.tcp_pose(),)
 
     # ------------------------------------------------------------------------------------------- internals

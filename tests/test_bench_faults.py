@@ -19,13 +19,13 @@ N = 13
 class StillSensor:
     def reset(self): pass
 
-    def step(self, frame, gripper_xy_m=None):
-        return Keypoints(np.tile(np.arange(N, dtype=float)[:, None], (1, 2)) * 0.05, np.ones(N), SensorStatus.OK, frame.timestamp_s)
+    def step(self, frames, gripper_positions_m=None):
+        return Keypoints(np.tile(np.arange(N, dtype=float)[:, None], (1, 2)) * 0.05, np.ones(N), SensorStatus.OK, frames[0].timestamp_s)
 
 
 def _frames(sensor, n=2000):
     sensor.reset()
-    return [sensor.step(Frame(np.zeros((2, 2, 3), np.uint8), None, 0.1 * k)) for k in range(n)]
+    return [sensor.step((Frame(np.zeros((2, 2, 3), np.uint8), None, 0.1 * k),)) for k in range(n)]
 
 
 def test_faulty_sensor_rates_and_seeding():
@@ -34,7 +34,7 @@ def test_faulty_sensor_rates_and_seeding():
     lost = np.mean([k.status == SensorStatus.LOST for k in out])
     seen = [k for k in out if k.status != SensorStatus.LOST]
     dropout = np.mean([1.0 - k.confidence.mean() for k in seen])
-    truth = StillSensor().step(Frame(np.zeros((2, 2, 3), np.uint8), None, 0.0)).positions_m
+    truth = StillSensor().step((Frame(np.zeros((2, 2, 3), np.uint8), None, 0.0),)).positions_m
     resid = np.concatenate([(k.positions_m - truth)[k.confidence > 0].ravel() for k in seen])
     assert abs(lost - 0.1) < 0.02 and abs(dropout - 0.2) < 0.02 and abs(resid.std() - 0.002) < 2e-4
     again = _frames(FaultySensor(StillSensor(), mix, seed=3))
@@ -62,14 +62,14 @@ def test_limit_monitor_counts_every_command():
             return T
 
     class Rig:
-        def command(self, cmd): return True
+        def command_arms(self, cmds): return True
 
     mon = LimitMonitor(Rig(), Kin(), [1.0] * 6, (-1.0, -1.0), (1.0, 1.0))
     ok = JointCommand(np.array([0.1, 0.1, 0.001, 0, 0, 0]), np.zeros(6))
     for cmd in (ok, JointCommand(ok.positions_rad, np.r_[0, 1.5, 0, 0, 0, 0]),
                 JointCommand(np.array([1.2, 0, 0.01, 0, 0, 0]), np.zeros(6)),
                 JointCommand(np.array([0.1, 0.1, -0.0001, 0, 0, 0]), np.zeros(6)), ok):
-        assert mon.command(cmd)
+        assert mon.command_arms((cmd,))
     assert mon.commands == 5 and mon.counts == {"joint_speed": 1, "workspace": 1, "below_table": 1}
 
 

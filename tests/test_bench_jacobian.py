@@ -79,7 +79,7 @@ def test_the_group_figures_of_models_with_a_known_error():
 
 def test_the_planar_rigs_jacobian_moves_the_gripper_held_marker_with_the_tcp_and_restores_the_rig():
     from coiler.core.config import config_root, load
-    from coiler.servo import stream_twist
+    from coiler.servo import OneArmMotion, stream_twist
     from controllers.config import MotionConfig
     from controllers.motion import TwistMotion
     from sim_rig.rig import SimRig
@@ -90,7 +90,7 @@ def test_the_planar_rigs_jacobian_moves_the_gripper_held_marker_with_the_tcp_and
         motion.reset(rig.joint_state())
         for _ in range(3):
             stream_twist(rig, motion, np.array([0.02, 0.01, 0.1]), 50, 0.002)
-        plant = RigPlant(rig, motion, 50, 0.002, 2, 0.1)
+        plant = RigPlant(rig, OneArmMotion(motion), 50, 0.002, 2, 0.1)  # the loop's form: one command per arm
         before = rig.truth().keypoints_m.copy()
         u0, steps = np.array([0.03, -0.01, 0.2]), np.array([0.005, 0.005, 0.05])
         J = fd_jacobian(plant, u0, steps)
@@ -107,7 +107,7 @@ def test_the_planar_rigs_jacobian_moves_the_gripper_held_marker_with_the_tcp_and
             tcp.append(motion.kinematics.tcp_pose(cmd.positions_rad)[:2, 3])
         motion.restore(state)
         # at the twist level the TCP follows the twist exactly: the held marker moves at the TCP's velocity
-        J_twist = fd_jacobian(TwistPlant(rig, motion, 50, 0.002, 2, 0.1), u0, steps)
+        J_twist = fd_jacobian(TwistPlant(rig, OneArmMotion(motion), 50, 0.002, 2, 0.1), u0, steps)
         np.testing.assert_array_equal(rig.truth().keypoints_m, before)
         plant.free()
     J_tcp = (tcp[0] - tcp[1]) / (2 * steps[0] * 0.1)

@@ -7,7 +7,7 @@ import pytest
 
 from coiler import controller_registry as reg
 from coiler.core.errors import DataError
-from coiler.core.types import DUAL_N_U, DualControlTarget, DualObservation, Keypoints, Pose, SensorStatus
+from coiler.core.types import DUAL_N_U, DualControlTarget, Keypoints, Observation, Pose, SensorStatus
 from coiler.predictor.export import MODELS_DIR
 from coiler.tasks import load_task
 from coiler.trial import load_mpc_config
@@ -63,7 +63,7 @@ def test_learned_controllers_build_on_the_shipped_3d_models_and_plan_twelve_inpu
     target = X + np.array([0.0, 0.02, 0.0])
     ctrl.reset(DualControlTarget(target, np.ones(13), task.fiber.length_m,
                                  tuple(Pose(g, DOWN_Q) for g in X[[0, -1]]), BASES))
-    obs = DualObservation(Keypoints(X, np.ones(13), SensorStatus.OK, 0.0), np.repeat(X[None], ctrl.history_len, axis=0),
+    obs = Observation.from_poses(Keypoints(X, np.ones(13), SensorStatus.OK, 0.0), np.repeat(X[None], ctrl.history_len, axis=0),
                           tuple(Pose(g, DOWN_Q) for g in X[[0, -1]]), np.zeros(12), 0.0)
     dec = ctrl.step(obs)
     assert dec.status == "ok" and dec.twist.shape == (12,) and np.all(np.isfinite(dec.twist))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from coiler.core.errors import ConfigError
-from coiler.core.interfaces import MultiViewKeypointSensor
+from coiler.core.interfaces import KeypointSensor
 from coiler.core.types import SensorStatus
 from coiler.dual_perception import check_camera_set, gripper_positions_m, make_dual_sensor
 from coiler.dual_rig_motion import RigMotion, arm_servo_command
@@ -111,7 +111,7 @@ def _move(rig, motion, seconds, t0):
 def test_sensor_on_the_rig_follows_the_moving_fiber_in_order(rig, seed, tmp_path):
     rig.reset(seed)
     sensor = make_dual_sensor(rig, cache_root=tmp_path)
-    assert isinstance(sensor, MultiViewKeypointSensor)
+    assert isinstance(sensor, KeypointSensor)
     tcp = [arm.tcp_transform() for arm in rig.arms]
     motion = RigMotion(np.random.default_rng(seed), [t[:3, 3] for t in tcp], [t[:3, :3] for t in tcp], rig.fiber_config.length_m)
     t, errors, out_of_plane_m = 0.0, [], 0.0

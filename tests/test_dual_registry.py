@@ -11,7 +11,7 @@ from coiler import controller_registry as reg
 from coiler.core.config import config_root
 from coiler.core.errors import ConfigError
 from coiler.core.interfaces import Controller
-from coiler.core.types import DUAL_N_U, DualControlTarget, DualObservation, Keypoints, Pose, SensorStatus
+from coiler.core.types import DUAL_N_U, DualControlTarget, Keypoints, Observation, Pose, SensorStatus
 from coiler.tasks import Task, TaskConfig, load_task
 from coiler.trial import load_mpc_config
 from controllers.config import load_dual_mpc_config
@@ -44,7 +44,7 @@ def _target(task):
 def _obs(task, history_len):
     X = task.config.target
     poses = tuple(Pose(g, DOWN_Q) for g in X[[0, -1]])
-    return DualObservation(Keypoints(X, np.ones(len(X)), SensorStatus.OK, 0.0), np.repeat(X[None], history_len, axis=0),
+    return Observation.from_poses(Keypoints(X, np.ones(len(X)), SensorStatus.OK, 0.0), np.repeat(X[None], history_len, axis=0),
                            poses, np.zeros(DUAL_N_U), 0.0)
 
 

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from coiler.core.config import validate
 from coiler.core.errors import CoilerError, ConfigError
-from coiler.core.interfaces import GroundTruth, MultiArmRig, Rig
+from coiler.core.interfaces import GroundTruth, Rig
 from coiler.core.types import JointCommand
 from coiler.dual_rig_motion import arm_servo_command
 from sim_rig.dual import DualArmRig, catenary_sag_m, touching_catenary_points
@@ -43,10 +43,10 @@ def _drive(rig, seconds, velocity_fn):
 
 def test_interfaces():
     with DualArmRig.from_names("fiber_0p6") as r:
-        assert isinstance(r, MultiArmRig) and isinstance(r, GroundTruth) and r.arm_count == 2
-        assert not isinstance(r, Rig)  # one joint state per arm, not one
-    with SimRig.from_names("fiber_0p6") as s:  # the planar cell keeps the one-arm interface and has the multi-arm form
-        assert isinstance(s, Rig) and isinstance(s, MultiArmRig) and s.arm_count == 1
+        assert isinstance(r, Rig) and isinstance(r, GroundTruth) and r.arm_count == 2
+        assert not hasattr(r, "joint_state")  # one joint state per arm, not one
+    with SimRig.from_names("fiber_0p6") as s:  # the planar cell: the same interface with one arm (and one-arm helpers)
+        assert isinstance(s, Rig) and hasattr(s, "joint_state") and s.arm_count == 1
 
 
 def test_fiber_hangs_like_a_catenary_between_the_grippers(rig):

@@ -7,7 +7,7 @@ import pytest
 from test_dual_mpc import BASES, GRIP, WIDE, hanging
 
 from coiler.core.interfaces import Controller
-from coiler.core.types import DualControlTarget, DualObservation, JointState, Keypoints, MotionStatus, Pose, SensorStatus
+from coiler.core.types import DualControlTarget, JointState, Keypoints, MotionStatus, Observation, Pose, SensorStatus
 from controllers.config import DualMPCConfig
 from controllers.dual_shape_controller import DualShapeController, tool_axis
 from controllers.jacobian_sources import ConstantJacobianSource, OnlineJacobianSource
@@ -35,7 +35,7 @@ def _target(Xs):
 
 def _obs(X, X_prev, u_prev, grip):
     poses = tuple(Pose(grip[a].copy(), DOWN_Q) for a in range(2))
-    return DualObservation(Keypoints(X, np.ones(N), SensorStatus.OK, 0.0), np.stack([X_prev, X]), poses, u_prev, 0.0)
+    return Observation.from_poses(Keypoints(X, np.ones(N), SensorStatus.OK, 0.0), np.stack([X_prev, X]), poses, u_prev, 0.0)
 
 
 def _run(ctrl, J, X0, ticks):
@@ -118,7 +118,7 @@ def test_model_faults_and_bad_poses_give_the_safe_decelerating_twist(mode, statu
     np.testing.assert_allclose(dec.twist, np.maximum(u - ctrl.mpc.du_max, 0.0))
     good = DualShapeController(ConstantJacobianSource(_plant(0)), _config(), N)
     good.reset(_target(X0))
-    bad = DualObservation(Keypoints(X0, np.ones(N), SensorStatus.OK, 0.0), np.stack([X0, X0]), (), u, 0.0)
+    bad = Observation.from_poses(Keypoints(X0, np.ones(N), SensorStatus.OK, 0.0), np.stack([X0, X0]), (), u, 0.0)
     assert good.step(bad).status == "mpc_invalid_input"
 
 
@@ -171,7 +171,7 @@ def test_closed_loop_with_both_arms_and_kinematics_reaches_a_reachable_target():
         poses = motion.tcp_poses([JointState(qa, np.zeros(6), 0.0) for qa in q])
         X = layout(np.array([p.position_m for p in poses]))
         errors.append(np.linalg.norm(X - layout(goal), axis=1).mean())
-        dec = ctrl.step(DualObservation(Keypoints(X, np.ones(N), SensorStatus.OK, 0.0), np.stack([X_prev, X]), poses, u, 0.0))
+        dec = ctrl.step(Observation.from_poses(Keypoints(X, np.ones(N), SensorStatus.OK, 0.0), np.stack([X_prev, X]), poses, u, 0.0))
         assert dec.status == "ok", dec.status
         u, X_prev = dec.twist, X
         for _ in range(steps):

@@ -6,7 +6,8 @@ import pytest
 from coiler.clock import LockstepClock, WallClock
 from coiler.core.interfaces import Controller, GroundTruth, KeypointSensor, MotionGenerator, Rig
 from coiler.core.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, Pose, SensorStatus, Truth
-from coiler.loop import CoilingLoop, LoopConfig
+from coiler.loop import CoilingLoop, LoopConfig, one_arm_grippers
+from coiler.servo import OneArmMotion
 
 N = 13
 
@@ -35,6 +36,12 @@ class FakeRig:
     def advance(self, dt_s): self.t += dt_s
     def time_s(self): return self.t
 
+    arm_count = 1  # the `Rig` form: every arm's state and command (one arm), every camera's frame (one camera)
+    def capture_views(self): return (self.capture(),)
+    def joint_states(self): return (self.joint_state(),)
+    def command_arms(self, cmds): return self.command(cmds[0])
+    def tcp_poses(self): return (Pose(np.r_[self.q[:2], 0.0], np.array([0, 0, 0, 1.0])),)
+
     def keypoints(self):
         s = np.linspace(0, 1, N)[:, None]
         return s * self.q[None, :2]
@@ -50,11 +57,11 @@ class FakeSensor:
 
     def reset(self): self.calls = 0
 
-    def step(self, frame, gripper_xy_m=None):
+    def step(self, frames, gripper_positions_m=None):
         self.calls += 1
         if self.lost_from is not None and self.calls >= self.lost_from:
-            return Keypoints(np.full((N, 2), np.nan), np.zeros(N), SensorStatus.LOST, frame.timestamp_s)
-        return Keypoints(self.rig.keypoints(), np.ones(N), SensorStatus.OK, frame.timestamp_s)
+            return Keypoints(np.full((N, 2), np.nan), np.zeros(N), SensorStatus.LOST, frames[0].timestamp_s)
+        return Keypoints(self.rig.keypoints(), np.ones(N), SensorStatus.OK, frames[0].timestamp_s)
 
 
 class PController:
@@ -85,8 +92,8 @@ def make_loop(rig, sensor=None, clock=None, gripper_pose=None, **cfg):
                            clip_m=np.zeros(2), fiber_length_m=0.6, workspace_min_m=np.array([-1, -1.0]),
                            workspace_max_m=np.array([1, 1.0]))
     pose = gripper_pose or (lambda q: (np.r_[q[:2], 0.0], 0.0))
-    return CoilingLoop(rig, sensor or FakeSensor(rig), PController(), IntegratingMotion(1 / 500), pose,
-                       target, history_len=3, servo_hz=500, config=LoopConfig(settle_s=0.0, **cfg), truth=rig, clock=clock)
+    return CoilingLoop(rig, sensor or FakeSensor(rig), PController(), OneArmMotion(IntegratingMotion(1 / 500)), one_arm_grippers(pose),
+                       target, history_len=3, servo_hz=500, config=LoopConfig(settle_s=0.0, **cfg), truth=rig, clock=clock, n_u=3)
 
 
 def test_fakes_satisfy_the_protocols():
@@ -94,7 +101,7 @@ def test_fakes_satisfy_the_protocols():
     assert isinstance(rig, Rig) and isinstance(rig, GroundTruth)
     assert isinstance(FakeSensor(rig), KeypointSensor)
     assert isinstance(PController(), Controller)
-    assert isinstance(IntegratingMotion(0.002), MotionGenerator)
+    assert isinstance(OneArmMotion(IntegratingMotion(0.002)), MotionGenerator)
 
 
 def test_loop_converges_and_keeps_fixed_rate_on_sim_time():
@@ -159,8 +166,8 @@ def test_lockstep_clock_counts_overruns():
 class SlippedSensor(FakeSensor):
     """The fiber's end has left the gripper: from tick 4 on the keypoints stay behind while the gripper moves on."""
 
-    def step(self, frame, gripper_xy_m=None):
-        kp = super().step(frame, gripper_xy_m)
+    def step(self, frames, gripper_positions_m=None):
+        kp = super().step(frames, gripper_positions_m)
         if self.calls >= 4:
             return Keypoints(kp.positions_m * 0.8, kp.confidence, kp.status, kp.timestamp_s)
         return kp
@@ -207,7 +214,7 @@ class GarbageSensor(FakeSensor):
         super().__init__(rig)
         self.inside, self.dropped = False, []
 
-    def step(self, frame, gripper_xy_m=None):
+    def step(self, frames, gripper_positions_m=None):
         import weakref
 
         self.inside = True
@@ -216,7 +223,7 @@ class GarbageSensor(FakeSensor):
             a["ring"] = [a]
         self.dropped.append(weakref.ref(type("Cycle", (), {})))  # a class is a cycle (its __mro__ and __dict__)
         self.inside = False
-        return super().step(frame, gripper_xy_m)
+        return super().step(frames, gripper_positions_m)
 
 
 def test_the_garbage_collector_stays_out_of_the_ticks_and_collects_between_them():

@@ -54,7 +54,7 @@ def test_rendered_markers_back_project_within_a_millimetre(scene, phase):
     scene.move_beads(np.column_stack([truth, np.full(13, BEAD_Z_M)]))
     rgb, depth = scene.render()
     sensor = _sensor()
-    kp = sensor.step(Frame(rgb, depth, 1.5))
+    kp = sensor.step((Frame(rgb, depth, 1.5),))
     assert kp.status == SensorStatus.OK, sensor.last_reason
     assert kp.positions_m.shape == (13, 2) and kp.timestamp_s == 1.5
     err_mm = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
@@ -71,7 +71,7 @@ def test_three_d_output_uses_depth(scene):
     lifted[6:9, 2] += 0.03  # three beads lifted 3 cm off the table
     scene.move_beads(lifted)
     rgb, depth = scene.render()
-    kp = _sensor(dims=3).step(Frame(rgb, depth, 0.0))
+    kp = _sensor(dims=3).step((Frame(rgb, depth, 0.0),))
     assert kp.status == SensorStatus.OK and kp.positions_m.shape == (13, 3)
     err_mm = np.linalg.norm(kp.positions_m - lifted, axis=1) * 1e3
     assert err_mm.max() < 3.0, err_mm.round(2)
@@ -82,14 +82,14 @@ def test_a_box_hiding_three_markers_gives_degraded_with_zero_confidence(scene):
     scene.move_beads(np.column_stack([truth, np.full(13, BEAD_Z_M)]))
     sensor = _sensor()
     rgb, depth = scene.render()
-    assert sensor.step(Frame(rgb, depth, 0.0)).status == SensorStatus.OK
+    assert sensor.step((Frame(rgb, depth, 0.0),)).status == SensorStatus.OK
     centre = truth[6]
     box = scene.add_box([centre[0], centre[1], 0.03], [0.07, 0.04, 0.01])  # an "arm" just above markers 5..7
     try:
         rgb, depth = scene.render()
     finally:
         scene.remove(box)
-    kp = sensor.step(Frame(rgb, depth, 0.1))
+    kp = sensor.step((Frame(rgb, depth, 0.1),))
     assert kp.status == SensorStatus.DEGRADED
     hidden = np.nonzero(kp.confidence == 0)[0].tolist()
     assert hidden == [5, 6, 7]
@@ -110,7 +110,7 @@ def test_a_box_hiding_three_markers_gives_degraded_with_zero_confidence(scene):
     ],
 )
 def test_bad_frames_are_lost_not_exceptions(frame):
-    kp = _sensor().step(frame)
+    kp = _sensor().step((frame,))
     assert kp.status == SensorStatus.LOST
     assert kp.positions_m.shape == (13, 2) and np.all(kp.confidence == 0)
 
@@ -119,7 +119,7 @@ def test_red_table_full_of_blobs_is_lost_not_garbage():
     rng = np.random.default_rng(3)
     rgb = np.zeros((480, 640, 3), np.uint8)
     rgb[rng.random((480, 640)) < 0.02] = (255, 0, 0)  # salt noise in the marker colour
-    kp = _sensor().step(Frame(rgb, None, 0.0))
+    kp = _sensor().step((Frame(rgb, None, 0.0),))
     assert kp.status == SensorStatus.LOST
 
 
@@ -168,7 +168,7 @@ def test_rendered_sequence_keeps_identities_while_a_box_sweeps_over_three_marker
                 c = truth[3] + (truth[9] - truth[3]) * (t - 6) / 12
                 box = sc.add_box([c[0], c[1], 0.03], [0.06, 0.03, 0.01])
             rgb, depth = sc.render()
-            kp = sensor.step(Frame(rgb, depth, 0.1 * t))
+            kp = sensor.step((Frame(rgb, depth, 0.1 * t),))
             err = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
             seen = kp.confidence > 0
             assert kp.status != SensorStatus.LOST, (t, sensor.last_reason)
@@ -188,7 +188,7 @@ def test_camera_noise_does_not_break_detection(scene):
     scene.move_beads(np.column_stack([truth, np.full(13, BEAD_Z_M)]))
     rgb, depth = scene.render()
     noisy = np.clip(rgb + np.random.default_rng(0).normal(0.0, 12.0, rgb.shape), 0, 255).astype(np.uint8)
-    kp = _sensor().step(Frame(noisy, depth, 0.0))
+    kp = _sensor().step((Frame(noisy, depth, 0.0),))
     assert kp.status == SensorStatus.OK
     err_mm = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3
     assert np.median(err_mm) < 0.8 and err_mm.max() < 2.0, err_mm.round(2)
@@ -199,10 +199,10 @@ def test_one_black_frame_is_lost_and_tracking_resumes(scene):
     scene.move_beads(np.column_stack([truth, np.full(13, BEAD_Z_M)]))
     rgb, depth = scene.render()
     sensor = _sensor()
-    assert sensor.step(Frame(rgb, depth, 0.0)).status == SensorStatus.OK
-    lost = sensor.step(Frame(np.zeros_like(rgb), depth, 0.1))
+    assert sensor.step((Frame(rgb, depth, 0.0),)).status == SensorStatus.OK
+    lost = sensor.step((Frame(np.zeros_like(rgb), depth, 0.1),))
     assert lost.status == SensorStatus.LOST and lost.timestamp_s == 0.1 and "no markers" in sensor.last_reason
-    again = sensor.step(Frame(rgb, depth, 0.2))
+    again = sensor.step((Frame(rgb, depth, 0.2),))
     assert again.status == SensorStatus.OK
     assert np.linalg.norm(again.positions_m - truth, axis=1).max() < 2e-3
 
@@ -216,7 +216,7 @@ def test_lifted_beads_are_placed_by_depth_and_a_fiber_off_the_table_is_lost(scen
         lifted[1:4, 2] += lift_m  # far from the optical axis: the plane would be off by ~1 cm
         scene.move_beads(lifted)
         rgb, depth = scene.render()
-        kp = sensor.step(Frame(rgb, depth, 0.0))
+        kp = sensor.step((Frame(rgb, depth, 0.0),))
         assert kp.status == expect, sensor.last_reason
         if expect == SensorStatus.OK:
             err_mm = np.linalg.norm(kp.positions_m - truth, axis=1) * 1e3

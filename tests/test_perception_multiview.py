@@ -11,7 +11,7 @@ import pytest
 
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import rotation_angle_deg
-from coiler.core.interfaces import KeypointSensor, MultiViewKeypointSensor
+from coiler.core.interfaces import KeypointSensor
 from coiler.core.types import Frame, SensorStatus
 from coiler.dual_scene import DualScene, fiber_markers
 from perception.calibration import estimate_camera
@@ -184,8 +184,8 @@ def test_camera_set_needs_an_overhead_camera_and_nothing_else(tmp_path):
 def test_protocols():
     from perception.sensor import MarkerSensor
 
-    assert issubclass(MultiViewMarkerSensor, MultiViewKeypointSensor)
-    assert issubclass(MarkerSensor, KeypointSensor)  # the planar interface is unchanged
+    assert issubclass(MultiViewMarkerSensor, KeypointSensor)  # one sensor interface: several views
+    assert issubclass(MarkerSensor, KeypointSensor)  # and one view
 
 
 def test_bench_dual_prints_its_figures_and_refuses_planar_only_options(capsys):

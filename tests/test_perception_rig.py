@@ -105,12 +105,12 @@ def test_rig_frame_keypoints_against_truth(calibration_file, fiber_name):
     with SimRig.from_names(fiber_name) as rig:
         rig.reset(0)
         frame, truth = rig.capture(), rig.truth().keypoints_m
-        gripper = rig.tcp_pose().position_m[:2]
+        gripper = rig.tcp_pose().position_m[None]  # (1, 3): the one arm's TCP
         sensor = MarkerSensor.from_files(calibration_file, rig.fiber_config, rig.config.clip_position_m, camera=rig.camera_config)
-        kp = sensor.step(frame, gripper)
+        kp = sensor.step((frame,), gripper)
         err_mm = np.linalg.norm(kp.positions_m - truth[:, :2], axis=1) * 1e3
         assert kp.status.value in ("ok", "degraded") and np.median(err_mm) < 1.0 and err_mm.max() < 3.0, err_mm.round(2)
         cfg = sensor.cfg.model_copy(update={"output_dims": 3})
-        kp3 = MarkerSensor(cfg, load_calibration(calibration_file), sensor.tracker.spacing_m, (0.0, 0.0)).step(frame, gripper)
+        kp3 = MarkerSensor(cfg, load_calibration(calibration_file), sensor.tracker.spacing_m, (0.0, 0.0)).step((frame,), gripper)
         seen = kp3.confidence > 0
         assert np.all(np.abs(kp3.positions_m[seen, 2] - truth[seen, 2]) < 0.003), (kp3.positions_m[:, 2] - truth[:, 2]).round(4)

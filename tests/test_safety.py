@@ -24,6 +24,7 @@ from coiler.safety import (
     TickContext,
     default_rules,
 )
+from coiler.servo import OneArmMotion
 
 
 def ctx(k=0, g=(0.3, 0.0, 0.0005), lost=False, status="ok", bad=False, conf=None, positions=None, refused=0, motion_errors=0,
@@ -141,7 +142,7 @@ def _loop(rig, controller=None, motion=None, sensor=None, clock=None, **cfg):
     if controller is not None:
         loop.controller = controller
     if motion is not None:
-        loop.motion = motion
+        loop.motion = OneArmMotion(motion)
     return loop
 
 
@@ -165,8 +166,8 @@ def test_controller_that_raises_gets_zero_twist_then_a_fault_stop():
 class FlickeringSensor(FakeSensor):
     """Lost in 9 of every 10 ticks (never 10 in a row)."""
 
-    def step(self, frame, gripper_xy_m=None):
-        kp = super().step(frame, gripper_xy_m)
+    def step(self, frames, gripper_positions_m=None):
+        kp = super().step(frames, gripper_positions_m)
         if self.calls % 10 != 1:
             return Keypoints(np.full((N, 2), np.nan), np.zeros(N), SensorStatus.LOST, kp.timestamp_s)
         return kp
@@ -227,7 +228,7 @@ def test_tcp_never_below_the_table_top_stop_fires_at_the_surface():
     rig.q[2] = 0.0025  # start 2.5 mm above the table; the band (5 mm) would allow 2.5 mm below the table
     pose = lambda q: (np.r_[q[:3]], 0.0)  # noqa: E731
     loop = make_loop(rig, gripper_pose=pose)
-    loop.motion = DiveMotion(1 / 500)
+    loop.motion = OneArmMotion(DiveMotion(1 / 500))
     res = loop.run(duration_s=5.0)
     assert res.faulted and res.stop.rule == "tcp_height" and "below the table top" in res.fault_reason
     z = [float(r.gripper_position_m[2]) for r in res.ticks]

@@ -7,7 +7,7 @@ import pytest
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.types import ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, SensorStatus
-from coiler.loop import CoilingLoop, LoopConfig
+from coiler.loop import CoilingLoop, LoopConfig, one_arm_grippers
 from coiler.path_driver import PathDriver
 from coiler.settings_check import check_rates, check_stretch, sideways_reach_m
 from controllers.config import MPCConfig
@@ -68,12 +68,17 @@ class _PlanarArm:
         return True
     def advance(self, dt_s): self.t += dt_s
     def time_s(self): return self.t
+    arm_count = 1
+    def capture_views(self): return (self.capture(),)
+    def joint_states(self): return (self.joint_state(),)
+    def command_arms(self, cmds): return self.command(cmds[0])
 
-    # KeypointSensor
-    def step(self, frame_or_twist, gripper_xy_m=None):
-        if isinstance(frame_or_twist, Frame):
+    # KeypointSensor (a tuple of frames) and MotionGenerator (a twist)
+    def step(self, frames_or_twist, gripper_positions_m=None):
+        if isinstance(frames_or_twist, tuple):
             kp = np.linspace(0.0, 1.0, N)[:, None] * self.q[None, :2]
-            return Keypoints(kp, np.ones(N), SensorStatus.OK, frame_or_twist.timestamp_s)
+            return Keypoints(kp, np.ones(N), SensorStatus.OK, frames_or_twist[0].timestamp_s)
+        frame_or_twist = frames_or_twist
         q = self.q.copy()  # MotionGenerator: integrate the twist over one servo period (1/500 s)
         q[:2] += np.asarray(frame_or_twist[:2]) / 500.0
         self.q_cmd = q
@@ -93,12 +98,12 @@ def _sideways_at_the_limit(loop_cfg: LoopConfig):
 
     class Motion:
         status = MotionStatus.OK
-        def reset(self, state): pass
-        def step(self, twist): return arm.step(np.asarray(twist))
+        def reset(self, states): pass
+        def step(self, twist): return (arm.step(np.asarray(twist)),)
 
     reach = []
-    loop = CoilingLoop(arm, arm, ctrl, Motion(), lambda q: (np.r_[q[:2], 0.0], 0.0), target, history_len=ctrl.history_len,
-                       servo_hz=500.0, config=loop_cfg.model_copy(update={"settle_s": 0.0}))
+    loop = CoilingLoop(arm, arm, ctrl, Motion(), one_arm_grippers(lambda q: (np.r_[q[:2], 0.0], 0.0)), target,
+                       history_len=ctrl.history_len, servo_hz=500.0, config=loop_cfg.model_copy(update={"settle_s": 0.0}), n_u=3)
     result = loop.run(3.0, on_tick=lambda rec, frame: reach.append(np.linalg.norm(rec.gripper_position_m[:2]) / L))
     return result, max(reach)
 

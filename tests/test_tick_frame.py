@@ -4,7 +4,7 @@ is rendered once, and its overlaid keypoints are the ones detected in it (not th
 import numpy as np
 
 from coiler.core.types import ControlDecision, ControlTarget, Frame, JointCommand, JointState, Keypoints, MotionStatus, SensorStatus
-from coiler.loop import CoilingLoop, LoopConfig
+from coiler.loop import CoilingLoop, LoopConfig, one_arm_grippers
 
 N = 13
 
@@ -16,15 +16,16 @@ class StampRig:
         self.t, self.frames = 0.0, []
 
     def reset(self, seed): pass
-    def joint_state(self): return JointState(np.array([0.3, 0.1, 0, 0, 0, 0.0]), np.zeros(6), self.t)
-    def command(self, cmd): return True
+    arm_count = 1
+    def joint_states(self): return (JointState(np.array([0.3, 0.1, 0, 0, 0, 0.0]), np.zeros(6), self.t),)
+    def command_arms(self, cmds): return True
     def advance(self, dt_s): self.t += dt_s
     def time_s(self): return self.t
 
-    def capture(self):
+    def capture_views(self):
         frame = Frame(np.full((2, 2, 3), len(self.frames), np.uint8), None, self.t)
         self.frames.append(frame)
-        return frame
+        return (frame,)
 
 
 class FrameSensor:
@@ -33,7 +34,8 @@ class FrameSensor:
     def __init__(self): self.seen = []
     def reset(self): pass
 
-    def step(self, frame, gripper_xy_m=None):
+    def step(self, frames, gripper_positions_m=None):
+        (frame,) = frames
         self.seen.append(frame)
         kp = np.linspace(0, 1, N)[:, None] * np.array([[0.3, 0.1]]) + 1e-4 * float(frame.rgb[0, 0, 0])
         return Keypoints(kp, np.ones(N), SensorStatus.OK, frame.timestamp_s)
@@ -43,20 +45,20 @@ class Still:
     history_len = 2
     status = MotionStatus.OK
 
-    def reset(self, target=None): pass
+    def reset(self, target_or_states=None): pass
     def step(self, obs_or_twist):
         if isinstance(obs_or_twist, np.ndarray):
-            return JointCommand(np.array([0.3, 0.1, 0, 0, 0, 0.0]), np.zeros(6))
+            return (JointCommand(np.array([0.3, 0.1, 0, 0, 0, 0.0]), np.zeros(6)),)
         return ControlDecision(np.zeros(3), "ok")
 
 
 def test_loop_hands_the_perceived_frame_to_the_tick_callback():
     rig, sensor, still = StampRig(), FrameSensor(), Still()
     target = ControlTarget(np.zeros((N, 2)), np.ones(N), np.zeros(2), 0.6, -np.ones(2), np.ones(2))
-    loop = CoilingLoop(rig, sensor, still, still, lambda q: (np.r_[q[:2], 0.0], 0.0), target, history_len=2,
-                       servo_hz=500.0, config=LoopConfig(settle_s=0.0))
+    loop = CoilingLoop(rig, sensor, still, still, one_arm_grippers(lambda q: (np.r_[q[:2], 0.0], 0.0)), target, history_len=2,
+                       servo_hz=500.0, config=LoopConfig(settle_s=0.0), n_u=3)
     got = []
-    result = loop.run(0.5, on_tick=lambda rec, frame: got.append((rec, frame)))
+    result = loop.run(0.5, on_tick=lambda rec, frames: got.append((rec, *frames)))
     assert len(got) == len(result.ticks) == 5
     assert len(rig.frames) == 5  # one render per tick
     for k, (rec, frame) in enumerate(got):

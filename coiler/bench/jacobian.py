@@ -159,7 +159,8 @@ def _q(values: np.ndarray, pct: float) -> float | None:
 
 # ------------------------------------------------------------------------------------------- the rig as a plant
 class RigPlant:
-    """The trial's rig and motion generator as a `Plant`: one tick = the loop's servo stream of a twist."""
+    """The trial's rig and motion generator (the loop's: one command per arm) as a `Plant`: one tick = the loop's servo
+    stream of a twist."""
 
     def __init__(self, rig, motion, servo_steps: int, servo_dt_s: float, dim: int, dt_s: float) -> None:
         from sim_rig import snapshot
@@ -167,7 +168,7 @@ class RigPlant:
         self._snap = snapshot
         self.rig, self.motion, self.dim, self.dt_s = rig, motion, dim, dt_s
         self.servo_steps, self.servo_dt_s = servo_steps, servo_dt_s
-        self._send = rig.command_arms if getattr(rig, "arm_count", 1) > 1 else rig.command
+        self._send = rig.command_arms  # the loop's motion generator: one command per arm
         self._saved: list = []
 
     def save(self):
@@ -214,7 +215,7 @@ class TwistPlant(RigPlant):
                 v, w = u[6 * i:6 * i + 3], u[6 * i + 3:6 * i + 6]
                 cmds.append(arm_servo_command(arm, np.asarray(state.positions_rad, float), T0[:3, 3] + t * v,
                                               Rotation.from_rotvec(t * w).as_matrix() @ T0[:3, :3], self.servo_dt_s))
-            self._send(cmds if len(arms) > 1 else cmds[0])
+            self._send(cmds)
             self.rig.advance(self.servo_dt_s)
         return self.rig.truth().keypoints_m[:, : self.dim].reshape(-1)
 

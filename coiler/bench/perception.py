@@ -165,10 +165,10 @@ def run(args: argparse.Namespace) -> dict:
         hidden_counts = np.zeros(fiber.n_markers, dtype=int)
         for k in range(args.frames):
             frame = rig.capture()
-            # the gripper holds the fiber's end: its xy from joint state + forward kinematics, as the loop has it
-            hint = None if args.no_gripper_hint else kinematics.tcp_pose(rig.joint_state().positions_rad)[:2, 3]
+            # the gripper holds the fiber's end: its TCP from joint state + forward kinematics, as the loop has it
+            hint = None if args.no_gripper_hint else kinematics.tcp_pose(rig.joint_state().positions_rad)[None, :3, 3]
             t0, c0 = time.perf_counter(), time.thread_time()
-            kp = sensor.step(frame, hint)
+            kp = sensor.step((frame,), hint)
             step_ms.append((time.perf_counter() - t0) * 1e3)
             cpu_ms.append((time.thread_time() - c0) * 1e3)
             truth3 = rig.truth().keypoints_m

@@ -131,6 +131,12 @@ def yaw_quat(yaw: np.ndarray | float) -> np.ndarray:
     return q
 
 
+def quat_yaw(q: Sequence[float]) -> float:
+    """Yaw about table z of the x axis of the rotation ``q`` (x, y, z, w)."""
+    x, y, z, w = (float(c) for c in q)
+    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y ** 2 + z ** 2)))
+
+
 def yaw_of(R: np.ndarray) -> float:
     """Heading (rad) of a frame's x axis in the table plane: atan2(R₁₀, R₀₀) (R (3, 3) or a (4, 4) pose)."""
     return math.atan2(R[1, 0], R[0, 0])

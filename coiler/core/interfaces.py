@@ -1,6 +1,8 @@
 """The interfaces through which the loop's components meet (typing.Protocol, structural).
 
-`sim_rig`, `perception` and `controllers` know nothing of each other; each implements one of these.
+`sim_rig`, `perception` and `controllers` know nothing of each other; each implements one of these. One interface
+serves every cell: a rig has 1..k arms, a sensor 1..k views, an observation k grippers (how many, and what else a
+cell has, is its configuration).
 Hot-path methods return a status rather than raising; raising is for set-up (build / reset).
 """
 
@@ -16,35 +18,21 @@ from coiler.core.types import ControlDecision, ControlTarget, Frame, JointComman
 
 @runtime_checkable
 class Rig(Protocol):
-    """A UR5 holding the fiber's free end, a camera above the table; simulated or real.
+    """A cell's 1..k UR5s holding the fiber and its 1..k cameras; simulated or real.
 
-    `advance` moves time forward by dt_s (the simulator steps its physics at its own fixed rate,
-    keeping a remainder; a real driver sleeps/streams). Joint commands outside the joint limits are
-    refused with a `RigError`-status, never clipped silently.
-    """
-
-    def reset(self, seed: int) -> None: ...
-    def capture(self) -> Frame: ...
-    def joint_state(self) -> JointState: ...
-    def command(self, cmd: JointCommand) -> bool: ...
-    def advance(self, dt_s: float) -> None: ...
-    def time_s(self) -> float: ...
-
-
-@runtime_checkable
-class MultiArmRig(Protocol):
-    """Several UR5s holding the fiber (the two-arm cell: arm 0 holds its start, arm 1 its end), a camera; simulated or real.
-
-    The multi-arm form of `Rig`: one joint command, one joint state and one TCP pose per arm, arm 0 first.
-    `command_arms` takes all arms' commands at once and accepts them together or refuses them together (False,
-    nothing moves), so the arms stay in lockstep; the limits are `Rig`'s, per arm. `tcp_poses` are the tools' poses
-    in the table frame (what the arms' kinematics give a controller from `joint_states`).
+    The planar cell has one arm (holding the fiber's free end) and an overhead camera; the two-arm cell two arms (arm 0
+    holds the fiber's start, arm 1 its end) and two cameras. One joint state and one joint command per arm, arm 0 first:
+    `command_arms` takes every arm's command at once and accepts them together or refuses them together (False, nothing
+    moves), so the arms stay in lockstep; commands outside the joint limits are refused, never clipped. `capture_views`
+    renders every camera (calibration order, the overhead view first). `advance` moves time forward by dt_s (the
+    simulator steps its physics at its own fixed rate, keeping a remainder; a real driver sleeps/streams). `tcp_poses`
+    are the tools' poses in the table frame (what the arms' kinematics give a controller from `joint_states`).
     """
 
     arm_count: int
 
     def reset(self, seed: int) -> None: ...
-    def capture(self) -> Frame: ...
+    def capture_views(self) -> tuple[Frame, ...]: ...
     def joint_states(self) -> tuple[JointState, ...]: ...
     def command_arms(self, cmds: Sequence[JointCommand]) -> bool: ...
     def tcp_poses(self) -> tuple[Pose, ...]: ...
@@ -61,14 +49,16 @@ class GroundTruth(Protocol):
 
 @runtime_checkable
 class KeypointSensor(Protocol):
-    """Turns camera frames into ordered, tracked keypoints; never raises inside the loop.
+    """Turns one tick's camera frames (1..k calibrated views) into ordered, tracked keypoints; never raises inside the loop.
 
-    gripper_xy_m: optional (2,) table-frame gripper position from the arm's kinematics, where the last marker is held
-    (the gripper hides it); it anchors the sensor's fill-in of hidden markers.
+    frames: one per view, in calibration order (the planar cell: its overhead camera alone); gripper_positions_m:
+    optional (n_arms, 3) table-frame TCP positions from the arms' kinematics, arm 0 first: the grippers hold markers
+    (the gripper hides its marker), so they anchor the sensor's fill-in of hidden markers and, with two views, the
+    ordering. Returns `Keypoints` with (N, d) positions (d: the cell's dimension).
     """
 
     def reset(self) -> None: ...
-    def step(self, frame: Frame, gripper_xy_m: np.ndarray | None = None) -> Keypoints: ...
+    def step(self, frames: Sequence[Frame], gripper_positions_m: np.ndarray | None = None) -> Keypoints: ...
 
 
 @runtime_checkable
@@ -88,15 +78,18 @@ class Predictor(Protocol):
 
 @runtime_checkable
 class MotionGenerator(Protocol):
-    """Twist → jerk-limited joint commands at servo rate, always within the limits.
+    """Twist → jerk-limited joint commands at servo rate, always within the limits, for a cell's 1..k arms.
+
+    `reset(states)`: every arm's joint state, arm 0 first; `step(twist)`: the cell's control (n_u,) → one
+    `JointCommand` per arm (`coiler.servo.OneArmMotion` gives a one-arm generator this form).
 
     `status`: how the last `step` went (the worst that applied); `MotionStatus.ERROR` and `STOPPED` are faults.
     """
 
     status: MotionStatus
 
-    def reset(self, state: JointState) -> None: ...
-    def step(self, twist: np.ndarray) -> JointCommand: ...
+    def reset(self, states: Sequence[JointState]) -> None: ...
+    def step(self, twist: np.ndarray) -> tuple[JointCommand, ...]: ...
 
 
 @runtime_checkable
@@ -112,16 +105,3 @@ class Controller(Protocol):
 
     def reset(self, target: ControlTarget) -> None: ...
     def step(self, obs: Observation) -> ControlDecision: ...
-
-
-@runtime_checkable
-class MultiViewKeypointSensor(Protocol):
-    """The 3D cell's keypoint sensor: the frames of several calibrated cameras of one tick → ordered 3D keypoints.
-
-    frames: one per calibrated view, in calibration order; gripper_positions_m: optional (n_grippers, 3) table-frame TCP
-    positions from the arms' kinematics (the grippers hold the fiber's ends: they anchor the ends and the ordering).
-    Returns `Keypoints` with (N, 3) positions; never raises inside the loop.
-    """
-
-    def reset(self) -> None: ...
-    def step(self, frames: Sequence[Frame], gripper_positions_m: np.ndarray | None = None) -> Keypoints: ...

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from coiler.core.geometry import quat_yaw
+
 
 @dataclass(frozen=True)
 class Frame:
@@ -145,11 +147,13 @@ class ControlTarget:
 
 @dataclass(frozen=True)
 class Observation:
-    """What a controller sees at a tick.
+    """What a controller sees at a tick, in every cell.
 
     keypoints: this tick's perceived keypoints; history_m: (m+1, N, d) perceived positions, oldest first, last = now;
-    gripper_position_m: (3,) TCP position from joint state + arm kinematics; gripper_yaw_rad: TCP yaw about table z;
-    previous_twist: (n_u,) the twist commanded at the last tick; time_s: tick time.
+    gripper_position_m: (3,) arm 0's TCP position from joint state + arm kinematics; gripper_yaw_rad: arm 0's TCP yaw
+    about table z; previous_twist: (n_u,) the control commanded at the last tick (the cell's layout, e.g. `DUAL_TWIST`);
+    time_s: tick time; grippers: every arm's TCP pose (table frame, arm 0 first) from the joint states and each arm's
+    kinematics (`from_poses` builds an observation from these alone).
     """
 
     keypoints: Keypoints
@@ -158,6 +162,17 @@ class Observation:
     gripper_yaw_rad: float
     previous_twist: np.ndarray
     time_s: float
+    grippers: tuple[Pose, ...] = ()
+
+    @classmethod
+    def from_poses(cls, keypoints: Keypoints, history_m: np.ndarray, grippers: tuple[Pose, ...], previous_twist: np.ndarray,
+                   time_s: float) -> Observation:
+        """The observation of k grippers given by their poses: arm 0's position and yaw (of its tool x axis about table
+        z) read from the first (NaN without any)."""
+        if not grippers:
+            return cls(keypoints, history_m, np.full(3, np.nan), float("nan"), previous_twist, time_s, ())
+        return cls(keypoints, history_m, np.asarray(grippers[0].position_m, float), quat_yaw(grippers[0].quaternion_xyzw),
+                   previous_twist, time_s, tuple(grippers))
 
 
 @dataclass(frozen=True)
@@ -188,19 +203,3 @@ class DualControlTarget:
     base_positions_m: np.ndarray
     workspace_min_m: np.ndarray | None = None
     workspace_max_m: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class DualObservation:
-    """What the two-arm shape controller sees at a tick.
-
-    keypoints: this tick's perceived keypoints (N, 3); history_m: (m+1, N, 3) perceived positions, oldest first, last =
-    now; grippers: both TCP poses (arm 0 first) from the joint states and each arm's kinematics; previous_twist: (12,)
-    the control commanded at the last tick (`DUAL_TWIST` order); time_s: tick time.
-    """
-
-    keypoints: Keypoints
-    history_m: np.ndarray
-    grippers: tuple[Pose, ...]
-    previous_twist: np.ndarray
-    time_s: float

@@ -169,7 +169,7 @@ class _Collector:
             T_tcp = kin.tcp_pose(rig.joint_state().positions_rad)
             yaw = yaw_of(T_tcp)
             if sensor is not None:
-                obs = sensor.step(rig.capture(), T_tcp[:2, 3].copy())
+                obs = sensor.step((rig.capture(),), T_tcp[None, :3, 3].copy())
                 kp.append(np.asarray(obs.positions_m, float)[:, :2].copy())
                 conf.append(np.asarray(obs.confidence, float).copy())
                 lost.append(obs.status.value == "lost" or not np.all(np.isfinite(kp[-1])))

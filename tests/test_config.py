@@ -8,11 +8,13 @@ from coiler.core.schemas import FiberConfig
 
 
 def test_shipped_fibers_load_with_paper_material():
+    """The paper's fiber (1 mm, ρ 1.2 g/cm³) with E at the centre of its trained range 2.0-3.125 GPa (2.5625 GPa),
+    which holds the paper's 2.5 GPa."""
     for name, length in (("fiber_0p6", 0.6), ("fiber_1p0", 1.0)):
         fiber = load_named(FiberConfig, "fibers", name)
         assert fiber.length_m == length
-        assert fiber.youngs_modulus_pa == 2.5e9 and fiber.density_kg_m3 == 1200.0
-        assert fiber.bending_stiffness_nm2 == pytest.approx(2.5e9 * 3.14159265 * 1e-12 / 64, rel=1e-6)
+        assert fiber.youngs_modulus_pa == 2.5625e9 and fiber.density_kg_m3 == 1200.0
+        assert fiber.bending_stiffness_nm2 == pytest.approx(2.5625e9 * 3.14159265 * 1e-12 / 64, rel=1e-6)
 
 
 @pytest.mark.parametrize(

@@ -155,7 +155,7 @@ def test_segment_sticks_below_mu_m_g(direction_deg):
 @pytest.mark.parametrize("direction_deg", [0.0, 45.0])
 def test_segment_slides_above_mu_m_g_with_coulomb_deceleration(direction_deg):
     res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=2.0, direction_deg=direction_deg)
-    mu_g = 0.3 * validation.G_M_S2
+    mu_g = _fiber().friction * validation.G_M_S2  # the file's μ
     assert res.accel_m_s2 == pytest.approx(mu_g, rel=0.03)  # (2 - 1) mu g
     assert res.push_displacement_m == pytest.approx(0.5 * mu_g * 0.5**2, rel=0.03)
     assert res.decel_m_s2 == pytest.approx(mu_g, rel=0.03)
@@ -167,7 +167,7 @@ def test_segment_slides_above_mu_m_g_with_coulomb_deceleration(direction_deg):
 def test_segment_just_above_mu_m_g_slides_diagonally():
     """Isotropic (cone) friction: a push of 1.2 mu m g at 45 deg slides (a friction pyramid would hold it)."""
     res = validation.slide(_fiber(), FiberModelConfig(), force_ratio=1.2, direction_deg=45.0)
-    assert res.push_displacement_m == pytest.approx(0.5 * 0.2 * 0.3 * validation.G_M_S2 * 0.5**2, rel=0.05)
+    assert res.push_displacement_m == pytest.approx(0.5 * 0.2 * _fiber().friction * validation.G_M_S2 * 0.5**2, rel=0.05)
 
 
 def test_effective_friction_with_a_non_unit_surface(client):
@@ -180,7 +180,7 @@ def test_effective_friction_with_a_non_unit_surface(client):
     fiber = _fiber().model_copy(update={"length_m": 0.05, "n_markers": 2})
     chain = FiberChain(client, fiber, FiberModelConfig(segments=2), nominal_params(fiber), _straight(0.05, 3, 5e-4), dt, fixed_start=False)
     chain.match_surface_friction(plane)
-    f_seg = [r * 0.3 * chain.segment_mass_kg * validation.G_M_S2 for r in (0.9, 1.5)]
+    f_seg = [r * fiber.friction * chain.segment_mass_kg * validation.G_M_S2 for r in (0.9, 1.5)]
     moved = []
     for f in f_seg:
         x0 = chain.node_positions_m()[:, 0].mean()
@@ -192,7 +192,7 @@ def test_effective_friction_with_a_non_unit_surface(client):
             p.stepSimulation(physicsClientId=client)
         moved.append(chain.node_positions_m()[:, 0].mean() - x0)
     assert abs(moved[0]) < 1e-5
-    assert moved[1] == pytest.approx(0.5 * 0.5 * 0.3 * validation.G_M_S2 * 0.5**2, rel=0.05)  # (1.5-1) mu g t^2/2
+    assert moved[1] == pytest.approx(0.5 * 0.5 * fiber.friction * validation.G_M_S2 * 0.5**2, rel=0.05)  # (1.5-1) mu g t^2/2
 
 
 # ---------------------------------------------------------------------------------------------- the command

@@ -3,6 +3,7 @@ and the legacy absolute friction range is refused with a one-line migration hint
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -41,8 +42,8 @@ def test_friction_draws_are_around_the_files_own_friction():
         assert b.friction == pytest.approx(2.0 * a.friction, rel=1e-14)  # ... of a doubled nominal
         assert a.stiffness_scale == b.stiffness_scale and np.array_equal(a.marker_arclengths_m, b.marker_arclengths_m)
     draws = np.array([sample_params(high, np.random.default_rng(s)).friction for s in range(400)])
-    assert 0.4 - 1e-12 <= draws.min() and draws.max() <= 1.0 + 1e-12
-    assert draws.mean() == pytest.approx(0.7, abs=0.03)  # 0.6 × the scale's mean 7/6
+    assert 0.6 * 4 / 7 - 1e-12 <= draws.min() and draws.max() <= 0.6 * 10 / 7 + 1e-12
+    assert draws.mean() == pytest.approx(0.6, abs=0.03)  # the file's value is the centre of its trials (scale mean 1)
     assert nominal_params(high).friction == 0.6 and nominal_params(high).friction_scale == 1.0
 
 
@@ -98,6 +99,74 @@ def test_synthetic_data_randomises_around_the_nominal_or_overridden_friction():
     fib = _fiber(friction=0.6)
     _, trajs = make_dataset(fib, 6, 3, seed=1)
     mus = [t.fiber["friction"] for t in trajs.values()]
-    assert all(0.4 - 1e-12 <= m <= 1.0 + 1e-12 for m in mus) and len(set(mus)) == 6
+    assert all(0.6 * 4 / 7 - 1e-12 <= m <= 0.6 * 10 / 7 + 1e-12 for m in mus) and len(set(mus)) == 6
     _, over = make_dataset(fib, 6, 3, seed=1, friction=0.3)  # the override is the new nominal: same scales, half μ
     assert [t.fiber["friction"] for t in over.values()] == pytest.approx([m / 2 for m in mus], rel=1e-12)
+
+
+# The shipped fibers' former file values and default scales (before the scales were centred on 1): the intervals the
+# shipped models were trained on. Every reader of a scale range must still draw these intervals, seed for seed.
+FORMER = {"youngs_modulus_pa": 2.5e9, "friction": 0.3, "damping_ratio": 1.0,
+          "friction_scale": (2.0 / 3.0, 5.0 / 3.0), "stiffness_scale": (0.8, 1.25), "damping_scale": (0.7, 1.4)}
+
+
+def test_default_scales_are_centred_on_one_and_the_file_is_the_centre():
+    from coiler.core.schemas import FiberRandomization
+
+    rnd = FiberRandomization()
+    for r in (rnd.friction_scale, rnd.stiffness_scale, rnd.damping_scale):
+        assert (r.low + r.high) / 2.0 == pytest.approx(1.0, abs=1e-15)
+    for name in ("fiber_0p6", "fiber_1p0"):
+        fib = load(FiberConfig, ROOT / f"configs/fibers/{name}.yaml")
+        lo, hi = fib.friction_range()
+        assert (lo + hi) / 2.0 == pytest.approx(fib.friction, rel=1e-14)
+        draws = [sample_params(fib, np.random.default_rng(s)) for s in range(400)]
+        for field, nominal, r in (("friction", fib.friction, rnd.friction_scale),
+                                  ("damping_ratio", fib.damping_ratio, rnd.damping_scale),
+                                  ("bending_stiffness_nm2", fib.bending_stiffness_nm2, rnd.stiffness_scale)):
+            values = np.array([getattr(d, field) for d in draws])
+            sigma_mean = nominal * (r.high - r.low) / math.sqrt(12 * len(values))  # uniform draws' standard error
+            assert abs(values.mean() - nominal) < 4.0 * sigma_mean, field  # the file's value is the mean of its trials
+
+
+@pytest.mark.parametrize("name", ["fiber_0p6", "fiber_1p0"])
+def test_the_rig_draws_the_former_intervals_seed_for_seed(name):
+    fib = load(FiberConfig, ROOT / f"configs/fibers/{name}.yaml")
+    ei_per_e = fib.second_moment_m4
+    assert fib.friction_range() == pytest.approx((0.2, 0.5), rel=1e-14)
+    for s in range(50):
+        new = sample_params(fib, np.random.default_rng(s))
+        rng = np.random.default_rng(s)  # the former draw, replayed: same generator calls in the same order
+        mu = FORMER["friction"] * rng.uniform(*FORMER["friction_scale"])
+        ei = FORMER["youngs_modulus_pa"] * ei_per_e * rng.uniform(*FORMER["stiffness_scale"])
+        zeta = FORMER["damping_ratio"] * rng.uniform(*FORMER["damping_scale"])
+        assert new.friction == pytest.approx(mu, rel=1e-14)
+        assert new.bending_stiffness_nm2 == pytest.approx(ei, rel=1e-14)
+        assert new.damping_ratio == pytest.approx(zeta, rel=1e-14)
+
+
+def test_synthetic_data_draws_the_former_intervals_seed_for_seed():
+    from coiler.predictor.synthetic import make_dataset
+
+    fib = load(FiberConfig, ROOT / "configs/fibers/fiber_0p6.yaml")
+    meta, trajs = make_dataset(fib, 5, 2, seed=3)
+    rng = np.random.default_rng(3)
+    for t in trajs.values():  # the former per-trajectory draw order: stiffness, friction, damping
+        ei = FORMER["youngs_modulus_pa"] * fib.second_moment_m4 * rng.uniform(*FORMER["stiffness_scale"])
+        mu = FORMER["friction"] * rng.uniform(*FORMER["friction_scale"])
+        zeta = FORMER["damping_ratio"] * rng.uniform(*FORMER["damping_scale"])
+        assert t.fiber["bending_stiffness_nm2"] == pytest.approx(ei, rel=1e-14)
+        assert t.fiber["friction"] == pytest.approx(mu, rel=1e-14)
+        assert t.fiber["damping_ratio"] == pytest.approx(zeta, rel=1e-14)
+
+
+def test_models_that_use_the_nominal_fiber_start_from_the_centre_of_the_trained_range():
+    from controllers.rod3d import Rod3DParams
+    from controllers.rod_model import RodFiber
+
+    fib = load(FiberConfig, ROOT / "configs/fibers/fiber_0p6.yaml")
+    centre_ei = (2.0e9 + 3.125e9) / 2.0 * fib.second_moment_m4
+    for p in (Rod3DParams.from_config(fib), RodFiber.from_config(fib)):
+        assert p.friction == pytest.approx(0.35, rel=1e-14)
+        assert p.bending_stiffness_nm2 == pytest.approx(centre_ei, rel=1e-14)
+    assert RodFiber.from_config(fib).damping_ratio == pytest.approx(1.05, rel=1e-14)

@@ -126,7 +126,7 @@ def test_coiler_run_on_a_new_fiber_file_uses_the_shipped_model_and_names_the_fib
     assert summary["fiber_file_sha256"] == file_sha256(fiber_file)
     drawn = summary["drawn"]
     assert drawn["randomized"] is True and drawn["friction_nominal"] == 0.45
-    assert 0.45 * 2 / 3 - 1e-12 <= drawn["friction"] <= 0.45 * 5 / 3 + 1e-12  # around the file's own friction
+    assert 0.45 * 4 / 7 - 1e-12 <= drawn["friction"] <= 0.45 * 10 / 7 + 1e-12  # centred on the file's own friction
     assert drawn["friction"] == pytest.approx(0.45 * drawn["friction_scale"], rel=1e-15)
     assert drawn["friction"] == summary["fiber_params"]["friction"]
     assert len(drawn["marker_offsets_m"]) == 13 and drawn["marker_offsets_m"][0] == 0.0

@@ -27,17 +27,27 @@ class Range(StrictModel):
         return self
 
 
+# The default scales, each centred on 1: (low + high) / 2 = 1. Around the shipped fibers' nominal values they give
+# the intervals the shipped models were trained on (0.35 × 4/7 … 10/7 = 0.2 … 0.5; 2.5625 GPa × 32/41 … 50/41 =
+# 2.0 … 3.125 GPa; 1.05 × 2/3 … 4/3 = 0.7 … 1.4).
+DEFAULT_FRICTION_SCALE = Range(low=4.0 / 7.0, high=10.0 / 7.0)
+DEFAULT_STIFFNESS_SCALE = Range(low=32.0 / 41.0, high=50.0 / 41.0)
+DEFAULT_DAMPING_SCALE = Range(low=2.0 / 3.0, high=4.0 / 3.0)
+
+
 class FiberRandomization(StrictModel):
     """Ranges for per-seed randomisation (training data, seeded trials, 'untrained fiber' tests). Every range is a scale
-    of the fiber's own nominal value, so a fiber file's ``friction`` (or E, damping ratio) is the centre of its trials.
+    of the fiber's own nominal value, and every default range is centred on 1, so a fiber file's ``friction`` (or E,
+    damping ratio) is the centre (the mean) of its trials.
 
-    The default friction scale 2/3 … 5/3 gives the shipped fibers (μ = 0.3) the interval 0.2 … 0.5 they were trained on.
+    The defaults give the shipped fibers (μ 0.35, E 2.5625 GPa, damping ratio 1.05) the intervals their models were
+    trained on: μ 0.2 … 0.5, E 2.0 … 3.125 GPa, damping ratio 0.7 … 1.4 (`DEFAULT_FRICTION_SCALE` & co.).
     """
 
-    friction_scale: Range = Field(default=Range(low=2.0 / 3.0, high=5.0 / 3.0),
+    friction_scale: Range = Field(default=DEFAULT_FRICTION_SCALE,
                                   description="multiplies the fiber's friction μ (μ × high must stay ≤ 2), within [0, 10]")
-    stiffness_scale: Range = Field(default=Range(low=0.8, high=1.25), description="multiplies E (bending & twist stiffness), within [0.01, 100]")
-    damping_scale: Range = Field(default=Range(low=0.7, high=1.4), description="multiplies the joint damping ratio, within [0.01, 100]")
+    stiffness_scale: Range = Field(default=DEFAULT_STIFFNESS_SCALE, description="multiplies E (bending & twist stiffness), within [0.01, 100]")
+    damping_scale: Range = Field(default=DEFAULT_DAMPING_SCALE, description="multiplies the joint damping ratio, within [0.01, 100]")
     marker_jitter_m: float = Field(default=0.002, ge=0.0, le=0.05, description="max arc-length offset of each inner marker (m), [0, 0.05]")
 
     @model_validator(mode="before")

@@ -1,6 +1,6 @@
 # An untrained fiber for `coiler adapt` / `coiler bench adapt` (issue 15): fiber_0p6 made softer, on a smoother table.
-# Against the training randomisation of the shipped planar models (fiber_0p6: E x 0.8-1.25 = 2.0-3.125 GPa,
-# friction x 2/3-5/3 = 0.2-0.5, damping ratio x 0.7-1.4):
+# Against the training randomisation of the shipped planar models (fiber_0p6: E 2.5625 GPa x 32/41-50/41 = 2.0-3.125 GPa,
+# friction 0.35 x 4/7-10/7 = 0.2-0.5, damping ratio 1.05 x 2/3-4/3 = 0.7-1.4):
 # - OUTSIDE: Young's modulus 1.5 GPa (E x 0.6; trials draw 1.35-1.65 GPa), below the training range's 2.0 GPa;
 # - friction 0.2 is the bottom of the training range; trials draw 0.18-0.22, so about half of them lie below it;
 # - length 0.6 m, diameter, density, markers and damping ratio (0.9-1.1) are inside.

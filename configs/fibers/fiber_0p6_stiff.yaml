@@ -1,6 +1,6 @@
 # An untrained fiber for `coiler adapt` / `coiler bench adapt` (issue 15): fiber_0p6 made twice as stiff, on a
-# rougher table. Against the training randomisation of the shipped planar models (fiber_0p6: E x 0.8-1.25 =
-# 2.0-3.125 GPa, friction x 2/3-5/3 = 0.2-0.5, damping ratio x 0.7-1.4):
+# rougher table. Against the training randomisation of the shipped planar models (fiber_0p6: E 2.5625 GPa x 32/41-50/41
+# = 2.0-3.125 GPa, friction 0.35 x 4/7-10/7 = 0.2-0.5, damping ratio 1.05 x 2/3-4/3 = 0.7-1.4):
 # - OUTSIDE: Young's modulus 5.0 GPa (E x 2; trials draw 4.5-5.5 GPa): 1.6-2.75x the training range's top;
 # - friction 0.5 is the top of the training range; trials draw 0.45-0.55, so about half of them lie above it;
 # - length 0.6 m, diameter, density, markers and damping ratio (0.9-1.1) are inside (the shipped 0.6 m models fit it

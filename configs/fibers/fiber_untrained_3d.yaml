@@ -1,7 +1,7 @@
 # The untrained fiber of the two-arm (3D) suite, Table 1 (issue 12): the 0.6 m, 1 mm fiber's length, diameter, density
 # and markers (so a 3D predictor trained on fiber_0p6 fits its keypoint spacing), but a material outside the training
-# randomisation of fiber_0p6 (its ranges: E x 0.8-1.25 = 2.0-3.125 GPa, friction x 2/3-5/3 = 0.2-0.5,
-# damping ratio x 0.7-1.4 = 0.7-1.4):
+# randomisation of fiber_0p6 (its ranges: E 2.5625 GPa x 32/41-50/41 = 2.0-3.125 GPa, friction 0.35 x 4/7-10/7 = 0.2-0.5,
+# damping ratio 1.05 x 2/3-4/3 = 0.7-1.4):
 # - Young's modulus 5.0 GPa (2x; trials draw 4.5-5.5 GPa): stiffer in bending and twist (GJ scales with E);
 # - friction 0.6 on the table (trials draw 0.54-0.66);
 # - damping ratio 2.0 (trials draw 1.8-2.2).

@@ -254,3 +254,122 @@ def test_clamped_neighbour_turns_with_the_gripper_and_the_jacobian_stays_exact(d
                           for k in range(n_u)], dim=1)
     assert torch.allclose(J[0].double(), fd.double(), atol=2e-5 * float(fd.abs().max()) + 1e-6)
     assert float(J[0, :, d:].abs().max()) > 0.01  # the rotation now has authority in the rod itself
+
+
+# ------------------------------------------------------------------------------------ sub-stepping
+def _substep_case(d, n):
+    """A sub-stepped rod (n fine steps of Δt/n) and an independent fine rod with the same θ, on a bent start moving."""
+    from coiler.predictor.structured import SubsteppedRod
+
+    grav = [0.0, 0.0, -9.81] if d == 3 else []
+    make = lambda: RodStep(7, d, d, 0.1 / n, [0.08] * 6, [0], [(6, list(range(d)))], grav, d == 2, **THETA)  # noqa: E731
+    sub, ref = SubsteppedRod(make(), n), make()
+    x = _straight(7, d)
+    x[:, 1] = 0.05 * torch.sin(torch.linspace(0, 3, 7, dtype=torch.float64))
+    prev = x - 0.1 * 0.2 * torch.linspace(0, 1, 7, dtype=torch.float64).unsqueeze(-1)  # 0.2 m/s at the tip, ramped
+    u = torch.tensor([[0.6, -0.4, 0.3][:d]], dtype=torch.float64)  # a fast drive: 0.6 m/s
+    return sub, ref, torch.stack([prev, x])[None], u
+
+
+@pytest.mark.parametrize("d, n", [(2, 10), (3, 10), (3, 4)])
+def test_substepped_rod_equals_n_single_steps_of_dt_over_n(d, n):
+    """One model step of Δt = n steps of the fine rod (Δt/n), started from the model step's velocity, control held;
+    the same in training mode; the driven marker moves exactly u·Δt; J = the composite step's derivative (central
+    differences)."""
+    sub, ref, hist, u = _substep_case(d, n)
+    x, h = hist[0, -1], 0.1 / n
+    fine = torch.stack([x - h * (hist[0, -1] - hist[0, -2]) / 0.1, x])[None]
+    with torch.no_grad():
+        for _ in range(n):
+            v, _ = ref(fine, u)
+            fine = torch.stack([fine[:, 1], fine[:, 1] + h * v.double()], dim=1)
+        want = (fine[0, 1] - x) / 0.1
+        sub.eval()
+        v_eval, J = sub(hist, u)
+        sub.train()
+        v_train, _ = sub(hist, u)
+    assert sub.dt_s == pytest.approx(0.1)
+    assert torch.allclose(v_eval[0].double(), want, atol=1e-6) and torch.allclose(v_train[0].double(), want, atol=1e-6)
+    assert torch.allclose(v_eval[0, -1].double(), u[0], atol=1e-6) and float(v_eval[0, 0].abs().max()) == 0.0
+    sub.eval()
+    eps = 1e-3
+    with torch.no_grad():
+        fd = torch.stack([(sub(hist, u + eps * e)[0] - sub(hist, u - eps * e)[0]).reshape(-1) / (2 * eps)
+                          for e in torch.eye(d, dtype=torch.float64)], dim=1)
+    assert torch.allclose(J[0], fd, atol=2e-3 * float(fd.abs().max()))
+    assert torch.allclose(J[0, -d:], torch.eye(d), atol=1e-4)
+
+
+def test_one_substep_is_the_rod_itself_and_substeps_follow_the_rate():
+    from coiler.predictor.structured import SubsteppedRod
+    from coiler.predictor.structured_fit import substeps
+
+    sub, ref, hist, u = _substep_case(3, 1)
+    one = SubsteppedRod(ref, 1).eval()
+    with torch.no_grad():
+        assert torch.allclose(one(hist, u)[0], ref(hist, u)[0], atol=1e-7)
+    cfg = lambda hz: PredictorConfig.model_validate({"model": {"structure": {"enabled": True, "rod_rate_hz": hz}}})  # noqa: E731
+    m10, m100 = _meta(3), _meta(3).__class__(**{**_meta(3).__dict__, "dt_s": 0.01})
+    assert (substeps(m10, cfg(100.0)), substeps(m100, cfg(100.0)), substeps(m10, cfg(0.0)), substeps(m10, cfg(50.0))) == (10, 1, 1, 5)
+
+
+def test_substepped_structured_model_trains_exports_and_keeps_its_jacobian(tmp_path):
+    """rod_rate_hz 100 at a 10 Hz layout: the rod inside is sub-stepped (10), θ shared with the fine rod, the
+    checkpoint state reloads into a fresh model, and the TorchScript file predicts the same with J = finite differences."""
+    from coiler.predictor import load_predictor
+    from coiler.predictor.export import export_torchscript, make_metadata
+    from coiler.predictor.structured import SubsteppedRod
+    from coiler.predictor.train import build_model, build_model_for_state
+
+    cfg = PredictorConfig.model_validate({"model": {"hidden": 16, "message_steps": 1, "structure": {"enabled": True, "rod_rate_hz": 100.0}}})
+    meta = _meta(3)
+    torch.manual_seed(0)
+    model = build_model(meta, cfg).eval()
+    assert isinstance(model.rod, SubsteppedRod) and model.rod.substeps == 10
+    assert model.rod.log_theta is model.rod.fine.log_theta and len(list(model.parameters())) == len({id(p) for p in model.parameters()})
+    with torch.no_grad():
+        model.rod.log_theta.add_(0.3)
+        model.gnn.decoder.net[-1].weight.normal_(0.0, 0.5)
+    again = build_model_for_state(meta, cfg, model.state_dict())
+    again.load_state_dict(model.state_dict())
+    assert again.rod.fine.theta_dict() == pytest.approx(model.rod.theta_dict())
+    path = export_torchscript(model, make_metadata(model, meta, cfg.model_dump(), {}), tmp_path / "sub.pt")
+    pred = load_predictor(path, expect_N=7, expect_d=3)
+    assert pred.metadata["rod_substeps"] == 10
+    g = np.random.default_rng(2)
+    x = np.zeros((7, 3))
+    x[:, 0] = np.cumsum([0.0, *meta.rest_lengths_m])
+    hist = np.stack([x, x + 0.0005 * g.standard_normal((7, 3)), x + 0.001 * g.standard_normal((7, 3))])
+    ends = 0.3 * g.standard_normal((2, 3))
+    u = np.concatenate([ends[0], ends[0], ends[1], ends[1]])  # each held end moves as one (its two markers together)
+    v, J = pred.jacobian(hist, u)
+    with torch.no_grad():
+        v_eager = again.eval()(torch.tensor(hist, dtype=torch.float32), torch.tensor(u, dtype=torch.float32))
+    assert np.allclose(v, v_eager.numpy(), atol=1e-5)
+    eps = 1e-2
+    fd = np.stack([(pred.predict(hist, u + eps * e) - pred.predict(hist, u - eps * e)).reshape(-1) / (2 * eps)
+                   for e in np.eye(12)], axis=1)
+    assert np.allclose(J, fd, atol=1e-2 * np.abs(fd).max())  # float32 sub-step outputs limit the differences' precision
+
+
+def test_shipped_structured_model_predicts_the_same_with_substepping_off():
+    """The shipped DEFORM DLO1 structured file rebuilt by today's code (its config has no rod_rate_hz: one rod step)
+    gives the file's own outputs and Jacobian."""
+    from coiler.predictor import load_predictor
+    from coiler.predictor.adapt import load_trainable
+    from coiler.predictor.export import MODELS_DIR
+    from coiler.predictor.structured import SubsteppedRod
+
+    path = MODELS_DIR / "structured_deform_dlo1.pt"
+    model, md = load_trainable(path)
+    assert not isinstance(model.rod, SubsteppedRod) and md.get("config", {}).get("model", {}).get("structure", {}).get("rod_rate_hz", 0.0) == 0.0
+    pred = load_predictor(path)
+    g = np.random.default_rng(3)
+    x = np.zeros((13, 3))
+    x[:, 0] = np.cumsum([0.0, *md["rest_lengths_m"]])
+    hist = np.stack([x + 0.003 * k * g.standard_normal((13, 3)) for k in range(model.m + 1)])
+    u = 0.2 * g.standard_normal(12)
+    v, J = pred.jacobian(hist, u)
+    with torch.no_grad():
+        v_e, J_e = model.predict_with_jacobian(torch.tensor(hist, dtype=torch.float32), torch.tensor(u, dtype=torch.float32))
+    assert np.allclose(v, v_e.numpy(), atol=1e-6) and np.allclose(J, J_e.numpy(), atol=1e-6)

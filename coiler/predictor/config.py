@@ -26,6 +26,7 @@ class StructureConfig(StrictModel):
     friction: float | None = Field(default=None, gt=0.0, description="initial table friction μ (planar cell only); unset: fiber's, else 0.3")
     v_eps_m_s: float = Field(default=5e-3, gt=0.0, description="Coulomb regularisation of the table friction (m/s)")
     implicitness: float = Field(default=1.0, ge=0.5, le=1.0, description="α of the linearly implicit rod step: 1 backward Euler, 0.5 implicit midpoint (coiler.predictor.rod_step)")
+    rod_rate_hz: float = Field(default=0.0, ge=0.0, le=10000.0, description="0: one rod step per model step; else the rod runs at this rate inside each model step, n = round(rate · Δt) sub-steps (100 at the loop's 10 Hz: 10; on 100 Hz data: 1), so fast motion is followed (coiler.predictor.structured.SubsteppedRod)")
     clamp_rotation: bool = Field(default=False, description="a gripper twist's rotation also moves the marker next to the held one (v + ω × r: the fiber is clamped in the gripper), so the rod step answers the twist's ω; off: ω acts only through the residual")
 
 

@@ -84,8 +84,11 @@ def _structure_metadata(model) -> dict:
     unchanged (its variant follows from ``physics_loss``)."""
     if not isinstance(model, StructuredModel):
         return {}
+    n = int(getattr(model.rod, "substeps", 1))
+    jac = "exact: rod step (linearly implicit, affine in u given the history) + control-affine residual head" if n == 1 else \
+        f"rod: {n} sub-steps, forward differences of the composite step; residual: exact (control-affine head)"
     return {"variant": "structured", "rod_theta": model.rod.theta_dict(), "rod_surface": model.rod.surface,
-            "jacobian": "exact: rod step (linearly implicit, affine in u given the history) + control-affine residual head"}
+            "rod_substeps": n, "jacobian": jac}
 
 
 def export_torchscript(model: PIGNN, metadata: dict, path: Path | str) -> Path:

@@ -21,7 +21,7 @@ from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, Windows
 from coiler.predictor.model import PIGNN
 from coiler.predictor.rod_step import BOUNDS, RodStep, identify
-from coiler.predictor.structured import StructuredModel
+from coiler.predictor.structured import StructuredModel, SubsteppedRod, structured_model
 
 TWIST_KINDS = ("planar_twist", "spatial_twist", "twist")
 
@@ -90,14 +90,23 @@ def data_rest_lengths(meta: DatasetMeta, win: Windows | None) -> list[float]:
     return [length / (meta.N - 1)] * (meta.N - 1)
 
 
-def make_rod(meta: DatasetMeta, cfg: PredictorConfig, rest_lengths_m: list[float], theta: dict) -> RodStep:
-    """The rod step for the dataset's layout on ``rest_lengths_m`` with θ = ``theta`` (`initial_theta`'s keys)."""
-    return RodStep(N=meta.N, d=meta.d, n_u=meta.n_u, dt_s=meta.dt_s, rest_lengths_m=rest_lengths_m,
+def substeps(meta: DatasetMeta, cfg: PredictorConfig) -> int:
+    """Rod steps per model step (``model.structure.rod_rate_hz``; 0: one): round(rate · Δt), at least 1."""
+    rate = cfg.model.structure.rod_rate_hz
+    return max(1, round(rate * meta.dt_s)) if rate > 0 else 1
+
+
+def make_rod(meta: DatasetMeta, cfg: PredictorConfig, rest_lengths_m: list[float], theta: dict) -> RodStep | SubsteppedRod:
+    """The rod step for the dataset's layout on ``rest_lengths_m`` with θ = ``theta`` (`initial_theta`'s keys); with
+    sub-stepping (`substeps` > 1) n fine steps of Δt/n as one (`SubsteppedRod`)."""
+    n = substeps(meta, cfg)
+    fine = RodStep(N=meta.N, d=meta.d, n_u=meta.n_u, dt_s=meta.dt_s / n, rest_lengths_m=rest_lengths_m,
                    fixed_nodes=list(meta.fixed_nodes), driven=driven_inputs(meta), gravity_m_s2=list(meta.gravity_m_s2),
                    surface=has_surface(meta), bending_m4_s2=theta["bending_m4_s2"], stretch_m2_s2=theta["stretch_m2_s2"],
                    damping_1_s=theta["damping_1_s"], friction=max(theta["friction"], BOUNDS["friction"][0]),
                    v_eps_m_s=cfg.model.structure.v_eps_m_s, implicitness=cfg.model.structure.implicitness,
                    clamped=clamped_neighbours(meta) if cfg.model.structure.clamp_rotation else None)
+    return SubsteppedRod(fine, n) if n > 1 else fine
 
 
 def build_structured(meta: DatasetMeta, cfg: PredictorConfig, gnn: PIGNN, rest_lengths_m: list[float]) -> StructuredModel:
@@ -106,7 +115,7 @@ def build_structured(meta: DatasetMeta, cfg: PredictorConfig, gnn: PIGNN, rest_l
     with torch.no_grad():  # the residual starts at zero: the untrained model is the rod step
         gnn.decoder.net[-1].weight.zero_()
         gnn.decoder.net[-1].bias.zero_()
-    return StructuredModel(rod, gnn)
+    return structured_model(rod, gnn)
 
 
 def fit_theta(model: StructuredModel, win: Windows, cfg: PredictorConfig, seed: int) -> dict:
@@ -142,7 +151,7 @@ def refit_to_recording(model: StructuredModel, meta: DatasetMeta, win: Windows, 
     rod = make_rod(meta, cfg, rest, theta)
     with torch.no_grad():
         rod.log_theta.copy_(model.rod.log_theta)  # exactly the start's θ (theta_dict reports μ = 0 off the table)
-    new = StructuredModel(rod, copy.deepcopy(model.gnn))
+    new = structured_model(rod, copy.deepcopy(model.gnn))
     sc = cfg.model.structure
     fit_cfg = cfg if sc.fit != "joint" and sc.fit_iterations > 0 else cfg.model_copy(update={"model": cfg.model.model_copy(
         update={"structure": sc.model_copy(update={"fit": "fit_then_joint", "fit_iterations": max(sc.fit_iterations, 60)})})})

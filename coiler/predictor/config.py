@@ -58,6 +58,8 @@ class PhysicsConfig(StrictModel):
     strain_ref: float = Field(default=0.01, gt=0.0, description="strain change counted as one unit of axial residual")
     axial_weight: float = Field(default=1.0, ge=0.0, description="weight of the inextensibility residual inside Loss_p")
     eps: float = Field(default=1e-8, gt=0.0, description="ε of eq 14")
+    clamp_tolerance_rho_a_g: float | None = Field(default=None, ge=0.0, description="the model-error allowance at a clamp's neighbour (the rows clamp_tangents adds), × ρAg; null = tolerance_rho_a_g")
+    clamp_tangents: bool = Field(default=False, description="clamp boundary conditions: each clamped end's tangent (a driven end's tool orientation from the recorded gripper_pose, a fixed end's constant one) closes the residual's stencil at the clamp's neighbour, whose row then joins the residual (coiler.predictor.clamps); false = the rows next to the ends are dropped")
     physics_share: float = Field(default=0.5, gt=0.0, le=0.5, description="the physics part's share of the combined gradient's size: eq 14's α, β make the two weighted gradients equally long (0.5, the paper); below 0.5 β is scaled by share/(1 − share), so a nearly satisfied physics term (its gradient from a few violating samples) cannot steer half of every step (coiler.predictor.physics_loss.balance_weights)")
 
 

@@ -446,7 +446,8 @@ class Windows:
 
     history: (S, m+1, N, d) perceived keypoints X(t-m..t); controls: (S, H, n_u) u(t..t+H-1);
     future: (S, H, N, d) perceived X(t+1..t+H); future_true: the same from ground truth;
-    future_confidence: (S, H, N) the sensor's confidence in ``future`` (0 = a hidden marker's fill-in).
+    future_confidence: (S, H, N) the sensor's confidence in ``future`` (0 = a hidden marker's fill-in);
+    gripper_pose: (S, m+1+H, G, 7) the driven nodes' tool poses at t-m..t+H (the clamps' orientations).
     """
 
     history: np.ndarray
@@ -454,6 +455,7 @@ class Windows:
     future: np.ndarray
     future_true: np.ndarray
     future_confidence: np.ndarray | None = None
+    gripper_pose: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.history.shape[0]
@@ -461,7 +463,7 @@ class Windows:
 
 def windows(ds: FiberDataset, names: list[str], m: int, horizon: int = 1, stride: int = 1) -> Windows:
     """All windows with m+1 history states and ``horizon`` future states from the named trajectories."""
-    hs, us, fs, ts, cs = [], [], [], [], []
+    hs, us, fs, ts, cs, gs = [], [], [], [], [], []
     for name in names:
         tr = ds.trajectories[name]
         T = tr.keypoints_m.shape[0]
@@ -472,8 +474,10 @@ def windows(ds: FiberDataset, names: list[str], m: int, horizon: int = 1, stride
             fs.append(tr.keypoints_m[t + 1:t + 1 + horizon])
             ts.append(tr.keypoints_true_m[t + 1:t + 1 + horizon])
             cs.append(conf[t + 1:t + 1 + horizon])
+            gs.append(tr.gripper_pose[t - m:t + 1 + horizon])
     N, d, n_u = ds.meta.N, ds.meta.d, ds.meta.n_u
     if not hs:
+        G = len(ds.meta.control_layout)
         return Windows(np.zeros((0, m + 1, N, d)), np.zeros((0, horizon, n_u)), np.zeros((0, horizon, N, d)),
-                       np.zeros((0, horizon, N, d)), np.zeros((0, horizon, N)))
-    return Windows(np.stack(hs), np.stack(us), np.stack(fs), np.stack(ts), np.stack(cs))
+                       np.zeros((0, horizon, N, d)), np.zeros((0, horizon, N)), np.zeros((0, m + 1 + horizon, G, 7)))
+    return Windows(np.stack(hs), np.stack(us), np.stack(fs), np.stack(ts), np.stack(cs), np.stack(gs))

@@ -39,7 +39,23 @@ the equal-spacing formulas above when every h_j is the same (without rest length
 so planar training is unchanged). ``gravity_m_s2`` (3D recordings, z up: (0, 0, −g)) adds the weight −ρA·g to the
 absolute balance; it is constant, so it cancels in the incremental and rollout forms. Driven nodes (any number, at
 either end or inside) carry no residual row: rows 0, 1, N−2, N−1 are outside the stencil, and an interior driven
-node gets weight 0 (`coiler.predictor.train.transverse_node_weight`). Parameters never default: a fiber marked
+node gets weight 0 (`coiler.predictor.train.transverse_node_weight`).
+
+Clamps (`ClampTangents`, config ``training.physics.clamp_tangents``; the two-arm config sets it): a gripper fixes its
+end's position *and* tangent, so each clamped end's tangent (the recorded tool orientation times the fiber's direction
+in the tool frame, `coiler.predictor.clamps`) is a boundary condition. A ghost node beyond the clamp (the quartic
+through x₀..x₃ with that slope) closes the 4th difference at the clamp's neighbour, whose row (node 1 / N−2) then joins
+the residual with the tension on the end segment; a rotating tool now bends the fiber next to it in the prior too.
+Tested on clamped small-deflection cantilevers with a rotated clamp (tests/test_clamp_residual.py): the analytic
+shape's residual vanishes there, a wrong tangent δ costs 4·EI·δ/h³ (≈ 425 ρAg per rad for the 0.6 m fiber).
+Twist about the tangent is not carried: this residual is the centreline (Kirchhoff rod without a material frame),
+where a uniform twist τ enters only as GJ·τ·(r_s × r_sss), about 0.72·τ·h of the bending term per node (≤ 5 % at the
+MPC's 0.8 rad between the tools over 0.6 m, h = 5 cm); carrying it needs a material frame the keypoints do not give.
+Gravity: in the absolute form the weight −ρA·g (``gravity_m_s2``); it is constant and cancels in the incremental and
+rollout forms (where the fiber lies on the table the table carries it; the planar cell's data are in the table plane).
+Measured on the two-arm rig's true motion (`python -m coiler.predictor.residual_probe`, docs/predictors.md): the
+clamp's rows carry more model error than the inner ones, so they have their own allowance
+(``clamp_tolerance_rho_a_g``). Parameters never default: a fiber marked
 ``"physical": "unknown"`` (or lacking EI/ρA and E/ρ/diameter) is refused by `RodParams.from_fiber`.
 
 Three forms (config ``training.physics.residual``):
@@ -90,6 +106,7 @@ class RodParams:
     tension_reg: float = 1e-6  # Tikhonov weight of the tension solve (relative)
     transverse_weight: float = 1.0
     tolerance_rho_a_g: float = 0.0  # extra dead-zone radius of the transverse residual (model-error allowance), × ρAg
+    clamp_tolerance_rho_a_g: float | None = None  # the same at a clamp's neighbour (None: tolerance_rho_a_g), × ρAg
     rest_lengths_m: tuple[float, ...] = ()  # (N−1,) segment rest lengths; () = equal spacing (observed mean)
     gravity_m_s2: tuple[float, ...] = ()  # (d,) gravity vector in the data frame; () = none in the plane (table)
 
@@ -122,11 +139,64 @@ class RodParams:
 
 @dataclass
 class Residual:
-    """transverse: (B, N−4, d) N/m on nodes 2..N−3; strain_change: (B, N−1); tension: (B, N−3) N."""
+    """transverse: (B, n, d) N/m on nodes lo..hi (2..N−3, or 1..N−2 with both ends clamped); strain_change: (B, N−1);
+    tension: (B, n + 1) N on segments lo−1..hi."""
 
     transverse: Tensor
     strain_change: Tensor
     tension: Tensor
+
+
+@dataclass
+class ClampTangents:
+    """The fiber's unit tangent at a clamped end (the direction of increasing node index), one (B, d) tensor per end,
+    at the time of the state it goes with; None = that end is not clamped (a free end or one whose orientation is
+    unknown: its two outer rows stay out of the residual).
+
+    Why: a clamp prescribes the end's position *and* its tangent (the tool's orientation). With the tangent known, a
+    ghost node beyond the clamp closes the 4th-difference stencil at the clamp's neighbour, so that node's balance
+    enters the residual and a rotated clamp bends the fiber there. The ghost is the value at −h of the quartic through
+    x₀, x₁, x₂, x₃ with slope t₀ at the clamp: x₋₁ = −10/3·x₀ + 6x₁ − 2x₂ + 1/3·x₃ − 4h·t₀ (mirrored at the other end).
+    The quartic is the exact small-deflection shape of a uniformly loaded beam, so the residual of an exact static
+    solution is zero at the clamp's neighbour too; the mirror ghost x₁ − 2h·t₀ (central slope) is not: its error
+    EI·w‴(0)/3h is ≈ 4 ρAg for a 13-marker cantilever under its own weight.
+    """
+
+    start: Tensor | None = None
+    end: Tensor | None = None
+
+    def at(self, k: int) -> ClampTangents:
+        """Step k of sequences (B, S, d) of tangents."""
+        return ClampTangents(None if self.start is None else self.start[:, k], None if self.end is None else self.end[:, k])
+
+
+def residual_rows(N: int, clamps: ClampTangents | None) -> tuple[int, int]:
+    """(lo, hi): the nodes whose force balance the residual carries — 2..N−3, widened to 1 / N−2 at a clamped end."""
+    lo = 1 if clamps is not None and clamps.start is not None else 2
+    hi = N - 2 if clamps is not None and clamps.end is not None else N - 3
+    return lo, hi
+
+
+def _with_ghosts(x: Tensor, h: Tensor, clamps: ClampTangents | None) -> tuple[Tensor, Tensor]:
+    """x (B, N, d) with a ghost node beyond each clamped end (`ClampTangents`: the quartic with the clamp's slope) and
+    the matching spacing (per-segment spacings get the end segment's length mirrored; the ghost uses it as h)."""
+    if clamps is None or (clamps.start is None and clamps.end is None):
+        return x, h
+    per_seg = h.shape[1] > 1
+    parts, hs = [x], [h]
+    if clamps.start is not None:
+        h0 = (h[:, :1] if per_seg else h)[:, 0]
+        ghost = -10.0 / 3.0 * x[:, 0] + 6.0 * x[:, 1] - 2.0 * x[:, 2] + x[:, 3] / 3.0 - 4.0 * h0 * clamps.start.to(x)
+        parts.insert(0, ghost.unsqueeze(1))
+        if per_seg:
+            hs.insert(0, h[:, :1])
+    if clamps.end is not None:
+        h1 = (h[:, -1:] if per_seg else h)[:, 0]
+        ghost = -10.0 / 3.0 * x[:, -1] + 6.0 * x[:, -2] - 2.0 * x[:, -3] + x[:, -4] / 3.0 + 4.0 * h1 * clamps.end.to(x)
+        parts.append(ghost.unsqueeze(1))
+        if per_seg:
+            hs.append(h[:, -1:])
+    return torch.cat(parts, dim=1), (torch.cat(hs, dim=1) if per_seg else h)
 
 
 def _seg_len(x: Tensor) -> Tensor:
@@ -149,29 +219,28 @@ def _d2_nonuniform(y: Tensor, h: Tensor) -> Tensor:
     return (slope[:, 1:] - slope[:, :-1]) / (0.5 * (h[:, 1:] + h[:, :-1]))
 
 
-def _tension_matrix(xs: Tensor, h: Tensor) -> Tensor:
-    """A with (A T)_node = (T r_s)_s at nodes 2..N−3, T on segments 1..N−3: (B, (N−4)·d, N−3).
+def _tension_matrix(xs: Tensor, h: Tensor, lo: int = 2, hi: int | None = None) -> Tensor:
+    """A with (A T)_node = (T r_s)_s at nodes lo..hi (default 2..N−3), T on segments lo−1..hi: (B, n·d, n + 1).
 
     h: (B, 1, 1) equal spacing or (·, N−1, 1) per-segment rest lengths (non-uniform form, module docstring).
     """
     B, N, d = xs.shape
+    hi = N - 3 if hi is None else hi
+    n_nodes = hi - lo + 1
+    n_t = n_nodes + 1
+    A = torch.zeros(B, n_nodes, n_t, d, dtype=xs.dtype, device=xs.device)
+    rows = torch.arange(n_nodes, device=xs.device)
+    # node i = lo + r: (T r_s)_s = T_i·seg_i − T_{i−1}·seg_{i−1}; unknown index k = segment − (lo − 1)
     if h.shape[1] > 1:
         node_len = 0.5 * (h[:, 1:] + h[:, :-1])  # ℓ_i at nodes 1..N−2, (·, N−2, 1)
         tangent = (xs[:, 1:] - xs[:, :-1]) / h  # Δx_j / h_j, (B, N−1, d)
-        n_nodes, n_t = N - 4, N - 3
-        A = torch.zeros(B, n_nodes, n_t, d, dtype=xs.dtype, device=xs.device)
-        rows = torch.arange(n_nodes, device=xs.device)
-        ell = node_len[:, 1:N - 3]  # nodes 2..N−3
-        A[:, rows, rows + 1] = tangent[:, 2:N - 2] / ell
-        A[:, rows, rows] = -tangent[:, 1:N - 3] / ell
-        return A.permute(0, 1, 3, 2).reshape(B, n_nodes * d, n_t)
-    seg = (xs[:, 1:] - xs[:, :-1]) / (h * h)  # Δx / h², (B, N-1, d)
-    n_nodes, n_t = N - 4, N - 3
-    A = torch.zeros(B, n_nodes, n_t, d, dtype=xs.dtype, device=xs.device)
-    rows = torch.arange(n_nodes, device=xs.device)
-    # node i = 2 + r: (T r_s)_s = T_i·seg_i − T_{i−1}·seg_{i−1}; unknown index k = segment − 1
-    A[:, rows, rows + 1] = seg[:, 2:N - 2]  # segment i   -> k = i-1 = r+1
-    A[:, rows, rows] = -seg[:, 1:N - 3]  # segment i-1 -> k = i-2 = r
+        ell = node_len[:, lo - 1:hi]  # nodes lo..hi
+        A[:, rows, rows + 1] = tangent[:, lo:hi + 1] / ell
+        A[:, rows, rows] = -tangent[:, lo - 1:hi] / ell
+    else:
+        seg = (xs[:, 1:] - xs[:, :-1]) / (h * h)  # Δx / h², (B, N-1, d)
+        A[:, rows, rows + 1] = seg[:, lo:hi + 1]  # segment i   -> k = r + 1
+        A[:, rows, rows] = -seg[:, lo - 1:hi]  # segment i-1 -> k = r
     return A.permute(0, 1, 3, 2).reshape(B, n_nodes * d, n_t)
 
 
@@ -211,30 +280,35 @@ def _friction(v: Tensor, p: RodParams) -> tuple[Tensor, Tensor]:
     return f_kin, stick
 
 
-def rod_residual(x_prev: Tensor, x_now: Tensor, x_next: Tensor, dt_s: float, p: RodParams, solve_tension: bool = True) -> Residual:
+def rod_residual(x_prev: Tensor, x_now: Tensor, x_next: Tensor, dt_s: float, p: RodParams, solve_tension: bool = True,
+                 clamps: ClampTangents | None = None) -> Residual:
     """Residual of the inextensible rod at t+1 from x(t−1), x(t), x̂(t+1), each (B, N, d) metres (N ≥ 5).
 
-    ``solve_tension=False`` sets T ≡ 0: the plain Euler–Bernoulli beam (for tests and diagnostics).
+    ``solve_tension=False`` sets T ≡ 0: the plain Euler–Bernoulli beam (for tests and diagnostics). ``clamps``: the
+    tangents at t+1 of the clamped ends (`ClampTangents`): their neighbours' rows join the residual.
     """
     B, N, d = x_next.shape
     if N < 5:
         raise ValueError("the rod residual needs N >= 5 keypoints")
     h = _spacing(x_now, p)  # arc-length steps: the data's rest lengths, else the observed mean spacing
+    lo, hi = residual_rows(N, clamps)
     r_t = (x_next - x_now) / dt_s
     r_tt = (x_next - 2.0 * x_now + x_prev) / (dt_s * dt_s)
-    core = slice(2, N - 2)
-    F = p.mass_per_length_kg_m * r_tt[:, core] + p.bending_stiffness_nm2 * _d4(x_next, h) + p.damping_n_s_m2 * r_t[:, core]
+    core = slice(lo, hi + 1)
+    x_ext, h_ext = _with_ghosts(x_next, h, clamps)
+    F = p.mass_per_length_kg_m * r_tt[:, core] + p.bending_stiffness_nm2 * _d4(x_ext, h_ext) + p.damping_n_s_m2 * r_t[:, core]
     if p.gravity_m_s2:  # ρA r_tt = … + ρA g  →  the weight moves to the left-hand side
         F = F - p.mass_per_length_kg_m * torch.tensor(p.gravity_m_s2, dtype=F.dtype, device=F.device).view(1, 1, d)
     f_kin, stick = _friction(r_t[:, core], p)
-    z, T = _eliminate_tension(F - f_kin, _tension_matrix(x_next, h), p.tension_reg, solve_tension)
+    z, T = _eliminate_tension(F - f_kin, _tension_matrix(x_next, h, lo, hi), p.tension_reg, solve_tension)
     l_now = _seg_len(x_now)
     strain = (_seg_len(x_next) - l_now) / l_now
     return Residual(transverse=_dead_zone(z, stick), strain_change=strain, tension=T)
 
 
 def rod_residual_incremental(x_tm2: Tensor, x_tm1: Tensor, x_now: Tensor, x_next: Tensor, dt_s: float, p: RodParams,
-                             solve_tension: bool = True) -> Residual:
+                             solve_tension: bool = True, clamps_now: ClampTangents | None = None,
+                             clamps_next: ClampTangents | None = None) -> Residual:
     """The change of the rod's force balance from t to t+1 (needs history m >= 2): noise-robust form.
 
     With F(τ) = ρA r_tt + EI r_ssss + c r_t evaluated at τ = t (observed x(t−2..t)) and τ = t+1 (x(t−1), x(t),
@@ -245,27 +319,44 @@ def rod_residual_incremental(x_tm2: Tensor, x_tm1: Tensor, x_now: Tensor, x_next
     the perception noise of x(t) cancels exactly in EI·Δr_ssss = EI·D4(x̂(t+1) − x(t)) — the absolute form
     instead charges the network for the noise it cannot remove (~9 ρAg per node, see the module docstring).
     Exact solutions of the PDE give zero in both forms; the incremental one constrains only changes.
+    ``clamps_now`` / ``clamps_next``: the clamped ends' tangents at t and t+1 (both or neither), whose ghost nodes
+    close the stencil at the clamps' neighbours (`ClampTangents`).
     """
     B, N, d = x_next.shape
     if N < 5:
         raise ValueError("the rod residual needs N >= 5 keypoints")
+    if (clamps_now is None) != (clamps_next is None):
+        raise ValueError("the incremental residual needs the clamp tangents at both t and t+1")
     h = _spacing(x_now, p)
-    core = slice(2, N - 2)
+    lo, hi = residual_rows(N, clamps_next)
+    if (lo, hi) != residual_rows(N, clamps_now):
+        raise ValueError("the same ends must be clamped at t and t+1")
+    core = slice(lo, hi + 1)
     rho_a, ei, c = p.mass_per_length_kg_m, p.bending_stiffness_nm2, p.damping_n_s_m2
     v1 = (x_next - x_now) / dt_s
     v0 = (x_now - x_tm1) / dt_s
     a1 = (x_next - 2.0 * x_now + x_tm1) / (dt_s * dt_s)
     a0 = (x_now - 2.0 * x_tm1 + x_tm2) / (dt_s * dt_s)
-    dF = rho_a * (a1 - a0)[:, core] + ei * _d4(x_next - x_now, h) + c * (v1 - v0)[:, core]
+    x1_ext, h_ext = _with_ghosts(x_next, h, clamps_next)
+    x0_ext, _ = _with_ghosts(x_now, h, clamps_now)
+    dF = rho_a * (a1 - a0)[:, core] + ei * _d4(x1_ext - x0_ext, h_ext) + c * (v1 - v0)[:, core]
     f_kin, stick = _friction(v1[:, core], p)
-    z, T = _eliminate_tension(dF - f_kin, _tension_matrix(x_next, h), p.tension_reg, solve_tension)
+    z, T = _eliminate_tension(dF - f_kin, _tension_matrix(x_next, h, lo, hi), p.tension_reg, solve_tension)
     radius = stick + rho_a * G_M_S2 * (p.friction + p.tolerance_rho_a_g)
+    if p.clamp_tolerance_rho_a_g is not None and clamps_next is not None:  # the clamps' neighbours: their own allowance
+        extra = torch.zeros(1, hi - lo + 1, 1, dtype=radius.dtype, device=radius.device)
+        if clamps_next.start is not None:
+            extra[:, 0] = p.clamp_tolerance_rho_a_g - p.tolerance_rho_a_g
+        if clamps_next.end is not None:
+            extra[:, -1] = p.clamp_tolerance_rho_a_g - p.tolerance_rho_a_g
+        radius = radius + rho_a * G_M_S2 * extra
     l_now = _seg_len(x_now)
     strain = (_seg_len(x_next) - l_now) / l_now
     return Residual(transverse=_dead_zone(z, radius), strain_change=strain, tension=T)
 
 
-def physics_loss_rollout(history: Tensor, predicted: Tensor, dt_s: float, p: RodParams, node_weight: Tensor | None = None) -> Tensor:
+def physics_loss_rollout(history: Tensor, predicted: Tensor, dt_s: float, p: RodParams, node_weight: Tensor | None = None,
+                         clamps: ClampTangents | None = None) -> Tensor:
     """Loss_p over a predicted trajectory: the incremental residual at every predicted step t+k, k >= 2.
 
     history: (B, k0, N, d) observed states ending at x(t) (k0 >= 2); predicted: (B, R, N, d) the model's rollout
@@ -275,6 +366,8 @@ def physics_loss_rollout(history: Tensor, predicted: Tensor, dt_s: float, p: Rod
     noise. From k = 2 on, the 4th difference EI·D4(x̂(t+k) − x̂(t+k−1)), the tension tangents and the strain change
     involve predicted states only; observed states enter only through ρA·r_tt (≈ 0.01 ρAg of noise). The residual
     is the same incremental rod balance, so exact solutions still give zero.
+    clamps: tangent sequences (B, R, d) of the clamped ends at t+1..t+R (the recorded tool orientations,
+    `ClampTangents`); node_weight: one weight per residual row (`residual_rows`).
     """
     if predicted.shape[1] < 2:
         raise ValueError("the rollout residual needs >= 2 predicted states")
@@ -283,8 +376,11 @@ def physics_loss_rollout(history: Tensor, predicted: Tensor, dt_s: float, p: Rod
     total = seq.new_zeros(())
     count = 0
     for k in range(3, seq.shape[1]):  # x_next = x̂(t+k-1+...) with x_now = seq[k-1] predicted
-        res = rod_residual_incremental(seq[:, k - 3], seq[:, k - 2], seq[:, k - 1], seq[:, k], dt_s, p)
-        tr = ((res.transverse / scale) ** 2).sum(-1)  # (B, N-4) on nodes 2..N-3
+        c_now = None if clamps is None else clamps.at(k - 3)  # predicted[k - 3] = seq[k - 1]
+        c_next = None if clamps is None else clamps.at(k - 2)
+        res = rod_residual_incremental(seq[:, k - 3], seq[:, k - 2], seq[:, k - 1], seq[:, k], dt_s, p,
+                                       clamps_now=c_now, clamps_next=c_next)
+        tr = ((res.transverse / scale) ** 2).sum(-1)  # (B, rows)
         tr = tr.mean() if node_weight is None else (tr * node_weight).sum(-1).mean() / node_weight.sum().clamp(min=1e-12)
         total = total + p.transverse_weight * tr + p.axial_weight * ((res.strain_change / p.strain_ref) ** 2).mean()
         count += 1

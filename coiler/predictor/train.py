@@ -39,7 +39,9 @@ from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import deform_errors, mean_rollout_cm, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
-from coiler.predictor.physics_loss import RodParams, physics_loss, physics_loss_rollout, set_balanced_gradients
+from coiler.predictor.clamps import clamp_tangents, tool_frame_tangents
+from coiler.predictor.physics_loss import (ClampTangents, RodParams, physics_loss, physics_loss_rollout, residual_rows,
+                                           set_balanced_gradients)
 from coiler.predictor.structured import StructuredModel
 from coiler.predictor.structured_fit import build_structured, data_rest_lengths, fit_theta, param_groups, residual_targets
 from coiler.report import to_json
@@ -96,14 +98,17 @@ def rod_params(meta: DatasetMeta, cfg: PredictorConfig) -> RodParams:
     return RodParams.from_fiber(meta.fiber, where=f"dataset fiber '{meta.fiber.get('name', '?')}'",
                                 damping_n_s_m2=pc.damping_n_s_m2, v_eps_m_s=pc.v_eps_m_s,
                                 strain_ref=pc.strain_ref, axial_weight=pc.axial_weight, transverse_weight=pc.transverse_weight,
-                                tolerance_rho_a_g=pc.tolerance_rho_a_g, rest_lengths_m=tuple(meta.rest_lengths_m),
+                                tolerance_rho_a_g=pc.tolerance_rho_a_g,
+                                clamp_tolerance_rho_a_g=pc.clamp_tolerance_rho_a_g, rest_lengths_m=tuple(meta.rest_lengths_m),
                                 gravity_m_s2=tuple(meta.gravity_m_s2))
 
 
-def transverse_node_weight(meta: DatasetMeta, margin: int) -> torch.Tensor:
-    """(N−4,) weights of the transverse residual rows (nodes 2..N−3): 0 within ``margin`` spacings of a driven node."""
-    nodes = torch.arange(2, meta.N - 2, dtype=torch.float64)
-    w = torch.ones(meta.N - 4, dtype=torch.float64)
+def transverse_node_weight(meta: DatasetMeta, margin: int, rows: tuple[int, int] | None = None) -> torch.Tensor:
+    """Weights of the transverse residual rows (nodes lo..hi of ``rows``, default 2..N−3): 0 within ``margin`` spacings
+    of a driven node."""
+    lo, hi = rows if rows is not None else (2, meta.N - 3)
+    nodes = torch.arange(lo, hi + 1, dtype=torch.float64)
+    w = torch.ones(hi - lo + 1, dtype=torch.float64)
     for j in meta.driven_nodes:
         w[(nodes - j).abs() <= margin] = 0.0
     return w
@@ -247,7 +252,13 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
             model = build_model(meta, cfg)
         set_normalisation(model, win, meta)
         rod = rod_params(meta, cfg) if tc.physics.enabled else None  # no_physics needs no (possibly unknown) parameters
-        node_weight = transverse_node_weight(meta, ph.end_margin_nodes)
+        clamp_seq, c_tool = None, None
+        if tc.physics.enabled and ph.clamp_tangents:  # the clamps' tangents at t+1..t+R of every window
+            if ph.residual != "rollout":
+                raise DataError("training.physics.clamp_tangents needs residual: rollout")
+            c_tool = tool_frame_tangents(ds, names)
+            clamp_seq = clamp_tangents(meta, c_tool, win.gripper_pose[:, m + 1:m + 1 + ph.rollout_steps])
+        node_weight = transverse_node_weight(meta, ph.end_margin_nodes, residual_rows(meta.N, clamp_seq))
         hist_all = torch.as_tensor(win.history, dtype=torch.float32)
         ctrl_seq = torch.as_tensor(win.controls, dtype=torch.float32)
         ctrl_all = ctrl_seq[:, 0]
@@ -308,7 +319,11 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
                     if ph.residual == "rollout":  # x̂(t+1) = pred, then the network's own steps to t+R
                         h1 = torch.cat([hist[:, 1:], pred.unsqueeze(1)], dim=1)
                         states = torch.cat([pred.unsqueeze(1), predict_rollout(model, h1, ctrl_seq[idx, 1:ph.rollout_steps], meta.dt_s)], dim=1)
-                        loss_p = physics_loss_rollout(hist.double(), states.double(), meta.dt_s, rod, node_weight=node_weight).float()
+                        clamps = None if clamp_seq is None else ClampTangents(
+                            None if clamp_seq.start is None else clamp_seq.start[idx],
+                            None if clamp_seq.end is None else clamp_seq.end[idx])
+                        loss_p = physics_loss_rollout(hist.double(), states.double(), meta.dt_s, rod, node_weight=node_weight,
+                                                      clamps=clamps).float()
                     else:
                         loss_p = physics_loss(hist.double(), pred.double(), meta.dt_s, rod, form=ph.residual).float()
                     alpha, beta = set_balanced_gradients(loss_d, loss_p, params, tc.physics.eps, tc.physics.physics_share)
@@ -353,7 +368,9 @@ def train(ds: FiberDataset, cfg: PredictorConfig, out_dir: Path | str, command: 
         info = {"command": command, "dataset_sha256": ds.sha256, "dataset_path": str(ds.path), "train_trajectories": names,
                 "n_train_samples": S, "best_epoch": best[1], "best_val_cm": best[0], "epochs_run": epochs_run,
                 "schedule": {"epochs": n_epochs, "warmup_epochs": warmup, "patience": patience},
-                "seconds": seconds, "log": log, "rod": asdict(rod) if rod is not None else None, "n_parameters": count_parameters(model)}
+                "seconds": seconds, "log": log, "rod": asdict(rod) if rod is not None else None,
+                "clamp_tangents_tool_frame": None if c_tool is None else {str(k): v.round(5).tolist() for k, v in c_tool.items()},
+                "n_parameters": count_parameters(model)}
         if structure is not None:
             info["structure"] = dict(structure, theta_final=model.rod.theta_dict())
         ckpt = out_dir / f"{name}.ckpt"

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from coiler import controller_registry
+from coiler.cells import CellConfig
 from coiler.clock import LockstepClock, WallClock
 from coiler.controller_registry import ControllerContext
 from coiler.core.config import config_root, load
@@ -23,6 +24,7 @@ from coiler.core.errors import ConfigError
 from coiler.core.interfaces import Controller
 from coiler.loop import CoilingLoop, LoopConfig, TickRecord
 from coiler.online_adapt import check_request
+from coiler.safety import SafetyRule, cell_rules
 from coiler.stopping import HOLD, StopProtocol
 from coiler.tasks import Task
 from controllers.config import MPCConfig
@@ -123,3 +125,10 @@ def drawn_values(task: Task, params, curvature: float | None) -> dict:
                 "damping_scale": float(params.damping_scale),
                 "marker_offsets_m": (np.asarray(params.marker_arclengths_m, float) - nominal).tolist()})
     return out
+
+
+def loop_rules(cell: CellConfig, loop_cfg: LoopConfig, target, realtime: bool) -> list[SafetyRule]:
+    """The cell's safety rules (its file's ``safety.rules``; the markers its arms hold) for ``target`` (a
+    `ControlTarget` with a clip, or a two-arm target without one)."""
+    return cell_rules(cell.safety.rules, [a.holds_marker for a in cell.arms], loop_cfg, target.target_m.shape[0],
+                      target.fiber_length_m, getattr(target, "clip_m", None), realtime)

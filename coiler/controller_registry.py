@@ -25,7 +25,7 @@ import numpy as np
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError, DataError, UnknownNameError
 from coiler.core.interfaces import Controller
-from coiler.core.types import DUAL_N_U, DUAL_TWIST, n_controls, twist_layout
+from coiler.core.types import DUAL_N_U, DUAL_TWIST, twist_layout
 from coiler.predictor import load_predictor
 from coiler.predictor.fkm import load_fkm
 from coiler.predictor.manifest import cell_name, metadata_variant, select
@@ -111,12 +111,9 @@ DUAL_CELL = "dual_two_arm"  # `coiler.predictor.manifest.cell_name` of the two-a
 
 
 def task_cell(task: Task) -> str:
-    """The cell a task runs in: the two-arm cell (`DUAL_CELL`) for a dual task, else its dimension with one gripper
-    driving the last keypoint by the dimension's twist."""
-    if getattr(task, "cell", "planar") == "dual":
-        return DUAL_CELL
-    d = task.config.dimension
-    return cell_name(d, n_controls(d))
+    """The model manifest's name of the cell a task runs in (its cell file's ``model_cell``: `DUAL_CELL` for the
+    two-arm cell, ``planar_one_arm`` for the planar one)."""
+    return task.cell_config.model_cell
 
 
 def _models_folder(models_dir: Path | None) -> Path:

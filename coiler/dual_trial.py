@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coiler.cell_setup import CellSetup, build_controller, drawn_values, loop_parts
+from coiler.cell_setup import CellSetup, build_controller, drawn_values, loop_parts, loop_rules
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import rotvec_matrix
@@ -25,7 +25,6 @@ from coiler.dual_perception import make_dual_sensor
 from coiler.loop import CoilingLoop, LoopConfig, pose_grippers
 from coiler.online_adapt import attach_online
 from coiler.plots_dual import write_plots_dual
-from coiler.safety import dual_rules
 from coiler.settings_check import check_rates
 from coiler.tasks import Task
 from controllers.config import MotionConfig, load_dual_mpc_config
@@ -68,10 +67,10 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     """(`coiler.cell_setup.CellSetup`, controller info) for a dual-cell task."""
     from sim_rig.dual_config import load_dual_robot_config
 
-    cfg = task.config
+    cfg, cell = task.config, task.cell_config
     if opts.calibration_path is not None:
         raise ConfigError("--calibration: not used on the dual cell (its cameras are calibrated from board images rendered in the rig)")
-    robots = load_dual_robot_config(None)
+    robots = load_dual_robot_config(cell.path("robots"))
     check_rates(loop_cfg, mpc_cfg, robots.arms[0].servo_hz, config_root())
     check_dual_stretch(loop_cfg, load_dual_mpc_config(config_root(), opts.realtime), task.fiber.length_m)
     controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, task.n_u, mpc_config=mpc_cfg,
@@ -83,12 +82,12 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     from sim_rig.dual_config import load_dual_rig_config
 
     init = cfg.initial
-    base = load_dual_rig_config(None)
+    base = load_dual_rig_config(cell.path("rig"))
     rig_cfg = base.model_copy(update={"randomize": cfg.randomize_fiber, "span_m": init.span_m,
                                       "hold_height_m": init.hold_height_m, "span_center_m": tuple(init.span_center_m)})
-    rig = DualArmRig.from_names(fiber=task.fiber, rig_config=rig_cfg, robot_config=robots)
+    rig = DualArmRig.from_names(fiber=task.fiber, rig_config=rig_cfg, camera_config=cell.path("cameras"), robot_config=robots)
     try:
-        sensor = make_dual_sensor(rig)  # may reset the rig once to render the calibration boards: reset after it
+        sensor = make_dual_sensor(rig, perception=cell.path("perception"))  # may reset the rig once to render the calibration boards: reset after it
         rig.reset(opts.seed)
         motion = DualTwistMotion(robots.arms, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
         motion.reset(rig.joint_states())
@@ -107,10 +106,9 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
             workspace_max_m=np.tile(np.asarray(cfg.workspace_max_m, float), (2, 1)),
         )
         clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
-        rules = dual_rules(loop_cfg, target.target_m.shape[0], target.fiber_length_m, opts.realtime)
         loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, pose_grippers(motion.tcp_poses), target,
                            history_len=controller.history_len, servo_hz=robots.arms[0].servo_hz, config=loop_cfg,
-                           truth=rig, clock=clock, rules=rules, n_u=task.n_u)
+                           truth=rig, clock=clock, rules=loop_rules(cell, loop_cfg, target, opts.realtime), n_u=cell.n_u)
     except BaseException:
         rig.close()
         raise

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import enum
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -365,12 +366,25 @@ def default_rules(config: SafetyConfig, target: ControlTarget, realtime: bool) -
 def dual_rules(config: SafetyConfig, n_markers: int, fiber_length_m: float, realtime: bool) -> list[SafetyRule]:
     """The policy's rules for the two-arm cell (both ends held): the table floor for both TCPs, gripper-to-gripper
     overstretch, slip at either gripper, then the rules every cell shares (sensor, model, commands, motion, pacing)."""
-    return [
-        TableClearanceRule(config.table_clearance_m),
-        OverstretchRule(None, fiber_length_m, config.overstretch_stop_fraction),
-        GripperSlipRule(fiber_length_m / max(n_markers - 1, 1), config.slip_margin_m, config.slip_ticks,
-                        held=((1, 0), (n_markers - 2, 1))),
-    ] + _common_rules(config, realtime)
+    return cell_rules(("table_clearance", "overstretch_between_grippers", "gripper_slip"), (0, -1), config, n_markers,
+                      fiber_length_m, None, realtime)
+
+
+def cell_rules(names: Sequence[str], held_markers: Sequence[int], config: SafetyConfig, n_markers: int, fiber_length_m: float,
+               clip_m: np.ndarray | None, realtime: bool) -> list[SafetyRule]:
+    """A cell's rules by name (its file's ``safety.rules``, `coiler.cells.CellConfig`), in order, then the rules every
+    cell shares. held_markers: the marker each arm's gripper holds (arm 0 first; 0 the start, -1 the end): slip is
+    judged at each one's inner neighbour; clip_m: the fixed end (``overstretch_from_clip``)."""
+    spacing = fiber_length_m / max(n_markers - 1, 1)
+    held = tuple((m + 1 if m >= 0 else m - 1, arm) for arm, m in enumerate(held_markers))
+    make = {
+        "tcp_height": lambda: TcpHeightRule(config.height_stop_m, config.table_clearance_m),
+        "table_clearance": lambda: TableClearanceRule(config.table_clearance_m),
+        "overstretch_from_clip": lambda: OverstretchRule(np.asarray(clip_m, float), fiber_length_m, config.overstretch_stop_fraction),
+        "overstretch_between_grippers": lambda: OverstretchRule(None, fiber_length_m, config.overstretch_stop_fraction),
+        "gripper_slip": lambda: GripperSlipRule(spacing, config.slip_margin_m, config.slip_ticks, held=held),
+    }
+    return [make[n]() for n in names] + _common_rules(config, realtime)
 
 
 def _common_rules(config: SafetyConfig, realtime: bool) -> list[SafetyRule]:

@@ -21,6 +21,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
 
+from coiler.cells import CellConfig, load_cell
 from coiler.core.config import StrictModel, load_named, resolve_named
 from coiler.core.errors import ConfigError
 from coiler.core.schemas import FiberConfig
@@ -71,8 +72,6 @@ class HangingArc(StrictModel):
     orientation_jitter_rad: float = Field(default=0.05, ge=0.0, le=0.5, description="seeded tool rotation, at most (rad)")
 
 
-CELL_DIMENSION = {"planar": 2, "dual": 3}  # a cell's keypoint dimension
-CELL_CONTROLS = {"planar": 3, "dual": 12}  # n_u: planar (vx, vy, wz); dual two 6-D twists (arm 0 first)
 DUAL_WORKSPACE_M = ((-0.45, -0.10, 0.03), (0.45, 0.70, 0.70))  # default gripper box of the two-arm cell (m)
 
 
@@ -124,8 +123,8 @@ class TaskConfig(StrictModel):
     @classmethod
     def _cell_dimension(cls, dim: int, info: ValidationInfo) -> int:
         cell = info.data.get("cell")
-        if cell is not None and CELL_DIMENSION[cell] != dim:
-            raise ValueError(f"cell '{cell}' takes dimension {CELL_DIMENSION[cell]} keypoints, got {dim} "
+        if cell is not None and load_cell(cell).dimension != dim:
+            raise ValueError(f"cell '{cell}' takes dimension {load_cell(cell).dimension} keypoints, got {dim} "
                              f"(a {'planar' if dim == 2 else '3D'} task cannot run on the {cell} cell)")
         return dim
 
@@ -191,8 +190,9 @@ class TaskConfig(StrictModel):
 
     @property
     def n_u(self) -> int:
-        """Control inputs of the task's cell: planar 3 (vx, vy, wz), dual 12 (two 6-D twists, arm 0 first)."""
-        return CELL_CONTROLS[self.cell]
+        """Control inputs of the task's cell (its file, configs/cells/): planar 3 (vx, vy, wz), dual 12 (two 6-D
+        twists, arm 0 first)."""
+        return load_cell(self.cell).n_u
 
     @property
     def target(self) -> np.ndarray:
@@ -237,6 +237,17 @@ class Task:
     def cell(self) -> str:
         """The cell the task runs on: "planar" or "dual"."""
         return self.config.cell
+
+    @property
+    def cell_config(self) -> CellConfig:
+        """The task's cell, as its file says (configs/cells/<cell>.yaml)."""
+        return load_cell(self.config.cell)
+
+    def require_cell(self, cell: str | None, flag: str = "--cell") -> None:
+        """A task of another cell than ``cell`` (None: any) is a one-line `ConfigError` naming the task file."""
+        if cell is not None and cell != self.cell:
+            raise ConfigError(f"{self.source}: task '{self.name}' is for the {self.cell} cell (dimension {self.config.dimension}), "
+                              f"not the {cell} cell ({flag} {cell})")
 
     @property
     def n_u(self) -> int:

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from coiler import crash_inject
-from coiler.cell_setup import CellSetup, TrialOptions, build_controller, drawn_values, load_mpc_config, loop_parts
+from coiler.cell_setup import CellSetup, TrialOptions, build_controller, drawn_values, load_mpc_config, loop_parts, loop_rules
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import yaw_of
 from coiler.core.schemas import RobotConfig
-from coiler.core.types import ControlTarget, n_controls
+from coiler.core.types import ControlTarget
 from coiler.core.ur5 import UR5Kinematics
 from coiler.dual_trial import dual_setup
 from coiler.hot_path import one_compute_thread
@@ -68,7 +68,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
     # median with 2 threads vs 1.2 ms with 1 for the PIGNN forward + Jacobian).
     torch.set_num_threads(1)
     threads = one_compute_thread() if opts.realtime else None  # --realtime: no pool thread competes with the loop
-    if opts.rerun and task.cell != "planar":
+    if opts.rerun and not task.cell_config.rerun:
         raise ConfigError(f"--rerun: recording run.rrd is not available on the {task.cell} cell yet (planar tasks only)")
     if opts.rerun:  # --rerun: fail before the trial when rerun-sdk is missing
         import_rerun()
@@ -95,10 +95,10 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
     """The one-arm cell: controller, rig (seeded curvature jitter), marker sensor, motion, loop."""
     from perception.sensor import MarkerSensor
 
-    cfg = task.config
-    check_rates(loop_cfg, mpc_cfg, load(RobotConfig, config_root() / "robot.yaml").servo_hz, config_root())
+    cfg, cell = task.config, task.cell_config
+    check_rates(loop_cfg, mpc_cfg, load(RobotConfig, cell.path("robots")).servo_hz, config_root())
     check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, cfg.dimension, config_root())
-    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, n_controls(cfg.dimension),
+    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, task.n_u,
                                              mpc_config=mpc_cfg, models_dir=opts.models_dir)
     adapter = None
     if opts.adapt is not None:  # --adapt online: the predictor source becomes the adapting one
@@ -107,17 +107,17 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
 
     rng = np.random.default_rng(opts.seed)
     curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m  # drawn: in the summary
-    base_rig = load_rig_config(None)
+    base_rig = load_rig_config(cell.path("rig"))
     rig_cfg = base_rig.model_copy(update={
         "randomize": cfg.randomize_fiber,
         "initial_layout": base_rig.initial_layout.model_copy(update={"curvature_1_m": float(curvature)}),
     })
-    rig = SimRig.from_names(fiber=task.fiber, rig_config=rig_cfg)
+    rig = SimRig.from_names(fiber=task.fiber, rig_config=rig_cfg, camera_config=cell.path("cameras"), robot_config=cell.path("robots"))
     try:
         calib_path = opts.calibration_path or ensure_calibration(rig)
         rig.reset(opts.seed)
         clip = np.asarray(rig_cfg.clip_position_m, float)
-        sensor = MarkerSensor.from_files(calib_path, task.fiber, clip, camera=rig.camera_config,
+        sensor = MarkerSensor.from_files(calib_path, task.fiber, clip, cell.path("perception"), camera=rig.camera_config,
                                          clip_heading_rad=rig_cfg.clip_yaw_rad)
         motion_cfg = load(MotionConfig, config_root() / "controllers" / "motion.yaml")
         motion = TwistMotion(rig.robot_config, motion_cfg)
@@ -133,7 +133,7 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
         clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
         loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, OneArmMotion(motion), one_arm_grippers(gripper_pose), target,
                            history_len=controller.history_len, servo_hz=rig.robot_config.servo_hz, config=loop_cfg,
-                           truth=rig, clock=clock, n_u=task.n_u)
+                           truth=rig, clock=clock, rules=loop_rules(cell, loop_cfg, target, opts.realtime), n_u=cell.n_u)
     except BaseException:
         rig.close()
         raise

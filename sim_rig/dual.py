@@ -19,13 +19,11 @@ import contextlib
 import logging
 import math
 from collections.abc import Iterator, Sequence
-from pathlib import Path
 
 import numpy as np
 import pybullet as p
 from scipy.optimize import brentq
 
-from coiler.core.config import load_named
 from coiler.core.errors import CoilerError
 from coiler.core.schemas import CameraConfig, FiberConfig
 from coiler.core.types import Frame, JointCommand, JointState, Pose, Truth
@@ -34,6 +32,7 @@ from sim_rig.clock import FixedStepClock
 from sim_rig.contact import self_clearance_m
 from sim_rig.dual_config import DualRigConfig, DualRobotConfig, load_dual_rig_config, load_dual_robot_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
+from sim_rig.lifecycle import RigLifecycle
 from sim_rig.rig import _rgb255, fiber_truth_extra, grasp_pose
 from sim_rig.scene import add_table, table_extent_m
 from sim_rig.servo import ArmServo
@@ -108,7 +107,7 @@ def touching_catenary_points(start_m: np.ndarray, end_m: np.ndarray, length_m: f
     return np.column_stack([start[:2] + xz[:, :1] * u, xz[:, 1]])
 
 
-class DualArmRig(FixedStepClock):
+class DualArmRig(RigLifecycle, FixedStepClock):
     """The simulated two-arm cell. Build once (`DualArmRig(...)` or `from_names`), then `reset(seed)` per trial."""
 
     arm_count = 2
@@ -138,38 +137,19 @@ class DualArmRig(FixedStepClock):
         self._warned: set[str] = set()
         self._table_cleared = False  # inside `cleared_table`: the arms stay parked out of view
 
+    # ------------------------------------------------------------------------------------------- lifecycle (`RigLifecycle`)
     @classmethod
-    def from_names(cls, fiber: str | FiberConfig = "fiber_0p6", rig_config: str | Path | DualRigConfig | None = None,
-                   camera_config: str | Path | CameraSetConfig | CameraConfig | None = None,
-                   robot_config: str | Path | DualRobotConfig | None = None) -> DualArmRig:
-        """A cell from config names/paths (None = configs/rig_dual.yaml, cameras_dual.yaml, robot_dual.yaml).
+    def _configs(cls):
+        """rig, cameras, robots: configs/rig_dual.yaml, cameras_dual.yaml, robot_dual.yaml by default (the cameras: a
+        camera-set YAML path or `CameraSetConfig`, or one `CameraConfig`: the overhead camera alone)."""
+        return ((DualRigConfig, load_dual_rig_config), ((CameraSetConfig, CameraConfig), load_camera_set),
+                (DualRobotConfig, load_dual_robot_config))
 
-        camera_config: a camera-set YAML path or `CameraSetConfig` (or one `CameraConfig`: the overhead camera alone).
-        """
-        fib = fiber if isinstance(fiber, FiberConfig) else load_named(FiberConfig, "fibers", fiber)
-        rig = rig_config if isinstance(rig_config, DualRigConfig) else load_dual_rig_config(rig_config)
-        if isinstance(camera_config, (CameraSetConfig, CameraConfig)):
-            cam = camera_config
-        else:
-            cam = load_camera_set(camera_config)
-        rob = robot_config if isinstance(robot_config, DualRobotConfig) else load_dual_robot_config(robot_config)
-        return cls(fib, rig, cam, rob)
+    def _arm_handles(self) -> list:
+        return list(self.arms)
 
-    # ------------------------------------------------------------------------------------------- lifecycle
-    def close(self) -> None:
-        """Disconnect the physics client and the arms' kinematics clients."""
-        if self.client is not None and p.isConnected(self.client):
-            p.disconnect(self.client)
-        self.client = None
-        for arm in self.arms:
-            arm.close()
+    def _forget_arms(self) -> None:
         self.arms = []
-
-    def __enter__(self) -> DualArmRig:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def grip_points_m(self) -> tuple[np.ndarray, np.ndarray]:
         """Where the two tools hold the fiber's ends at reset (table frame, m): arm 0's then arm 1's."""

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from coiler.core.config import config_root, load, load_named
+from coiler.core.config import config_root, load
 from coiler.core.errors import CoilerError
 from coiler.core.geometry import rows_quat
 from coiler.core.schemas import CameraConfig, FiberConfig, RobotConfig
@@ -44,6 +44,7 @@ from sim_rig.camera import SimCamera
 from sim_rig.clock import FixedStepClock
 from sim_rig.config import RigConfig, load_rig_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
+from sim_rig.lifecycle import RigLifecycle
 from sim_rig.scene import add_clip, add_table, arc_layout, polyline_layout, table_extent_m
 from sim_rig.servo import ArmServo
 from sim_rig.ur5 import UR5, ArmVisual, tool_down_quaternion
@@ -82,7 +83,7 @@ def _rgb255(rgba) -> tuple[int, int, int]:
     return tuple(int(round(255 * c)) for c in rgba[:3])
 
 
-class SimRig(FixedStepClock):
+class SimRig(RigLifecycle, FixedStepClock):
     """The simulated rig. Build once (``SimRig(...)`` or `from_names`), then `reset(seed)` before each trial."""
 
     def __init__(self, fiber: FiberConfig, rig_config: RigConfig, camera_config: CameraConfig, robot_config: RobotConfig) -> None:
@@ -104,36 +105,17 @@ class SimRig(FixedStepClock):
         self.stats: dict[str, int] = {}
         self._warned: set[str] = set()
 
+    # ------------------------------------------------------------------------------------------- lifecycle (`RigLifecycle`)
     @classmethod
-    def from_names(cls, fiber: str | FiberConfig = "fiber_0p6", rig_config: str | Path | RigConfig | None = None,
-                   camera_config: str | Path | CameraConfig | None = None,
-                   robot_config: str | Path | RobotConfig | None = None) -> SimRig:
-        """A rig from config names/paths (None = the shipped configs/rig.yaml, camera.yaml, robot.yaml).
+    def _configs(cls):
+        """rig, camera, robot: configs/rig.yaml, camera.yaml, robot.yaml by default."""
+        return ((RigConfig, load_rig_config), (CameraConfig, load_camera_config), (RobotConfig, load_robot_config))
 
-        ``fiber``: a name under configs/fibers/ or a YAML path, or a `FiberConfig`. Unknown names and bad files
-        raise a one-line `CoilerError`.
-        """
-        fib = fiber if isinstance(fiber, FiberConfig) else load_named(FiberConfig, "fibers", fiber)
-        rig = rig_config if isinstance(rig_config, RigConfig) else load_rig_config(rig_config)
-        cam = camera_config if isinstance(camera_config, CameraConfig) else load_camera_config(camera_config)
-        rob = robot_config if isinstance(robot_config, RobotConfig) else load_robot_config(robot_config)
-        return cls(fib, rig, cam, rob)
+    def _arm_handles(self) -> list:
+        return [] if self.arm is None else [self.arm]
 
-    # ------------------------------------------------------------------------------------------- lifecycle
-    def close(self) -> None:
-        """Disconnect the physics client."""
-        if self.client is not None and p.isConnected(self.client):
-            p.disconnect(self.client)
-        self.client = None
-        if self.arm is not None:
-            self.arm.close()
-            self.arm = None
-
-    def __enter__(self) -> SimRig:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def _forget_arms(self) -> None:
+        self.arm = None
 
     def reset(self, seed: int, layout_m: np.ndarray | None = None) -> None:
         """A fresh world: table, clip, fiber laid out on the table, the UR5 holding the fiber's free end.

@@ -49,7 +49,6 @@ from coiler.controller_registry import ControllerContext, check_cells, resolve, 
 from coiler.core.checks import float_range, int_range, names
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
-from coiler.core.types import twist_layout
 from coiler.loop import LoopConfig
 from coiler.servo import stream_twist
 from coiler.suites import load_suite
@@ -278,8 +277,7 @@ class _Sampler:
 def _steps(task, h_lin: float, h_ang: float) -> np.ndarray:
     """The finite-difference step per control (n_u,): ``h_ang`` for each arm's angular components, ``h_lin`` for the
     linear ones, from the task's twist layout."""
-    per_arm = np.array([h_ang if name.endswith("_rad_s") else h_lin for name in twist_layout(task.config.dimension)])
-    return np.tile(per_arm, task.n_u // len(per_arm))
+    return np.array([h_ang if name.endswith("_rad_s") else h_lin for name in task.cell_config.twist_layout])
 
 
 def measure_trial(task, seed: int, drive: str, model_names: list[str], ticks: int, every: int, steps: np.ndarray,

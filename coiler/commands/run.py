@@ -12,7 +12,6 @@ import sys
 
 from coiler.controller_registry import names_help, resolve
 from coiler.core.checks import float_range, in_dir, in_file, out_dir, seed
-from coiler.core.errors import ConfigError
 from coiler.online_adapt import ADAPT_MODES, check_request
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
@@ -71,9 +70,7 @@ def run(args: argparse.Namespace) -> dict:
     if args.adapt is not None:
         check_request(args.adapt, args.controller)
     task = load_task(args.task)
-    if args.cell is not None and task.cell != args.cell:
-        raise ConfigError(f"{task.source}: task '{task.name}' is for the {task.cell} cell (dimension {task.config.dimension}), "
-                          f"not the {args.cell} cell (--cell {args.cell})")
+    task.require_cell(args.cell)
     opts = TrialOptions(controller=args.controller, seed=args.seed, realtime=args.realtime, video=args.video,
                         runs_root=args.runs, duration_s=args.duration, model_path=args.model, models_dir=args.models,
                         calibration_path=args.calibration, command="coiler " + " ".join(shlex.quote(a) for a in sys.argv[1:]),

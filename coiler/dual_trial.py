@@ -24,7 +24,7 @@ from coiler.dual_path import DualPathDriver
 from coiler.dual_perception import make_dual_sensor
 from coiler.loop import CoilingLoop, LoopConfig, pose_grippers
 from coiler.online_adapt import attach_online
-from coiler.plots_dual import write_plots_dual
+from coiler.plots import write_plots
 from coiler.settings_check import check_rates
 from coiler.tasks import Task
 from controllers.config import MotionConfig, load_dual_mpc_config
@@ -115,7 +115,7 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
     overhead = sensor.cams[0]  # the cameras' first view (overhead): the video's image and projection
 
     def plots(run_dir: Path, ticks: list) -> None:
-        write_plots_dual(run_dir, ticks, cfg.target, cfg.tolerance_m)
+        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, cell)
 
     drawn = drawn_values(task, rig.params, None)
     drawn.update({"grip_offsets_m": offsets.tolist(), "tool_rotations_rad": rotvecs.tolist(),

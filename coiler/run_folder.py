@@ -7,9 +7,9 @@ Layout::
                          also for a run ended by an exception or an interrupt (reason "interrupted")
         ticks.jsonl      per tick: time, keypoints + confidence, truth, errors, twist, joint command, timings, statuses, events;
                          a line per tick, written and flushed as the run goes
-        shape.png        target vs achieved shape (truth) and the initial shape (two-arm cell: top x-y and side x-z views)
+        shape.png        target vs achieved shape (truth) and the initial shape (3D keypoints: top x-y and side x-z views)
         error.png        shape error vs time with the tolerance
-        twist.png        commanded twist vs time (two-arm cell: one panel per arm)
+        twist.png        commanded twist vs time, one panel per arm (the plots: `coiler.plots`)
         video.mp4        (--video) the camera with detected keypoints (green, confidence-shaded) and the target (red)
         traceback.txt    (a batch trial that crashed) the exception's traceback, or which signal ended its worker
 
@@ -126,70 +126,6 @@ def write_atomic(path: Path, text: str) -> None:
 
 def write_summary(path: Path, summary: dict) -> None:
     write_atomic(path, json.dumps(json.loads(to_json(summary)), indent=2) + "\n")
-
-
-def write_plots(run_dir: Path, ticks: list[TickRecord], target_m: np.ndarray, tolerance_m: float, clip_m: np.ndarray) -> None:
-    """shape.png, error.png and twist.png (matplotlib, headless Agg backend)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = np.array([r.time_s for r in ticks])
-    fig, ax = plt.subplots(figsize=(6, 5))
-    ax.plot(target_m[:, 0] * 100, target_m[:, 1] * 100, "o-", color="tab:red", label="target")
-    first = ticks[0].truth_keypoints_m if ticks[0].truth_keypoints_m is not None else ticks[0].keypoints_m
-    last = ticks[-1].truth_keypoints_m if ticks[-1].truth_keypoints_m is not None else ticks[-1].keypoints_m
-    ax.plot(first[:, 0] * 100, first[:, 1] * 100, ".--", color="0.6", label="initial")
-    ax.plot(last[:, 0] * 100, last[:, 1] * 100, "s-", color="tab:green", ms=4, label="achieved (truth)")
-    ax.plot(ticks[-1].keypoints_m[:, 0] * 100, ticks[-1].keypoints_m[:, 1] * 100, "x", color="tab:blue", label="perceived")
-    ax.plot([clip_m[0] * 100], [clip_m[1] * 100], "k^", label="clip")
-    ax.set_xlabel("x (cm)")
-    ax.set_ylabel("y (cm)")
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("target vs achieved shape")
-    fig.tight_layout()
-    fig.savefig(run_dir / "shape.png", dpi=110)
-    plt.close(fig)
-
-    write_error_plot(run_dir, ticks, tolerance_m)
-
-    tw = np.stack([r.twist for r in ticks])
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    labels = ["vx (m/s)", "vy (m/s)", "wz (rad/s)"] if tw.shape[1] == 3 else [f"u{i}" for i in range(tw.shape[1])]
-    for i in range(tw.shape[1]):
-        ax.step(t, tw[:, i], where="post", label=labels[i])
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("commanded twist")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(run_dir / "twist.png", dpi=110)
-    plt.close(fig)
-
-
-def write_error_plot(run_dir: Path, ticks: list[TickRecord], tolerance_m: float) -> None:
-    """error.png: the shape error (truth) vs time with the tolerance (both cells)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = np.array([r.time_s for r in ticks])
-    err = np.array([np.nan if r.shape_error_m is None else r.shape_error_m for r in ticks])
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(t, err * 100, color="tab:blue", label="shape error (truth)")
-    ax.axhline(tolerance_m * 100, color="tab:red", ls="--", label="tolerance")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("mean keypoint error (cm)")
-    ax.set_yscale("log")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(run_dir / "error.png", dpi=110)
-    plt.close(fig)
 
 
 class VideoWriter:

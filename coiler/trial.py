@@ -29,10 +29,11 @@ from coiler.interrupts import interrupt_exit_code
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord, one_arm_grippers
 from coiler.metrics import judge, tail_mean
 from coiler.online_adapt import attach_online, trial_label
+from coiler.plots import write_plots
 from coiler.rerun_log import RRD_NAME, RerunTickLogger, import_rerun
 from coiler.result_store import sha256_file
 from coiler.rig_calibration import ensure_calibration
-from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_plots, write_summary
+from coiler.run_folder import TickLog, VideoWriter, make_run_dir, write_summary
 from coiler.safety import MODEL_FAULT_PREFIXES
 from coiler.servo import OneArmMotion
 from coiler.settings_check import check_rates, check_stretch
@@ -142,7 +143,7 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
         return RerunTickLogger(run_dir / RRD_NAME, cfg.target, sensor.camera.project, gripper_pose, recording_name=name)
 
     def plots(run_dir: Path, ticks: list) -> None:
-        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, clip)
+        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, cell, clip)
 
     setup = CellSetup(rig, loop, sensor.camera.project, plots,
                       drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature}, rerun,

@@ -46,6 +46,7 @@ BENCHES: list[tuple[str, str, str]] = [
     ("perception", "coiler.bench.perception", "keypoint detection accuracy and speed against ground truth"),
     ("predictor", "coiler.bench.predictor", "TorchScript predictor forward / Jacobian latency"),
     ("variants", "coiler.bench.variants", "pignn, no_physics and structured side by side: test-split errors, mean ± std over seeds"),
+    ("deform", "coiler.bench.deform", "the DEFORM cables: every variant trained per cable, scored on held-out recordings (deform_l1_cm), mean ± std over seeds"),
     ("rod3d", "coiler.bench.rod3d", "the two-arm cell's 3D rod predictor: predict / Jacobian latency (and --rig-ticks accuracy)"),
     ("planar-physical", "coiler.bench.planar_physical", "the planar cell's physical predictors against the planar rig, one tick at a time"),
     ("mpc", "coiler.bench.mpc", "MPC solve time"),

@@ -27,7 +27,7 @@ EXPECTED = {
     ("calibrate", "--out"), ("calibrate", "--save-images"), ("make-task", "--out"), ("collect", "--out"),
     ("import", "--out"), ("train", "--out"), ("fit-fkm", "--out"), ("adapt", "--out"), ("export", "--out"),
     ("bench variants", "--out"), ("bench loop", "--runs"), ("bench trials", "--runs"), ("bench adapt", "--out"),
-    ("bench faults", "--runs"), ("bench adapt-online", "--runs"), ("bench soak", "--runs"),
+    ("bench faults", "--runs"), ("bench adapt-online", "--runs"), ("bench soak", "--runs"), ("bench deform", "--out"),
 }
 
 

@@ -14,7 +14,16 @@ import sys
 
 from coiler.core.checks import float_range, in_file, out_file, seed
 from coiler.predictor.dataset import write_dataset
-from coiler.predictor.recordings import DEFAULT_RATE_HZ, DEFAULT_STILL_TOL_M, convert, load_fiber, load_per_recording, load_positions, parse_nodes
+from coiler.predictor.recordings import (
+    DEFAULT_RATE_HZ,
+    DEFAULT_STILL_TOL_M,
+    check_held_out,
+    convert,
+    load_fiber,
+    load_per_recording,
+    load_positions,
+    parse_nodes,
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
+    check_held_out(args.positions, args.split)
     x, rate, ids = load_positions(args.positions)
     N = x.shape[2]
     driven = parse_nodes(args.driven, N, "--driven")

@@ -259,6 +259,17 @@ def convert(positions: np.ndarray, rate_hz: float, file_ids: list[str], driven: 
     return meta, trajs, _split(split, file_ids, names, seed, where)
 
 
+HELD_OUT_SUFFIX = "_eval"  # dlo<k>_eval.npz: the source's evaluation recordings (DEFORM's own test set)
+
+
+def check_held_out(path: Path | str, split: str) -> None:
+    """A file of the source's evaluation recordings (stem ending in ``_eval``) is a test set: it imports only as
+    ``--split test``, so no part of it can be trained or tuned on (`coiler train` never reads a test split)."""
+    if Path(path).stem.endswith(HELD_OUT_SUFFIX) and split != "test":
+        raise ConfigError(f"{path}: the source's evaluation recordings are the test set: import them with --split test "
+                          f"(never train or tune on them), not --split {split}")
+
+
 def load_per_recording(path: Path | str) -> dict[str, list[int]]:
     """A JSON {file_id: [driven markers]} file."""
     path = Path(path)

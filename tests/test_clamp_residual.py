@@ -13,7 +13,10 @@ import numpy as np
 
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
+from coiler.predictor.clamps import clamp_tangents, tool_frame_tangents
+from coiler.predictor.dataset import DatasetMeta, Trajectory
 from coiler.predictor.physics_loss import (G_M_S2, ClampTangents, RodParams, physics_loss_rollout, residual_rows, rod_residual,
                                            rod_residual_incremental)
 
@@ -156,11 +159,6 @@ class _Recording:
 def test_tool_frame_tangents_follow_a_turning_tool():
     """A straight fiber held by a tool that yaws: its tangent in the tool frame is recovered from the keypoints alone,
     and the table-frame tangents from the poses are the fiber's; a fixed end gets its constant tangent."""
-    from scipy.spatial.transform import Rotation
-
-    from coiler.predictor.clamps import clamp_tangents, tool_frame_tangents
-    from coiler.predictor.dataset import DatasetMeta, Trajectory
-
     meta = DatasetMeta(N=N, d=2, n_u=3, dt_s=0.1, fixed_nodes=(0,), control_layout=({"node": N - 1, "inputs": [0, 1, 2],
                        "kind": "planar_twist"},), control_names=("vx", "vy", "wz"))
     c_true = np.array([np.cos(0.4), np.sin(0.4), 0.0])  # the fiber leaves the tool 0.4 rad off its x axis

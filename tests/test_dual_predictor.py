@@ -2,6 +2,7 @@
 on the rig's own hanging shapes; the random 12-D twist process and its guard; `coiler collect --cell dual`; the cell name."""
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 from coiler.core.constants import G_M_S2
-from coiler.predictor.dual_collect import DualLimits, DualTwistProcess, dual_control_layout, dual_guard
+from coiler.predictor.dual_collect import DualLimits, DualTwistProcess, coverage_statistics, dual_control_layout, dual_guard
 from coiler.predictor.manifest import cell_name
 from coiler.predictor.physics_loss import RodParams, rod_residual
 
@@ -242,3 +243,22 @@ def test_collect_dual_bad_input_is_one_line_exit_2(argv, needle, tmp_path, monke
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and "\n" not in err
+
+
+def test_coverage_statistics_reads_distances_rotations_and_correlation():
+    """Known poses: grippers 0.3 m then 0.12 m apart on a 0.6 m fiber, arm 1 turned 0.7 rad, arm commands uncorrelated."""
+    T = 50
+    pose = np.zeros((T, 2, 7))
+    pose[:, 0, :3] = [-0.15, 0.3, 0.4]
+    pose[:, 1, :3] = [0.15, 0.3, 0.4]
+    pose[T // 2:, 1, 0] = -0.03  # 0.12 m apart
+    pose[:, 0, 3:] = [0.0, 0.0, 0.0, 1.0]
+    pose[:, 1, 3:] = Rotation.from_rotvec(np.outer(np.linspace(0.0, 0.7, T), [1.0, 0.0, 0.0])).as_quat()
+    rng = np.random.default_rng(0)
+    tr = SimpleNamespace(gripper_pose=pose, controls=rng.normal(size=(T, 12)))
+    ds = SimpleNamespace(meta=SimpleNamespace(fiber={"length_m": 0.6}), trajectories={"a": tr})
+    st = coverage_statistics(ds)
+    assert st["gripper_distance_fraction_min"] == pytest.approx(0.2)
+    assert st["share_below_0p25_length"] == pytest.approx(0.5)
+    assert st["tool_rotation_rad_max"] == pytest.approx(0.7, abs=1e-6)
+    assert max(abs(c) for c in st["arm_command_correlation"]) < 0.4  # 49 independent draws

@@ -62,21 +62,27 @@ class DualLimits:
     hold_probability: float = 0.04
     goal_gain_1_s: float = 1.0
     goal_ticks: tuple[int, int] = (20, 50)
-    dist_min_frac: float = 0.15  # table1_c ends at 0.24 L; the MPC's own floor is 0.10 m (0.17 L of 0.6 m)
+    # Limits chosen against the MPC (configs/controllers/mpc_dual.yaml) and the two-arm tuning tasks tune_dual_{yaw,roll,loop}
+    # (never table1_*): tune_dual_loop ends with the grippers 0.128 m = 0.21 L apart and 0.05 m off the mid-plane,
+    # tune_dual_roll rolls the tools 0.5 / 0.4 rad and tune_dual_loop pitches them 0.6 rad; the MPC allows 0.10 m = 0.17 L
+    # between the tools, 0.02 m off the mid-plane and each tool axis within 0.8 rad of its start.
+    dist_min_frac: float = 0.15  # the MPC's floor 0.10 m (0.17 L of 0.6 m) less a margin
     dist_max_frac: float = 0.88
     z_min_m: float = 0.10
     box_min_m: tuple[float, float, float] = (-0.45, 0.0, 0.10)
     box_max_m: tuple[float, float, float] = (0.45, 0.60, 0.60)
-    separation_m: float = 0.04  # each TCP at least this far on its own side of x = mid-plane
+    separation_m: float = 0.025  # each TCP at least this far on its own side of x = mid-plane (MPC 0.02; tune_dual_loop 0.05)
     mid_plane_x_m: float = 0.0
     base_xy_m: tuple[tuple[float, float], ...] = ((-0.6, 0.3), (0.6, 0.3))
     base_keepout_m: float = 0.33
-    cone_rad: float = 0.7  # tool rotation away from its start orientation
-    goal_cone_rad: float = 0.5
-    goal_dist_frac: tuple[float, float] = (0.2, 0.8)
-    goal_dist_skew: float = 1.3  # r = lo + (hi − lo)·U^skew: more short chords (the pull rarely reaches a goal fully)
+    cone_rad: float = 0.8  # tool rotation away from its start orientation: the MPC's cone_half_angle_rad
+    goal_cone_rad: float = 0.8  # goal rotations out to the cone (was 0.5: the data never saw the 0.6-0.7 rad the tasks need)
+    goal_cone_skew: float = 0.6  # angle = goal_cone·U^skew: skew < 1 puts more goals near the cone's edge (the pull rarely
+    # reaches a goal fully; skew 1 = uniform angle)
+    goal_dist_frac: tuple[float, float] = (0.16, 0.8)  # down to just above the MPC's floor (tune_dual_loop: 0.21 L)
+    goal_dist_skew: float = 2.5  # r = lo + (hi − lo)·U^skew: more short chords (the pull rarely reaches a goal fully)
     goal_azimuth_rad: float = 1.0  # chord direction about the x axis; short chords need a large azimuth (table1_c: 0.98)
-    one_arm_goal_probability: float = 0.4  # a new goal moves one arm only (the other holds its pose): decorrelates the arms
+    one_arm_goal_probability: float = 0.5  # a new goal moves one arm only (the other holds its pose): decorrelates the arms
 
 
 def dual_guard(u: np.ndarray, pos_m: np.ndarray, rot_err: np.ndarray, L: float, lim: DualLimits, dt_s: float) -> np.ndarray:
@@ -172,7 +178,7 @@ class DualTwistProcess:
         for a in range(2):
             axis = rng.normal(size=3)
             axis /= np.linalg.norm(axis)
-            self.goal_rot[a] = Rotation.from_rotvec(axis * rng.uniform(0.0, lim.goal_cone_rad)).as_matrix() @ self.start_rot[a]
+            self.goal_rot[a] = Rotation.from_rotvec(axis * lim.goal_cone_rad * rng.uniform() ** lim.goal_cone_skew).as_matrix() @ self.start_rot[a]
         self.goal_left = int(rng.integers(lim.goal_ticks[0], lim.goal_ticks[1] + 1))
 
     def _keep_one_arm(self, pos_m: np.ndarray, rot: np.ndarray) -> None:
@@ -336,3 +342,28 @@ def collect_dual(fiber: FiberConfig, n_trajectories: int, n_ticks: int, seed: in
                        seed=seed, command=command, source="sim_rig_dual", perception=how,
                        gravity_m_s2=(0.0, 0.0, -G_M_S2))
     return meta, trajs
+
+
+def coverage_statistics(ds) -> dict:
+    """What a two-arm dataset covers (from its recorded tool poses and commands, all splits): gripper-to-gripper distance
+    as a fraction of the fiber length, each tool's rotation from its trajectory's first pose, and the correlation of the
+    two arms' commands per twist component — the figures `DualLimits` is checked by against the tuning tasks."""
+    L = float(ds.meta.fiber["length_m"])
+    dist, rot, u = [], [], []
+    for tr in ds.trajectories.values():
+        pose = np.asarray(tr.gripper_pose, float)  # (T, 2, 7)
+        dist.append(np.linalg.norm(pose[:, 1, :3] - pose[:, 0, :3], axis=-1) / L)
+        for a in range(2):
+            q = Rotation.from_quat(pose[:, a, 3:7])
+            rot.append((q * q[0].inv()).magnitude())
+        u.append(np.asarray(tr.controls, float)[:-1])
+    dist, rot, u = np.concatenate(dist), np.concatenate(rot), np.concatenate(u)
+    pct = (1, 5, 50, 95, 99)
+    return {"samples": int(dist.size),
+            "gripper_distance_fraction_percentiles": dict(zip(map(str, pct), np.round(np.percentile(dist, pct), 3).tolist())),
+            "gripper_distance_fraction_min": round(float(dist.min()), 3),
+            "share_below_0p25_length": round(float((dist < 0.25).mean()), 4),
+            "tool_rotation_rad_percentiles": dict(zip(map(str, pct), np.round(np.percentile(rot, pct), 3).tolist())),
+            "tool_rotation_rad_max": round(float(rot.max()), 3),
+            "share_rotation_above_0p6_rad": round(float((rot > 0.6).mean()), 4),
+            "arm_command_correlation": [round(float(np.corrcoef(u[:, j], u[:, 6 + j])[0, 1]), 3) for j in range(6)]}

@@ -99,6 +99,27 @@ class CellSetup:
     final: Callable[[], dict] | None = None  # more summary keys known only after the run (e.g. --adapt online's totals)
 
 
+@dataclass
+class CellParts:
+    """What a cell's physical set-up builds for a trial (`coiler.trial.CELL_SETUPS`): the rig (reset with the seed, its
+    start driven in), the calibrated sensor, the motion generator (one command per arm), the arms' kinematics
+    (`coiler.loop.GripperKinematics`), the controller's target, the servo rate, the overhead camera's projection, the
+    seed's draws and more summary keys, a fixed end to mark in the plots, and the --rerun logger's factory (if the cell
+    records one)."""
+
+    rig: object
+    sensor: object
+    motion: object
+    grippers: Callable
+    target: object
+    servo_hz: float
+    project: Callable[[np.ndarray], np.ndarray]
+    drawn: dict
+    extra: dict
+    clip_m: np.ndarray | None = None
+    rerun: Callable[[Path, str], object] | None = None
+
+
 def loop_parts(opts: TrialOptions, loop_cfg: LoopConfig, rig, sensor, controller):
     """The loop's clock (wall clock with --realtime, discounting the simulated rig's render and physics time; else
     lockstep) and the (rig, sensor, controller) it runs on (the ``wrap`` hook's, when set)."""

@@ -1,7 +1,7 @@
 """A cell is a configuration: ``configs/cells/<name>.yaml`` says what a cell is made of (validated `CellConfig`).
 
 The arms (each with the twist components it is driven in and the marker its gripper holds; their mounts are in the
-robot file the cell names), the dimension of the keypoints, the cameras, the files of its rig, perception and MPC
+robot file the cell names), the dimension of the keypoints, its physical trial set-up, the cameras, the files of its rig, perception and MPC
 settings, the safety rules it asks, and the model manifest's name of its layout. A task names its cell (`coiler.tasks`);
 the loop, the trial and the commands read what differs from here instead of branching on the cell's name. The cell
 file points at the existing config files rather than repeating them.
@@ -43,6 +43,8 @@ class CellConfig(StrictModel):
     name: str
     description: str = ""
     dimension: Literal[2, 3] = Field(description="the keypoints' dimension: 2 on the table plane, 3 in space")
+    setup: Literal["table_one_arm", "hanging_two_arms"] = Field(
+        description="the physical trial set-up: the rig, its seeded start, the sensor, motion and target (coiler.trial.CELL_SETUPS)")
     rig: str = Field(description="the rig's config file")
     robots: str = Field(description="the arms' config file: mounts (base position, yaw), TCP, limits, servo rate")
     arms: list[ArmConfig] = Field(min_length=1, description="the arms, arm 0 first (the control's order)")

@@ -1,6 +1,8 @@
-"""The two-arm cell's trial set-up: rig, seeded start, multi-view sensor, dual motion, controller and the loop.
+"""The two-arm cell's physical trial set-up (its cell file's ``setup: hanging_two_arms``): the settings checks and the
+parts — rig, the hanging start with its seeded jitter, two-view sensor, both arms' motion, the two-arm target.
 
-Wiring only (`coiler.trial.run_trial` runs it and writes the run folder as for the planar cell). The seed fixes the
+Named after its cell because what it builds is physically specific to it (two arms holding a hanging fiber); the
+shared wiring (controller, loop, run folder) is `coiler.trial.cell_setup` / `run_trial`, as for every cell. The seed fixes the
 trial: the fiber parameters (drawn from the fiber's ranges when the task randomises them) and the start jitter of
 `coiler.tasks.HangingArc` — after the rig's reset (both tools down, the fiber hanging between them), both grippers are
 driven in lockstep (`coiler.dual_path.DualPathDriver`) to grip points moved by up to ``position_jitter_m`` per axis
@@ -11,20 +13,18 @@ fiber comes to rest before the first tick.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
-from coiler.cell_setup import CellSetup, build_controller, drawn_values, loop_parts, loop_rules
+from coiler.cell_setup import CellParts, drawn_values
+from coiler.cells import CellConfig
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import rotvec_matrix
 from coiler.core.types import DualControlTarget
 from coiler.dual_path import DualPathDriver
 from coiler.dual_perception import make_dual_sensor
-from coiler.loop import CoilingLoop, LoopConfig, pose_grippers
-from coiler.online_adapt import attach_online
-from coiler.plots import write_plots
+from coiler.loop import LoopConfig, pose_grippers
 from coiler.settings_check import check_rates
 from coiler.tasks import Task
 from controllers.config import MotionConfig, load_dual_mpc_config
@@ -63,25 +63,25 @@ def check_dual_stretch(loop: LoopConfig, mpc, fiber_length_m: float) -> None:
             f"{reach / fiber_length_m:.4f} L on the {fiber_length_m:g} m fiber")
 
 
-def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
-    """(`coiler.cell_setup.CellSetup`, controller info) for a dual-cell task."""
+def hanging_checks(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg, cell: CellConfig) -> None:
+    """The two-arm cell's settings: no calibration file (its cameras are calibrated in the rig), the loop's rates, its
+    gripper-to-gripper stretch stop against the two-arm MPC's bound."""
     from sim_rig.dual_config import load_dual_robot_config
 
-    cfg, cell = task.config, task.cell_config
     if opts.calibration_path is not None:
         raise ConfigError("--calibration: not used on the dual cell (its cameras are calibrated from board images rendered in the rig)")
-    robots = load_dual_robot_config(cell.path("robots"))
-    check_rates(loop_cfg, mpc_cfg, robots.arms[0].servo_hz, config_root())
+    check_rates(loop_cfg, mpc_cfg, load_dual_robot_config(cell.path("robots")).arms[0].servo_hz, config_root())
     check_dual_stretch(loop_cfg, load_dual_mpc_config(config_root(), opts.realtime), task.fiber.length_m)
-    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, task.n_u, mpc_config=mpc_cfg,
-                                             models_dir=opts.models_dir)
-    adapter = None
-    if opts.adapt is not None:  # --adapt online: the predictor source becomes the adapting one (as on the planar cell)
-        adapter = attach_online(controller, opts.controller, task, opts.seed)
-    from sim_rig.dual import DualArmRig
-    from sim_rig.dual_config import load_dual_rig_config
 
-    init = cfg.initial
+
+def hanging_parts(task: Task, opts, loop_cfg: LoopConfig, cell: CellConfig) -> CellParts:
+    """The two-arm cell: the rig with the task's hanging start and the seed's start jitter driven in, the calibrated
+    two-view sensor, both arms' motion and kinematics, the two-arm target."""
+    from sim_rig.dual import DualArmRig
+    from sim_rig.dual_config import load_dual_rig_config, load_dual_robot_config
+
+    cfg, init = task.config, task.config.initial
+    robots = load_dual_robot_config(cell.path("robots"))
     base = load_dual_rig_config(cell.path("rig"))
     rig_cfg = base.model_copy(update={"randomize": cfg.randomize_fiber, "span_m": init.span_m,
                                       "hold_height_m": init.hold_height_m, "span_center_m": tuple(init.span_center_m)})
@@ -105,22 +105,14 @@ def dual_setup(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg):
             workspace_min_m=np.tile(np.asarray(cfg.workspace_min_m, float), (2, 1)),
             workspace_max_m=np.tile(np.asarray(cfg.workspace_max_m, float), (2, 1)),
         )
-        clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
-        loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, motion, pose_grippers(motion.tcp_poses), target,
-                           history_len=controller.history_len, servo_hz=robots.arms[0].servo_hz, config=loop_cfg,
-                           truth=rig, clock=clock, rules=loop_rules(cell, loop_cfg, target, opts.realtime), n_u=cell.n_u)
     except BaseException:
         rig.close()
         raise
-    overhead = sensor.cams[0]  # the cameras' first view (overhead): the video's image and projection
-
-    def plots(run_dir: Path, ticks: list) -> None:
-        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, cell)
-
     drawn = drawn_values(task, rig.params, None)
     drawn.update({"grip_offsets_m": offsets.tolist(), "tool_rotations_rad": rotvecs.tolist(),
                   "tool_rotation_angles_rad": [float(np.linalg.norm(r)) for r in rotvecs]})
     extra = {"initial_grippers_m": [np.asarray(p.position_m, float).tolist() for p in start],
              "initial_gripper_distance_m": float(math.dist(start[0].position_m, start[1].position_m))}
-    return CellSetup(rig, loop, overhead.project, plots, drawn, extra,
-                     final=None if adapter is None else (lambda: {"adapt": adapter.summary()})), ctrl_info
+    overhead = sensor.cams[0]  # the cameras' first view (overhead): the video's image and projection
+    return CellParts(rig, sensor, motion, pose_grippers(motion.tcp_poses), target, robots.arms[0].servo_hz, overhead.project,
+                     drawn, extra)

@@ -16,14 +16,15 @@ from pathlib import Path
 import numpy as np
 
 from coiler import crash_inject
-from coiler.cell_setup import CellSetup, TrialOptions, build_controller, drawn_values, load_mpc_config, loop_parts, loop_rules
+from coiler.cell_setup import CellParts, CellSetup, TrialOptions, build_controller, drawn_values, load_mpc_config, loop_parts, loop_rules
+from coiler.cells import CellConfig
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import yaw_of
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import ControlTarget
 from coiler.core.ur5 import UR5Kinematics
-from coiler.dual_trial import dual_setup
+from coiler.dual_trial import hanging_checks, hanging_parts
 from coiler.hot_path import one_compute_thread
 from coiler.interrupts import interrupt_exit_code
 from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord, one_arm_grippers
@@ -58,7 +59,7 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
 
     The folder is always true: ticks.jsonl grows a line per tick; summary.json is written atomically at the end, and also
     when the run ends by an exception or interrupt (reason "interrupted" or "error: ..."), before the exception goes on.
-    The task's cell picks the set-up: `_planar_setup` (one arm) or `coiler.dual_trial.dual_setup` (two arms).
+    The task's cell file says the set-up (`cell_setup`).
     ``$COILER_INJECT_CRASH`` (`coiler.crash_inject`, a test hook) may make the trial raise or die at a seeded tick.
     """
     import torch
@@ -85,27 +86,48 @@ def run_trial(task: Task, opts: TrialOptions) -> dict:
 
 
 def cell_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MPCConfig) -> tuple[CellSetup, dict]:
-    """The task's cell set up for a trial (`_planar_setup` or `coiler.dual_trial.dual_setup`): (set-up, controller info).
-    The caller closes ``setup.rig``."""
-    if task.cell == "dual":
-        return dual_setup(task, opts, loop_cfg, mpc_cfg)
-    return _planar_setup(task, opts, loop_cfg, mpc_cfg)
-
-
-def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MPCConfig) -> tuple[CellSetup, dict]:
-    """The one-arm cell: controller, rig (seeded curvature jitter), marker sensor, motion, loop."""
-    from perception.sensor import MarkerSensor
-
+    """The task's cell set up for a trial, from its cell file: the settings checks and the physical parts (rig, seeded
+    start, sensor, motion, target) of its ``setup`` (`CELL_SETUPS`), then what every cell shares — the controller, the
+    loop with the cell's n_u and rules, the plots. Returns (set-up, controller info); the caller closes ``setup.rig``."""
     cfg, cell = task.config, task.cell_config
-    check_rates(loop_cfg, mpc_cfg, load(RobotConfig, cell.path("robots")).servo_hz, config_root())
-    check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, cfg.dimension, config_root())
-    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, task.n_u,
-                                             mpc_config=mpc_cfg, models_dir=opts.models_dir)
+    checks, build_parts = CELL_SETUPS[cell.setup]
+    checks(task, opts, loop_cfg, mpc_cfg, cell)
+    controller, ctrl_info = build_controller(opts.controller, task, opts.model_path, cell.n_u, mpc_config=mpc_cfg,
+                                             models_dir=opts.models_dir)
     adapter = None
     if opts.adapt is not None:  # --adapt online: the predictor source becomes the adapting one
         adapter = attach_online(controller, opts.controller, task, opts.seed)
-    from sim_rig.rig import SimRig, load_rig_config  # after the model checks: importing pybullet prints a banner
+    parts = build_parts(task, opts, loop_cfg, cell)  # after the model checks: importing pybullet prints a banner
+    try:
+        clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, parts.rig, parts.sensor, controller)
+        loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, parts.motion, parts.grippers, parts.target,
+                           history_len=controller.history_len, servo_hz=parts.servo_hz, config=loop_cfg, truth=parts.rig,
+                           clock=clock, rules=loop_rules(cell, loop_cfg, parts.target, opts.realtime), n_u=cell.n_u)
+    except BaseException:
+        parts.rig.close()
+        raise
 
+    def plots(run_dir: Path, ticks: list) -> None:
+        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, cell, parts.clip_m)
+
+    setup = CellSetup(parts.rig, loop, parts.project, plots, parts.drawn, parts.extra, parts.rerun,
+                      final=None if adapter is None else (lambda: {"adapt": adapter.summary()}))
+    return setup, ctrl_info
+
+
+def _table_checks(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MPCConfig, cell: CellConfig) -> None:
+    """The one-arm table cell's settings: the loop's rates and its stretch stop against the MPC's bound."""
+    check_rates(loop_cfg, mpc_cfg, load(RobotConfig, cell.path("robots")).servo_hz, config_root())
+    check_stretch(loop_cfg, mpc_cfg, task.fiber.length_m, task.config.dimension, config_root())
+
+
+def _table_parts(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, cell: CellConfig) -> CellParts:
+    """The one-arm table cell: the rig with the seed's initial curvature, the calibrated marker sensor, the arm's motion
+    and kinematics, the target with the clip."""
+    from perception.sensor import MarkerSensor
+    from sim_rig.rig import SimRig, load_rig_config
+
+    cfg = task.config
     rng = np.random.default_rng(opts.seed)
     curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m  # drawn: in the summary
     base_rig = load_rig_config(cell.path("rig"))
@@ -131,10 +153,6 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
         target = ControlTarget(cfg.target, cfg.weights, clip, task.fiber.length_m,
                                np.asarray(cfg.workspace_min_m, float), np.asarray(cfg.workspace_max_m, float),
                                keepout_center_m=np.asarray(rig.robot_config.base_position_m[:2], float))
-        clock, (loop_rig, loop_sensor, loop_controller) = loop_parts(opts, loop_cfg, rig, sensor, controller)
-        loop = CoilingLoop(loop_rig, loop_sensor, loop_controller, OneArmMotion(motion), one_arm_grippers(gripper_pose), target,
-                           history_len=controller.history_len, servo_hz=rig.robot_config.servo_hz, config=loop_cfg,
-                           truth=rig, clock=clock, rules=loop_rules(cell, loop_cfg, target, opts.realtime), n_u=cell.n_u)
     except BaseException:
         rig.close()
         raise
@@ -142,13 +160,13 @@ def _planar_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg:
     def rerun(run_dir: Path, name: str):
         return RerunTickLogger(run_dir / RRD_NAME, cfg.target, sensor.camera.project, gripper_pose, recording_name=name)
 
-    def plots(run_dir: Path, ticks: list) -> None:
-        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, cell, clip)
+    return CellParts(rig, sensor, OneArmMotion(motion), one_arm_grippers(gripper_pose), target, rig.robot_config.servo_hz,
+                     sensor.camera.project, drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature},
+                     clip_m=clip, rerun=rerun)
 
-    setup = CellSetup(rig, loop, sensor.camera.project, plots,
-                      drawn_values(task, rig.params, curvature), {"initial_curvature_1_m": curvature}, rerun,
-                      final=None if adapter is None else (lambda: {"adapt": adapter.summary()}))
-    return setup, ctrl_info
+
+#: a cell file's ``setup`` -> (its settings checks, its physical parts): what is physically specific to each cell
+CELL_SETUPS = {"table_one_arm": (_table_checks, _table_parts), "hanging_two_arms": (hanging_checks, hanging_parts)}
 
 
 def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopConfig, ctrl_info: dict) -> dict:

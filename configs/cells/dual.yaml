@@ -3,6 +3,7 @@
 name: dual
 description: two UR5s hold the fiber's two ends in the air; an overhead and an oblique camera
 dimension: 3                      # keypoints (N, 3)
+setup: hanging_two_arms           # the physical trial set-up (coiler.trial.CELL_SETUPS): rig, hanging start, sensor, motion
 rig: rig_dual.yaml                # table, hanging start, physics (sim_rig.dual_config.DualRigConfig)
 robots: robot_dual.yaml           # both arms: their mounts (base positions, yaws), TCPs, limits, servo rate; arm 0 first
 arms:

@@ -3,6 +3,7 @@
 name: planar
 description: one UR5 drives the fiber's free end on the table (the other end clipped); an overhead camera
 dimension: 2                      # keypoints (N, 2) on the table plane
+setup: table_one_arm              # the physical trial set-up (coiler.trial.CELL_SETUPS): rig, seeded start, sensor, motion
 rig: rig.yaml                     # table, clip, fiber layout at reset, physics (sim_rig.config.RigConfig)
 robots: robot.yaml                # the arm: its mount (base position, yaw), TCP, limits, servo rate
 arms:

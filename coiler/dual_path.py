@@ -7,6 +7,10 @@ generator and servo streaming as the loop. Every tick is checked on the arms' ki
 ``stretch_fraction`` of the fiber length apart, no TCP below the table top, the two arms' links (capsules of
 ``link_radius_m`` around the DH chain) not touching, and no refused command or motion fault — else a one-line
 `ConfigError` naming the waypoint.
+
+Named after its cell: it drives two arms holding one fiber together (common speed scaling, gripper-to-gripper
+stretch, arm-arm clearance); `coiler.path_driver.PathDriver` drives the planar one (folding the two into one driver is
+still to do).
 """
 
 from __future__ import annotations

@@ -6,6 +6,8 @@ cached by config hash in ``$COILER_CACHE``), and a `perception.multiview.MultiVi
 `coiler.core.interfaces.KeypointSensor` of several views) is made for the rig's fiber. Per tick:
 ``sensor.step(rig.capture_views(), gripper_positions_m(rig))`` → `Keypoints` (N, 3) ordered from arm 0's gripper to
 arm 1's. The grippers' positions come from the joint states and the arms' forward kinematics, never from the fiber.
+
+Named after its cell: it builds the two-view 3D sensor, whose cameras are calibrated in the two-arm rig itself.
 """
 
 from __future__ import annotations

@@ -1,5 +1,9 @@
 """Scripted gripper motions on the two-arm rig, for benches and tests: a resolved-rate servo setpoint toward a TCP
-target (`arm_servo_command`) and a seeded smooth 6-DOF motion of both TCPs about their reset poses (`RigMotion`)."""
+target (`arm_servo_command`) and a seeded smooth 6-DOF motion of both TCPs about their reset poses (`RigMotion`).
+
+Named after its cell: `RigMotion` keeps two TCPs holding one fiber within its length and above the table;
+`arm_servo_command` serves any arm (the Jacobian bench's twist plant uses it for the planar arm too).
+"""
 
 from __future__ import annotations
 

@@ -6,6 +6,9 @@ turn (a loop out of the gripper-to-gripper plane). Thin grey capsules join the b
 TCP is the gripper (it hides the end bead, as a real gripper does) and two boxes per arm (forearm, upper arm) reach
 from each gripper to its shoulder, occluding the fiber from one view or both. Rendered by `sim_rig.camera.SimCamera`
 (PyBullet TinyRenderer, DIRECT) from each `CameraConfig`; visual shapes only, no physics.
+
+Named after its cell: it renders the two-arm cell's geometry (a fiber hanging between two grippers, the arms that
+occlude it) for the two-view sensor's synthetic checks.
 """
 
 from __future__ import annotations

@@ -11,6 +11,10 @@ a force-limited fixed constraint to a driven clamp body that follows the TCP (`F
 Time and arms as in `sim_rig.rig.SimRig`: fixed-rate physics with a carried remainder; each arm is kinematic and
 tracks its latest accepted command servoj-style (`sim_rig.servo.ArmServo`). `command_arms` is atomic: both commands
 are accepted or, if either is refused (the same limits as the planar cell), neither, so the arms stay in lockstep.
+
+Named after its cell: it models the two-arm cell physically (two arms clamping both ends, the hanging start,
+self-contact, two cameras); what every simulated cell does alike is `sim_rig.lifecycle.RigLifecycle` and
+`sim_rig.clock.FixedStepClock`.
 """
 
 from __future__ import annotations

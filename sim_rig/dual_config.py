@@ -9,6 +9,9 @@ gravity (and may touch the table).
 Contact. Self-contact of the fiber is on (``fiber_model.self_collision``, every segment a capsule). Bullet's default
 solver left a loop pulled tight 0.64 diameters deep in itself (10 iterations, contact ERP 0.2, 120 Hz); 30 iterations
 with contact ERP 0.8 left 0.06 diameters (tests/test_fiber_self_contact.py measures it), hence the defaults below.
+
+Named after its cell: the two-arm cell's layout and contact settings (its cell file, configs/cells/dual.yaml, points
+here).
 """
 
 from __future__ import annotations

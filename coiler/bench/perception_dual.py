@@ -24,6 +24,9 @@ views saw them. ``ordering_errors``: (frame, marker) pairs, marker seen, nearer 
 more than a bead radius from its own. ``ms_per_frame_*``: wall time of one `step` (both views: detection,
 assignment, triangulation, fill-in); ``cpu_ms_*``: the thread's CPU time (not inflated by other load);
 ``render_ms_median``: rendering both views (not part of the sensor).
+
+Named after its cell: it scores the two-view 3D sensor (triangulation, two views' visibility); its synthetic and
+rig runs are still written beside the planar bench's (folding them into one per cell is still to do).
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ rendering), its CPU-time form, ``physics_step_ms``, and ``render_ms_median`` / `
 camera, 640×480 RGB + depth, both arms drawn) and ``render_views_ms_median`` of `capture_views()` (every camera of
 configs/cameras_dual.yaml, what the 3D sensor reads each tick) over ``frames`` frames at 10 Hz along the motion; plus the worst
 self-clearance and clamp error seen at the frames (a check that the motion held the fiber).
+
+Named after its cell: its motion (both TCPs circling across the span with rolling tools) is the two-arm cell's; the
+measuring loop is still written beside the planar one in `coiler.bench.rig` (folding them is still to do).
 """
 
 from __future__ import annotations

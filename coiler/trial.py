@@ -4,8 +4,9 @@ Everything here is wiring; behaviour lives in the components. The controller is 
 `coiler.controller_registry` (the PIGNN-MPC "pignn" and the paper's baselines, all the same MPC with a different model
 source) or given as ``package.module:Factory``. The trial's seed fixes
 the rig (fiber parameters drawn from the fiber's ranges when the task randomises them; initial curvature jitter).
-The task's cell picks the set-up — `_planar_setup` here, `coiler.dual_trial.dual_setup` for the two-arm cell (seeded
-grip-point / tool jitter of the hanging start) — and both share the run (`_execute`: run folder, video, summary).
+One set-up serves every cell (`cell_setup`): the task's cell file says its physical part (`CELL_SETUPS`: the table
+cell here, the hanging two-arm start with its seeded grip-point / tool jitter in `coiler.dual_trial`); the controller,
+the loop and the run (`_execute`: run folder, video, summary) are shared.
 """
 
 from __future__ import annotations

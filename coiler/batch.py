@@ -75,7 +75,18 @@ def aggregate(summaries: list[dict]) -> dict:
         "overruns": int(sum(s["overruns"] for s in summaries)),
         "wall_over_sim": _mean([s["wall_time_s"] / s["sim_time_s"] for s in summaries if s["sim_time_s"] > 0]),
         "seeds": [s["seed"] for s in summaries],
+        **_reel_columns(summaries),
     }
+
+
+def _reel_columns(summaries: list[dict]) -> dict:
+    """Reel tasks' columns (`coiler.reel_metrics`): trials that bent the fiber below its minimum bend radius, and the mean
+    wrap-angle error (deg, last second); nothing for rows without a reel trial."""
+    reels = [s["reel"] for s in summaries if s.get("reel")]
+    if not reels:
+        return {}
+    return {"bend_radius_violations": sum(bool(r["bend_radius_violation"]) for r in reels),
+            "wrap_error_deg_mean": _mean([r["wrap_error_deg"] for r in reels])}
 
 
 @dataclass(frozen=True)

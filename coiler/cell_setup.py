@@ -22,7 +22,7 @@ from coiler.controller_registry import ControllerContext
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.interfaces import Controller
-from coiler.loop import CoilingLoop, LoopConfig, TickRecord
+from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord
 from coiler.online_adapt import check_request
 from coiler.safety import SafetyRule, cell_rules
 from coiler.stopping import HOLD, StopProtocol
@@ -97,6 +97,8 @@ class CellSetup:
     extra: dict
     rerun: Callable[[Path, str], object] | None = None
     final: Callable[[], dict] | None = None  # more summary keys known only after the run (e.g. --adapt online's totals)
+    per_tick: Callable[[TickRecord], None] | None = None  # evaluation after each tick (e.g. the reel's winding from truth)
+    judge: Callable[[LoopResult], dict] | None = None  # summary keys that replace the shape rule's (e.g. a reel task's verdict)
 
 
 @dataclass

@@ -22,11 +22,13 @@ import yaml
 from coiler.core.config import config_root, load
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import matrix_quat, rotvec_matrix
+from coiler.core.reel import ReelConfig
 from coiler.core.schemas import FiberConfig
 from coiler.core.ur5 import UR5Kinematics
 from coiler.dual_path import DualPathDriver
 from coiler.loop import LoopConfig
 from coiler.path_driver import PathDriver
+from coiler.reel_metrics import wrap_state
 from controllers.config import MotionConfig
 from controllers.dual_motion import DualTwistMotion
 from controllers.motion import TwistMotion
@@ -79,10 +81,11 @@ def _fields(head: TaskHeader, cell: dict, initial: dict, target: np.ndarray, rec
     }
 
 
-def planar_body(head: TaskHeader, path: PlanarPath, curvature_1_m: float, jitter_1_m: float, target: np.ndarray) -> dict:
-    """The planar task file's fields."""
-    return _fields(head, {"dimension": 2}, {"curvature_1_m": curvature_1_m, "curvature_jitter_1_m": jitter_1_m}, target,
-                   [{"x_m": x, "y_m": y, "yaw_rad": yaw} for x, y, yaw in path])
+def planar_body(head: TaskHeader, path: PlanarPath, curvature_1_m: float, jitter_1_m: float, target: np.ndarray,
+                reel: dict | None = None) -> dict:
+    """The planar task file's fields (``reel``: a reel task's ``reel`` and ``wrap_target_rad`` fields)."""
+    return {**_fields(head, {"dimension": 2}, {"curvature_1_m": curvature_1_m, "curvature_jitter_1_m": jitter_1_m}, target,
+                      [{"x_m": x, "y_m": y, "yaw_rad": yaw} for x, y, yaw in path]), **(reel or {})}
 
 
 def dual_body(head: TaskHeader, path: DualPath, start: DualStart, target: np.ndarray) -> dict:
@@ -98,14 +101,17 @@ def write_task(out: Path, body: dict, header: str) -> None:
     Path(out).write_text(header + yaml.safe_dump(body, sort_keys=False, default_flow_style=None))
 
 
-def drive_planar(fiber: FiberConfig, path: PlanarPath, curvature_1_m: float, settle_s: float) -> tuple[np.ndarray, float]:
-    """Drive the one gripper along ``path`` from the arc of ``curvature_1_m``, hold ``settle_s``; returns the settled
-    true keypoints (N, 2) rounded to 10 µm (the target) and the fiber's largest joint gap (m)."""
-    from sim_rig.rig import SimRig, load_rig_config  # pybullet prints a banner on import: only once the rig is built
+def drive_planar(fiber: FiberConfig, path: PlanarPath, curvature_1_m: float, settle_s: float, reel: ReelConfig | None = None,
+                 wrap_target_rad: float | None = None) -> tuple[np.ndarray, float, dict]:
+    """Drive the one gripper along ``path`` from the arc of ``curvature_1_m`` (with ``reel`` on the table), hold
+    ``settle_s``; returns the settled true keypoints (N, 2) rounded to 10 µm (the target), the fiber's largest joint gap
+    (m) and, with a reel, the winding reached (`coiler.reel_metrics`)."""
+    from sim_rig.reel import with_reel  # pybullet prints a banner on import: only once the rig is built
+    from sim_rig.rig import SimRig, load_rig_config
 
     base = load_rig_config(None)
-    rig_cfg = base.model_copy(update={"randomize": False,
-                                      "initial_layout": base.initial_layout.model_copy(update={"curvature_1_m": curvature_1_m})})
+    rig_cfg = with_reel(base.model_copy(update={"randomize": False, "initial_layout": base.initial_layout.model_copy(
+        update={"curvature_1_m": curvature_1_m})}), reel)
     rig = SimRig.from_names(fiber=fiber, rig_config=rig_cfg)
     try:
         rig.reset(0)
@@ -122,7 +128,12 @@ def drive_planar(fiber: FiberConfig, path: PlanarPath, curvature_1_m: float, set
         gap = rig.fiber.max_joint_gap_m()
     finally:
         rig.close()
-    return np.round(truth.keypoints_m[:, :2], 5), gap
+    extra = {}
+    if reel is not None:
+        st = wrap_state(truth.fiber_nodes_m, reel, 0.5 * fiber.diameter_m)
+        extra = {"wrap_deg": math.degrees(st.wrap_rad), "wrap_error_deg": math.degrees(abs(st.wrap_rad - wrap_target_rad)),
+                 "contact_fraction": st.contact_fraction, "min_bend_radius_mm": st.min_bend_radius_m * 1e3}
+    return np.round(truth.keypoints_m[:, :2], 5), gap, extra
 
 
 def check_dual_path(path: DualPath, fiber: FiberConfig, box_min_m: np.ndarray, box_max_m: np.ndarray, span_m: float) -> None:

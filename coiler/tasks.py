@@ -22,9 +22,10 @@ import numpy as np
 from pydantic import Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
 
 from coiler.cells import CellConfig, load_cell
-from coiler.core.config import StrictModel, load_named, resolve_named
+from coiler.core.config import StrictModel, load, load_named, resolve_named
 from coiler.core.errors import ConfigError
-from coiler.core.schemas import FiberConfig
+from coiler.core.reel import ReelConfig, check_layout_clear, check_reel_placement, check_reel_task
+from coiler.core.schemas import FiberConfig, RobotConfig
 
 TABLE_EXTENT_M = 5.0  # target keypoints lie within this distance of the clip along each axis (m)
 
@@ -118,6 +119,10 @@ class TaskConfig(StrictModel):
                                   _by_fields(DualWaypoint, Waypoint)]] = Field(default_factory=list, description="gripper path that produced "
                                                                 "the target (planar: Waypoint; dual: DualWaypoint)")
     made_by: str = Field(default="", description="command that produced the target")
+    reel: ReelConfig | None = Field(default=None, description="a reel on the table the fiber is wound around (planar cell; "
+                                    "coiler.core.reel); the task then succeeds by the reel rule (coiler.reel_metrics)")
+    wrap_target_rad: float | None = Field(default=None, gt=0.0, le=8.0 * math.pi,
+                                          description="with a reel: the wrap angle to reach (rad), (0, 8 pi]")
 
     @field_validator("dimension")
     @classmethod
@@ -176,6 +181,11 @@ class TaskConfig(StrictModel):
         if any(not isinstance(w, step) for w in self.recorded_path):
             raise ValueError(f"field 'recorded_path': the {cell} cell's waypoints are {step.__name__}s")
         object.__setattr__(self, "cell", cell)  # resolved once (the model is frozen)
+        if self.reel is not None and load_cell(cell).setup != "table_one_arm":
+            raise ValueError(f"field 'reel': reels stand on the planar cell's table; the {cell} cell has none (a reel task "
+                             "runs on the planar cell)")
+        if (self.reel is None) != (self.wrap_target_rad is None):
+            raise ValueError("fields 'reel' and 'wrap_target_rad' go together: a reel task gives both, others neither")
         return self
 
     @model_validator(mode="after")
@@ -228,6 +238,13 @@ class Task:
             i = int(gap.argmax())
             raise ConfigError(f"{source}: field 'target_m': keypoints {i} and {i + 1} are {gap[i]:.4g} m apart, more than the "
                               f"fiber's marker spacing {spacing:.4g} m allows ({allowed:.4g} m): not a shape fiber '{fiber.name}' can take")
+        if config.reel is not None:  # the planar cell: clip at the table origin, the fiber leaving along +x
+            robot = load(RobotConfig, load_cell(config.cell).path("robots"))
+            check_reel_placement(config.reel, (0.0, 0.0), 0.0, robot.base_position_m, 0.5 * fiber.diameter_m,
+                                 0.5 * fiber.marker_diameter_m, source)
+            check_reel_task(config.reel, config.wrap_target_rad, fiber.length_m, fiber.diameter_m, fiber.min_bend_radius, source)
+            k, dk = config.initial.curvature_1_m, config.initial.curvature_jitter_1_m
+            check_layout_clear(config.reel, fiber.length_m, (k - dk, k, k + dk), 0.5 * fiber.diameter_m, source)
 
     @property
     def name(self) -> str:

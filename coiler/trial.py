@@ -32,6 +32,7 @@ from coiler.loop import CoilingLoop, LoopConfig, LoopResult, TickRecord, one_arm
 from coiler.metrics import judge, tail_mean
 from coiler.online_adapt import attach_online, trial_label
 from coiler.plots import write_plots
+from coiler.reel_metrics import ReelMonitor
 from coiler.rerun_log import RRD_NAME, RerunTickLogger, import_rerun
 from coiler.result_store import sha256_file
 from coiler.rig_calibration import ensure_calibration
@@ -113,6 +114,8 @@ def cell_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MP
 
     setup = CellSetup(parts.rig, loop, parts.project, plots, parts.drawn, parts.extra, parts.rerun,
                       final=None if adapter is None else (lambda: {"adapt": adapter.summary()}))
+    if cfg.reel is not None:
+        setup.per_tick, setup.judge = reel_judging(task, parts.rig)
     return setup, ctrl_info
 
 
@@ -126,16 +129,17 @@ def _table_parts(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, cell: Cel
     """The one-arm table cell: the rig with the seed's initial curvature, the calibrated marker sensor, the arm's motion
     and kinematics, the target with the clip."""
     from perception.sensor import MarkerSensor
+    from sim_rig.reel import with_reel
     from sim_rig.rig import SimRig, load_rig_config
 
     cfg = task.config
     rng = np.random.default_rng(opts.seed)
     curvature = cfg.initial.curvature_1_m + rng.uniform(-1.0, 1.0) * cfg.initial.curvature_jitter_1_m  # drawn: in the summary
     base_rig = load_rig_config(cell.path("rig"))
-    rig_cfg = base_rig.model_copy(update={
+    rig_cfg = with_reel(base_rig.model_copy(update={
         "randomize": cfg.randomize_fiber,
         "initial_layout": base_rig.initial_layout.model_copy(update={"curvature_1_m": float(curvature)}),
-    })
+    }), cfg.reel)
     rig = SimRig.from_names(fiber=task.fiber, rig_config=rig_cfg, camera_config=cell.path("cameras"), robot_config=cell.path("robots"))
     try:
         calib_path = opts.calibration_path or ensure_calibration(rig)
@@ -170,6 +174,22 @@ def _table_parts(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, cell: Cel
 CELL_SETUPS = {"table_one_arm": (_table_checks, _table_parts), "hanging_two_arms": (hanging_checks, hanging_parts)}
 
 
+def reel_judging(task: Task, rig):
+    """A reel task's evaluation: the winding sampled from the rig's truth after every tick, and the reel rule's verdict
+    (`coiler.reel_metrics`) in place of the shape rule's."""
+    cfg = task.config
+    monitor = ReelMonitor(cfg.reel, 0.5 * task.fiber.diameter_m, cfg.wrap_target_rad, task.fiber.min_bend_radius)
+
+    def per_tick(rec: TickRecord) -> None:
+        truth = rig.truth()
+        monitor.sample(rec.time_s, truth.fiber_nodes_m, truth.extra["max_joint_gap_m"])
+
+    def judge(result: LoopResult) -> dict:
+        return monitor.summary(cfg.hold_s, cfg.time_limit_s, result.stop is not None or result.faulted)
+
+    return per_tick, judge
+
+
 def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopConfig, ctrl_info: dict) -> dict:
     """The shared part of a trial: run folder, tick log, video, early stop by the protocol (``opts.stop``), summary, plots."""
     cfg = task.config
@@ -199,6 +219,8 @@ def _execute(task: Task, opts: TrialOptions, setup: CellSetup, loop_cfg: LoopCon
                           f"t={rec.time_s:5.1f}s err={100 * (rec.shape_error_m or 0):.2f}cm {rec.controller_status}")
             if rerun_log is not None:  # --rerun
                 rerun_log(rec, frames[0].rgb)
+            if setup.per_tick is not None:
+                setup.per_tick(rec)
             if opts.progress is not None:
                 opts.progress(rec)
             if fault is not None:  # the crash-injection test hook (unset in production)
@@ -331,4 +353,5 @@ def _summarise(task: Task, opts: TrialOptions, result: LoopResult, run_dir: Path
         "command": opts.command,
         **ctrl_info,
         **(setup.final() if setup.final is not None else {}),
+        **(setup.judge(result) if setup.judge is not None and ended is None else {}),
     }

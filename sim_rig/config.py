@@ -18,6 +18,7 @@ from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel, UnitFloat, config_root, load
 from coiler.core.constants import G_M_S2
+from coiler.core.reel import ReelConfig
 from sim_rig.fiber import FiberModelConfig
 
 Rgba = tuple[UnitFloat, UnitFloat, UnitFloat, UnitFloat]  # colour channels in [0, 1]
@@ -61,11 +62,15 @@ class RigConfig(StrictModel):
     gripper_yaw_offset_rad: float = Field(
         default=0.0, ge=-math.pi, le=math.pi, description="tool x heading relative to the fiber's end tangent at reset (rad)"
     )
+    reel: ReelConfig | None = Field(default=None, description="a reel on the table (sim_rig.reel; None: no reel)")
 
     @model_validator(mode="after")
     def _check(self) -> RigConfig:
         if not 0.0 < min(self.table_size_m) <= max(self.table_size_m) <= 20.0:
             raise ValueError("table_size_m must be in (0, 20] m in x and y")
+        if self.reel is not None and not self.fiber_model.self_collision:
+            raise ValueError("reel: the fiber needs self-contact (fiber_model.self_collision) so that a second turn lies "
+                             "beside the first (sim_rig.reel.with_reel sets it)")
         return self
 
     @property

@@ -45,6 +45,7 @@ from sim_rig.clock import FixedStepClock
 from sim_rig.config import RigConfig, load_rig_config
 from sim_rig.fiber import FiberChain, FiberParams, nominal_params, sample_params
 from sim_rig.lifecycle import RigLifecycle
+from sim_rig.reel import add_reel, set_reel_visible
 from sim_rig.scene import add_clip, add_table, arc_layout, polyline_layout, table_extent_m
 from sim_rig.servo import ArmServo
 from sim_rig.ur5 import UR5, ArmVisual, tool_down_quaternion
@@ -101,6 +102,7 @@ class SimRig(RigLifecycle, FixedStepClock):
         self.params: FiberParams | None = None
         self.table_id = -1
         self.clip_id = -1
+        self.reel_id = -1  # the reel's body (sim_rig.reel), -1 without one
         self.seed: int | None = None
         self.stats: dict[str, int] = {}
         self._warned: set[str] = set()
@@ -154,6 +156,7 @@ class SimRig(RigLifecycle, FixedStepClock):
             clip_tangent=np.array([math.cos(yaw), math.sin(yaw), 0.0]),
         )
         self.fiber.match_surface_friction(self.table_id)
+        self.reel_id = -1 if cfg.reel is None else add_reel(c, cfg.reel, self.params.friction / cfg.table_friction)
 
         end_p, end_q = self.fiber.end_pose_world()
         tangent = np.array(p.getMatrixFromQuaternion(end_q.tolist())).reshape(3, 3)[:, 2]
@@ -219,6 +222,7 @@ class SimRig(RigLifecycle, FixedStepClock):
         """
         self._require_reset()
         self.fiber.set_visible(False)
+        self._reel_visible(False)
         self.arm_visual.park_out_of_view()
         self._table_cleared = True
         try:
@@ -226,6 +230,7 @@ class SimRig(RigLifecycle, FixedStepClock):
         finally:
             self._table_cleared = False
             self.fiber.set_visible(True)
+            self._reel_visible(True)
             self.arm_visual.sync()
 
     def joint_state(self) -> JointState:
@@ -293,6 +298,10 @@ class SimRig(RigLifecycle, FixedStepClock):
     def _require_reset(self) -> None:
         if self.fiber is None:
             raise CoilerError("SimRig: call reset(seed) first")
+
+    def _reel_visible(self, visible: bool) -> None:
+        if self.reel_id >= 0:
+            set_reel_visible(self.client, self.reel_id, self.config.reel, visible)
 
     def _clamp_pose(self, q: np.ndarray) -> tuple[tuple, tuple]:
         """Where the gripper holds the fiber end at joint positions ``q``: TCP pose ∘ the grasp offset (floats)."""

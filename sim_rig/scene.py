@@ -15,12 +15,12 @@ import numpy as np
 import pybullet as p
 
 from coiler.core.errors import CoilerError
+from coiler.core.reel import CLIP_GAP_M, CLIP_SIZE_M
 from sim_rig.config import RigConfig
 
-CLIP_SIZE_M = (0.02, 0.016, 0.008)  # along the fiber, across, height
 CLIP_RGBA = (0.08, 0.08, 0.08, 1.0)
-#: The block ends this far behind the clamp point, clear of the first marker bead (8 mm) centred on it.
-CLIP_GAP_M = 0.006
+# CLIP_SIZE_M (along the fiber, across, height) and CLIP_GAP_M (the block ends this far behind the clamp point, clear
+# of the first marker bead centred on it) live in the core: a task checks a reel against the clip without the simulator.
 
 
 def add_table(client: int, cfg: RigConfig) -> int:

@@ -28,7 +28,7 @@ from coiler.core.config import config_root, load_named, validate
 from coiler.core.errors import ConfigError
 from coiler.core.schemas import FiberConfig
 from coiler.task_maker import DualPath, DualStart, PlanarPath, TaskHeader, check_dual_path, drive_dual, drive_planar, dual_body, planar_body, write_task
-from coiler.tasks import TaskConfig
+from coiler.tasks import Task, TaskConfig
 
 
 def _numbers(chunk: str, count: int, expected: str) -> list[float]:
@@ -88,6 +88,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="dual: midpoint of the grip points at reset (m)")
     parser.add_argument("--position-jitter", type=float_range(0.0, 0.05, unit="m"), default=0.01,
                         help="dual: seeded grip-point offset of trials per axis, at most (m)")
+    parser.add_argument("--reel", default=None, metavar="'X Y RADIUS [HEIGHT [FRICTION]]'",
+                        help="planar: a reel on the table (m; height default 0.03 m, fiber-reel friction 0.3); needs --wrap")
+    parser.add_argument("--wrap", type=float_range(0.0, 8.0 * math.pi, unit="rad"), default=None,
+                        help="planar, with --reel: the task's target wrap angle (rad)")
     parser.add_argument("--orientation-jitter", type=float_range(0.0, 0.5, unit="rad"), default=0.05,
                         help="dual: seeded tool rotation of trials, at most (rad)")
 
@@ -99,14 +103,37 @@ def run(args: argparse.Namespace) -> dict:
         raise ConfigError("--path: 'x y z rx ry rz | ...' is a two-arm path: add --cell dual (the planar cell takes 'x y yaw; ...')")
     path = _waypoints(args.path)
     fiber, out = _fiber_and_out(args)
-    body = lambda target: planar_body(_header(args), path, args.curvature, args.jitter, target)  # noqa: E731
+    reel = _reel(args)
+    body = lambda target: planar_body(_header(args), path, args.curvature, args.jitter, target, reel)  # noqa: E731
     # Every task field is checked before the rig moves (a placeholder target of the fiber's marker count).
-    validate(TaskConfig, body(np.zeros((fiber.n_markers, 2))), "make-task arguments")
-    target, gap = drive_planar(fiber, path, args.curvature, args.settle)
+    placeholder = validate(TaskConfig, body(np.zeros((fiber.n_markers, 2))), "make-task arguments")
+    if reel is not None:  # the reel's placement, radius and reach (one-line errors) before the rig moves
+        Task(placeholder, fiber, "make-task arguments")
+    target, gap, extra = drive_planar(fiber, path, args.curvature, args.settle, placeholder.reel, placeholder.wrap_target_rad)
     validate(TaskConfig, body(target), str(out))
     write_task(out, body(target), f"# {args.name}: {args.description}\n# Target made by driving the rig along recorded_path (see made_by); "
                "do not edit target_m by hand.\n")
-    return {"task_file": str(out), "target_span_m": float(np.ptp(target, axis=0).max()), "max_joint_gap_mm": gap * 1e3}
+    return {"task_file": str(out), "target_span_m": float(np.ptp(target, axis=0).max()), "max_joint_gap_mm": gap * 1e3, **extra}
+
+
+def _reel(args: argparse.Namespace) -> dict | None:
+    """--reel 'X Y RADIUS [HEIGHT [FRICTION]]' and --wrap as the task's reel fields (None without a reel)."""
+    if args.reel is None:
+        if args.wrap is not None:
+            raise ConfigError("--wrap: a wrap angle needs a reel (--reel 'X Y RADIUS')")
+        return None
+    if args.wrap is None:
+        raise ConfigError("--reel: a reel task needs its target wrap angle (--wrap RAD)")
+    v = [p for p in args.reel.replace(",", " ").split() if p]
+    try:
+        nums = [float(x) for x in v]
+    except ValueError:
+        raise ConfigError(f"--reel: expected 'X Y RADIUS [HEIGHT [FRICTION]]' (numbers), got {args.reel!r}") from None
+    if not 3 <= len(nums) <= 5:
+        raise ConfigError(f"--reel: expected 'X Y RADIUS [HEIGHT [FRICTION]]' (3 to 5 numbers), got {args.reel!r}")
+    reel = {"center_m": nums[:2], "radius_m": nums[2]}
+    reel.update(dict(zip(("height_m", "friction"), nums[3:])))
+    return {"reel": reel, "wrap_target_rad": args.wrap}
 
 
 def _fiber_and_out(args: argparse.Namespace):

@@ -108,6 +108,15 @@ class FiberConfig(StrictModel):
     n_markers: int = Field(default=13, ge=2, le=64, description="markers at equal arc length, first at the clip, last at the gripper")
     marker_diameter_m: float = Field(default=0.008, ge=1.0e-3, le=0.05, description="visual marker bead diameter (m), [0.001, 0.05]")
     randomization: FiberRandomization = Field(default_factory=FiberRandomization)
+    min_bend_radius_m: float | None = Field(
+        default=None, gt=0.0, le=1.0,
+        description="the fiber is never bent tighter than this (m), (0, 1]; None: 20 x diameter (`min_bend_radius`)")
+
+    @property
+    def min_bend_radius(self) -> float:
+        """The minimum bend radius (m): ``min_bend_radius_m``, else 20 x the diameter (the rule of thumb for a fiber
+        under tension; 10 x when unloaded)."""
+        return float(self.min_bend_radius_m) if self.min_bend_radius_m is not None else 20.0 * self.diameter_m
 
     @model_validator(mode="after")
     def _name_matches_length(self) -> FiberConfig:

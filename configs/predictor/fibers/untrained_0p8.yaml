@@ -11,3 +11,7 @@ friction: 0.6
 damping_ratio: 1.0
 n_markers: 13
 marker_diameter_m: 0.008
+# Minimum bend radius: 20 mm = 20 x the 1 mm coated diameter, the usual rule for a fiber under tension (10 x when
+# unloaded), as while it is wound; it lies between the test radii of bend-insensitive fiber (ITU-T G.657.A1: 10-15 mm)
+# and standard single-mode fiber's (G.652.D: 30 mm). A vendor's figure replaces it for a real fiber.
+min_bend_radius_m: 0.020

@@ -55,7 +55,7 @@ def dense_centre_line(nodes_m: np.ndarray, step_m: float = RESAMPLE_STEP_M) -> t
     nodes = np.asarray(nodes_m, dtype=float)
     pts, s, mid = [nodes[:1]], [np.zeros(1)], [np.zeros(1)]
     s0 = 0.0
-    for k, (a, b) in enumerate(zip(nodes[:-1], nodes[1:])):
+    for a, b in zip(nodes[:-1], nodes[1:]):
         length = float(np.linalg.norm(b - a))
         n = max(1, int(math.ceil(length / step_m)))
         t = np.arange(1, n + 1) / n

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from coiler.core.config import config_root, load
-from coiler.core.errors import ConfigError
 from coiler.core.reel import ReelConfig
 from perception.config import PerceptionConfig
 from perception.detection import MarkerDetector

@@ -40,6 +40,7 @@ import dataclasses
 import os
 import time
 from collections import deque
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -77,6 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", type=names, default=None,
                         help="tasks whose trials give the states (default: planar case1,case4; dual the table1 suite's)")
     parser.add_argument("--seeds", type=int_range(1, 1000), default=1, help="seeds 0..N-1 per task")
+    parser.add_argument("--models-dir", type=Path, default=None,
+                        help="compare the models of this folder (its own manifest.json) instead of the shipped ones; the "
+                             "driver keeps the shipped model, so the states are the same as without it")
     parser.add_argument("--drive", default="pignn", help="the controller that drives the trials (default pignn)")
     parser.add_argument("--ticks", type=int_range(1, 3000), default=40, help="driven ticks per trial")
     parser.add_argument("--every", type=int_range(1, 1000), default=4, help="a state every K ticks from tick 0")
@@ -320,13 +324,14 @@ def measure_trial(task, seed: int, drive: str, model_names: list[str], ticks: in
     return comparisons, rig_groups, checks
 
 
-def build_sources(task, model_names: list[str]) -> dict:
-    """Each named controller's model source for the task (the registry's own builds)."""
+def build_sources(task, model_names: list[str], models_dir: Path | None = None) -> dict:
+    """Each named controller's model source for the task (the registry's own builds; models from ``models_dir``, None:
+    the shipped folder)."""
 
     mpc = load_mpc_config(realtime=False)
     out = {}
     for name in model_names:
-        built = controller_registry.build(name, ControllerContext(task, task.n_u, mpc))
+        built = controller_registry.build(name, ControllerContext(task, task.n_u, mpc, models_dir=models_dir))
         source = getattr(built.controller, "source", None)
         if source is None:
 
@@ -356,7 +361,7 @@ def run(args: argparse.Namespace) -> dict:
     rig_all: list[dict] = []
     checks: list[dict] = []
     for task in tasks:
-        sources = build_sources(task, model_names)
+        sources = build_sources(task, model_names, getattr(args, "models_dir", None))
         for seed in range(args.seeds):
             comps, rig_groups, chk = measure_trial(task, seed, args.drive, model_names, args.ticks, args.every, steps,
                                                    args.h_check, sources, args.through)

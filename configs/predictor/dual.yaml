@@ -36,3 +36,5 @@ training:
     axial_weight: 1.0
     eps: 1.0e-8
     physics_share: 0.15
+    clamp_tangents: true
+    clamp_tolerance_rho_a_g: 6.0

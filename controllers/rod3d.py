@@ -56,6 +56,7 @@ from scipy.linalg.lapack import dgbsv
 
 from coiler.core.constants import G_M_S2
 from coiler.core.geometry import quat_matrix
+from coiler.core.rod_material import rod_material
 from coiler.core.schemas import FiberConfig
 from coiler.core.types import Pose
 
@@ -78,16 +79,11 @@ class Rod3DParams:
     @staticmethod
     def from_config(cfg: FiberConfig, stiffness_scale: float = 1.0, friction: float | None = None,
                     damping_scale: float = 1.0) -> Rod3DParams:
-        """The nominal material of a fiber file (optionally scaled); c_K = damping_ratio × 2e-3 s as in `rod_model`."""
-        return Rod3DParams(
-            bending_stiffness_nm2=cfg.bending_stiffness_nm2 * stiffness_scale,
-            torsional_stiffness_nm2=cfg.torsional_stiffness_nm2 * stiffness_scale,
-            axial_stiffness_n=cfg.youngs_modulus_pa * cfg.area_m2 * stiffness_scale,
-            mass_per_length_kg_m=cfg.mass_per_length_kg_m,
-            friction=float(cfg.friction if friction is None else friction),
-            damping_s=cfg.damping_ratio * damping_scale * 2e-3,
-            radius_m=0.5 * cfg.diameter_m,
-        )
+        """The material of a fiber file (optionally scaled), by the one mapping `coiler.core.rod_material`."""
+        m = rod_material(cfg, stiffness_scale=stiffness_scale, friction=friction, damping_scale=damping_scale)
+        return Rod3DParams(bending_stiffness_nm2=m.bending_stiffness_nm2, torsional_stiffness_nm2=m.torsional_stiffness_nm2,
+                           axial_stiffness_n=m.axial_stiffness_n, mass_per_length_kg_m=m.mass_per_length_kg_m,
+                           friction=m.friction, damping_s=m.damping_s, radius_m=m.radius_m)
 
 
 _BANDWIDTH = 8  # half-bandwidth of a step's matrix without the twist term: bending couples nodes i, i ± 2 (3 DOFs each)

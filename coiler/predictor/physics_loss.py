@@ -82,14 +82,13 @@ network's rollouts) rather than the prior's own error.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
 from coiler.core.constants import G_M_S2
-from coiler.core.errors import DataError
+from coiler.core.rod_material import rod_material
 
 
 @dataclass(frozen=True)
@@ -117,22 +116,9 @@ class RodParams:
         Refuses (one-line `DataError`) a fiber whose parameters are unknown or incomplete: the residual never
         falls back to some other fiber's values.
         """
-        if fiber.get("physical") == "unknown":
-            raise DataError(f"{where}: the physical parameters are unknown ('physical': 'unknown'); the physics loss needs "
-                            "them: import the recordings with --fiber FILE (bending_stiffness_nm2, mass_per_length_kg_m), "
-                            "or train the no_physics variant")
-        if "bending_stiffness_nm2" in fiber and "mass_per_length_kg_m" in fiber:
-            ei, rho_a = float(fiber["bending_stiffness_nm2"]), float(fiber["mass_per_length_kg_m"])
-        elif all(k in fiber for k in ("youngs_modulus_pa", "density_kg_m3", "diameter_m")):
-            dia = float(fiber["diameter_m"])
-            ei = float(fiber["youngs_modulus_pa"]) * math.pi * dia**4 / 64.0
-            rho_a = float(fiber["density_kg_m3"]) * math.pi * dia**2 / 4.0
-        else:
-            raise DataError(f"{where}: the physics loss needs bending_stiffness_nm2 and mass_per_length_kg_m, or "
-                            f"youngs_modulus_pa, density_kg_m3 and diameter_m (have {', '.join(sorted(fiber)) or 'none'})")
-        if not (ei > 0 and rho_a > 0 and math.isfinite(ei) and math.isfinite(rho_a)):
-            raise DataError(f"{where}: bending stiffness and mass per length must be positive, got EI = {ei}, ρA = {rho_a}")
-        kw = dict(bending_stiffness_nm2=ei, mass_per_length_kg_m=rho_a, friction=float(fiber.get("friction", 0.0)))
+        m = rod_material(fiber, where=where)  # the one fiber → rod mapping; μ 0 where the record gives none
+        kw = dict(bending_stiffness_nm2=m.bending_stiffness_nm2, mass_per_length_kg_m=m.mass_per_length_kg_m,
+                  friction=0.0 if m.friction is None else m.friction)
         kw.update(overrides)
         return RodParams(**kw)
 

@@ -17,6 +17,8 @@ import math
 import numpy as np
 import torch
 
+from coiler.core.errors import DataError
+from coiler.core.rod_material import rod_material
 from coiler.predictor.config import PredictorConfig
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, Windows
 from coiler.predictor.model import PIGNN
@@ -66,11 +68,10 @@ def initial_theta(meta: DatasetMeta, cfg: PredictorConfig) -> dict:
     fib = meta.fiber or {}
     kb, src = sc.bending_m4_s2, "config"
     if kb is None:
-        if "bending_stiffness_nm2" in fib and "mass_per_length_kg_m" in fib:
-            kb, src = float(fib["bending_stiffness_nm2"]) / float(fib["mass_per_length_kg_m"]), "fiber"
-        elif all(k in fib for k in ("youngs_modulus_pa", "density_kg_m3", "diameter_m")):
-            kb, src = float(fib["youngs_modulus_pa"]) * float(fib["diameter_m"]) ** 2 / (16.0 * float(fib["density_kg_m3"])), "fiber"
-        else:
+        try:  # EI/ρA by the one fiber → rod mapping, if the dataset's fiber gives them
+            m = rod_material(fib, where="dataset fiber")
+            kb, src = m.bending_stiffness_nm2 / m.mass_per_length_kg_m, "fiber"
+        except DataError:
             kb, src = 1e-3, "guess"
     mu = sc.friction
     if mu is None:

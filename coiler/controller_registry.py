@@ -33,7 +33,6 @@ from coiler.tasks import Task
 from controllers.config import DualMPCConfig, MPCConfig, OnlineLearningConfig, ResidualConfig
 from controllers.dual_shape_controller import DualShapeController
 from controllers.jacobian_sources import ConstantJacobianSource, OnlineJacobianSource, PosedPredictorSource, PredictorSource, ResidualSource
-from controllers.rod_model import PhysicalRodPredictor
 from controllers.shape_controller import MpcShapeController
 
 
@@ -271,7 +270,10 @@ def _pure_physical(ctx: ControllerContext) -> BuiltController:
 
 
 def _rod_physical(ctx: ControllerContext) -> BuiltController:
-    return BuiltController(_mpc_controller(ctx, PredictorSource(PhysicalRodPredictor(ctx.task.fiber, ctx.mpc.dt_s))))
+    from controllers.planar_physical import GripperYawSource, PlanarPhysicalConfig
+
+    predictor = ctx.settings(PlanarPhysicalConfig, "rod_physical").build(ctx.task.fiber, ctx.mpc.dt_s)
+    return BuiltController(_mpc_controller(ctx, GripperYawSource(predictor)))
 
 
 def _dual_controller(ctx: ControllerContext, source) -> Controller:
@@ -329,7 +331,7 @@ CONTROLLERS: dict[str, ControllerEntry] = {
                            dual=_fkm_dual),
     "pure_physical": ControllerEntry("Pure physical: the 3D discrete elastic rod at nominal material, simulated from "
                                      "the keypoints (finite-difference Jacobian) + MPC", _pure_physical, dual=_pure_physical_dual),
-    "rod_physical": ControllerEntry("Fast planar rod: the planar discrete rod simulated from the keypoints (finite-difference "
+    "rod_physical": ControllerEntry("Fast planar rod: pure_physical's rod simulated one tick from rest (finite-difference "
                                     "Jacobian) + MPC", _rod_physical),
 }
 

@@ -33,11 +33,11 @@ a different model from the PyBullet plant (`sim_rig.fiber`, a capsule chain) and
   substep is then a Newton step of the statics with the grippers moved by the substep's share, followed by
   `final_iterations` Newton steps at the final grip poses — the quasi-static rod. (Newton steps of a near-mechanism —
   a chain with EI → 0 — far from equilibrium can diverge; settle such a rod with inertia and drag first.)
-- Solve: only the free nodes' rows are assembled. numpy with twist: without the twist term the free-free block is
-  banded (bending couples nodes two apart: half-bandwidth 8), assembled as a band, and each rod's step is a banded LU
-  (LAPACK gbsv) plus Sherman–Morrison for the rank-one twist stiffness; torch (and numpy without twist) solves the same
-  system densely. Rods of a batch that share their rest lengths share one bending matrix. The banded and dense solves
-  agree to round-off (~1e-13 m).
+- Solve: only the free nodes' rows are assembled. numpy: without the twist term the free-free block is banded
+  (bending couples nodes two apart: half-bandwidth 8), assembled as a band, and each rod's step is a banded LU
+  (LAPACK gbsv), plus Sherman–Morrison for the rank-one twist stiffness when the twist is on; torch solves the same
+  system densely (differentiable). Rods of a batch that share their rest lengths share one bending matrix. The banded
+  and dense solves agree to round-off (~1e-13 m).
 
 `Rod3DPredictor` — a `coiler.core.interfaces.Predictor` for the two-arm cell (d = 3, n_u = 12 = [arm-0 twist,
 arm-1 twist], each (v, ω) of the TCP point in the table frame). See its docstring for the written-down assumptions.
@@ -241,6 +241,16 @@ def _solve_band_rank1(ab: np.ndarray, c: np.ndarray, g: np.ndarray, b: np.ndarra
     y, z = yz[..., 0], yz[..., 1]
     cz = c[:, None] * z
     return y - cz * ((g * y).sum(1) / (1.0 + (g * cz).sum(1)))[:, None]
+
+
+def _solve_band(ab: np.ndarray, b: np.ndarray, bw: int) -> np.ndarray:
+    """x with A x = b per batch row, A banded in gbsv's layout ab (B, 3bw+1, n) (overwritten): a banded LU."""
+    x = np.empty_like(b)
+    for k in range(b.shape[0]):
+        _, _, x[k], info = dgbsv(bw, bw, ab[k], b[k], overwrite_ab=1, overwrite_b=0)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"rod step: singular system (gbsv info {info})")
+    return x
 
 
 _BAND_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
@@ -497,7 +507,7 @@ class Rod3DSim:
         m3 = xp.repeat3(self.mass)
         ms = 1.0 if inertia else 0.0
         A0F = (self.Kb3[:, f0:f1] * (1.0 + self.c_k / ht)[:, None, None]) if inertia else self.Kb3[:, f0:f1]
-        banded = xp is _NumpyOps and self.twist  # numpy: banded LU + Sherman–Morrison for the rank-one twist term
+        banded = xp is _NumpyOps  # numpy: banded LU (+ Sherman–Morrison for the rank-one twist term)
         if banded:
             nf, bw = f1 - f0, _BANDWIDTH
             bi, bj = _band_index(nf, bw)
@@ -544,9 +554,12 @@ class Rod3DSim:
                 bT = b.T  # a view: the axial entries coupling free rows to the prescribed nodes' displacements
                 for vals, rows, cols in fp:
                     np.add.at(bT, rows, -(vals * dxP[:, cols]).T)
-                gF = gf[:, f0:f1]
-                b = b - (kt * (gf * dxP).sum(1))[:, None] * gF
-                dxF = _solve_band_rank1(ab, kt, gF, b, bw)
+                if self.twist:
+                    gF = gf[:, f0:f1]
+                    b = b - (kt * (gf * dxP).sum(1))[:, None] * gF
+                    dxF = _solve_band_rank1(ab, kt, gF, b, bw)
+                else:
+                    dxF = _solve_band(ab, b, bw)
             else:
                 AFF = xp.add_diagonal(AF[:, :, f0:f1], diag[:, f0:f1])
                 b = rhs[:, f0:f1] - (AF @ dxP[..., None])[..., 0]

@@ -12,7 +12,6 @@ from coiler.core.errors import DataError
 from coiler.core.schemas import FiberConfig
 from coiler.predictor import synthetic
 from coiler.predictor.dataset import from_arrays, read_dataset, split_names, windows, write_dataset
-from controllers.rod_model import RodFiber
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +136,7 @@ def test_not_hdf5_and_missing_file(tmp_path):
 
 def test_synthetic_is_deterministic_inextensible_and_safe():
     cfg = load_named(FiberConfig, "fibers", "fiber_0p6")
-    fib = RodFiber.from_config(cfg)
+    fib = synthetic.fiber_for(cfg)
     a = synthetic.simulate([fib] * 3, 40, seed=4)
     b = synthetic.simulate([fib] * 3, 40, seed=4)
     np.testing.assert_array_equal(a.keypoints_m, b.keypoints_m)

@@ -161,12 +161,12 @@ def test_synthetic_data_draws_the_former_intervals_seed_for_seed():
 
 
 def test_models_that_use_the_nominal_fiber_start_from_the_centre_of_the_trained_range():
+    from coiler.core.rod_material import rod_material
     from controllers.rod3d import Rod3DParams
-    from controllers.rod_model import RodFiber
 
     fib = load(FiberConfig, ROOT / "configs/fibers/fiber_0p6.yaml")
     centre_ei = (2.0e9 + 3.125e9) / 2.0 * fib.second_moment_m4
-    for p in (Rod3DParams.from_config(fib), RodFiber.from_config(fib)):
+    for p in (Rod3DParams.from_config(fib), rod_material(fib)):
         assert p.friction == pytest.approx(0.35, rel=1e-14)
         assert p.bending_stiffness_nm2 == pytest.approx(centre_ei, rel=1e-14)
-    assert RodFiber.from_config(fib).damping_ratio == pytest.approx(1.05, rel=1e-14)
+        assert p.damping_s == pytest.approx(1.05 * 2e-3, rel=1e-14)  # damping ratio 1.05

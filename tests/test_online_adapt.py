@@ -38,16 +38,15 @@ def _one_torch_thread():
 
 
 def _other_fiber() -> FiberConfig:
-    return load_named(FiberConfig, "fibers", "fiber_0p6_stiff")  # E 5 GPa (× 2), μ 0.5 (training 0.2–0.5 around 0.3)
+    return load_named(FiberConfig, "fibers", "fiber_0p6_stiff")  # E 5 GPa (× 2), μ 0.5 (training 0.2–0.5 around 0.35)
 
 
 @pytest.fixture(scope="module")
 def stream():
     """One 150-tick trajectory of the other fiber: keypoints (T+1, N, 2) perceived (0.1 mm noise), controls (T+1, 3)."""
-    from coiler.predictor.synthetic import simulate
-    from controllers.rod_model import RodFiber
+    from coiler.predictor.synthetic import fiber_for, simulate
 
-    tr = simulate([RodFiber.from_config(_other_fiber())], 150, seed=3, noise_m=1e-4)
+    tr = simulate([fiber_for(_other_fiber())], 150, seed=3, noise_m=1e-4)
     return tr.keypoints_m[0], tr.controls[0]
 
 

@@ -19,7 +19,6 @@ from controllers.config import OnlineLearningConfig
 from controllers.jacobian_sources import OnlineJacobianSource
 from controllers.planar_physical import GripperYawSource, PlanarPhysicalConfig, PlanarPhysicalPredictor
 from controllers.rod3d import Rod3DParams
-from controllers.rod_model import PhysicalRodPredictor
 
 
 @pytest.fixture(scope="module")
@@ -135,7 +134,9 @@ def test_registry_builds_pure_physical_and_rod_physical():
     assert src.predictor.dynamic == cfg.dynamic and src.predictor.sub == cfg.sub
     assert src.history_len == max(2, src.predictor.m + 1)
     fast = reg.build("rod_physical", _ctx(task)).controller.source
-    assert isinstance(fast.predictor, PhysicalRodPredictor)
+    assert isinstance(fast, GripperYawSource) and isinstance(fast.predictor, PlanarPhysicalPredictor)  # the same rod ...
+    fcfg = load(PlanarPhysicalConfig, config_root() / "controllers" / "rod_physical.yaml")
+    assert fast.predictor.lookahead_s == fcfg.lookahead_s == 0.1 and fast.predictor.sub == fcfg.sub  # ... one tick
 
 
 def test_gripper_yaw_source_hands_the_kinematic_yaw_to_the_predictor(fiber):
@@ -186,3 +187,22 @@ def test_bench_planar_physical_bad_input_is_one_line_exit_2(args, fragment):
     assert proc.returncode == 2, proc.stderr[-500:]
     err = proc.stderr.strip().splitlines()
     assert len(err) == 1 and fragment in err[0]
+
+
+def test_rod_physical_setting_is_the_same_rod_one_tick_from_rest(fiber):
+    """The fast planar rod (configs/controllers/rod_physical.yaml): pure_physical's rod simulated one tick from rest.
+    No motion without a twist, the gripper keypoint moves with the TCP, the clip keypoint stays, the speeds stay within
+    a few times the TCP's, and the Jacobian's base point is the prediction (moved from the former planar rod's test)."""
+    cfg = load(PlanarPhysicalConfig, config_root() / "controllers" / "rod_physical.yaml")
+    p = cfg.build(fiber, 0.1)
+    assert isinstance(p, Predictor) and p.lookahead_s == 0.1 and not p.velocity_from_history
+    h = np.stack([_arc(), _arc()])
+    p.set_gripper_yaw(2.5 * 0.6)  # the arc's end tangent
+    assert np.abs(p.predict(h, np.zeros(3))).max() < 1e-12
+    u = np.array([0.02, -0.01, 0.1])
+    v = p.predict(h, u)
+    np.testing.assert_allclose(v[-1], u[:2], atol=1e-9)
+    assert np.abs(v[0]).max() < 1e-9
+    assert np.all(np.linalg.norm(v, axis=1) <= np.linalg.norm(u[:2]) * 3)
+    f0, _ = p.jacobian(h, u)
+    np.testing.assert_allclose(f0, v, atol=1e-12)

@@ -41,17 +41,17 @@ def test_twist_motion_is_a_motion_generator_with_a_typed_status():
 def test_shape_controller_and_predictors():
     from coiler.predictor import default_model_path, load_predictor
     from controllers.config import MPCConfig
-    from controllers.jacobian_sources import PredictorSource
-    from controllers.rod_model import PhysicalRodPredictor
+    from controllers.planar_physical import GripperYawSource, PlanarPhysicalConfig
     from controllers.shape_controller import MpcShapeController
 
     fiber = load_named(FiberConfig, "fibers", "fiber_0p6")
-    for pred in (load_predictor(default_model_path("fiber_0p6")), PhysicalRodPredictor(fiber)):
+    rod = load(PlanarPhysicalConfig, config_root() / "controllers" / "rod_physical.yaml").build(fiber, 0.1)
+    rod.set_gripper_yaw(1.5)  # the arc's end tangent
+    for pred in (load_predictor(default_model_path("fiber_0p6")), rod):
         assert isinstance(pred, Predictor)
         s = np.linspace(0, 0.6, 13)
         arc = np.c_[np.sin(2.5 * s) / 2.5, (1 - np.cos(2.5 * s)) / 2.5]
         f0, J = pred.jacobian(np.repeat(arc[None], pred.m + 1, axis=0), np.zeros(3))
         assert np.shape(f0) == (13, 2) and np.shape(J) == (26, 3) and np.all(np.isfinite(J))
-    ctrl = MpcShapeController(PredictorSource(PhysicalRodPredictor(fiber)),
-                              load(MPCConfig, config_root() / "controllers" / "mpc.yaml"), 13, 2, 3)
+    ctrl = MpcShapeController(GripperYawSource(rod), load(MPCConfig, config_root() / "controllers" / "mpc.yaml"), 13, 2, 3)
     assert isinstance(ctrl, Controller)

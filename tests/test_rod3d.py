@@ -390,3 +390,106 @@ def test_material_is_identifiable_from_a_trajectory():
     opt.step(loss)
     assert torch.exp(theta[0]).item() == pytest.approx(1.6, rel=1e-3)
     assert base.drag_1_s * torch.exp(theta[1]).item() == pytest.approx(3.0, rel=1e-2)
+
+
+def _flat_on_table(n: int = 19, L: float = 0.6, B: int = 1):
+    """A gently curved fiber lying on the table (z = radius), clamped along its end tangents: numpy state + rest."""
+    s = np.linspace(0.0, L, n)
+    k = 2.0
+    xy = np.c_[np.sin(k * s) / k, (1.0 - np.cos(k * s)) / k]
+    nodes = np.c_[xy, np.full(n, 0.5 * FIBER.diameter_m)]
+    t0, t1 = _unit(nodes[1] - nodes[0]), _unit(nodes[-1] - nodes[-2])
+    st = _state(nodes, t0, t1, B=B)
+    rest = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    return RodState(*(a.numpy().copy() for a in (st.x, st.v, st.grip_m, st.tangent, st.twist_rad))), rest
+
+
+def _planar_twists(B: int) -> np.ndarray:
+    u = np.zeros((B, 12))
+    u[:, 6:8], u[:, 11] = [0.03, -0.02], 0.3  # the gripper end: (vx, vy, ωz); the clip end still
+    return u
+
+
+def test_flat_rod_on_the_table_numpy_banded_and_torch_dense_agree():
+    """The planar cell's use of the rod (no twist, on the table: pure_physical, synthetic data): the numpy banded solve
+    and the torch dense solve agree to round-off, with inertia and quasi-static."""
+    st, rest = _flat_on_table(B=2)
+    u = _planar_twists(2)
+    u[1] *= -0.5
+    for inertia in (True, False):
+        outs = []
+        for backend in ("numpy", "torch"):
+            sim = Rod3DSim(rest, Rod3DParams.from_config(FIBER), 2, substeps=6, table_z_m=0.0, twist=False, backend=backend)
+            conv = (lambda a: a.copy()) if backend == "numpy" else torch.tensor
+            r = sim.step(RodState(*(conv(a) for a in (st.x, st.v, st.grip_m, st.tangent, st.twist_rad))), conv(u), 0.1,
+                         inertia=inertia)
+            outs.append(np.asarray(r.x))
+        np.testing.assert_allclose(outs[0], outs[1], atol=1e-12)
+        assert np.abs(outs[0] - st.x).max() > 1e-3  # it moved
+        assert np.abs(outs[0][..., 2] - 0.5 * FIBER.diameter_m).max() < 1e-4  # and stays on the table
+
+
+def test_straight_rod_at_rest_on_the_table_stays_at_rest():
+    """Equilibrium: a straight fiber lying on the table between its clamps, weight carried by the table contact, under
+    zero twist stays where it is (1e-9 m over a second) and on the table plane."""
+    n, r = 19, 0.5 * FIBER.diameter_m
+    nodes = np.c_[np.linspace(0.0, 0.6, n), np.zeros(n), np.full(n, r)]
+    st = _state(nodes, np.array([1.0, 0, 0]), np.array([1.0, 0, 0]))
+    st = RodState(*(a.numpy().copy() for a in (st.x, st.v, st.grip_m, st.tangent, st.twist_rad)))
+    rest = np.linalg.norm(np.diff(nodes, axis=0), axis=1)
+    sim = Rod3DSim(rest, Rod3DParams.from_config(FIBER), 1, substeps=6, table_z_m=0.0, twist=False, backend="numpy")
+    x0 = st.x.copy()
+    for _ in range(10):
+        st = sim.step(st, np.zeros((1, 12)), 0.1, inertia=True)
+    assert np.abs(st.x - x0).max() < 1e-9
+
+
+def test_step_jacobian_matches_its_own_finite_differences():
+    """The torch backend's autograd Jacobian of a dynamic tick (final node positions w.r.t. the gripper twist) equals
+    central finite differences of the numpy backend to 1e-4 relative: the rod is smooth in the twist where the
+    friction regularisation is (nodes sliding faster than v_eps)."""
+    st, rest = _flat_on_table()
+    u0 = _planar_twists(1)
+    idx = [6, 7, 11]
+
+    def numpy_tick(u):
+        sim = Rod3DSim(rest, Rod3DParams.from_config(FIBER), 1, substeps=6, table_z_m=0.0, twist=False, backend="numpy")
+        s = RodState(*(a.copy() for a in (st.x, st.v, st.grip_m, st.tangent, st.twist_rad)))
+        return sim.step(s, u, 0.1, inertia=True).x[0, 2:-2].ravel()
+
+    sim_t = Rod3DSim(rest, Rod3DParams.from_config(FIBER), 1, substeps=6, table_z_m=0.0, twist=False, backend="torch")
+
+    def torch_tick(ui):
+        u = torch.tensor(u0).clone()
+        u[0, idx] = ui
+        s = RodState(*(torch.tensor(a) for a in (st.x, st.v, st.grip_m, st.tangent, st.twist_rad)))
+        return sim_t.step(s, u, 0.1, inertia=True).x[0, 2:-2].reshape(-1)
+
+    J = torch.autograd.functional.jacobian(torch_tick, torch.tensor(u0[0, idx])).numpy()
+    fd = np.zeros_like(J)
+    for c, i in enumerate(idx):
+        step = 1e-6 if i != 11 else 1e-5
+        up, um = u0.copy(), u0.copy()
+        up[0, i] += step
+        um[0, i] -= step
+        fd[:, c] = (numpy_tick(up) - numpy_tick(um)) / (2 * step)
+    assert np.abs(J).max() > 1e-3
+    np.testing.assert_allclose(J, fd, rtol=1e-4, atol=1e-4 * np.abs(J).max())
+
+
+def test_the_structured_step_has_the_rods_bending_energy():
+    """The structured predictor's rod step (`coiler.predictor.rod_step`, at marker resolution, per unit ρA) and this rod
+    discretise the same bending energy E_b = EI Σ |e_i/l_i − e_{i−1}/l_{i−1}|² / (l_{i−1} + l_i): on a random 3D polyline
+    with non-uniform rest lengths, ghosts in line with the end edges (no curvature at the clamps), the two quadratic
+    forms give the same energy to round-off."""
+    from coiler.predictor.rod_step import bending_matrix
+
+    rng = np.random.default_rng(5)
+    rest = rng.uniform(0.03, 0.07, 12)
+    nodes = np.cumsum(np.vstack([np.zeros(3), rng.normal(size=(12, 3)) * rest[:, None]]), axis=0)
+    x = np.vstack([2 * nodes[0] - nodes[1], nodes, 2 * nodes[-1] - nodes[-2]])  # ghost edges = the end edges
+    sim = Rod3DSim(rest, Rod3DParams.from_config(FIBER), 1, table_z_m=None, twist=False, backend="numpy")
+    e_rod = 0.5 * np.einsum("ic,ij,jc->", x, sim.Kb[0], x)
+    kb = EI / RHO_A  # the structured step's θ: EI per unit ρA
+    e_step = RHO_A * 0.5 * kb * np.einsum("ic,ij,jc->", nodes, bending_matrix(rest), nodes)
+    assert e_rod > 0.0 and e_step == pytest.approx(e_rod, rel=1e-10)

@@ -9,7 +9,7 @@ against the recorded one (mean over the 11 inner markers and all ticks, mm), bes
 motion, and the gripper's displacement fading linearly to zero at the clip (a kinematic guess). Also per predictor the
 wall time of one ``jacobian`` call (median, ms; on a loaded machine these are loaded figures).
 
-Predictors: ``rod_physical`` (`controllers.rod_model.PhysicalRodPredictor`, the fast planar rod), the one-tick modes of
+Predictors: ``rod_physical`` (the fast planar rod: the same rod one tick from rest, configs/controllers/rod_physical.yaml), the one-tick modes of
 ``pure_physical``'s rod (`controllers.planar_physical.PlanarPhysicalPredictor`: quasi-static, dynamic, dynamic +
 history) and ``pure_physical_shipped``, the predictor as configs/controllers/pure_physical.yaml sets it (its velocity
 is the mean rate of a rollout that may be longer than the tick, so its one-tick error is not what it is chosen for).
@@ -28,7 +28,6 @@ from coiler.core.checks import float_range, int_range
 from coiler.core.config import config_root, load, load_named
 from coiler.core.schemas import FiberConfig
 from coiler.predictor.rig_collect import collect_rig
-from controllers.rod_model import PhysicalRodPredictor
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,25 +46,25 @@ def predictors(fiber, sub: int, substeps: int) -> dict:
     """The compared predictors by name; each takes (history (2, N, 2), control (3,), yaw) → velocities (N, 2)."""
     from controllers.planar_physical import PlanarPhysicalPredictor
 
-    rod = PhysicalRodPredictor(fiber)
+    rod = _shipped(fiber, "rod_physical")
     qs = PlanarPhysicalPredictor(fiber, sub=sub, substeps=substeps)
     dyn = PlanarPhysicalPredictor(fiber, sub=sub, substeps=substeps, dynamic=True)
     hist = PlanarPhysicalPredictor(fiber, sub=sub, substeps=substeps, dynamic=True, velocity_from_history=True)
     shipped = _shipped(fiber)
     return {
         "pure_physical_shipped": (shipped, lambda h, u, yaw: shipped.jacobian(h, u, gripper_yaw_rad=yaw)),
-        "rod_physical": (rod, lambda h, u, yaw: rod.jacobian(h, u)),
+        "rod_physical": (rod, lambda h, u, yaw: rod.jacobian(h, u, gripper_yaw_rad=yaw)),
         "pure_physical_quasi_static": (qs, lambda h, u, yaw: qs.jacobian(h, u, gripper_yaw_rad=yaw)),
         "pure_physical_dynamic": (dyn, lambda h, u, yaw: dyn.jacobian(h, u, gripper_yaw_rad=yaw)),
         "pure_physical_dynamic_history": (hist, lambda h, u, yaw: hist.jacobian(h, u, gripper_yaw_rad=yaw)),
     }
 
 
-def _shipped(fiber):
-    """The predictor as configs/controllers/pure_physical.yaml sets it (its rollout may span more than the tick)."""
+def _shipped(fiber, name: str = "pure_physical"):
+    """The predictor as configs/controllers/<name>.yaml sets it (pure_physical's rollout may span more than the tick)."""
     from controllers.planar_physical import PlanarPhysicalConfig
 
-    return load(PlanarPhysicalConfig, config_root() / "controllers" / "pure_physical.yaml").build(fiber, 0.1)
+    return load(PlanarPhysicalConfig, config_root() / "controllers" / f"{name}.yaml").build(fiber, 0.1)
 
 
 def compare(trajectories: dict, fiber, noise_m: float, seed: int, sub: int, substeps: int) -> dict:

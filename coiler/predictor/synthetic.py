@@ -5,9 +5,12 @@ without the PyBullet rig. This generator produces data with the same layout the 
 keypoints from the clip (node 0, fixed) to the gripper (last node, driven by the planar gripper twist
 (vx, vy m/s, wz rad/s), table frame, 10 Hz zero-order hold) — from a documented, deterministic model.
 
-Model: the planar elastic rod of `controllers.rod_model.PlanarRodSim` (bending, inextensibility, Coulomb table
-friction, damping; documented there), the same rod the `pure_physical` controller predicts with. This module only adds
-what data generation needs: random initial shapes (`initial_state`), the random gripper twists and the noise.
+Model: the one discrete rod, `controllers.rod3d.Rod3DSim` (numpy backend), lying on the table: bending, real-EA
+stretching, gravity, the unilateral table contact with regularised Coulomb friction, Rayleigh damping and drag, both
+ends clamped (the clip along +x, the gripper along its yaw), no twist (an in-plane fiber whose ends turn about z stays
+untwisted) — the same rod and material mapping (`coiler.core.rod_material`) the `pure_physical` controller predicts
+with. This module only adds what data generation needs: random initial shapes (`initial_state`), the random gripper
+twists and the noise.
 
 Gripper motion: `TwistProcess` — per trajectory a smooth random twist (first-order autoregressive, 10 Hz)
 plus a pull toward random goal poses, with random holds, limited speed, and a workspace guard that keeps the gripper-to-clip distance within
@@ -19,13 +22,99 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from coiler.core.geometry import yaw_quat
+from coiler.core.rod_material import DAMPING_S_PER_RATIO, RodMaterial, rod_material
 from coiler.core.schemas import FiberConfig
 from coiler.predictor.dataset import PLANAR_CONTROL_NAMES, DatasetMeta, Trajectory
-from controllers.rod_model import PlanarRodSim, RodFiber
+
+SUB = 3  # rod nodes per marker interval
+SUBSTEPS = 10  # linearly implicit substeps per 0.1 s tick
+
+
+@dataclass(frozen=True)
+class SyntheticFiber:
+    """One simulated fiber: the rod material of a fiber file with its drawn scales (`coiler.core.rod_material`)."""
+
+    material: RodMaterial
+    n_markers: int = 13
+
+    @property
+    def length_m(self) -> float:
+        return float(self.material.length_m)
+
+    def as_dict(self) -> dict:
+        """The dataset's per-trajectory fiber record (SI; the damping as the file's damping ratio)."""
+        m = self.material
+        return {"length_m": self.length_m, "bending_stiffness_nm2": m.bending_stiffness_nm2,
+                "mass_per_length_kg_m": m.mass_per_length_kg_m, "friction": m.friction,
+                "damping_ratio": m.damping_s / DAMPING_S_PER_RATIO, "n_markers": self.n_markers}
+
+
+def fiber_for(cfg: FiberConfig, stiffness_scale: float = 1.0, friction: float | None = None,
+              damping_scale: float = 1.0, length_m: float | None = None) -> SyntheticFiber:
+    """The simulated fiber of a fiber file, optionally with scaled stiffness / damping, another friction or length."""
+    return SyntheticFiber(rod_material(cfg, stiffness_scale=stiffness_scale, friction=friction,
+                                       damping_scale=damping_scale, length_m=length_m), cfg.n_markers)
+
+
+class TableRod:
+    """B fibers of one length and marker count on the table as `Rod3DSim` rods (planar twists in, planar poses out).
+
+    Node layout (padded, n = S + 3): [ghost_clip, 0, …, S, ghost_gripper], S = (n_markers − 1)·SUB equal segments of
+    h = L/S at z = the fiber radius; marker k on node 1 + SUB·k. The clip holds node 0 at the origin along +x.
+    """
+
+    def __init__(self, fibers: list[SyntheticFiber]):
+        from controllers.rod3d import Rod3DParams, Rod3DSim, RodState  # loads torch: not at import (rig_collect uses this module)
+
+        self._state = RodState
+        lengths = {round(f.length_m, 12) for f in fibers}
+        markers = {f.n_markers for f in fibers}
+        if len(lengths) != 1 or len(markers) != 1:
+            raise ValueError("a batch must share length and marker count")
+        self.B, self.L, self.n_markers = len(fibers), fibers[0].length_m, fibers[0].n_markers
+        self.S = (self.n_markers - 1) * SUB
+        self.h = self.L / self.S
+        self.n_nodes = self.S + 3
+        self.marker_index = 1 + np.arange(self.n_markers) * SUB
+        mats = [f.material for f in fibers]
+        params = Rod3DParams(
+            bending_stiffness_nm2=np.array([m.bending_stiffness_nm2 for m in mats]),
+            torsional_stiffness_nm2=np.array([m.torsional_stiffness_nm2 for m in mats]),
+            axial_stiffness_n=np.array([m.axial_stiffness_n for m in mats]),
+            mass_per_length_kg_m=np.array([m.mass_per_length_kg_m for m in mats]),
+            friction=np.array([m.friction for m in mats]), damping_s=np.array([m.damping_s for m in mats]),
+            radius_m=float(mats[0].radius_m))
+        self.radius = float(mats[0].radius_m)
+        self.sim = Rod3DSim(np.full(self.S, self.h), params, self.B, substeps=SUBSTEPS, table_z_m=0.0, twist=False,
+                            backend="numpy")
+
+    def state(self, nodes_xy: np.ndarray, pose: np.ndarray) -> Any:
+        """A rod state at rest from the centreline nodes (B, S + 1, 2) m and the gripper poses (B, 3)."""
+        B, h = self.B, self.h
+        tan = np.zeros((B, 2, 3))
+        tan[:, 0, 0] = 1.0
+        tan[:, 1, 0], tan[:, 1, 1] = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        x = np.zeros((B, self.n_nodes, 3))
+        x[:, 1:-1, :2] = nodes_xy
+        x[:, :, 2] = self.radius
+        x[:, 0] = x[:, 1] - h * tan[:, 0]
+        x[:, -1] = x[:, -2] + h * tan[:, 1]
+        return self._state(x=x, v=np.zeros_like(x), grip_m=x[:, [1, -2]].copy(), tangent=tan, twist_rad=np.zeros(B))
+
+    def step(self, state: Any, pose: np.ndarray, twist: np.ndarray, dt: float) -> tuple[Any, np.ndarray]:
+        """Advance by dt under constant planar gripper twists (B, 3) = (vx, vy, ωz); returns (state, new poses)."""
+        u12 = np.zeros((self.B, 12))
+        u12[:, 6:8], u12[:, 11] = twist[:, :2], twist[:, 2]  # arm 0 = the clip (still), arm 1 = the gripper
+        return self.sim.step(state, u12, dt, inertia=True), pose + dt * twist
+
+    def markers(self, state: Any) -> np.ndarray:
+        """Marker positions (B, N, 2) m."""
+        return state.x[:, self.marker_index, :2]
 
 
 @dataclass(frozen=True)
@@ -59,16 +148,16 @@ class Trajectories:
     controls: np.ndarray
     gripper_pose: np.ndarray
     dt_s: float
-    fibers: list[RodFiber] = field(default_factory=list)
+    fibers: list[SyntheticFiber] = field(default_factory=list)
 
 
-def initial_state(sim: PlanarRodSim, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def initial_state(sim: TableRod, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Random smooth initial shapes (end-to-end distance in [0.5, 0.85] L), clip at the origin along +x.
 
-    Returns padded node positions (B, n, 2) and gripper poses (B, 3).
+    Returns centreline node positions (B, S + 1, 2) and gripper poses (B, 3).
     """
     B, S, h = sim.B, sim.S, sim.h
-    x = np.zeros((B, sim.n_nodes, 2))
+    x = np.zeros((B, S + 1, 2))
     pose = np.zeros((B, 3))
     s = (np.arange(S) + 0.5) / S
     for b in range(B):
@@ -80,10 +169,8 @@ def initial_state(sim: PlanarRodSim, rng: np.random.Generator) -> tuple[np.ndarr
             dist = np.linalg.norm(pts[-1])
             if 0.5 * sim.L <= dist <= 0.85 * sim.L and np.all(pts[:, 0] > -0.05 * sim.L):
                 break
-        x[b, 1:-1] = pts
-        x[b, 0] = (-h, 0.0)
+        x[b] = pts
         yaw = theta[-1] + 0.5 * kappa[-1] * h
-        x[b, -1] = pts[-1] + h * np.array([math.cos(yaw), math.sin(yaw)])
         pose[b] = (pts[-1, 0], pts[-1, 1], yaw)
     return x, pose
 
@@ -166,7 +253,7 @@ class TwistProcess:
 
 
 
-def simulate(fibers: list[RodFiber], n_ticks: int, seed: int, dt_s: float = 0.1, noise_m: float = 5e-4,
+def simulate(fibers: list[SyntheticFiber], n_ticks: int, seed: int, dt_s: float = 0.1, noise_m: float = 5e-4,
              limits: MotionLimits | None = None, settle_ticks: int = 5) -> Trajectories:
     """Simulate B = len(fibers) trajectories of ``n_ticks`` transitions (n_ticks + 1 states) with random twists.
 
@@ -175,25 +262,25 @@ def simulate(fibers: list[RodFiber], n_ticks: int, seed: int, dt_s: float = 0.1,
     """
     lim = limits or MotionLimits()
     rng = np.random.default_rng(seed)
-    sim = PlanarRodSim(fibers)
-    x, pose = initial_state(sim, rng)
-    v = np.zeros_like(x)
+    sim = TableRod(fibers)
+    nodes, pose = initial_state(sim, rng)
+    state = sim.state(nodes, pose)
     zero = np.zeros((sim.B, 3))
     for _ in range(settle_ticks):
-        x, v, pose = sim.step(x, v, pose, zero, dt_s)
+        state, pose = sim.step(state, pose, zero, dt_s)
     B, N = sim.B, sim.n_markers
     kp = np.zeros((B, n_ticks + 1, N, 2))
     ctrl = np.zeros((B, n_ticks + 1, 3))
     poses = np.zeros((B, n_ticks + 1, 3))
     process = TwistProcess(B, sim.L, lim, rng, dt_s)
     for t in range(n_ticks + 1):
-        kp[:, t] = x[:, sim.marker_index]
+        kp[:, t] = sim.markers(state)
         poses[:, t] = pose
         if t == n_ticks:
             break
         cmd = process.step(pose)
         ctrl[:, t] = cmd
-        x, v, pose = sim.step(x, v, pose, cmd, dt_s)
+        state, pose = sim.step(state, pose, cmd, dt_s)
     noisy = kp + rng.normal(0.0, noise_m, kp.shape)
     return Trajectories(keypoints_true_m=kp, keypoints_m=noisy, controls=ctrl, gripper_pose=poses, dt_s=dt_s, fibers=list(fibers))
 
@@ -213,16 +300,16 @@ def make_dataset(cfg: FiberConfig, n_trajectories: int, n_ticks: int, seed: int,
     mu0 = cfg.friction if friction is None else friction  # the nominal μ the friction scale multiplies
     if randomize:
         cfg.friction_range(mu0)  # the drawn μ must stay within [0, 2] (one-line ConfigError)
-    fibers: list[RodFiber] = []
+    fibers: list[SyntheticFiber] = []
     for _ in range(n_trajectories):
         if randomize:
-            fibers.append(RodFiber.from_config(
+            fibers.append(fiber_for(
                 cfg, stiffness_scale=stiffness_scale * rng.uniform(rz.stiffness_scale.low, rz.stiffness_scale.high),
                 friction=mu0 * rng.uniform(rz.friction_scale.low, rz.friction_scale.high),
                 damping_scale=rng.uniform(rz.damping_scale.low, rz.damping_scale.high), length_m=length_m))
         else:
-            fibers.append(RodFiber.from_config(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m))
-    nominal = RodFiber.from_config(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m)
+            fibers.append(fiber_for(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m))
+    nominal = fiber_for(cfg, stiffness_scale=stiffness_scale, friction=friction, length_m=length_m)
     N = cfg.n_markers
     trajs = {}
     for a in range(0, n_trajectories, batch):

@@ -90,3 +90,15 @@ def test_every_rod_consumer_takes_the_one_mapping(fiber):
     assert th["bending_from"] == "fiber"
     assert th["bending_m4_s2"] == pytest.approx(m.bending_stiffness_nm2 / m.mass_per_length_kg_m, rel=1e-14)
     assert th["friction"] == m.friction
+
+
+def test_a_recorded_fiber_file_states_the_mappings_material():
+    """A real recording's fiber file (`RecordedFiber`) with E, ρ and d: the dataset record gets EI and ρA of the one
+    mapping, which then maps back to itself."""
+    from coiler.predictor.recordings import RecordedFiber
+
+    rec = RecordedFiber(name="cable", youngs_modulus_pa=1e8, density_kg_m3=1500.0, diameter_m=0.004).as_dict()
+    assert rec["bending_stiffness_nm2"] == pytest.approx(1e8 * math.pi * 0.004**4 / 64.0, rel=1e-14)
+    assert rec["mass_per_length_kg_m"] == pytest.approx(1500.0 * math.pi * 0.004**2 / 4.0, rel=1e-14)
+    again = rod_material(rec)
+    assert (again.bending_stiffness_nm2, again.mass_per_length_kg_m) == (rec["bending_stiffness_nm2"], rec["mass_per_length_kg_m"])

@@ -40,6 +40,7 @@ from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel, read_yaml, validate
 from coiler.core.errors import ConfigError, DataError
+from coiler.core.rod_material import rod_material
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, Trajectory, check_rest_lengths, split_names
 
 DEFAULT_RATE_HZ = 10.0  # the loop's control rate (configs/controllers/mpc.yaml dt_s = 0.1)
@@ -78,8 +79,8 @@ class RecordedFiber(StrictModel):
     def as_dict(self) -> dict:
         out = {k: v for k, v in self.model_dump().items() if v is not None and v != ""}
         if "bending_stiffness_nm2" not in out:
-            out["bending_stiffness_nm2"] = self.youngs_modulus_pa * math.pi * self.diameter_m**4 / 64.0
-            out["mass_per_length_kg_m"] = self.density_kg_m3 * math.pi * self.diameter_m**2 / 4.0
+            m = rod_material(out, where=f"fiber '{self.name}'")  # the one fiber → rod mapping
+            out["bending_stiffness_nm2"], out["mass_per_length_kg_m"] = m.bending_stiffness_nm2, m.mass_per_length_kg_m
         out["physical"] = "estimated" if self.estimated else "measured"
         return out
 

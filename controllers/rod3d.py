@@ -1,4 +1,8 @@
-"""A 3D discrete elastic rod held at both ends by two grippers, and the two-arm cell's physical `Predictor` on it.
+"""The discrete elastic rod (the project's one rod), held at both ends, and the two-arm cell's physical `Predictor` on it.
+
+It is the only rod implementation: `pure_physical` in both cells (`controllers.planar_physical` lays it on the table),
+`rod_physical` (the same, one tick from rest) and the synthetic predictor data (`coiler.predictor.synthetic`) run it, at
+the material of the one fiber → rod mapping (`coiler.core.rod_material`).
 
 `Rod3DSim` — a discrete rod in 3D, batched over B rods, SI. One implementation, two array backends: torch float64
 (differentiable in its parameters `Rod3DParams`: EI, GJ, EA, ρA, damping, drag, friction — for issue 13's

@@ -1,10 +1,11 @@
 """Controllers by name: one table (`CONTROLLERS`, name → factory), one validation (`resolve`), one error message.
 
 Every method of the paper's tables is the same MPC (`controllers.shape_controller.MpcShapeController`) with a different
-model source; each entry's factory builds it from a `ControllerContext` (the task, n_u, the MPC config, settings files).
+model source, in every cell (the control layout, `ControllerContext.layout`, says what it drives); each entry's factory
+builds it from a `ControllerContext` (the task, n_u, the MPC config, settings files).
 
 The two-arm cell (a task with ``n_u = 12``, `coiler.core.types.DUAL_N_U`): an entry's ``dual`` factory builds its
-two-arm version (`controllers.dual_shape_controller.DualShapeController`); a name without one is a one-line error.
+two-arm version (the two-arm settings files: configs/controllers/*_dual.yaml); a name without one is a one-line error.
 
 A name of the form ``package.module:Attr`` is imported instead of looked up: ``Attr`` is a factory — any callable taking a
 `ControllerContext` and returning a `coiler.core.interfaces.Controller` (or a `BuiltController`); a class whose
@@ -30,9 +31,9 @@ from coiler.predictor import load_predictor
 from coiler.predictor.fkm import load_fkm
 from coiler.predictor.manifest import cell_name, metadata_variant, select
 from coiler.tasks import Task
-from controllers.config import DualMPCConfig, MPCConfig, OnlineLearningConfig, ResidualConfig
-from controllers.dual_shape_controller import DualShapeController
+from controllers.config import MPCConfig, OnlineLearningConfig, ResidualConfig
 from controllers.jacobian_sources import ConstantJacobianSource, OnlineJacobianSource, PosedPredictorSource, PredictorSource, ResidualSource
+from controllers.layout import ControlLayout
 from controllers.shape_controller import MpcShapeController
 
 
@@ -44,13 +45,13 @@ class ControllerContext:
     mpc: the MPC config (configs/controllers/mpc.yaml, already adjusted for lockstep/realtime); model_path: a model file
     chosen by the user (None: the one of ``models_dir`` that fits the task, see `coiler.predictor.manifest.select`);
     configs: the config folder; models_dir: a models folder with its own manifest.json (None: the shipped coiler/models).
-    A two-arm task (``n_u = 12``) may pass the planar `MPCConfig` (then configs/controllers/mpc_dual.yaml is used, with its
-    OSQP time limit) or a `DualMPCConfig`.
+    A two-arm task (``n_u = 12``) may pass the planar config (then configs/controllers/mpc_dual.yaml is used, with its
+    OSQP time limit) or a config made for its layout (`MPCConfig.fits`).
     """
 
     task: Task
     n_u: int
-    mpc: MPCConfig | DualMPCConfig
+    mpc: MPCConfig
     model_path: Path | None = None
     configs: Path = field(default_factory=config_root)
     models_dir: Path | None = None
@@ -83,13 +84,19 @@ class ControllerContext:
                               f"{self.n_u} values (one per twist component {comps}), got {len(values)}")
         return np.asarray(values, float)
 
-    def dual_mpc(self) -> DualMPCConfig:
+    @property
+    def layout(self) -> ControlLayout:
+        """The control layout: arms of the task's dimension's twist (`twist_layout`), as many as n_u holds."""
+        components = twist_layout(self.task.config.dimension)
+        return ControlLayout.uniform(components, max(1, self.n_u // len(components)))
+
+    def dual_mpc(self) -> MPCConfig:
         """The two-arm MPC config: ``mpc`` if it is one, else configs/controllers/mpc_dual.yaml with ``mpc``'s OSQP time
         limit (the loop's lockstep / realtime choice) — its step must equal ``mpc``'s (the loop period)."""
-        if isinstance(self.mpc, DualMPCConfig):
+        if self.mpc.fits(self.layout):
             return self.mpc
         path = self.configs / "controllers" / "mpc_dual.yaml"
-        cfg = load(DualMPCConfig, path)
+        cfg = load(MPCConfig, path)
         if cfg.dt_s != self.mpc.dt_s:
             raise ConfigError(f"{path}: field 'dt_s': {cfg.dt_s} s, expected the loop period {self.mpc.dt_s} s (mpc.yaml)")
         return cfg.model_copy(update={"osqp": cfg.osqp.model_copy(update={"time_limit_s": self.mpc.osqp.time_limit_s})})
@@ -190,7 +197,7 @@ def check_model_variant(path: Path, metadata: dict, variant: str, controller: st
 
 
 def _mpc_controller(ctx: ControllerContext, source) -> Controller:
-    return MpcShapeController(source, ctx.mpc, ctx.task.fiber.n_markers, ctx.task.config.dimension, ctx.n_u)
+    return MpcShapeController(source, ctx.mpc, ctx.task.fiber.n_markers, ctx.task.config.dimension, ctx.n_u, ctx.layout)
 
 
 def _learned(ctx: ControllerContext, kind: str, controller: str):
@@ -277,7 +284,7 @@ def _rod_physical(ctx: ControllerContext) -> BuiltController:
 
 
 def _dual_controller(ctx: ControllerContext, source) -> Controller:
-    return DualShapeController(source, ctx.dual_mpc(), ctx.task.fiber.n_markers)
+    return MpcShapeController(source, ctx.dual_mpc(), ctx.task.fiber.n_markers, ctx.task.config.dimension, ctx.n_u, ctx.layout)
 
 
 def _predictor_dual(kind: str) -> Factory:

@@ -27,8 +27,8 @@ from coiler.dual_perception import make_dual_sensor
 from coiler.loop import LoopConfig, pose_grippers
 from coiler.settings_check import check_rates
 from coiler.tasks import Task
-from controllers.config import MotionConfig, load_dual_mpc_config
-from controllers.dual_motion import DualTwistMotion
+from controllers.config import MotionConfig, load_mpc_config
+from controllers.motion import LockstepMotion
 
 #: seed stream of the start jitter (its own, so the fiber draws of a seed are those of the rig's reset)
 JITTER_STREAM = 1
@@ -71,7 +71,7 @@ def hanging_checks(task: Task, opts, loop_cfg: LoopConfig, mpc_cfg, cell: CellCo
     if opts.calibration_path is not None:
         raise ConfigError("--calibration: not used on the dual cell (its cameras are calibrated from board images rendered in the rig)")
     check_rates(loop_cfg, mpc_cfg, load_dual_robot_config(cell.path("robots")).arms[0].servo_hz, config_root())
-    check_dual_stretch(loop_cfg, load_dual_mpc_config(config_root(), opts.realtime), task.fiber.length_m)
+    check_dual_stretch(loop_cfg, load_mpc_config("mpc_dual", config_root(), opts.realtime), task.fiber.length_m)
 
 
 def hanging_parts(task: Task, opts, loop_cfg: LoopConfig, cell: CellConfig) -> CellParts:
@@ -89,7 +89,7 @@ def hanging_parts(task: Task, opts, loop_cfg: LoopConfig, cell: CellConfig) -> C
     try:
         sensor = make_dual_sensor(rig, perception=cell.path("perception"))  # may reset the rig once to render the calibration boards: reset after it
         rig.reset(opts.seed)
-        motion = DualTwistMotion(robots.arms, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
+        motion = LockstepMotion(robots.arms, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
         motion.reset(rig.joint_states())
         offsets, rotvecs = start_jitter(opts.seed, init.position_jitter_m, init.orientation_jitter_rad)
         if np.any(offsets) or np.any(rotvecs):

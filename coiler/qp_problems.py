@@ -1,7 +1,7 @@
 """MPC QP problems recorded from trials, and their replay through solver configurations (library of
 `coiler bench mpc --cell dual` and the solver tests): today the two-arm MPC's, whose QP is the one worth recording.
 
-A problem is one tick's `DualArmMPC.solve` inputs (keypoints, target, f0, J, u_prev, gripper and tool poses, bases,
+A problem is one tick's two-arm `LinearizedMPC.solve` inputs (keypoints, target, f0, J, u_prev, gripper and tool poses, bases,
 weights; the MPC's fiber length and workspace boxes), recorded with `record_problems` from closed-loop trials (a
 `TrialOptions.wrap` hook; nothing else of the trial changes) and stored float32 in an .npz (`SHIPPED_PROBLEMS`:
 the shipped sample of the Table 1 tasks, `--record` writes a new one). Stored with them: ``reference_controls``, the
@@ -26,8 +26,9 @@ import numpy as np
 from coiler.core.errors import ConfigError
 from coiler.tasks import load_task
 from coiler.trial import TrialOptions, run_trial
-from controllers.config import DualMPCConfig
-from controllers.dual_mpc import DualArmMPC
+from controllers.config import MPCConfig
+from controllers.layout import ANGULAR, LINEAR, ControlLayout
+from controllers.mpc import LinearizedMPC
 
 SHIPPED_PROBLEMS = Path(__file__).parent / "bench" / "dual_qp_problems.npz"
 FORMER_OSQP = {"rho": 0.1, "adaptive_rho_interval": 25, "scaling": 10}  # the settings before the sums formulation
@@ -35,14 +36,14 @@ _INPUTS = ("keypoints", "target", "f0", "jacobian", "u_prev", "grippers", "tool_
 _PER_TRIAL = ("fiber_length_m", "workspace_min_m", "workspace_max_m")
 
 
-def former_config(cfg: DualMPCConfig) -> DualMPCConfig:
+def former_config(cfg: MPCConfig) -> MPCConfig:
     """The solver the sums formulation replaced: condensed QP over the controls, OSQP rho 0.1, interval 25, scaling 10."""
     return cfg.model_copy(update={"formulation": "condensed", "osqp": cfg.osqp.model_copy(update=FORMER_OSQP)})
 
 
 def record_problems(tasks: Sequence[str], controllers: Sequence[str], seed: int, duration_s: float, every: int,
                     runs_root: Path) -> dict[str, np.ndarray]:
-    """Run one trial per (task, controller) and keep every ``every``-th tick's `DualArmMPC.solve` inputs (float32)."""
+    """Run one trial per (task, controller) and keep every ``every``-th tick's `LinearizedMPC.solve` inputs (float32)."""
     rows: list[dict] = []
     for trial, (task_name, controller) in enumerate((t, c) for t in tasks for c in controllers):
         task = load_task(task_name)
@@ -58,16 +59,17 @@ def record_problems(tasks: Sequence[str], controllers: Sequence[str], seed: int,
                 mpc = ctrl.mpc
                 solve = type(mpc).solve.__get__(mpc)
 
-                def recording_solve(keypoints, target_m, f0, J, u_ref, u_prev, grippers, axes, start_axes, bases, weights=None):
+                def recording_solve(keypoints, target_m, f0, J, u_ref, u_prev, keypoint_weights=None, **kw):
                     if tick[0] % every == 0:
                         rows.append({"trial": trial, "task": task_name, "controller": controller,
                                      "keypoints": keypoints, "target": target_m, "f0": f0, "jacobian": J, "u_prev": u_prev,
-                                     "grippers": grippers, "tool_axes": axes, "start_axes": start_axes, "bases": bases,
-                                     "weights": np.full(mpc.N, mpc.config.keypoint_weight) if weights is None else weights,
+                                     "grippers": kw["gripper_m"], "tool_axes": kw["tool_axes"], "start_axes": kw["start_axes"],
+                                     "bases": kw["keepout_center_m"],
+                                     "weights": np.full(mpc.N, mpc.config.keypoint_weight) if keypoint_weights is None else keypoint_weights,
                                      "fiber_length_m": mpc.fiber_length_m, "workspace_min_m": mpc.ws_lo,
                                      "workspace_max_m": mpc.ws_hi})
                     tick[0] += 1
-                    return solve(keypoints, target_m, f0, J, u_ref, u_prev, grippers, axes, start_axes, bases, weights)
+                    return solve(keypoints, target_m, f0, J, u_ref, u_prev, keypoint_weights, **kw)
 
                 mpc.solve = recording_solve
 
@@ -107,20 +109,24 @@ def _trials(problems: dict[str, np.ndarray]) -> Iterator[np.ndarray]:
         yield np.flatnonzero(trial == t)
 
 
-def _mpc(cfg: DualMPCConfig, problems: dict[str, np.ndarray], i: int) -> DualArmMPC:
+def _mpc(cfg: MPCConfig, problems: dict[str, np.ndarray], i: int) -> LinearizedMPC:
+    """The MPC of the recorded problems: arms with the full twist (the recorded J's columns, 6 per arm)."""
     p = problems
-    return DualArmMPC(cfg, p["keypoints"].shape[1], float(p["fiber_length_m"][i]), p["workspace_min_m"][i].astype(float),
-                      p["workspace_max_m"][i].astype(float))
+    n_u = p["jacobian"].shape[-1]
+    layout = ControlLayout.uniform(LINEAR + ANGULAR, n_u // len(LINEAR + ANGULAR))
+    return LinearizedMPC(cfg, p["keypoints"].shape[1], layout.d, n_u, float(p["fiber_length_m"][i]), layout,
+                         p["workspace_min_m"][i].astype(float), p["workspace_max_m"][i].astype(float))
 
 
-def solve_problem(mpc: DualArmMPC, problems: dict[str, np.ndarray], i: int):
+def solve_problem(mpc: LinearizedMPC, problems: dict[str, np.ndarray], i: int):
     """Problem i through ``mpc`` (u_ref = u_prev, as the loop linearises at the previous twist)."""
     v = {k: problems[k][i].astype(float) for k in _INPUTS}
-    return mpc.solve(v["keypoints"], v["target"], v["f0"], v["jacobian"], v["u_prev"], v["u_prev"], v["grippers"],
-                     v["tool_axes"], v["start_axes"], v["bases"], v["weights"])
+    return mpc.solve(v["keypoints"], v["target"], v["f0"], v["jacobian"], v["u_prev"], v["u_prev"], v["weights"],
+                     gripper_m=v["grippers"], keepout_center_m=v["bases"], keepout_radius_m=mpc.config.base_keepout_radius_m,
+                     tool_axes=v["tool_axes"], start_axes=v["start_axes"])
 
 
-def replay(problems: dict[str, np.ndarray], configs: Sequence[DualMPCConfig]) -> list[dict[str, np.ndarray]]:
+def replay(problems: dict[str, np.ndarray], configs: Sequence[MPCConfig]) -> list[dict[str, np.ndarray]]:
     """Every trial's problems in order through one MPC per config (problem by problem, the configs in turn); per config
     the plans (P, H, 12), wall and CPU times (s), iterations and statuses."""
     n = len(problems["trial"])
@@ -152,7 +158,7 @@ def _summary(prefix: str, runs: list[dict[str, np.ndarray]]) -> dict:
             f"{prefix}iterations_p99": float(np.percentile(iters, 99)), f"{prefix}statuses": dict(Counter(runs[0]["status"].tolist()))}
 
 
-def bench_dual(cfg: DualMPCConfig, problems: dict[str, np.ndarray], repeat: int) -> dict:
+def bench_dual(cfg: MPCConfig, problems: dict[str, np.ndarray], repeat: int) -> dict:
     """Shipped vs former solver on the recorded problems (see the module docstring)."""
     runs = [replay(problems, [cfg, former_config(cfg)]) for _ in range(repeat)]
     new, old = [r[0] for r in runs], [r[1] for r in runs]

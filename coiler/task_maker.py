@@ -30,8 +30,7 @@ from coiler.loop import LoopConfig
 from coiler.path_driver import PathDriver
 from coiler.reel_metrics import wrap_state
 from controllers.config import MotionConfig
-from controllers.dual_motion import DualTwistMotion
-from controllers.motion import TwistMotion
+from controllers.motion import LockstepMotion, TwistMotion
 
 Pose6 = tuple[tuple[float, float, float], tuple[float, float, float]]
 PlanarPath = list[tuple[float, float, float]]
@@ -167,7 +166,7 @@ def drive_dual(fiber: FiberConfig, path: DualPath, start: DualStart, settle_s: f
     rig = DualArmRig.from_names(fiber=fiber, rig_config=rig_cfg)
     try:
         rig.reset(0)
-        motion = DualTwistMotion(rig.robots.arms, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
+        motion = LockstepMotion(rig.robots.arms, load(MotionConfig, config_root() / "controllers" / "motion.yaml"))
         motion.reset(rig.joint_states())
         kins = motion.kinematics
         start_R = [k.tcp_pose(js.positions_rad)[:3, :3] for k, js in zip(kins, rig.joint_states())]

@@ -1,7 +1,6 @@
-"""What the keypoint MPCs share: the condensed tracking cost, reachable-set relaxation, CasADi → OSQP plumbing.
+"""The keypoint MPC's QP plumbing: the condensed tracking cost, reachable-set relaxation, CasADi → OSQP.
 
-`LinearizedMPC` (one gripper, `controllers.mpc`) and `DualArmMPC` (two arms, `controllers.dual_mpc`) differ only in
-their constraint rows and per-tick numbers; both subclass `CondensedMPC`, which
+`controllers.mpc.LinearizedMPC` (every cell, its constraint rows from the control layout) subclasses `CondensedMPC`, which
 - builds the cost Σ_k (X(k) − X*)ᵀW_k(X(k) − X*) + u(k)ᵀRu(k) + Δu(k)ᵀSΔu(k) of the linearised keypoint model
   X(k+1) = X(k) + dt·(f0 + J·(u(k) − u_ref)) in condensed form (decision vector: the control sequence);
 - compiles cost and affine constraints once into one CasADi `Function` emitting the nonzeros of P, A and q, l, u, and

@@ -1,6 +1,6 @@
 """Configs of the controllers: the linearised MPC and the twist → joint motion generator (SI units).
 
-Shipped values: configs/controllers/mpc.yaml (mpc_dual.yaml for the two-arm cell), motion.yaml, and the online model
+Shipped values: configs/controllers/mpc.yaml (mpc_dual.yaml for the two-arm cell: one `MPCConfig` schema), motion.yaml, and the online model
 sources' settings online_learning.yaml (online_learning_dual.yaml) and gnn_online_residual.yaml.
 """
 
@@ -9,9 +9,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from coiler.core.config import StrictModel, config_root, load
+from controllers.layout import ControlLayout
 
 
 class OSQPSettings(StrictModel):
@@ -28,105 +30,68 @@ class OSQPSettings(StrictModel):
     scaling: int = Field(default=10, ge=0, le=100, description="Ruiz equilibration iterations of the problem data, [0, 100] (OSQP's default 10)")
 
 
-class MPCInputs(StrictModel):
-    """What every keypoint MPC shares: horizon, step, cost weights and the bounds on the control and its rate.
+class MPCConfig(StrictModel):
+    """Linearised keypoint MPC (paper §4: predictor linearised each tick, quadratic cost, linear constraints) of every
+    cell (`controllers.mpc.LinearizedMPC`); the cell's control layout (`controllers.layout.ControlLayout`) says what u is.
 
-    Per-input lists are broadcast by the MPC: one value for every input, or one per input (the two-arm MPC also takes
-    one per twist component, used for both arms). Defaults are the planar (n_u = 3: vx, vy m/s, ωz rad/s) ones.
+    Per-input lists (twist and rate bounds, weights) are broadcast: one value for every input, one per component of an
+    arm (used for every arm), or one per input (n_u). Defaults are the planar cell's (one arm: vx, vy m/s, ωz rad/s);
+    configs/controllers/mpc.yaml (planar) and mpc_dual.yaml (two arms) are the shipped settings. A constraint acts
+    where the layout gives it something to act on: the yaw bound on an arm turning about the vertical alone, the cone
+    on an arm whose tool tilts, the minimum distance and the separating plane between two arms.
     """
 
     horizon: int = Field(default=10, ge=1, le=100, description="prediction horizon H (steps)")
     dt_s: float = Field(default=0.1, gt=0.0, description="MPC step (s): the 10 Hz loop period")
     keypoint_weight: float = Field(default=1.0, gt=0.0, description="default per-keypoint position-error weight (1/m² scale); tasks may override per keypoint")
     terminal_weight: float = Field(default=5.0, ge=0.0, description="factor on the keypoint weights at the last step k = H")
-    effort_weight: list[float] = Field(default=[0.02, 0.02, 0.002], description="R: diagonal weight on u(k)² (per input)")
-    rate_weight: list[float] = Field(default=[0.2, 0.2, 0.02], description="S: diagonal weight on (u(k) − u(k−1))², incl. u(0) − u_prev")
+    effort_weight: list[float] = Field(default=[0.02, 0.02, 0.002], description="R: diagonal weight on u(k)² (per input). It holds the plan back from every sustained motion: a large angular entry stalls a rotation the model believes weak")
+    rate_weight: list[float] = Field(default=[0.2, 0.2, 0.02], description="S: diagonal weight on (u(k) − u(k−1))², incl. u(0) − u_prev: it damps changes of the twist (chatter) and costs nothing for a steady rotation")
     twist_max: list[float] = Field(default=[0.08, 0.08, 0.6], description="|u_i| bound (m/s, rad/s)")
     accel_max: list[float] = Field(default=[0.4, 0.4, 3.0], description="|u_i(k) − u_i(k−1)| / dt bound (m/s², rad/s²)")
+    workspace_min_m: list[float] | list[list[float]] = Field(default=[-0.65, 0.0], description="gripper position box, lower corner (table frame, m): d values for every arm, or one row of d values per arm; a target may give its own")
+    workspace_max_m: list[float] | list[list[float]] = Field(default=[0.65, 0.65], description="gripper position box, upper corner (as workspace_min_m)")
+    min_height_m: float = Field(default=0.005, ge=0.0, le=1.0, description="grippers moving in 3D stay this high above the table (m): raises the boxes' z lower bound (no effect in the plane)")
+    overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="distance between the fiber's ends (clip to gripper, or gripper to gripper) ≤ fraction · fiber length, as the tangent half-plane along the current chord (re-linearised each tick): one tick of sideways motion at the bound reaches √(r² + (|v_max|·dt)²), which must stay below the loop's overstretch stop (checked when a trial is set up)")
+    min_distance_m: float | None = Field(default=None, ge=0.0, description="with two arms: gripper-to-gripper distance along the current chord ≥ this (m): the tools keep clear of each other (conservative: the distance is ≥ its chord component); null: no lower bound")
+    yaw_deviation_max_rad: float = Field(default=2.0, gt=0.0, le=3.1, description="|gripper yaw − chord direction| bound (rad), linearised, for an arm that turns about the vertical alone; active when the caller passes the gripper yaw. Keeps the plan where the predictors were trained (planar data: within ±1.2 rad synthetic, ±1.8 rad rig) and the wrist from winding up")
+    cone_half_angle_rad: float = Field(default=0.8, gt=0.0, lt=3.1, description="for an arm whose tool tilts: the tool axis (TCP z) stays within this angle of its start direction (rad), linearised about the current axis each tick; active when the caller passes the tool axes")
+    base_keepout_radius_m: float = Field(default=0.30, ge=0.0, le=2.0, description="every gripper keeps this far (horizontally) from every arm's base axis (the shoulder/wrist singular region, and another arm's base); active when the caller passes the bases")
+    arm_separation_m: float | None = Field(default=None, ge=-1.0, le=1.0, description="with two arms: each TCP stays this far on its own arm's side of the plane midway between the bases, normal to the base-to-base line (m; negative lets the TCPs cross it by that much); null: no plane")
+    cost_scale: float = Field(default=100.0, gt=0.0, description="the whole cost is multiplied by this inside the QP (numerical conditioning for OSQP's absolute tolerances; the reported cost is unscaled)")
+    formulation: Literal["sums", "condensed"] = Field(default="condensed", description="QP decision variables: 'condensed' (the controls u(k)) or 'sums' (the running sums s_k = Σ_{j≤k} u(j): block-diagonal tracking Hessian, every row sparse; the same optimum, less work per ADMM iteration when n_u is large)")
+    osqp: OSQPSettings = Field(default_factory=OSQPSettings)
 
     @model_validator(mode="after")
-    def _check_inputs(self) -> MPCInputs:
+    def _check(self) -> MPCConfig:
         for name in ("twist_max", "accel_max"):
             if any(v <= 0 for v in getattr(self, name)):
                 raise ValueError(f"{name}: every entry must be > 0")
         for name in ("effort_weight", "rate_weight"):
             if any(v < 0 for v in getattr(self, name)):
                 raise ValueError(f"{name}: every entry must be >= 0")
+        lo, hi = (np.atleast_2d(np.asarray(getattr(self, n), dtype=float)) for n in ("workspace_min_m", "workspace_max_m"))
+        if lo.shape != hi.shape:
+            raise ValueError("workspace_min_m and workspace_max_m must have the same shape (d values, or one row of d per arm)")
+        if np.any(hi <= lo):
+            raise ValueError("workspace_max_m must be > workspace_min_m in every axis (of every arm)")
         return self
 
-
-class MPCConfig(MPCInputs):
-    """Linearised keypoint MPC (paper §4: predictor linearised each tick, quadratic cost, linear constraints).
-
-    Control u (n_u,): the gripper twist in the table frame; its first d entries are the gripper's linear velocity
-    (planar: vx, vy m/s, then ωz rad/s). Bounds below are given for the planar (n_u = 3) case and broadcast: a
-    list of length n_u, or one value for every input.
-    """
-
-    workspace_min_m: list[float] = Field(default=[-0.65, 0.0], description="gripper position box, lower corner (d values, table frame, m)")
-    workspace_max_m: list[float] = Field(default=[0.65, 0.65], description="gripper position box, upper corner (d values, table frame, m)")
-    overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="|gripper − clip| ≤ fraction · fiber length, as the tangent half-plane along the current clip→gripper direction (re-linearised each tick): one tick of sideways motion at the bound reaches √(r² + (|v_max|·dt)²), which must stay below the loop's overstretch stop (checked when a trial is set up)")
-    yaw_deviation_max_rad: float = Field(default=2.0, gt=0.0, le=3.1, description="|gripper yaw − clip→gripper chord direction| bound (rad), linearised; active when the caller passes the gripper yaw. Keeps the plan where the predictors were trained (their data: within ±1.2 rad synthetic, ±1.8 rad rig) and the wrist from winding up")
-    min_height_m: float = Field(default=0.005, description="gripper height above the table (3D tasks only; inactive for d = 2)")
-    cost_scale: float = Field(default=100.0, gt=0.0, description="the whole cost is multiplied by this inside the QP (numerical conditioning for OSQP's absolute tolerances; the reported cost is unscaled)")
-    base_keepout_radius_m: float = Field(default=0.30, ge=0.0, le=2.0, description="the gripper keeps this far from the robot base axis (its singular region; inactive when the target gives no centre)")
-    osqp: OSQPSettings = Field(default_factory=OSQPSettings)
-
-    @model_validator(mode="after")
-    def _check(self) -> MPCConfig:
-        if len(self.workspace_min_m) != len(self.workspace_max_m):
-            raise ValueError("workspace_min_m and workspace_max_m must have the same length")
-        if any(hi <= lo for lo, hi in zip(self.workspace_min_m, self.workspace_max_m)):
-            raise ValueError("workspace_max_m must be > workspace_min_m in every axis")
-        return self
+    def fits(self, layout: ControlLayout) -> bool:
+        """True if this config is made for the control layout: every per-input list has 1, one arm's or n_u entries and
+        the workspace boxes have the layout's dimension (one row for every arm, or one per arm)."""
+        per_arm = {len(a.components) for a in layout.arms}
+        sizes = {1, layout.n_u} | (per_arm if len(per_arm) == 1 else set())
+        if any(len(getattr(self, n)) not in sizes for n in ("effort_weight", "rate_weight", "twist_max", "accel_max")):
+            return False
+        box = np.atleast_2d(np.asarray(self.workspace_min_m, dtype=float))
+        return box.shape[1] == layout.d and box.shape[0] in (1, layout.n_arms)
 
 
-_LIN_ANG = "6 values (vx, vy, vz m/s, ωx, ωy, ωz rad/s) used for both arms, 12 (arm 0's, then arm 1's), or 1 for all"
-
-
-def _box(name: str, rows: list[list[float]]) -> None:
-    if len(rows) != 2 or any(len(r) != 3 for r in rows):
-        raise ValueError(f"{name}: expected 2 rows (arm 0, arm 1) of 3 values (x, y, z m)")
-
-
-class DualMPCConfig(MPCInputs):
-    """The two-arm cell's linearised keypoint MPC (`controllers.dual_mpc.DualArmMPC`): u (12,) = [arm 0 twist, arm 1 twist].
-
-    Per-input lists: """ + _LIN_ANG + """. The constraints' geometry (bases, start orientations) comes with the target.
-    """
-
-    effort_weight: list[float] = Field(default=[0.02, 0.02, 0.02, 0.002, 0.002, 0.002], description="R: weight on u(k)² per twist component; " + _LIN_ANG)
-    rate_weight: list[float] = Field(default=[0.2, 0.2, 0.2, 0.02, 0.02, 0.02], description="S: weight on (u(k) − u(k−1))² per twist component")
-    twist_max: list[float] = Field(default=[0.08, 0.08, 0.08, 0.6, 0.6, 0.6], description="|u_i| bound (m/s, rad/s)")
-    accel_max: list[float] = Field(default=[0.4, 0.4, 0.4, 3.0, 3.0, 3.0], description="|u_i(k) − u_i(k−1)| / dt bound (m/s², rad/s²)")
-    workspace_min_m: list[list[float]] = Field(default=[[-0.55, -0.20, 0.0], [-0.55, -0.20, 0.0]], description="per-arm TCP box, lower corner (arm 0, arm 1; x, y, z m, table frame); targets may override")
-    workspace_max_m: list[list[float]] = Field(default=[[0.55, 0.80, 0.70], [0.55, 0.80, 0.70]], description="per-arm TCP box, upper corner")
-    min_height_m: float = Field(default=0.02, ge=0.0, le=1.0, description="both TCPs stay this high above the table (m): raises the boxes' z lower bound")
-    overstretch_fraction: float = Field(default=0.97, gt=0.0, le=1.0, description="gripper-to-gripper distance ≤ fraction · fiber length, as the half-plane along the current chord (re-linearised each tick)")
-    min_distance_m: float = Field(default=0.10, ge=0.0, description="gripper-to-gripper distance along the current chord ≥ this (m): the tools keep clear of each other (a conservative linearisation: the distance is ≥ its chord component)")
-    cone_half_angle_rad: float = Field(default=0.8, gt=0.0, lt=3.1, description="each tool axis (TCP z) stays within this angle of its start direction (rad), linearised about the current axis each tick")
-    base_keepout_radius_m: float = Field(default=0.30, ge=0.0, le=2.0, description="both TCPs keep this far (horizontally) from both robots' base axes (the shoulder/wrist singular region and the other arm's base)")
-    arm_separation_m: float = Field(default=0.02, ge=-1.0, le=1.0, description="each TCP stays this far on its own arm's side of the plane midway between the bases, normal to the base-to-base line (m; negative lets the TCPs cross it by that much)")
-    cost_scale: float = Field(default=100.0, gt=0.0, description="the whole cost is multiplied by this inside the QP (conditioning for OSQP's absolute tolerances; the reported cost is unscaled)")
-    formulation: Literal["sums", "condensed"] = Field(default="sums", description="QP decision variables: 'sums' (the running sums s_k = Σ_{j≤k} u(j): block-diagonal tracking Hessian, every row sparse; the same optimum) or 'condensed' (the controls u(k): dense Hessian, the former form)")
-    osqp: OSQPSettings = Field(default_factory=OSQPSettings)
-
-    @model_validator(mode="after")
-    def _check(self) -> DualMPCConfig:
-        for name in ("effort_weight", "rate_weight", "twist_max", "accel_max"):
-            if len(getattr(self, name)) not in (1, 6, 12):
-                raise ValueError(f"{name}: expected {_LIN_ANG}")
-        _box("workspace_min_m", self.workspace_min_m)
-        _box("workspace_max_m", self.workspace_max_m)
-        if any(hi <= lo for a, b in zip(self.workspace_min_m, self.workspace_max_m) for lo, hi in zip(a, b)):
-            raise ValueError("workspace_max_m must be > workspace_min_m in every axis of both arms")
-        return self
-
-
-def load_dual_mpc_config(configs_dir: Path | None = None, realtime: bool = True) -> DualMPCConfig:
-    """configs/controllers/mpc_dual.yaml (of ``configs_dir``, default the shipped configs); realtime=False (headless
-    lockstep trials): no wall-time cap on a QP solve, as for the planar MPC."""
-    cfg = load(DualMPCConfig, (configs_dir or config_root()) / "controllers" / "mpc_dual.yaml")
+def load_mpc_config(name: str = "mpc", configs_dir: Path | None = None, realtime: bool = True) -> MPCConfig:
+    """configs/controllers/<name>.yaml (of ``configs_dir``, default the shipped configs: ``mpc`` the planar cell's,
+    ``mpc_dual`` the two-arm cell's); realtime=False (headless lockstep trials): no wall-time cap on a QP solve."""
+    cfg = load(MPCConfig, (configs_dir or config_root()) / "controllers" / f"{name}.yaml")
     if not realtime:
         cfg = cfg.model_copy(update={"osqp": cfg.osqp.model_copy(update={"time_limit_s": 0.0})})
     return cfg

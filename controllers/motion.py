@@ -1,4 +1,5 @@
-"""Twist → jerk-limited UR5 joint commands at servo rate (implements `coiler.core.interfaces.MotionGenerator`).
+"""Twist → jerk-limited UR5 joint commands at servo rate: `TwistMotion` per arm (implements
+`coiler.core.interfaces.MotionGenerator`), `LockstepMotion` for a cell's arms (1..k, stepped in lockstep).
 
 The TCP must stay in its plane (tool on the table) while the twist changes. Shaping each joint's velocity on its own
 (jerk-limited per joint) does not do that: the joints reach their new speeds with different lags and the TCP leaves
@@ -58,15 +59,18 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError, Synchronization
 
 from coiler.core.errors import CoilerError
+from coiler.core.geometry import matrix_quat
 from coiler.core.schemas import RobotConfig
-from coiler.core.types import JointCommand, JointState, MotionStatus  # MotionStatus: re-exported, defined in the core
+from coiler.core.types import JointCommand, JointState, MotionStatus, Pose  # MotionStatus: re-exported, defined in the core
 from coiler.core.ur5 import UR5Kinematics
 from controllers.config import MotionConfig
+from controllers.layout import ANGULAR, LINEAR, ControlLayout
 
 _SYNC = {"phase": Synchronization.Phase, "time": Synchronization.Time, "none": Synchronization.No}
 
@@ -561,3 +565,126 @@ class TwistMotion:
                 if pi - stopping_distance(max(-v[i], 0.0), -a[i], self._a[i], self._j[i]) < lo[i]:
                     return False
         return True
+
+
+_SEVERITY = {MotionStatus.OK: 0, MotionStatus.SINGULAR: 1, MotionStatus.LIMITED: 2, MotionStatus.FLOOR: 3, MotionStatus.STOPPED: 4,
+             MotionStatus.ERROR: 5}
+_BAD = (math.nan,) * 6  # a twist each TwistMotion rejects: its decelerating (joint-space stop) command
+
+
+def worst_status(statuses: Sequence[MotionStatus]) -> MotionStatus:
+    """The most severe of the arms' statuses (OK < SINGULAR < LIMITED < FLOOR < STOPPED < ERROR)."""
+    return max(statuses, key=_SEVERITY.__getitem__)
+
+
+def tcp_pose(kinematics: UR5Kinematics, q) -> Pose:
+    """The TCP `Pose` (table frame) of an arm at joint angles q (6,) rad."""
+    T = kinematics.tcp_pose(q)
+    return Pose(position_m=T[:3, 3].copy(), quaternion_xyzw=matrix_quat(T[:3, :3]))
+
+
+class LockstepMotion:
+    """The motion generator of every cell: one `TwistMotion` per arm, stepped in lockstep, ``step(u)`` → one
+    `JointCommand` per arm (arm 0 first).
+
+    ``layout`` (`controllers.layout.ControlLayout`; None: every arm with the full twist) says which part of u is each
+    arm's twist: (vx, vy, ωz) of an arm on the table (its height and tool tilt held by `TwistMotion`'s feedback) or the
+    full (v, ω); each is given in the table frame (each arm's `RobotConfig` base mount places its DH frame 0 there).
+    Each arm's generator holds the table-top hard limit on its own commands (``tcp_limit_m``: no servo command puts
+    that arm's TCP below it; `TwistMotion._emit`). The fiber is held by every arm, so the arms act together on faults: a
+    malformed control (wrong length, NaN) makes every arm decelerate (each a joint-space stop, status ERROR); an
+    internal error of one arm's generator on a valid twist latches a protective stop of all (one arm braking while
+    another goes on would pull the fiber), as does `stop()`. All arms must share the servo rate. `status` is the worst
+    of the arms' statuses (`statuses` per arm).
+    """
+
+    def __init__(self, arms: Sequence[RobotConfig], config: MotionConfig | None = None, layout: ControlLayout | None = None) -> None:
+        layout = ControlLayout.uniform(LINEAR + ANGULAR, len(arms)) if layout is None else layout
+        if len(arms) != layout.n_arms:
+            raise CoilerError(f"motion: expected {layout.n_arms} arms (the control layout's), got {len(arms)}")
+        bad = [a.components for a in layout.arms if len(a.components) not in (3, 6) or a.rotation not in (("wz_rad_s",), ANGULAR)]
+        if bad:
+            raise CoilerError(f"motion: an arm's twist must be (vx, vy, wz) or the full twist, got {list(bad[0])}")
+        rates = {float(a.servo_hz) for a in arms}
+        if len(rates) != 1:
+            raise CoilerError(f"motion: the arms' servo_hz differ ({sorted(rates)}); lockstep needs one rate")
+        self.layout = layout
+        self.arms = tuple(TwistMotion(a, config) for a in arms)
+        self.kinematics = tuple(m.kinematics for m in self.arms)
+        self.dt_s = self.arms[0].dt_s
+        self.statuses = tuple(m.status for m in self.arms)
+        self.status = MotionStatus.ERROR
+
+    def reset(self, states: Sequence[JointState]) -> None:
+        """Start every arm from its measured joint state (arm 0 first); clears a protective stop.
+
+        Raises `CoilerError` for a wrong number of states or a state `TwistMotion.reset` rejects (naming the arm).
+        """
+        if len(states) != len(self.arms):
+            raise CoilerError(f"motion reset: expected {len(self.arms)} joint states, got {len(states)}")
+        for i, (motion, state) in enumerate(zip(self.arms, states)):
+            try:
+                motion.reset(state)
+            except CoilerError as err:
+                raise CoilerError(f"arm {i}: {err}") from None
+        self._update_status()
+
+    def stop(self) -> None:
+        """Protective stop of every arm (jerk-limited braking on its path) until `resume()` or `reset()`."""
+        for m in self.arms:
+            m.stop()
+
+    def resume(self) -> None:
+        """Release a protective stop of every arm."""
+        for m in self.arms:
+            m.resume()
+
+    @property
+    def stopped(self) -> bool:
+        """True while a protective stop is latched (on any arm)."""
+        return any(m.stopped for m in self.arms)
+
+    @property
+    def floor_overrides(self) -> int:
+        """Servo commands (every arm, since `reset`) the table-top hard limit changed (`TwistMotion._emit`)."""
+        return sum(m.floor_overrides for m in self.arms)
+
+    def tcp_poses(self, states: Sequence[JointState]) -> tuple[Pose, ...]:
+        """The TCP poses (table frame) from measured joint states, by each arm's kinematics (no simulator)."""
+        return tuple(tcp_pose(k, s.positions_rad) for k, s in zip(self.kinematics, states))
+
+    def commanded_positions(self) -> np.ndarray:
+        """(k, 6) the arms' current commanded joint positions (rad)."""
+        return np.stack([m.commanded_positions() for m in self.arms])
+
+    def commanded_velocities(self) -> np.ndarray:
+        """(k, 6) the arms' current commanded joint velocities (rad/s)."""
+        return np.stack([m.commanded_velocities() for m in self.arms])
+
+    def step(self, u: np.ndarray) -> tuple[JointCommand, ...]:
+        """One servo cycle of every arm towards u (n_u,), the arms' twists in layout order. Never raises after `reset`."""
+        try:
+            uv = np.asarray(u, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            uv = None
+        valid = uv is not None and uv.shape == (self.layout.n_u,) and bool(np.all(np.isfinite(uv)))
+        twists = self.layout.per_arm(uv) if valid else (_BAD,) * len(self.arms)  # invalid: every arm decelerates, ERROR
+        cmds = tuple(m.step(t) for m, t in zip(self.arms, twists))
+        if valid and any(m.status is MotionStatus.ERROR for m in self.arms):
+            self.stop()  # one arm's generator failed on a valid twist: every arm brakes from the next cycle on
+        self._update_status()
+        return cmds
+
+    def snapshot(self) -> tuple:
+        """Every arm's generator state (`TwistMotion.snapshot`), for `restore`."""
+        return tuple(m.snapshot() for m in self.arms), self.statuses, self.status
+
+    def restore(self, snap: tuple) -> None:
+        """Go back to a `snapshot`."""
+        arms, self.statuses, self.status = snap
+        for m, s in zip(self.arms, arms):
+            m.restore(s)
+
+    def _update_status(self) -> None:
+        self.statuses = tuple(m.status for m in self.arms)
+        self.status = worst_status(self.statuses)

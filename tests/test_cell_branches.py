@@ -40,7 +40,6 @@ ALLOWED = {
     "coiler/predictor/structured_fit.py:clamped_neighbours": "meta.d == 2",
     "coiler/predictor/structured_fit.py:has_surface": "meta.d == 2 (the table)",
     "coiler/run_folder.py:lift": "d == 3 keypoints",
-    "controllers/mpc.py:__init__": "dim == 3 twist",
     "perception/sensor.py:step": "dims 2 / 3",
     "perception/sensor.py:_points": "dims == 3",
     "perception/sensor.py:_emit": "dims == 2",

@@ -11,7 +11,7 @@ from coiler.core.types import DUAL_N_U, DualControlTarget, Keypoints, Observatio
 from coiler.predictor.export import MODELS_DIR
 from coiler.tasks import load_task
 from coiler.trial import load_mpc_config
-from controllers.dual_shape_controller import DualShapeController
+from controllers.shape_controller import MpcShapeController as DualShapeController
 
 BASES = np.array([[-0.60, 0.30, 0.0], [0.60, 0.30, 0.0]])
 DOWN_Q = np.array([1.0, 0.0, 0.0, 0.0])  # tool z down

@@ -1,4 +1,4 @@
-"""DualTwistMotion: both TCPs follow 6-DOF twists (checked on the kinematics: straight line and rotation about a fixed
+"""LockstepMotion with two arms: both TCPs follow 6-DOF twists (checked on the kinematics: straight line and rotation about a fixed
 axis), the joint limits hold for both command streams, and a bad control decelerates both arms."""
 
 import numpy as np
@@ -10,9 +10,15 @@ from coiler.core.geometry import matrix_quat, rotation_log
 from coiler.core.types import JointState, MotionStatus
 from coiler.core.ur5 import UR5Kinematics
 from controllers.config import MotionConfig
-from controllers.dual_motion import DualTwistMotion, worst_status
+from controllers.layout import ANGULAR, LINEAR, ControlLayout
+from controllers.motion import LockstepMotion, worst_status
 from sim_rig.dual_config import load_dual_robot_config
 from sim_rig.ur5 import dls_ik
+
+
+def DualTwistMotion(arms, config=None):
+    """The motion generator with the two-arm layout (both arms' full twists)."""
+    return LockstepMotion(arms, config, ControlLayout.uniform(LINEAR + ANGULAR, 2))
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""DualArmMPC (n_u = 12) against independent truth: with its constraints inactive it is the batch least-squares and the
+"""The MPC with the two-arm layout (n_u = 12) against independent truth: with its constraints inactive it is the batch least-squares and the
 finite-horizon LQR optimum (the planar MPC's reference solutions, tests/test_mpc.py); every active bound holds on the
 plan (and, re-linearised tick by tick, on the true nonlinear quantities); an unreachable start is relaxed, not
 infeasible; bad input and solver failure give the safe decelerating twist."""
@@ -12,11 +12,34 @@ from test_mpc import TIGHT, batch_least_squares, lqr_first_controls
 from coiler.core.config import load_named
 from coiler.core.errors import ConfigError
 from coiler.core.geometry import rotation_log
-from controllers.config import DualMPCConfig, OSQPSettings
-from controllers.dual_mpc import DualArmMPC
-from controllers.mpc import MPCStatus
+from controllers.config import MPCConfig, OSQPSettings
+from controllers.layout import ANGULAR, LINEAR, ControlLayout
+from controllers.mpc import LinearizedMPC, MPCStatus
 
 N, NU = 13, 12
+TWO_ARMS = ControlLayout.uniform(LINEAR + ANGULAR, 2)
+#: the two-arm settings' defaults (the shipped ones are configs/controllers/mpc_dual.yaml)
+DUAL_DEFAULTS = dict(effort_weight=[0.02, 0.02, 0.02, 0.002, 0.002, 0.002], rate_weight=[0.2, 0.2, 0.2, 0.02, 0.02, 0.02],
+                     twist_max=[0.08, 0.08, 0.08, 0.6, 0.6, 0.6], accel_max=[0.4, 0.4, 0.4, 3.0, 3.0, 3.0],
+                     workspace_min_m=[[-0.55, -0.20, 0.0], [-0.55, -0.20, 0.0]], workspace_max_m=[[0.55, 0.80, 0.70], [0.55, 0.80, 0.70]],
+                     min_height_m=0.02, min_distance_m=0.10, cone_half_angle_rad=0.8, arm_separation_m=0.02, formulation="sums")
+
+
+def DualMPCConfig(**fields) -> MPCConfig:
+    """An MPC config for two arms: `DUAL_DEFAULTS`, with ``fields`` over them."""
+    return MPCConfig(**{**DUAL_DEFAULTS, **fields})
+
+
+class DualArmMPC(LinearizedMPC):
+    """The MPC with the two-arm layout, called as the loop's shape controller calls it (the arms' poses and bases)."""
+
+    def __init__(self, config, n_keypoints, fiber_length_m, workspace_min_m=None, workspace_max_m=None):
+        super().__init__(config, n_keypoints, 3, NU, fiber_length_m, TWO_ARMS, workspace_min_m, workspace_max_m)
+
+    def solve(self, keypoints, target, f0, J, u_ref, u_prev, grippers_m, tool_axes, start_axes, base_positions_m, keypoint_weights=None):
+        return super().solve(keypoints, target, f0, J, u_ref, u_prev, keypoint_weights, gripper_m=grippers_m,
+                             keepout_center_m=base_positions_m, keepout_radius_m=self.config.base_keepout_radius_m,
+                             tool_axes=tool_axes, start_axes=start_axes)
 BASES = np.array([[-0.60, 0.30, 0.0], [0.60, 0.30, 0.0]])
 DOWN = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]])
 GRIP = np.array([[-0.20, 0.30, 0.40], [0.20, 0.30, 0.40]])
@@ -88,11 +111,11 @@ def test_six_per_component_values_are_used_for_both_arms():
     np.testing.assert_array_equal(a.R, b.R)
     np.testing.assert_array_equal(a.R[:6], six["effort_weight"])
     with pytest.raises(ValueError, match="effort_weight"):
-        DualMPCConfig(effort_weight=[0.1, 0.2])
+        DualArmMPC(DualMPCConfig(effort_weight=[0.1, 0.2]), N, 100.0)
 
 
 def test_shipped_config_solves_the_real_size():
-    cfg = load_named(DualMPCConfig, "controllers", "mpc_dual")
+    cfg = load_named(MPCConfig, "controllers", "mpc_dual")
     cfg = cfg.model_copy(update={"osqp": cfg.osqp.model_copy(update={"time_limit_s": 0.0})})
     mpc = DualArmMPC(cfg, N, fiber_length_m=0.6)
     X0 = hanging()
@@ -220,7 +243,7 @@ def test_base_keepout_and_arm_separation_hold_when_the_target_crosses_them():
 
 @pytest.mark.parametrize("case", ["below_table", "overstretched", "inside_keepout", "outside_cone", "crossed"])
 def test_an_unreachable_start_is_relaxed_and_still_solved(case):
-    cfg = load_named(DualMPCConfig, "controllers", "mpc_dual").model_copy(update={"osqp": TIGHT})
+    cfg = load_named(MPCConfig, "controllers", "mpc_dual").model_copy(update={"osqp": TIGHT})
     L = 0.6
     mpc = DualArmMPC(cfg, N, fiber_length_m=L)
     grip, axes = GRIP.copy(), DOWN.copy()
@@ -258,7 +281,7 @@ def test_an_unreachable_start_is_relaxed_and_still_solved(case):
 
 
 def test_bad_input_and_solver_failure_give_the_safe_decelerating_twist():
-    cfg = load_named(DualMPCConfig, "controllers", "mpc_dual")
+    cfg = load_named(MPCConfig, "controllers", "mpc_dual")
     mpc = DualArmMPC(cfg, N, 0.6)
     X0 = hanging()
     J = kinematic_jacobian(X0)
@@ -298,7 +321,7 @@ def recorded():
 
 
 def _config(**update):
-    return load_named(DualMPCConfig, "controllers", "mpc_dual").model_copy(update=update)
+    return load_named(MPCConfig, "controllers", "mpc_dual").model_copy(update=update)
 
 
 def test_shipped_solver_reproduces_the_former_plans_on_recorded_problems(recorded):

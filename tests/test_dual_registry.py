@@ -14,8 +14,8 @@ from coiler.core.interfaces import Controller
 from coiler.core.types import DUAL_N_U, DualControlTarget, Keypoints, Observation, Pose, SensorStatus
 from coiler.tasks import Task, TaskConfig, load_task
 from coiler.trial import load_mpc_config
-from controllers.config import load_dual_mpc_config
-from controllers.dual_shape_controller import DualShapeController
+from controllers.config import load_mpc_config as load_cell_mpc_config
+from controllers.shape_controller import MpcShapeController as DualShapeController
 
 BASES = np.array([[-0.60, 0.30, 0.0], [0.60, 0.30, 0.0]])
 DOWN_Q = np.array([1.0, 0.0, 0.0, 0.0])
@@ -67,7 +67,7 @@ def test_online_learning_builds_its_two_arm_version_probing_all_12_directions(du
 
 
 def test_a_given_dual_mpc_config_is_used_and_the_step_must_match_the_loop(dual_task, tmp_path):
-    mine = load_dual_mpc_config(realtime=True).model_copy(update={"horizon": 4})
+    mine = load_cell_mpc_config("mpc_dual", realtime=True).model_copy(update={"horizon": 4})
     ctrl = reg.build("online_learning", _ctx(dual_task, mpc=mine)).controller
     assert ctrl.mpc_config.horizon == 4
     configs = tmp_path / "configs"

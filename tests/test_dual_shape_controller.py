@@ -4,15 +4,21 @@ given Jacobian and with the online-learning source that probes the 12 directions
 
 import numpy as np
 import pytest
-from test_dual_mpc import BASES, GRIP, WIDE, hanging
+from test_dual_mpc import BASES, GRIP, TWO_ARMS, WIDE, DualMPCConfig, hanging
 
 from coiler.core.interfaces import Controller
 from coiler.core.types import DualControlTarget, JointState, Keypoints, MotionStatus, Observation, Pose, SensorStatus
-from controllers.config import DualMPCConfig
-from controllers.dual_shape_controller import DualShapeController, tool_axis
 from controllers.jacobian_sources import ConstantJacobianSource, OnlineJacobianSource
+from controllers.shape_controller import MpcShapeController, tool_axis
 
 N, NU, DT = 13, 12, 0.1
+
+
+def DualShapeController(source, config, n_keypoints):
+    """The shape controller with the two-arm layout."""
+    return MpcShapeController(source, config, n_keypoints, 3, NU, TWO_ARMS)
+
+
 DOWN_Q = np.array([1.0, 0.0, 0.0, 0.0])  # 180° about x: tool axis −z
 
 
@@ -138,12 +144,12 @@ def test_closed_loop_with_both_arms_and_kinematics_reaches_a_reachable_target():
     (keypoints on a fixed sag below the TCP-to-TCP segment). Checks the whole two-arm chain and its frames without the
     simulator: the 12-D control planned in the table frame moves both real TCPs so the keypoints reach a target made by
     the same plant; the tools stay within their cone; the shipped two-arm MPC config (no wall cap)."""
-    from controllers.config import load_dual_mpc_config
-    from controllers.dual_motion import DualTwistMotion
+    from controllers.config import load_mpc_config
+    from controllers.motion import LockstepMotion
     from sim_rig.dual_config import load_dual_robot_config
 
     arms = load_dual_robot_config().arms
-    motion = DualTwistMotion(arms)
+    motion = LockstepMotion(arms, layout=TWO_ARMS)
     states = [JointState(np.asarray(a.home_rad, float), np.zeros(6), 0.0) for a in arms]
     motion.reset(states)
     s = np.linspace(0, 1, N)
@@ -159,7 +165,7 @@ def test_closed_loop_with_both_arms_and_kinematics_reaches_a_reachable_target():
     start = motion.tcp_poses(states)
     p_start = np.array([p.position_m for p in start])
     goal = np.array([[-0.20, 0.40, 0.30], [0.20, 0.22, 0.38]])
-    cfg = load_dual_mpc_config(realtime=False)
+    cfg = load_mpc_config("mpc_dual", realtime=False)
     ctrl = DualShapeController(ConstantJacobianSource(J), cfg, N)
     ctrl.reset(DualControlTarget(layout(goal), np.ones(N), 0.6, start, BASES.copy()))
     u = np.zeros(NU)

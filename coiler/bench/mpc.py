@@ -30,7 +30,7 @@ from coiler.core.checks import float_range, in_file, int_range, names, out_dir, 
 from coiler.core.config import config_root, load, load_named
 from coiler.core.schemas import RobotConfig
 from coiler.core.types import JointState
-from controllers.config import MotionConfig, MPCConfig, load_dual_mpc_config
+from controllers.config import MotionConfig, MPCConfig, load_mpc_config
 from controllers.motion import TwistMotion
 from controllers.mpc import LinearizedMPC
 
@@ -165,7 +165,7 @@ def twist_step_lag_s(robot: RobotConfig, motion: TwistMotion, step_m_s: float) -
 
 def run_dual(args: argparse.Namespace) -> dict:
     """--cell dual: record (with --record) and bench the shipped two-arm MPC beside the former solver."""
-    cfg = load_dual_mpc_config(realtime=False)  # no time cap: every solve runs to its end, so the two are comparable
+    cfg = load_mpc_config("mpc_dual", realtime=False)  # no time cap: every solve runs to its end, so the two are comparable
     if args.record is not None:
         with tempfile.TemporaryDirectory() as tmp:
             problems = qp_problems.record_problems(args.record_tasks, args.record_controllers, args.seed, args.record_seconds,

@@ -7,7 +7,7 @@ fiber hanging between both tools, its parameters drawn from the fiber's ranges w
 tools + holds) and `dual_guard` steers it away from the cell's limits: gripper-to-gripper distance within
 [dist_min_frac, dist_max_frac]·L (never overstretched, tools apart), both TCPs above ``z_min_m`` and inside the box,
 each on its own side of the mid-plane, clear of both bases, each tool axis within ``cone_rad`` of its start direction.
-The twist goes to `controllers.dual_motion.DualTwistMotion` at the servo rate, ``rig.command_arms`` in lockstep.
+The twist goes to `controllers.motion.LockstepMotion` at the servo rate, ``rig.command_arms`` in lockstep.
 
 Recorded per tick t (before applying u(t)): the true markers (N, 3) from `Truth` (evaluation only), the perceived ones,
 u(t) and both TCP poses from the joint states + forward kinematics (what a real cell records). Perception:
@@ -39,7 +39,7 @@ from coiler.predictor.dataset import DatasetMeta
 from coiler.predictor.rig_collect import _trajectory_rng, drawn_fiber_params, gather_trajectories, split_recording
 from coiler.servo import stream_twist
 from controllers.config import MotionConfig
-from controllers.dual_motion import DualTwistMotion
+from controllers.motion import LockstepMotion
 
 SPATIAL_TWIST_KIND = "spatial_twist"
 
@@ -259,7 +259,7 @@ class _Collector:
             rig.reset(traj_seed)
         except CoilerError:
             return {}, stats
-        motion = DualTwistMotion(self.robots.arms, self.motion_cfg)
+        motion = LockstepMotion(self.robots.arms, self.motion_cfg)
         motion.reset(rig.joint_states())
         if sensor is not None:
             sensor.reset()

@@ -1,4 +1,5 @@
-# The two-arm cell's linearised keypoint MPC (controllers.config.DualMPCConfig): u = [arm 0 twist, arm 1 twist] (12,),
+# The two-arm cell's settings of the linearised keypoint MPC (controllers.config.MPCConfig, the schema of every cell;
+# controllers.mpc.LinearizedMPC with the two-arm control layout): u = [arm 0 twist, arm 1 twist] (12,),
 # each (vx, vy, vz m/s, wx, wy, wz rad/s) of the TCP point, table frame. Per-component lists are used for both arms.
 # Bounds per component as the planar MPC's (configs/controllers/mpc.yaml): linear like its vx, vy, angular like its wz.
 # Angular effort / rate weights are 10x the planar wz's (0.02 / 0.2, the linear components' values): tuned with pignn on

@@ -346,6 +346,10 @@ def test_substepped_structured_model_trains_exports_and_keeps_its_jacobian(tmp_p
     with torch.no_grad():
         v_eager = again.eval()(torch.tensor(hist, dtype=torch.float32), torch.tensor(u, dtype=torch.float32))
     assert np.allclose(v, v_eager.numpy(), atol=1e-5)
+    from coiler.predictor.evaluate import velocities
+    hb, ub = torch.tensor(hist, dtype=torch.float32)[None], torch.tensor(u, dtype=torch.float32)[None]
+    with torch.no_grad():
+        assert torch.allclose(velocities(again, hb, ub), again.batched(hb, ub)[0], atol=1e-6)  # rollouts skip J, same v
     eps = 1e-2
     fd = np.stack([(pred.predict(hist, u + eps * e) - pred.predict(hist, u - eps * e)).reshape(-1) / (2 * eps)
                    for e in np.eye(12)], axis=1)

@@ -80,6 +80,14 @@ def _data_dir(arg: Path | None) -> Path:
     return folder
 
 
+def _write(path: Path, meta, trajs, split) -> Path:
+    """write_dataset through a temporary file and a rename: benches of other variants may read the same file."""
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.h5")
+    write_dataset(tmp, meta, trajs, split)
+    os.replace(tmp, path)
+    return path
+
+
 def import_cable(folder: Path, k: int, rate_hz: float, out: Path) -> tuple[Path, Path, str]:
     """(training dataset with train/val[/test] splits, test dataset, what the test set is) for cable k (module doc)."""
     train_npz, eval_npz = folder / f"dlo{k}_train.npz", folder / f"dlo{k}_eval.npz"
@@ -94,13 +102,13 @@ def import_cable(folder: Path, k: int, rate_hz: float, out: Path) -> tuple[Path,
     split = split_names(list(trajs), 0)
     if eval_npz.is_file():  # the source's evaluation recordings are the test set: training gets the seeded test part
         split = {"train": sorted(split["train"] + split["test"]), "val": split["val"], "test": []}
-    train_path = write_dataset(out / f"dlo{k}_train.h5", meta, trajs, split)
+    train_path = _write(out / f"dlo{k}_train.h5", meta, trajs, split)
     if not eval_npz.is_file():
         return train_path, train_path, f"held-out training recordings ({len(split['test'])}; no {eval_npz.name})"
     xe, rate_e, ids_e = load_positions(eval_npz)
     emeta, etrajs, esplit = convert(xe, rate_e, ids_e, driven, where=str(eval_npz), rate_hz_out=rate_hz, fiber=dict(fiber),
                                     name=f"deform_dlo{k}", split="test", command=f"coiler bench deform (dlo{k} eval)")
-    test_path = write_dataset(out / f"dlo{k}_test.h5", emeta, etrajs, esplit)
+    test_path = _write(out / f"dlo{k}_test.h5", emeta, etrajs, esplit)
     return train_path, test_path, f"the source's eval recordings ({len(etrajs)})"
 
 

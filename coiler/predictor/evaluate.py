@@ -22,6 +22,13 @@ class Batched(Protocol):
     def batched(self, history: Tensor, control: Tensor) -> tuple[Tensor, Tensor]: ...
 
 
+def velocities(model: Batched, history: Tensor, control: Tensor) -> Tensor:
+    """(B, N, d) velocities only: a model whose Jacobian costs extra (a sub-stepped structured model) offers
+    ``velocities``; any other answers ``batched`` and the Jacobian is dropped. Rollouts need no Jacobian."""
+    fn = getattr(model, "velocities", None)
+    return fn(history, control) if fn is not None else model.batched(history, control)[0]
+
+
 def predict_rollout(model: Batched, history: Tensor, controls: Tensor, dt_s: float) -> Tensor:
     """history (B, m+1, N, d), controls (B, H, n_u) → predicted states (B, H, N, d), each fed back into the history.
 
@@ -30,7 +37,7 @@ def predict_rollout(model: Batched, history: Tensor, controls: Tensor, dt_s: flo
     hist = history
     preds = []
     for k in range(controls.shape[1]):
-        vel, _ = model.batched(hist, controls[:, k])
+        vel = velocities(model, hist, controls[:, k])
         nxt = hist[:, -1] + dt_s * vel.to(hist.dtype)
         preds.append(nxt)
         hist = torch.cat([hist[:, 1:], nxt.unsqueeze(1)], dim=1)
@@ -78,7 +85,7 @@ def deform_rollout(model: Batched, keypoints: np.ndarray, controls: np.ndarray, 
     out = [rec[:, k] for k in range(m + 1)]
     idx = torch.as_tensor(list(driven), dtype=torch.long)
     for t in range(m, T - 1):
-        vel, _ = model.batched(hist, u[:, t])
+        vel = velocities(model, hist, u[:, t])
         nxt = hist[:, -1] + dt_s * vel.to(hist.dtype)
         nxt[:, idx] = rec[:, t + 1, idx]
         out.append(nxt)

@@ -132,14 +132,17 @@ class SubsteppedStructuredModel(StructuredModel):
     """A structured model whose rod is a `SubsteppedRod`: ``forward`` (velocities only) skips the rod's Jacobian, which
     costs n_u extra sub-stepped rollouts; ``predict_with_jacobian`` and ``batched`` compute it."""
 
+    def velocities(self, history: Tensor, control: Tensor) -> Tensor:
+        """(B, N, d) the velocities of ``batched`` without its Jacobian (rollouts, `coiler.predictor.evaluate`)."""
+        v = self.rod.velocity(history, control)
+        if self.residual_on:
+            v_res, _ = self.gnn.batched(history, control)
+            v = v * self.gnn.kin_keep.view(1, self.N, 1) + v_res
+        return v
+
     def forward(self, history: Tensor, control: Tensor) -> Tensor:
         self._check(history, control)
-        h, u = history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0)
-        v = self.rod.velocity(h, u)
-        if self.residual_on:
-            v_res, _ = self.gnn.batched(h, u)
-            v = v * self.gnn.kin_keep.view(1, self.N, 1) + v_res
-        return v[0]
+        return self.velocities(history.to(torch.float32).unsqueeze(0), control.to(torch.float32).unsqueeze(0))[0]
 
 
 def structured_model(rod: RodStep | SubsteppedRod, gnn: PIGNN) -> StructuredModel:

@@ -28,6 +28,7 @@ from coiler.safety import SafetyRule, cell_rules
 from coiler.stopping import HOLD, StopProtocol
 from coiler.tasks import Task
 from controllers.config import MPCConfig
+from controllers.winding import WindingConfig, WindingController
 
 
 @dataclass
@@ -80,7 +81,12 @@ def build_controller(name: str, task: Task, model_path: Path | None, n_u: int, r
     cell and fiber length); returns it and what the summary records about it."""
     mpc_cfg = mpc_config if mpc_config is not None else load_mpc_config(realtime)
     built = controller_registry.build(name, ControllerContext(task, n_u, mpc_cfg, model_path, models_dir=models_dir))
-    return built.controller, built.info
+    if task.config.reel is None:
+        return built.controller, built.info
+    winding = load(WindingConfig, config_root() / "controllers" / "winding.yaml")  # a reel task: wound in stages
+    controller = WindingController(built.controller, task.config.reel, 0.5 * task.fiber.diameter_m,
+                                   np.linspace(0.0, task.fiber.length_m, task.fiber.n_markers), winding)
+    return controller, {**built.info, "winding": winding.model_dump()}
 
 
 @dataclass

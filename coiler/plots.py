@@ -32,8 +32,9 @@ def _pyplot():
 
 def shape_figure(target_m: np.ndarray, achieved_m: np.ndarray, initial_m: np.ndarray | None = None,
                  perceived_m: np.ndarray | None = None, grippers_m: np.ndarray | None = None, title: str = "",
-                 clip_m: np.ndarray | None = None):
-    """A matplotlib figure of the (N, d) shapes (cm): the top view, and the side view too for d = 3."""
+                 clip_m: np.ndarray | None = None, reel=None):
+    """A matplotlib figure of the (N, d) shapes (cm): the top view, and the side view too for d = 3 (``reel``: a
+    `coiler.core.reel.ReelConfig` drawn in the top view)."""
     plt = _pyplot()
     views = VIEWS[: target_m.shape[1] - 1]
     fig, axes = plt.subplots(1, len(views), figsize=(4.5 * len(views), 4), squeeze=False)
@@ -48,6 +49,9 @@ def shape_figure(target_m: np.ndarray, achieved_m: np.ndarray, initial_m: np.nda
             ax.plot(grippers_m[:, i] * 100, grippers_m[:, j] * 100, "k^", label="grippers")
         if clip_m is not None:
             ax.plot([clip_m[i] * 100], [clip_m[j] * 100], "ks", label="clip")
+        if reel is not None and (i, j) == (0, 1):
+            ax.add_patch(plt.Circle((reel.center_m[0] * 100, reel.center_m[1] * 100), reel.radius_m * 100, fc="0.85",
+                                    ec="tab:blue", label="reel"))
         ax.set_xlabel("x (cm)")
         ax.set_ylabel(ylabel)
         ax.set_aspect("equal", adjustable="datalim")
@@ -61,14 +65,14 @@ def shape_figure(target_m: np.ndarray, achieved_m: np.ndarray, initial_m: np.nda
 
 
 def write_plots(run_dir: Path, ticks: list[TickRecord], target_m: np.ndarray, tolerance_m: float, cell: CellConfig,
-                clip_m: np.ndarray | None = None) -> None:
+                clip_m: np.ndarray | None = None, reel=None) -> None:
     """shape.png, error.png and twist.png of a trial on ``cell`` (``clip_m``: a fixed end to mark, if the cell has one)."""
     plt = _pyplot()
     first, last = ticks[0], ticks[-1]
     initial = first.truth_keypoints_m if first.truth_keypoints_m is not None else first.keypoints_m
     achieved = last.truth_keypoints_m if last.truth_keypoints_m is not None else last.keypoints_m
     fig = shape_figure(target_m, achieved, initial, last.keypoints_m, np.asarray(last.gripper_position_m).reshape(-1, 3),
-                       "target vs achieved shape", clip_m)
+                       "target vs achieved shape", clip_m, reel)
     fig.savefig(run_dir / "shape.png", dpi=110)
     plt.close(fig)
 
@@ -117,12 +121,13 @@ def picture_from_run(run_dir: Path, out: Path, dpi: int = 80) -> Path:
     lines = (Path(run_dir) / "ticks.jsonl").read_text().splitlines()
     first, last = json.loads(lines[0]), json.loads(lines[-1])
 
-    target = load_task(summary["task"]).config.target
+    task = load_task(summary["task"]).config
+    target = task.target
     err = summary["final_shape_error_cm"]
     fig = shape_figure(target, np.asarray(last["truth_keypoints_m"]), np.asarray(first["truth_keypoints_m"]),
                        grippers_m=np.asarray(last["gripper_position_m"]).reshape(-1, 3),
                        title=f"{summary['task']} ({summary['controller']}, seed {summary['seed']}): "
-                             f"error {err:.2f} cm at t = {last['time_s']:.1f} s")
+                             f"error {err:.2f} cm at t = {last['time_s']:.1f} s", reel=task.reel)
     fig.savefig(out, dpi=dpi)
     plt.close(fig)
     return Path(out)

@@ -110,7 +110,7 @@ def cell_setup(task: Task, opts: TrialOptions, loop_cfg: LoopConfig, mpc_cfg: MP
         raise
 
     def plots(run_dir: Path, ticks: list) -> None:
-        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, cell, parts.clip_m)
+        write_plots(run_dir, ticks, cfg.target, cfg.tolerance_m, cell, parts.clip_m, cfg.reel)
 
     setup = CellSetup(parts.rig, loop, parts.project, plots, parts.drawn, parts.extra, parts.rerun,
                       final=None if adapter is None else (lambda: {"adapt": adapter.summary()}))

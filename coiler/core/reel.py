@@ -35,7 +35,10 @@ class ReelConfig(StrictModel):
 
     center_m: tuple[float, float] = Field(description="axis position on the table (x, y m, table frame)")
     radius_m: float = Field(gt=0.0, le=0.5, description="radius of the cylinder (m), (0, 0.5]")
-    height_m: float = Field(default=0.03, gt=0.0, le=0.3, description="height above the table top (m), (0, 0.3]")
+    height_m: float = Field(default=0.008, gt=0.0, le=0.3, description="height above the table top (m), (0, 0.3]; "
+                            "8 mm: low enough that the oblique camera sees the markers wound behind it, and below "
+                            "perception's 1 cm occluder margin (with 3 cm the reel hid the far side's markers and the "
+                            "sensor was lost, measured on tune_reel_1p0_three_quarter)")
     friction: float = Field(default=0.3, ge=0.0, le=2.0, description="Coulomb coefficient fiber-reel (the product Bullet "
                             "forms with the fiber's coefficient), [0, 2]")
     rgba: Rgba = Field(default=(0.35, 0.45, 0.62, 1.0), description="colour (RGBA 0..1): a blue-grey, far from the red "

@@ -92,4 +92,6 @@ def run(args: argparse.Namespace) -> dict:
                                           "holdout_loss_first_before", "holdout_loss_last_after", "job_ms_max", "join_wait_ms_max")}
     if "rerun_path" in s:  # --rerun
         out["rerun_path"] = s["rerun_path"]
+    if s.get("reel") is not None:  # a reel task (coiler.reel_metrics)
+        out["reel"] = s["reel"]
     return out

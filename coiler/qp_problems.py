@@ -34,6 +34,22 @@ SHIPPED_PROBLEMS = Path(__file__).parent / "bench" / "dual_qp_problems.npz"
 FORMER_OSQP = {"rho": 0.1, "adaptive_rho_interval": 25, "scaling": 10}  # the settings before the sums formulation
 _INPUTS = ("keypoints", "target", "f0", "jacobian", "u_prev", "grippers", "tool_axes", "start_axes", "bases", "weights")
 _PER_TRIAL = ("fiber_length_m", "workspace_min_m", "workspace_max_m")
+#: the cost weights a problem file's ``reference_controls`` were computed with are stored beside them (``cost_<field>``);
+#: the shipped file's are those of configs/controllers/mpc_dual.yaml when it was recorded (before the angular
+#: re-weighting): the solvers are compared at the weights of the reference, whatever the shipped weights are now
+COST_FIELDS = ("effort_weight", "rate_weight", "end_twist_weight")
+SHIPPED_REFERENCE_WEIGHTS = {"effort_weight": [0.02] * 6, "rate_weight": [0.2] * 6, "end_twist_weight": [0.0]}
+
+
+def reference_config(cfg: MPCConfig, problems: dict[str, np.ndarray]) -> MPCConfig:
+    """``cfg`` with the cost weights ``problems``' reference plans were computed with (the solver settings stay ``cfg``'s)."""
+    stored = {f: problems[f"cost_{f}"].astype(float).tolist() for f in COST_FIELDS if f"cost_{f}" in problems}
+    return cfg.model_copy(update=stored or SHIPPED_REFERENCE_WEIGHTS)
+
+
+def cost_weights(cfg: MPCConfig) -> dict[str, np.ndarray]:
+    """``cfg``'s cost weights as the arrays a problem file stores beside its reference plans."""
+    return {f"cost_{f}": np.asarray(getattr(cfg, f), dtype=float) for f in COST_FIELDS}
 
 
 def former_config(cfg: MPCConfig) -> MPCConfig:
@@ -159,7 +175,9 @@ def _summary(prefix: str, runs: list[dict[str, np.ndarray]]) -> dict:
 
 
 def bench_dual(cfg: MPCConfig, problems: dict[str, np.ndarray], repeat: int) -> dict:
-    """Shipped vs former solver on the recorded problems (see the module docstring)."""
+    """Shipped vs former solver on the recorded problems (see the module docstring), both at the cost weights of the
+    problems' reference plans (`reference_config`)."""
+    cfg = reference_config(cfg, problems)
     runs = [replay(problems, [cfg, former_config(cfg)]) for _ in range(repeat)]
     new, old = [r[0] for r in runs], [r[1] for r in runs]
     out = {**_summary("", new), **_summary("former_", old)}

@@ -1,7 +1,7 @@
 """The keypoint MPC's QP plumbing: the condensed tracking cost, reachable-set relaxation, CasADi → OSQP.
 
 `controllers.mpc.LinearizedMPC` (every cell, its constraint rows from the control layout) subclasses `CondensedMPC`, which
-- builds the cost Σ_k (X(k) − X*)ᵀW_k(X(k) − X*) + u(k)ᵀRu(k) + Δu(k)ᵀSΔu(k) of the linearised keypoint model
+- builds the cost Σ_k (X(k) − X*)ᵀW_k(X(k) − X*) + u(k)ᵀRu(k) + Δu(k)ᵀSΔu(k) (+ u(H−1)ᵀR_end u(H−1)) of the linearised keypoint model
   X(k+1) = X(k) + dt·(f0 + J·(u(k) − u_ref)) in condensed form (decision vector: the control sequence);
 - compiles cost and affine constraints once into one CasADi `Function` emitting the nonzeros of P, A and q, l, u, and
   sets OSQP up once on that fixed sparsity (warm start; per tick only `update` and `solve`);
@@ -143,6 +143,7 @@ class CondensedMPC:
         self.du_max = self._per_input(cfg.accel_max, "accel_max") * self.dt
         self.R = self._per_input(cfg.effort_weight, "effort_weight")
         self.S = self._per_input(cfg.rate_weight, "rate_weight")
+        self.R_end = self._per_input(cfg.end_twist_weight, "end_twist_weight")
 
     # --- build (once) ----------------------------------------------------------------------------------------
     def _horizon_cost(self, U: Any, X0: Any, Xs: Any, f0: Any, J: Any, u_ref: Any, u_prev: Any, w: Any,
@@ -179,6 +180,8 @@ class CondensedMPC:
             du = uk - u_last
             cost += ca.dot(ca.DM(self.S) * du, du)
             u_last = uk
+        if np.any(self.R_end > 0):  # the plan ends at rest (no term at all for zero weights: the QP stays as it was)
+            cost += ca.dot(ca.DM(self.R_end) * u_last, u_last)
         return cfg.cost_scale * cost  # conditioning only: OSQP's absolute tolerances then match the cost's scale
 
     def _input_rows(self, U: Any, u_prev: Any) -> tuple[Any, Any, Any, Any]:

@@ -47,6 +47,7 @@ class MPCConfig(StrictModel):
     terminal_weight: float = Field(default=5.0, ge=0.0, description="factor on the keypoint weights at the last step k = H")
     effort_weight: list[float] = Field(default=[0.02, 0.02, 0.002], description="R: diagonal weight on u(k)² (per input). It holds the plan back from every sustained motion: a large angular entry stalls a rotation the model believes weak")
     rate_weight: list[float] = Field(default=[0.2, 0.2, 0.02], description="S: diagonal weight on (u(k) − u(k−1))², incl. u(0) − u_prev: it damps changes of the twist (chatter) and costs nothing for a steady rotation")
+    end_twist_weight: list[float] = Field(default=[0.0], description="R_end: weight on the plan's last twist u(H−1)² (per input): the plan ends at rest. With a small effort weight a steady rotation is no longer held back, and without this the plan would coast on past the target beyond its horizon (overshoot, measured on a linear plant and the two-arm tuning tasks); 0: no term")
     twist_max: list[float] = Field(default=[0.08, 0.08, 0.6], description="|u_i| bound (m/s, rad/s)")
     accel_max: list[float] = Field(default=[0.4, 0.4, 3.0], description="|u_i(k) − u_i(k−1)| / dt bound (m/s², rad/s²)")
     workspace_min_m: list[float] | list[list[float]] = Field(default=[-0.65, 0.0], description="gripper position box, lower corner (table frame, m): d values for every arm, or one row of d values per arm; a target may give its own")
@@ -67,7 +68,7 @@ class MPCConfig(StrictModel):
         for name in ("twist_max", "accel_max"):
             if any(v <= 0 for v in getattr(self, name)):
                 raise ValueError(f"{name}: every entry must be > 0")
-        for name in ("effort_weight", "rate_weight"):
+        for name in ("effort_weight", "rate_weight", "end_twist_weight"):
             if any(v < 0 for v in getattr(self, name)):
                 raise ValueError(f"{name}: every entry must be >= 0")
         lo, hi = (np.atleast_2d(np.asarray(getattr(self, n), dtype=float)) for n in ("workspace_min_m", "workspace_max_m"))
@@ -82,7 +83,7 @@ class MPCConfig(StrictModel):
         the workspace boxes have the layout's dimension (one row for every arm, or one per arm)."""
         per_arm = {len(a.components) for a in layout.arms}
         sizes = {1, layout.n_u} | (per_arm if len(per_arm) == 1 else set())
-        if any(len(getattr(self, n)) not in sizes for n in ("effort_weight", "rate_weight", "twist_max", "accel_max")):
+        if any(len(getattr(self, n)) not in sizes for n in ("effort_weight", "rate_weight", "end_twist_weight", "twist_max", "accel_max")):
             return False
         box = np.atleast_2d(np.asarray(self.workspace_min_m, dtype=float))
         return box.shape[1] == layout.d and box.shape[0] in (1, layout.n_arms)

@@ -4,8 +4,9 @@ Model (the predictor linearised at the current history and the control u_ref, pa
     X(k+1) = X(k) + dt·(f0 + J·(u(k) − u_ref)),   k = 0 … H−1,   X(0) = the measured keypoints,
 X: the N keypoints stacked (N·d,) m, table frame; u: the arms' twists as the control layout says
 (`controllers.layout.ControlLayout`: planar one arm (vx, vy m/s, ωz rad/s), two arms (v, ω) each). Cost:
-    Σ_{k=1..H} (X(k) − X*)ᵀ W_k (X(k) − X*) + Σ_k u(k)ᵀ R u(k) + Σ_k Δu(k)ᵀ S Δu(k),
-W = diag(per-keypoint weights ⊗ 1_d), W_H = terminal_weight · W, Δu(0) = u(0) − u_prev. Per arm a its gripper position
+    Σ_{k=1..H} (X(k) − X*)ᵀ W_k (X(k) − X*) + Σ_k u(k)ᵀ R u(k) + Σ_k Δu(k)ᵀ S Δu(k) + u(H−1)ᵀ R_end u(H−1),
+W = diag(per-keypoint weights ⊗ 1_d), W_H = terminal_weight · W, Δu(0) = u(0) − u_prev (R effort_weight, S rate_weight,
+R_end end_twist_weight: the two-arm cell weighs rotation by its rate and the plan's end, not its effort). Per arm a its gripper position
 and tool rotation (a rotation vector relative to now) over the horizon are
     p_a(k) = p_a0 + dt Σ_{j<k} v_a(j),   θ_a(k) = dt Σ_{j<k} ω_a(j),   k = 1..H.
 Constraints, each built where the layout gives it something to act on:

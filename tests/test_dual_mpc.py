@@ -321,7 +321,10 @@ def recorded():
 
 
 def _config(**update):
-    return load_named(MPCConfig, "controllers", "mpc_dual").model_copy(update=update)
+    """The shipped two-arm solver at the cost weights the shipped reference plans were computed with."""
+    from coiler import qp_problems
+
+    return load_named(MPCConfig, "controllers", "mpc_dual").model_copy(update={**qp_problems.SHIPPED_REFERENCE_WEIGHTS, **update})
 
 
 def test_shipped_solver_reproduces_the_former_plans_on_recorded_problems(recorded):
@@ -366,3 +369,44 @@ def test_bench_mpc_dual_reports_both_solvers_as_json(capsys):
     assert out["statuses"] == {"solved": out["problems"]} and out["former_statuses"] == {"solved": out["problems"]}
     assert out["plan_max_abs_diff_vs_former"] < PLAN_TOL and out["plan_max_abs_diff_vs_reference"] < PLAN_TOL
     assert out["formulation"] == "sums" and out["qp_variables"] == 120
+
+
+# --- the shipped angular weighting: a rotation the model believes weak is not starved -------------------------------
+def test_the_shipped_weighting_rotates_the_tools_all_the_way_to_a_target_that_needs_rotation():
+    """A known linear plant X' = J u whose rotation columns are weak (rms 1 cm per rad on each keypoint coordinate, as
+    the learned models' are) and orthogonal to every translation column; the target is the keypoints after rolling the
+    tools +0.7 / −0.7 rad about x, so its only exact solution is that rotation (and no net translation). The closed loop
+    with the shipped two-arm weights (configs/controllers/mpc_dual.yaml: no angular effort weight, the plan ending at
+    rest) turns the tools all the way there within 15 s; with the former angular effort weight (0.02, no end term) it is
+    still short by more than 0.2 rad then."""
+    cfg = load_named(MPCConfig, "controllers", "mpc_dual")
+    cfg = cfg.model_copy(update={"osqp": cfg.osqp.model_copy(update={"time_limit_s": 0.0})})
+    X0 = hanging()
+    K = kinematic_jacobian(X0)
+    lin, ang = [0, 1, 2, 6, 7, 8], [3, 4, 5, 9, 10, 11]
+    Q, _ = np.linalg.qr(K[:, lin])
+    A = K[:, ang] - Q @ (Q.T @ K[:, ang])  # rotation columns orthogonal to the translation ones
+    A *= 0.01 * math.sqrt(3 * N) / np.linalg.norm(A, axis=0).mean()
+    J = K.copy()
+    J[:, ang] = A
+    theta = np.zeros(NU)
+    theta[3], theta[9] = 0.7, -0.7
+    Xs = X0 + (J @ theta).reshape(N, 3)
+
+    def closed_loop(config, ticks=150):
+        mpc = DualArmMPC(config, N, 0.6)
+        X, u, moved = X0.copy(), np.zeros(NU), np.zeros(NU)
+        for _ in range(ticks):
+            sol = solve(mpc, X, Xs, J, u)
+            assert sol.status is MPCStatus.SOLVED
+            u = sol.twist
+            X, moved = X + cfg.dt_s * (J @ u).reshape(N, 3), moved + cfg.dt_s * u
+        return X, moved
+
+    X, moved = closed_loop(cfg)
+    np.testing.assert_allclose(moved[ang], theta[ang], atol=0.02)
+    np.testing.assert_allclose(moved[lin], 0.0, atol=2e-3)
+    assert np.linalg.norm(X - Xs, axis=1).mean() < 2e-4
+    former = cfg.model_copy(update={"effort_weight": [0.02] * 6, "end_twist_weight": [0.0]})
+    _, moved = closed_loop(former)
+    assert np.all(np.abs(moved[[3, 9]]) < 0.7 - 0.2)

@@ -171,6 +171,7 @@ def run_dual(args: argparse.Namespace) -> dict:
             problems = qp_problems.record_problems(args.record_tasks, args.record_controllers, args.seed, args.record_seconds,
                                                 args.record_every, Path(args.runs or tmp))
         problems["reference_controls"] = qp_problems.replay(problems, [qp_problems.former_config(cfg)])[0]["controls"].astype(np.float32)
+        problems.update(qp_problems.cost_weights(cfg))  # the weights the reference plans were computed with
         np.savez_compressed(args.record, **problems)
         path = args.record
     else:

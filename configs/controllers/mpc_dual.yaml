@@ -9,12 +9,23 @@
 # rotation columns are weakest, and the shape drifted off again before the 1 s hold.
 # On the Table 1 suite x10 removed those failures but stalls the 0.7 rad tool rolls of table1_d/e for the learned
 # models (their rotation columns are ~4x smaller than fkm's): docs/trials.md, Table 1, diagnosis.
+# Then (issue 24 item 4) the angular *effort* weight went to 0 and an end-of-plan weight (end_twist_weight) took its
+# place: an effort weight holds back every sustained rotation, most of all one the model believes weak, while the rate
+# weight (kept at 0.2) damps chatter and costs a steady rotation nothing; the end weight makes each plan end at rest, so
+# the rotation does not coast past the target beyond the horizon. Tuned on the 0.7 rad roll task tune_dual_roll07 and
+# tune_dual_roll (pignn seeds 0-2, fkm seeds 0-1; never table1_*), successes pignn / fkm:
+#   angular effort 0.02, end 0    (the former): 4/6 (roll07 1/3, its misses 0.86-0.95 cm at 15-21 s) / 4/4
+#   angular effort 0.002, end 0                : 5/6 (roll 2/3: one diverged to 7 cm after reaching it)  / 4/4
+#   angular effort 0, end 0                    : 2/6 (overshoot, sensor lost)                             / -
+#   angular effort 0, end 0.05 (shipped)       : 6/6 (roll07 0.80 cm, 4.4 s; roll 0.69 cm, 2.2 s)         / 4/4
+# docs/control.md, the two-arm MPC's angular weights.
 horizon: 10                  # steps of dt_s: 1 s look-ahead
 dt_s: 0.1                    # the 10 Hz loop period
 keypoint_weight: 1.0
 terminal_weight: 5.0
-effort_weight: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
+effort_weight: [0.02, 0.02, 0.02, 0.0, 0.0, 0.0]     # no angular effort weight: a steady rotation is not held back
 rate_weight: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]
+end_twist_weight: [0.0, 0.0, 0.0, 0.05, 0.05, 0.05]  # the plan ends at rest in rotation: no coasting past the target
 twist_max: [0.08, 0.08, 0.08, 0.6, 0.6, 0.6]     # m/s, rad/s
 accel_max: [0.4, 0.4, 0.4, 3.0, 3.0, 3.0]       # m/s^2, rad/s^2
 # Per-arm TCP box (table frame, m). Bases at (-0.60, 0.30) and (0.60, 0.30); the separating plane (x = 0 here) and

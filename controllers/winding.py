@@ -115,10 +115,19 @@ class WindingController:
     def step(self, obs: Observation) -> ControlDecision:
         self._advance(obs)
         decision = self.inner.step(obs)
-        grip = np.asarray(obs.gripper_position_m, float)
-        twist = self.capped(self.not_pulling(self.keep_out(np.asarray(decision.twist, float), grip), obs))
+        twist = self.guarded(np.asarray(decision.twist, float), obs)
         info = {**decision.info, "winding_stage": self.stage, "winding_stages": len(self.stages)}
         return ControlDecision(twist, decision.status, info)
+
+    def guarded(self, twist: np.ndarray, obs: Observation) -> np.ndarray:
+        """The guards together: not pulling a taut fiber, then the keep-out (last: the gripper never enters the reel);
+        when removing the inward part makes it pull again, no linear velocity at all; then the caps."""
+        grip = np.asarray(obs.gripper_position_m, float)
+        out = self.keep_out(self.not_pulling(twist, obs), grip)
+        if not np.allclose(self.not_pulling(out, obs), out):
+            out = out.copy()
+            out[:2] = 0.0
+        return self.capped(out)
 
     def capped(self, twist: np.ndarray) -> np.ndarray:
         """``twist`` within the winding speed and yaw-rate caps (scaled, direction kept)."""

@@ -87,3 +87,21 @@ def test_guards():
     np.testing.assert_allclose(taut, [0.0, 0.01, 0.0])
     kp[-1, 0] = kp[-2, 0] + spacing  # not taut: untouched
     np.testing.assert_allclose(ctrl.not_pulling(np.array([0.02, 0.01, 0.0]), _obs(kp, kp[-1])), [0.02, 0.01, 0.0])
+
+
+def test_the_guards_together_never_enter_the_reel_nor_pull():
+    """Removing the pull along the end chord must not bring back a velocity into the reel (measured on reel_one pignn
+    seed 0 before the fix: the gripper entered the keep-out ring at 2.5 cm/s and reached 1.5 cm inside the reel)."""
+    cfg = WindingConfig(keepout_margin_m=0.02, taut_margin_m=0.003, speed_max_m_s=0.03)
+    ctrl = WindingController(Recorder([0.0, 0.0, 0.0]), REEL, R_F, S, cfg)
+    c, spacing = REEL.center, S[1] - S[0]
+    grip = c + np.array([REEL.radius_m + 0.01, 0.0])  # in the ring, on the reel's +x side
+    kp = np.tile(grip, (N, 1)) + np.outer(np.arange(N)[::-1], [0.0, -1.0]) * spacing  # a straight chain below it
+    kp[-2] = grip + (spacing + 0.005) * np.array([-math.sqrt(0.5), -math.sqrt(0.5)])  # taut: the next marker down-left
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        tw = np.r_[rng.uniform(-0.05, 0.05, 2), 0.0]
+        out = ctrl.guarded(tw, _obs(kp, grip))
+        n_reel = np.array([1.0, 0.0])
+        chord = (kp[-1] - kp[-2]) / np.linalg.norm(kp[-1] - kp[-2])
+        assert out[:2] @ n_reel >= -1e-12 and out[:2] @ chord <= 1e-12 and np.linalg.norm(out[:2]) <= 0.03 + 1e-12

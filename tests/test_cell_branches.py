@@ -24,7 +24,6 @@ ALLOWED = {
     "coiler/bench/mpc.py:run": "--cell dual benches the two-arm MPC",
     "coiler/bench/perception.py:run": "--cell dual picks the multi-view bench",
     "coiler/bench/predictor.py:run": "--cell dual picks the 3D predictor, p.d == 3 its input",
-    "coiler/bench/rig.py:run": "--cell dual picks the two-arm bench",
     "coiler/commands/calibrate.py:run": "--cell dual calibrates every camera",
     "coiler/commands/collect.py:run": "--cell dual collects on the two-arm rig",
     "coiler/commands/make_task.py:run": "--cell dual drives both arms",

@@ -10,15 +10,19 @@ down), for ``--seconds`` of simulated time:
 - ``render_ms_median`` / ``render_ms_p95``: wall time of `capture()` (640×480 RGB + metric depth, arm in view)
   over ``--frames`` frames taken along the same motion; ``render_ms_cpu_median`` its CPU time. For scale: an
   empty 640×480 TinyRenderer frame costs ~10 ms CPU on this machine (measured), which bounds what can be saved.
+
+The measurement is `coiler.bench.rig_measure.measure`, the same for the two-arm cell (`coiler.bench.rig_dual`); the
+cells differ in their scripted motion and their own figures.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
+from coiler.bench.rig_measure import measure
+from coiler.cells import load_cell
 from coiler.core.checks import float_range, int_range
 from coiler.core.errors import ConfigError
 from coiler.core.types import JointCommand
@@ -53,53 +57,31 @@ def _bench_one(fiber: str, seconds: float, frames: int, speed: float) -> dict:
 
     with SimRig.from_names(fiber) as rig:
         rig.reset(0)
-        dt = 1.0 / rig.robot_config.servo_hz
         t_tool = rig.arm.tcp_transform()
         z0, rot0 = t_tool[2, 3], t_tool[:3, :3].copy()
         radius = 0.05
-        start = t_tool[:2, 3].copy()
-        centre = start + np.array([radius, 0.0])  # the circle starts at the gripper
-        n = int(round(seconds / dt))
-        steps0 = rig.stats["physics_steps"]
-        wall = cpu = 0.0
-        for k in range(n):
-            cmd = _servo_command(rig, centre, radius, speed, k * dt, z0, rot0)
-            w0, c0 = time.perf_counter(), time.process_time()
-            rig.command(cmd)
-            rig.advance(dt)
-            wall += time.perf_counter() - w0
-            cpu += time.process_time() - c0
-        steps = rig.stats["physics_steps"] - steps0
-        gap = rig.truth().extra["max_joint_gap_m"]
-        render, render_cpu = [], []
-        for k in range(frames):
-            for _ in range(int(round(0.1 / dt))):  # 10 Hz frames along the motion
-                rig.command(_servo_command(rig, centre, radius, speed, seconds + k * 0.1, z0, rot0))
-                rig.advance(dt)
-            w0, c0 = time.perf_counter(), time.process_time()
-            rig.capture()
-            render.append(time.perf_counter() - w0)
-            render_cpu.append(time.process_time() - c0)
-        render_ms = 1e3 * np.array(render)
-        return {
-            "real_time_factor": round(seconds / wall, 2),
-            "real_time_factor_cpu": round(seconds / cpu, 2),
-            "physics_step_ms": round(1e3 * wall / max(steps, 1), 4),
-            "physics_hz": rig.config.physics_hz,
-            "segments": rig.config.fiber_model.segments,
-            "render_ms_median": round(float(np.median(render_ms)), 2),
-            "render_ms_p95": round(float(np.percentile(render_ms, 95)), 2),
-            "render_ms_cpu_median": round(float(np.median(1e3 * np.array(render_cpu))), 2),
-            "resolution_px": [rig.camera_config.width_px, rig.camera_config.height_px],
-            "max_joint_gap_mm": round(1e3 * gap, 4),
-        }
+        centre = t_tool[:2, 3] + np.array([radius, 0.0])  # the circle starts at the gripper
+        m = measure(rig, rig.robot_config.servo_hz, lambda t: [_servo_command(rig, centre, radius, speed, t, z0, rot0)], seconds, frames)
+    keys = ("real_time_factor", "real_time_factor_cpu", "physics_step_ms", "physics_hz", "segments", "render_ms_median",
+            "render_ms_p95", "render_ms_cpu_median", "resolution_px")
+    return {**{k: m[k] for k in keys}, "max_joint_gap_mm": round(1e3 * m["extra_after_motion"]["max_joint_gap_m"], 4)}
+
+
+def _bench_table(args: argparse.Namespace) -> dict:
+    return {fiber: _bench_one(fiber, args.seconds, args.frames, args.speed) for fiber in args.fibers}
+
+
+def _bench_hanging(args: argparse.Namespace) -> dict:
+    from coiler.bench.rig_dual import bench_dual
+
+    return bench_dual(args.seconds, args.frames, args.speed)
+
+
+#: a cell file's ``setup`` -> its bench: the scripted motion and the cell's own figures around `measure`
+CELL_BENCHES = {"table_one_arm": _bench_table, "hanging_two_arms": _bench_hanging}
 
 
 def run(args: argparse.Namespace) -> dict:
     if not (args.seconds > 0 and args.frames >= 1 and args.speed > 0):
         raise ConfigError("bench rig: --seconds and --speed must be > 0, --frames >= 1")
-    if getattr(args, "cell", "planar") == "dual":
-        from coiler.bench.rig_dual import bench_dual
-
-        return bench_dual(args.seconds, args.frames, args.speed)
-    return {fiber: _bench_one(fiber, args.seconds, args.frames, args.speed) for fiber in args.fibers}
+    return CELL_BENCHES[load_cell(getattr(args, "cell", "planar")).setup](args)

@@ -11,17 +11,17 @@ configs/cameras_dual.yaml, what the 3D sensor reads each tick) over ``frames`` f
 self-clearance and clamp error seen at the frames (a check that the motion held the fiber).
 
 Named after its cell: its motion (both TCPs circling across the span with rolling tools) is the two-arm cell's; the
-measuring loop is still written beside the planar one in `coiler.bench.rig` (folding them is still to do).
+measurement is the one of every cell (`coiler.bench.rig_measure.measure`).
 """
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from coiler.bench.rig_measure import measure
 from coiler.dual_rig_motion import arm_servo_command
 
 
@@ -46,61 +46,20 @@ def bench_dual(seconds: float, frames: int, speed: float, fiber: str = "fiber_0p
 
     with DualArmRig.from_names(fiber) as rig:
         rig.reset(0)
-        dt = 1.0 / rig.robots.arms[0].servo_hz
+        servo_hz = rig.robots.arms[0].servo_hz
         tcp = [arm.tcp_transform() for arm in rig.arms]
         starts = [t[:3, 3].copy() for t in tcp]
         rots = [t[:3, :3].copy() for t in tcp]
-        radius = 0.05
 
-        def commands(t: float):
+        def commands_at(t: float) -> list:
             states = rig.joint_states()
-            return [arm_servo_command(arm, s.positions_rad, tp, tr, dt)
-                    for arm, s, (tp, tr) in zip(rig.arms, states, _targets(starts, rots, radius, speed, t))]
+            return [arm_servo_command(arm, s.positions_rad, tp, tr, 1.0 / servo_hz)
+                    for arm, s, (tp, tr) in zip(rig.arms, states, _targets(starts, rots, 0.05, speed, t))]
 
-        n = int(round(seconds / dt))
-        refused0 = rig.stats["refused_commands"]
-        wall = cpu = 0.0
-        for k in range(n):
-            cmds = commands(k * dt)
-            w0, c0 = time.perf_counter(), time.process_time()
-            rig.command_arms(cmds)
-            rig.advance(dt)
-            wall += time.perf_counter() - w0
-            cpu += time.process_time() - c0
-        steps = rig.stats["physics_steps"]
-        render, render_cpu, render_views, clearance, clamp = [], [], [], [], []
-        for k in range(frames):
-            per_frame = int(round(0.1 / dt))
-            for j in range(per_frame):
-                rig.command_arms(commands((n + k * per_frame + j) * dt))
-                rig.advance(dt)
-            w0, c0 = time.perf_counter(), time.process_time()
-            rig.capture()
-            render.append(time.perf_counter() - w0)
-            render_cpu.append(time.process_time() - c0)
-            w0 = time.perf_counter()
-            rig.capture_views()
-            render_views.append(time.perf_counter() - w0)
-            truth = rig.truth()
-            clearance.append(truth.extra["self_clearance_m"])
-            clamp.append(max(truth.extra["clamp_errors_m"]))
-        render_ms = 1e3 * np.array(render)
-        return {
-            "cell": "dual",
-            "fiber": fiber,
-            "real_time_factor": round(seconds / wall, 2),
-            "real_time_factor_cpu": round(seconds / cpu, 2),
-            "physics_step_ms": round(1e3 * wall / max(steps, 1), 4),
-            "physics_hz": rig.config.physics_hz,
-            "segments": rig.config.fiber_model.segments,
-            "solver_iterations": rig.config.solver_iterations,
-            "render_ms_median": round(float(np.median(render_ms)), 2),
-            "render_ms_p95": round(float(np.percentile(render_ms, 95)), 2),
-            "render_ms_cpu_median": round(float(np.median(1e3 * np.array(render_cpu))), 2),
-            "render_views_ms_median": round(float(np.median(1e3 * np.array(render_views))), 2),
-            "views": list(rig.camera_names),
-            "resolution_px": [rig.camera_config.width_px, rig.camera_config.height_px],
-            "refused_commands": rig.stats["refused_commands"] - refused0,
-            "min_self_clearance_mm": round(1e3 * min(clearance), 3),
-            "max_clamp_error_mm": round(1e3 * max(clamp), 4),
-        }
+        m = measure(rig, servo_hz, commands_at, seconds, frames)
+        at = m.pop("extra_at_frames")
+        m.pop("extra_after_motion")
+        return {"cell": "dual", "fiber": fiber, **m, "solver_iterations": rig.config.solver_iterations,
+                "views": list(rig.camera_names),
+                "min_self_clearance_mm": round(1e3 * min(e["self_clearance_m"] for e in at), 3),
+                "max_clamp_error_mm": round(1e3 * max(max(e["clamp_errors_m"]) for e in at), 4)}

@@ -68,11 +68,11 @@ def test_a_dataset_record_maps_like_its_fiber_file(fiber):
 
 
 def test_every_rod_consumer_takes_the_one_mapping(fiber):
-    from controllers.rod3d import Rod3DParams
     from coiler.predictor.config import PredictorConfig
     from coiler.predictor.dataset import DatasetMeta
     from coiler.predictor.physics_loss import RodParams
     from coiler.predictor.structured_fit import initial_theta
+    from controllers.rod3d import Rod3DParams
 
     m = rod_material(fiber)
     p3 = Rod3DParams.from_config(fiber)

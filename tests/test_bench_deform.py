@@ -56,7 +56,13 @@ def test_stay_error_is_the_hand_computed_one_and_trained_variants_report_mean_an
     assert row["ridge"]["deform_l1_cm_mean"] < row["stay"]["deform_l1_cm_mean"]  # a translation is linear
     s = row["structured"]
     assert len(s["deform_l1_cm_seeds"]) == 2 and s["deform_l1_cm_std"] >= 0.0
-    assert s["deform_l1_cm_mean"] == pytest.approx(np.mean(s["deform_l1_cm_seeds"]), abs=1e-4)
+    assert s["deform_l1_cm_mean"] == pytest.approx(np.mean(s["deform_l1_cm_seeds"]), abs=1e-4) and s["n_seeds"] == 2
+    # --score-only never trains: the two checkpoints are scored again, a third seed is counted as missing
+    assert main(["bench", "deform", "--dlos", "1", "--seeds", "3", "--variants", "structured,no_physics", "--score-only",
+                 "--config", str(cfg), "--data-dir", str(data), "--out", str(tmp_path / "runs"), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["dlos"]["1"]
+    assert again["structured"]["deform_l1_cm_seeds"] == s["deform_l1_cm_seeds"] and again["no_physics"] == {"n_seeds": 0}
+    assert not (tmp_path / "runs" / "10hz" / "dlo1" / "structured_s2.ckpt").exists()
 
 
 def test_without_an_eval_file_the_test_set_is_held_out_training_recordings(tmp_path, capsys):

@@ -19,7 +19,7 @@ Per cable k (``--dlos``, default 1..5) from ``--data-dir`` (default ``$COILER_DE
 
 Keys: ``dlos.<k>.<variant>.deform_l1_cm_mean`` / ``_std`` (sample std over seeds) / ``_seeds``, ``train_seconds_mean``;
 ``dlos.<k>.test_set``; ``dlos.<k>.best_physics_beats_no_physics_beyond_spread``. Checkpoints under ``--out``
-(``--reuse`` scores existing ones).
+(``--reuse`` scores existing ones, ``--score-only`` never trains).
 """
 
 from __future__ import annotations
@@ -58,7 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override model.structure.rod_rate_hz of the structured variant (0: one rod step per model step)")
     parser.add_argument("--data-dir", type=Path, default=None, help="folder of dlo<k>_<split>.npz (default $COILER_DEFORM_DIR)")
     parser.add_argument("--out", type=out_dir, default="runs/bench_deform", help="datasets and checkpoints (git-ignored runs/)")
+    parser.add_argument("--seed-offset", type=int_range(0, 100000), default=0, help="seeds S..S+K-1 instead of 0..K-1 (parallel runs)")
     parser.add_argument("--reuse", action="store_true", help="score existing checkpoints instead of training again")
+    parser.add_argument("--score-only", action="store_true",
+                        help="never train: score the checkpoints that exist (a seed without one is left out and counted)")
 
 
 def _dlos(text: str) -> list[int]:
@@ -148,7 +151,7 @@ def run(args: argparse.Namespace) -> dict:
         cfgs["structured"] = c.model_copy(update={"model": c.model.model_copy(update={
             "structure": c.model.structure.model_copy(update={"rod_rate_hz": args.rod_rate_hz})})})
     cfgs["pignn"] = cfgs["no_physics"] = load_named(PredictorConfig, "predictor", args.network_config)
-    seeds = list(range(args.seeds))
+    seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
     torch.set_num_threads(1)
     result: dict = {"rate_hz": args.rate_hz, "seeds": seeds, "variants": variants, "epochs_override": args.epochs,
                     "config": args.config, "network_config": args.network_config, "rod_rate_hz": args.rod_rate_hz,
@@ -169,7 +172,9 @@ def run(args: argparse.Namespace) -> dict:
             for seed in seeds:
                 name = f"{variant}_s{seed}"
                 ckpt = cable_out / f"{name}.ckpt"
-                if not (args.reuse and ckpt.is_file()):
+                if args.score_only and not ckpt.is_file():
+                    continue
+                if not ((args.reuse or args.score_only) and ckpt.is_file()):
                     train(ds, _variant_config(cfgs[variant], variant, seed, 1.0, args.epochs), cable_out,
                           command="coiler bench deform", progress=False, name=name)
                 model, meta, run_cfg, info = load_checkpoint(ckpt)
@@ -178,9 +183,13 @@ def run(args: argparse.Namespace) -> dict:
                 seconds.append(float(info.get("seconds", math.nan)))
                 print(f"dlo{k} {args.rate_hz:g} Hz {variant} seed {seed}: deform_l1 {score:.4f} cm, val {info.get('best_val_cm', math.nan):.4f} "
                       f"(epoch {info.get('best_epoch')}, {info.get('seconds', math.nan):.0f} s)", file=sys.stderr, flush=True)
-            row[variant] = _stats(values) | {"train_seconds_mean": round(float(np.mean(seconds)), 1)}
-        phys = [v for v in ("structured", "pignn") if v in row]
-        if "no_physics" in row and phys and len(seeds) > 1:
+            if not values:
+                row[variant] = {"n_seeds": 0}
+                continue
+            row[variant] = _stats(values) | {"train_seconds_mean": round(float(np.mean(seconds)), 1), "n_seeds": len(values)}
+        multi = {v for v in TRAINED if row.get(v, {}).get("n_seeds", 0) > 1}  # a spread needs two seeds
+        phys = [v for v in ("structured", "pignn") if v in multi]
+        if "no_physics" in multi and phys:
             best = min(phys, key=lambda v: row[v]["deform_l1_cm_mean"])
             a, b = row[best], row["no_physics"]
             gap = b["deform_l1_cm_mean"] - a["deform_l1_cm_mean"]

@@ -10,15 +10,13 @@ rotated otherwise (a wrong tangent) must not: the balance next to the clamp then
 import math
 
 import numpy as np
-
 import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
 from coiler.predictor.clamps import clamp_tangents, tool_frame_tangents
 from coiler.predictor.dataset import DatasetMeta, Trajectory
-from coiler.predictor.physics_loss import (G_M_S2, ClampTangents, RodParams, physics_loss_rollout, residual_rows, rod_residual,
-                                           rod_residual_incremental)
+from coiler.predictor.physics_loss import G_M_S2, ClampTangents, RodParams, physics_loss_rollout, residual_rows, rod_residual, rod_residual_incremental
 
 # The fiber's weight (1 mm, 1.2 g/cm³) on a rod 1000x stiffer than the fiber, so that the deflection is small (tip sag
 # qL⁴/8EI = 1.2 mm; the fiber itself would sag 1.2 m, far outside small-deflection theory); 13 markers.

@@ -35,13 +35,12 @@ from tqdm import tqdm
 from coiler.core.config import validate
 from coiler.core.errors import DataError
 from coiler.predictor.baselines import Ridge
+from coiler.predictor.clamps import clamp_tangents, tool_frame_tangents
 from coiler.predictor.config import PredictorConfig, epoch_schedule
 from coiler.predictor.dataset import MARKER_VELOCITY, DatasetMeta, FiberDataset, Windows, windows
 from coiler.predictor.evaluate import deform_errors, mean_rollout_cm, predict_rollout, rollout_errors
 from coiler.predictor.model import PIGNN, count_parameters
-from coiler.predictor.clamps import clamp_tangents, tool_frame_tangents
-from coiler.predictor.physics_loss import (ClampTangents, RodParams, physics_loss, physics_loss_rollout, residual_rows,
-                                           set_balanced_gradients)
+from coiler.predictor.physics_loss import ClampTangents, RodParams, physics_loss, physics_loss_rollout, residual_rows, set_balanced_gradients
 from coiler.predictor.structured import StructuredModel
 from coiler.predictor.structured_fit import build_structured, data_rest_lengths, fit_theta, param_groups, residual_targets
 from coiler.report import to_json

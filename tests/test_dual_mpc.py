@@ -372,15 +372,16 @@ def test_bench_mpc_dual_reports_both_solvers_as_json(capsys):
 
 
 # --- the shipped angular weighting: a rotation the model believes weak is not starved -------------------------------
-def test_the_shipped_weighting_rotates_the_tools_all_the_way_to_a_target_that_needs_rotation():
+def test_the_rate_weighting_rotates_the_tools_all_the_way_to_a_target_that_needs_rotation():
     """A known linear plant X' = J u whose rotation columns are weak (rms 1 cm per rad on each keypoint coordinate, as
     the learned models' are) and orthogonal to every translation column; the target is the keypoints after rolling the
     tools +0.7 / −0.7 rad about x, so its only exact solution is that rotation (and no net translation). The closed loop
-    with the shipped two-arm weights (configs/controllers/mpc_dual.yaml: no angular effort weight, the plan ending at
-    rest) turns the tools all the way there within 15 s; with the former angular effort weight (0.02, no end term) it is
-    still short by more than 0.2 rad then."""
-    cfg = load_named(MPCConfig, "controllers", "mpc_dual")
-    cfg = cfg.model_copy(update={"osqp": cfg.osqp.model_copy(update={"time_limit_s": 0.0})})
+    with the rate weighting (no angular effort weight, the plan ending at rest: end_twist_weight 0.05 on ω) turns the
+    tools all the way there within 15 s; with the former angular effort weight (0.02, no end term, what
+    configs/controllers/mpc_dual.yaml ships) it is still short by more than 0.2 rad then."""
+    shipped = load_named(MPCConfig, "controllers", "mpc_dual")
+    shipped = shipped.model_copy(update={"osqp": shipped.osqp.model_copy(update={"time_limit_s": 0.0})})
+    cfg = shipped.model_copy(update={"effort_weight": [0.02] * 3 + [0.0] * 3, "end_twist_weight": [0.0] * 3 + [0.05] * 3})
     X0 = hanging()
     K = kinematic_jacobian(X0)
     lin, ang = [0, 1, 2, 6, 7, 8], [3, 4, 5, 9, 10, 11]

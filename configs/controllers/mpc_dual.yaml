@@ -17,15 +17,19 @@
 #   angular effort 0.02, end 0    (the former): 4/6 (roll07 1/3, its misses 0.86-0.95 cm at 15-21 s) / 4/4
 #   angular effort 0.002, end 0                : 5/6 (roll 2/3: one diverged to 7 cm after reaching it)  / 4/4
 #   angular effort 0, end 0                    : 2/6 (overshoot, sensor lost)                             / -
-#   angular effort 0, end 0.05 (shipped)       : 6/6 (roll07 0.80 cm, 4.4 s; roll 0.69 cm, 2.2 s)         / 4/4
+#   angular effort 0, end 0.05                 : 6/6 (roll07 0.80 cm, 4.4 s; roll 0.69 cm, 2.2 s)         / 4/4
+# NOT shipped: those runs stopped once the tolerance had held 1 s. Under the converged protocol the suites use
+# (`--stop converged`), fkm on tune_dual_roll seed 0 reached the tolerance and then drifted to 9.67 cm with it,
+# against 0.88 cm with the former weights (roll07: 0.42 against 0.17 cm). So the former weights stay until the
+# rate weighting is tuned under the converged protocol.
 # docs/control.md, the two-arm MPC's angular weights.
 horizon: 10                  # steps of dt_s: 1 s look-ahead
 dt_s: 0.1                    # the 10 Hz loop period
 keypoint_weight: 1.0
 terminal_weight: 5.0
-effort_weight: [0.02, 0.02, 0.02, 0.0, 0.0, 0.0]     # no angular effort weight: a steady rotation is not held back
+effort_weight: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02]  # the former weights: see the note above on why 0 on ω is not shipped
 rate_weight: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]
-end_twist_weight: [0.0, 0.0, 0.0, 0.05, 0.05, 0.05]  # the plan ends at rest in rotation: no coasting past the target
+end_twist_weight: [0.0]                              # 0 = no end term; [0,0,0,0.05,0.05,0.05] is the rate-weighted setting
 twist_max: [0.08, 0.08, 0.08, 0.6, 0.6, 0.6]     # m/s, rad/s
 accel_max: [0.4, 0.4, 0.4, 3.0, 3.0, 3.0]       # m/s^2, rad/s^2
 # Per-arm TCP box (table frame, m). Bases at (-0.60, 0.30) and (0.60, 0.30); the separating plane (x = 0 here) and
